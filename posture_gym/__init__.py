@@ -1,0 +1,30 @@
+"""posture-gym: multi-objective tuning of ILQR balance controllers for a four-link humanoid.
+
+Importing the package registers the Gymnasium environment ``FourLinkImpulse-v0``
+(single env and native vector env)::
+
+    import gymnasium as gym
+    import posture_gym  # noqa: F401  (or gym.make("posture_gym:FourLinkImpulse-v0"))
+
+    env = gym.make("FourLinkImpulse-v0")
+    venv = gym.make_vec("FourLinkImpulse-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+
+__all__ = ["ENV_ID", "UPRIGHT_STATE", "FourLinkModel"]
+__version__ = "0.1.0"
+
+ENV_ID = "FourLinkImpulse-v0"
+
+if ENV_ID not in gym.registry:
+    gym.register(
+        id=ENV_ID,
+        entry_point="posture_gym.env:FourLinkImpulseEnv",
+        vector_entry_point="posture_gym.vector_env:FourLinkImpulseVectorEnv",
+        max_episode_steps=500,
+    )

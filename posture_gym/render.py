@@ -1,0 +1,136 @@
+"""Stick-figure drawings of the four-link robot (the paper's Fig. 3), with matplotlib.
+
+:class:`StickFigure` keeps its artists and only moves them, so a frame costs a
+few milliseconds; :func:`snapshot_strip` draws poses side by side into any axes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike, NDArray
+
+from posture_gym.model import FourLinkModel
+
+LINK_COLORS = ("#1f77b4", "#2ca02c", "#d62728", "#9467bd")  # calf, thigh, torso, arm
+PUSH_COLOR = "#ff7f0e"
+_NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "cairo", "template", "pgf"}
+
+
+def _limits(model: FourLinkModel) -> tuple[float, float, float]:
+    reach = float(model.lengths[:3].sum())
+    return reach, -0.15 * reach, 1.1 * reach
+
+
+class StickFigure:
+    """Renders poses to RGB arrays, or to a window in ``human`` mode."""
+
+    def __init__(
+        self, model: FourLinkModel, width: int = 480, height: int = 480, human: bool = False, fps: int = 50
+    ) -> None:
+        if width < 16 or height < 16:
+            raise ValueError(f"render size must be at least 16x16 pixels, got {width}x{height}")
+        self.model, self.width, self.height, self.fps, self.human = model, width, height, fps, human
+        dpi = 100
+        if human:
+            import matplotlib.pyplot as plt
+
+            self.fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+        else:
+            self.fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+            FigureCanvasAgg(self.fig)
+        ax = self.fig.add_axes((0, 0, 1, 1))
+        reach, ymin, ymax = _limits(model)
+        half = 0.5 * (ymax - ymin) * width / height
+        ax.set_xlim(-half, half)
+        ax.set_ylim(ymin, ymax)
+        ax.set_aspect("equal")
+        ax.axis("off")
+        ax.axhline(0.0, color="0.6", lw=1)
+        ax.plot([-model.foot_heel, model.foot_toe], [0, 0], color="k", lw=5, solid_capstyle="butt")
+        self.links = [ax.plot([], [], color=c, lw=3, solid_capstyle="round")[0] for c in LINK_COLORS]
+        self.joints = ax.plot([], [], "o", color="0.2", ms=4)[0]
+        self.point_masses = ax.scatter(np.zeros(4), np.zeros(4), s=6 * model.masses, color="k", zorder=3)
+        self.com = ax.plot([], [], "x", color="0.3", ms=8, mew=2)[0]
+        self.zmp = ax.plot([], [], "^", color=PUSH_COLOR, ms=9)[0]
+        self.arrow = ax.annotate(
+            "", xy=(0, 0), xytext=(0, 0), arrowprops={"arrowstyle": "->", "color": PUSH_COLOR, "lw": 3}
+        )
+        self.label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
+        self.ax, self.reach = ax, reach
+
+    def _update(self, q: ArrayLike, time: float | None, push_force: float, zmp: float | None) -> None:
+        pts = self.model.joint_positions(q)
+        for i, line in enumerate(self.links):
+            line.set_data(pts[i : i + 2, 0], pts[i : i + 2, 1])
+        self.joints.set_data(pts[:4, 0], pts[:4, 1])
+        self.point_masses.set_offsets(self.model.mass_positions(q))
+        com = self.model.center_of_mass(q)
+        self.com.set_data([com[0]], [com[1]])
+        self.zmp.set_data(([zmp], [0.0]) if zmp is not None and np.isfinite(zmp) else ([], []))
+        visible = bool(push_force)
+        self.arrow.set_visible(visible)
+        if visible:
+            sx, sy = pts[3]
+            self.arrow.xy = (sx, sy)
+            self.arrow.set_position((sx - 0.25 * self.reach * np.sign(push_force), sy))
+        self.label.set_text("" if time is None else f"t = {time:5.2f} s")
+
+    def rgb(
+        self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
+    ) -> NDArray[np.uint8]:
+        """The pose as an ``(height, width, 3)`` uint8 image."""
+        self._update(q, time, push_force, zmp)
+        self.fig.canvas.draw()
+        buf = np.asarray(self.fig.canvas.buffer_rgba())
+        return np.array(buf[: self.height, : self.width, :3])
+
+    def show(
+        self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
+    ) -> None:
+        """Draw the pose in the window (``human`` mode); no-op pause on headless backends."""
+        import matplotlib.pyplot as plt
+
+        self._update(q, time, push_force, zmp)
+        if matplotlib.get_backend().lower() in _NON_INTERACTIVE:
+            self.fig.canvas.draw()
+        else:
+            plt.pause(1.0 / self.fps)
+
+    def close(self) -> None:
+        if self.human:
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
+        self.fig = None  # type: ignore[assignment]
+
+
+def snapshot_strip(
+    model: FourLinkModel,
+    qs: ArrayLike,
+    times: ArrayLike,
+    ax: Axes,
+    spacing: float | None = None,
+    title: str | None = None,
+) -> Any:
+    """Poses ``qs`` (T, 4) drawn side by side along x, as in the paper's Fig. 3."""
+    qs = np.asarray(qs)
+    reach = _limits(model)[0]
+    spacing = 0.6 * reach if spacing is None else spacing
+    for k, (q, t) in enumerate(zip(qs, np.asarray(times), strict=True)):
+        pts = model.joint_positions(q) + np.array([k * spacing, 0.0])
+        ax.plot([k * spacing - model.foot_heel, k * spacing + model.foot_toe], [0, 0], "k", lw=3)
+        for i in range(4):
+            ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=LINK_COLORS[i], lw=2)
+        ax.text(k * spacing, -0.12 * reach, f"{t:.1f}", ha="center", fontsize=7)
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    if title:
+        ax.set_title(title, fontsize=9, loc="left")
+    return ax

@@ -1,0 +1,224 @@
+"""A native vector env: N robots stepped by one numpy call, for RL at scale.
+
+``gym.make_vec("FourLinkImpulse-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+builds it. Same physics, spaces, reward and episode end as
+:class:`posture_gym.env.FourLinkImpulseEnv`, one array per state component, so
+stepping 4096 robots costs about as many numpy calls as stepping one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from posture_gym.env import check_options, initial_state
+from posture_gym.model import FourLinkModel
+from posture_gym.push import PAPER_PUSH, PushSpec, apply_push
+from posture_gym.render import StickFigure
+from posture_gym.task import BalanceTask, RewardWeights, action_to_torque, step_reward
+
+
+class FourLinkImpulseVectorEnv(VectorEnv):
+    """``num_envs`` four-link robots in one batch (see :class:`FourLinkImpulseEnv`).
+
+    Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after an
+    episode ends resets that robot (its action is ignored, reward 0, not done).
+    Post-push start states for randomised pushes are simulated in batches of
+    ``push_batch`` and drawn in order, so an autoreset costs no extra simulation
+    on most steps while every start state stays an exact simulation of its
+    sampled push. ``reset(options=...)`` takes the single env's options; an
+    ``initial_state`` may be ``(8,)`` or ``(num_envs, 8)``.
+
+    Infos are arrays over the batch: ``time``, ``com`` ``(N, 2)``, ``zmp``,
+    ``torque`` ``(N, 4)``, each with its ``_key`` mask.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 500,
+        render_mode: str | None = None,
+        model: FourLinkModel | None = None,
+        push: Mapping[str, Any] | None = PAPER_PUSH,
+        dt: float = 0.01,
+        substeps: int = 1,
+        normalize_actions: bool = True,
+        reward_weights: RewardWeights | Mapping[str, float] | None = None,
+        max_velocity: float = 25.0,
+        terminate_on_zmp: bool = False,
+        render_size: tuple[int, int] = (240, 240),
+        push_batch: int = 1024,
+        **model_kwargs: Any,
+    ) -> None:
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not (isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1):
+            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self.task = BalanceTask.build(
+            model,
+            model_kwargs,
+            push,
+            dt,
+            substeps,
+            normalize_actions,
+            reward_weights,
+            max_velocity,
+            terminate_on_zmp,
+        )
+        self.model, self.dt = self.task.model, self.task.dt
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps)
+        self.single_action_space = self.task.action_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.single_observation_space = self.task.observation_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.render_mode, self.render_size = render_mode, render_size
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
+        self.push_batch = int(push_batch)
+        self._renderer: StickFigure | None = None
+        n = self.num_envs
+        self._x = np.zeros((8, n))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._prev_done = np.zeros(n, dtype=bool)
+        self._fell_during_push = np.zeros(n, dtype=bool)
+        self._zmp = np.zeros(n)
+        self._reset_called = False
+        self._pool: tuple[NDArray, NDArray] | None = None  # (states (8, K), fell (K,))
+        self._pool_pos = 0
+
+    # ----------------------------------------------------------- push states
+    def _simulate(self, spec: PushSpec, x0: NDArray, size: int) -> tuple[NDArray, NDArray]:
+        magnitude, duration = spec.sample(self.np_random, size)
+        x0 = np.broadcast_to(x0.reshape(8, -1), (8, size))
+        state = np.array(
+            apply_push(self.model, list(x0), spec.kind, magnitude, duration, self.dt, self.task.substeps, np)
+        )
+        com_x = self.model.com_components(state[:4], np)[0]
+        return state, ~self.task.limits.standing(state[:4], state[4:], com_x)
+
+    def _draw_starts(self, size: int) -> tuple[NDArray, NDArray]:
+        """``size`` post-push start states for autoresets under the env's own push."""
+        push = self.task.push
+        if not (isinstance(push.magnitude, tuple) or isinstance(push.duration, tuple)):
+            if self._pool is None:
+                self._pool = self._simulate(push, initial_state({}), 1)
+            state, fell = self._pool
+            return np.repeat(state, size, axis=1), np.repeat(fell, size)
+        out_x, out_f = [], []
+        while size > 0:
+            if self._pool is None or self._pool_pos >= self._pool[0].shape[1]:
+                self._pool = self._simulate(push, initial_state({}), max(self.push_batch, size))
+                self._pool_pos = 0
+            take = min(size, self._pool[0].shape[1] - self._pool_pos)
+            sl = slice(self._pool_pos, self._pool_pos + take)
+            out_x.append(self._pool[0][:, sl])
+            out_f.append(self._pool[1][sl])
+            self._pool_pos += take
+            size -= take
+        return np.concatenate(out_x, axis=1), np.concatenate(out_f)
+
+    # --------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = check_options(options)
+        n = self.num_envs
+        self._pool, self._pool_pos = None, 0
+        if options:
+            x0 = np.array(options.get("initial_state", initial_state({})), dtype=np.float64)
+            if x0.shape == (8,):
+                x0 = initial_state({"initial_state": x0})[:, None]
+            elif x0.shape == (n, 8) and np.all(np.isfinite(x0)):
+                x0 = x0.T
+            else:
+                raise ValueError(
+                    f"initial_state must be (8,) or ({n}, 8) finite numbers, got shape {x0.shape}"
+                )
+            spec = PushSpec.parse(options["push"]) if "push" in options else self.task.push
+            self._x, self._fell_during_push = self._simulate(spec, x0, n)
+        else:
+            self._x, self._fell_during_push = self._draw_starts(n)
+        self._x = np.ascontiguousarray(self._x)
+        self._steps[:] = 0
+        self._prev_done[:] = False
+        self._zmp[:] = 0.0
+        self._reset_called = True
+        return self._x.T.copy(), self._infos(np.zeros((n, 4)))
+
+    def step(
+        self, actions: NDArray[np.float32]
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        if not self._reset_called:
+            raise RuntimeError("call reset() before step()")
+        task, model, x = self.task, self.model, self._x
+        tau = action_to_torque(actions, task.action_bound, task.action_scale, self.num_envs)
+        taus = tuple(tau.T)
+        h = task.dt / task.substeps
+        new, self._zmp = model.rk4_components(tuple(x), taus, h, None, np)
+        for _ in range(task.substeps - 1):
+            new = model.rk4_components(new, taus, h, None, np)[0]
+        q, dq = new[:4], new[4:]
+        com_x = model.com_components(q, np)[0]
+        terminated = ~task.limits.standing(q, dq, com_x) | self._fell_during_push
+        if task.terminate_on_zmp:
+            terminated |= ~task.zmp_on_foot(self._zmp)
+        frac = tuple((tau / model.torque_limit).T)
+        reward = step_reward(q, dq, frac, task.reward_weights, np.exp)
+        self._x = np.array(new)
+        self._steps += 1
+        truncated = self._steps >= self.max_episode_steps
+
+        done = self._prev_done
+        if done.any():
+            k = int(done.sum())
+            self._x[:, done], self._fell_during_push[done] = self._draw_starts(k)
+            self._steps[done] = 0
+            self._zmp[done] = 0.0
+            reward[done] = 0.0
+            terminated[done] = False
+            truncated[done] = False
+            tau[done] = 0.0
+        self._prev_done = terminated | truncated
+        return self._x.T.copy(), reward, terminated, truncated, self._infos(tau)
+
+    def _infos(self, tau: NDArray) -> dict[str, Any]:
+        com = np.stack(self.model.com_components(self._x[:4], np), axis=-1)
+        mask = np.ones(self.num_envs, dtype=bool)
+        info: dict[str, Any] = {
+            "time": self._steps * self.dt,
+            "com": com,
+            "zmp": self._zmp.copy(),
+            "torque": tau.copy(),
+        }
+        for key in list(info):
+            info[f"_{key}"] = mask.copy()
+        return info
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """One stick-figure frame per robot (a tuple), in ``rgb_array`` mode."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = StickFigure(self.model, *self.render_size)
+        t = self._steps * self.dt
+        return tuple(
+            self._renderer.rgb(self._x[:4, i], float(t[i]), 0.0, float(self._zmp[i]))
+            for i in range(self.num_envs)
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
