@@ -197,7 +197,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self._time, self._zmp, self._terminated = 0.0, 0.0, False
         self._push_force = magnitude if push.kind != "none" else 0.0
         com = self.model.com_components(self._state[:4])
-        self._fell_during_push = not self.task.limits.standing(self._state[:4], self._state[4:], com[0])
+        self._fell_during_push = not self.task.is_standing(self._state)
         info = {
             "time": 0.0,
             "com": np.array(com),
@@ -219,7 +219,14 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
             state = [
                 float(v)
                 for v in apply_push(
-                    self.model, x0.tolist(), kind, magnitude, duration, task.dt, task.substeps
+                    self.model,
+                    x0.tolist(),
+                    kind,
+                    magnitude,
+                    duration,
+                    task.dt,
+                    task.substeps,
+                    standing=task.is_standing,
                 )
             ]
             if len(self._push_cache) >= 256:

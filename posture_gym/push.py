@@ -15,7 +15,7 @@ Any number may instead be a ``(low, high)`` pair, drawn uniformly with the env's
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -100,12 +100,16 @@ def apply_push(
     dt: float,
     substeps: int = 1,
     trig: Any = math,
+    standing: Callable[[Sequence[Any]], Any] | None = None,
 ) -> list[Any]:
     """Apply a push to state components ``x`` (8 floats, or 8 arrays of one batch shape).
 
     A force push integrates RK4 under zero torque for exactly ``duration``
-    (whole steps of ``dt`` then one shorter step), the force acting throughout.
-    Arrays of magnitudes and durations push each robot of a batch differently.
+    (whole steps of ``dt / substeps`` then one shorter step), the force acting
+    throughout. Arrays of magnitudes and durations push each robot of a batch
+    differently. With ``standing`` (state components -> bool or bool array), a
+    robot that falls during the push stops there: the returned state is the first
+    fallen one, not a tumble through the rest of the push.
     """
     if kind == "none":
         return list(x)
@@ -121,10 +125,21 @@ def apply_push(
     n_full = np.floor(np.asarray(duration) / h + 1e-9).astype(int)
     rest = np.asarray(duration) - n_full * h
     state = tuple(x)
-    for k in range(int(np.max(n_full, initial=0))):
-        step = h if trig is math else np.where(k < n_full, h, 0.0)
-        state = model.rk4_components(state, zero, step, magnitude, trig)[0]
-    if np.any(rest > 1e-12):
-        step = float(rest) if trig is math else rest
-        state = model.rk4_components(state, zero, step, magnitude, trig)[0]
+    scalar = trig is math
+    alive: Any = True
+    for k in range(int(np.max(n_full, initial=0)) + 1):
+        step = h if k < n_full.max() else rest  # the last, shorter step
+        if scalar:
+            if float(step) <= 1e-12:
+                break
+            state = model.rk4_components(state, zero, float(step), magnitude, trig)[0]
+            if standing is not None and not standing(state):
+                break
+        else:
+            step = np.where(k < n_full, h, np.where(k == n_full, rest, 0.0)) * alive
+            if not np.any(step > 1e-12):
+                break
+            state = model.rk4_components(state, zero, step, magnitude, trig)[0]
+            if standing is not None:
+                alive = alive & standing(state)
     return list(state)

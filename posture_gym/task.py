@@ -222,5 +222,10 @@ class BalanceTask:
         low, high = observation_bounds(self.model, self.limits.max_velocity)
         return spaces.Box(low, high, dtype=np.float64)
 
+    def is_standing(self, state: Sequence[Any], trig: Any = math) -> Any:
+        """:meth:`FallLimits.standing` of 8 state components (floats or arrays)."""
+        com_x = self.model.com_components(state[:4], trig)[0]
+        return self.limits.standing(state[:4], state[4:], com_x)
+
     def zmp_on_foot(self, zmp: Any) -> Any:
         return (zmp >= -self.model.foot_heel) & (zmp <= self.model.foot_toe)
