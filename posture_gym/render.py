@@ -6,6 +6,8 @@ few milliseconds; :func:`snapshot_strip` draws poses side by side into any axes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -125,8 +127,10 @@ def snapshot_strip(
     for k, (q, t) in enumerate(zip(qs, np.asarray(times), strict=True)):
         pts = model.joint_positions(q) + np.array([k * spacing, 0.0])
         ax.plot([k * spacing - model.foot_heel, k * spacing + model.foot_toe], [0, 0], "k", lw=3)
-        for i in range(4):
-            ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=LINK_COLORS[i], lw=2)
+        for i in range(4):  # the arm thinner, so the torso shows behind it
+            ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=LINK_COLORS[i], lw=1.2 if i == 3 else 2.2)
+        masses = model.mass_positions(q) + np.array([k * spacing, 0.0])
+        ax.scatter(masses[:, 0], masses[:, 1], s=0.6 * model.masses, color="k", zorder=3)
         ax.text(k * spacing, -0.12 * reach, f"{t:.1f}", ha="center", fontsize=7)
     ax.axhline(0.0, color="0.6", lw=0.8)
     ax.set_aspect("equal")
@@ -134,3 +138,15 @@ def snapshot_strip(
     if title:
         ax.set_title(title, fontsize=9, loc="left")
     return ax
+
+
+def save_gif(frames: Sequence[NDArray[np.uint8]], path: str | Path, fps: float) -> Path:
+    """Write RGB frames as a looping GIF (Pillow, which matplotlib already needs)."""
+    from PIL import Image
+
+    if not frames:
+        raise ValueError("no frames to write")
+    path = Path(path)
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+    return path

@@ -153,7 +153,8 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         self._prev_done[:] = False
         self._zmp[:] = 0.0
         self._reset_called = True
-        return self._x.T.copy(), self._infos(np.zeros((n, 4)))
+        com = np.stack(self.model.com_components(self._x[:4], np), axis=-1)
+        return self._x.T.copy(), self._infos(np.zeros((n, 4)), com)
 
     def step(
         self, actions: NDArray[np.float32]
@@ -170,8 +171,8 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         for _ in range(task.substeps - 1):
             new = model.rk4_components(new, taus, h, None, np)[0]
         q, dq = new[:4], new[4:]
-        com_x = model.com_components(q, np)[0]
-        terminated = ~task.limits.standing(q, dq, com_x) | self._fell_during_push
+        com = np.stack(model.com_components(q, np), axis=-1)
+        terminated = ~task.limits.standing(q, dq, com[:, 0]) | self._fell_during_push
         if task.terminate_on_zmp:
             terminated |= ~task.zmp_on_foot(self._zmp)
         frac = tuple((tau / model.torque_limit).T)
@@ -190,11 +191,11 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             terminated[done] = False
             truncated[done] = False
             tau[done] = 0.0
+            com[done] = np.stack(model.com_components(self._x[:4, done], np), axis=-1)
         self._prev_done = terminated | truncated
-        return self._x.T.copy(), reward, terminated, truncated, self._infos(tau)
+        return self._x.T.copy(), reward, terminated, truncated, self._infos(tau, com)
 
-    def _infos(self, tau: NDArray) -> dict[str, Any]:
-        com = np.stack(self.model.com_components(self._x[:4], np), axis=-1)
+    def _infos(self, tau: NDArray, com: NDArray) -> dict[str, Any]:
         mask = np.ones(self.num_envs, dtype=bool)
         info: dict[str, Any] = {
             "time": self._steps * self.dt,

@@ -1,0 +1,139 @@
+"""The ``posture-gym`` command.
+
+``posture-gym demo``: push the robot and watch it respond without a controller
+(zero torque, or torque that only cancels gravity); writes a snapshot strip and
+GIF animations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import gymnasium as gym
+import numpy as np
+from matplotlib.figure import Figure
+
+import posture_gym  # noqa: F401  (registers the env)
+from posture_gym.model import FourLinkModel
+from posture_gym.render import StickFigure, save_gif, snapshot_strip
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def _output_dir(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {path!r} is a file, not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _positive(kind: type, name: str):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a {kind.__name__}, got {text!r}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
+        return value
+
+    return parse
+
+
+def push_response(
+    model: FourLinkModel, force: float, duration: float, seconds: float, torque: str, dt: float = 0.01
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States during the push and the response after it; returns (times, states, push force)."""
+    x = model.upright_state
+    times, states, forces = [0.0], [x], [force]
+    for k in range(round(duration / dt)):
+        x = model.rk4_step(x, np.zeros(4), dt, push_force=force)
+        times.append((k + 1) * dt)
+        states.append(x)
+        forces.append(force)
+    env = gym.make("FourLinkImpulse-v0", model=model, dt=dt, push={"force": force, "duration": duration})
+    obs, _ = env.reset(seed=0)
+    limit = model.torque_limit
+    for k in range(round(seconds / dt)):
+        tau = model.gravity_torque(obs[:4]) if torque == "gravity" else np.zeros(4)
+        obs, _, terminated, truncated, _ = env.step(np.clip(tau / limit, -1, 1).astype(np.float32))
+        times.append(duration + (k + 1) * dt)
+        states.append(obs)
+        forces.append(0.0)
+        if terminated or truncated:
+            break
+    return np.array(times), np.array(states), np.array(forces)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = _output_dir(args.out)
+    model = FourLinkModel()
+    modes = ("zero", "gravity") if args.torque == "both" else (args.torque,)
+    fig = Figure(figsize=(12, 2.6 * len(modes)), dpi=110)
+    renderer = StickFigure(model, 320, 320)
+    for row, mode in enumerate(modes):
+        t, x, f = push_response(model, args.force, args.duration, args.seconds, mode)
+        every = max(1, round(args.snapshot_every / 0.01))
+        pick = np.arange(0, len(t), every)
+        ax = fig.add_subplot(len(modes), 1, row + 1)
+        label = "zero torque" if mode == "zero" else "gravity-compensating torque"
+        snapshot_strip(
+            model,
+            x[pick, :4],
+            t[pick],
+            ax,
+            title=f"{args.force:g} N push for {args.duration:g} s, then {label} (t in s)",
+        )
+        stride = max(1, round(1.0 / (args.fps * 0.01)))
+        frames = [renderer.rgb(x[k, :4], t[k], f[k]) for k in range(0, len(t), stride)]
+        gif = save_gif(frames, out / f"demo_{mode}_torque.gif", args.fps)
+        print(f"wrote {gif} ({len(frames)} frames; fell after {t[-1] - args.duration:.2f} s of {label})")
+    fig.tight_layout()
+    png = out / "demo.png"
+    fig.savefig(png)
+    print(f"wrote {png}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="posture-gym", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="push the robot and let it respond without a controller")
+    demo.add_argument("--out", default="out", help="output directory (default: out)")
+    demo.add_argument("--torque", choices=("zero", "gravity", "both"), default="both")
+    demo.add_argument("--force", type=float, default=20.0, help="push force at the shoulder, N")
+    demo.add_argument("--duration", type=_positive(float, "--duration"), default=0.5, help="push duration, s")
+    demo.add_argument(
+        "--seconds",
+        type=_positive(float, "--seconds"),
+        default=2.0,
+        help="response time shown after the push, s (stops at a fall)",
+    )
+    demo.add_argument("--snapshot-every", type=_positive(float, "--snapshot-every"), default=0.1)
+    demo.add_argument("--fps", type=_positive(float, "--fps"), default=25.0)
+    demo.set_defaults(run=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.run(args)
+    except (CliError, ValueError, OSError) as exc:
+        print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

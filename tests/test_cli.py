@@ -1,0 +1,25 @@
+"""The posture-gym command: outputs written, bad input a one-line error."""
+
+import numpy as np
+from PIL import Image
+
+from posture_gym.cli import main
+
+
+def test_demo_writes_picture_and_animations(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--seconds", "0.3", "--fps", "10"]) == 0
+    with Image.open(tmp_path / "demo.png") as im:
+        png = np.asarray(im.convert("RGB"))
+    assert png.shape[0] > 100 and png.shape[1] > 500 and png.min() < 100
+    for mode in ("zero", "gravity"):
+        with Image.open(tmp_path / f"demo_{mode}_torque.gif") as gif:
+            assert gif.n_frames >= 5
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_output_path_that_is_a_file_is_a_one_line_error(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert main(["demo", "--out", str(f)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "is a file" in err
