@@ -1,0 +1,147 @@
+"""MQEA on pymoo's problems: it optimises, is reproducible, resumes exactly, handles constraints.
+
+The hypervolume floors are below what MQEA reaches with these seeds (measured: ZDT1 0.79,
+ZDT2 0.36, ZDT3 1.09, DTLZ2 0.40) and far above what random sampling of the same budget
+reaches on the ZDT problems (0.0, 0.0, 0.06).
+"""
+
+import pickle
+
+import numpy as np
+import pytest
+from pymoo.core.problem import Problem
+from pymoo.indicators.hv import HV
+from pymoo.optimize import minimize
+from pymoo.problems import get_problem
+from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+from optimizers import MQEA
+
+
+class CountingZDT1(Problem):
+    """ZDT1 that records the batch size of every evaluation call."""
+
+    def __init__(self, n_var=6):
+        super().__init__(n_var=n_var, n_obj=2, xl=0.0, xu=1.0)
+        self.calls = []
+        self._zdt = get_problem("zdt1", n_var=n_var)
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        self.calls.append(len(X))
+        out["F"] = self._zdt.evaluate(X)
+
+
+class Constrained(Problem):
+    """Two objectives, feasible only where x0 + x1 >= 1 (the unconstrained optimum is infeasible)."""
+
+    def __init__(self):
+        super().__init__(n_var=2, n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        out["F"] = np.column_stack([X[:, 0] ** 2 + X[:, 1] ** 2, (X[:, 0] - 1) ** 2 + X[:, 1] ** 2])
+        out["G"] = 1.0 - X[:, 0] - X[:, 1]
+
+
+@pytest.mark.parametrize(
+    ("name", "kwargs", "ref", "min_hv"),
+    [
+        ("zdt1", {"n_var": 10}, [1.1, 1.1], 0.6),
+        ("zdt2", {"n_var": 10}, [1.1, 1.1], 0.2),
+        ("zdt3", {"n_var": 10}, [1.1, 1.1], 0.8),
+        ("dtlz2", {"n_var": 7, "n_obj": 3}, [1.1, 1.1, 1.1], 0.35),
+    ],
+)
+def test_mqea_approaches_known_fronts(name, kwargs, ref, min_hv):
+    problem = get_problem(name, **kwargs)
+    res = minimize(problem, MQEA(), ("n_eval", 3000), seed=1)
+    assert res.F.shape[1] == problem.n_obj
+    assert HV(ref_point=np.array(ref))(res.F) > min_hv
+    # res is the archive: mutually non-dominated
+    assert len(NonDominatedSorting().do(res.F, only_non_dominated_front=True)) == len(res.F)
+
+
+def test_improves_over_generations_and_evaluates_each_generation_in_one_call():
+    problem = CountingZDT1()
+    res = minimize(problem, MQEA(), ("n_gen", 11), seed=3, save_history=True)
+    assert problem.calls == [50] * 11  # the paper's 550 evaluations, one batch per generation
+    hv = HV(ref_point=np.array([5.0, 5.0]))
+    first, last = hv(res.history[0].opt.get("F")), hv(res.F)
+    assert last > first
+
+
+def test_same_seed_same_front_and_different_seed_different_front():
+    problem = get_problem("zdt1", n_var=8)
+    a = minimize(problem, MQEA(), ("n_gen", 15), seed=7).F
+    b = minimize(problem, MQEA(), ("n_gen", 15), seed=7).F
+    c = minimize(problem, MQEA(), ("n_gen", 15), seed=8).F
+    np.testing.assert_array_equal(a, b)
+    assert a.shape != c.shape or not np.array_equal(a, c)
+
+
+def test_checkpoint_mid_run_resumes_to_the_uninterrupted_front(tmp_path):
+    problem = get_problem("zdt2", n_var=6)
+    algo = MQEA(use_h_epsilon=True)
+    algo.setup(problem, termination=("n_gen", 20), seed=5)
+    ckpt = tmp_path / "mqea.pkl"
+    while algo.has_next():
+        algo.next()
+        if algo.n_gen == 9:
+            ckpt.write_bytes(pickle.dumps(algo))
+    full = algo.result().F
+    resumed = pickle.loads(ckpt.read_bytes())
+    while resumed.has_next():
+        resumed.next()
+    np.testing.assert_array_equal(resumed.result().F, full)
+
+
+def test_constrained_problem_ends_feasible():
+    res = minimize(Constrained(), MQEA(), ("n_gen", 20), seed=2)
+    assert res.F is not None and np.all(res.G <= 1e-9)
+    assert np.all(res.X.sum(axis=1) >= 1.0 - 1e-9)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"reference": "sorted-groups"},
+        {"use_h_epsilon": True, "epsilon": 0.02},
+        {"gray": True, "n_bits": 12},
+        {"dtheta": 0.05 * np.pi},
+        {"pop_size": 30, "n_subpops": 3, "subpop_size": 2, "n_observations": 4},
+    ],
+)
+def test_switches_run_and_optimise(kwargs):
+    res = minimize(get_problem("zdt1", n_var=6), MQEA(**kwargs), ("n_eval", 1500), seed=1)
+    assert HV(ref_point=np.array([1.1, 1.1]))(res.F) > 0.3
+
+
+def test_verbose_prints_pymoo_columns(capsys):
+    minimize(get_problem("zdt1", n_var=5), MQEA(), ("n_gen", 2), seed=1, verbose=True)
+    header = capsys.readouterr().out
+    for col in ("n_gen", "n_eval", "n_nds", "igd"):
+        assert col in header
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"pop_size": 0}, "pop_size must be an integer"),
+        ({"n_observations": 2.5}, "n_observations must be an integer"),
+        ({"dtheta": 0.0}, "dtheta must lie in"),
+        ({"reference": "best"}, "reference must be one of"),
+        ({"n_bits": 64}, "n_bits must be at most 52"),
+        ({"use_h_epsilon": True, "epsilon": 0.6}, "epsilon must lie in"),
+    ],
+)
+def test_bad_arguments(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MQEA(**kwargs)
+
+
+def test_unbounded_problem_is_rejected():
+    class Unbounded(Problem):
+        def __init__(self):
+            super().__init__(n_var=2, n_obj=2)
+
+    with pytest.raises(ValueError, match="finite lower and upper bounds"):
+        minimize(Unbounded(), MQEA(), ("n_gen", 2), seed=1)
