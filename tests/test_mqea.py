@@ -1,7 +1,7 @@
 """MQEA on pymoo's problems: it optimises, is reproducible, resumes exactly, handles constraints.
 
-The hypervolume floors are below what MQEA reaches with these seeds (measured: ZDT1 0.79,
-ZDT2 0.36, ZDT3 1.09, DTLZ2 0.40) and far above what random sampling of the same budget
+The hypervolume floors are below what MQEA reaches with these seeds (measured: ZDT1 0.72,
+ZDT2 0.34, ZDT3 1.08, DTLZ2 0.40) and far above what random sampling of the same budget
 reaches on the ZDT problems (0.0, 0.0, 0.06).
 """
 
