@@ -73,11 +73,16 @@ class SemiImplicitEuler(ModelDynamics):
         lead = x.shape[:-1]
         A = np.empty((*lead, 8, 8))
         B = np.empty((*lead, 8, 4))
-        dv_dq, dv_dv, dv_du = dt * a_q, np.eye(4) + dt * a_v, dt * a_u
-        A[..., 4:, :4], A[..., 4:, 4:] = dv_dq, dv_dv
-        A[..., :4, :4] = np.eye(4) + dt * dv_dq
-        A[..., :4, 4:] = dt * dv_dv
-        B[..., 4:, :], B[..., :4, :] = dv_du, dt * dv_du
+        # dv+/dx = dt [a_q, a_v] + [0, I];  dq+/dx = [I, 0] + dt dv+/dx
+        np.multiply(a_q, dt, out=A[..., 4:, :4])
+        np.multiply(a_v, dt, out=A[..., 4:, 4:])
+        for i in range(4):
+            A[..., 4 + i, 4 + i] += 1.0
+        np.multiply(A[..., 4:, :], dt, out=A[..., :4, :])
+        for i in range(4):
+            A[..., i, i] += 1.0
+        np.multiply(a_u, dt, out=B[..., 4:, :])
+        np.multiply(B[..., 4:, :], dt, out=B[..., :4, :])
         return A, B
 
 
@@ -86,10 +91,8 @@ class RK4(ModelDynamics):
 
     def step(self, x: Array, u: Array) -> Array:
         h = self.dt
-        f = (
-            lambda z: np.concatenate(
-                [z[..., 4:], self.model.forward_dynamics(z[..., :4], z[..., 4:], u)], axis=-1
-            )
+        f = lambda z: np.concatenate(
+            [z[..., 4:], self.model.forward_dynamics(z[..., :4], z[..., 4:], u)], axis=-1
         )
         k1 = f(x)
         k2 = f(x + 0.5 * h * k1)

@@ -247,58 +247,75 @@ class ILQR:
         n, m, N = self.n, self.m, self.horizon
         na = n + 1
         P = len(X)
-        A, B = self.dynamics.linearize(X[:, :-1], U)
-        dX = X - self.target
+        # time-major, so that each step reads contiguous memory
+        Xt = np.ascontiguousarray(X.transpose(1, 0, 2))
+        Ut = np.ascontiguousarray(U.transpose(1, 0, 2))
+        A, B = self.dynamics.linearize(Xt[:-1], Ut)  # (N, P, n, n), (N, P, n, m)
+        dX = Xt - self.target
         q, r = W[:, :n], W[:, n:]
         rs, ts = self.running_scale, self.terminal_scale
-        F = np.zeros((P, N, na, na + m))
-        F[:, :, :n, :n] = A
-        F[:, :, :n, na:] = B
-        F[:, :, n, n] = 1.0
-        if gaps is not None:
-            F[:, :, :n, n] = gaps
-        L = np.zeros((P, N, na + m, na + m))
+        # the augmented step map [dx, 1, du] -> [dx', 1], filled step by step in one buffer
+        Fk = np.zeros((P, na, na + m))
+        Fk[:, n, n] = 1.0
+        FkT = Fk.transpose(0, 2, 1)
+        gaps_t = None if gaps is None else np.ascontiguousarray(gaps.transpose(1, 0, 2))
+        # the running cost: a constant diagonal plus a gradient row and column per step
+        L_diag = np.zeros((P, na + m, na + m))
         ix, iu = np.arange(n), np.arange(na, na + m)
-        L[:, :, ix, ix] = (rs * q)[:, None, :]
-        L[:, :, iu, iu] = (rs * r)[:, None, :]
-        L[:, :, ix, n] = L[:, :, n, ix] = rs * q[:, None, :] * dX[:, :-1]
-        L[:, :, iu, n] = L[:, :, n, iu] = rs * r[:, None, :] * U
+        L_diag[:, ix, ix] = rs * q
+        L_diag[:, iu, iu] = rs * r
+        grad_t = np.zeros((N, P, na + m))
+        grad_t[..., :n] = rs * q * dX[:-1]
+        grad_t[..., na:] = rs * r * Ut
         V = np.zeros((P, na, na))
         V[:, ix, ix] = ts * q
-        V[:, ix, n] = V[:, n, ix] = ts * q * dX[:, -1]
+        V[:, ix, n] = V[:, n, ix] = ts * q * dX[-1]
         eye_m = np.eye(m)
+        # Levenberg-Marquardt: mu relative to the scale of Quu at the last step
+        quu_end = np.einsum("pim,pi,pim->pm", B[-1], ts * q, B[-1]) + rs * r
+        reg = (mu * np.maximum(quu_end.mean(axis=1), 1e-300))[:, None, None] * eye_m
+        held_any = None
         if self.limits is not None:
             span = self.limits[1] - self.limits[0]
-            at_ub = U >= self.limits[1] - 1e-9 * span
-            at_lb = U <= self.limits[0] + 1e-9 * span
-            any_at_bound = (at_ub | at_lb).any(axis=(0, 2))
-        gains = np.empty((P, N, m, na))
-        grads = np.empty((P, N, m))
-        quus = np.empty((P, N, m, m))
+            at_ub = Ut >= self.limits[1] - 1e-9 * span
+            at_lb = Ut <= self.limits[0] + 1e-9 * span
+            held_any = (at_ub | at_lb).any(axis=(1, 2))
+        gains = np.empty((N, P, m, na))
+        grads = np.empty((N, P, m))
+        quus = np.empty((N, P, m, m))
         for k in range(N - 1, -1, -1):
-            Fk = F[:, k]
-            H = Fk.transpose(0, 2, 1) @ (V @ Fk)
-            H += L[:, k]
+            Fk[:, :n, :n] = A[k]
+            Fk[:, :n, na:] = B[k]
+            if gaps_t is not None:
+                Fk[:, :n, n] = gaps_t[k]
+            H = FkT @ (V @ Fk)
+            H += L_diag
+            H[:, n] += grad_t[k]
+            H[:, :, n] += grad_t[k]
             quu, hux = H[:, na:, na:], H[:, na:, :na]
-            scale = mu * quu.diagonal(axis1=1, axis2=2).mean(axis=1) + 1e-300
-            quu_r = quu + scale[:, None, None] * eye_m
+            quu_r = quu + reg
             rhs = hux
-            if self.limits is not None and any_at_bound[k]:
+            if held_any is not None and held_any[k]:
                 grad = hux[:, :, n]
-                held = (at_ub[:, k] & (grad < 0)) | (at_lb[:, k] & (grad > 0))
+                held = (at_ub[k] & (grad < 0)) | (at_lb[k] & (grad > 0))
                 if held.any():
                     quu_r = np.where(held[:, :, None] | held[:, None, :], eye_m, quu_r)
                     rhs = np.where(held[:, :, None], 0.0, hux)
-            g = np.linalg.solve(quu_r, -rhs)
-            V = H[:, :na, :na] + g.transpose(0, 2, 1) @ (quu @ g + hux) + hux.transpose(0, 2, 1) @ g
-            V = 0.5 * (V + V.transpose(0, 2, 1))  # rounding asymmetry would grow each step
-            gains[:, k] = g
-            grads[:, k] = hux[:, :, n]
-            quus[:, k] = quu
+            g = gains[k]
+            np.matmul(np.linalg.inv(quu_r), rhs, out=g)
+            np.negative(g, out=g)
+            # V = Hxx + Hux' g (the Schur complement on the free channels), symmetrised:
+            # rounding asymmetry would otherwise grow with the unstable dynamics.
+            V = hux.transpose(0, 2, 1) @ g
+            V += H[:, :na, :na]
+            V += V.transpose(0, 2, 1)
+            V *= 0.5
+            grads[k] = hux[:, :, n]
+            quus[k] = quu
         step = gains[..., n]
-        d1 = np.einsum("pki,pki->p", step, grads)
-        d2 = np.einsum("pki,pkij,pkj->p", step, quus, step)
-        return gains, d1, d2
+        d1 = np.einsum("kpi,kpi->p", step, grads)
+        d2 = np.einsum("kpi,kpij,kpj->p", step, quus, step)
+        return gains.transpose(1, 0, 2, 3), d1, d2
 
     # ------------------------------------------------------------------- solve
     def gaps(self, X: Array, U: Array) -> Array:

@@ -209,13 +209,16 @@ class FourLinkModel:
 
     # ---------------------------------------------------------------- dynamics
     def _absolute_terms(self, q: Array, dq: Array) -> tuple[Array, Array, Array, Array, Array]:
+        """Absolute angles and rates, ``M_abs``, the antisymmetric ``C sin(phi_j - phi_k)``
+        and ``h_abs``; one complex exponential per angle gives every difference."""
         phi = np.cumsum(q, axis=-1)
         dphi = np.cumsum(dq, axis=-1)
-        diff = phi[..., :, None] - phi[..., None, :]
-        m_abs = self.inertia * np.cos(diff)
-        d_abs = self.inertia * np.sin(diff)  # antisymmetric
-        h_abs = np.einsum("...jk,...k->...j", d_abs, dphi**2)
-        h_abs += self.gravity * self.gravity_moments * np.cos(phi)
+        e = np.exp(1j * phi)
+        rel = e[..., :, None] * e.conj()[..., None, :]  # exp(i (phi_j - phi_k))
+        m_abs = self.inertia * rel.real
+        d_abs = self.inertia * rel.imag  # antisymmetric
+        h_abs = (d_abs @ (dphi**2)[..., None])[..., 0]
+        h_abs += self.gravity * self.gravity_moments * e.real
         return phi, dphi, m_abs, d_abs, h_abs
 
     def mass_matrix(self, q: ArrayLike) -> Array:
@@ -266,26 +269,29 @@ class FourLinkModel:
         """
         q, dq, tau = _batch("q", q), _batch("dq", dq), _batch("tau", tau)
         phi, dphi, m_abs, d_abs, h_abs = self._absolute_terms(q, dq)
-        inv = np.linalg.inv(m_abs)
+        inv = inverse_spd4(m_abs)
         rhs = tau @ _T + self._external_abs(phi, external_force) - h_abs
-        ddphi = np.einsum("...jk,...k->...j", inv, rhs)
-        c_abs = m_abs  # C_jk cos(phi_j - phi_k)
+        ddphi = (inv @ rhs[..., None])[..., 0]
         w = dphi**2
-        # d(M_abs ddphi + h_abs - Q)/d phi at fixed ddphi.
-        diag = (
-            -np.einsum("...jk,...k->...j", d_abs, ddphi)
-            + np.einsum("...jk,...k->...j", c_abs, w)
-            - self.gravity * self.gravity_moments * np.sin(phi)
-        )
+        # M_abs ddphi'' = rhs differentiated at fixed ddphi, with D = C sin(phi_j - phi_k):
+        #   d/dphi:  D diag(ddphi) - M_abs diag(w) + diag(M_abs w - D ddphi - g b sin phi - dQ)
+        #   d/ddphi: 2 D diag(dphi)
+        # Multiplied by M_abs^-1 only M_abs^-1 D needs a matrix product (M_abs^-1 M_abs = I).
+        diag = (m_abs @ w[..., None])[..., 0] - (d_abs @ ddphi[..., None])[..., 0]
+        diag -= self.gravity * self.gravity_moments * np.sin(phi)
         if external_force is not None:
             f = _batch("external_force", external_force, 2)
-            diag = diag + self.shoulder_levers * (np.cos(phi) * f[..., :1] + np.sin(phi) * f[..., 1:])
-        jac_phi = d_abs * ddphi[..., None, :] - c_abs * w[..., None, :]
-        jac_phi += diag[..., :, None] * np.eye(4)
-        jac_dphi = 2.0 * d_abs * dphi[..., None, :]
-        d_q = -_T @ inv @ jac_phi @ _S
-        d_dq = -_T @ inv @ jac_dphi @ _S
-        d_tau = _T @ inv @ _T.T
+            diag += self.shoulder_levers * (np.cos(phi) * f[..., :1] + np.sin(phi) * f[..., 1:])
+        y = inv @ d_abs
+        g_phi = y * ddphi[..., None, :] + inv * diag[..., None, :]
+        for i in range(4):
+            g_phi[..., i, i] -= w[..., i]
+        g_dphi = y * (2.0 * dphi[..., None, :])
+        d_q = -(_T @ g_phi @ _S)
+        d_dq = -(_T @ g_dphi @ _S)
+        d_tau = inv.copy()  # T inv T^T: differences of rows, then of columns
+        d_tau[..., 1:, :] -= inv[..., :-1, :]
+        d_tau[..., :, 1:] -= d_tau[..., :, :-1].copy()
         return ddphi @ _T.T, d_q, d_dq, d_tau
 
     def state_derivative(
@@ -536,3 +542,49 @@ def _component_dynamics(
         return x0, x1 - x0, x2 - x1, x3 - x2
 
     return acc
+
+
+_UPPER = np.array([0, 1, 2, 3, 5, 6, 7, 10, 11, 15])  # flat indices of the upper triangle
+_FULL = np.array([0, 1, 2, 3, 1, 4, 5, 6, 2, 5, 7, 8, 3, 6, 8, 9])  # upper entries -> 4x4
+
+
+def inverse_spd4(m: Array) -> Array:
+    """Inverses of symmetric positive definite 4x4 matrices ``(..., 4, 4)``, via LDL^T.
+
+    Elementwise on the ten distinct entries (gathered into contiguous rows first),
+    so a large batch costs a few dozen array operations instead of one LAPACK call
+    per matrix.
+    """
+    lead = m.shape[:-2]
+    e = np.moveaxis(m.reshape(*lead, 16)[..., _UPPER], -1, 0).copy()
+    m00, m01, m02, m03, m11, m12, m13, m22, m23, m33 = e
+    i0 = 1.0 / m00
+    l10, l20, l30 = m01 * i0, m02 * i0, m03 * i0
+    i1 = 1.0 / (m11 - l10 * m01)
+    u21, u31 = m12 - l20 * m01, m13 - l30 * m01
+    l21, l31 = u21 * i1, u31 * i1
+    i2 = 1.0 / (m22 - l20 * m02 - l21 * u21)
+    u32 = m23 - l30 * m02 - l31 * u21
+    l32 = u32 * i2
+    i3 = 1.0 / (m33 - l30 * m03 - l31 * u31 - l32 * u32)
+    # rows of L^-1 (unit lower triangular), then M^-1 = L^-T D^-1 L^-1
+    a10 = -l10
+    a20, a21 = -l20 - l21 * a10, -l21
+    a30, a31, a32 = -l30 - l31 * a10 - l32 * a20, -l31 - l32 * a21, -l32
+    b30, b31, b32 = a30 * i3, a31 * i3, a32 * i3
+    upper = np.stack(
+        [
+            i0 + a10 * a10 * i1 + a20 * a20 * i2 + a30 * b30,
+            a10 * i1 + a20 * a21 * i2 + a30 * b31,
+            a20 * i2 + a30 * b32,
+            b30,
+            i1 + a21 * a21 * i2 + a31 * b31,
+            a21 * i2 + a31 * b32,
+            b31,
+            i2 + a32 * b32,
+            b32,
+            i3,
+        ],
+        axis=-1,
+    )
+    return upper[..., _FULL].reshape(*lead, 4, 4)

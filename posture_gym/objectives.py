@@ -1,0 +1,101 @@
+"""The paper's three objectives (eq. 15) and the extra metrics, from trajectories.
+
+For trajectories of P robots (states (P, T+1, 8), torques (P, T, 4), step ``dt``):
+
+* ``f1``: RMSE of the four joint angles at the final step against the upright
+  target, in degrees: ``sqrt(mean_i (q_i(T) - q*_i)^2)``.
+* ``f2``: mean applied torque, N*m: the sum over joints of ``|tau|``, averaged over
+  the T steps.
+* ``f3``: recovery time, s: the first time after which every joint angle stays
+  within ``tolerance_deg`` of the target until the end; ``T * dt`` if never.
+
+Extras: ``peak_torque`` (N*m), ``zmp_excursion`` (m the zero-moment point strays
+outside the foot, 0 if never), ``fell`` (a joint left its range, the centre of mass
+left the foot, a joint exceeded ``max_velocity``, or the state stopped being finite),
+``fall_time`` (s, NaN if standing) and ``diverged`` (non-finite states).
+
+A fallen or diverged rollout gets finite, clearly worse objectives and its flag:
+``f1 = 180`` degrees, ``f2 = the sum of the torque limits`` (the largest mean torque
+possible) and ``f3 = T dt + (T dt - fall_time)``, so that a later fall ranks better
+than an earlier one. Never NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+from posture_gym.replay import Trajectory
+from posture_gym.task import FallLimits
+
+FALL_F1_DEG = 180.0
+
+
+@dataclass
+class Objectives:
+    """Per-robot objectives and metrics, each an array of shape (P,)."""
+
+    f1: NDArray[np.float64]
+    f2: NDArray[np.float64]
+    f3: NDArray[np.float64]
+    peak_torque: NDArray[np.float64]
+    zmp_excursion: NDArray[np.float64]
+    fell: NDArray[np.bool_]
+    fall_time: NDArray[np.float64]
+    diverged: NDArray[np.bool_]
+
+    @property
+    def F(self) -> NDArray[np.float64]:
+        """``[f1, f2, f3]`` stacked: (P, 3), for pymoo."""
+        return np.column_stack([self.f1, self.f2, self.f3])
+
+    def row(self, i: int) -> dict[str, Any]:
+        """Robot ``i``'s values as plain Python numbers (for reports and JSON)."""
+        return {f.name: getattr(self, f.name)[i].item() for f in fields(self)}
+
+
+def evaluate(
+    trajectory: Trajectory,
+    model: FourLinkModel,
+    tolerance_deg: float = 5.0,
+    max_velocity: float = 25.0,
+) -> Objectives:
+    """Objectives of each robot's trajectory (see module docstring for definitions)."""
+    if not (np.isfinite(tolerance_deg) and tolerance_deg > 0):
+        raise ValueError(f"tolerance_deg must be positive, got {tolerance_deg}")
+    x, u, dt = np.atleast_3d(trajectory.x), trajectory.u, trajectory.dt
+    if x.ndim == 2:
+        x, u = x[None], u[None]
+    if x.shape[-1] != 8 or u.shape[:-1] != (x.shape[0], x.shape[1] - 1) or u.shape[-1] != 4:
+        raise ValueError(f"expected states (P, T+1, 8) and torques (P, T, 4), got {x.shape} and {u.shape}")
+    steps = u.shape[1]
+    horizon = steps * dt
+    with np.errstate(all="ignore"):
+        err = np.rad2deg(x[..., :4] - UPRIGHT_STATE[:4])
+        f1 = np.sqrt(np.mean(err[:, -1] ** 2, axis=-1))
+        f2 = np.abs(u).sum(axis=-1).mean(axis=-1)
+        within = np.all(np.abs(err) <= tolerance_deg, axis=-1)  # (P, T+1)
+        stays = np.flip(np.logical_and.accumulate(np.flip(within, -1), axis=-1), -1)
+        f3 = np.where(stays.any(-1), np.argmax(stays, axis=-1) * dt, horizon)
+        peak = np.abs(u).max(axis=(-1, -2))
+        zmp = trajectory.zmp(model) if x.shape[0] else np.zeros((0, steps))
+        outside = np.maximum(np.maximum(-model.foot_heel - zmp, zmp - model.foot_toe), 0.0)
+        excursion = np.where(np.isfinite(outside), outside, np.inf).max(axis=-1)
+        limits = FallLimits.of(model, max_velocity)
+        comps = np.moveaxis(x, -1, 0)
+        com_x = model.com_components(comps[:4], np)[0]
+        standing = limits.standing(comps[:4], comps[4:], com_x)  # False for non-finite states
+    diverged = ~np.all(np.isfinite(x), axis=(-1, -2))
+    fell = ~np.all(standing, axis=-1)
+    fall_time = np.where(fell, np.argmin(standing, axis=-1) * dt, np.nan)
+    bad = fell | diverged | ~np.isfinite(f1) | ~np.isfinite(f2)
+    f1 = np.where(bad, FALL_F1_DEG, f1)
+    f2 = np.where(bad, float(model.torque_limit.sum()), f2)
+    f3 = np.where(bad, horizon + (horizon - np.nan_to_num(fall_time, nan=0.0)), f3)
+    peak = np.where(np.isfinite(peak), peak, float(model.torque_limit.max()))
+    excursion = np.where(np.isfinite(excursion), excursion, 1e3)
+    return Objectives(f1, f2, f3, peak, excursion, fell | diverged, fall_time, diverged)
