@@ -26,6 +26,7 @@ import argparse
 import statistics
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
@@ -106,14 +107,14 @@ def main() -> None:
 
             t, _ = timed(fddp_all)
             record("(b) crocoddyl FDDP, 50 in turn, 3 iter", t)
-            solver = crocoddyl.SolverFDDP(check)
-            t, _ = timed(lambda: solver.solve([], [], 200))
-            record("(d) crocoddyl FDDP converged, no limits", t)
-            costs["crocoddyl FDDP, no limits"] = solver.cost
-            box = crocoddyl.SolverBoxFDDP(check)
-            t, _ = timed(lambda: box.solve([], [], 200))
-            record("(d) crocoddyl BoxFDDP converged, 500 N*m box", t)
-            costs["crocoddyl BoxFDDP, 500 N*m box"] = box.cost
+            for name, solver_class in (
+                ("crocoddyl FDDP converged, no limits", crocoddyl.SolverFDDP),
+                ("crocoddyl BoxFDDP converged, 500 N*m box", crocoddyl.SolverBoxFDDP),
+            ):
+                solver = solver_class(check)
+                t, _ = timed(partial(solver.solve, [], [], 200))
+                record(f"(d) {name}", t)
+                costs[name.replace(" converged", "")] = solver.cost
 
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"\nmedian of {args.rounds} interleaved rounds\n")
@@ -130,14 +131,10 @@ def main() -> None:
         b = med["(b) crocoddyl FDDP, 50 in turn, 3 iter"]
         print(f"(a) / (b) = {a / b:.2f}   (goal <= 0.3)")
         print(f"(c) / (b) = {c / b:.2f}")
-        print(
-            "converged, no limits: ours / FDDP = "
-            f"{med['(d) ours converged, no limits'] / med['(d) crocoddyl FDDP converged, no limits']:.2f}   (goal <= 2)"
-        )
-        print(
-            "converged, 500 N*m box: ours / BoxFDDP = "
-            f"{med['(d) ours converged, 500 N*m box'] / med['(d) crocoddyl BoxFDDP converged, 500 N*m box']:.2f}"
-        )
+        free = med["(d) ours converged, no limits"] / med["(d) crocoddyl FDDP converged, no limits"]
+        boxed = med["(d) ours converged, 500 N*m box"] / med["(d) crocoddyl BoxFDDP converged, 500 N*m box"]
+        print(f"converged, no limits: ours / FDDP = {free:.2f}   (goal <= 2)")
+        print(f"converged, 500 N*m box: ours / BoxFDDP = {boxed:.2f}")
     print("\ncosts reached (crocoddyl's convention):")
     for name, value in costs.items():
         print(f"  {name}: {value!r}")

@@ -86,7 +86,8 @@ def main() -> None:
     args = parser.parse_args()
     algos = {**ALGORITHMS, **(VARIANTS if args.variants else {})}
     print(
-        f"seeds 0..{args.seeds - 1}; hypervolume: median [IQR]; overhead: ms per generation outside evaluation"
+        f"seeds 0..{args.seeds - 1}; hypervolume: median [IQR]; "
+        "overhead: ms per generation outside evaluation"
     )
     print()
     header = (

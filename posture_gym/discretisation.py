@@ -91,9 +91,12 @@ class RK4(ModelDynamics):
 
     def step(self, x: Array, u: Array) -> Array:
         h = self.dt
-        f = lambda z: np.concatenate(
-            [z[..., 4:], self.model.forward_dynamics(z[..., :4], z[..., 4:], u)], axis=-1
-        )
+
+        def f(z: Array) -> Array:
+            return np.concatenate(
+                [z[..., 4:], self.model.forward_dynamics(z[..., :4], z[..., 4:], u)], axis=-1
+            )
+
         k1 = f(x)
         k2 = f(x + 0.5 * h * k1)
         k3 = f(x + 0.5 * h * k2)

@@ -98,8 +98,10 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     ## Episode End
 
-    * Termination (a fall): a joint leaves its range, the centre of mass leaves the
-      foot ``[-foot_heel, foot_toe]`` (ankle at x = 0), a joint speed exceeds
+    * Termination (a fall): a joint goes more than 10 degrees past its range (the
+      ranges read from the paper's garbled table; smaller overshoots of a recovering
+      controller are not falls), the centre of mass leaves the foot
+      ``[-foot_heel, foot_toe]`` (ankle at x = 0), a joint speed exceeds
       ``max_velocity`` (25 rad/s) or the state is not finite. With
       ``terminate_on_zmp=True`` also when the zero-moment point leaves the foot.
       If the push itself topples the robot, ``info["fell_during_push"]`` is True

@@ -10,8 +10,10 @@ For trajectories of P robots (states (P, T+1, 8), torques (P, T, 4), step ``dt``
   within ``tolerance_deg`` of the target until the end; ``T * dt`` if never.
 
 Extras: ``peak_torque`` (N*m), ``zmp_excursion`` (m the zero-moment point strays
-outside the foot, 0 if never), ``fell`` (a joint left its range, the centre of mass
-left the foot, a joint exceeded ``max_velocity``, or the state stopped being finite),
+outside the foot, 0 if never), ``range_excursion_deg`` (how far a joint went past its
+range, 0 if never), ``fell`` (the env's fall: a joint more than 10 degrees past its
+range, the centre of mass off the foot, a joint faster than ``max_velocity``, or a
+state that stopped being finite),
 ``fall_time`` (s, NaN if standing) and ``diverged`` (non-finite states).
 
 A fallen or diverged rollout gets finite, clearly worse objectives and its flag:
@@ -44,6 +46,7 @@ class Objectives:
     f3: NDArray[np.float64]
     peak_torque: NDArray[np.float64]
     zmp_excursion: NDArray[np.float64]
+    range_excursion_deg: NDArray[np.float64]
     fell: NDArray[np.bool_]
     fall_time: NDArray[np.float64]
     diverged: NDArray[np.bool_]
@@ -85,6 +88,9 @@ def evaluate(
         zmp = trajectory.zmp(model) if x.shape[0] else np.zeros((0, steps))
         outside = np.maximum(np.maximum(-model.foot_heel - zmp, zmp - model.foot_toe), 0.0)
         excursion = np.where(np.isfinite(outside), outside, np.inf).max(axis=-1)
+        lo, hi = model.joint_ranges[:, 0], model.joint_ranges[:, 1]
+        past = np.maximum(np.maximum(lo - x[..., :4], x[..., :4] - hi), 0.0)
+        range_excursion = np.rad2deg(np.where(np.isfinite(past), past, np.inf).max(axis=(-1, -2)))
         limits = FallLimits.of(model, max_velocity)
         comps = np.moveaxis(x, -1, 0)
         com_x = model.com_components(comps[:4], np)[0]
@@ -98,4 +104,5 @@ def evaluate(
     f3 = np.where(bad, horizon + (horizon - np.nan_to_num(fall_time, nan=0.0)), f3)
     peak = np.where(np.isfinite(peak), peak, float(model.torque_limit.max()))
     excursion = np.where(np.isfinite(excursion), excursion, 1e3)
-    return Objectives(f1, f2, f3, peak, excursion, fell | diverged, fall_time, diverged)
+    range_excursion = np.where(np.isfinite(range_excursion), range_excursion, 360.0)
+    return Objectives(f1, f2, f3, peak, excursion, range_excursion, fell | diverged, fall_time, diverged)

@@ -65,12 +65,20 @@ def step_reward(
     return exp(-(w.angle * angle + w.velocity * speed + w.torque * effort))
 
 
+JOINT_MARGIN_DEG = 10.0
+"""How far past its range a joint may go before it counts as a fall. The ranges are a
+reading of the paper's garbled table; an aggressive controller overshoots the knee's
+-5 degree stop by a degree or two while it recovers perfectly well, and such small
+excursions are reported (``range_excursion_deg``), not counted as falls."""
+
+
 @dataclass(frozen=True)
 class FallLimits:
     """What standing means, as Python floats for the per-step check.
 
-    Standing: every joint inside the model's ``joint_ranges``, the centre of mass
-    over the foot ``[-foot_heel, foot_toe]`` and no joint faster than ``max_velocity``.
+    Standing: every joint inside the model's ``joint_ranges`` widened by
+    ``joint_margin_deg``, the centre of mass over the foot ``[-foot_heel, foot_toe]``
+    and no joint faster than ``max_velocity``.
     """
 
     heel: float
@@ -80,11 +88,16 @@ class FallLimits:
     max_velocity: float
 
     @classmethod
-    def of(cls, model: FourLinkModel, max_velocity: float) -> FallLimits:
+    def of(
+        cls, model: FourLinkModel, max_velocity: float, joint_margin_deg: float = JOINT_MARGIN_DEG
+    ) -> FallLimits:
         if not (math.isfinite(max_velocity) and max_velocity > 0):
             raise ValueError(f"max_velocity must be positive and finite, got {max_velocity}")
-        low = tuple(float(v) for v in model.joint_ranges[:, 0])
-        high = tuple(float(v) for v in model.joint_ranges[:, 1])
+        if not (math.isfinite(joint_margin_deg) and joint_margin_deg >= 0):
+            raise ValueError(f"joint_margin_deg must be finite and >= 0, got {joint_margin_deg}")
+        margin = math.radians(joint_margin_deg)
+        low = tuple(float(v) - margin for v in model.joint_ranges[:, 0])
+        high = tuple(float(v) + margin for v in model.joint_ranges[:, 1])
         return cls(model.foot_heel, model.foot_toe, low, high, float(max_velocity))  # type: ignore[arg-type]
 
     def standing(self, q: Sequence[Any], dq: Sequence[Any], com_x: Any) -> Any:
@@ -115,8 +128,8 @@ class FallLimits:
 def observation_bounds(model: FourLinkModel, max_velocity: float) -> tuple[NDArray, NDArray]:
     """Box bounds: joint ranges widened by 1 rad, velocities to twice ``max_velocity``.
 
-    An episode ends when a joint leaves its range or a velocity exceeds
-    ``max_velocity``, so every observation returned lies inside these bounds.
+    An episode ends when a joint leaves its range (plus the fall margin) or a velocity
+    exceeds ``max_velocity``, so every observation returned lies inside these bounds.
     """
     low = np.concatenate([model.joint_ranges[:, 0] - 1.0, np.full(4, -2.0 * max_velocity)])
     high = np.concatenate([model.joint_ranges[:, 1] + 1.0, np.full(4, 2.0 * max_velocity)])
