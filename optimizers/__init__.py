@@ -5,5 +5,6 @@ Usable on any pymoo problem; nothing here knows about robots.
 
 from optimizers.mqea import MQEA
 from optimizers.pssa import PSSA
+from optimizers.random_search import RandomSearch
 
-__all__ = ["MQEA", "PSSA"]
+__all__ = ["MQEA", "PSSA", "RandomSearch"]

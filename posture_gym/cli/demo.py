@@ -1,53 +1,22 @@
-"""The ``posture-gym`` command.
+"""``posture-gym demo``: push the robot and watch it respond without a controller.
 
-``posture-gym demo``: push the robot and watch it respond without a controller
-(zero torque, or torque that only cancels gravity); writes a snapshot strip and
-GIF animations.
+Zero torque, or torque that only cancels gravity; writes a snapshot strip and GIF
+animations.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-from collections.abc import Sequence
-from pathlib import Path
-
-import matplotlib
-
-matplotlib.use("Agg")
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from matplotlib.figure import Figure
 
 import posture_gym  # noqa: F401  (registers the env)
+from posture_gym.cli.common import output_dir, positive
 from posture_gym.model import FourLinkModel
 from posture_gym.render import StickFigure, save_gif, snapshot_strip
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit status 2."""
-
-
-def _output_dir(path: str) -> Path:
-    out = Path(path)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {path!r} is a file, not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-def _positive(kind: type, name: str):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a {kind.__name__}, got {text!r}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text}")
-        return value
-
-    return parse
 
 
 def push_response(
@@ -76,7 +45,7 @@ def push_response(
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    out = _output_dir(args.out)
+    out = output_dir(args.out)
     model = FourLinkModel()
     modes = ("zero", "gravity") if args.torque == "both" else (args.torque,)
     fig = Figure(figsize=(12, 2.6 * len(modes)), dpi=110)
@@ -105,35 +74,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="posture-gym", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+def add_parser(sub: Any) -> None:
     demo = sub.add_parser("demo", help="push the robot and let it respond without a controller")
     demo.add_argument("--out", default="out", help="output directory (default: out)")
     demo.add_argument("--torque", choices=("zero", "gravity", "both"), default="both")
     demo.add_argument("--force", type=float, default=20.0, help="push force at the shoulder, N")
-    demo.add_argument("--duration", type=_positive(float, "--duration"), default=0.5, help="push duration, s")
+    demo.add_argument("--duration", type=positive(float, "--duration"), default=0.5, help="push duration, s")
     demo.add_argument(
         "--seconds",
-        type=_positive(float, "--seconds"),
+        type=positive(float, "--seconds"),
         default=2.0,
         help="response time shown after the push, s (stops at a fall)",
     )
-    demo.add_argument("--snapshot-every", type=_positive(float, "--snapshot-every"), default=0.1)
-    demo.add_argument("--fps", type=_positive(float, "--fps"), default=25.0)
+    demo.add_argument("--snapshot-every", type=positive(float, "--snapshot-every"), default=0.1)
+    demo.add_argument("--fps", type=positive(float, "--fps"), default=25.0)
     demo.set_defaults(run=cmd_demo)
-    return parser
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return args.run(args)
-    except (CliError, ValueError, OSError) as exc:
-        print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,54 @@
+"""The ``posture-gym`` command: the only place that composes posture_gym and optimizers.
+
+Subcommands:
+
+* ``reproduce``: the paper's experiment (MQEA over the 12 ILQR weights, PSSA for the
+  four preference settings) with its tables and figures, and more;
+* ``demo``: push the robot and watch it respond without a controller.
+
+Bad input ends with a one-line message and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+from posture_gym.cli import demo, reproduce
+from posture_gym.cli.common import CliError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (no usage dump) and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="posture-gym", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    reproduce.add_parser(sub)
+    demo.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (CliError, ValueError, OSError) as exc:
+        print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"posture-gym {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

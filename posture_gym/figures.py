@@ -1,0 +1,138 @@
+"""The reproduction's figures: the paper's Fig. 2 (fronts) and Fig. 3 (snapshots), and more.
+
+Each function draws into a new matplotlib ``Figure`` (Agg, no window) and returns it;
+the caller saves it. Inputs are plain arrays so that any optimiser's results can be
+drawn.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+from posture_gym.render import snapshot_strip
+
+OBJECTIVE_LABELS = ("f1: final angle RMSE (deg)", "f2: mean torque (N m)", "f3: recovery time (s)")
+MARKERS = ("o", "s", "^", "D", "v", "P")
+COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+JOINTS = ("ankle", "knee", "hip", "shoulder")
+
+
+def _figure(width: float, height: float, dpi: int) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def front_planes(
+    front: NDArray[np.float64],
+    selections: Mapping[str, int],
+    others: NDArray[np.float64] | None = None,
+    dpi: int = 110,
+    scale: float = 1.0,
+) -> Figure:
+    """Fig. 2: the non-dominated set in the planes f1-f2, f1-f3, f2-f3, plus a 3-D view.
+
+    ``selections`` maps a label (e.g. "Case 1 (belief)") to a row of ``front``;
+    ``others`` (optional) are the dominated evaluated points, drawn faintly.
+    """
+    fig = _figure(13 * scale, 3.6 * scale, dpi)
+    pairs = ((0, 1), (0, 2), (1, 2))
+    for j, (a, b) in enumerate(pairs):
+        ax = fig.add_subplot(1, 4, j + 1)
+        if others is not None and len(others):
+            ax.scatter(others[:, a], others[:, b], s=6, color="0.85", label="evaluated")
+        ax.scatter(front[:, a], front[:, b], s=16, facecolors="none", edgecolors="k", label="MQEA front")
+        for k, (label, i) in enumerate(selections.items()):
+            ax.scatter(
+                front[i, a],
+                front[i, b],
+                s=70,
+                marker=MARKERS[k % 6],
+                color=COLORS[k % 6],
+                label=label,
+                zorder=3,
+            )
+        ax.set_xlabel(OBJECTIVE_LABELS[a], fontsize=8)
+        ax.set_ylabel(OBJECTIVE_LABELS[b], fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.set_title(f"({'abc'[j]})", fontsize=9)
+    ax3 = fig.add_subplot(1, 4, 4, projection="3d")
+    ax3.scatter(front[:, 0], front[:, 1], front[:, 2], s=10, color="k")
+    for k, (label, i) in enumerate(selections.items()):
+        ax3.scatter(*front[i], s=60, marker=MARKERS[k % 6], color=COLORS[k % 6], label=label)
+    ax3.set_xlabel("f1", fontsize=8)
+    ax3.set_ylabel("f2", fontsize=8)
+    ax3.set_zlabel("f3", fontsize=8)
+    ax3.tick_params(labelsize=6)
+    ax3.set_title("(d) 3-D", fontsize=9)
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig
+
+
+def snapshot_strips(
+    model: FourLinkModel,
+    states: Mapping[str, NDArray[np.float64]],
+    dt: float,
+    every: float = 0.2,
+    until: float = 3.0,
+    dpi: int = 110,
+    scale: float = 1.0,
+) -> Figure:
+    """Fig. 3: a stick-figure strip every ``every`` seconds for each labelled trajectory."""
+    rows = len(states)
+    fig = _figure(12 * scale, 1.9 * rows * scale, dpi)
+    stride = max(1, round(every / dt))
+    for r, (label, x) in enumerate(states.items()):
+        last = min(len(x) - 1, round(until / dt))
+        pick = np.arange(0, last + 1, stride)
+        ax = fig.add_subplot(rows, 1, r + 1)
+        snapshot_strip(model, x[pick, :4], pick * dt, ax, title=f"({'abcdefgh'[r]}) {label}")
+    fig.tight_layout()
+    return fig
+
+
+def trajectories(
+    states: Mapping[str, NDArray[np.float64]],
+    torques: Mapping[str, NDArray[np.float64]],
+    dt: float,
+    zmp: Mapping[str, NDArray[np.float64]] | None = None,
+    foot: tuple[float, float] | None = None,
+    dpi: int = 110,
+    scale: float = 1.0,
+) -> Figure:
+    """Joint-angle errors and torques over time per trajectory, and the ZMP against the foot."""
+    cols = 3 if zmp is not None else 2
+    fig = _figure(4.2 * cols * scale, 2.2 * len(states) * scale, dpi)
+    for r, label in enumerate(states):
+        x, u = states[label], torques[label]
+        t = np.arange(len(x)) * dt
+        ax = fig.add_subplot(len(states), cols, cols * r + 1)
+        for j in range(4):
+            ax.plot(t, np.rad2deg(x[:, j] - UPRIGHT_STATE[j]), lw=1, label=JOINTS[j])
+        ax.set_ylabel("angle error (deg)", fontsize=7)
+        ax.set_title(label, fontsize=8, loc="left")
+        ax = fig.add_subplot(len(states), cols, cols * r + 2)
+        for j in range(4):
+            ax.plot(t[:-1], u[:, j], lw=1, label=JOINTS[j])
+        ax.set_ylabel("torque (N m)", fontsize=7)
+        if zmp is not None:
+            ax = fig.add_subplot(len(states), cols, cols * r + 3)
+            ax.plot(t[:-1], zmp[label], lw=1, color="k")
+            if foot is not None:
+                ax.axhspan(-foot[0], foot[1], color="#2ca02c", alpha=0.15, label="foot")
+            ax.set_ylabel("ZMP x (m)", fontsize=7)
+    for ax in fig.axes:
+        ax.tick_params(labelsize=7)
+    fig.axes[0].legend(fontsize=6, ncol=4, loc="upper right")
+    for ax in fig.axes[-cols:]:
+        ax.set_xlabel("time after the push (s)", fontsize=7)
+    fig.tight_layout()
+    return fig
