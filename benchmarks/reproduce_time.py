@@ -1,0 +1,78 @@
+"""Time `posture-gym reproduce` on its defaults, and the same pipeline one individual at a time.
+
+(1) the whole command, as a user runs it (subprocess, wall time, figures included);
+(2) in-process, interleaved: MQEA's 550 evaluations plus PSSA with the population
+    solved in one batched ILQR call per generation, against a PostureProblem that
+    solves and replays each individual alone. Prints the ratio.
+
+    python benchmarks/reproduce_time.py [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from pymoo.optimize import minimize
+
+from optimizers import MQEA, PSSA
+from posture_gym.problem import PostureProblem
+
+
+class OneAtATime(PostureProblem):
+    """The same problem, evaluated one weight vector per ILQR solve."""
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        rows = []
+        for x in X:
+            single = {}
+            super()._evaluate(x[None], single)
+            rows.append(single)
+        for key in rows[0]:
+            out[key] = np.concatenate([r[key] for r in rows])
+
+
+def pipeline(problem_class) -> float:
+    start = time.perf_counter()
+    res = minimize(problem_class(), MQEA(), ("n_eval", 550), seed=1)
+    for prefs in ((10, 2, 1), (1, 2, 10)):
+        for measure in ("belief", "plausibility"):
+            PSSA(preferences=prefs, measure=measure).do(res.F)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    args = parser.parse_args()
+    walls = []
+    for _ in range(args.rounds):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "posture_gym.cli", "reproduce", "--out", out, "--quiet"],
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
+            walls.append(time.perf_counter() - start)
+    batched, single = [], []
+    for _ in range(args.rounds):
+        batched.append(pipeline(PostureProblem))
+        single.append(pipeline(OneAtATime))
+    b, s = statistics.median(batched), statistics.median(single)
+    print(f"median of {args.rounds} rounds\n")
+    print("| run | seconds |")
+    print("|---|---|")
+    print(f"| `posture-gym reproduce` (defaults, all outputs, wall) | {statistics.median(walls):.1f} |")
+    print(f"| MQEA 550 evaluations + PSSA, batched population | {b:.1f} |")
+    print(f"| the same, one individual per ILQR solve | {s:.1f} |")
+    print(f"\nbatched / one at a time = {b / s:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""PostureProblem: one batched solve per population, penalised falls, pymoo compatibility."""
+
+import numpy as np
+import pytest
+from pymoo.optimize import minimize
+
+from optimizers import MQEA
+from posture_gym.ilqr import ILQR
+from posture_gym.problem import EXTRAS, LOWER, UPPER, PostureProblem
+
+
+def test_bounds_are_the_papers():
+    p = PostureProblem()
+    assert p.n_var == 12 and p.n_obj == 3
+    np.testing.assert_array_equal(p.xl, LOWER)
+    np.testing.assert_array_equal(UPPER, [3000] * 4 + [5] * 4 + [1e-5] * 4)
+
+
+def test_population_is_evaluated_in_one_batched_solve(monkeypatch):
+    calls = []
+    original = ILQR.solve
+
+    def counting(self, x0, weights, *args, **kwargs):
+        calls.append(np.shape(weights))
+        return original(self, x0, weights, *args, **kwargs)
+
+    monkeypatch.setattr(ILQR, "solve", counting)
+    p = PostureProblem(horizon=150)
+    X = np.random.default_rng(0).uniform(p.xl, p.xu, (7, 12))
+    out = p.evaluate(X, return_values_of=["F"], return_as_dictionary=True)
+    assert calls == [(7, 12)]
+    assert out["F"].shape == (7, 3) and np.all(np.isfinite(out["F"]))
+    assert len(p.history) == 1 and p.history[0]["X"].shape == (7, 12)
+
+
+def test_a_falling_individual_is_penalised_and_flagged_not_fatal():
+    p = PostureProblem(horizon=200)
+    good = np.r_[np.full(4, 2000.0), np.full(4, 2.0), np.full(4, 2e-6)]
+    nothing = np.zeros(12)  # no cost on the state: zero torque, the robot falls
+    obj, res, traj = p.simulate(np.stack([good, nothing]))
+    assert obj.fell.tolist() == [False, True]
+    assert np.all(np.isfinite(obj.F))
+    assert np.all(obj.F[1] > obj.F[0])
+
+
+def test_extras_travel_with_the_population():
+    p = PostureProblem(horizon=150)
+    res = minimize(p, MQEA(pop_size=10, n_observations=1), ("n_gen", 2), seed=0)
+    for key in EXTRAS:
+        assert res.pop.get(key).shape == (10,)
+    assert set(np.unique(res.pop.get("fell"))) <= {0.0, 1.0}
+
+
+def test_settings_are_recorded_and_bad_ones_rejected():
+    p = PostureProblem(ilqr_iterations=2, loop="open", push={"impulse": 5.0})
+    assert p.settings["ilqr_iterations"] == 2 and p.settings["loop"] == "open"
+    assert p.push["kind"] == "impulse"
+    with pytest.raises(ValueError, match="loop must be one of"):
+        PostureProblem(loop="sideways")
+    with pytest.raises(ValueError, match="ilqr_iterations"):
+        PostureProblem(ilqr_iterations=0)
+    with pytest.raises(ValueError, match="masses must be positive"):
+        PostureProblem(model_kwargs={"masses": -1.0})

@@ -1,0 +1,123 @@
+"""posture-gym reproduce on a reduced run: outputs, pictures, determinism, resume, bad input."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from posture_gym.cli import main
+from posture_gym.cli.reproduce import CASES, imbalance
+
+REDUCED = ["--generations", "2", "--pop-size", "20", "--no-readings", "--dpi", "30", "--quiet"]
+FIGURES = {"fig2_front.png": (390, 108), "fig3_snapshots.png": (360, 228), "trajectories.png": (378, 264)}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    assert main(["reproduce", "--out", str(out), *REDUCED]) == 0
+    return out
+
+
+def test_writes_every_output(run):
+    for name in ("table3.md", "table4.md", "run.json", *FIGURES):
+        assert (run / name).stat().st_size > 0
+    gifs = sorted(run.glob("anim_*.gif"))
+    assert len(gifs) == 4
+    with Image.open(gifs[0]) as gif:
+        assert gif.n_frames > 10
+
+
+@pytest.mark.parametrize(("name", "size"), FIGURES.items())
+def test_figures_are_non_empty_images_of_the_expected_size(run, name, size):
+    with Image.open(run / name) as im:
+        img = np.asarray(im.convert("RGB"))
+    assert (img.shape[1], img.shape[0]) == size
+    dark = (img < 128).all(axis=-1).mean()
+    assert 0.005 < dark < 0.6  # something was drawn, and not a black box
+
+
+def test_tables_set_ours_beside_the_papers(run):
+    table3 = (run / "table3.md").read_text()
+    for label, _, _ in CASES:
+        assert label in table3
+    assert "3.32" in table3 and "398.03" in table3  # the paper's numbers
+    assert "2335.58" in (run / "table4.md").read_text()
+
+
+def test_run_record_holds_settings_points_front_and_selections(run):
+    record = json.loads((run / "run.json").read_text())
+    assert record["seed"] == 1 and record["evaluations"] == 60
+    assert record["settings"]["ilqr_iterations"] == 3
+    assert len(record["evaluated"]["F"]) == 60 and len(record["evaluated"]["X"][0]) == 12
+    front = np.array(record["front"]["F"])
+    assert front.shape[1] == 3 and len(record["selections"]) == 4
+    assert {"numpy", "pymoo", "gymnasium"} <= set(record["versions"])
+    for sel in record["selections"].values():
+        assert len(sel["weights"]) == 12 and {"f1", "f2", "f3", "fell", "zmp_excursion"} <= set(sel)
+
+
+def test_psssa_picks_show_the_papers_qualitative_pattern(run):
+    """Plausibility is the extreme in the most-preferred objective; belief is more balanced."""
+    record = json.loads((run / "run.json").read_text())
+    front = np.array(record["front"]["F"])
+    standing = ~np.array(record["front"]["fell"], dtype=bool)
+    pool = front[standing]
+    sel = record["selections"]
+    pick = {label: np.array([sel[label][k] for k in ("f1", "f2", "f3")]) for label in sel}
+    for case, most in (("Case 1", 0), ("Case 2", 2)):
+        plaus, belief = pick[f"{case} (plausibility)"], pick[f"{case} (belief)"]
+        assert plaus[most] <= belief[most] + 1e-12
+        row = lambda f: int(np.argmin(np.abs(pool - f).sum(1)))  # noqa: E731
+        assert imbalance(pool, row(belief)) <= imbalance(pool, row(plaus)) + 1e-12
+    print("rank correlations:", record["rank_correlations"])
+    assert set(record["rank_correlations"]) == {"f1-f2", "f1-f3", "f2-f3"}
+
+
+def test_same_seed_same_output(run, tmp_path):
+    assert main(["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations"]) == 0
+    for name in ("run.json", "table3.md", "table4.md", *FIGURES):
+        assert (tmp_path / name).read_bytes() == (run / name).read_bytes(), name
+
+
+def test_resume_from_a_checkpoint_gives_the_uninterrupted_result(run, tmp_path):
+    # stop after the first generation: a checkpoint with generations=0 ...
+    assert (
+        main(["reproduce", "--out", str(tmp_path), *REDUCED[2:], "--generations", "0", "--no-animations"])
+        == 0
+    )
+    saved = pickle.loads((tmp_path / "checkpoint.pkl").read_bytes())
+    assert saved["algorithm"].evaluator.n_eval == 20
+    # ... then extend it to the full budget
+    assert main(["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations", "--resume"]) == 0
+    a = json.loads((tmp_path / "run.json").read_text())
+    b = json.loads((run / "run.json").read_text())
+    assert a["front"] == b["front"] and a["selections"] == b["selections"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--algorithm", "pso"], "invalid choice"),
+        (["--generations", "-1"], "--generations must be >= 0"),
+        (["--pop-size", "25"], "multiple of 10"),
+        (["--seed", "x"], "--seed must be a int"),
+    ],
+)
+def test_bad_command_lines_exit_2_with_one_line(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_info:
+        code = main(["reproduce", "--out", str(tmp_path), "--quiet", *argv])
+        raise SystemExit(code)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message in err and "Traceback" not in err
+
+
+def test_output_path_that_is_a_file(tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("")
+    assert main(["reproduce", "--out", str(f), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "is a file" in err
