@@ -16,15 +16,26 @@ import gymnasium as gym
 
 from posture_gym.model import UPRIGHT_STATE, FourLinkModel
 
-__all__ = ["ENV_ID", "UPRIGHT_STATE", "FourLinkModel"]
+__all__ = ["ENV_ID", "UPRIGHT_STATE", "FourLinkModel", "register_envs"]
 __version__ = "0.1.0"
 
 ENV_ID = "FourLinkImpulse-v0"
 
-if ENV_ID not in gym.registry:
-    gym.register(
-        id=ENV_ID,
-        entry_point="posture_gym.env:FourLinkImpulseEnv",
-        vector_entry_point="posture_gym.vector_env:FourLinkImpulseVectorEnv",
-        max_episode_steps=500,
-    )
+
+def register_envs() -> None:
+    """Register ``FourLinkImpulse-v0`` (idempotent). Runs on import.
+
+    Also declared in the ``gymnasium.envs`` entry-point group for tools and Gymnasium
+    versions that load plugins; Gymnasium 1.x has no plugin loader, so there the
+    import (or ``gym.make("posture_gym:FourLinkImpulse-v0")``) is what registers it.
+    """
+    if ENV_ID not in gym.registry:
+        gym.register(
+            id=ENV_ID,
+            entry_point="posture_gym.env:FourLinkImpulseEnv",
+            vector_entry_point="posture_gym.vector_env:FourLinkImpulseVectorEnv",
+            max_episode_steps=500,
+        )
+
+
+register_envs()

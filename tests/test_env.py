@@ -299,3 +299,12 @@ def test_zmp_termination_is_optional():
     env.reset(seed=0)
     obs, _, terminated, _, info = env.step(np.array([0.5, 0, 0, 0], np.float32))  # 250 N*m at the ankle
     assert info["zmp"] > 0.2 and terminated
+
+
+def test_entry_point_is_declared_and_registration_is_idempotent():
+    from importlib.metadata import entry_points
+
+    names = {ep.value for ep in entry_points(group="gymnasium.envs")}
+    assert "posture_gym:register_envs" in names
+    posture_gym.register_envs()  # again: no duplicate-registration warning (warnings are errors)
+    assert "FourLinkImpulse-v0" in gym.registry
