@@ -82,9 +82,11 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     ## Rewards
 
-    ``r = exp(-(20 |q - q*|^2 + 0.5 |dq|^2 + 1.0 |tau / tau_max|^2))`` in (0, 1] with
-    ``q* = [pi/2, 0, 0, pi]``; weights settable with ``reward_weights``. Being
-    positive, every step standing is worth more than falling.
+    ``r = 0.5 + 0.5 exp(-(5 |q - q*|^2 + 0.1 |dq|^2 + 0.5 |tau / tau_max|^2))`` in
+    (0.5, 1] with ``q* = [pi/2, 0, 0, pi]``: half for every step that ends standing
+    (so the step that falls earns less than 0.5), half for being upright, still and
+    unforced. Weights (``angle``, ``velocity``, ``torque``,
+    ``alive``) settable with ``reward_weights``.
 
     ## Starting State
 
@@ -263,7 +265,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self._terminated = fell
         lim = self._limit
         frac = (tau[0] / lim[0], tau[1] / lim[1], tau[2] / lim[2], tau[3] / lim[3])
-        reward = step_reward(q, dq, frac, task.reward_weights, math.exp)
+        reward = step_reward(q, dq, frac, task.reward_weights, math.exp, not fell)
         if self.render_mode == "human":
             self.render()
         info = {"time": self._time, "com": np.array([com_x, com_y]), "zmp": zmp, "torque": np.array(tau)}

@@ -23,16 +23,22 @@ TARGET_Q = tuple(float(v) for v in UPRIGHT_STATE[:4])
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """``r = exp(-(angle * |q - q*|^2 + velocity * |dq|^2 + torque * |tau / tau_max|^2))``.
+    """``r = alive + (1 - alive) exp(-(angle |q - q*|^2 + velocity |dq|^2 + torque |tau / tau_max|^2))``.
 
     Units: ``angle`` per rad^2, ``velocity`` per (rad/s)^2, ``torque`` per squared
-    fraction of the torque limit. The reward lies in (0, 1]; 1 is upright, still
-    and unforced, so falling early never pays.
+    fraction of the torque limit; ``alive`` in [0, 1] is earned every step that ends
+    standing. The reward lies in (alive, 1] while standing (1 is upright, still and
+    unforced) and below ``alive`` for the step that falls. The alive part
+    makes every step standing worth more than falling, and the weights are gentle
+    enough that the shaping term still varies right after the push (with the
+    paper's push it starts near 0.02 of its range, not at 1e-6), so that an agent
+    feels the way to upright.
     """
 
-    angle: float = 20.0
-    velocity: float = 0.5
-    torque: float = 1.0
+    angle: float = 5.0
+    velocity: float = 0.1
+    torque: float = 0.5
+    alive: float = 0.5
 
     @classmethod
     def parse(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
@@ -50,19 +56,29 @@ class RewardWeights:
             v = getattr(weights, f.name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"reward weight {f.name!r} must be finite and >= 0, got {v}")
+        if weights.alive > 1:
+            raise ValueError(f"reward weight 'alive' must lie in [0, 1], got {weights.alive}")
         return weights
 
 
 def step_reward(
-    q: Sequence[Any], dq: Sequence[Any], tau_fraction: Sequence[Any], w: RewardWeights, exp: Any
+    q: Sequence[Any],
+    dq: Sequence[Any],
+    tau_fraction: Sequence[Any],
+    w: RewardWeights,
+    exp: Any,
+    standing: Any = True,
 ) -> Any:
-    """The reward of :class:`RewardWeights` on components (``exp`` is ``math.exp`` or ``np.exp``)."""
+    """The reward of :class:`RewardWeights` on components (``exp`` is ``math.exp`` or ``np.exp``);
+    the alive part only where ``standing`` (a bool, or an array of them)."""
     e0, e1, e2, e3 = q[0] - TARGET_Q[0], q[1] - TARGET_Q[1], q[2] - TARGET_Q[2], q[3] - TARGET_Q[3]
     angle = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
     speed = dq[0] * dq[0] + dq[1] * dq[1] + dq[2] * dq[2] + dq[3] * dq[3]
     u0, u1, u2, u3 = tau_fraction
     effort = u0 * u0 + u1 * u1 + u2 * u2 + u3 * u3
-    return exp(-(w.angle * angle + w.velocity * speed + w.torque * effort))
+    return w.alive * standing + (1.0 - w.alive) * exp(
+        -(w.angle * angle + w.velocity * speed + w.torque * effort)
+    )
 
 
 JOINT_MARGIN_DEG = 10.0

@@ -28,6 +28,9 @@ class FourLinkImpulseVectorEnv(VectorEnv):
 
     Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after an
     episode ends resets that robot (its action is ignored, reward 0, not done).
+    With ``autoreset_mode="same_step"`` a robot whose episode ends is reset within
+    that step: the returned observation is its new start and ``info["final_obs"]``
+    (masked by ``info["_final_obs"]``) holds the last one, as SB3's vec envs expect.
     Post-push start states for randomised pushes are simulated in batches of
     ``push_batch`` and drawn in order, so an autoreset costs no extra simulation
     on most steps while every start state stays an exact simulation of its
@@ -55,6 +58,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         terminate_on_zmp: bool = False,
         render_size: tuple[int, int] = (240, 240),
         push_batch: int = 1024,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **model_kwargs: Any,
     ) -> None:
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
@@ -81,8 +85,15 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.single_observation_space = self.task.observation_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        modes.update({m.value: m for m in modes.values()})
+        mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else modes.get(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(
+                f"autoreset_mode must be 'next_step' or 'same_step' (or the AutoresetMode), got {autoreset_mode!r}"
+            )
         self.render_mode, self.render_size = render_mode, render_size
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
         self.push_batch = int(push_batch)
         self._renderer: StickFigure | None = None
         n = self.num_envs
@@ -176,24 +187,31 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         if task.terminate_on_zmp:
             terminated |= ~task.zmp_on_foot(self._zmp)
         frac = tuple((tau / model.torque_limit).T)
-        reward = step_reward(q, dq, frac, task.reward_weights, np.exp)
+        reward = step_reward(q, dq, frac, task.reward_weights, np.exp, ~terminated)
         self._x = np.array(new)
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
 
-        done = self._prev_done
+        same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+        done = (terminated | truncated) if same_step else self._prev_done
+        final_obs = self._x.T[done].copy()
         if done.any():
-            k = int(done.sum())
-            self._x[:, done], self._fell_during_push[done] = self._draw_starts(k)
+            self._x[:, done], self._fell_during_push[done] = self._draw_starts(int(done.sum()))
             self._steps[done] = 0
             self._zmp[done] = 0.0
-            reward[done] = 0.0
-            terminated[done] = False
-            truncated[done] = False
-            tau[done] = 0.0
             com[done] = np.stack(model.com_components(self._x[:4, done], np), axis=-1)
+            if not same_step:  # this step was the reset: its action is ignored
+                reward[done] = 0.0
+                terminated[done] = False
+                truncated[done] = False
+                tau[done] = 0.0
         self._prev_done = terminated | truncated
-        return self._x.T.copy(), reward, terminated, truncated, self._infos(tau, com)
+        infos = self._infos(tau, com)
+        if same_step:
+            infos["final_obs"] = np.zeros((self.num_envs, 8))
+            infos["final_obs"][done] = final_obs
+            infos["_final_obs"] = done.copy()
+        return self._x.T.copy(), reward, terminated, truncated, infos
 
     def _infos(self, tau: NDArray, com: NDArray) -> dict[str, Any]:
         mask = np.ones(self.num_envs, dtype=bool)

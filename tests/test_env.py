@@ -137,7 +137,8 @@ def test_falls_terminate_and_reward_stays_in_unit_interval():
     out_of_range = not model.joints_in_range(obs[:4])
     off_foot = not (-model.foot_heel <= info["com"][0] <= model.foot_toe)
     assert out_of_range or off_foot
-    assert all(0.0 < r <= 1.0 for r in rewards)
+    assert all(0.5 <= r <= 1.0 for r in rewards[:-1])  # standing: the alive half and more
+    assert 0.0 <= rewards[-1] < 0.5  # the step that falls earns no alive part
     assert env.observation_space.contains(obs)
 
 

@@ -116,3 +116,22 @@ def test_renders_one_frame_per_robot():
     frames = venv.render()
     assert len(frames) == 2 and frames[0].shape == (48, 64, 3)
     assert frames[0].min() < 128  # something dark was drawn on the white background
+
+
+def test_same_step_autoreset_returns_the_new_start_and_the_final_observation():
+    venv = make(3, push=None, max_episode_steps=4, autoreset_mode="same_step")
+    assert venv.unwrapped.metadata["autoreset_mode"].value == "SameStep"
+    venv.reset(seed=0)
+    actions = np.zeros((3, 4), np.float32)
+    actions[0, 0] = 0.01  # robot 0 drifts a little, so its final state differs from the start
+    for _ in range(3):
+        _, _, _, trunc, info = venv.step(actions)
+        assert not trunc.any() and not info["_final_obs"].any()
+    obs, rew, term, trunc, info = venv.step(actions)
+    assert trunc.all() and info["_final_obs"].all()
+    start = venv.unwrapped.model.upright_state
+    np.testing.assert_allclose(obs, np.tile(start, (3, 1)))  # already reset
+    assert np.abs(info["final_obs"][0] - start).max() > 1e-6
+    assert np.all(rew > 0)  # the last step's reward, not a reset's 0
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        FourLinkImpulseVectorEnv(autoreset_mode="Disabled")
