@@ -90,7 +90,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else modes.get(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(
-                f"autoreset_mode must be 'next_step' or 'same_step' (or the AutoresetMode), got {autoreset_mode!r}"
+                f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}"
             )
         self.render_mode, self.render_size = render_mode, render_size
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
