@@ -89,9 +89,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         modes.update({m.value: m for m in modes.values()})
         mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else modes.get(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(
-                f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}"
-            )
+            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
         self.render_mode, self.render_size = render_mode, render_size
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
         self.push_batch = int(push_batch)

@@ -4,6 +4,9 @@ Subcommands:
 
 * ``reproduce``: the paper's experiment (MQEA over the 12 ILQR weights, PSSA for the
   four preference settings) with its tables and figures, and more;
+* ``compare-optimizers``: MQEA against NSGA-II, NSGA-III, MOEA/D and random search;
+* ``train-rl``, ``compare-controllers``: stable-baselines3 agents beside the ILQR
+  controllers (the ``rl`` extra);
 * ``demo``: push the robot and watch it respond without a controller.
 
 Bad input ends with a one-line message and exit status 2, never a traceback.
@@ -19,7 +22,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from posture_gym.cli import demo, reproduce
+from posture_gym.cli import compare, demo, reproduce, rl
 from posture_gym.cli.common import CliError
 
 
@@ -34,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="posture-gym", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     reproduce.add_parser(sub)
+    compare.add_parser(sub)
+    rl.add_parser(sub)
     demo.add_parser(sub)
     return parser
 

@@ -1,0 +1,194 @@
+"""``posture-gym train-rl`` and ``posture-gym compare-controllers``: RL agents beside ILQR.
+
+``train-rl --algo ppo|sac --steps N`` trains a stable-baselines3 agent on
+``FourLinkImpulse-v0`` with randomised pushes (10-30 N for 0.2-0.6 s) on the native
+vector env, saves it and its learning curve. ``compare-controllers`` scores saved
+agents and the PSSA-selected ILQR controllers of a reproduction run with the same
+objectives, on the paper's push and on held-out pushes, and draws their
+trajectories side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from posture_gym.cli.common import CliError, output_dir, positive
+from posture_gym.figures import trajectories
+from posture_gym.policy import ILQRPolicy
+from posture_gym.push import PAPER_PUSH
+from posture_gym.scoring import HELD_OUT_PUSHES, score
+
+DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 30_000}
+
+
+def _rl() -> Any:
+    try:
+        from posture_gym import rl
+    except ImportError as exc:
+        raise CliError(
+            f"the RL baselines need the rl extra ({exc.name} is missing): "
+            "pip install torch==2.13.0 && pip install 'posture-gym[rl]'"
+        ) from None
+    return rl
+
+
+def cmd_train_rl(args: argparse.Namespace) -> int:
+    rl = _rl()
+    out = output_dir(args.out)
+    steps = args.steps or DEFAULT_STEPS[args.algo]
+    path = rl.train(args.algo, steps, out, seed=args.seed, n_envs=args.n_envs)
+    monitor = out / f"{args.algo}.monitor.csv"
+    x, returns = rl.learning_curve(monitor)
+    fig = Figure(figsize=(6, 3.5), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(x, returns, lw=0.5, color="0.7")
+    window = max(1, len(returns) // 50)
+    if len(returns) >= window:
+        smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
+        ax.plot(x[window - 1 :], smooth, color="k", label=f"mean of {window} episodes")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(f"{args.algo.upper()} on FourLinkImpulse-v0, randomised pushes", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / f"{args.algo}_learning_curve.png")
+    tail = returns[-max(1, len(returns) // 10) :].mean() if len(returns) else float("nan")
+    print(
+        f"trained {args.algo.upper()}, {steps} steps: {len(returns)} episodes, final mean return {tail:.1f}"
+    )
+    print(f"wrote {path}, {monitor}, {out / f'{args.algo}_learning_curve.png'}")
+    return 0
+
+
+def ilqr_controllers(run_json: Path) -> dict[str, ILQRPolicy]:
+    if not run_json.is_file():
+        raise CliError(
+            f"no reproduction record at {run_json}: run posture-gym reproduce first, or pass --ilqr-run"
+        )
+    record = json.loads(run_json.read_text())
+    settings = record["settings"]
+    from posture_gym.ilqr import ILQR
+    from posture_gym.model import FourLinkModel
+
+    solver = ILQR(
+        FourLinkModel(),
+        dt=settings["dt"],
+        horizon=settings["horizon"],
+        scheme=settings["scheme"],
+        running_scale=settings["running_scale"],
+        terminal_scale=settings["terminal_scale"],
+    )
+    return {
+        f"ILQR {label}": ILQRPolicy(
+            sel["weights"],
+            ilqr=solver,
+            max_iter=settings["ilqr_iterations"],
+            loop=settings["loop"],
+            init=settings["init"],
+        )
+        for label, sel in record["selections"].items()
+    }
+
+
+def cmd_compare_controllers(args: argparse.Namespace) -> int:
+    out = output_dir(args.out)
+    controllers: dict[str, Any] = {}
+    for path in args.models:
+        path = Path(path)
+        if not path.is_file():
+            raise CliError(f"no model file at {path}: train one with posture-gym train-rl")
+        controllers[path.stem.upper()] = _rl().load_agent(path)
+    controllers.update(ilqr_controllers(Path(args.ilqr_run)))
+    rows, paper_traj = [], {}
+    for name, controller in controllers.items():
+        paper, traj, ret = score(controller, [PAPER_PUSH])
+        held, _, held_ret = score(controller, HELD_OUT_PUSHES)
+        paper_traj[name] = traj
+        standing = ~held.fell
+        rows.append(
+            {
+                "controller": name,
+                "paper": paper.row(0),
+                "paper_return": float(ret[0]),
+                "held_out_falls": int(held.fell.sum()),
+                "held_out_n": len(HELD_OUT_PUSHES),
+                "held_out_median": {
+                    k: float(np.median(getattr(held, k)[standing])) if standing.any() else None
+                    for k in ("f1", "f2", "f3")
+                },
+                "held_out_mean_return": float(held_ret.mean()),
+            }
+        )
+    lines = [
+        "# Controllers on the paper's push and on held-out pushes",
+        "",
+        "Same objectives for every controller (`posture_gym.scoring.score`). Held-out pushes: 10, 15, 25, "
+        "30 N for 0.3 and 0.7 s, and 4 and 8 N s impulses; medians over the pushes survived.",
+        "",
+        "| controller | paper f1 (deg) | paper f2 (N m) | paper f3 (s) | paper fell | held-out falls "
+        "| held-out f1 | held-out f2 | held-out f3 | mean return (held-out) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        p, h = r["paper"], r["held_out_median"]
+        cells = ["-" if h[k] is None else f"{h[k]:.2f}" for k in ("f1", "f2", "f3")]
+        lines.append(
+            f"| {r['controller']} | {p['f1']:.2f} | {p['f2']:.1f} | {p['f3']:.2f} | {p['fell']} "
+            f"| {r['held_out_falls']}/{r['held_out_n']} | "
+            + " | ".join(cells)
+            + f" | {r['held_out_mean_return']:.1f} |"
+        )
+    from posture_gym.problem import PostureProblem
+
+    toppled = [p for p in HELD_OUT_PUSHES if PostureProblem(push=p, record_history=False).fell_during_push]
+    lines += [
+        "",
+        f"{len(toppled)} of the {len(HELD_OUT_PUSHES)} held-out pushes topple the robot during the "
+        f"push itself, before any controller acts: {toppled}.",
+    ]
+    (out / "controllers.md").write_text("\n".join(lines) + "\n")
+    (out / "controllers.json").write_text(json.dumps(rows, indent=1, sort_keys=True) + "\n")
+    fig = trajectories(
+        {k: t.x[0] for k, t in paper_traj.items()},
+        {k: t.u[0] for k, t in paper_traj.items()},
+        0.01,
+        dpi=args.dpi,
+    )
+    fig.savefig(out / "controllers.png")
+    print((out / "controllers.md").read_text())
+    print(f"wrote {out / 'controllers.md'}, {out / 'controllers.png'}, {out / 'controllers.json'}")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    t = sub.add_parser("train-rl", help="train a stable-baselines3 agent on FourLinkImpulse-v0 (rl extra)")
+    t.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    t.add_argument(
+        "--steps",
+        type=positive(int, "--steps"),
+        default=None,
+        help=f"environment steps (default: {DEFAULT_STEPS})",
+    )
+    t.add_argument("--out", default="out/rl")
+    t.add_argument("--seed", type=positive(int, "--seed", allow_zero=True), default=0)
+    t.add_argument(
+        "--n-envs",
+        type=positive(int, "--n-envs"),
+        default=None,
+        help="robots in the native vector env (default: 16 for PPO, 1 for SAC)",
+    )
+    t.set_defaults(run=cmd_train_rl)
+    c = sub.add_parser("compare-controllers", help="RL agents beside the PSSA-selected ILQR controllers")
+    c.add_argument("--models", nargs="*", default=["out/rl/ppo.zip", "out/rl/sac.zip"])
+    c.add_argument("--ilqr-run", default="out/run.json", help="the run.json of posture-gym reproduce")
+    c.add_argument("--out", default="out/compare-controllers")
+    c.add_argument("--dpi", type=positive(int, "--dpi"), default=110)
+    c.set_defaults(run=cmd_compare_controllers)

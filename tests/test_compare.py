@@ -1,0 +1,106 @@
+"""compare-optimizers, train-rl and compare-controllers from the command line (reduced sizes)."""
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from posture_gym.cli import main
+
+
+def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
+    argv = [
+        "compare-optimizers",
+        "--out",
+        str(tmp_path),
+        "--algorithms",
+        "mqea",
+        "random",
+        "--budgets",
+        "20",
+        "40",
+        "--seeds",
+        "2",
+        "--pop-size",
+        "10",
+        "--workers",
+        "2",
+    ]
+    assert main(argv) == 0
+    table = (tmp_path / "optimizers.md").read_text()
+    assert "| 20 | mqea |" in table and "| 40 | random |" in table
+    record = json.loads((tmp_path / "optimizers.json").read_text())
+    assert set(record["table"]) == {"20", "40"}
+    hv = record["table"]["40"]["mqea"]["hv"]
+    assert len(hv) == 2 and all(0 <= v <= 1.1**3 for v in hv)
+    for name in ("hv_curves.png", "fronts.png"):
+        with Image.open(tmp_path / name) as im:
+            assert im.size[0] > 300 and np.asarray(im.convert("L")).min() < 128
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["compare-optimizers", "--algorithms", "cmaes"], "invalid choice"),
+        (["compare-optimizers", "--budgets", "30", "--pop-size", "50"], "smaller than one population"),
+        (["compare-controllers", "--models", "nowhere/ppo.zip"], "no model file"),
+        (["compare-controllers", "--models", "--ilqr-run", "nowhere/run.json"], "no reproduction record"),
+        (["train-rl", "--algo", "a2c"], "invalid choice"),
+        (["train-rl", "--steps", "0"], "--steps must be positive"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    try:
+        code = main([*argv[:1], "--out", str(tmp_path), *argv[1:]])
+    except SystemExit as exit_info:
+        code = exit_info.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and message in err
+
+
+def test_train_rl_then_compare_controllers(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    rl_dir, cmp_dir, run_dir = tmp_path / "rl", tmp_path / "cmp", tmp_path / "run"
+    assert main(["train-rl", "--algo", "ppo", "--steps", "2048", "--n-envs", "8", "--out", str(rl_dir)]) == 0
+    assert (rl_dir / "ppo_learning_curve.png").is_file()
+    assert (
+        main(
+            [
+                "reproduce",
+                "--out",
+                str(run_dir),
+                "--generations",
+                "0",
+                "--pop-size",
+                "10",
+                "--no-readings",
+                "--no-animations",
+                "--dpi",
+                "30",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "compare-controllers",
+                "--models",
+                str(rl_dir / "ppo.zip"),
+                "--ilqr-run",
+                str(run_dir / "run.json"),
+                "--out",
+                str(cmp_dir),
+                "--dpi",
+                "30",
+            ]
+        )
+        == 0
+    )
+    rows = json.loads((cmp_dir / "controllers.json").read_text())
+    assert [r["controller"] for r in rows][:2] == ["PPO", "ILQR Case 1 (belief)"]
+    assert all(r["held_out_n"] == 10 for r in rows)
+    assert "topple the robot during the push itself" in (cmp_dir / "controllers.md").read_text()

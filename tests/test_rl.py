@@ -1,0 +1,70 @@
+"""RL baselines (stable-baselines3): the SB3 adapter of the native vector env, a PPO smoke run."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import posture_gym
+from posture_gym import rl
+from posture_gym.objectives import evaluate
+from posture_gym.push import PAPER_PUSH
+from posture_gym.scoring import score
+from posture_gym.vector_env import FourLinkImpulseVectorEnv
+
+
+def test_native_vec_env_matches_sb3_dummy_vec_env_step_for_step():
+    n, push = 3, {"force": 25.0, "duration": 0.3}
+    native = rl.NativeVecEnv(FourLinkImpulseVectorEnv(num_envs=n, push=push, autoreset_mode="same_step"))
+    dummy = DummyVecEnv([lambda: gym.make("FourLinkImpulse-v0", push=push)] * n)
+    a, b = native.reset(), dummy.reset()
+    np.testing.assert_allclose(a, b, atol=1e-12)
+    rng = np.random.default_rng(0)
+    done_seen = False
+    for _ in range(60):  # small random torques: the robots fall and restart
+        actions = rng.uniform(-0.05, 0.05, (n, 4)).astype(np.float32)
+        oa, ra, da, ia = native.step(actions)
+        ob, rb, db, ib = dummy.step(actions)
+        np.testing.assert_allclose(oa, ob, atol=1e-9)
+        np.testing.assert_allclose(ra, rb, rtol=1e-6)
+        np.testing.assert_array_equal(da, db)
+        for i in np.flatnonzero(da):
+            done_seen = True
+            np.testing.assert_allclose(
+                ia[i]["terminal_observation"], ib[i]["terminal_observation"], atol=1e-9
+            )
+            assert ia[i]["TimeLimit.truncated"] == ib[i]["TimeLimit.truncated"]
+    assert done_seen
+    with pytest.raises(ValueError, match="same_step"):
+        rl.NativeVecEnv(FourLinkImpulseVectorEnv(num_envs=2))
+
+
+def test_ppo_trains_a_few_thousand_steps_and_is_scored_with_evaluate(tmp_path):
+    path = rl.train("ppo", 4096, tmp_path, seed=0, n_envs=8)
+    assert path.is_file() and (tmp_path / "ppo.monitor.csv").is_file()
+    steps, returns = rl.learning_curve(tmp_path / "ppo.monitor.csv")
+    assert len(returns) > 10 and steps[-1] <= 4096
+    agent = rl.load_agent(path)
+    objectives, traj, ret = score(agent, [PAPER_PUSH, {"impulse": 3.0}])
+    assert objectives.F.shape == (2, 3) and np.all(np.isfinite(objectives.F))
+    assert traj.x.shape == (2, 501, 8)
+    np.testing.assert_allclose(evaluate(traj, posture_gym.FourLinkModel()).F, objectives.F)
+
+
+def test_training_is_seeded(tmp_path):
+    a = rl.load_agent(rl.train("ppo", 1024, tmp_path / "a", seed=3, n_envs=4))
+    b = rl.load_agent(rl.train("ppo", 1024, tmp_path / "b", seed=3, n_envs=4))
+    obs = np.zeros((1, 8))
+    np.testing.assert_array_equal(
+        a.predict(obs, deterministic=True)[0], b.predict(obs, deterministic=True)[0]
+    )
+
+
+def test_bad_input(tmp_path):
+    with pytest.raises(ValueError, match="unknown RL algorithm"):
+        rl.train("dqn", 100, tmp_path)
+    with pytest.raises(FileNotFoundError, match="no model file"):
+        rl.load_agent(tmp_path / "missing.zip")
