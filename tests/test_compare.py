@@ -37,6 +37,12 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
     for name in ("hv_curves.png", "fronts.png"):
         with Image.open(tmp_path / name) as im:
             assert im.size[0] > 300 and np.asarray(im.convert("L")).min() < 128
+    # an interrupted comparison resumes from the runs it kept, and gets the same table
+    kept = sorted((tmp_path / "runs").glob("*.pkl"))
+    assert len(kept) == 4
+    kept[0].unlink()
+    assert main([*argv, "--resume"]) == 0
+    assert (tmp_path / "optimizers.md").read_text() == table
 
 
 @pytest.mark.parametrize(

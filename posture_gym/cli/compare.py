@@ -7,14 +7,16 @@ front (all final fronts, standing solutions only): hypervolume against the
 reference point 1.1 in every objective, and IGD+ against the union front. The table
 gives median, interquartile range and a Wilcoxon rank-sum p-value against MQEA;
 figures show hypervolume against evaluations and every final front in the three
-planes. Runs go to ``--workers`` processes.
+planes. Runs go to ``--workers`` processes; each finished run is kept in
+``--out/runs``, and ``--resume`` reuses them after an interruption.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
+import pickle
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -75,9 +77,24 @@ def cmd_compare_optimizers(args: argparse.Namespace) -> int:
     for name in args.algorithms:
         make_algorithm(name, args.pop_size)  # bad combinations fail now, not in a worker
     jobs = [(name, seed) for name in args.algorithms for seed in range(args.seeds)]
+    done_dir = out / "runs"
+    done_dir.mkdir(exist_ok=True)
+    path = lambda name, seed: done_dir / f"{name}-seed{seed}-pop{args.pop_size}-evals{budgets[-1]}.pkl"  # noqa: E731
+    runs_by_job: dict[tuple[str, int], dict[str, Any]] = {}
+    if args.resume:  # finished runs of an interrupted comparison are kept, not repeated
+        for job in jobs:
+            if path(*job).exists():
+                runs_by_job[job] = pickle.loads(path(*job).read_bytes())
+    todo = [job for job in jobs if job not in runs_by_job]
     with ProcessPoolExecutor(max_workers=args.workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(run_job, name, seed, budgets[-1], args.pop_size) for name, seed in jobs]
-        runs = [f.result() for f in futures]
+        futures = {
+            pool.submit(run_job, name, seed, budgets[-1], args.pop_size): (name, seed) for name, seed in todo
+        }
+        for future in as_completed(futures):
+            job = futures[future]
+            runs_by_job[job] = future.result()
+            path(*job).write_bytes(pickle.dumps(runs_by_job[job]))
+    runs = [runs_by_job[job] for job in jobs]
     finals = [archive_at(r["history"], budgets[-1]) for r in runs]
     ideal, nadir, union = normaliser(finals)
     scale = lambda F: (F - ideal) / (nadir - ideal)  # noqa: E731
@@ -185,4 +202,5 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--seeds", type=positive(int, "--seeds"), default=5)
     p.add_argument("--pop-size", type=positive(int, "--pop-size"), default=50)
     p.add_argument("--workers", type=positive(int, "--workers"), default=2)
+    p.add_argument("--resume", action="store_true", help="reuse the finished runs kept in --out/runs")
     p.set_defaults(run=cmd_compare_optimizers)
