@@ -208,15 +208,17 @@ class ILQR:
         return X
 
     def _forward(
-        self, x0: Array, X: Array, U: Array, gains: Array, alpha: float, gaps: Array | None
+        self, x0: Array, X: Array, U: Array, gains: Array, alpha: ArrayLike, gaps: Array | None
     ) -> tuple[Array, Array]:
-        """Closed-loop rollout ``u = clip(u_k + alpha k_k + K_k (x - x_k))``.
+        """Closed-loop rollout ``u = clip(u_k + alpha k_k + K_k (x - x_k))``, ``alpha`` a
+        step length or one per problem.
 
         With gaps (an infeasible nominal), ``x+ = f(x, u) - (1 - alpha) gap_k`` as in
         crocoddyl's FDDP: a full step closes every gap.
         """
         n, N = self.n, self.horizon
-        carry = None if gaps is None or alpha == 1.0 else (1.0 - alpha) * gaps
+        alpha = np.broadcast_to(np.asarray(alpha, dtype=np.float64), (len(x0),))[:, None, None]
+        carry = None if gaps is None or np.all(alpha == 1.0) else (1.0 - alpha) * gaps
         feedforward = U + alpha * gains[..., n]
         feedback = gains[..., :n]
         Xn = np.empty_like(X)
@@ -383,23 +385,32 @@ class ILQR:
             iterations[act] += 1
             accepted = np.zeros(act.size, dtype=bool)
             J_old = J[act].copy()
-            for alpha in self.alphas:
+            # the full step, then the half step, then every shorter step in one batched
+            # rollout for the problems still unsatisfied (a rollout's cost is mostly per
+            # time step, not per problem, so this bounds the line search at three rollouts)
+            for alphas in (self.alphas[:1], self.alphas[1:2], self.alphas[2:]):
                 todo = np.flatnonzero(~accepted)
-                if todo.size == 0:
+                if todo.size == 0 or alphas.size == 0:
                     break
-                rows = act[todo]
-                todo_gaps = None if act_gaps is None else act_gaps[todo]
-                Xn, Un = self._forward(X0[rows], X[rows], U[rows], g[todo], float(alpha), todo_gaps)
-                Jn = self.cost(Xn, Un, W[rows])
+                rows, rep = act[todo], np.repeat(np.arange(todo.size), alphas.size)
+                step = np.tile(alphas, todo.size)
+                todo_gaps = None if act_gaps is None else act_gaps[todo][rep]
+                Xn, Un = self._forward(
+                    X0[rows][rep], X[rows][rep], U[rows][rep], g[todo][rep], step, todo_gaps
+                )
+                Jn = self.cost(Xn, Un, W[rows][rep]).reshape(todo.size, alphas.size)
                 if gaps is not None or not self.line_search:
                     ok = np.isfinite(Jn)  # closing gaps: the largest finite step
                 else:
-                    ok = Jn < J[rows]
-                good = todo[ok]
-                X[act[good]], U[act[good]], J[act[good]] = Xn[ok], Un[ok], Jn[ok]
-                accepted[good] = True
+                    ok = Jn < J[rows][:, None]
+                found = ok.any(axis=1)
+                choice = np.argmax(ok, axis=1)[found]  # the largest step that did
+                pick = np.flatnonzero(found) * alphas.size + choice
+                good = act[todo[found]]
+                X[good], U[good], J[good] = Xn[pick], Un[pick], Jn[found, choice]
+                accepted[todo[found]] = True
                 if gaps is not None:
-                    gaps[act[good]] *= 1.0 - alpha
+                    gaps[good] *= (1.0 - alphas[choice])[:, None, None]
             if gaps is not None and not np.any(gaps):
                 gaps = None  # every trajectory is a rollout now
             mu[act[accepted]] = np.maximum(mu[act[accepted]] / self.mu_factor, self.mu_min)
