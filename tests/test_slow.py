@@ -21,6 +21,7 @@ def test_default_reproduction_finishes_within_a_minute(tmp_path):
     )
     assert time.perf_counter() - start < 60.0
     assert (tmp_path / "readings.md").is_file() and len(list(tmp_path.glob("anim_*.gif"))) == 4
+    assert "1 ILQR iteration" in (tmp_path / "table3_one_iteration.md").read_text()
 
 
 def test_converged_ilqr_stands_for_most_random_weights():

@@ -7,8 +7,9 @@ under the belief (xi = 0.25) and plausibility (xi = 0.75) measures. Written to
 ``--out``: Table III and IV beside the paper's numbers, Fig. 2 (the front in the three
 planes and in 3-D, selections marked), Fig. 3 (snapshots every 0.2 s), the joint
 angle, torque and ZMP trajectories, a GIF per selection, a table of how other
-readings of the paper's open details compare with Table III, and ``run.json`` (the
-settings, seed, versions, every evaluated point, the front and the selections).
+readings of the paper's open details compare with Table III, Table III-IV again under
+the reading with 1 ILQR iteration (where f1 is a live objective), and ``run.json``
+(the settings, seed, versions, every evaluated point, the front and the selections).
 The run checkpoints every generation and ``--resume`` continues it. Same seed, same
 output.
 """
@@ -180,6 +181,50 @@ def select(front: np.ndarray, standing: np.ndarray) -> dict[str, int]:
     return {label: int(pool[PSSA(preferences=prefs, xi=xi).do(front[pool])]) for label, prefs, xi in CASES}
 
 
+def selections_of(problem: PostureProblem, front_pop: Any) -> dict[str, Any]:
+    """PSSA's four picks on an archive, re-simulated: their objectives, weights and trajectories."""
+    front, X = front_pop.get("F"), front_pop.get("X")
+    standing = front_pop.get("fell") < 0.5
+    picks = select(front, standing)
+    labels = list(picks)
+    obj, _, traj = problem.simulate(X[[picks[label] for label in labels]])
+    selections = {
+        label: {
+            "index": picks[label],
+            "weights": X[picks[label]].tolist(),
+            **obj.row(k),
+            "paper": dict(zip(("f1", "f2", "f3"), PAPER_TABLE_III[label], strict=True)),
+        }
+        for k, label in enumerate(labels)
+    }
+    corr = rank_correlations(front[standing] if standing.sum() >= 3 else front)
+    return {
+        "front": front,
+        "X": X,
+        "standing": standing,
+        "picks": picks,
+        "traj": traj,
+        "selections": selections,
+        "correlations": corr,
+        "checks": qualitative_checks(front, standing, picks, corr),
+    }
+
+
+def one_iteration_reading(args: argparse.Namespace) -> dict[str, Any]:
+    """The same experiment with 1 ILQR iteration, a reading in which f1 is a live objective."""
+    from pymoo.optimize import minimize
+
+    problem = problem_from_args(args, ilqr_iterations=1, record_history=False)
+    res = minimize(
+        problem,
+        make_algorithm(args.algorithm, args.pop_size),
+        ("n_eval", args.pop_size * (args.generations + 1)),
+        seed=args.seed,
+    )
+    result = selections_of(problem, res.opt)
+    return {k: result[k] for k in ("selections", "correlations", "checks")}
+
+
 def rank_correlations(front: np.ndarray) -> dict[str, float | None]:
     from scipy.stats import spearmanr
 
@@ -267,9 +312,9 @@ def _fmt(values: Any, digits: int = 2) -> str:
     return ", ".join(f"{v:.{digits}f}" if abs(v) >= 0.01 or v == 0 else f"{v:.2e}" for v in values)
 
 
-def write_tables(out: Path, selections: dict[str, dict[str, Any]]) -> None:
+def write_tables(out: Path, selections: dict[str, dict[str, Any]], suffix: str = "", note: str = "") -> None:
     lines = [
-        "# Table III: objectives of the selected solutions (ours beside the paper's)",
+        f"# Table III: objectives of the selected solutions (ours beside the paper's){note}",
         "",
         "| case | f1 (deg) | f2 (N m) | f3 (s) | paper f1 | paper f2 | paper f3 | peak torque (N m) "
         "| ZMP outside foot (m) | joint past range (deg) | fell |",
@@ -282,7 +327,7 @@ def write_tables(out: Path, selections: dict[str, dict[str, Any]]) -> None:
         extra = f"{s['peak_torque']:.1f} | {s['zmp_excursion']:.3f} | {s['range_excursion_deg']:.1f}"
         extra += f" | {s['fell']}"
         lines.append(f"| {label} | {ours} | {paper} | {extra} |")
-    (out / "table3.md").write_text("\n".join(lines) + "\n")
+    (out / f"table3{suffix}.md").write_text("\n".join(lines) + "\n")
     lines = [
         "# Table IV: weights of the selected solutions",
         "",
@@ -294,7 +339,7 @@ def write_tables(out: Path, selections: dict[str, dict[str, Any]]) -> None:
         w = np.asarray(s["weights"])
         pq, pr = PAPER_TABLE_IV[label]
         lines.append(f"| {label} | {_fmt(w[:8])} | {_fmt(w[8:] * 1e6)} | {_fmt(pq)} | {_fmt(pr)} |")
-    (out / "table4.md").write_text("\n".join(lines) + "\n")
+    (out / f"table4{suffix}.md").write_text("\n".join(lines) + "\n")
 
 
 def write_readings(out: Path, rows: list[dict[str, Any]]) -> None:
@@ -359,10 +404,13 @@ def write_figures(
 def cmd_reproduce(args: argparse.Namespace) -> int:
     out = output_dir(args.out)
     started = time.perf_counter()
-    readings = None
-    if args.readings:  # independent of the optimisation: run it on the other core meanwhile
+    readings = alternative = None
+    if args.readings:  # independent of the optimisation: run them on the other core meanwhile
         pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
         readings = pool.submit(readings_sweep, argparse.Namespace(seed=args.seed))
+        alternative = pool.submit(
+            one_iteration_reading, argparse.Namespace(**{k: v for k, v in vars(args).items() if k != "run"})
+        )
         pool.shutdown(wait=False)
     problem = problem_from_args(args)
     if problem.fell_during_push:
@@ -373,23 +421,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     algorithm = optimise(problem, args, out)
     problem = algorithm.problem
     opt_seconds = time.perf_counter() - started
-    front_pop = algorithm.opt
-    front, X = front_pop.get("F"), front_pop.get("X")
-    standing = front_pop.get("fell") < 0.5
-    picks = select(front, standing)
-    labels = list(picks)
-    obj, _, traj = problem.simulate(X[[picks[label] for label in labels]])
-    selections = {}
-    for k, label in enumerate(labels):
-        row = obj.row(k)
-        selections[label] = {
-            "index": picks[label],
-            "weights": X[picks[label]].tolist(),
-            **row,
-            "paper": dict(zip(("f1", "f2", "f3"), PAPER_TABLE_III[label], strict=True)),
-        }
-    corr = rank_correlations(front[standing] if standing.sum() >= 3 else front)
-    checks = qualitative_checks(front, standing, picks, corr)
+    main_run = selections_of(problem, algorithm.opt)
+    front, X, standing = main_run["front"], main_run["X"], main_run["standing"]
+    picks, traj, selections = main_run["picks"], main_run["traj"], main_run["selections"]
+    corr, checks = main_run["correlations"], main_run["checks"]
     evaluated = (
         {
             k: np.vstack([h[k] if np.ndim(h[k]) > 1 else np.asarray(h[k])[:, None] for h in problem.history])
@@ -408,6 +443,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     rows = readings.result() if readings is not None else []
     if rows:
         write_readings(out, rows)
+    one_iteration = alternative.result() if alternative is not None else None
+    if one_iteration:
+        write_tables(out, one_iteration["selections"], "_one_iteration", " - reading: 1 ILQR iteration")
     record = {
         "command": ["posture-gym", "reproduce", *sys.argv[2:]] if sys.argv[1:2] == ["reproduce"] else None,
         "seed": args.seed,
@@ -421,6 +459,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         "rank_correlations": corr,
         "qualitative_checks": checks,
         "readings": rows,
+        "one_iteration_reading": one_iteration,
     }
     (out / "run.json").write_text(json.dumps(_clean(record), indent=1, sort_keys=True) + "\n")
     total = time.perf_counter() - started
@@ -432,7 +471,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for name, ok in checks.items():
         print(f"  [{'x' if ok else ' '}] {name}")
     print(f"\n{algorithm.evaluator.n_eval} evaluations in {opt_seconds:.1f} s; all outputs in {total:.1f} s:")
-    for path in [out / "table3.md", out / "table4.md", *written, out / "run.json"]:
+    tables = [out / "table3.md", out / "table4.md"]
+    if one_iteration:
+        tables += [out / "table3_one_iteration.md", out / "table4_one_iteration.md"]
+    if rows:
+        tables.append(out / "readings.md")
+    for path in [*tables, *written, out / "run.json"]:
         print(f"  {path}")
     return 0
 
