@@ -109,10 +109,10 @@ def make_algorithm(name: str, pop_size: int) -> Algorithm:
         from pymoo.algorithms.moo.nsga3 import NSGA3
 
         return NSGA3(ref_dirs=ref_dirs, pop_size=pop_size)
-    if name == "moead":
-        from pymoo.algorithms.moo.moead import MOEAD
+    if name == "moead":  # pymoo's MOEAD makes one offspring per iteration; this variant a batch
+        from pymoo.algorithms.moo.moead import ParallelMOEAD
 
-        return MOEAD(ref_dirs=ref_dirs, n_neighbors=min(15, len(ref_dirs)))
+        return ParallelMOEAD(ref_dirs=ref_dirs, n_neighbors=min(15, len(ref_dirs)))
     raise CliError(f"unknown algorithm {name!r}; choose from {', '.join(ALGORITHMS)}")
 
 
