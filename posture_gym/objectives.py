@@ -70,8 +70,8 @@ def evaluate(
     """Objectives of each robot's trajectory (see module docstring for definitions)."""
     if not (np.isfinite(tolerance_deg) and tolerance_deg > 0):
         raise ValueError(f"tolerance_deg must be positive, got {tolerance_deg}")
-    x, u, dt = np.atleast_3d(trajectory.x), trajectory.u, trajectory.dt
-    if x.ndim == 2:
+    x, u, dt = np.asarray(trajectory.x), np.asarray(trajectory.u), trajectory.dt
+    if x.ndim == 2:  # one robot: (T+1, 8) and (T, 4)
         x, u = x[None], u[None]
     if x.shape[-1] != 8 or u.shape[:-1] != (x.shape[0], x.shape[1] - 1) or u.shape[-1] != 4:
         raise ValueError(f"expected states (P, T+1, 8) and torques (P, T, 4), got {x.shape} and {u.shape}")

@@ -94,3 +94,9 @@ def test_bad_input():
         evaluate(trajectory(np.zeros((1, 3, 4)), np.zeros((1, 2, 4))), MODEL, tolerance_deg=0.0)
     with pytest.raises(ValueError, match="expected states"):
         evaluate(Trajectory(np.zeros((1, 3, 8)), np.zeros((1, 3, 4)), 0.01), MODEL)
+
+
+def test_one_unbatched_trajectory_is_one_robot():
+    tr = trajectory(np.zeros((1, 6, 4)), np.ones((1, 5, 4)))
+    single = evaluate(Trajectory(tr.x[0], tr.u[0], tr.dt), MODEL)
+    np.testing.assert_array_equal(single.F, evaluate(tr, MODEL).F)
