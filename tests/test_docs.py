@@ -1,0 +1,14 @@
+"""The examples in the docstrings run and print what they say."""
+
+import doctest
+
+import pytest
+
+from optimizers import mqea, pssa
+from posture_gym import env, model, policy
+
+
+@pytest.mark.parametrize("module", [env, model, policy, pssa, mqea], ids=lambda m: m.__name__)
+def test_docstring_examples(module):
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0 and result.attempted > 0
