@@ -120,8 +120,15 @@ class PostureProblem(Problem):
         }
 
     def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
-        """Solve, replay and score weight vectors (P, 12): (objectives, ILQR result, trajectory)."""
+        """Solve, replay and score weight vectors (P, 12): (objectives, ILQR result, trajectory).
+
+        Weights outside the bounds are clipped to them (pymoo's own operators stay
+        inside), so one stray individual cannot end a long run; NaN is a ValueError.
+        """
         W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+        if W.shape[-1] != 12:
+            raise ValueError(f"weights must have shape (P, 12), got {W.shape}")
+        W = np.clip(W, self.xl, self.xu)
         x0 = np.tile(self.x0, (len(W), 1))
         res = self.ilqr.solve(x0, W, max_iter=self.ilqr_iterations, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)

@@ -61,3 +61,15 @@ def test_settings_are_recorded_and_bad_ones_rejected():
         PostureProblem(ilqr_iterations=0)
     with pytest.raises(ValueError, match="masses must be positive"):
         PostureProblem(model_kwargs={"masses": -1.0})
+
+
+def test_weights_outside_the_bounds_are_clipped_and_nan_is_an_error():
+    p = PostureProblem(horizon=100)
+    w = np.r_[np.full(4, 2000.0), np.full(4, 2.0), np.full(4, 2e-6)]
+    inside, _, _ = p.simulate(w[None])
+    outside, _, _ = p.simulate((w + np.r_[np.zeros(11), -1.0])[None])  # r4 = -1: clipped to 0
+    clipped, _, _ = p.simulate(np.r_[w[:11], 0.0][None])
+    np.testing.assert_array_equal(outside.F, clipped.F)
+    assert np.all(np.isfinite(inside.F))
+    with pytest.raises(ValueError, match="weights must be finite"):
+        p.simulate(np.full((1, 12), np.nan))
