@@ -252,7 +252,12 @@ class ILQR:
         # time-major, so that each step reads contiguous memory
         Xt = np.ascontiguousarray(X.transpose(1, 0, 2))
         Ut = np.ascontiguousarray(U.transpose(1, 0, 2))
-        A, B = self.dynamics.linearize(Xt[:-1], Ut)  # (N, P, n, n), (N, P, n, m)
+        if np.array_equal(Xt[:-1], np.broadcast_to(Xt[:1], Xt[:-1].shape)) and not Ut.any():
+            # a held start: the same point at every step, linearised once
+            A1, B1 = self.dynamics.linearize(Xt[:1], Ut[:1])
+            A, B = np.broadcast_to(A1, (N, *A1.shape[1:])), np.broadcast_to(B1, (N, *B1.shape[1:]))
+        else:
+            A, B = self.dynamics.linearize(Xt[:-1], Ut)  # (N, P, n, n), (N, P, n, m)
         dX = Xt - self.target
         q, r = W[:, :n], W[:, n:]
         rs, ts = self.running_scale, self.terminal_scale
