@@ -93,9 +93,7 @@ class RK4(ModelDynamics):
         h = self.dt
 
         def f(z: Array) -> Array:
-            return np.concatenate(
-                [z[..., 4:], self.model.forward_dynamics(z[..., :4], z[..., 4:], u)], axis=-1
-            )
+            return self.model.state_derivative(z, u)
 
         k1 = f(x)
         k2 = f(x + 0.5 * h * k1)

@@ -23,7 +23,8 @@ COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 JOINTS = ("ankle", "knee", "hip", "shoulder")
 
 
-def _figure(width: float, height: float, dpi: int) -> Figure:
+def new_figure(width: float, height: float, dpi: int = 110) -> Figure:
+    """A matplotlib Figure on the Agg canvas (no window, no pyplot state)."""
     fig = Figure(figsize=(width, height), dpi=dpi)
     FigureCanvasAgg(fig)
     return fig
@@ -41,7 +42,7 @@ def front_planes(
     ``selections`` maps a label (e.g. "Case 1 (belief)") to a row of ``front``;
     ``others`` (optional) are the dominated evaluated points, drawn faintly.
     """
-    fig = _figure(13 * scale, 3.6 * scale, dpi)
+    fig = new_figure(13 * scale, 3.6 * scale, dpi)
     pairs = ((0, 1), (0, 2), (1, 2))
     for j, (a, b) in enumerate(pairs):
         ax = fig.add_subplot(1, 4, j + 1)
@@ -88,7 +89,7 @@ def snapshot_strips(
 ) -> Figure:
     """Fig. 3: a stick-figure strip every ``every`` seconds for each labelled trajectory."""
     rows = len(states)
-    fig = _figure(12 * scale, 1.9 * rows * scale, dpi)
+    fig = new_figure(12 * scale, 1.9 * rows * scale, dpi)
     stride = max(1, round(every / dt))
     for r, (label, x) in enumerate(states.items()):
         last = min(len(x) - 1, round(until / dt))
@@ -110,7 +111,7 @@ def trajectories(
 ) -> Figure:
     """Joint-angle errors and torques over time per trajectory, and the ZMP against the foot."""
     cols = 3 if zmp is not None else 2
-    fig = _figure(4.2 * cols * scale, 2.2 * len(states) * scale, dpi)
+    fig = new_figure(4.2 * cols * scale, 2.2 * len(states) * scale, dpi)
     for r, label in enumerate(states):
         x, u = states[label], torques[label]
         t = np.arange(len(x)) * dt

@@ -22,8 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from pymoo.indicators.hv import HV
 from pymoo.indicators.igd_plus import IGDPlus
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
@@ -31,7 +29,7 @@ from scipy.stats import ranksums
 
 from posture_gym.cli.common import CliError, output_dir, positive
 from posture_gym.cli.reproduce import ALGORITHMS, make_algorithm
-from posture_gym.figures import COLORS, OBJECTIVE_LABELS
+from posture_gym.figures import COLORS, OBJECTIVE_LABELS, new_figure
 from posture_gym.problem import PostureProblem
 
 
@@ -149,14 +147,8 @@ def cmd_compare_optimizers(args: argparse.Namespace) -> int:
     return 0
 
 
-def _figure(w: float, h: float) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=110)
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def _curves(out: Path, runs: list[dict[str, Any]], scale: Any, hv: HV) -> None:
-    fig = _figure(6, 4)
+    fig = new_figure(6, 4)
     ax = fig.add_subplot()
     names = list(dict.fromkeys(r["algorithm"] for r in runs))
     for k, name in enumerate(names):
@@ -173,7 +165,7 @@ def _curves(out: Path, runs: list[dict[str, Any]], scale: Any, hv: HV) -> None:
 
 
 def _fronts(out: Path, runs: list[dict[str, Any]], budget: int) -> None:
-    fig = _figure(12, 3.6)
+    fig = new_figure(12, 3.6)
     names = list(dict.fromkeys(r["algorithm"] for r in runs))
     for j, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
         ax = fig.add_subplot(1, 3, j + 1)

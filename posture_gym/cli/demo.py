@@ -11,10 +11,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from matplotlib.figure import Figure
 
 import posture_gym  # noqa: F401  (registers the env)
 from posture_gym.cli.common import output_dir, positive
+from posture_gym.figures import new_figure
 from posture_gym.model import FourLinkModel
 from posture_gym.render import StickFigure, save_gif, snapshot_strip
 
@@ -48,7 +48,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = output_dir(args.out)
     model = FourLinkModel()
     modes = ("zero", "gravity") if args.torque == "both" else (args.torque,)
-    fig = Figure(figsize=(12, 2.6 * len(modes)), dpi=110)
+    fig = new_figure(12, 2.6 * len(modes))
     renderer = StickFigure(model, 320, 320)
     for row, mode in enumerate(modes):
         t, x, f = push_response(model, args.force, args.duration, args.seconds, mode)

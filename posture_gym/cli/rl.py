@@ -16,11 +16,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from posture_gym.cli.common import CliError, output_dir, positive
-from posture_gym.figures import trajectories
+from posture_gym.figures import new_figure, trajectories
 from posture_gym.policy import ILQRPolicy
 from posture_gym.push import PAPER_PUSH
 from posture_gym.scoring import HELD_OUT_PUSHES, score
@@ -46,8 +44,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     path = rl.train(args.algo, steps, out, seed=args.seed, n_envs=args.n_envs)
     monitor = out / f"{args.algo}.monitor.csv"
     x, returns = rl.learning_curve(monitor)
-    fig = Figure(figsize=(6, 3.5), dpi=110)
-    FigureCanvasAgg(fig)
+    fig = new_figure(6, 3.5)
     ax = fig.add_subplot()
     ax.plot(x, returns, lw=0.5, color="0.7")
     window = max(1, len(returns) // 50)
