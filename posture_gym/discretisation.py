@@ -1,9 +1,11 @@
-"""Discrete-time dynamics of the four-link model with exact Jacobians, for the ILQR.
+"""Discrete-time dynamics of a planar chain with exact Jacobians, for the ILQR.
 
-Each class turns :class:`FourLinkModel`'s continuous dynamics into ``x+ = f(x, u)``
-and offers what :class:`posture_gym.ilqr.ILQR` needs and nothing pendulum-specific:
-``state_dim``, ``control_dim``, ``target``, ``control_limits``, ``step(x, u)`` and
-``linearize(x, u) -> (A, B)``, all batched over leading dimensions.
+Each class turns :class:`~posture_gym.model.PlanarChain`'s continuous dynamics into
+``x+ = f(x, u)`` and offers what :class:`posture_gym.ilqr.ILQR` needs and nothing
+pendulum-specific: ``state_dim``, ``control_dim``, ``target``, ``control_limits``,
+``step(x, u)`` and ``linearize(x, u) -> (A, B)``, all batched over leading
+dimensions. Both are thin fronts on the compiled kernels of
+:mod:`posture_gym.kernels.integrators`, the same ones the env integrates with.
 
 * :class:`SemiImplicitEuler`: ``v+ = v + dt a(q, v, u)``, ``q+ = q + dt v+``
   (crocoddyl's Euler scheme; one dynamics evaluation per step).
@@ -18,112 +20,78 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym.model import FourLinkModel
+from posture_gym.kernels import integrators as ki
+from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
 
 
 class ModelDynamics:
-    """Base: the model, the time step, the target (upright) and the torque box."""
+    """Base: the chain, the time step, the target (upright) and the torque box."""
 
-    state_dim = 8
-    control_dim = 4
+    _step_kernels: tuple = ()
+    _jacobian_kernels: tuple = ()
 
-    def __init__(self, model: FourLinkModel, dt: float) -> None:
+    def __init__(self, model: PlanarChain, dt: float) -> None:
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
         self.model, self.dt = model, float(dt)
+        self.state_dim, self.control_dim = model.state_dim, model.n
         self.target = model.upright_state
-        self.control_limits = (-model.torque_limit.copy(), model.torque_limit.copy())
+        self.control_limits = (-model.torque_limits.copy(), model.torque_limits.copy())
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(dt={self.dt})"
 
-    def _derivative(self, x: Array, u: Array) -> tuple[Array, Array, Array]:
-        """``f = dx/dt`` with ``df/dx`` (..., 8, 8) and ``df/du`` (..., 8, 4)."""
-        ddq, a_q, a_v, a_u = self.model.forward_dynamics_derivatives(x[..., :4], x[..., 4:], u)
-        lead = x.shape[:-1]
-        fx = np.zeros((*lead, 8, 8))
-        fx[..., :4, 4:] = np.eye(4)
-        fx[..., 4:, :4] = a_q
-        fx[..., 4:, 4:] = a_v
-        fu = np.zeros((*lead, 8, 4))
-        fu[..., 4:, :] = a_u
-        return np.concatenate([x[..., 4:], ddq], axis=-1), fx, fu
+    def _flat(self, x: Array, u: Array) -> tuple[tuple[int, ...], Array, Array, Array]:
+        lead, (X, U, F) = self.model._batch(
+            ("x", x, self.state_dim), ("u", u, self.control_dim), ("external_force", None, 2)
+        )
+        return lead, X, U, F
+
+    def step(self, x: Array, u: Array) -> Array:
+        """``x+`` for states ``(..., 2n)`` and controls ``(..., n)``."""
+        lead, X, U, F = self._flat(x, u)
+        out = np.empty_like(X)
+        self._step(X, U, F, out)
+        return out.reshape(*lead, self.state_dim)
+
+    def linearize(self, x: Array, u: Array) -> tuple[Array, Array]:
+        """``A = dx+/dx`` ``(..., 2n, 2n)`` and ``B = dx+/du`` ``(..., 2n, n)``."""
+        lead, X, U, F = self._flat(x, u)
+        d, m = self.state_dim, self.control_dim
+        A, B = np.empty((len(X), d, d)), np.empty((len(X), d, m))
+        ki.pick(*self._jacobian_kernels, len(X))(self.model.data, X, U, F, self.dt, A, B)
+        return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
+
+    def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
+        raise NotImplementedError
 
 
 class SemiImplicitEuler(ModelDynamics):
     """``v+ = v + dt a``, ``q+ = q + dt v+`` (symplectic Euler)."""
 
-    def step(self, x: Array, u: Array) -> Array:
-        if x.shape[:-1] == (1,):  # one robot: the float fast path, no numpy call overhead
-            v = x[0, 4:].tolist()
-            acc = self.model._accelerations(x[0, :4].tolist(), v, u[0].tolist(), None, math)
-            dt = self.dt
-            vn = [v[i] + dt * acc[i] for i in range(4)]
-            q = x[0, :4].tolist()
-            return np.array([[q[i] + dt * vn[i] for i in range(4)] + vn])
-        q, v = x[..., :4], x[..., 4:]
-        vn = v + self.dt * self.model.forward_dynamics(q, v, u)
-        return np.concatenate([q + self.dt * vn, vn], axis=-1)
+    _jacobian_kernels = (ki.euler_jacobians_serial, ki.euler_jacobians_parallel)
 
-    def linearize(self, x: Array, u: Array) -> tuple[Array, Array]:
-        dt = self.dt
-        _, a_q, a_v, a_u = self.model.forward_dynamics_derivatives(x[..., :4], x[..., 4:], u)
-        lead = x.shape[:-1]
-        A = np.empty((*lead, 8, 8))
-        B = np.empty((*lead, 8, 4))
-        # dv+/dx = dt [a_q, a_v] + [0, I];  dq+/dx = [I, 0] + dt dv+/dx
-        np.multiply(a_q, dt, out=A[..., 4:, :4])
-        np.multiply(a_v, dt, out=A[..., 4:, 4:])
-        for i in range(4):
-            A[..., 4 + i, 4 + i] += 1.0
-        np.multiply(A[..., 4:, :], dt, out=A[..., :4, :])
-        for i in range(4):
-            A[..., i, i] += 1.0
-        np.multiply(a_u, dt, out=B[..., 4:, :])
-        np.multiply(B[..., 4:, :], dt, out=B[..., :4, :])
-        return A, B
+    def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
+        ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.model.data, X, U, F, self.dt, out)
 
 
 class RK4(ModelDynamics):
     """Classic fourth-order Runge-Kutta over ``dt`` with the control held constant."""
 
-    def step(self, x: Array, u: Array) -> Array:
-        h = self.dt
+    _jacobian_kernels = (ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel)
 
-        def f(z: Array) -> Array:
-            return self.model.state_derivative(z, u)
-
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-    def linearize(self, x: Array, u: Array) -> tuple[Array, Array]:
-        h = self.dt
-        eye = np.eye(8)
-        k1, f1x, f1u = self._derivative(x, u)
-        x2 = x + 0.5 * h * k1
-        d2x, d2u = eye + 0.5 * h * f1x, 0.5 * h * f1u
-        k2, f2x, f2u = self._derivative(x2, u)
-        k2x, k2u = f2x @ d2x, f2x @ d2u + f2u
-        x3 = x + 0.5 * h * k2
-        k3, f3x, f3u = self._derivative(x3, u)
-        k3x, k3u = f3x @ (eye + 0.5 * h * k2x), f3x @ (0.5 * h * k2u) + f3u
-        _, f4x, f4u = self._derivative(x + h * k3, u)
-        k4x, k4u = f4x @ (eye + h * k3x), f4x @ (h * k3u) + f4u
-        A = eye + h / 6.0 * (f1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        B = h / 6.0 * (f1u + 2.0 * k2u + 2.0 * k3u + k4u)
-        return A, B
+    def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
+        ry = np.empty(len(X))
+        ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.model.data, X, U, F, self.dt, 1, out, ry)
 
 
 SCHEMES = {"euler": SemiImplicitEuler, "semi-implicit-euler": SemiImplicitEuler, "rk4": RK4}
 
 
-def discretise(model: FourLinkModel, dt: float, scheme: str = "euler") -> ModelDynamics:
-    """The model's discrete dynamics under ``scheme`` (``"euler"`` or ``"rk4"``)."""
+def discretise(model: PlanarChain, dt: float, scheme: str = "euler") -> ModelDynamics:
+    """The chain's discrete dynamics under ``scheme`` (``"euler"`` or ``"rk4"``)."""
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {sorted(SCHEMES)}, got {scheme!r}")
     return SCHEMES[scheme](model, dt)

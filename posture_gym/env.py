@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -10,10 +9,10 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym.model import UPRIGHT_STATE, FourLinkModel
-from posture_gym.push import PAPER_PUSH, PushSpec, apply_push
+from posture_gym.model import PlanarChain
+from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.render import StickFigure
-from posture_gym.task import BalanceTask, RewardWeights, action_to_torque, step_reward
+from posture_gym.task import BalanceTask, RewardWeights
 
 _OPTION_KEYS = ("push", "initial_state")
 
@@ -29,11 +28,11 @@ def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return options
 
 
-def initial_state(options: Mapping[str, Any]) -> NDArray[np.float64]:
-    """The pre-push state: ``options["initial_state"]`` or upright at rest."""
-    x0 = np.array(options.get("initial_state", UPRIGHT_STATE), dtype=np.float64)
-    if x0.shape != (8,) or not np.all(np.isfinite(x0)):
-        raise ValueError(f"initial_state must be 8 finite numbers, got {x0!r}")
+def initial_state(options: Mapping[str, Any], model: PlanarChain) -> NDArray[np.float64]:
+    """The pre-push state: ``options["initial_state"]`` or upright at rest; ``(2n,)``."""
+    x0 = np.array(options.get("initial_state", model.upright_state), dtype=np.float64)
+    if x0.shape != (model.state_dim,) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"initial_state must be {model.state_dim} finite numbers, got {x0!r}")
     return x0
 
 
@@ -46,13 +45,16 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     with a pinned ankle. At every reset the robot stands upright at rest and is
     pushed horizontally at the shoulder; the episode starts when the push ends,
     and the task is to bring the robot back upright with little torque.
-    The physics lives in :class:`posture_gym.model.FourLinkModel`; ``step``
-    integrates it with RK4 at ``dt = 0.01`` s (``substeps`` RK4 steps per ``dt``).
+    Any other planar chain runs too (``model=PlanarChain(...)``): the spaces are
+    sized from its number of links ``n`` (4 below). The physics is
+    :class:`posture_gym.model.PlanarChain`'s compiled kernels; ``step`` integrates it
+    with RK4 at ``dt = 0.01`` s (``substeps`` RK4 steps per ``dt``), through the same
+    task kernel as the native vector env.
 
     ## Action Space
 
-    ``Box(-1, 1, (4,), float32)``: joint torques as fractions of the torque limit
-    (500 N*m by default), so ``tau = action * torque_limit``. With
+    ``Box(-1, 1, (n,), float32)``: joint torques as fractions of the torque limits
+    (500 N*m by default), so ``tau = action * torque_limits``. With
     ``normalize_actions=False`` the action is the torque itself, ``Box(-limit,
     limit)``. An action of the wrong shape, with NaN or inf, or outside the box
     raises ``ValueError``.
@@ -66,11 +68,11 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
 
     ## Observation Space
 
-    ``Box((8,), float64)``, the full state ``[q1, q2, q3, q4, dq1, dq2, dq3, dq4]``
+    ``Box((2n,), float64)``, the full state ``[q1, q2, q3, q4, dq1, dq2, dq3, dq4]``
     and nothing else (it is Markov). ``q1`` is the calf's absolute angle from the
     +x axis (upright ``pi/2``), ``q2..q4`` the relative knee, hip and shoulder
     angles (the arm hangs at ``q4 = pi``). Bounds: each joint range (see
-    ``FourLinkModel.joint_ranges``) widened by 1 rad, velocities +-2 ``max_velocity``.
+    ``PlanarChain.joint_ranges``) widened by 1 rad, velocities +-2 ``max_velocity``.
 
     | Num | Observation        | Min                 | Max                 | Unit  |
     |-----|--------------------|---------------------|---------------------|-------|
@@ -83,9 +85,9 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     ## Rewards
 
     ``r = 0.5 + 0.5 exp(-(5 |q - q*|^2 + 0.1 |dq|^2 + 0.5 |tau / tau_max|^2))`` in
-    (0.5, 1] with ``q* = [pi/2, 0, 0, pi]``: half for every step that ends standing
-    (so the step that falls earns less than 0.5), half for being upright, still and
-    unforced. Weights (``angle``, ``velocity``, ``torque``,
+    (0.5, 1] with ``q* = [pi/2, 0, 0, pi]`` (the chain's ``upright_q``): half for every
+    step that ends standing (so the step that falls earns less than 0.5), half for
+    being upright, still and unforced. Weights (``angle``, ``velocity``, ``torque``,
     ``alive``) settable with ``reward_weights``.
 
     ## Starting State
@@ -106,8 +108,8 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
       ``[-foot_heel, foot_toe]`` (ankle at x = 0), a joint speed exceeds
       ``max_velocity`` (25 rad/s) or the state is not finite. With
       ``terminate_on_zmp=True`` also when the zero-moment point leaves the foot.
-      If the push itself topples the robot, ``info["fell_during_push"]`` is True
-      and the first step terminates.
+      If the push itself topples the robot, the push stops at the first fallen state,
+      ``info["fell_during_push"]`` is True and the first step terminates.
     * Truncation: 500 steps (5 s), by ``gym.make``'s ``TimeLimit``.
 
     Stepping again after termination warns and returns the same observation with
@@ -118,8 +120,8 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     ``time`` (s since the push ended), ``com`` (centre of mass, m), ``zmp`` (x of the
     zero-moment point, m, for the torque applied during the step, at the state
     where the step began; 0 at reset, when no torque has acted), ``torque``
-    (applied, N*m). Reset adds ``push`` (the sampled kind, magnitude and duration)
-    and ``fell_during_push``.
+    (applied, N*m) and ``fell_during_push``. Reset adds ``push`` (the sampled kind,
+    magnitude and duration).
 
     ## Arguments
 
@@ -130,15 +132,20 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     >>> obs, info = env.reset(seed=0, options={"push": {"impulse": 8.0}})
     >>> obs.shape
     (8,)
+    >>> from posture_gym.model import PlanarChain
+    >>> five = PlanarChain(masses=(17.5, 17.5, 13.0, 13.0, 8.75), lengths=(0.5, 0.5, 0.5, 0.5, 1.0),
+    ...                    upright_q=(1.5708, 0, 0, 0, 3.1416), push_link=3)
+    >>> gym.make("FourLinkImpulse-v0", model=five).observation_space.shape
+    (10,)
 
     ```
 
-    ``model`` (a :class:`FourLinkModel`) or its keyword arguments (``masses``,
-    ``lengths``, ``com_fractions``, ``gravity``, ``torque_limit``, ``joint_ranges``,
-    ``foot_heel``, ``foot_toe``); ``push``; ``dt``; ``substeps``;
-    ``normalize_actions``; ``reward_weights``; ``max_velocity``;
-    ``terminate_on_zmp``; ``render_mode`` (``"rgb_array"`` or ``"human"``);
-    ``render_size`` (width, height).
+    ``model`` (a :class:`PlanarChain`, e.g. :class:`FourLinkModel`) or its keyword
+    arguments (``masses``, ``lengths``, ``com_fractions``, ``gravity``,
+    ``torque_limits``, ``joint_ranges``, ``foot_heel``, ``foot_toe``, ``push_link``,
+    ``upright_q``); ``push``; ``dt``; ``substeps``; ``normalize_actions``;
+    ``reward_weights``; ``max_velocity``; ``terminate_on_zmp``; ``render_mode``
+    (``"rgb_array"`` or ``"human"``); ``render_size`` (width, height).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
@@ -146,7 +153,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     def __init__(
         self,
         render_mode: str | None = None,
-        model: FourLinkModel | None = None,
+        model: PlanarChain | None = None,
         push: Mapping[str, Any] | None = PAPER_PUSH,
         dt: float = 0.01,
         substeps: int = 1,
@@ -179,15 +186,13 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self.render_size = render_size
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
         self._renderer: StickFigure | None = None
-        self._bound, self._scale = self.task.action_bound, self.task.action_scale
-        self._limit = tuple(float(v) for v in self.model.torque_limit)
-        self._push_cache: dict[tuple, list[float]] = {}
-        self._state: list[float] | None = None
+        self._push_cache: dict[tuple, tuple[NDArray, bool]] = {}
+        self._x: NDArray[np.float64] | None = None  # (1, 2n): a batch of one for the task kernels
         self._time = 0.0
         self._zmp = 0.0
         self._push_force = 0.0
         self._terminated = False
-        self._fell_during_push = False
+        self._fell_during_push = np.zeros(1, dtype=np.bool_)
 
     # ---------------------------------------------------------------- gym API
     def reset(
@@ -197,84 +202,64 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         options = check_options(options)
         push = PushSpec.parse(options["push"]) if "push" in options else self.task.push
         magnitude, duration = push.sample(self.np_random)
-        self._state = self._post_push(initial_state(options), push.kind, magnitude, duration)
+        x, fell = self._after_push(initial_state(options, self.model), push.kind, magnitude, duration)
+        self._x = x[None].copy()
+        self._fell_during_push[0] = fell
         self._time, self._zmp, self._terminated = 0.0, 0.0, False
         self._push_force = magnitude if push.kind != "none" else 0.0
-        com = self.model.com_components(self._state[:4])
-        self._fell_during_push = not self.task.is_standing(self._state)
         info = {
             "time": 0.0,
-            "com": np.array(com),
+            "com": self.model.com(x[: self.model.n]),
             "zmp": 0.0,
-            "torque": np.zeros(4),
+            "torque": np.zeros(self.model.n),
             "push": {"kind": push.kind, "magnitude": magnitude, "duration": duration},
-            "fell_during_push": self._fell_during_push,
+            "fell_during_push": fell,
         }
         if self.render_mode == "human":
             self.render()
-        return np.array(self._state), info
+        return x.copy(), info
 
-    def _post_push(self, x0: NDArray, kind: str, magnitude: float, duration: float) -> list[float]:
+    def _after_push(self, x0: NDArray, kind: str, magnitude: float, duration: float) -> tuple[NDArray, bool]:
         """Simulate the push (memoised: a fixed push is simulated once, not every reset)."""
         key = (kind, magnitude, duration, *x0.tolist())
-        state = self._push_cache.get(key)
-        if state is None:
-            task = self.task
-            state = [
-                float(v)
-                for v in apply_push(
-                    self.model,
-                    x0.tolist(),
-                    kind,
-                    magnitude,
-                    duration,
-                    task.dt,
-                    task.substeps,
-                    standing=task.is_standing,
-                )
-            ]
+        hit = self._push_cache.get(key)
+        if hit is None:
+            x, fell = self.task.after_push(x0[None], kind, magnitude, duration)
             if len(self._push_cache) >= 256:
                 self._push_cache.clear()
-            self._push_cache[key] = state
-        return list(state)
+            hit = self._push_cache[key] = (x[0], bool(fell[0]))
+        return hit[0].copy(), hit[1]
 
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
-        if self._state is None:
+        if self._x is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        tau = action_to_torque(action, self._bound, self._scale)
+        tau = self.task.torques(action)
         if self._terminated:
             gym.logger.warn(
                 "step() called after the episode terminated; call reset(). "
                 "Returning the terminal observation with reward 0."
             )
-            return np.array(self._state), 0.0, True, False, self._info(tau)
-        model, task = self.model, self.task
-        h = task.dt / task.substeps
-        new, zmp = model.rk4_components(self._state, tau, h)
-        for _ in range(task.substeps - 1):
-            new = model.rk4_components(new, tau, h)[0]
-        self._state, self._zmp, self._push_force = list(new), zmp, 0.0
-        self._time += task.dt
-        q, dq = new[:4], new[4:]
-        com_x, com_y = model.com_components(q)
-        fell = self._fell_during_push or not task.limits.standing(q, dq, com_x)
-        if task.terminate_on_zmp and not task.zmp_on_foot(zmp):
-            fell = True
-        self._terminated = fell
-        lim = self._limit
-        frac = (tau[0] / lim[0], tau[1] / lim[1], tau[2] / lim[2], tau[3] / lim[3])
-        reward = step_reward(q, dq, frac, task.reward_weights, math.exp, not fell)
+            n = self.model.n
+            info = self._info(tau[0], self.model.com(self._x[0, :n]))
+            return self._x[0].copy(), 0.0, True, False, info
+        x, reward, terminated, zmp, com = self.task.step(self._x, tau, self._fell_during_push)
+        self._x, self._zmp, self._push_force = x, float(zmp[0]), 0.0
+        self._time += self.task.dt
+        self._terminated = fell = bool(terminated[0])
         if self.render_mode == "human":
             self.render()
-        info = {"time": self._time, "com": np.array([com_x, com_y]), "zmp": zmp, "torque": np.array(tau)}
-        return np.array(new), reward, fell, False, info
+        return x[0].copy(), float(reward[0]), fell, False, self._info(tau[0], com[0])
 
-    def _info(self, tau: list[float]) -> dict[str, Any]:
-        x = self._state
-        com = self.model.com_components(x[:4])
-        return {"time": self._time, "com": np.array(com), "zmp": self._zmp, "torque": np.array(tau)}
+    def _info(self, tau: NDArray, com: NDArray) -> dict[str, Any]:
+        return {
+            "time": self._time,
+            "com": com,
+            "zmp": self._zmp,
+            "torque": tau,
+            "fell_during_push": bool(self._fell_during_push[0]),
+        }
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
@@ -283,7 +268,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
                 "'human' to gym.make('FourLinkImpulse-v0', ...)"
             )
             return None
-        if self._state is None:
+        if self._x is None:
             raise gym.error.ResetNeeded("call reset() before render()")
         if self._renderer is None:
             self._renderer = StickFigure(
@@ -292,7 +277,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
                 human=self.render_mode == "human",
                 fps=self.metadata["render_fps"],
             )
-        q = self._state[:4]
+        q = self._x[0, : self.model.n]
         if self.render_mode == "human":
             self._renderer.show(q, self._time, self._push_force, self._zmp)
             return None
@@ -307,7 +292,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     @property
     def state(self) -> NDArray[np.float64] | None:
         """The current state (a copy), or None before the first reset."""
-        return None if self._state is None else np.array(self._state)
+        return None if self._x is None else self._x[0].copy()
 
     @property
     def time(self) -> float:

@@ -14,13 +14,18 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+from posture_gym.model import UPRIGHT_STATE, PlanarChain
 from posture_gym.render import snapshot_strip
 
 OBJECTIVE_LABELS = ("f1: final angle RMSE (deg)", "f2: mean torque (N m)", "f3: recovery time (s)")
 MARKERS = ("o", "s", "^", "D", "v", "P")
 COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 JOINTS = ("ankle", "knee", "hip", "shoulder")
+
+
+def joint_name(j: int) -> str:
+    """The paper's joint names, then ``joint 5``, ``joint 6``, ... for longer chains."""
+    return JOINTS[j] if j < len(JOINTS) else f"joint {j + 1}"
 
 
 def new_figure(width: float, height: float, dpi: int = 110) -> Figure:
@@ -79,7 +84,7 @@ def front_planes(
 
 
 def snapshot_strips(
-    model: FourLinkModel,
+    model: PlanarChain,
     states: Mapping[str, NDArray[np.float64]],
     dt: float,
     every: float = 0.2,
@@ -95,7 +100,7 @@ def snapshot_strips(
         last = min(len(x) - 1, round(until / dt))
         pick = np.arange(0, last + 1, stride)
         ax = fig.add_subplot(rows, 1, r + 1)
-        snapshot_strip(model, x[pick, :4], pick * dt, ax, title=f"({'abcdefgh'[r]}) {label}")
+        snapshot_strip(model, x[pick, : model.n], pick * dt, ax, title=f"({'abcdefgh'[r]}) {label}")
     fig.tight_layout()
     return fig
 
@@ -108,21 +113,27 @@ def trajectories(
     foot: tuple[float, float] | None = None,
     dpi: int = 110,
     scale: float = 1.0,
+    target_q: NDArray[np.float64] | None = None,
 ) -> Figure:
-    """Joint-angle errors and torques over time per trajectory, and the ZMP against the foot."""
+    """Joint-angle errors (against ``target_q``, default the paper's upright posture) and
+    torques over time per trajectory, and the ZMP against the foot."""
     cols = 3 if zmp is not None else 2
     fig = new_figure(4.2 * cols * scale, 2.2 * len(states) * scale, dpi)
     for r, label in enumerate(states):
         x, u = states[label], torques[label]
+        n = u.shape[-1]
+        target = UPRIGHT_STATE[:4] if target_q is None else np.asarray(target_q)
+        if target.shape != (n,):
+            raise ValueError(f"target_q must have {n} entries, got shape {target.shape}")
         t = np.arange(len(x)) * dt
         ax = fig.add_subplot(len(states), cols, cols * r + 1)
-        for j in range(4):
-            ax.plot(t, np.rad2deg(x[:, j] - UPRIGHT_STATE[j]), lw=1, label=JOINTS[j])
+        for j in range(n):
+            ax.plot(t, np.rad2deg(x[:, j] - target[j]), lw=1, label=joint_name(j))
         ax.set_ylabel("angle error (deg)", fontsize=7)
         ax.set_title(label, fontsize=8, loc="left")
         ax = fig.add_subplot(len(states), cols, cols * r + 2)
-        for j in range(4):
-            ax.plot(t[:-1], u[:, j], lw=1, label=JOINTS[j])
+        for j in range(n):
+            ax.plot(t[:-1], u[:, j], lw=1, label=joint_name(j))
         ax.set_ylabel("torque (N m)", fontsize=7)
         if zmp is not None:
             ax = fig.add_subplot(len(states), cols, cols * r + 3)

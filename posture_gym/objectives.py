@@ -1,9 +1,10 @@
 """The paper's three objectives (eq. 15) and the extra metrics, from trajectories.
 
-For trajectories of P robots (states (P, T+1, 8), torques (P, T, 4), step ``dt``):
+For trajectories of P robots of an ``n``-link chain (states (P, T+1, 2n), torques
+(P, T, n), step ``dt``):
 
-* ``f1``: RMSE of the four joint angles at the final step against the upright
-  target, in degrees: ``sqrt(mean_i (q_i(T) - q*_i)^2)``.
+* ``f1``: RMSE of the ``n`` joint angles at the final step against the upright
+  target ``q*`` (the chain's ``upright_q``), in degrees: ``sqrt(mean_i (q_i(T) - q*_i)^2)``.
 * ``f2``: mean applied torque, N*m: the sum over joints of ``|tau|``, averaged over
   the T steps.
 * ``f3``: recovery time, s: the first time after which every joint angle stays
@@ -30,9 +31,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+from posture_gym.model import PlanarChain
 from posture_gym.replay import Trajectory
-from posture_gym.task import FallLimits
+from posture_gym.task import FallLimits, standing
 
 FALL_F1_DEG = 180.0
 
@@ -63,7 +64,7 @@ class Objectives:
 
 def evaluate(
     trajectory: Trajectory,
-    model: FourLinkModel,
+    model: PlanarChain,
     tolerance_deg: float = 5.0,
     max_velocity: float = 25.0,
 ) -> Objectives:
@@ -71,14 +72,17 @@ def evaluate(
     if not (np.isfinite(tolerance_deg) and tolerance_deg > 0):
         raise ValueError(f"tolerance_deg must be positive, got {tolerance_deg}")
     x, u, dt = np.asarray(trajectory.x), np.asarray(trajectory.u), trajectory.dt
-    if x.ndim == 2:  # one robot: (T+1, 8) and (T, 4)
+    n, d = model.n, model.state_dim
+    if x.ndim == 2:  # one robot: (T+1, 2n) and (T, n)
         x, u = x[None], u[None]
-    if x.shape[-1] != 8 or u.shape[:-1] != (x.shape[0], x.shape[1] - 1) or u.shape[-1] != 4:
-        raise ValueError(f"expected states (P, T+1, 8) and torques (P, T, 4), got {x.shape} and {u.shape}")
+    if x.ndim != 3 or x.shape[-1] != d or u.shape[:-1] != (x.shape[0], x.shape[1] - 1) or u.shape[-1] != n:
+        raise ValueError(
+            f"expected states (P, T+1, {d}) and torques (P, T, {n}), got {x.shape} and {u.shape}"
+        )
     steps = u.shape[1]
     horizon = steps * dt
     with np.errstate(all="ignore"):
-        err = np.rad2deg(x[..., :4] - UPRIGHT_STATE[:4])
+        err = np.rad2deg(x[..., :n] - model.upright_q)
         f1 = np.sqrt(np.mean(err[:, -1] ** 2, axis=-1))
         f2 = np.abs(u).sum(axis=-1).mean(axis=-1)
         within = np.all(np.abs(err) <= tolerance_deg, axis=-1)  # (P, T+1)
@@ -89,20 +93,17 @@ def evaluate(
         outside = np.maximum(np.maximum(-model.foot_heel - zmp, zmp - model.foot_toe), 0.0)
         excursion = np.where(np.isfinite(outside), outside, np.inf).max(axis=-1)
         lo, hi = model.joint_ranges[:, 0], model.joint_ranges[:, 1]
-        past = np.maximum(np.maximum(lo - x[..., :4], x[..., :4] - hi), 0.0)
+        past = np.maximum(np.maximum(lo - x[..., :n], x[..., :n] - hi), 0.0)
         range_excursion = np.rad2deg(np.where(np.isfinite(past), past, np.inf).max(axis=(-1, -2)))
-        limits = FallLimits.of(model, max_velocity)
-        comps = np.moveaxis(x, -1, 0)
-        com_x = model.com_components(comps[:4], np)[0]
-        standing = limits.standing(comps[:4], comps[4:], com_x)  # False for non-finite states
+        upright = standing(model, FallLimits.of(model, max_velocity), x)  # False for non-finite states
     diverged = ~np.all(np.isfinite(x), axis=(-1, -2))
-    fell = ~np.all(standing, axis=-1)
-    fall_time = np.where(fell, np.argmin(standing, axis=-1) * dt, np.nan)
+    fell = ~np.all(upright, axis=-1)
+    fall_time = np.where(fell, np.argmin(upright, axis=-1) * dt, np.nan)
     bad = fell | diverged | ~np.isfinite(f1) | ~np.isfinite(f2)
     f1 = np.where(bad, FALL_F1_DEG, f1)
-    f2 = np.where(bad, float(model.torque_limit.sum()), f2)
+    f2 = np.where(bad, float(model.torque_limits.sum()), f2)
     f3 = np.where(bad, horizon + (horizon - np.nan_to_num(fall_time, nan=0.0)), f3)
-    peak = np.where(np.isfinite(peak), peak, float(model.torque_limit.max()))
+    peak = np.where(np.isfinite(peak), peak, float(model.torque_limits.max()))
     excursion = np.where(np.isfinite(excursion), excursion, 1e3)
     range_excursion = np.where(np.isfinite(range_excursion), range_excursion, 360.0)
     return Objectives(f1, f2, f3, peak, excursion, range_excursion, fell | diverged, fall_time, diverged)

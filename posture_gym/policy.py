@@ -66,7 +66,8 @@ class ILQRPolicy:
     """An ILQR controller with fixed cost weights, usable like an SB3 model.
 
     Args:
-        weights: the 12 weights ``[q_angle (4), q_velocity (4), r_torque (4)]``.
+        weights: the ``3n`` weights ``[q_angle (n), q_velocity (n), r_torque (n)]`` (12 for
+            the paper's robot).
         ilqr: the solver (default: ``ILQR(FourLinkModel(), dt=0.01, horizon=500)``).
         max_iter: ILQR iterations per plan (paper: 3); ``tol`` to converge instead.
         loop: ``"closed"`` (default, feedback gains) or ``"open"`` (planned torques).
@@ -103,7 +104,6 @@ class ILQRPolicy:
         if normalize_actions and not np.all(np.isfinite(self.action_scale)):
             raise ValueError("normalize_actions needs finite torque limits")
         self.plan: Plan | None = None
-        self.last_result: ILQRResult | None = None
 
     def replan(self, obs: ArrayLike, rows: NDArray | None = None) -> None:
         """Plan from states ``obs`` (P, n) in one batched solve; with ``rows``, replace
@@ -116,7 +116,6 @@ class ILQRPolicy:
             self.plan = new
         else:
             self.plan.x[rows], self.plan.u[rows], self.plan.K[rows] = new.x, new.u, new.K
-        self.last_result = res
 
     def predict(
         self,

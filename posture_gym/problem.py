@@ -1,7 +1,8 @@
 """``PostureProblem``: the paper's multi-objective problem as a vectorised pymoo Problem.
 
-Decision variables: the 12 ILQR weights ``[q_angle (4), q_velocity (4), r_torque (4)]``
-within the paper's bounds (angles [0, 3000], velocities [0, 5], torques [0, 1e-5]);
+Decision variables: the ``3n`` ILQR weights ``[q_angle (n), q_velocity (n), r_torque (n)]``
+of an ``n``-link chain (12 for the paper's robot) within the paper's bounds (angles
+[0, 3000], velocities [0, 5], torques [0, 1e-5]);
 ``Q = Qf = diag(q)``, ``R = diag(r)``. Objectives (minimised): f1 final-angle RMSE (deg),
 f2 mean torque (N*m), f3 recovery time (s); see :mod:`posture_gym.objectives`.
 
@@ -29,22 +30,33 @@ from pymoo.core.problem import Problem
 
 from posture_gym.env import FourLinkImpulseEnv
 from posture_gym.ilqr import ILQR
-from posture_gym.model import FourLinkModel
+from posture_gym.model import PlanarChain
 from posture_gym.objectives import Objectives, evaluate
 from posture_gym.policy import LOOPS, Plan
 from posture_gym.push import PAPER_PUSH
 from posture_gym.replay import replay
+from posture_gym.task import build_model
 
-LOWER = np.zeros(12)
-UPPER = np.array([3000.0] * 4 + [5.0] * 4 + [1e-5] * 4)
+ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX = 3000.0, 5.0, 1e-5
+"""The paper's weight bounds (each weight's lower bound is 0)."""
+
+
+def weight_bounds(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Lower and upper bounds of the ``3n`` weights of an ``n``-link chain."""
+    upper = np.repeat([ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX], n)
+    return np.zeros(3 * n), upper
+
+
+LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
 
 
 class PostureProblem(Problem):
-    """Tune the 12 ILQR weights for final-angle error, mean torque and recovery time.
+    """Tune the ``3n`` ILQR weights for final-angle error, mean torque and recovery time.
 
     Args:
-        model: the robot (default Table I, distal point masses); or ``model_kwargs``.
+        model: the robot, any :class:`PlanarChain` (default the paper's
+            :class:`FourLinkModel`: Table I, distal point masses); or ``model_kwargs``.
         push: the disturbance (default: the paper's 20 N for 0.5 s at the shoulder).
         horizon: control steps N (paper: 500 of dt = 0.01 s).
         dt: time step (s); substeps: RK4 steps per dt in the replay.
@@ -61,7 +73,7 @@ class PostureProblem(Problem):
 
     def __init__(
         self,
-        model: FourLinkModel | None = None,
+        model: PlanarChain | None = None,
         push: Mapping[str, Any] | None = PAPER_PUSH,
         horizon: int = 500,
         dt: float = 0.01,
@@ -78,12 +90,11 @@ class PostureProblem(Problem):
         model_kwargs: Mapping[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
-        super().__init__(n_var=12, n_obj=3, xl=LOWER, xu=UPPER, **kwargs)
         if loop not in LOOPS:
             raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
-        if model is not None and model_kwargs:
-            raise ValueError("pass either model or model_kwargs, not both")
-        self.model = model if model is not None else FourLinkModel(**(model_kwargs or {}))
+        self.model = build_model(model, model_kwargs or {})
+        lower, upper = weight_bounds(self.model.n)
+        super().__init__(n_var=3 * self.model.n, n_obj=3, xl=lower, xu=upper, **kwargs)
         env = FourLinkImpulseEnv(model=self.model, push=push, dt=dt, substeps=substeps)
         self.x0, info = env.reset(seed=0)
         self.push = info["push"]
@@ -104,7 +115,7 @@ class PostureProblem(Problem):
         self.record_history = record_history
         self.history: list[dict[str, NDArray]] = []
         self.settings = {
-            "model": repr(self.model),
+            "model": self.model.to_dict(),
             "push": self.push,
             "horizon": self.horizon,
             "dt": self.dt,
@@ -120,14 +131,14 @@ class PostureProblem(Problem):
         }
 
     def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
-        """Solve, replay and score weight vectors (P, 12): (objectives, ILQR result, trajectory).
+        """Solve, replay and score weight vectors (P, 3n): (objectives, ILQR result, trajectory).
 
         Weights outside the bounds are clipped to them (pymoo's own operators stay
         inside), so one stray individual cannot end a long run; NaN is a ValueError.
         """
         W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
-        if W.shape[-1] != 12:
-            raise ValueError(f"weights must have shape (P, 12), got {W.shape}")
+        if W.ndim != 2 or W.shape[-1] != self.n_var:
+            raise ValueError(f"weights must have shape (P, {self.n_var}), got {W.shape}")
         W = np.clip(W, self.xl, self.xu)
         x0 = np.tile(self.x0, (len(W), 1))
         res = self.ilqr.solve(x0, W, max_iter=self.ilqr_iterations, tol=self.tol, init=self.init)

@@ -1,27 +1,26 @@
-"""The external disturbance: a horizontal push at the shoulder, sustained or instantaneous.
+"""The external disturbance: a horizontal push at the push point, sustained or instantaneous.
 
 A push is given as a dict, the way ``reset(options=...)`` and env kwargs take it:
 
 * ``{"force": 20.0, "duration": 0.5}``: a horizontal force (N, + toward the toes)
-  held for ``duration`` seconds while the joints are unactuated (the paper's push;
-  ``duration`` defaults to 0.5 s);
+  at the push point (the four-link robot's shoulder) held for ``duration`` seconds
+  while the joints are unactuated (the paper's push; ``duration`` defaults to 0.5 s);
 * ``{"impulse": 10.0}``: an instantaneous impulse (N*s), ``dq+ = dq- + M^-1 J^T p``;
 * ``None`` or ``{}``: no push.
 
 Any number may instead be a ``(low, high)`` pair, drawn uniformly with the env's
-``np_random`` at each reset (randomised pushes for RL).
+``np_random`` at each reset (randomised pushes for RL). The simulation of a push is
+:meth:`posture_gym.task.BalanceTask.after_push` (a compiled kernel).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from posture_gym.model import FourLinkModel
 
 PAPER_PUSH: dict[str, float] = {"force": 20.0, "duration": 0.5}
 """The paper's push: 20 N at the shoulder for 0.5 s under zero joint torque."""
@@ -90,56 +89,3 @@ class PushSpec:
 
         return draw(self.magnitude), draw(self.duration)
 
-
-def apply_push(
-    model: FourLinkModel,
-    x: list[Any],
-    kind: str,
-    magnitude: Any,
-    duration: Any,
-    dt: float,
-    substeps: int = 1,
-    trig: Any = math,
-    standing: Callable[[Sequence[Any]], Any] | None = None,
-) -> list[Any]:
-    """Apply a push to state components ``x`` (8 floats, or 8 arrays of one batch shape).
-
-    A force push integrates RK4 under zero torque for exactly ``duration``
-    (whole steps of ``dt / substeps`` then one shorter step), the force acting
-    throughout. Arrays of magnitudes and durations push each robot of a batch
-    differently. With ``standing`` (state components -> bool or bool array), a
-    robot that falls during the push stops there: the returned state is the first
-    fallen one, not a tumble through the rest of the push.
-    """
-    if kind == "none":
-        return list(x)
-    if kind == "impulse":
-        q = np.stack(np.broadcast_arrays(*x[:4]), axis=-1)
-        dq = np.stack(np.broadcast_arrays(*x[4:]), axis=-1)
-        p = np.stack(np.broadcast_arrays(magnitude, 0.0 * magnitude), axis=-1)
-        dq_new = model.apply_impulse(q, dq, p)
-        out = list(x[:4]) + [dq_new[..., i] for i in range(4)]
-        return [float(v) for v in out] if trig is math else out
-    zero = (0.0, 0.0, 0.0, 0.0)
-    h = dt / substeps
-    n_full = np.floor(np.asarray(duration) / h + 1e-9).astype(int)
-    rest = np.asarray(duration) - n_full * h
-    state = tuple(x)
-    scalar = trig is math
-    alive: Any = True
-    for k in range(int(np.max(n_full, initial=0)) + 1):
-        step = h if k < n_full.max() else rest  # the last, shorter step
-        if scalar:
-            if float(step) <= 1e-12:
-                break
-            state = model.rk4_components(state, zero, float(step), magnitude, trig)[0]
-            if standing is not None and not standing(state):
-                break
-        else:
-            step = np.where(k < n_full, h, np.where(k == n_full, rest, 0.0)) * alive
-            if not np.any(step > 1e-12):
-                break
-            state = model.rk4_components(state, zero, step, magnitude, trig)[0]
-            if standing is not None:
-                alive = alive & standing(state)
-    return list(state)

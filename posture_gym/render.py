@@ -1,4 +1,4 @@
-"""Stick-figure drawings of the four-link robot (the paper's Fig. 3), with matplotlib.
+"""Stick-figure drawings of any planar chain (the paper's Fig. 3), with matplotlib.
 
 :class:`StickFigure` keeps its artists and only moves them, so a frame costs a
 few milliseconds; :func:`snapshot_strip` draws poses side by side into any axes.
@@ -17,15 +17,20 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
-from posture_gym.model import FourLinkModel
+from posture_gym.model import PlanarChain
 
-LINK_COLORS = ("#1f77b4", "#2ca02c", "#d62728", "#9467bd")  # calf, thigh, torso, arm
+LINK_COLORS = ("#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
+"""Link colours from the ankle up (calf, thigh, torso, arm for the paper's robot), cycled."""
+
+
+def link_color(j: int) -> str:
+    return LINK_COLORS[j % len(LINK_COLORS)]
 PUSH_COLOR = "#ff7f0e"
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "cairo", "template", "pgf"}
 
 
-def _limits(model: FourLinkModel) -> tuple[float, float, float]:
-    reach = float(model.lengths[:3].sum())
+def _limits(model: PlanarChain) -> tuple[float, float, float]:
+    reach = float(model.lengths[: model.push_link + 1].sum())
     return reach, -0.15 * reach, 1.1 * reach
 
 
@@ -33,7 +38,7 @@ class StickFigure:
     """Renders poses to RGB arrays, or to a window in ``human`` mode."""
 
     def __init__(
-        self, model: FourLinkModel, width: int = 480, height: int = 480, human: bool = False, fps: int = 50
+        self, model: PlanarChain, width: int = 480, height: int = 480, human: bool = False, fps: int = 50
     ) -> None:
         if width < 16 or height < 16:
             raise ValueError(f"render size must be at least 16x16 pixels, got {width}x{height}")
@@ -55,9 +60,13 @@ class StickFigure:
         ax.axis("off")
         ax.axhline(0.0, color="0.6", lw=1)
         ax.plot([-model.foot_heel, model.foot_toe], [0, 0], color="k", lw=5, solid_capstyle="butt")
-        self.links = [ax.plot([], [], color=c, lw=3, solid_capstyle="round")[0] for c in LINK_COLORS]
+        self.links = [
+            ax.plot([], [], color=link_color(j), lw=3, solid_capstyle="round")[0] for j in range(model.n)
+        ]
         self.joints = ax.plot([], [], "o", color="0.2", ms=4)[0]
-        self.point_masses = ax.scatter(np.zeros(4), np.zeros(4), s=6 * model.masses, color="k", zorder=3)
+        self.point_masses = ax.scatter(
+            np.zeros(model.n), np.zeros(model.n), s=6 * model.masses, color="k", zorder=3
+        )
         self.com = ax.plot([], [], "x", color="0.3", ms=8, mew=2)[0]
         self.zmp = ax.plot([], [], "^", color=PUSH_COLOR, ms=9)[0]
         self.arrow = ax.annotate(
@@ -70,15 +79,15 @@ class StickFigure:
         pts = self.model.joint_positions(q)
         for i, line in enumerate(self.links):
             line.set_data(pts[i : i + 2, 0], pts[i : i + 2, 1])
-        self.joints.set_data(pts[:4, 0], pts[:4, 1])
+        self.joints.set_data(pts[:-1, 0], pts[:-1, 1])
         self.point_masses.set_offsets(self.model.mass_positions(q))
-        com = self.model.center_of_mass(q)
+        com = self.model.com(q)
         self.com.set_data([com[0]], [com[1]])
         self.zmp.set_data(([zmp], [0.0]) if zmp is not None and np.isfinite(zmp) else ([], []))
         visible = bool(push_force)
         self.arrow.set_visible(visible)
         if visible:
-            sx, sy = pts[3]
+            sx, sy = self.model.push_point(q)
             self.arrow.xy = (sx, sy)
             self.arrow.set_position((sx - 0.25 * self.reach * np.sign(push_force), sy))
         self.label.set_text("" if time is None else f"t = {time:5.2f} s")
@@ -113,22 +122,23 @@ class StickFigure:
 
 
 def snapshot_strip(
-    model: FourLinkModel,
+    model: PlanarChain,
     qs: ArrayLike,
     times: ArrayLike,
     ax: Axes,
     spacing: float | None = None,
     title: str | None = None,
 ) -> Any:
-    """Poses ``qs`` (T, 4) drawn side by side along x, as in the paper's Fig. 3."""
+    """Poses ``qs`` (T, n) drawn side by side along x, as in the paper's Fig. 3."""
     qs = np.asarray(qs)
     reach = _limits(model)[0]
     spacing = 0.6 * reach if spacing is None else spacing
     for k, (q, t) in enumerate(zip(qs, np.asarray(times), strict=True)):
         pts = model.joint_positions(q) + np.array([k * spacing, 0.0])
         ax.plot([k * spacing - model.foot_heel, k * spacing + model.foot_toe], [0, 0], "k", lw=3)
-        for i in range(4):  # the arm thinner, so the torso shows behind it
-            ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=LINK_COLORS[i], lw=1.2 if i == 3 else 2.2)
+        for i in range(model.n):  # links past the push point (the arm) thinner, so the torso shows
+            thin = i > model.push_link
+            ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=link_color(i), lw=1.2 if thin else 2.2)
         masses = model.mass_positions(q) + np.array([k * spacing, 0.0])
         ax.scatter(masses[:, 0], masses[:, 1], s=0.6 * model.masses, color="k", zorder=3)
         ax.text(k * spacing, -0.12 * reach, f"{t:.1f}", ha="center", fontsize=7)

@@ -3,9 +3,9 @@
 The objectives are measured on what the env would do with a controller, not on
 the ILQR's internal (possibly cheaper) discretisation: :func:`replay` integrates the
 env's equations (RK4 at the env's ``dt`` and ``substeps``, torque held over a step)
-for P robots in one batch, with the controls of a :class:`posture_gym.policy.Plan`
-(closed loop: planned torque plus feedback on the measured state, clipped).
-A test checks it against stepping ``FourLinkImpulseEnv`` itself.
+for P robots in one compiled call, with the controls of a
+:class:`posture_gym.policy.Plan` (closed loop: planned torque plus feedback on the
+measured state, clipped). A test checks it against stepping ``FourLinkImpulseEnv``.
 """
 
 from __future__ import annotations
@@ -15,14 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym.discretisation import RK4
-from posture_gym.model import FourLinkModel
+from posture_gym.kernels import integrators as ki
+from posture_gym.model import PlanarChain
 from posture_gym.policy import Plan
 
 
 @dataclass
 class Trajectory:
-    """States ``x`` (P, T+1, 8) and applied torques ``u`` (P, T, 4) at steps of ``dt``."""
+    """States ``x`` (P, T+1, 2n) and applied torques ``u`` (P, T, n) at steps of ``dt``."""
 
     x: NDArray[np.float64]
     u: NDArray[np.float64]
@@ -32,34 +32,43 @@ class Trajectory:
     def times(self) -> NDArray[np.float64]:
         return np.arange(self.x.shape[-2]) * self.dt
 
-    def accelerations(self, model: FourLinkModel) -> NDArray[np.float64]:
-        """Joint accelerations at the start of each step under its torque; (P, T, 4)."""
-        x = self.x[..., :-1, :]
+    def accelerations(self, model: PlanarChain) -> NDArray[np.float64]:
+        """Joint accelerations at the start of each step under its torque; (P, T, n)."""
+        x, n = self.x[..., :-1, :], model.n
         with np.errstate(all="ignore"):
-            return model.forward_dynamics(x[..., :4], x[..., 4:], self.u)
+            return model.forward_dynamics(x[..., :n], x[..., n:], self.u)
 
-    def zmp(self, model: FourLinkModel) -> NDArray[np.float64]:
+    def zmp(self, model: PlanarChain) -> NDArray[np.float64]:
         """Zero-moment point of each step's torque at the step's start state; (P, T)."""
-        x = self.x[..., :-1, :]
+        x, n = self.x[..., :-1, :], model.n
         with np.errstate(all="ignore"):
-            return model.zmp(x[..., :4], x[..., 4:], self.accelerations(model))
+            return model.zmp(x[..., :n], x[..., n:], self.accelerations(model))
 
 
 def replay(
-    model: FourLinkModel, plan: Plan, x0: NDArray[np.float64], steps: int, dt: float = 0.01, substeps: int = 1
+    model: PlanarChain, plan: Plan, x0: NDArray[np.float64], steps: int, dt: float = 0.01, substeps: int = 1
 ) -> Trajectory:
-    """Simulate ``steps`` env steps of every robot under ``plan`` from states ``x0`` (P, 8)."""
+    """Simulate ``steps`` env steps of every robot under ``plan`` from states ``x0`` (P, 2n)."""
+    d = model.state_dim
     x0 = np.atleast_2d(np.asarray(x0, dtype=np.float64))
-    if x0.shape != (len(plan.x), 8):
-        raise ValueError(f"x0 must have shape ({len(plan.x)}, 8) to match the plan, got {x0.shape}")
-    integrator = RK4(model, dt / substeps)
-    X = np.empty((len(x0), steps + 1, 8))
-    U = np.empty((len(x0), steps, 4))
-    X[:, 0] = x = x0
-    with np.errstate(all="ignore"):
-        for k in range(steps):
-            U[:, k] = u = plan.torque(k, x)
-            for _ in range(substeps):
-                x = integrator.step(x, u)
-            X[:, k + 1] = x
+    if x0.shape != (len(plan.x), d):
+        raise ValueError(f"x0 must have shape ({len(plan.x)}, {d}) to match the plan, got {x0.shape}")
+    P = len(x0)
+    X, U = np.empty((P, steps + 1, d)), np.empty((P, steps, model.n))
+    # every robot is hundreds of steps of work: threads pay from two robots on
+    kernel = ki.tracking_rollout_parallel if P > 1 else ki.tracking_rollout_serial
+    kernel(
+        model.data,
+        np.ascontiguousarray(x0),
+        np.ascontiguousarray(plan.x, dtype=np.float64),
+        np.ascontiguousarray(plan.u, dtype=np.float64),
+        np.ascontiguousarray(plan.K, dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(plan.limits[0], (model.n,)), dtype=np.float64),
+        np.ascontiguousarray(np.broadcast_to(plan.limits[1], (model.n,)), dtype=np.float64),
+        plan.loop == "closed",
+        dt / substeps,
+        int(substeps),
+        X,
+        U,
+    )
     return Trajectory(X, U, dt)

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from posture_gym.env import FourLinkImpulseEnv
-from posture_gym.model import FourLinkModel
+from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.objectives import Objectives, evaluate
 from posture_gym.push import PAPER_PUSH
 from posture_gym.replay import Trajectory
@@ -33,19 +33,21 @@ longer and shorter, weaker and stronger, and instantaneous impulses."""
 def run_episode(
     controller: Any,
     push: Mapping[str, Any] | None = PAPER_PUSH,
-    model: FourLinkModel | None = None,
+    model: PlanarChain | None = None,
     steps: int = 500,
     seed: int = 0,
+    dt: float = 0.01,
 ) -> tuple[Trajectory, float, bool]:
-    """One episode; returns the trajectory (1, steps+1, 8), the return and whether it fell.
+    """One episode; returns the trajectory (1, steps+1, 2n), the return and whether it fell.
 
     After a fall the last state is held with zero torque, so every trajectory has the
     full length and the fall shows in the objectives' ``fell`` flag.
     """
-    env = FourLinkImpulseEnv(model=model, push=push)
+    env = FourLinkImpulseEnv(model=model, push=push, dt=dt)
+    n = env.model.n
     obs, _ = env.reset(seed=seed)
-    xs = np.empty((steps + 1, 8))
-    us = np.zeros((steps, 4))
+    xs = np.empty((steps + 1, 2 * n))
+    us = np.zeros((steps, n))
     xs[0] = obs
     state, start, total, fell, k = None, True, 0.0, False, 0
     while k < steps:
@@ -53,7 +55,7 @@ def run_episode(
             obs, state=state, episode_start=np.array([start]), deterministic=True
         )
         start = False
-        obs, reward, terminated, _, info = env.step(np.asarray(action, dtype=np.float32).reshape(4))
+        obs, reward, terminated, _, info = env.step(np.asarray(action, dtype=np.float32).reshape(n))
         total += reward
         us[k] = info["torque"]
         xs[k + 1] = obs
@@ -68,12 +70,13 @@ def run_episode(
 def score(
     controller: Any,
     pushes: Sequence[Mapping[str, Any] | None],
-    model: FourLinkModel | None = None,
+    model: PlanarChain | None = None,
     steps: int = 500,
     tolerance_deg: float = 5.0,
+    dt: float = 0.01,
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
     """Objectives of ``controller`` on each push (P,), their trajectories and returns."""
-    runs = [run_episode(controller, push, model, steps) for push in pushes]
+    runs = [run_episode(controller, push, model, steps, dt=dt) for push in pushes]
     traj = Trajectory(
         np.concatenate([r[0].x for r in runs]), np.concatenate([r[0].u for r in runs]), runs[0][0].dt
     )

@@ -1,24 +1,27 @@
-"""The balance task shared by the single and the vector env: settings, reward, fall test, spaces.
+"""The balance task shared by the single and the vector env: settings, reward, falls, spaces.
 
-The functions work on state components, so the same lines serve one robot
-(Python floats, ``math``) and thousands (numpy arrays).
+:class:`BalanceTask` validates everything once and steps a batch of robots (one for
+the single env) through the compiled kernels of :mod:`posture_gym.kernels.task`, so
+both envs push, step, reward and terminate with the same code.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+from posture_gym.kernels import task as kt
+from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
+from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.push import PushSpec
 
-TARGET_Q = tuple(float(v) for v in UPRIGHT_STATE[:4])
+Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -61,26 +64,6 @@ class RewardWeights:
         return weights
 
 
-def step_reward(
-    q: Sequence[Any],
-    dq: Sequence[Any],
-    tau_fraction: Sequence[Any],
-    w: RewardWeights,
-    exp: Any,
-    standing: Any = True,
-) -> Any:
-    """The reward of :class:`RewardWeights` on components (``exp`` is ``math.exp`` or ``np.exp``);
-    the alive part only where ``standing`` (a bool, or an array of them)."""
-    e0, e1, e2, e3 = q[0] - TARGET_Q[0], q[1] - TARGET_Q[1], q[2] - TARGET_Q[2], q[3] - TARGET_Q[3]
-    angle = e0 * e0 + e1 * e1 + e2 * e2 + e3 * e3
-    speed = dq[0] * dq[0] + dq[1] * dq[1] + dq[2] * dq[2] + dq[3] * dq[3]
-    u0, u1, u2, u3 = tau_fraction
-    effort = u0 * u0 + u1 * u1 + u2 * u2 + u3 * u3
-    return w.alive * standing + (1.0 - w.alive) * exp(
-        -(w.angle * angle + w.velocity * speed + w.torque * effort)
-    )
-
-
 JOINT_MARGIN_DEG = 10.0
 """How far past its range a joint may go before it counts as a fall. The ranges are a
 reading of the paper's garbled table; an aggressive controller overshoots the knee's
@@ -88,92 +71,99 @@ reading of the paper's garbled table; an aggressive controller overshoots the kn
 excursions are reported (``range_excursion_deg``), not counted as falls."""
 
 
+def build_model(model: PlanarChain | None, model_kwargs: Mapping[str, Any]) -> PlanarChain:
+    """The robot of an env or problem: ``model``, or one built from keyword arguments.
+
+    Keyword arguments build the paper's :class:`FourLinkModel` with those changes, or a
+    :class:`PlanarChain` when they describe another chain (masses of another length,
+    ``push_link`` or ``upright_q``).
+    """
+    if model is not None and model_kwargs:
+        raise ValueError(f"pass either model= or model keyword arguments, not both: {sorted(model_kwargs)}")
+    if model is not None:
+        if not isinstance(model, PlanarChain):
+            raise ValueError(f"model must be a PlanarChain (or FourLinkModel), got {type(model).__name__}")
+        return model
+    kwargs = dict(model_kwargs)
+    generic = {"push_link", "upright_q"} & set(kwargs) or np.size(kwargs.get("masses", 4)) not in (1, 4)
+    return PlanarChain(**kwargs) if generic else FourLinkModel(**kwargs)
+
+
 @dataclass(frozen=True)
 class FallLimits:
-    """What standing means, as Python floats for the per-step check.
-
-    Standing: every joint inside the model's ``joint_ranges`` widened by
+    """What standing means: every joint inside the model's ``joint_ranges`` widened by
     ``joint_margin_deg``, the centre of mass over the foot ``[-foot_heel, foot_toe]``
-    and no joint faster than ``max_velocity``.
-    """
+    and no joint faster than ``max_velocity`` (rad/s)."""
 
+    low: Array
+    high: Array
     heel: float
     toe: float
-    low: tuple[float, float, float, float]
-    high: tuple[float, float, float, float]
     max_velocity: float
 
     @classmethod
     def of(
-        cls, model: FourLinkModel, max_velocity: float, joint_margin_deg: float = JOINT_MARGIN_DEG
+        cls, model: PlanarChain, max_velocity: float, joint_margin_deg: float = JOINT_MARGIN_DEG
     ) -> FallLimits:
         if not (math.isfinite(max_velocity) and max_velocity > 0):
             raise ValueError(f"max_velocity must be positive and finite, got {max_velocity}")
         if not (math.isfinite(joint_margin_deg) and joint_margin_deg >= 0):
             raise ValueError(f"joint_margin_deg must be finite and >= 0, got {joint_margin_deg}")
         margin = math.radians(joint_margin_deg)
-        low = tuple(float(v) - margin for v in model.joint_ranges[:, 0])
-        high = tuple(float(v) + margin for v in model.joint_ranges[:, 1])
-        return cls(model.foot_heel, model.foot_toe, low, high, float(max_velocity))  # type: ignore[arg-type]
-
-    def standing(self, q: Sequence[Any], dq: Sequence[Any], com_x: Any) -> Any:
-        """True while standing (False for any NaN); floats give a bool, arrays an array."""
-        lo, hi, v = self.low, self.high, self.max_velocity
-        return (
-            (com_x >= -self.heel)
-            & (com_x <= self.toe)
-            & (q[0] >= lo[0])
-            & (q[0] <= hi[0])
-            & (q[1] >= lo[1])
-            & (q[1] <= hi[1])
-            & (q[2] >= lo[2])
-            & (q[2] <= hi[2])
-            & (q[3] >= lo[3])
-            & (q[3] <= hi[3])
-            & (dq[0] >= -v)
-            & (dq[0] <= v)
-            & (dq[1] >= -v)
-            & (dq[1] <= v)
-            & (dq[2] >= -v)
-            & (dq[2] <= v)
-            & (dq[3] >= -v)
-            & (dq[3] <= v)
+        return cls(
+            model.joint_ranges[:, 0] - margin,
+            model.joint_ranges[:, 1] + margin,
+            model.foot_heel,
+            model.foot_toe,
+            float(max_velocity),
         )
 
 
-def observation_bounds(model: FourLinkModel, max_velocity: float) -> tuple[NDArray, NDArray]:
+def task_data(
+    model: PlanarChain,
+    limits: FallLimits,
+    reward: RewardWeights | None = None,
+    terminate_on_zmp: bool = False,
+) -> kt.TaskData:
+    """The constants the task kernels read."""
+    reward = RewardWeights() if reward is None else reward
+    return kt.TaskData(
+        np.ascontiguousarray(limits.low),
+        np.ascontiguousarray(limits.high),
+        limits.heel,
+        limits.toe,
+        limits.max_velocity,
+        np.ascontiguousarray(model.upright_q),
+        np.ascontiguousarray(model.torque_limits),
+        reward.angle,
+        reward.velocity,
+        reward.torque,
+        reward.alive,
+        bool(terminate_on_zmp),
+    )
+
+
+def standing(model: PlanarChain, limits: FallLimits, x: ArrayLike) -> NDArray[np.bool_]:
+    """Whether each state ``(..., 2n)`` is standing under ``limits`` (False for NaN)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 0 or x.shape[-1] != model.state_dim:
+        raise ValueError(f"states must have shape (..., {model.state_dim}), got {x.shape}")
+    flat = np.ascontiguousarray(x.reshape(-1, model.state_dim))
+    out = np.empty(len(flat), dtype=np.bool_)
+    kt.standing_batch(model.data, task_data(model, limits), flat, out)
+    return out.reshape(x.shape[:-1])
+
+
+def observation_bounds(model: PlanarChain, max_velocity: float) -> tuple[Array, Array]:
     """Box bounds: joint ranges widened by 1 rad, velocities to twice ``max_velocity``.
 
     An episode ends when a joint leaves its range (plus the fall margin) or a velocity
     exceeds ``max_velocity``, so every observation returned lies inside these bounds.
     """
-    low = np.concatenate([model.joint_ranges[:, 0] - 1.0, np.full(4, -2.0 * max_velocity)])
-    high = np.concatenate([model.joint_ranges[:, 1] + 1.0, np.full(4, 2.0 * max_velocity)])
+    n = model.n
+    low = np.concatenate([model.joint_ranges[:, 0] - 1.0, np.full(n, -2.0 * max_velocity)])
+    high = np.concatenate([model.joint_ranges[:, 1] + 1.0, np.full(n, 2.0 * max_velocity)])
     return low, high
-
-
-def action_to_torque(action: Any, bound: float, scale: Sequence[float], batch: int | None = None) -> Any:
-    """Validate an action and turn it into torques (N*m).
-
-    ``bound`` is the admissible absolute value (1 for normalised actions), ``scale``
-    the per-joint factor to N*m. One robot: returns 4 floats. A batch: ``(batch, 4)``.
-    Raises ``ValueError`` for a wrong shape, NaN, inf or a value out of range.
-    """
-    tol = bound * 1e-6
-    arr = np.asarray(action, dtype=np.float64)
-    if batch is None:
-        if arr.shape != (4,):
-            raise ValueError(f"action must have shape (4,), got {arr.shape}")
-        a0, a1, a2, a3 = arr.tolist()
-        lo, hi = -bound - tol, bound + tol
-        if not (lo <= a0 <= hi and lo <= a1 <= hi and lo <= a2 <= hi and lo <= a3 <= hi):
-            _raise_bad(arr, bound)
-        return [a0 * scale[0], a1 * scale[1], a2 * scale[2], a3 * scale[3]]
-    if arr.shape != (batch, 4):
-        raise ValueError(f"actions must have shape ({batch}, 4), got {arr.shape}")
-    if not np.all(np.abs(arr) <= bound + tol):  # False for NaN too
-        _raise_bad(arr, bound)
-    return arr * np.asarray(scale)
 
 
 def _raise_bad(arr: NDArray, bound: float) -> None:
@@ -188,7 +178,7 @@ def _raise_bad(arr: NDArray, bound: float) -> None:
 class BalanceTask:
     """Everything both envs need besides their state: validated once, at construction."""
 
-    model: FourLinkModel
+    model: PlanarChain
     push: PushSpec
     dt: float
     substeps: int
@@ -196,11 +186,12 @@ class BalanceTask:
     limits: FallLimits
     normalize_actions: bool
     terminate_on_zmp: bool
+    data: kt.TaskData
 
     @classmethod
     def build(
         cls,
-        model: FourLinkModel | None,
+        model: PlanarChain | None,
         model_kwargs: Mapping[str, Any],
         push: Mapping[str, Any] | PushSpec | None,
         dt: float,
@@ -210,51 +201,118 @@ class BalanceTask:
         max_velocity: float,
         terminate_on_zmp: bool,
     ) -> BalanceTask:
-        if model is not None and model_kwargs:
-            raise ValueError(
-                f"pass either model= or model keyword arguments, not both: {sorted(model_kwargs)}"
-            )
-        model = model if model is not None else FourLinkModel(**model_kwargs)
+        model = build_model(model, model_kwargs)
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
         if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if not normalize_actions and np.ptp(model.torque_limit) > 0:
+        if not normalize_actions and np.ptp(model.torque_limits) > 0:
             raise ValueError("normalize_actions=False needs one torque limit for all joints")
+        for name, flag in (("normalize_actions", normalize_actions), ("terminate_on_zmp", terminate_on_zmp)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, got {flag!r}")
+        limits = FallLimits.of(model, max_velocity)
+        weights = RewardWeights.parse(reward_weights)
         return cls(
             model,
             PushSpec.parse(push),
             float(dt),
             int(substeps),
-            RewardWeights.parse(reward_weights),
-            FallLimits.of(model, max_velocity),
+            weights,
+            limits,
             bool(normalize_actions),
             bool(terminate_on_zmp),
+            task_data(model, limits, weights, bool(terminate_on_zmp)),
         )
 
+    # ---------------------------------------------------------------- spaces
     @property
     def action_bound(self) -> float:
         """Largest admissible |action|: 1 when normalised, else the torque limit."""
-        return 1.0 if self.normalize_actions else float(self.model.torque_limit.max())
-
-    @property
-    def action_scale(self) -> tuple[float, ...]:
-        """Per-joint factor from action to N*m."""
-        limit = self.model.torque_limit
-        return tuple(float(v) for v in (limit if self.normalize_actions else np.ones(4)))
+        return 1.0 if self.normalize_actions else float(self.model.torque_limits.max())
 
     def action_space(self) -> spaces.Box:
-        high = (np.ones(4) if self.normalize_actions else self.model.torque_limit).astype(np.float32)
+        limits = self.model.torque_limits
+        high = (np.ones(self.model.n) if self.normalize_actions else limits).astype(np.float32)
         return spaces.Box(-high, high, dtype=np.float32)
 
     def observation_space(self) -> spaces.Box:
         low, high = observation_bounds(self.model, self.limits.max_velocity)
         return spaces.Box(low, high, dtype=np.float64)
 
-    def is_standing(self, state: Sequence[Any], trig: Any = math) -> Any:
-        """:meth:`FallLimits.standing` of 8 state components (floats or arrays)."""
-        com_x = self.model.com_components(state[:4], trig)[0]
-        return self.limits.standing(state[:4], state[4:], com_x)
+    def torques(self, action: ArrayLike, batch: int | None = None) -> Array:
+        """Validate an action (``(n,)``, or ``(batch, n)``) and turn it into torques (N*m)
+        of shape ``(1, n)`` or ``(batch, n)``.
 
-    def zmp_on_foot(self, zmp: Any) -> Any:
+        Raises ``ValueError`` for a wrong shape, NaN, inf or a value out of range.
+        """
+        n, bound = self.model.n, self.action_bound
+        arr = np.asarray(action, dtype=np.float64)
+        expected = (n,) if batch is None else (batch, n)
+        if arr.shape != expected:
+            what = "action" if batch is None else "actions"
+            raise ValueError(f"{what} must have shape {expected}, got {arr.shape}")
+        if not np.abs(arr).max() <= bound * (1.0 + 1e-6):  # False for NaN too
+            _raise_bad(arr, bound)
+        arr = arr.reshape(-1, n)
+        return arr * self.model.torque_limits if self.normalize_actions else arr.copy()
+
+    # --------------------------------------------------------------- dynamics
+    def step(
+        self, x: Array, tau: Array, fell_before: NDArray[np.bool_]
+    ) -> tuple[Array, Array, NDArray[np.bool_], Array, Array]:
+        """One env step of robots ``x`` (B, 2n) under torques ``tau`` (B, n).
+
+        Returns the new states, rewards, terminations (a fall; one already during the
+        push in ``fell_before``; with ``terminate_on_zmp`` the ZMP off the foot), the
+        ZMP of the step's torque at its start state and the centres of mass (B, 2).
+        """
+        B = len(x)
+        out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
+        terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
+        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else kt.env_step_serial
+        kernel(
+            self.model.data,
+            self.data,
+            x,
+            tau,
+            fell_before,
+            self.dt / self.substeps,
+            self.substeps,
+            out,
+            reward,
+            terminated,
+            zmp,
+            com,
+        )
+        return out, reward, terminated, zmp, com
+
+    def after_push(
+        self, x0: Array, kind: str, magnitude: ArrayLike, duration: ArrayLike
+    ) -> tuple[Array, NDArray[np.bool_]]:
+        """States just after a push of each robot ``x0`` (B, 2n) and whether it fell.
+
+        A force push is integrated under zero torque for exactly ``duration`` and stops
+        at the first fallen state (the env's episode then ends at its first step).
+        """
+        B = len(x0)
+        mag = np.ascontiguousarray(np.broadcast_to(np.asarray(magnitude, dtype=np.float64), (B,)))
+        dur = np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=np.float64), (B,)))
+        out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
+        kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
+        kt.push_batch(
+            self.model.data,
+            self.data,
+            np.ascontiguousarray(x0, dtype=np.float64),
+            kinds[kind],
+            mag,
+            dur,
+            self.dt / self.substeps,
+            True,
+            out,
+            fell,
+        )
+        return out, fell
+
+    def zmp_on_foot(self, zmp: ArrayLike) -> Any:
         return (zmp >= -self.model.foot_heel) & (zmp <= self.model.foot_toe)

@@ -1,9 +1,10 @@
-"""A native vector env: N robots stepped by one numpy call, for RL at scale.
+"""A native vector env: N robots stepped by one compiled kernel call, for RL at scale.
 
 ``gym.make_vec("FourLinkImpulse-v0", num_envs=N, vectorization_mode="vector_entry_point")``
-builds it. Same physics, spaces, reward and episode end as
-:class:`posture_gym.env.FourLinkImpulseEnv`, one array per state component, so
-stepping 4096 robots costs about as many numpy calls as stepping one.
+builds it. Same physics, spaces, reward, push and episode end as
+:class:`posture_gym.env.FourLinkImpulseEnv`: both call
+:meth:`posture_gym.task.BalanceTask.step` and :meth:`~posture_gym.task.BalanceTask.after_push`,
+the single env with a batch of one.
 """
 
 from __future__ import annotations
@@ -17,14 +18,14 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from posture_gym.env import check_options, initial_state
-from posture_gym.model import FourLinkModel
-from posture_gym.push import PAPER_PUSH, PushSpec, apply_push
+from posture_gym.model import PlanarChain
+from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.render import StickFigure
-from posture_gym.task import BalanceTask, RewardWeights, action_to_torque, step_reward
+from posture_gym.task import BalanceTask, RewardWeights
 
 
 class FourLinkImpulseVectorEnv(VectorEnv):
-    """``num_envs`` four-link robots in one batch (see :class:`FourLinkImpulseEnv`).
+    """``num_envs`` robots in one batch (see :class:`FourLinkImpulseEnv`).
 
     Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after an
     episode ends resets that robot (its action is ignored, reward 0, not done).
@@ -35,10 +36,11 @@ class FourLinkImpulseVectorEnv(VectorEnv):
     ``push_batch`` and drawn in order, so an autoreset costs no extra simulation
     on most steps while every start state stays an exact simulation of its
     sampled push. ``reset(options=...)`` takes the single env's options; an
-    ``initial_state`` may be ``(8,)`` or ``(num_envs, 8)``.
+    ``initial_state`` may be ``(2n,)`` or ``(num_envs, 2n)``.
 
     Infos are arrays over the batch: ``time``, ``com`` ``(N, 2)``, ``zmp``,
-    ``torque`` ``(N, 4)``, each with its ``_key`` mask.
+    ``torque`` ``(N, n)`` and ``fell_during_push`` (of each robot's current
+    episode), each with its ``_key`` mask.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -48,7 +50,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         num_envs: int = 1,
         max_episode_steps: int = 500,
         render_mode: str | None = None,
-        model: FourLinkModel | None = None,
+        model: PlanarChain | None = None,
         push: Mapping[str, Any] | None = PAPER_PUSH,
         dt: float = 0.01,
         substeps: int = 1,
@@ -94,46 +96,43 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
         self.push_batch = int(push_batch)
         self._renderer: StickFigure | None = None
-        n = self.num_envs
-        self._x = np.zeros((8, n))
+        n, d = self.num_envs, self.model.state_dim
+        self._x = np.zeros((n, d))
         self._steps = np.zeros(n, dtype=np.int64)
         self._prev_done = np.zeros(n, dtype=bool)
         self._fell_during_push = np.zeros(n, dtype=bool)
         self._zmp = np.zeros(n)
         self._reset_called = False
-        self._pool: tuple[NDArray, NDArray] | None = None  # (states (8, K), fell (K,))
+        self._pool: tuple[NDArray, NDArray] | None = None  # (states (K, 2n), fell (K,))
         self._pool_pos = 0
 
     # ----------------------------------------------------------- push states
     def _simulate(self, spec: PushSpec, x0: NDArray, size: int) -> tuple[NDArray, NDArray]:
         magnitude, duration = spec.sample(self.np_random, size)
-        x0 = np.broadcast_to(x0.reshape(8, -1), (8, size))
-        state = np.array(
-            apply_push(self.model, list(x0), spec.kind, magnitude, duration, self.dt, self.task.substeps, np)
-        )
-        com_x = self.model.com_components(state[:4], np)[0]
-        return state, ~self.task.limits.standing(state[:4], state[4:], com_x)
+        x0 = np.broadcast_to(x0.reshape(-1, self.model.state_dim), (size, self.model.state_dim))
+        return self.task.after_push(x0, spec.kind, magnitude, duration)
 
     def _draw_starts(self, size: int) -> tuple[NDArray, NDArray]:
         """``size`` post-push start states for autoresets under the env's own push."""
         push = self.task.push
+        start = initial_state({}, self.model)
         if not (isinstance(push.magnitude, tuple) or isinstance(push.duration, tuple)):
             if self._pool is None:
-                self._pool = self._simulate(push, initial_state({}), 1)
+                self._pool = self._simulate(push, start, 1)
             state, fell = self._pool
-            return np.repeat(state, size, axis=1), np.repeat(fell, size)
+            return np.repeat(state, size, axis=0), np.repeat(fell, size)
         out_x, out_f = [], []
         while size > 0:
-            if self._pool is None or self._pool_pos >= self._pool[0].shape[1]:
-                self._pool = self._simulate(push, initial_state({}), max(self.push_batch, size))
+            if self._pool is None or self._pool_pos >= len(self._pool[0]):
+                self._pool = self._simulate(push, start, max(self.push_batch, size))
                 self._pool_pos = 0
-            take = min(size, self._pool[0].shape[1] - self._pool_pos)
+            take = min(size, len(self._pool[0]) - self._pool_pos)
             sl = slice(self._pool_pos, self._pool_pos + take)
-            out_x.append(self._pool[0][:, sl])
+            out_x.append(self._pool[0][sl])
             out_f.append(self._pool[1][sl])
             self._pool_pos += take
             size -= take
-        return np.concatenate(out_x, axis=1), np.concatenate(out_f)
+        return np.concatenate(out_x), np.concatenate(out_f)
 
     # --------------------------------------------------------------- gym API
     def reset(
@@ -141,29 +140,26 @@ class FourLinkImpulseVectorEnv(VectorEnv):
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         super().reset(seed=seed)
         options = check_options(options)
-        n = self.num_envs
+        n, d = self.num_envs, self.model.state_dim
         self._pool, self._pool_pos = None, 0
         if options:
-            x0 = np.array(options.get("initial_state", initial_state({})), dtype=np.float64)
-            if x0.shape == (8,):
-                x0 = initial_state({"initial_state": x0})[:, None]
-            elif x0.shape == (n, 8) and np.all(np.isfinite(x0)):
-                x0 = x0.T
-            else:
+            x0 = np.array(options.get("initial_state", self.model.upright_state), dtype=np.float64)
+            if x0.shape == (d,):
+                x0 = initial_state({"initial_state": x0}, self.model)[None]
+            elif not (x0.shape == (n, d) and np.all(np.isfinite(x0))):
                 raise ValueError(
-                    f"initial_state must be (8,) or ({n}, 8) finite numbers, got shape {x0.shape}"
+                    f"initial_state must be ({d},) or ({n}, {d}) finite numbers, got shape {x0.shape}"
                 )
             spec = PushSpec.parse(options["push"]) if "push" in options else self.task.push
             self._x, self._fell_during_push = self._simulate(spec, x0, n)
         else:
             self._x, self._fell_during_push = self._draw_starts(n)
-        self._x = np.ascontiguousarray(self._x)
         self._steps[:] = 0
         self._prev_done[:] = False
         self._zmp[:] = 0.0
         self._reset_called = True
-        com = np.stack(self.model.com_components(self._x[:4], np), axis=-1)
-        return self._x.T.copy(), self._infos(np.zeros((n, 4)), com)
+        com = self.model.com(self._x[:, : self.model.n])
+        return self._x.copy(), self._infos(np.zeros((n, self.model.n)), com)
 
     def step(
         self, actions: NDArray[np.float32]
@@ -172,32 +168,20 @@ class FourLinkImpulseVectorEnv(VectorEnv):
     ]:
         if not self._reset_called:
             raise RuntimeError("call reset() before step()")
-        task, model, x = self.task, self.model, self._x
-        tau = action_to_torque(actions, task.action_bound, task.action_scale, self.num_envs)
-        taus = tuple(tau.T)
-        h = task.dt / task.substeps
-        new, self._zmp = model.rk4_components(tuple(x), taus, h, None, np)
-        for _ in range(task.substeps - 1):
-            new = model.rk4_components(new, taus, h, None, np)[0]
-        q, dq = new[:4], new[4:]
-        com = np.stack(model.com_components(q, np), axis=-1)
-        terminated = ~task.limits.standing(q, dq, com[:, 0]) | self._fell_during_push
-        if task.terminate_on_zmp:
-            terminated |= ~task.zmp_on_foot(self._zmp)
-        frac = tuple((tau / model.torque_limit).T)
-        reward = step_reward(q, dq, frac, task.reward_weights, np.exp, ~terminated)
-        self._x = np.array(new)
+        task = self.task
+        tau = task.torques(actions, self.num_envs)
+        self._x, reward, terminated, self._zmp, com = task.step(self._x, tau, self._fell_during_push)
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
 
         same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
         done = (terminated | truncated) if same_step else self._prev_done
-        final_obs = self._x.T[done].copy()
+        final_obs = self._x[done]
         if done.any():
-            self._x[:, done], self._fell_during_push[done] = self._draw_starts(int(done.sum()))
+            self._x[done], self._fell_during_push[done] = self._draw_starts(int(done.sum()))
             self._steps[done] = 0
             self._zmp[done] = 0.0
-            com[done] = np.stack(model.com_components(self._x[:4, done], np), axis=-1)
+            com[done] = self.model.com(self._x[done, : self.model.n])
             if not same_step:  # this step was the reset: its action is ignored
                 reward[done] = 0.0
                 terminated[done] = False
@@ -206,10 +190,10 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         self._prev_done = terminated | truncated
         infos = self._infos(tau, com)
         if same_step:
-            infos["final_obs"] = np.zeros((self.num_envs, 8))
+            infos["final_obs"] = np.zeros_like(self._x)
             infos["final_obs"][done] = final_obs
             infos["_final_obs"] = done.copy()
-        return self._x.T.copy(), reward, terminated, truncated, infos
+        return self._x.copy(), reward, terminated, truncated, infos
 
     def _infos(self, tau: NDArray, com: NDArray) -> dict[str, Any]:
         mask = np.ones(self.num_envs, dtype=bool)
@@ -217,7 +201,8 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             "time": self._steps * self.dt,
             "com": com,
             "zmp": self._zmp.copy(),
-            "torque": tau.copy(),
+            "torque": tau,
+            "fell_during_push": self._fell_during_push.copy(),
         }
         for key in list(info):
             info[f"_{key}"] = mask.copy()
@@ -231,7 +216,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             self._renderer = StickFigure(self.model, *self.render_size)
         t = self._steps * self.dt
         return tuple(
-            self._renderer.rgb(self._x[:4, i], float(t[i]), 0.0, float(self._zmp[i]))
+            self._renderer.rgb(self._x[i, : self.model.n], float(t[i]), 0.0, float(self._zmp[i]))
             for i in range(self.num_envs)
         )
 

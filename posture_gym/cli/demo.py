@@ -15,26 +15,26 @@ import numpy as np
 import posture_gym  # noqa: F401  (registers the env)
 from posture_gym.cli.common import output_dir, positive
 from posture_gym.figures import new_figure
-from posture_gym.model import FourLinkModel
+from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.render import StickFigure, save_gif, snapshot_strip
 
 
 def push_response(
-    model: FourLinkModel, force: float, duration: float, seconds: float, torque: str, dt: float = 0.01
+    model: PlanarChain, force: float, duration: float, seconds: float, torque: str, dt: float = 0.01
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """States during the push and the response after it; returns (times, states, push force)."""
-    x = model.upright_state
+    x, n = model.upright_state, model.n
     times, states, forces = [0.0], [x], [force]
-    for k in range(round(duration / dt)):
-        x = model.rk4_step(x, np.zeros(4), dt, push_force=force)
+    for k in range(round(duration / dt)):  # the frames of the push, one env step apart
+        x = model.rk4_step(x, np.zeros(n), dt, external_force=(force, 0.0))
         times.append((k + 1) * dt)
         states.append(x)
         forces.append(force)
     env = gym.make("FourLinkImpulse-v0", model=model, dt=dt, push={"force": force, "duration": duration})
     obs, _ = env.reset(seed=0)
-    limit = model.torque_limit
+    limit = model.torque_limits
     for k in range(round(seconds / dt)):
-        tau = model.gravity_torque(obs[:4]) if torque == "gravity" else np.zeros(4)
+        tau = model.gravity_torque(obs[:n]) if torque == "gravity" else np.zeros(n)
         obs, _, terminated, truncated, _ = env.step(np.clip(tau / limit, -1, 1).astype(np.float32))
         times.append(duration + (k + 1) * dt)
         states.append(obs)
@@ -51,20 +51,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
     fig = new_figure(12, 2.6 * len(modes))
     renderer = StickFigure(model, 320, 320)
     for row, mode in enumerate(modes):
-        t, x, f = push_response(model, args.force, args.duration, args.seconds, mode)
-        every = max(1, round(args.snapshot_every / 0.01))
+        t, x, f = push_response(model, args.force, args.duration, args.seconds, mode, args.dt)
+        every = max(1, round(args.snapshot_every / args.dt))
         pick = np.arange(0, len(t), every)
         ax = fig.add_subplot(len(modes), 1, row + 1)
         label = "zero torque" if mode == "zero" else "gravity-compensating torque"
         snapshot_strip(
             model,
-            x[pick, :4],
+            x[pick, : model.n],
             t[pick],
             ax,
             title=f"{args.force:g} N push for {args.duration:g} s, then {label} (t in s)",
         )
-        stride = max(1, round(1.0 / (args.fps * 0.01)))
-        frames = [renderer.rgb(x[k, :4], t[k], f[k]) for k in range(0, len(t), stride)]
+        stride = max(1, round(1.0 / (args.fps * args.dt)))
+        frames = [renderer.rgb(x[k, : model.n], t[k], f[k]) for k in range(0, len(t), stride)]
         gif = save_gif(frames, out / f"demo_{mode}_torque.gif", args.fps)
         print(f"wrote {gif} ({len(frames)} frames; fell after {t[-1] - args.duration:.2f} s of {label})")
     fig.tight_layout()
@@ -86,6 +86,7 @@ def add_parser(sub: Any) -> None:
         default=2.0,
         help="response time shown after the push, s (stops at a fall)",
     )
+    demo.add_argument("--dt", type=positive(float, "--dt"), default=0.01, help="time step, s")
     demo.add_argument("--snapshot-every", type=positive(float, "--snapshot-every"), default=0.1)
     demo.add_argument("--fps", type=positive(float, "--fps"), default=25.0)
     demo.set_defaults(run=cmd_demo)

@@ -131,7 +131,7 @@ def problem_from_args(args: argparse.Namespace, **overrides: Any) -> PostureProb
 def reference_point(problem: PostureProblem) -> np.ndarray:
     """The fall penalties bound every objective: a common hypervolume reference."""
     horizon = problem.horizon * problem.dt
-    return np.array([180.0, float(problem.model.torque_limit.sum()), 2.0 * horizon])
+    return np.array([180.0, float(problem.model.torque_limits.sum()), 2.0 * horizon])
 
 
 def optimise(problem: PostureProblem, args: argparse.Namespace, out: Path) -> Algorithm:
@@ -384,6 +384,7 @@ def write_figures(
         zmp={label: zmp[k] for k, label in enumerate(labels)},
         foot=(problem.model.foot_heel, problem.model.foot_toe),
         dpi=dpi,
+        target_q=problem.model.upright_q,
     )
     fig.savefig(out / "trajectories.png")
     written += [out / "fig2_front.png", out / "fig3_snapshots.png", out / "trajectories.png"]
@@ -394,7 +395,7 @@ def write_figures(
         for k, label in enumerate(labels):
             name = label.lower().replace(" ", "_").replace("(", "").replace(")", "")
             frames = [
-                renderer.rgb(traj.x[k, i, :4], i * problem.dt, 0.0, float(zmp[k, min(i, zmp.shape[1] - 1)]))
+                renderer.rgb(traj.x[k, i, : problem.model.n], i * problem.dt, 0.0, float(zmp[k, min(i, zmp.shape[1] - 1)]))
                 for i in range(0, min(traj.x.shape[1], round(3.0 / problem.dt) + 1), stride)
             ]
             written.append(save_gif(frames, out / f"anim_{name}.gif", fps=1.0 / (stride * problem.dt)))

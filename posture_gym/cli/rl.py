@@ -19,6 +19,7 @@ import numpy as np
 
 from posture_gym.cli.common import CliError, output_dir, positive
 from posture_gym.figures import new_figure, trajectories
+from posture_gym.model import PlanarChain
 from posture_gym.policy import ILQRPolicy
 from posture_gym.push import PAPER_PUSH
 from posture_gym.scoring import HELD_OUT_PUSHES, score
@@ -65,25 +66,38 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     return 0
 
 
-def ilqr_controllers(run_json: Path) -> dict[str, ILQRPolicy]:
+def ilqr_controllers(run_json: Path) -> tuple[dict[str, ILQRPolicy], PlanarChain, float]:
+    """The PSSA-selected ILQR controllers of a run record, with the run's robot and time step."""
     if not run_json.is_file():
         raise CliError(
             f"no reproduction record at {run_json}: run posture-gym reproduce first, or pass --ilqr-run"
         )
-    record = json.loads(run_json.read_text())
-    settings = record["settings"]
+    try:
+        record = json.loads(run_json.read_text())
+        settings = record["settings"]
+        selections = record["selections"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise CliError(f"{run_json} is not a posture-gym run record ({type(exc).__name__}: {exc})") from None
+    if not isinstance(settings.get("model"), dict):
+        raise CliError(
+            f"{run_json} does not record its robot's parameters (made by an older posture-gym); "
+            "rerun posture-gym reproduce"
+        )
     from posture_gym.ilqr import ILQR
-    from posture_gym.model import FourLinkModel
 
+    try:
+        robot = PlanarChain.from_dict(settings["model"])
+    except ValueError as exc:
+        raise CliError(f"{run_json}: cannot rebuild its robot: {exc}") from None
     solver = ILQR(
-        FourLinkModel(),
+        robot,
         dt=settings["dt"],
         horizon=settings["horizon"],
         scheme=settings["scheme"],
         running_scale=settings["running_scale"],
         terminal_scale=settings["terminal_scale"],
     )
-    return {
+    controllers = {
         f"ILQR {label}": ILQRPolicy(
             sel["weights"],
             ilqr=solver,
@@ -91,8 +105,9 @@ def ilqr_controllers(run_json: Path) -> dict[str, ILQRPolicy]:
             loop=settings["loop"],
             init=settings["init"],
         )
-        for label, sel in record["selections"].items()
+        for label, sel in selections.items()
     }
+    return controllers, robot, float(settings["dt"])
 
 
 def cmd_compare_controllers(args: argparse.Namespace) -> int:
@@ -103,11 +118,12 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
         if not path.is_file():
             raise CliError(f"no model file at {path}: train one with posture-gym train-rl")
         controllers[path.stem.upper()] = _rl().load_agent(path)
-    controllers.update(ilqr_controllers(Path(args.ilqr_run)))
+    ilqr, robot, dt = ilqr_controllers(Path(args.ilqr_run))
+    controllers.update(ilqr)
     rows, paper_traj = [], {}
     for name, controller in controllers.items():
-        paper, traj, ret = score(controller, [PAPER_PUSH])
-        held, _, held_ret = score(controller, HELD_OUT_PUSHES)
+        paper, traj, ret = score(controller, [PAPER_PUSH], model=robot, dt=dt)
+        held, _, held_ret = score(controller, HELD_OUT_PUSHES, model=robot, dt=dt)
         paper_traj[name] = traj
         standing = ~held.fell
         rows.append(
@@ -145,7 +161,11 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
         )
     from posture_gym.problem import PostureProblem
 
-    toppled = [p for p in HELD_OUT_PUSHES if PostureProblem(push=p, record_history=False).fell_during_push]
+    toppled = [
+        p
+        for p in HELD_OUT_PUSHES
+        if PostureProblem(model=robot, push=p, dt=dt, record_history=False).fell_during_push
+    ]
     lines += [
         "",
         f"{len(toppled)} of the {len(HELD_OUT_PUSHES)} held-out pushes topple the robot during the "
@@ -156,8 +176,9 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
     fig = trajectories(
         {k: t.x[0] for k, t in paper_traj.items()},
         {k: t.u[0] for k, t in paper_traj.items()},
-        0.01,
+        dt,
         dpi=args.dpi,
+        target_q=robot.upright_q,
     )
     fig.savefig(out / "controllers.png")
     print((out / "controllers.md").read_text())

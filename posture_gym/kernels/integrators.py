@@ -1,0 +1,305 @@
+"""Time integration of the chain, compiled: semi-implicit Euler and RK4, with exact Jacobians.
+
+States are ``x = [q (n), dq (n)]``; the torque ``u`` (n) and the push force ``F``
+(2) are held over a step.
+
+* semi-implicit (symplectic) Euler, crocoddyl's scheme: ``v+ = v + dt a(q, v, u)``,
+  ``q+ = q + dt v+``;
+* classic RK4 over ``h``, optionally ``substeps`` times per call (the env's integrator).
+
+Batched kernels come in two builds: ``*_serial`` and ``*_parallel`` (numba
+``prange`` over chunks of the batch); :func:`pick` chooses by batch size, since
+starting threads costs more than a small batch gains on two cores.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from posture_gym.kernels.dynamics import (
+    JIT,
+    MAT_COUNT,
+    VEC_ROWS,
+    accelerations_one,
+    derivatives_one,
+)
+
+PARALLEL_MIN_BATCH = 256
+"""Below this many robots a kernel runs on one thread (measured: thread start-up
+costs more than the split gains under a few hundred robots)."""
+
+
+PARALLEL_CHUNKS = 32
+"""A parallel kernel splits its batch into this many chunks (at most), each a serial loop
+with its own work arrays; numba spreads the chunks over its threads. (A fixed number:
+asking numba for its thread count inside a kernel would stop it from being cached.)"""
+
+
+def pick(serial, parallel, batch: int):
+    """The serial or the parallel build of a kernel for a batch of ``batch`` robots."""
+    return parallel if batch >= PARALLEL_MIN_BATCH else serial
+
+
+# --------------------------------------------------------------------- per robot
+@njit(**JIT)
+def state_derivative_one(ch, x, u, fx, fy, out, v, mats):
+    """``out = dx/dt = [dq, ddq]``; returns the vertical ground reaction."""
+    n = u.shape[0]
+    for i in range(n):
+        out[i] = x[n + i]
+    return accelerations_one(ch, x[:n], x[n:], u, fx, fy, out[n:], v, mats)
+
+
+@njit(**JIT)
+def rk4_one(ch, x, u, fx, fy, h, out, stage, v, mats):
+    """One RK4 step of length ``h`` into ``out`` (may be ``x``); ``stage`` is (5, 2n) work.
+
+    Returns the vertical ground reaction at the start of the step (for the ZMP).
+    """
+    n2 = x.shape[0]
+    k1, k2, k3, k4, xs = stage[0], stage[1], stage[2], stage[3], stage[4]
+    ry = state_derivative_one(ch, x, u, fx, fy, k1, v, mats)
+    for i in range(n2):
+        xs[i] = x[i] + 0.5 * h * k1[i]
+    state_derivative_one(ch, xs, u, fx, fy, k2, v, mats)
+    for i in range(n2):
+        xs[i] = x[i] + 0.5 * h * k2[i]
+    state_derivative_one(ch, xs, u, fx, fy, k3, v, mats)
+    for i in range(n2):
+        xs[i] = x[i] + h * k3[i]
+    state_derivative_one(ch, xs, u, fx, fy, k4, v, mats)
+    h6 = h / 6.0
+    for i in range(n2):
+        out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+    return ry
+
+
+@njit(**JIT)
+def rk4_substeps_one(ch, x, u, fx, fy, h, substeps, out, stage, v, mats):
+    """``substeps`` RK4 steps of ``h``; returns the vertical reaction at the start."""
+    ry = rk4_one(ch, x, u, fx, fy, h, out, stage, v, mats)
+    for _ in range(substeps - 1):
+        rk4_one(ch, out, u, fx, fy, h, out, stage, v, mats)
+    return ry
+
+
+@njit(**JIT)
+def euler_one(ch, x, u, fx, fy, dt, out, acc, v, mats):
+    """One semi-implicit Euler step into ``out`` (may be ``x``); ``acc`` is (n,) work."""
+    n = u.shape[0]
+    accelerations_one(ch, x[:n], x[n:], u, fx, fy, acc, v, mats)
+    for i in range(n):
+        vel = x[n + i] + dt * acc[i]
+        out[i] = x[i] + dt * vel
+        out[n + i] = vel
+
+
+# ------------------------------------------------------------------ batched steps
+@njit(**JIT)
+def _rk4_range(ch, X, U, F, h, substeps, out, ry, lo, hi):
+    n = U.shape[1]
+    stage = np.empty((5, 2 * n))
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    for i in range(lo, hi):
+        ry[i] = rk4_substeps_one(ch, X[i], U[i], F[i, 0], F[i, 1], h, substeps, out[i], stage, v, mats)
+
+
+@njit(**JIT)
+def rk4_serial(ch, X, U, F, h, substeps, out, ry):
+    """RK4 over ``substeps * h`` for states X (B, 2n), torques U (B, n), forces F (B, 2)."""
+    _rk4_range(ch, X, U, F, h, substeps, out, ry, 0, X.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def rk4_parallel(ch, X, U, F, h, substeps, out, ry):
+    """:func:`rk4_serial` split over threads."""
+    B = X.shape[0]
+    chunks = min(B, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        _rk4_range(ch, X, U, F, h, substeps, out, ry, c * B // chunks, (c + 1) * B // chunks)
+
+
+@njit(**JIT)
+def _euler_range(ch, X, U, F, dt, out, lo, hi):
+    n = U.shape[1]
+    acc = np.empty(n)
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    for i in range(lo, hi):
+        euler_one(ch, X[i], U[i], F[i, 0], F[i, 1], dt, out[i], acc, v, mats)
+
+
+@njit(**JIT)
+def euler_serial(ch, X, U, F, dt, out):
+    """Semi-implicit Euler steps of states X (B, 2n) under U (B, n) and F (B, 2)."""
+    _euler_range(ch, X, U, F, dt, out, 0, X.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def euler_parallel(ch, X, U, F, dt, out):
+    """:func:`euler_serial` split over threads."""
+    B = X.shape[0]
+    chunks = min(B, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        _euler_range(ch, X, U, F, dt, out, c * B // chunks, (c + 1) * B // chunks)
+
+
+# ------------------------------------------------------------------- Jacobians
+@njit(**JIT)
+def _continuous_jacobians(ch, x, u, fx, fy, k, fq, fv, fu, v, mats):
+    """``k = dx/dt`` and the acceleration Jacobians ``fq, fv, fu`` (n, n) each."""
+    n = u.shape[0]
+    for i in range(n):
+        k[i] = x[n + i]
+    derivatives_one(ch, x[:n], x[n:], u, fx, fy, k[n:], fq, fv, fu, v, mats)
+
+
+@njit(**JIT)
+def _euler_jacobian_range(ch, X, U, F, dt, A, Bm, lo, hi):
+    n = U.shape[1]
+    k = np.empty(2 * n)
+    fq, fv, fu = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    for p in range(lo, hi):
+        _continuous_jacobians(ch, X[p], U[p], F[p, 0], F[p, 1], k, fq, fv, fu, v, mats)
+        a, b = A[p], Bm[p]
+        # dv+/dx = [dt fq, I + dt fv];  dq+/dx = [I, 0] + dt dv+/dx
+        for i in range(n):
+            for j in range(n):
+                a[n + i, j] = dt * fq[i, j]
+                a[n + i, n + j] = dt * fv[i, j] + (1.0 if i == j else 0.0)
+                b[n + i, j] = dt * fu[i, j]
+        for i in range(n):
+            for j in range(2 * n):
+                a[i, j] = dt * a[n + i, j] + (1.0 if i == j else 0.0)
+            for j in range(n):
+                b[i, j] = dt * b[n + i, j]
+
+
+@njit(**JIT)
+def euler_jacobians_serial(ch, X, U, F, dt, A, Bm):
+    """Jacobians ``A = dx+/dx`` (B, 2n, 2n) and ``Bm = dx+/du`` (B, 2n, n) of Euler steps."""
+    _euler_jacobian_range(ch, X, U, F, dt, A, Bm, 0, X.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def euler_jacobians_parallel(ch, X, U, F, dt, A, Bm):
+    """:func:`euler_jacobians_serial` split over threads."""
+    B = X.shape[0]
+    chunks = min(B, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        _euler_jacobian_range(ch, X, U, F, dt, A, Bm, c * B // chunks, (c + 1) * B // chunks)
+
+
+@njit(**JIT)
+def _flow_times(fq, fv, m, out):
+    """``out = [[0, I], [fq, fv]] m`` for ``m`` (2n, c): the continuous Jacobian times ``m``."""
+    n = fq.shape[0]
+    for i in range(n):
+        for c in range(m.shape[1]):
+            out[i, c] = m[n + i, c]
+            acc = 0.0
+            for k in range(n):
+                acc += fq[i, k] * m[k, c] + fv[i, k] * m[n + k, c]
+            out[n + i, c] = acc
+
+
+@njit(**JIT)
+def _rk4_jacobian_range(ch, X, U, F, h, A, Bm, lo, hi):
+    n = U.shape[1]
+    n2 = 2 * n
+    k = np.empty((4, n2))
+    xs = np.empty(n2)
+    fq, fv, fu = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    kx = np.empty((4, n2, n2))  # d k_s / dx
+    ku = np.empty((4, n2, n))  # d k_s / du
+    dx = np.empty((n2, n2))
+    du = np.empty((n2, n))
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    for p in range(lo, hi):
+        x, u, fx, fy = X[p], U[p], F[p, 0], F[p, 1]
+        for s in range(4):
+            # stage s at xs = x + c_s h k_{s-1}, with d xs/dx and d xs/du
+            c = 0.0 if s == 0 else (0.5 if s < 3 else 1.0)
+            for i in range(n2):
+                xs[i] = x[i] + (c * h * k[s - 1, i] if s > 0 else 0.0)
+                for j in range(n2):
+                    dx[i, j] = (1.0 if i == j else 0.0) + (c * h * kx[s - 1, i, j] if s > 0 else 0.0)
+                for j in range(n):
+                    du[i, j] = c * h * ku[s - 1, i, j] if s > 0 else 0.0
+            _continuous_jacobians(ch, xs, u, fx, fy, k[s], fq, fv, fu, v, mats)
+            _flow_times(fq, fv, dx, kx[s])
+            _flow_times(fq, fv, du, ku[s])
+            for i in range(n):
+                for j in range(n):
+                    ku[s, n + i, j] += fu[i, j]
+        h6 = h / 6.0
+        for i in range(n2):
+            for j in range(n2):
+                A[p, i, j] = (1.0 if i == j else 0.0) + h6 * (
+                    kx[0, i, j] + 2.0 * (kx[1, i, j] + kx[2, i, j]) + kx[3, i, j]
+                )
+            for j in range(n):
+                Bm[p, i, j] = h6 * (ku[0, i, j] + 2.0 * (ku[1, i, j] + ku[2, i, j]) + ku[3, i, j])
+
+
+@njit(**JIT)
+def rk4_jacobians_serial(ch, X, U, F, h, A, Bm):
+    """Jacobians ``A`` (B, 2n, 2n) and ``Bm`` (B, 2n, n) of one RK4 step of ``h``."""
+    _rk4_jacobian_range(ch, X, U, F, h, A, Bm, 0, X.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def rk4_jacobians_parallel(ch, X, U, F, h, A, Bm):
+    """:func:`rk4_jacobians_serial` split over threads."""
+    B = X.shape[0]
+    chunks = min(B, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        _rk4_jacobian_range(ch, X, U, F, h, A, Bm, c * B // chunks, (c + 1) * B // chunks)
+
+
+# -------------------------------------------------------------- tracking rollout
+@njit(**JIT)
+def _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, lo, hi):
+    n = UP.shape[2]
+    horizon = UP.shape[1]
+    stage = np.empty((5, 2 * n))
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    for p in range(lo, hi):
+        X[p, 0] = X0[p]
+        for k in range(U.shape[1]):
+            kk = min(k, horizon - 1)
+            for i in range(n):
+                u = UP[p, kk, i]
+                if closed:
+                    for j in range(2 * n):
+                        u += K[p, kk, i, j] * (X[p, k, j] - XP[p, kk, j])
+                if u > u_high[i]:
+                    u = u_high[i]
+                elif u < u_low[i]:
+                    u = u_low[i]
+                U[p, k, i] = u
+            rk4_substeps_one(ch, X[p, k], U[p, k], 0.0, 0.0, h, substeps, X[p, k + 1], stage, v, mats)
+
+
+@njit(**JIT)
+def tracking_rollout_serial(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U):
+    """Simulate robots X0 (P, 2n) for ``U.shape[1]`` steps of ``substeps * h`` (RK4) under
+    ``u = clip(UP_k + K_k (x - XP_k))`` (``closed``) or ``clip(UP_k)``, the plan's last
+    step held past its horizon; writes the states X (P, T+1, 2n) and torques U (P, T, n)."""
+    _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, 0, X.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def tracking_rollout_parallel(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U):
+    """:func:`tracking_rollout_serial` split over threads (robots are independent)."""
+    P = X.shape[0]
+    chunks = min(P, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        lo, hi = c * P // chunks, (c + 1) * P // chunks
+        _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, lo, hi)
