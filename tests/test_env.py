@@ -53,7 +53,7 @@ def test_first_observation_is_the_state_after_the_papers_push():
     model = env.unwrapped.model
     x = model.upright_state
     for _ in range(50):  # 20 N for 0.5 s, zero torque
-        x = model.rk4_step(x, np.zeros(4), 0.01, push_force=20.0)
+        x = model.rk4_step(x, np.zeros(4), 0.01, external_force=(20.0, 0.0))
     np.testing.assert_allclose(obs, x, rtol=1e-12, atol=1e-12)
     assert info["push"] == {"kind": "force", "magnitude": 20.0, "duration": 0.5}
     assert info["time"] == 0.0 and not info["fell_during_push"]
@@ -66,8 +66,8 @@ def test_push_duration_that_is_not_a_multiple_of_dt_is_integrated_exactly():
     obs, _ = env.reset(options={"push": {"force": 30.0, "duration": 0.123}})
     x = model.upright_state
     for _ in range(12):
-        x = model.rk4_step(x, np.zeros(4), 0.01, push_force=30.0)
-    x = model.rk4_step(x, np.zeros(4), 0.003, push_force=30.0)
+        x = model.rk4_step(x, np.zeros(4), 0.01, external_force=(30.0, 0.0))
+    x = model.rk4_step(x, np.zeros(4), 0.003, external_force=(30.0, 0.0))
     np.testing.assert_allclose(obs, x, atol=1e-12)
 
 

@@ -73,7 +73,7 @@ def test_randomised_push_start_states_are_exact_simulations():
     venv = make(4, push={"force": (10.0, 30.0), "duration": 0.5}).unwrapped
     obs, _ = venv.reset(seed=1)
     model = venv.model
-    com = np.stack(model.com_components(obs[:, :4].T, np), axis=-1)
+    com = model.com(obs[:, :4])
     assert np.all(np.isfinite(com))
     # each start equals the single-robot push for some force in range: invert by bisection on the lean
     for x in obs:
@@ -82,7 +82,7 @@ def test_randomised_push_start_states_are_exact_simulations():
             mid = 0.5 * (lo + hi)
             y = model.upright_state
             for _ in range(50):
-                y = model.rk4_step(y, np.zeros(4), 0.01, push_force=mid)
+                y = model.rk4_step(y, np.zeros(4), 0.01, external_force=(mid, 0.0))
             lo, hi = (mid, hi) if y[0] > x[0] else (lo, mid)
         np.testing.assert_allclose(y, x, atol=1e-6)
 
