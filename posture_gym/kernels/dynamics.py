@@ -47,8 +47,8 @@ ChainData = namedtuple(
 ``total_mass``. Built by :func:`chain_data`."""
 
 # rows of the per-robot vector work array (VEC_ROWS, n)
-PHI, DPHI, COS, SIN, W2, RHS, DDPHI, TMP = range(8)
-VEC_ROWS = 8
+PHI, DPHI, COS, SIN, W2, RHS, DDPHI, TMP, INVD = range(9)
+VEC_ROWS = 9
 # matrices of the per-robot matrix work array (MAT_COUNT, n, n)
 CHOL, MABS, DABS, INV, Y, G = range(6)
 MAT_COUNT = 6
@@ -83,7 +83,7 @@ def work_arrays(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------- building blocks
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def angles(q, dq, v):
     """Absolute angles and rates, their cosines, sines and squared rates into ``v``."""
     a = 0.0
@@ -98,7 +98,7 @@ def angles(q, dq, v):
         v[W2, j] = w * w
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def mass_matrix_abs(ch, v, out):
     """``M_abs[j, k] = C[j, k] cos(phi_j - phi_k)`` from the angles in ``v``."""
     n = v.shape[1]
@@ -108,7 +108,7 @@ def mass_matrix_abs(ch, v, out):
             out[j, k] = ch.inertia[j, k] * (c[j] * c[k] + s[j] * s[k])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def coupling_abs(ch, v, out):
     """``D[j, k] = C[j, k] sin(phi_j - phi_k)`` (antisymmetric) from the angles in ``v``."""
     n = v.shape[1]
@@ -118,7 +118,7 @@ def coupling_abs(ch, v, out):
             out[j, k] = ch.inertia[j, k] * (s[j] * c[k] - c[j] * s[k])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def bias_abs(ch, v, j):
     """``h_abs[j]``: centrifugal and gravity terms of link ``j``."""
     n = v.shape[1]
@@ -130,15 +130,17 @@ def bias_abs(ch, v, j):
     return h + ch.gravity * ch.moments[j] * c[j]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def generalised_force_abs(ch, v, j, fx, fy):
     """``Q_j``: the push force's generalised force on absolute angle ``j``."""
     return ch.push_levers[j] * (-v[SIN, j] * fx + v[COS, j] * fy)
 
 
-@njit(**JIT)
-def cholesky(a):
-    """In-place Cholesky factor (lower triangle) of a symmetric positive definite matrix."""
+@njit(inline="always", **JIT)
+def cholesky(a, inv_diag):
+    """In-place Cholesky factor (lower triangle) of a symmetric positive definite matrix
+    (only its lower triangle is read); the reciprocals of the factor's diagonal go to
+    ``inv_diag``, so that solves multiply instead of divide."""
     n = a.shape[0]
     for j in range(n):
         d = a[j, j]
@@ -146,30 +148,32 @@ def cholesky(a):
             d -= a[j, k] * a[j, k]
         d = sqrt(d)
         a[j, j] = d
+        r = 1.0 / d
+        inv_diag[j] = r
         for i in range(j + 1, n):
             x = a[i, j]
             for k in range(j):
                 x -= a[i, k] * a[j, k]
-            a[i, j] = x / d
+            a[i, j] = x * r
 
 
-@njit(**JIT)
-def cholesky_solve(chol, b):
+@njit(inline="always", **JIT)
+def cholesky_solve(chol, inv_diag, b):
     """Solve ``L L' x = b`` in place, ``L`` the lower triangle of ``chol``."""
     n = b.shape[0]
     for i in range(n):
         x = b[i]
         for k in range(i):
             x -= chol[i, k] * b[k]
-        b[i] = x / chol[i, i]
+        b[i] = x * inv_diag[i]
     for i in range(n - 1, -1, -1):
         x = b[i]
         for k in range(i + 1, n):
             x -= chol[k, i] * b[k]
-        b[i] = x / chol[i, i]
+        b[i] = x * inv_diag[i]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def vertical_reaction(ch, v, fy):
     """``R_y``: the ground's vertical force on the foot, from ``phi''`` in ``v[DDPHI]``."""
     r = ch.gravity * ch.total_mass - fy
@@ -179,23 +183,43 @@ def vertical_reaction(ch, v, fy):
 
 
 # ----------------------------------------------------------------- per-robot bodies
-@njit(**JIT)
+@njit(inline="always", **JIT)
+def mass_and_rhs_abs(ch, v, tau, fx, fy, m_abs, rhs):
+    """The lower triangle of ``M_abs`` and ``rhs = T' tau + Q - h_abs``.
+
+    Row by row, with the row's sums in locals: the work rows share one buffer, so a
+    store into it inside the inner loop would force every operand to be reloaded.
+    """
+    n = v.shape[1]
+    c, s, w2 = v[COS], v[SIN], v[W2]
+    for j in range(n):
+        cj, sj = c[j], s[j]
+        for k in range(j):
+            m_abs[j, k] = ch.inertia[j, k] * (cj * c[k] + sj * s[k])
+        m_abs[j, j] = ch.inertia[j, j]
+    for j in range(n):
+        cj, sj = c[j], s[j]
+        h = 0.0
+        for k in range(n):
+            h += ch.inertia[j, k] * (sj * c[k] - cj * s[k]) * w2[k]  # zero for k == j
+        t = tau[j] - tau[j + 1] if j + 1 < n else tau[j]
+        rhs[j] = t - h - ch.gravity * ch.moments[j] * cj + ch.push_levers[j] * (-sj * fx + cj * fy)
+
+
+@njit(inline="always", **JIT)
 def accelerations_one(ch, q, dq, tau, fx, fy, ddq, v, mats):
     """Joint accelerations into ``ddq``; returns the vertical ground reaction ``R_y``.
 
     Leaves the angles in ``v``, ``phi''`` in ``v[DDPHI]`` and the Cholesky factor of
-    ``M_abs`` in ``mats[CHOL]``.
+    ``M_abs`` in ``mats[CHOL]`` (reciprocal diagonal in ``v[INVD]``).
     """
     n = q.shape[0]
     angles(q, dq, v)
     chol = mats[CHOL]
-    mass_matrix_abs(ch, v, chol)
-    cholesky(chol)
     rhs = v[DDPHI]
-    for j in range(n):
-        t = tau[j] - tau[j + 1] if j + 1 < n else tau[j]
-        rhs[j] = t - bias_abs(ch, v, j) + generalised_force_abs(ch, v, j, fx, fy)
-    cholesky_solve(chol, rhs)
+    mass_and_rhs_abs(ch, v, tau, fx, fy, chol, rhs)
+    cholesky(chol, v[INVD])
+    cholesky_solve(chol, v[INVD], rhs)
     prev = 0.0
     for j in range(n):
         ddq[j] = rhs[j] - prev
@@ -203,7 +227,7 @@ def accelerations_one(ch, q, dq, tau, fx, fy, ddq, v, mats):
     return vertical_reaction(ch, v, fy)
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def reverse_cumsum_columns(a, out):
     """``out = a S``: ``out[:, c] = sum_{k >= c} a[:, k]``."""
     n = a.shape[1]
@@ -214,7 +238,7 @@ def reverse_cumsum_columns(a, out):
             out[i, c] = acc
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def difference_rows(a, out, sign):
     """``out = sign * T a``: ``out[i] = sign * (a[i] - a[i - 1])``."""
     for i in range(a.shape[0] - 1, -1, -1):
@@ -241,7 +265,7 @@ def derivatives_one(ch, q, dq, tau, fx, fy, ddq, d_q, d_dq, d_tau, v, mats):
     for c in range(n):  # M_abs^-1, column by column
         for i in range(n):
             col[i] = 1.0 if i == c else 0.0
-        cholesky_solve(mats[CHOL], col)
+        cholesky_solve(mats[CHOL], v[INVD], col)
         for i in range(n):
             inv[i, c] = col[i]
     for i in range(n):
@@ -307,18 +331,18 @@ def impulse_one(ch, q, dq, px, py, out, v, mats):
     angles(q, dq, v)
     chol = mats[CHOL]
     mass_matrix_abs(ch, v, chol)
-    cholesky(chol)
+    cholesky(chol, v[INVD])
     jump = v[TMP]
     for j in range(n):
         jump[j] = generalised_force_abs(ch, v, j, px, py)
-    cholesky_solve(chol, jump)
+    cholesky_solve(chol, v[INVD], jump)
     prev = 0.0
     for j in range(n):
         out[j] = dq[j] + jump[j] - prev
         prev = jump[j]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def com_x_one(ch, v):
     """Horizontal position of the centre of mass from the cosines in ``v``."""
     x = 0.0

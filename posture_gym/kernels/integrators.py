@@ -42,7 +42,7 @@ def pick(serial, parallel, batch: int):
 
 
 # --------------------------------------------------------------------- per robot
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def state_derivative_one(ch, x, u, fx, fy, out, v, mats):
     """``out = dx/dt = [dq, ddq]``; returns the vertical ground reaction."""
     n = u.shape[0]
