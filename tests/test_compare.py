@@ -110,3 +110,43 @@ def test_train_rl_then_compare_controllers(tmp_path):
     assert [r["controller"] for r in rows][:2] == ["PPO", "ILQR Case 1 (belief)"]
     assert all(r["held_out_n"] == 10 for r in rows)
     assert "topple the robot during the push itself" in (cmp_dir / "controllers.md").read_text()
+
+
+def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
+    """A run made with mid-link masses is compared on that robot, not on the default one."""
+    import posture_gym.cli.rl as cli_rl
+    from posture_gym.problem import PostureProblem
+    from posture_gym.push import PAPER_PUSH
+    from posture_gym.scoring import score
+
+    run_dir, cmp_dir = tmp_path / "run", tmp_path / "cmp"
+    common = ["--generations", "0", "--pop-size", "10", "--no-readings", "--no-animations", "--dpi", "30"]
+    assert main(["reproduce", "--out", str(run_dir), "--com-fraction", "0.5", *common, "--quiet"]) == 0
+    controllers, robot, dt = cli_rl.ilqr_controllers(run_dir / "run.json")
+    np.testing.assert_array_equal(robot.com_fractions, 0.5)
+    assert dt == 0.01 and all(c.ilqr.dynamics.model is robot for c in controllers.values())
+    assert main(["compare-controllers", "--models", "--ilqr-run", str(run_dir / "run.json"), "--out", str(cmp_dir)]) == 0
+    rows = {r["controller"]: r for r in json.loads((cmp_dir / "controllers.json").read_text())}
+    name, controller = next(iter(controllers.items()))
+    on_record_robot = score(controller, [PAPER_PUSH], model=robot)[0].row(0)
+    assert rows[name]["paper"] == pytest.approx(on_record_robot)
+    # the mid-link robot falls during the paper's push; the default robot does not
+    assert PostureProblem(model=robot, record_history=False).fell_during_push
+    assert rows[name]["paper"]["fell"]
+
+
+@pytest.mark.parametrize(
+    ("record", "message"),
+    [
+        ("{", "not a posture-gym run record"),
+        ('{"settings": {}}', "not a posture-gym run record"),
+        ('{"settings": {"model": "FourLinkModel(...)"}, "selections": {}}', "older posture-gym"),
+        ('{"settings": {"model": {"masses": [1.0]}}, "selections": {}}', "cannot rebuild its robot"),
+    ],
+)
+def test_compare_controllers_refuses_bad_run_records(tmp_path, capsys, record, message):
+    path = tmp_path / "run.json"
+    path.write_text(record)
+    assert main(["compare-controllers", "--models", "--ilqr-run", str(path), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1

@@ -309,3 +309,28 @@ def test_entry_point_is_declared_and_registration_is_idempotent():
     assert "posture_gym:register_envs" in names
     posture_gym.register_envs()  # again: no duplicate-registration warning (warnings are errors)
     assert "FourLinkImpulse-v0" in gym.registry
+
+
+def test_any_planar_chain_runs_with_spaces_sized_from_its_links():
+    from posture_gym.model import PlanarChain
+
+    five = PlanarChain(
+        masses=(17.5, 17.5, 13.125, 13.125, 8.75),
+        lengths=(0.5, 0.5, 0.5, 0.5, 1.0),
+        upright_q=(np.pi / 2, 0.0, 0.0, 0.0, np.pi),
+        push_link=3,
+    )
+    env = gym.make("FourLinkImpulse-v0", model=five, render_mode="rgb_array")
+    assert env.observation_space.shape == (10,) and env.action_space.shape == (5,)
+    check_env(env.unwrapped)
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (10,) and not info["fell_during_push"]
+    obs, reward, terminated, truncated, info = env.step(np.zeros(5, np.float32))
+    assert obs.shape == (10,) and info["torque"].shape == (5,) and 0.0 < reward <= 1.0
+    frame = env.render()
+    assert frame.shape == (480, 480, 3) and frame.min() < 128
+    # the same chain from keyword arguments
+    again = gym.make("FourLinkImpulse-v0", **{k: v for k, v in five.to_dict().items() if k != "class"})
+    np.testing.assert_array_equal(again.reset(seed=0)[0], env.reset(seed=0)[0])
+    with pytest.raises(ValueError, match="must have shape \\(5,\\)"):
+        env.step(np.zeros(4, np.float32))

@@ -73,3 +73,26 @@ def test_weights_outside_the_bounds_are_clipped_and_nan_is_an_error():
     assert np.all(np.isfinite(inside.F))
     with pytest.raises(ValueError, match="weights must be finite"):
         p.simulate(np.full((1, 12), np.nan))
+
+
+def test_a_five_link_chain_is_tuned_with_weights_sized_from_it():
+    from tests.test_model import FIVE_LINK
+
+    p = PostureProblem(model=FIVE_LINK, horizon=120)
+    assert p.n_var == 15
+    np.testing.assert_array_equal(p.xu, [3000] * 5 + [5] * 5 + [1e-5] * 5)
+    assert p.settings["model"] == FIVE_LINK.to_dict()
+    X = np.random.default_rng(1).uniform(p.xl, p.xu, (4, 15))
+    out = p.evaluate(X, return_values_of=["F", "fell"], return_as_dictionary=True)
+    assert out["F"].shape == (4, 3) and np.all(np.isfinite(out["F"]))
+    with pytest.raises(ValueError, match=r"weights must have shape \(P, 15\)"):
+        p.simulate(np.zeros((2, 12)))
+
+
+def test_the_add_a_link_example_runs(capsys):
+    import runpy
+    from pathlib import Path
+
+    runpy.run_path(str(Path(__file__).parents[1] / "examples" / "add_a_link.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    assert "observation (10,) action (5,)" in out and "15 weights" in out

@@ -135,3 +135,44 @@ def test_same_step_autoreset_returns_the_new_start_and_the_final_observation():
     assert np.all(rew > 0)  # the last step's reward, not a reset's 0
     with pytest.raises(ValueError, match="autoreset_mode"):
         FourLinkImpulseVectorEnv(autoreset_mode="Disabled")
+
+
+@pytest.mark.parametrize("force", [20.0, 150.0, 300.0, 600.0])
+def test_single_and_vector_env_are_identical_through_toppling_pushes(force):
+    """Same push code in both envs: bit-identical observations, rewards and flags, also
+    when the push itself topples the robot (stopped at the fall in both)."""
+    push = {"push": {"force": force, "duration": 0.5}}
+    n = 3
+    venv = make(n, **push)
+    singles = [gym.make("FourLinkImpulse-v0", **push) for _ in range(n)]
+    obs, vinfo = venv.reset(seed=5)
+    starts = [e.reset(seed=5) for e in singles]
+    np.testing.assert_array_equal(obs, np.stack([s[0] for s in starts]))
+    np.testing.assert_array_equal(vinfo["fell_during_push"], [s[1]["fell_during_push"] for s in starts])
+    assert vinfo["fell_during_push"].all() == (force >= 150.0)
+    rng = np.random.default_rng(1)
+    alive = np.ones(n, bool)
+    for _ in range(30):
+        actions = rng.uniform(-0.3, 0.3, (n, 4)).astype(np.float32)
+        obs, rew, term, trunc, info = venv.step(actions)
+        for i in np.flatnonzero(alive):
+            o, r, t, tr, inf = singles[i].step(actions[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert rew[i] == r and term[i] == t and trunc[i] == tr
+            assert info["zmp"][i] == inf["zmp"] and info["fell_during_push"][i] == inf["fell_during_push"]
+            alive[i] &= not (t or tr)
+        if not alive.any():
+            break
+    if force >= 150.0:  # toppled during the push: the first step ends the episode
+        assert not alive.any()
+
+
+def test_vector_env_runs_any_chain():
+    from posture_gym.model import PlanarChain
+
+    chain = PlanarChain(masses=(30.0, 25.0, 15.0), lengths=(0.5, 0.6, 0.7), push_link=1)
+    venv = make(4, model=chain, push={"impulse": 3.0})
+    obs, _ = venv.reset(seed=0)
+    assert obs.shape == (4, 6) and venv.action_space.shape == (4, 3)
+    obs, rew, term, trunc, info = venv.step(np.zeros((4, 3), np.float32))
+    assert obs.shape == (4, 6) and info["torque"].shape == (4, 3)
