@@ -1,6 +1,6 @@
 """Add a link: the paper's robot with its torso split in two, in the env and tuned by PostureProblem.
 
-    python examples/add_a_link.py
+python examples/add_a_link.py
 """
 
 import gymnasium as gym

@@ -149,9 +149,7 @@ class PlanarChain:
         except (TypeError, ValueError):
             raise ValueError(f"gravity must be a number, got {gravity!r}") from None
         if not (math.isfinite(g) and g > 0):
-            raise ValueError(
-                f"gravity must be finite and > 0 (a balance task needs weight), got {gravity}"
-            )
+            raise ValueError(f"gravity must be finite and > 0 (a balance task needs weight), got {gravity}")
         self.gravity = g
         self.torque_limits = _vector("torque_limits", torque_limits, n, positive=True)
         self.upright_q = _vector(
@@ -354,7 +352,12 @@ class PlanarChain:
             ("q", q, n), ("dq", dq, n), ("tau", tau, n), ("external_force", external_force, 2)
         )
         B = len(Q)
-        ddq, d_q, d_dq, d_tau = np.empty((B, n)), np.empty((B, n, n)), np.empty((B, n, n)), np.empty((B, n, n))
+        ddq, d_q, d_dq, d_tau = (
+            np.empty((B, n)),
+            np.empty((B, n, n)),
+            np.empty((B, n, n)),
+            np.empty((B, n, n)),
+        )
         kd.derivatives_batch(self.data, Q, DQ, TAU, F, ddq, d_q, d_dq, d_tau)
         return (
             ddq.reshape(*lead, n),
@@ -440,9 +443,7 @@ class PlanarChain:
         ``tau`` and ``external_force`` (``(..., 2)`` at the push point) are held constant.
         """
         n = self.n
-        lead, (X, U, F) = self._batch(
-            ("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2)
-        )
+        lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out, ry = np.empty_like(X), np.empty(len(X))
         ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.data, X, U, F, dt / substeps, substeps, out, ry)
         return out.reshape(*lead, 2 * n)
@@ -452,9 +453,7 @@ class PlanarChain:
     ) -> Array:
         """One semi-implicit Euler step: ``v+ = v + dt a``, ``q+ = q + dt v+``; ``(..., 2n)``."""
         n = self.n
-        lead, (X, U, F) = self._batch(
-            ("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2)
-        )
+        lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out = np.empty_like(X)
         ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.data, X, U, F, float(dt), out)
         return out.reshape(*lead, 2 * n)

@@ -88,4 +88,3 @@ class PushSpec:
             return v if size is None else np.full(size, v)
 
         return draw(self.magnitude), draw(self.duration)
-

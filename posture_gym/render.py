@@ -25,6 +25,8 @@ LINK_COLORS = ("#1f77b4", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
 
 def link_color(j: int) -> str:
     return LINK_COLORS[j % len(LINK_COLORS)]
+
+
 PUSH_COLOR = "#ff7f0e"
 _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "cairo", "template", "pgf"}
 

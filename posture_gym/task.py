@@ -313,6 +313,3 @@ class BalanceTask:
             fell,
         )
         return out, fell
-
-    def zmp_on_foot(self, zmp: ArrayLike) -> Any:
-        return (zmp >= -self.model.foot_heel) & (zmp <= self.model.foot_toe)

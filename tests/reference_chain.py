@@ -50,7 +50,9 @@ class ReferenceChain:
         ddphi = (inv @ (tau @ self.T + self._q_abs(phi, f) - h)[..., None])[..., 0]
         w = dphi**2
         diag = (m_abs @ w[..., None])[..., 0] - (d_abs @ ddphi[..., None])[..., 0]
-        diag += -self.g * self.b * np.sin(phi) + self.s * (np.cos(phi) * f[..., :1] + np.sin(phi) * f[..., 1:])
+        diag += -self.g * self.b * np.sin(phi) + self.s * (
+            np.cos(phi) * f[..., :1] + np.sin(phi) * f[..., 1:]
+        )
         y = inv @ d_abs
         g_phi = y * ddphi[..., None, :] + inv * diag[..., None, :] - np.eye(self.n) * w[..., None, :]
         g_dphi = y * (2.0 * dphi[..., None, :])
@@ -92,7 +94,9 @@ class ReferenceChain:
     def zmp(self, q, dq, ddq, f):
         """Angular momentum balance about the ankle (not the kernels' tau_1 / R_y)."""
         pos, acc = self.mass_positions(q), self.mass_accelerations(q, dq, ddq)
-        moment = np.einsum("i,...i->...", self.m, pos[..., 0] * (acc[..., 1] + self.g) - pos[..., 1] * acc[..., 0])
+        moment = np.einsum(
+            "i,...i->...", self.m, pos[..., 0] * (acc[..., 1] + self.g) - pos[..., 1] * acc[..., 0]
+        )
         vertical = np.einsum("i,...i->...", self.m, acc[..., 1]) + self.g * self.m.sum()
         phi = np.cumsum(q, -1)
         push = np.stack([np.cos(phi) @ self.s, np.sin(phi) @ self.s], -1)
@@ -101,7 +105,10 @@ class ReferenceChain:
 
     def energy(self, q, dq):
         _, dphi, m_abs, _, _ = self._abs(q, dq)
-        return 0.5 * np.einsum("...j,...jk,...k->...", dphi, m_abs, dphi) + self.g * np.sin(np.cumsum(q, -1)) @ self.b
+        return (
+            0.5 * np.einsum("...j,...jk,...k->...", dphi, m_abs, dphi)
+            + self.g * np.sin(np.cumsum(q, -1)) @ self.b
+        )
 
     def rk4(self, x, tau, h, f):
         n = self.n

@@ -125,7 +125,19 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
     controllers, robot, dt = cli_rl.ilqr_controllers(run_dir / "run.json")
     np.testing.assert_array_equal(robot.com_fractions, 0.5)
     assert dt == 0.01 and all(c.ilqr.dynamics.model is robot for c in controllers.values())
-    assert main(["compare-controllers", "--models", "--ilqr-run", str(run_dir / "run.json"), "--out", str(cmp_dir)]) == 0
+    assert (
+        main(
+            [
+                "compare-controllers",
+                "--models",
+                "--ilqr-run",
+                str(run_dir / "run.json"),
+                "--out",
+                str(cmp_dir),
+            ]
+        )
+        == 0
+    )
     rows = {r["controller"]: r for r in json.loads((cmp_dir / "controllers.json").read_text())}
     name, controller = next(iter(controllers.items()))
     on_record_robot = score(controller, [PAPER_PUSH], model=robot)[0].row(0)

@@ -109,7 +109,10 @@ def test_push_jacobian_matches_finite_differences_of_the_push_point(model):
     q, _, _ = random_states(model, 4)
     eps = 1e-6
     num = np.stack(
-        [(model.push_point(q + eps * e) - model.push_point(q - eps * e)) / (2 * eps) for e in np.eye(model.n)],
+        [
+            (model.push_point(q + eps * e) - model.push_point(q - eps * e)) / (2 * eps)
+            for e in np.eye(model.n)
+        ],
         axis=-1,
     )
     np.testing.assert_allclose(model.push_jacobian(q), num, atol=1e-8)
@@ -292,7 +295,9 @@ def test_everything_vectorises_over_leading_batch_dimensions():
     assert model.rk4_step(x, tau, 0.01).shape == (2, 3, 10)
     assert model.euler_step(x[0, 0], tau[0, 0], 0.01).shape == (10,)
     # a torque broadcast over the batch
-    np.testing.assert_array_equal(model.rk4_step(x, tau[0, 0], 0.01)[1, 2], model.rk4_step(x[1, 2], tau[0, 0], 0.01))
+    np.testing.assert_array_equal(
+        model.rk4_step(x, tau[0, 0], 0.01)[1, 2], model.rk4_step(x[1, 2], tau[0, 0], 0.01)
+    )
 
 
 def test_parallel_and_serial_kernels_agree_bit_for_bit():
@@ -300,7 +305,9 @@ def test_parallel_and_serial_kernels_agree_bit_for_bit():
     q, dq, tau = random_states(model, 1000)
     x = np.concatenate([q, dq], -1)
     big = model.rk4_step(x, tau, 0.01, substeps=2)  # parallel build (>= 256 robots)
-    small = np.concatenate([model.rk4_step(x[i : i + 100], tau[i : i + 100], 0.01, substeps=2) for i in range(0, 1000, 100)])
+    small = np.concatenate(
+        [model.rk4_step(x[i : i + 100], tau[i : i + 100], 0.01, substeps=2) for i in range(0, 1000, 100)]
+    )
     np.testing.assert_array_equal(big, small)
 
 
@@ -318,7 +325,9 @@ def test_table_one_defaults_and_upright_state():
     assert model.joints_in_range(model.upright_q)
     # the shoulder is the push point
     np.testing.assert_allclose(model.push_point(model.upright_q), [0.0, 2.0], atol=1e-15)
-    np.testing.assert_array_equal(model.shoulder_jacobian(model.upright_q), model.push_jacobian(model.upright_q))
+    np.testing.assert_array_equal(
+        model.shoulder_jacobian(model.upright_q), model.push_jacobian(model.upright_q)
+    )
 
 
 def test_a_generic_chain_stands_straight_up_by_default():
@@ -389,7 +398,10 @@ def test_bad_parameters_raise_value_error(kwargs, message):
         ({"masses": [], "lengths": 1.0}, "at least one mass"),
         ({"masses": [[1.0, 2.0]], "lengths": 1.0}, "1-d sequence"),
         ({"masses": (1.0, 2.0), "lengths": (1.0, 2.0, 3.0)}, "lengths must be a scalar or have 2"),
-        ({"masses": (1.0, 2.0), "lengths": 1.0, "push_link": 2}, r"push_link must be a link index in \[0, 1\]"),
+        (
+            {"masses": (1.0, 2.0), "lengths": 1.0, "push_link": 2},
+            r"push_link must be a link index in \[0, 1\]",
+        ),
         ({"masses": (1.0, 2.0), "lengths": 1.0, "push_link": 0.5}, "push_link"),
         ({"masses": (1.0, 2.0), "lengths": 1.0, "upright_q": (1.0,)}, "upright_q"),
     ],

@@ -395,7 +395,12 @@ def write_figures(
         for k, label in enumerate(labels):
             name = label.lower().replace(" ", "_").replace("(", "").replace(")", "")
             frames = [
-                renderer.rgb(traj.x[k, i, : problem.model.n], i * problem.dt, 0.0, float(zmp[k, min(i, zmp.shape[1] - 1)]))
+                renderer.rgb(
+                    traj.x[k, i, : problem.model.n],
+                    i * problem.dt,
+                    0.0,
+                    float(zmp[k, min(i, zmp.shape[1] - 1)]),
+                )
                 for i in range(0, min(traj.x.shape[1], round(3.0 / problem.dt) + 1), stride)
             ]
             written.append(save_gif(frames, out / f"anim_{name}.gif", fps=1.0 / (stride * problem.dt)))

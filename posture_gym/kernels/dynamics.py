@@ -484,4 +484,3 @@ def kinematics_batch(ch, q, joints, masses, com, push_point, push_jacobian):
         for j in range(n - 2, -1, -1):  # J S: absolute-angle columns summed from the tip
             push_jacobian[i, 0, j] += push_jacobian[i, 0, j + 1]
             push_jacobian[i, 1, j] += push_jacobian[i, 1, j + 1]
-
