@@ -29,8 +29,8 @@ Array = NDArray[np.float64]
 class ModelDynamics:
     """Base: the chain, the time step, the target (upright) and the torque box."""
 
-    _step_kernels: tuple = ()
     _jacobian_kernels: tuple = ()
+    _scheme = -1
 
     def __init__(self, model: PlanarChain, dt: float) -> None:
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -61,8 +61,37 @@ class ModelDynamics:
         lead, X, U, F = self._flat(x, u)
         d, m = self.state_dim, self.control_dim
         A, B = np.empty((len(X), d, d)), np.empty((len(X), d, m))
-        ki.pick(*self._jacobian_kernels, len(X))(self.model.data, X, U, F, self.dt, A, B)
+        ki.pick(*self._jacobian_kernels, len(X) // 16)(self.model.data, X, U, F, self.dt, A, B)
         return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
+
+    def feedback_rollout(
+        self,
+        x0: Array,
+        X: Array,
+        U: Array,
+        K: Array,
+        kff: Array,
+        alpha: Array,
+        src: NDArray[np.intp],
+        gaps: Array | None,
+        lb: Array,
+        ub: Array,
+    ) -> tuple[Array, Array]:
+        """The ILQR's closed-loop candidate rollouts, compiled (see
+        :func:`posture_gym.kernels.integrators.feedback_rollout_serial`)."""
+        C, N = len(src), U.shape[1]
+        Xn, Un = np.empty((C, N + 1, self.state_dim)), np.empty((C, N, self.control_dim))
+        kernel = ki.feedback_rollout_parallel if C >= 16 else ki.feedback_rollout_serial
+        with np.errstate(all="ignore"):
+            kernel(
+                self.model.data, self._scheme, self.dt,
+                *(np.ascontiguousarray(a, dtype=np.float64) for a in (x0, X, U, K, kff, alpha)),
+                np.ascontiguousarray(src, dtype=np.intp),
+                np.zeros((0, 1, 1)) if gaps is None else np.ascontiguousarray(gaps),
+                np.ascontiguousarray(lb, dtype=np.float64), np.ascontiguousarray(ub, dtype=np.float64),
+                Xn, Un,
+            )  # fmt: skip
+        return Xn, Un
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         raise NotImplementedError
@@ -72,15 +101,17 @@ class SemiImplicitEuler(ModelDynamics):
     """``v+ = v + dt a``, ``q+ = q + dt v+`` (symplectic Euler)."""
 
     _jacobian_kernels = (ki.euler_jacobians_serial, ki.euler_jacobians_parallel)
+    _scheme = ki.EULER
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
-        ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.model.data, X, U, F, self.dt, out)
+        ki.pick(ki.euler_serial, ki.euler_parallel, len(X) // 16)(self.model.data, X, U, F, self.dt, out)
 
 
 class RK4(ModelDynamics):
     """Classic fourth-order Runge-Kutta over ``dt`` with the control held constant."""
 
     _jacobian_kernels = (ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel)
+    _scheme = ki.RK4
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         ry = np.empty(len(X))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from posture_gym.discretisation import discretise
 from posture_gym.ilqr import ILQR, ILQRResult
 from posture_gym.model import FourLinkModel
 
@@ -68,7 +69,7 @@ class ILQRPolicy:
     Args:
         weights: the ``3n`` weights ``[q_angle (n), q_velocity (n), r_torque (n)]`` (12 for
             the paper's robot).
-        ilqr: the solver (default: ``ILQR(FourLinkModel(), dt=0.01, horizon=500)``).
+        ilqr: the solver (default: ``ILQR(discretise(FourLinkModel(), 0.01), horizon=500)``).
         max_iter: ILQR iterations per plan (paper: 3); ``tol`` to converge instead.
         loop: ``"closed"`` (default, feedback gains) or ``"open"`` (planned torques).
         normalize_actions: return actions as fractions of the torque limit, as the
@@ -88,7 +89,7 @@ class ILQRPolicy:
     ) -> None:
         if loop not in LOOPS:
             raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
-        self.ilqr = ilqr if ilqr is not None else ILQR(FourLinkModel(), dt=0.01, horizon=500)
+        self.ilqr = ilqr if ilqr is not None else ILQR(discretise(FourLinkModel(), 0.01), horizon=500)
         n = self.ilqr.n + self.ilqr.m
         w = np.asarray(weights, dtype=np.float64)
         if w.shape != (n,):

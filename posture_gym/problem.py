@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pymoo.core.problem import Problem
 
+from posture_gym.discretisation import discretise
 from posture_gym.env import FourLinkImpulseEnv
 from posture_gym.ilqr import ILQR
 from posture_gym.model import PlanarChain
@@ -60,12 +61,13 @@ class PostureProblem(Problem):
         push: the disturbance (default: the paper's 20 N for 0.5 s at the shoulder).
         horizon: control steps N (paper: 500 of dt = 0.01 s).
         dt: time step (s); substeps: RK4 steps per dt in the replay.
-        ilqr_iterations: ILQR iterations per solve (paper: 3); with ``tol``, a
+        max_iter: ILQR iterations per solve (paper: 3); with ``tol``, a
             convergence limit instead.
         tol: stop each solve when its relative cost decrease is below this.
         scheme: the ILQR's discretisation (``"euler"``, as crocoddyl; or ``"rk4"``).
         running_scale, terminal_scale: the cost convention (paper eq. 8: 1 and 2).
         init: the ILQR start (``"hold"``, ``"target"`` or ``"rollout"``).
+        box: the ILQR's torque-box rule (``"clamp"`` or ``"qp"``, see :class:`ILQR`).
         loop: ``"closed"`` (planned torque plus feedback) or ``"open"`` replay.
         tolerance_deg: the recovery-time tolerance of f3.
         record_history: keep every evaluated point in ``history``.
@@ -78,12 +80,13 @@ class PostureProblem(Problem):
         horizon: int = 500,
         dt: float = 0.01,
         substeps: int = 1,
-        ilqr_iterations: int = 3,
+        max_iter: int = 3,
         tol: float | None = None,
         scheme: str = "euler",
         running_scale: float = 1.0,
         terminal_scale: float = 2.0,
         init: str = "hold",
+        box: str = "clamp",
         loop: str = "closed",
         tolerance_deg: float = 5.0,
         record_history: bool = True,
@@ -101,16 +104,15 @@ class PostureProblem(Problem):
         self.fell_during_push = bool(info["fell_during_push"])
         self.horizon, self.dt, self.substeps = int(horizon), float(dt), int(substeps)
         self.ilqr = ILQR(
-            self.model,
-            dt=dt,
+            discretise(self.model, dt, scheme),
             horizon=horizon,
-            scheme=scheme,
             running_scale=running_scale,
             terminal_scale=terminal_scale,
+            box=box,
         )
-        if not (isinstance(ilqr_iterations, (int, np.integer)) and ilqr_iterations >= 1):
-            raise ValueError(f"ilqr_iterations must be an integer >= 1, got {ilqr_iterations!r}")
-        self.ilqr_iterations, self.tol, self.init, self.loop = int(ilqr_iterations), tol, init, loop
+        if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
+            raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+        self.max_iter, self.tol, self.init, self.loop = int(max_iter), tol, init, loop
         self.tolerance_deg = float(tolerance_deg)
         self.record_history = record_history
         self.history: list[dict[str, NDArray]] = []
@@ -120,12 +122,13 @@ class PostureProblem(Problem):
             "horizon": self.horizon,
             "dt": self.dt,
             "substeps": self.substeps,
-            "ilqr_iterations": self.ilqr_iterations,
+            "max_iter": self.max_iter,
             "tol": tol,
             "scheme": scheme,
             "running_scale": running_scale,
             "terminal_scale": terminal_scale,
             "init": init,
+            "box": box,
             "loop": loop,
             "tolerance_deg": self.tolerance_deg,
         }
@@ -141,7 +144,7 @@ class PostureProblem(Problem):
             raise ValueError(f"weights must have shape (P, {self.n_var}), got {W.shape}")
         W = np.clip(W, self.xl, self.xu)
         x0 = np.tile(self.x0, (len(W), 1))
-        res = self.ilqr.solve(x0, W, max_iter=self.ilqr_iterations, tol=self.tol, init=self.init)
+        res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
         traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps)
         objectives = evaluate(traj, self.model, tolerance_deg=self.tolerance_deg)

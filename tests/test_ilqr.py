@@ -5,11 +5,24 @@ import numpy as np
 import pytest
 
 import posture_gym  # noqa: F401
-from posture_gym.discretisation import SemiImplicitEuler
+from posture_gym.cost import Cost, DiagonalQuadratic
+from posture_gym.discretisation import SemiImplicitEuler, discretise
 from posture_gym.ilqr import CONVERGED, DIVERGED, ILQR
 from posture_gym.model import FourLinkModel
+from tests.reference_ilqr import NumpyILQR
 
 CHECK_WEIGHTS = np.array([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])
+
+
+def robot_solver(model=None, dt=0.01, scheme="euler", **kwargs):
+    return ILQR(discretise(model or FourLinkModel(), dt, scheme), **kwargs)
+
+
+def paper_weights(count, seed):
+    rng = np.random.default_rng(seed)
+    return np.column_stack(
+        [rng.uniform(0, 3000, (count, 4)), rng.uniform(0, 5, (count, 4)), rng.uniform(0, 1e-5, (count, 4))]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -71,32 +84,127 @@ def test_one_iteration_on_a_linear_system_is_the_lqr_solution(init):
     assert again.cost == pytest.approx(res.cost, rel=1e-10)
 
 
+@pytest.mark.parametrize("box", ["clamp", "qp"])
 @pytest.mark.parametrize("use_limits", [False, True])
-def test_converged_solution_is_a_local_minimum(pushed_state, use_limits):
+def test_converged_solution_is_a_local_minimum(pushed_state, use_limits, box):
     """At convergence the Newton step vanishes, and perturbing the controls (through the
     feedback law, which keeps the unstable rollout well conditioned) never lowers the cost."""
-    solver = ILQR(
-        FourLinkModel(), dt=0.01, horizon=500, running_scale=0.01, terminal_scale=1.0, use_limits=use_limits
-    )
+    solver = robot_solver(horizon=500, running_scale=0.01, terminal_scale=1.0, use_limits=use_limits, box=box)
     res = solver.solve(pushed_state, CHECK_WEIGHTS, max_iter=100, tol=1e-13)
     assert res.status == CONVERGED
-    X, U, W = res.x[None], res.u[None], CHECK_WEIGHTS[None]
-    gains, _, _ = solver._backward(X, U, W, np.full(1, 1e-12), None)
-    assert np.abs(gains[..., 8]).max() < 1e-6 * np.abs(U).max()  # feed-forward step ~ 0
+    again = solver.solve(pushed_state, CHECK_WEIGHTS, max_iter=1, u_init=res.u, init="rollout")
+    assert np.abs(again.k).max() < 1e-6 * np.abs(res.u).max()  # feed-forward step ~ 0
+    X, U, K = res.x[None], res.u[None], res.K[None]
     rng = np.random.default_rng(0)
     for _ in range(4):
         direction = rng.normal(0, 1, U.shape)
         for eps in (1e-1, -1e-1, 1e-3):
-            probe = gains.copy()
-            probe[..., 8] = eps * direction
-            Xp, Up = solver._forward(pushed_state[None], X, U, probe, 1.0, None)
-            assert solver.cost(Xp, Up, W)[0] >= res.cost * (1 - 1e-12)
+            Xp, Up = solver._rollouts(
+                pushed_state[None], X, U, K, eps * direction, np.ones(1), np.zeros(1, int), None
+            )
+            assert solver.cost(Xp, Up, CHECK_WEIGHTS[None])[0] >= res.cost * (1 - 1e-12)
     if use_limits:
         assert np.abs(res.u).max() == pytest.approx(500.0)  # the limit binds
         assert np.all(np.abs(res.u) <= 500.0)
 
 
-def test_converged_cost_equals_crocoddyl(pushed_state):
+def test_the_box_qp_fixed_point_satisfies_the_box_kkt_conditions(pushed_state):
+    """At the converged box-QP solution, one more backward pass from it finds the control
+    gradient Q_u zero on free controls, <= 0 at the upper and >= 0 at the lower bound."""
+    solver = robot_solver(horizon=500, running_scale=0.01, terminal_scale=1.0, box="qp")
+    res = solver.solve(pushed_state, CHECK_WEIGHTS, max_iter=100, tol=1e-14)
+    assert res.status == CONVERGED
+    again = solver.solve(pushed_state, CHECK_WEIGHTS, max_iter=1, u_init=res.u, init="rollout")
+    grad, u = again.grad_u, res.u
+    scale = np.abs(grad).max()
+    upper, lower = u >= 500.0 - 1e-9, u <= -500.0 + 1e-9
+    assert upper.sum() + lower.sum() >= 5  # the box binds
+    free = ~(upper | lower)
+    assert np.abs(grad[free]).max() < 1e-6 * scale
+    assert np.all(grad[upper] <= 1e-6 * scale) and np.all(grad[lower] >= -1e-6 * scale)
+    assert scale > 1e-6  # the bound channels do push against the box
+
+
+def test_the_box_qp_kernel_solves_random_box_qps():
+    from scipy.optimize import minimize
+
+    from posture_gym.kernels.riccati import _box_qp
+
+    rng = np.random.default_rng(0)
+    m = 4
+    for _ in range(20):
+        L = rng.normal(size=(m, m))
+        H, q = L @ L.T + 0.05 * np.eye(m), rng.normal(size=m) * 3
+        lo, hi = -rng.uniform(0.1, 1, m), rng.uniform(0.1, 1, m)
+        x, free = rng.uniform(lo, hi), np.ones(m, bool)
+        work = [np.empty((m, m)), *(np.empty(m) for _ in range(5))]
+        _box_qp(H, q, lo, hi, 0.0, x, free, *work)
+        g = H @ x + q
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert np.abs(g[free]).max(initial=0.0) < 1e-8
+        assert np.all(g[~free & (x <= lo)] >= 0) and np.all(g[~free & (x >= hi)] <= 0)
+        ref = minimize(
+            lambda z, H=H, q=q: 0.5 * z @ H @ z + q @ z,
+            np.zeros(m),
+            jac=lambda z, H=H, q=q: H @ z + q,
+            bounds=list(zip(lo, hi, strict=True)),
+            method="L-BFGS-B",
+            options={"ftol": 1e-15, "gtol": 1e-12},
+        )
+        assert 0.5 * x @ H @ x + q @ x <= ref.fun + 1e-10
+
+
+@pytest.mark.parametrize(("max_iter", "tol"), [(3, None), (200, 1e-13)])
+def test_the_compiled_solver_equals_the_numpy_solver_it_replaced(pushed_state, max_iter, tol):
+    """Same algorithm, same decisions: the same iterations and statuses, costs to 1e-9 and,
+    after 3 iterations, trajectories to 1e-9. Two things rounding may change: a controller
+    whose rollout falls is chaotic (its 1e-14 differences grow to O(1) along the fall), so
+    there both must only agree that it falls; and at a converged optimum the cost is flat
+    to first order, so 1e-14 in the cost leaves the trajectory free at ~1e-7."""
+    model, P = FourLinkModel(), 12
+    W, X0 = paper_weights(P, seed=5), np.tile(pushed_state, (P, 1))
+    ours = robot_solver(model, horizon=300).solve(X0, W, max_iter=max_iter, tol=tol)
+    ref = NumpyILQR(model, dt=0.01, horizon=300).solve(X0, W, max_iter=max_iter, tol=tol)
+
+    def upright(x):
+        return np.all(np.abs(x[:, :, :4] - model.upright_q).max(axis=1) < 1.0, axis=-1)
+
+    stands = upright(ref.x)
+    np.testing.assert_array_equal(upright(ours.x), stands)
+    if tol is not None:
+        stands &= ref.status == CONVERGED
+    assert stands.sum() >= P // 2
+    np.testing.assert_array_equal(ours.iterations[stands], ref.iterations[stands])
+    np.testing.assert_array_equal(ours.status[stands], ref.status[stands])
+    np.testing.assert_allclose(ours.cost[stands], ref.cost[stands], rtol=1e-9)
+    atol = 1e-9 if tol is None else 1e-6
+    np.testing.assert_allclose(ours.x[stands], ref.x[stands], rtol=0, atol=atol)
+    np.testing.assert_allclose(ours.u[stands], ref.u[stands], rtol=0, atol=atol * 500)
+
+
+def test_a_user_cost_term_acts_as_the_equivalent_change_of_q(pushed_state):
+    extra = np.array([0.0, 500.0, 0.0, 250.0, 0.0, 1.0, 0.0, 0.0])
+    model = FourLinkModel()
+    term = DiagonalQuadratic(
+        model.upright_state, q=extra, r=np.zeros(4), running_scale=1.0, terminal_scale=2.0
+    )
+    solver = robot_solver(model, horizon=300, cost_terms=[term])
+    with_term = solver.solve(pushed_state, CHECK_WEIGHTS, max_iter=5)
+    changed_q = CHECK_WEIGHTS + np.r_[extra, np.zeros(4)]
+    plain = robot_solver(model, horizon=300)
+    as_q = plain.solve(pushed_state, changed_q, max_iter=5)
+    np.testing.assert_allclose(with_term.u, as_q.u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(with_term.cost, as_q.cost, rtol=1e-12)
+    assert np.abs(with_term.u - plain.solve(pushed_state, CHECK_WEIGHTS, max_iter=5).u).max() > 1.0
+    # the same through a cost object given to solve()
+    cost = Cost([DiagonalQuadratic(model.upright_state, changed_q[:8], changed_q[8:])])
+    np.testing.assert_allclose(
+        plain.solve(pushed_state, cost=cost, max_iter=5).u, as_q.u, rtol=1e-9, atol=1e-9
+    )
+
+
+@pytest.mark.parametrize("box", ["clamp", "qp"])
+def test_converged_cost_equals_crocoddyl(pushed_state, box):
     crocoddyl = pytest.importorskip("crocoddyl")
     import sys
     from pathlib import Path
@@ -110,15 +218,15 @@ def test_converged_cost_equals_crocoddyl(pushed_state):
     for solver_class, use_limits in ((crocoddyl.SolverFDDP, False), (crocoddyl.SolverBoxFDDP, True)):
         ref = solver_class(problem)
         ref.solve([], [], 300)
-        ours = ILQR(
-            model, dt=0.01, horizon=500, running_scale=0.01, terminal_scale=1.0, use_limits=use_limits
+        ours = robot_solver(
+            model, horizon=500, running_scale=0.01, terminal_scale=1.0, use_limits=use_limits, box=box
         )
         cost = ours.solve(pushed_state, CHECK_WEIGHTS, max_iter=200, tol=1e-13).cost
-        assert cost <= ref.cost * (1 + 1e-6)
+        assert cost == pytest.approx(ref.cost, rel=1e-6)
 
 
 def test_cost_decreases_monotonically_once_feasible(pushed_state):
-    solver = ILQR(FourLinkModel(), dt=0.01, horizon=500)
+    solver = robot_solver(horizon=500)
     res = solver.solve(pushed_state, CHECK_WEIGHTS, max_iter=12, init="rollout")
     history = np.array(res.cost_history)
     assert np.all(np.diff(history) <= 1e-12 * history[:-1])
@@ -133,7 +241,7 @@ def test_batched_solve_equals_solving_each_alone(pushed_state):
         [rng.uniform(0, 3000, (4, 4)), rng.uniform(0, 5, (4, 4)), rng.uniform(0, 1e-5, (4, 4))]
     )
     x0 = pushed_state + rng.normal(0, 0.01, (4, 8))
-    solver = ILQR(FourLinkModel(), dt=0.01, horizon=200)
+    solver = robot_solver(horizon=200)
     batch = solver.solve(x0, weights, max_iter=3)
     assert batch.u.shape == (4, 200, 4) and batch.K.shape == (4, 200, 4, 8)
     for i in range(4):
@@ -146,7 +254,7 @@ def test_batched_solve_equals_solving_each_alone(pushed_state):
 def test_every_torque_is_within_the_limit(pushed_state):
     rng = np.random.default_rng(4)
     weights = np.column_stack([rng.uniform(0, 3000, (6, 4)), rng.uniform(0, 5, (6, 4)), np.zeros((6, 4))])
-    res = ILQR(FourLinkModel(torque_limit=200.0), dt=0.01, horizon=300).solve(
+    res = robot_solver(FourLinkModel(torque_limit=200.0), horizon=300).solve(
         np.tile(pushed_state, (6, 1)), weights, max_iter=4
     )
     assert np.all(np.abs(res.u) <= 200.0)
@@ -154,7 +262,7 @@ def test_every_torque_is_within_the_limit(pushed_state):
 
 
 def test_zero_weights_do_not_make_the_problem_singular(pushed_state):
-    solver = ILQR(FourLinkModel(), dt=0.01, horizon=100)
+    solver = robot_solver(horizon=100)
     for w in (np.zeros(12), np.r_[np.full(8, 100.0), np.zeros(4)], np.r_[np.zeros(8), np.ones(4)]):
         res = solver.solve(pushed_state, w, max_iter=3)
         assert np.all(np.isfinite(res.u)) and np.isfinite(res.cost)
@@ -173,7 +281,7 @@ def test_a_diverging_problem_is_flagged_not_raised():
 
 
 def test_paper_mode_runs_exactly_the_requested_iterations(pushed_state):
-    res = ILQR(FourLinkModel(), dt=0.01, horizon=500).solve(pushed_state, CHECK_WEIGHTS, max_iter=3)
+    res = robot_solver(horizon=500).solve(pushed_state, CHECK_WEIGHTS, max_iter=3)
     assert res.iterations == 3 and len(res.cost_history) == 3
 
 
@@ -191,18 +299,24 @@ def test_paper_mode_runs_exactly_the_requested_iterations(pushed_state):
 )
 def test_bad_input_raises_value_error(args, message):
     with pytest.raises(ValueError, match=message):
-        ILQR(FourLinkModel(), dt=0.01, horizon=10).solve(*args)
+        robot_solver(horizon=10).solve(*args)
 
 
 def test_bad_solver_settings_raise_value_error():
     with pytest.raises(ValueError, match="horizon must be an integer >= 1"):
-        ILQR(FourLinkModel(), dt=0.01, horizon=0)
+        robot_solver(horizon=0)
     with pytest.raises(ValueError, match="dynamics must provide"):
         ILQR(object(), horizon=10)
-    solver = ILQR(FourLinkModel(), dt=0.01, horizon=10)
+    solver = robot_solver(horizon=10)
     with pytest.raises(ValueError, match="max_iter"):
         solver.solve(np.zeros(8), np.ones(12), max_iter=-1)
     with pytest.raises(ValueError, match="init must be one of"):
         solver.solve(np.zeros(8), np.ones(12), init="warm")
     with pytest.raises(ValueError, match="u_init must be finite"):
         solver.solve(np.zeros(8), np.ones(12), u_init=np.zeros((9, 4)))
+    with pytest.raises(ValueError, match="box must be one of"):
+        robot_solver(horizon=10, box="projected")
+    with pytest.raises(ValueError, match="either weights"):
+        solver.solve(np.zeros(8))
+    with pytest.raises(ValueError, match="dynamics must provide"):
+        ILQR(FourLinkModel(), horizon=10)  # a continuous model: discretise it first

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import posture_gym  # noqa: F401
+from posture_gym.discretisation import discretise
 from posture_gym.ilqr import ILQR
 from posture_gym.model import FourLinkModel
 from posture_gym.objectives import evaluate
@@ -50,7 +51,7 @@ def test_open_loop_replay_of_a_converged_plan_drifts_and_falls():
     """DESIGN.md: replaying planned torques open loop (Euler plan, RK4 env) is unstable."""
     model = FourLinkModel()
     x0 = gym.make("FourLinkImpulse-v0").reset(seed=0)[0]
-    solver = ILQR(model, dt=0.01, horizon=500)
+    solver = ILQR(discretise(model, 0.01), horizon=500)
     res = solver.solve(x0, GOOD, max_iter=50, tol=1e-10)
     closed = evaluate(replay(model, Plan.from_result(res, solver.limits, "closed"), x0[None], 500), model)
     opened = evaluate(replay(model, Plan.from_result(res, solver.limits, "open"), x0[None], 500), model)

@@ -52,13 +52,13 @@ def test_extras_travel_with_the_population():
 
 
 def test_settings_are_recorded_and_bad_ones_rejected():
-    p = PostureProblem(ilqr_iterations=2, loop="open", push={"impulse": 5.0})
-    assert p.settings["ilqr_iterations"] == 2 and p.settings["loop"] == "open"
+    p = PostureProblem(max_iter=2, loop="open", push={"impulse": 5.0})
+    assert p.settings["max_iter"] == 2 and p.settings["loop"] == "open"
     assert p.push["kind"] == "impulse"
     with pytest.raises(ValueError, match="loop must be one of"):
         PostureProblem(loop="sideways")
-    with pytest.raises(ValueError, match="ilqr_iterations"):
-        PostureProblem(ilqr_iterations=0)
+    with pytest.raises(ValueError, match="max_iter"):
+        PostureProblem(max_iter=0)
     with pytest.raises(ValueError, match="masses must be positive"):
         PostureProblem(model_kwargs={"masses": -1.0})
 

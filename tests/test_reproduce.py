@@ -50,7 +50,7 @@ def test_tables_set_ours_beside_the_papers(run):
 def test_run_record_holds_settings_points_front_and_selections(run):
     record = json.loads((run / "run.json").read_text())
     assert record["seed"] == 1 and record["evaluations"] == 60
-    assert record["settings"]["ilqr_iterations"] == 3
+    assert record["settings"]["max_iter"] == 3
     assert len(record["evaluated"]["F"]) == 60 and len(record["evaluated"]["X"][0]) == 12
     front = np.array(record["front"]["F"])
     assert front.shape[1] == 3 and len(record["selections"]) == 4

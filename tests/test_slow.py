@@ -25,7 +25,7 @@ def test_default_reproduction_finishes_within_a_minute(tmp_path):
 
 
 def test_converged_ilqr_stands_for_most_random_weights():
-    problem = PostureProblem(ilqr_iterations=40, tol=1e-8, record_history=False)
+    problem = PostureProblem(max_iter=40, tol=1e-8, record_history=False)
     weights = np.random.default_rng(5).uniform(problem.xl, problem.xu, (50, 12))
     objectives, result, _ = problem.simulate(weights)
     assert (result.status == "converged").mean() > 0.9

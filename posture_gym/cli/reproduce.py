@@ -75,8 +75,8 @@ PAPER_TABLE_IV = {
 ALGORITHMS = ("mqea", "nsga2", "nsga3", "moead", "random")
 READINGS = (
     ("the text: distal masses, 20 N x 0.5 s, 3 ILQR iterations, closed loop (default)", {}),
-    ("1 ILQR iteration", {"ilqr_iterations": 1}),
-    ("converged ILQR", {"ilqr_iterations": 30, "tol": 1e-6}),
+    ("1 ILQR iteration", {"max_iter": 1}),
+    ("converged ILQR", {"max_iter": 30, "tol": 1e-6}),
     ("open-loop replay of the planned torques", {"loop": "open"}),
     (
         "mid-link masses, 20 N x 0.1 s",
@@ -119,7 +119,7 @@ def make_algorithm(name: str, pop_size: int) -> Algorithm:
 def problem_from_args(args: argparse.Namespace, **overrides: Any) -> PostureProblem:
     kwargs: dict[str, Any] = {
         "push": {"force": args.push_force, "duration": args.push_duration},
-        "ilqr_iterations": args.ilqr_iterations,
+        "max_iter": args.max_iter,
         "loop": args.loop,
         "tolerance_deg": args.tolerance,
         "model_kwargs": {"com_fractions": args.com_fraction},
@@ -214,7 +214,7 @@ def one_iteration_reading(args: argparse.Namespace) -> dict[str, Any]:
     """The same experiment with 1 ILQR iteration, a reading in which f1 is a live objective."""
     from pymoo.optimize import minimize
 
-    problem = problem_from_args(args, ilqr_iterations=1, record_history=False)
+    problem = problem_from_args(args, max_iter=1, record_history=False)
     res = minimize(
         problem,
         make_algorithm(args.algorithm, args.pop_size),
@@ -511,7 +511,7 @@ def add_parser(sub: Any) -> None:
         default=50,
         help="solutions per generation (Table II: 50)",
     )
-    p.add_argument("--ilqr-iterations", type=positive(int, "--ilqr-iterations"), default=3)
+    p.add_argument("--max-iter", type=positive(int, "--max-iter"), default=3)
     p.add_argument("--loop", choices=("closed", "open"), default="closed")
     p.add_argument(
         "--tolerance",

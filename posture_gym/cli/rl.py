@@ -83,25 +83,28 @@ def ilqr_controllers(run_json: Path) -> tuple[dict[str, ILQRPolicy], PlanarChain
             f"{run_json} does not record its robot's parameters (made by an older posture-gym); "
             "rerun posture-gym reproduce"
         )
+    from posture_gym.discretisation import discretise
     from posture_gym.ilqr import ILQR
 
     try:
         robot = PlanarChain.from_dict(settings["model"])
     except ValueError as exc:
         raise CliError(f"{run_json}: cannot rebuild its robot: {exc}") from None
-    solver = ILQR(
-        robot,
-        dt=settings["dt"],
-        horizon=settings["horizon"],
-        scheme=settings["scheme"],
-        running_scale=settings["running_scale"],
-        terminal_scale=settings["terminal_scale"],
-    )
+    try:
+        solver = ILQR(
+            discretise(robot, settings["dt"], settings["scheme"]),
+            horizon=settings["horizon"],
+            running_scale=settings["running_scale"],
+            terminal_scale=settings["terminal_scale"],
+            box=settings.get("box", "clamp"),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CliError(f"{run_json}: cannot rebuild its ILQR settings: {type(exc).__name__}: {exc}") from None
     controllers = {
         f"ILQR {label}": ILQRPolicy(
             sel["weights"],
             ilqr=solver,
-            max_iter=settings["ilqr_iterations"],
+            max_iter=settings["max_iter"],
             loop=settings["loop"],
             init=settings["init"],
         )

@@ -303,3 +303,60 @@ def tracking_rollout_parallel(ch, X0, XP, UP, K, u_low, u_high, closed, h, subst
     for c in prange(chunks):
         lo, hi = c * P // chunks, (c + 1) * P // chunks
         _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, lo, hi)
+
+
+# ------------------------------------------------------------ ILQR forward rollout
+EULER, RK4 = 0, 1
+"""Schemes of :func:`feedback_rollout_serial`."""
+
+
+@njit(**JIT)
+def _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
+    N, n = U.shape[1], U.shape[2]
+    stage = np.empty((5, 2 * n))
+    acc = np.empty(n)
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    for c in range(lo, hi):
+        p, a = src[c], alpha[c]
+        Xn[c, 0] = X0[p]
+        for k in range(N):
+            for i in range(n):
+                u = U[p, k, i] + a * kff[p, k, i]
+                fb = 0.0
+                for j in range(2 * n):
+                    fb += K[p, k, i, j] * (Xn[c, k, j] - X[p, k, j])
+                u += fb
+                if u > ub[i]:
+                    u = ub[i]
+                elif u < lb[i]:
+                    u = lb[i]
+                Un[c, k, i] = u
+            if scheme == EULER:
+                euler_one(ch, Xn[c, k], Un[c, k], 0.0, 0.0, h, Xn[c, k + 1], acc, v, mats)
+            else:
+                rk4_one(ch, Xn[c, k], Un[c, k], 0.0, 0.0, h, Xn[c, k + 1], stage, v, mats)
+            if gaps.shape[0] > 0 and a != 1.0:
+                for j in range(2 * n):
+                    Xn[c, k + 1, j] -= (1.0 - a) * gaps[p, k, j]
+
+
+@njit(**JIT)
+def feedback_rollout_serial(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un):
+    """Closed-loop rollouts of ILQR candidates: candidate ``c`` follows problem ``src[c]``'s
+    nominal ``X, U`` with step length ``alpha[c]``:
+    ``u = clip(U_k + alpha k_k + K_k (x - X_k))``, ``x+ = f(x, u) - (1 - alpha) gap_k``
+    (crocoddyl's FDDP: a full step closes every defect; ``gaps`` of length 0: none).
+    ``X0`` (P, 2n), ``X`` (P, N+1, 2n), ``U`` (P, N, n), ``K`` (P, N, n, 2n), ``kff`` (P, N, n),
+    ``alpha`` (C,), ``src`` (C,); writes ``Xn`` (C, N+1, 2n) and ``Un`` (C, N, n)."""
+    _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, 0, len(src))
+
+
+@njit(parallel=True, **JIT)
+def feedback_rollout_parallel(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un):
+    """:func:`feedback_rollout_serial` with the candidates spread over threads."""
+    C = len(src)
+    chunks = min(C, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        lo, hi = c * C // chunks, (c + 1) * C // chunks
+        _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)

@@ -1,0 +1,56 @@
+"""Cost terms, compiled: values and derivatives of a diagonal quadratic tracking cost.
+
+Batched over trajectories ``X`` (B, N+1, n), ``U`` (B, N, m) with one weight row per
+trajectory. Derivatives are *added* into the arrays given (so terms sum), terminal
+ones at step N. Serial: they are memory-bound, and waking threads costs more.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from posture_gym.kernels.dynamics import JIT
+
+
+@njit(**JIT)
+def diagonal_quadratic_value(X, U, x_ref, u_ref, q, r, qf, running_scale, terminal_scale, out):
+    """``out[b] = rs/2 sum_k (dx' q dx + du' r du) + ts/2 dx_N' qf dx_N``."""
+    B, N1, n = X.shape
+    m = U.shape[2]
+    for b in range(B):
+        running = 0.0
+        for k in range(N1 - 1):
+            for i in range(n):
+                d = X[b, k, i] - x_ref[i]
+                running += q[b, i] * d * d
+            for i in range(m):
+                d = U[b, k, i] - u_ref[i]
+                running += r[b, i] * d * d
+        terminal = 0.0
+        for i in range(n):
+            d = X[b, N1 - 1, i] - x_ref[i]
+            terminal += qf[b, i] * d * d
+        out[b] = 0.5 * (running_scale * running + terminal_scale * terminal)
+
+
+@njit(**JIT)
+def diagonal_quadratic_derivatives(
+    X, U, x_ref, u_ref, q, r, qf, running_scale, terminal_scale, lx, lu, lxx, luu
+):
+    """Add the term's gradient and (exact, diagonal) Hessian into ``lx, lu, lxx, luu``."""
+    B, N1, n = X.shape
+    m = U.shape[2]
+    for b in range(B):
+        for k in range(N1 - 1):
+            for i in range(n):
+                w = running_scale * q[b, i]
+                lx[b, k, i] += w * (X[b, k, i] - x_ref[i])
+                lxx[b, k, i, i] += w
+            for i in range(m):
+                w = running_scale * r[b, i]
+                lu[b, k, i] += w * (U[b, k, i] - u_ref[i])
+                luu[b, k, i, i] += w
+        for i in range(n):
+            w = terminal_scale * qf[b, i]
+            lx[b, N1 - 1, i] += w * (X[b, N1 - 1, i] - x_ref[i])
+            lxx[b, N1 - 1, i, i] += w
