@@ -189,6 +189,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self._push_cache: dict[tuple, tuple[NDArray, bool]] = {}
         self._x: NDArray[np.float64] | None = None  # (1, 2n): a batch of one for the task kernels
         self._time = 0.0
+        self._steps = 0
         self._zmp = 0.0
         self._push_force = 0.0
         self._terminated = False
@@ -205,7 +206,7 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         x, fell = self._after_push(initial_state(options, self.model), push.kind, magnitude, duration)
         self._x = x[None].copy()
         self._fell_during_push[0] = fell
-        self._time, self._zmp, self._terminated = 0.0, 0.0, False
+        self._time, self._steps, self._zmp, self._terminated = 0.0, 0, 0.0, False
         self._push_force = magnitude if push.kind != "none" else 0.0
         info = {
             "time": 0.0,
@@ -246,7 +247,8 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
             return self._x[0].copy(), 0.0, True, False, info
         x, reward, terminated, zmp, com = self.task.step(self._x, tau, self._fell_during_push)
         self._x, self._zmp, self._push_force = x, float(zmp[0]), 0.0
-        self._time += self.task.dt
+        self._steps += 1
+        self._time = self._steps * self.task.dt  # as the vector env counts it
         self._terminated = fell = bool(terminated[0])
         if self.render_mode == "human":
             self.render()

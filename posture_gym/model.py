@@ -66,8 +66,16 @@ _SERIALISED = (
 )
 
 
+def _numbers(name: str, value: ArrayLike) -> Array:
+    """``value`` as float64, refusing strings, booleans, complex and other non-numbers."""
+    raw = np.asarray(value) if not isinstance(value, str) else None
+    if raw is None or raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers, got {value!r}")
+    return np.array(raw, dtype=np.float64)
+
+
 def _vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> Array:
-    arr = np.array(value, dtype=np.float64)
+    arr = _numbers(name, value)
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
@@ -80,10 +88,10 @@ def _vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> A
 
 
 def _finite_nonnegative(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    arr = _numbers(name, value)
+    if arr.ndim != 0:
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    v = float(arr)
     if not (math.isfinite(v) and v >= 0):
         raise ValueError(f"{name} must be finite and >= 0, got {v}")
     return v
@@ -125,6 +133,7 @@ class PlanarChain:
         masses: ArrayLike,
         lengths: ArrayLike,
         com_fractions: ArrayLike | None = None,
+        *,
         torque_limits: ArrayLike = 500.0,
         joint_ranges: ArrayLike | None = None,
         foot_heel: float = 0.1,
@@ -133,7 +142,7 @@ class PlanarChain:
         gravity: float = 9.81,
         upright_q: ArrayLike | None = None,
     ) -> None:
-        m = np.array(masses, dtype=np.float64)
+        m = _numbers("masses", masses)
         if m.ndim != 1 or m.size < 1:
             raise ValueError(f"masses must be a 1-d sequence of at least one mass, got shape {m.shape}")
         n = m.size
@@ -144,10 +153,10 @@ class PlanarChain:
         )
         if np.any(self.com_fractions > 1):
             raise ValueError(f"com_fractions must lie in (0, 1], got {self.com_fractions.tolist()}")
-        try:
-            g = float(gravity)
-        except (TypeError, ValueError):
-            raise ValueError(f"gravity must be a number, got {gravity!r}") from None
+        garr = _numbers("gravity", gravity)
+        if garr.ndim != 0:
+            raise ValueError(f"gravity must be a number, got {gravity!r}")
+        g = float(garr)
         if not (math.isfinite(g) and g > 0):
             raise ValueError(f"gravity must be finite and > 0 (a balance task needs weight), got {gravity}")
         self.gravity = g
@@ -159,11 +168,16 @@ class PlanarChain:
             half = np.deg2rad(np.r_[ANKLE_RANGE_DEG, np.full(n - 1, OTHER_RANGE_DEG)])
             ranges = np.stack([self.upright_q - half, self.upright_q + half], axis=-1)
         else:
-            ranges = np.array(joint_ranges, dtype=np.float64)
+            ranges = _numbers("joint_ranges", joint_ranges)
         if ranges.shape != (n, 2) or not np.all(np.isfinite(ranges)):
             raise ValueError(f"joint_ranges must be a finite ({n}, 2) array, got shape {ranges.shape}")
         if np.any(ranges[:, 0] >= ranges[:, 1]):
             raise ValueError(f"joint_ranges need low < high per joint, got {ranges.tolist()}")
+        if not np.all((ranges[:, 0] <= self.upright_q) & (self.upright_q <= ranges[:, 1])):
+            raise ValueError(
+                f"upright_q {self.upright_q.tolist()} must lie inside joint_ranges {ranges.tolist()}: "
+                "a robot whose target posture is out of range falls at once"
+            )
         self.joint_ranges = ranges
         self.foot_heel = _finite_nonnegative("foot_heel", foot_heel)
         self.foot_toe = _finite_nonnegative("foot_toe", foot_toe)
@@ -174,6 +188,30 @@ class PlanarChain:
             raise ValueError(f"push_link must be a link index in [0, {n - 1}], got {push_link!r}")
         self.push_link = int(link)
         self.data = kd.chain_data(self.masses, self.lengths, self.com_fractions, self.push_link, g)
+        for arr in (
+            self.masses,
+            self.lengths,
+            self.com_fractions,
+            self.torque_limits,
+            self.upright_q,
+            ranges,
+        ):
+            arr.setflags(write=False)  # the compiled constants were built from them
+        self._frozen = True
+        upright_mass = self.mass_matrix(self.upright_q)
+        if not np.all(np.isfinite(upright_mass)) or np.linalg.cond(upright_mass) > 1e14:
+            raise ValueError(
+                "the chain's mass matrix is not finite or numerically singular; masses, lengths "
+                f"and com_fractions are out of a usable range: {self.to_dict()}"
+            )
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(
+                f"a {type(self).__name__} is immutable (its compiled constants are built once); "
+                f"make a new one, e.g. PlanarChain.from_dict({{**chain.to_dict(), {name!r}: ...}})"
+            )
+        super().__setattr__(name, value)
 
     # ------------------------------------------------------------------ basics
     @property
@@ -223,13 +261,10 @@ class PlanarChain:
         missing = {"masses", "lengths"} - set(params)
         if missing:
             raise ValueError(f"robot record lacks {sorted(missing)}")
-        if kind == "PlanarChain":
-            return PlanarChain(**params)
-        fixed = {"push_link": 2, "upright_q": UPRIGHT_STATE[:4].tolist()}
-        for key, value in fixed.items():
-            if key in params and not np.allclose(params.pop(key), value, rtol=0, atol=1e-12):
-                raise ValueError(f"a FourLinkModel record must have {key}={value}")
-        return FourLinkModel(**params)
+        try:
+            return (PlanarChain if kind == "PlanarChain" else FourLinkModel)(**params)
+        except TypeError as exc:  # e.g. a dict where a number belongs
+            raise ValueError(f"bad robot parameters: {exc}") from None
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self.to_dict().items() if k != "class")
@@ -258,11 +293,6 @@ class PlanarChain:
         return lead, out
 
     # -------------------------------------------------------------- kinematics
-    @staticmethod
-    def absolute_angles(q: ArrayLike) -> Array:
-        """Link angles from the +x axis, ``phi_j = q1 + ... + qj``; ``(..., n)``."""
-        return np.cumsum(np.asarray(q, dtype=np.float64), axis=-1)
-
     def _kinematics(self, q: ArrayLike) -> tuple[tuple[int, ...], tuple[Array, ...]]:
         lead, (Q,) = self._batch(("q", q, self.n))
         n, B = self.n, len(Q)
@@ -383,14 +413,6 @@ class PlanarChain:
         kd.inverse_dynamics_batch(self.data, Q, DQ, DDQ, F, tau, ry)
         return tau.reshape(*lead, n), ry.reshape(lead)
 
-    def state_derivative(
-        self, x: ArrayLike, tau: ArrayLike, external_force: ArrayLike | None = None
-    ) -> Array:
-        """``dx/dt = [dq, ddq]`` for states ``(..., 2n)``."""
-        x = self._rows("x", x, self.state_dim)
-        ddq = self.forward_dynamics(x[..., : self.n], x[..., self.n :], tau, external_force)
-        return np.concatenate([np.broadcast_to(x[..., self.n :], ddq.shape), ddq], axis=-1)
-
     def apply_impulse(self, q: ArrayLike, dq: ArrayLike, impulse: ArrayLike) -> Array:
         """Velocity jump of an instantaneous impulse ``p`` (N*s, ``(..., 2)``) at the push point.
 
@@ -443,6 +465,9 @@ class PlanarChain:
         ``tau`` and ``external_force`` (``(..., 2)`` at the push point) are held constant.
         """
         n = self.n
+        dt = _step_length(dt)
+        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool) and substeps >= 1):
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out, ry = np.empty_like(X), np.empty(len(X))
         ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.data, X, U, F, dt / substeps, substeps, out, ry)
@@ -453,18 +478,27 @@ class PlanarChain:
     ) -> Array:
         """One semi-implicit Euler step: ``v+ = v + dt a``, ``q+ = q + dt v+``; ``(..., 2n)``."""
         n = self.n
+        dt = _step_length(dt)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out = np.empty_like(X)
-        ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.data, X, U, F, float(dt), out)
+        ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.data, X, U, F, dt, out)
         return out.reshape(*lead, 2 * n)
+
+
+def _step_length(dt: Any) -> float:
+    arr = _numbers("dt", dt)
+    if arr.ndim != 0 or not (math.isfinite(float(arr)) and float(arr) > 0):
+        raise ValueError(f"dt must be one positive finite number of seconds, got {dt!r}")
+    return float(arr)
 
 
 class FourLinkModel(PlanarChain):
     """The paper's robot: calf, thigh, torso and arm (Table I), pushed at the shoulder.
 
-    A :class:`PlanarChain` with four links, the push at the top of the torso
-    (``push_link=2``), the arm hanging in the target posture
-    (``q* = [pi/2, 0, 0, pi]``) and the joint ranges of :data:`DEFAULT_JOINT_RANGES_DEG`.
+    A :class:`PlanarChain` with four links whose defaults are the paper's: the push at the
+    top of the torso (``push_link=2``), the arm hanging in the target posture
+    (``upright_q = [pi/2, 0, 0, pi]``) and the joint ranges of
+    :data:`DEFAULT_JOINT_RANGES_DEG`; any of them can be changed.
 
     Args:
         masses: point masses of calf, thigh, torso and arm (kg). Table I: 17.5, 17.5,
@@ -490,11 +524,14 @@ class FourLinkModel(PlanarChain):
         masses: ArrayLike = (17.5, 17.5, 26.25, 8.75),
         lengths: ArrayLike = (0.5, 0.5, 1.0, 1.0),
         com_fractions: ArrayLike = (1.0, 1.0, 1.0, 1.0),
+        *,
         gravity: float = 9.81,
         torque_limits: ArrayLike | None = None,
         joint_ranges: ArrayLike | None = None,
         foot_heel: float = 0.1,
         foot_toe: float = 0.2,
+        push_link: int = 2,
+        upright_q: ArrayLike | None = None,
         torque_limit: ArrayLike | None = None,
     ) -> None:
         if torque_limits is not None and torque_limit is not None:
@@ -505,16 +542,16 @@ class FourLinkModel(PlanarChain):
             if shape not in ((), (4,)):
                 raise ValueError(f"{name} must be a scalar or have 4 entries, got shape {shape}")
         super().__init__(
-            masses=np.broadcast_to(np.asarray(masses, dtype=np.float64), (4,)),
+            masses=np.broadcast_to(_numbers("masses", masses), (4,)),
             lengths=lengths,
             com_fractions=com_fractions,
             torque_limits=500.0 if limits is None else limits,
             joint_ranges=np.deg2rad(DEFAULT_JOINT_RANGES_DEG) if joint_ranges is None else joint_ranges,
             foot_heel=foot_heel,
             foot_toe=foot_toe,
-            push_link=2,
+            push_link=push_link,
             gravity=gravity,
-            upright_q=UPRIGHT_STATE[:4],
+            upright_q=UPRIGHT_STATE[:4] if upright_q is None else upright_q,
         )
 
     def shoulder_jacobian(self, q: ArrayLike) -> Array:

@@ -33,7 +33,10 @@ def _number(name: str, value: Any, *, nonnegative: bool = False) -> Number:
     if isinstance(value, (tuple, list, np.ndarray)):
         if len(value) != 2:
             raise ValueError(f"push {name} must be a number or a (low, high) pair, got {value!r}")
-        lo, hi = (float(v) for v in value)
+        try:
+            lo, hi = (float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ValueError(f"push {name} range must be two numbers, got {value!r}") from None
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
             raise ValueError(f"push {name} range must be finite with low <= high, got {value!r}")
         if nonnegative and lo < 0:
@@ -80,11 +83,20 @@ class PushSpec:
         return cls()
 
     def sample(self, rng: np.random.Generator, size: int | None = None) -> tuple[Any, Any]:
-        """Draw ``(magnitude, duration)``: floats, or arrays of ``size`` values."""
+        """Draw ``(magnitude, duration)``: floats, or arrays of ``size`` values.
 
-        def draw(v: Number) -> Any:
+        The random parts of each push are drawn together, push after push (magnitude
+        then duration), so that ``size`` pushes from one generator are the pushes that
+        ``size`` draws of one push in turn would give.
+        """
+        ranges = [v for v in (self.magnitude, self.duration) if isinstance(v, tuple)]
+        u = rng.random((1 if size is None else size, len(ranges)))
+        drawn, col = [], 0
+        for v in (self.magnitude, self.duration):
             if isinstance(v, tuple):
-                return float(rng.uniform(*v)) if size is None else rng.uniform(v[0], v[1], size)
-            return v if size is None else np.full(size, v)
-
-        return draw(self.magnitude), draw(self.duration)
+                value = v[0] + (v[1] - v[0]) * u[:, col]
+                col += 1
+            else:
+                value = np.full(len(u), v)
+            drawn.append(float(value[0]) if size is None else value)
+        return drawn[0], drawn[1]

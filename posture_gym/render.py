@@ -32,7 +32,9 @@ _NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "cairo", "template", "pgf"}
 
 
 def _limits(model: PlanarChain) -> tuple[float, float, float]:
-    reach = float(model.lengths[: model.push_link + 1].sum())
+    """The view: from a little below the ankle to a little above the upright posture's
+    highest point (the paper's robot: its shoulder; the hanging arm does not count)."""
+    reach = float(model.joint_positions(model.upright_q)[:, 1].max())
     return reach, -0.15 * reach, 1.1 * reach
 
 

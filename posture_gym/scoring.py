@@ -37,13 +37,14 @@ def run_episode(
     steps: int = 500,
     seed: int = 0,
     dt: float = 0.01,
+    substeps: int = 1,
 ) -> tuple[Trajectory, float, bool]:
     """One episode; returns the trajectory (1, steps+1, 2n), the return and whether it fell.
 
     After a fall the last state is held with zero torque, so every trajectory has the
     full length and the fall shows in the objectives' ``fell`` flag.
     """
-    env = FourLinkImpulseEnv(model=model, push=push, dt=dt)
+    env = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps)
     n = env.model.n
     obs, _ = env.reset(seed=seed)
     xs = np.empty((steps + 1, 2 * n))
@@ -74,9 +75,11 @@ def score(
     steps: int = 500,
     tolerance_deg: float = 5.0,
     dt: float = 0.01,
+    substeps: int = 1,
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
-    """Objectives of ``controller`` on each push (P,), their trajectories and returns."""
-    runs = [run_episode(controller, push, model, steps, dt=dt) for push in pushes]
+    """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
+    experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``."""
+    runs = [run_episode(controller, push, model, steps, dt=dt, substeps=substeps) for push in pushes]
     traj = Trajectory(
         np.concatenate([r[0].x for r in runs]), np.concatenate([r[0].u for r in runs]), runs[0][0].dt
     )

@@ -74,9 +74,9 @@ excursions are reported (``range_excursion_deg``), not counted as falls."""
 def build_model(model: PlanarChain | None, model_kwargs: Mapping[str, Any]) -> PlanarChain:
     """The robot of an env or problem: ``model``, or one built from keyword arguments.
 
-    Keyword arguments build the paper's :class:`FourLinkModel` with those changes, or a
-    :class:`PlanarChain` when they describe another chain (masses of another length,
-    ``push_link`` or ``upright_q``).
+    Keyword arguments change the paper's :class:`FourLinkModel` (whatever they leave out
+    keeps its Table I value); ``masses`` of another number than four build a
+    :class:`PlanarChain` of that many links (then ``lengths`` is needed too).
     """
     if model is not None and model_kwargs:
         raise ValueError(f"pass either model= or model keyword arguments, not both: {sorted(model_kwargs)}")
@@ -85,8 +85,21 @@ def build_model(model: PlanarChain | None, model_kwargs: Mapping[str, Any]) -> P
             raise ValueError(f"model must be a PlanarChain (or FourLinkModel), got {type(model).__name__}")
         return model
     kwargs = dict(model_kwargs)
-    generic = {"push_link", "upright_q"} & set(kwargs) or np.size(kwargs.get("masses", 4)) not in (1, 4)
-    return PlanarChain(**kwargs) if generic else FourLinkModel(**kwargs)
+    generic = "masses" in kwargs and np.ndim(kwargs["masses"]) == 1 and np.size(kwargs["masses"]) != 4
+    cls = PlanarChain if generic else FourLinkModel
+    if generic and "lengths" not in kwargs:
+        raise ValueError(f"a chain of {np.size(kwargs['masses'])} links needs lengths= as well as masses=")
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # an unknown keyword, or a value of the wrong kind
+        raise ValueError(f"bad robot keyword argument(s) {sorted(kwargs)}: {exc}") from None
+
+
+def _real(name: str, value: Any) -> float:
+    """One real number (ints, floats, numpy scalars; not bools or strings) as a float."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -105,6 +118,10 @@ class FallLimits:
     def of(
         cls, model: PlanarChain, max_velocity: float, joint_margin_deg: float = JOINT_MARGIN_DEG
     ) -> FallLimits:
+        max_velocity, joint_margin_deg = (
+            _real("max_velocity", max_velocity),
+            _real("joint_margin_deg", joint_margin_deg),
+        )
         if not (math.isfinite(max_velocity) and max_velocity > 0):
             raise ValueError(f"max_velocity must be positive and finite, got {max_velocity}")
         if not (math.isfinite(joint_margin_deg) and joint_margin_deg >= 0):
@@ -158,7 +175,9 @@ def observation_bounds(model: PlanarChain, max_velocity: float) -> tuple[Array, 
     """Box bounds: joint ranges widened by 1 rad, velocities to twice ``max_velocity``.
 
     An episode ends when a joint leaves its range (plus the fall margin) or a velocity
-    exceeds ``max_velocity``, so every observation returned lies inside these bounds.
+    exceeds ``max_velocity``, so observations lie inside these bounds, except the last one
+    of an episode when a single step overshoots them (an extreme push, a very light chain
+    under full torque): the state is returned as it is, not clipped.
     """
     n = model.n
     low = np.concatenate([model.joint_ranges[:, 0] - 1.0, np.full(n, -2.0 * max_velocity)])
@@ -202,9 +221,10 @@ class BalanceTask:
         terminate_on_zmp: bool,
     ) -> BalanceTask:
         model = build_model(model, model_kwargs)
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        dt = _real("dt", dt)
+        if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
-        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool) and substeps >= 1):
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
         if not normalize_actions and np.ptp(model.torque_limits) > 0:
             raise ValueError("normalize_actions=False needs one torque limit for all joints")

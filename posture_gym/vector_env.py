@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -167,7 +168,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
         if not self._reset_called:
-            raise RuntimeError("call reset() before step()")
+            raise gym.error.ResetNeeded("call reset() before step()")
         task = self.task
         tau = task.torques(actions, self.num_envs)
         self._x, reward, terminated, self._zmp, com = task.step(self._x, tau, self._fell_during_push)

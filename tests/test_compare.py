@@ -122,9 +122,10 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
     run_dir, cmp_dir = tmp_path / "run", tmp_path / "cmp"
     common = ["--generations", "0", "--pop-size", "10", "--no-readings", "--no-animations", "--dpi", "30"]
     assert main(["reproduce", "--out", str(run_dir), "--com-fraction", "0.5", *common, "--quiet"]) == 0
-    controllers, robot, dt = cli_rl.ilqr_controllers(run_dir / "run.json")
+    run = cli_rl.ilqr_controllers(run_dir / "run.json")
+    controllers, robot = run.controllers, run.robot
     np.testing.assert_array_equal(robot.com_fractions, 0.5)
-    assert dt == 0.01 and all(c.ilqr.dynamics.model is robot for c in controllers.values())
+    assert run.dt == 0.01 and all(c.ilqr.dynamics.model is robot for c in controllers.values())
     assert (
         main(
             [
@@ -152,8 +153,19 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
     [
         ("{", "not a posture-gym run record"),
         ('{"settings": {}}', "not a posture-gym run record"),
-        ('{"settings": {"model": "FourLinkModel(...)"}, "selections": {}}', "older posture-gym"),
-        ('{"settings": {"model": {"masses": [1.0]}}, "selections": {}}', "cannot rebuild its robot"),
+        ('{"settings": {"model": "FourLinkModel(...)"}, "selections": {"a": {}}}', "older posture-gym"),
+        ('{"settings": {"model": {"masses": [1.0]}}, "selections": {"a": {}}}', "cannot rebuild its robot"),
+        ('{"settings": {"model": {"masses": [1.0]}}, "selections": {}}', "no selected controllers"),
+        ('{"settings": [1, 2], "selections": {}}', "needs 'settings' and 'selections' dicts"),
+        (
+            '{"settings": {"model": {"masses": {"a": 1}, "lengths": [1]}}, "selections": {"a": {}}}',
+            "cannot rebuild",
+        ),
+        (
+            '{"settings": {"model": {"masses": [1.0], "lengths": [1.0]}}, '
+            '"selections": {"a": {"weights": [1]}}}',
+            "cannot rebuild its controllers (missing 'dt')",
+        ),
     ],
 )
 def test_compare_controllers_refuses_bad_run_records(tmp_path, capsys, record, message):

@@ -334,3 +334,36 @@ def test_any_planar_chain_runs_with_spaces_sized_from_its_links():
     np.testing.assert_array_equal(again.reset(seed=0)[0], env.reset(seed=0)[0])
     with pytest.raises(ValueError, match="must have shape \\(5,\\)"):
         env.step(np.zeros(4, np.float32))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expected"),
+    [
+        ({"masses": [20.0], "lengths": [1.0]}, ("PlanarChain", 1, 0)),
+        ({"push_link": 1}, ("FourLinkModel", 4, 1)),
+        ({"masses": (17.5, 17.5, 26.25, 8.75), "push_link": 2}, ("FourLinkModel", 4, 2)),
+    ],
+)
+def test_keyword_arguments_build_the_expected_robot(kwargs, expected):
+    model = gym.make("FourLinkImpulse-v0", **kwargs).unwrapped.model
+    assert (type(model).__name__, model.n, model.push_link) == expected
+    if model.n == 4:
+        np.testing.assert_allclose(model.upright_q, posture_gym.UPRIGHT_STATE[:4])  # the arm still hangs
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"masses": (1.0, 2.0, 3.0)}, "needs lengths="),
+        ({"bogus": 1}, "bad robot keyword argument"),
+        ({"max_velocity": "25"}, "max_velocity must be a number"),
+        ({"push": {"force": ([1], [2])}}, "range must be two numbers"),
+    ],
+)
+def test_bad_robot_keywords_raise_value_error(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make("FourLinkImpulse-v0", **kwargs)
+
+
+def test_numpy_scalar_time_steps_are_accepted():
+    assert gym.make("FourLinkImpulse-v0", dt=np.float32(0.02)).unwrapped.dt == pytest.approx(0.02)

@@ -360,7 +360,8 @@ def test_to_dict_round_trips_and_pickles(model):
         ({"masses": [1.0]}, "lacks"),
         ({"masses": [1.0], "lengths": [1.0], "colour": "red"}, "unknown robot parameter"),
         ({"class": "Humanoid", "masses": [1.0], "lengths": [1.0]}, "unknown robot class"),
-        ({**FourLinkModel().to_dict(), "push_link": 1}, "must have push_link=2"),
+        ({**FourLinkModel().to_dict(), "masses": {"a": 1}}, "masses must be real numbers"),
+        ({**FourLinkModel().to_dict(), "push_link": "2"}, "push_link"),
         ("FourLinkModel()", "must be a dict"),
     ],
 )
@@ -421,3 +422,65 @@ def test_wrong_shapes_raise_value_error():
         model.forward_dynamics(np.zeros(4), np.zeros(4), np.zeros(4), external_force=np.zeros(3))
     with pytest.raises(ValueError, match="x must have shape"):
         model.rk4_step(np.zeros(4), np.zeros(4), 0.01)
+
+
+def test_a_chain_is_immutable_so_its_compiled_constants_cannot_go_stale():
+    chain = FourLinkModel()
+    with pytest.raises(ValueError, match="read-only"):
+        chain.lengths *= 2
+    with pytest.raises(AttributeError, match="immutable"):
+        chain.push_link = 0
+    with pytest.raises(ValueError, match="read-only"):
+        chain.masses[0] = 1000.0
+    changed = PlanarChain.from_dict({**chain.to_dict(), "masses": [20.0, 20.0, 30.0, 10.0]})
+    assert changed.total_mass == 80.0 and chain.total_mass == 70.0
+
+
+def test_repr_rebuilds_the_chain():
+    from numpy import array  # noqa: F401  (for eval)
+
+    for chain in (FourLinkModel(com_fractions=0.5, push_link=1), FIVE_LINK):
+        clone = eval(repr(chain))
+        assert type(clone) is type(chain) and clone.to_dict() == chain.to_dict()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"upright_q": (5.0, 0.0), "joint_ranges": [[0, 3], [-1, 1]]}, "must lie inside joint_ranges"),
+        ({"gravity": True}, "gravity must be real numbers"),
+        ({"gravity": "9.81"}, "gravity must be real numbers"),
+        ({"masses": ["1", "2"]}, "masses must be real numbers"),
+        ({"masses": [True, True]}, "masses must be real numbers"),
+        ({"com_fractions": 1e-200}, "numerically singular"),
+    ],
+)
+def test_chains_that_cannot_work_are_refused(kwargs, message):
+    base = {"masses": (1.0, 1.0), "lengths": 1.0}
+    with pytest.raises(ValueError, match=message):
+        PlanarChain(**{**base, **kwargs})
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"substeps": 0}, "substeps must be an integer >= 1"),
+        ({"substeps": 2.5}, "substeps must be an integer >= 1"),
+        ({"dt": -0.01}, "dt must be one positive finite number"),
+        ({"dt": np.array([0.01])}, "dt must be one positive finite number"),
+        ({"dt": float("nan")}, "dt must be one positive finite number"),
+    ],
+)
+def test_bad_integration_settings_raise_value_error(kwargs, message):
+    model = FourLinkModel()
+    args = {"dt": 0.01, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        model.rk4_step(model.upright_state, np.zeros(4), **args)
+    if "substeps" not in kwargs:
+        with pytest.raises(ValueError, match=message):
+            model.euler_step(model.upright_state, np.zeros(4), args["dt"])
+
+
+def test_positional_arguments_after_the_geometry_are_refused():
+    with pytest.raises(TypeError):
+        FourLinkModel((1, 1, 1, 1), (1, 1, 1, 1), 1.0, 500.0)  # gravity?  torque limit?  say which

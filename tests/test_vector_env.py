@@ -160,6 +160,7 @@ def test_single_and_vector_env_are_identical_through_toppling_pushes(force):
             np.testing.assert_array_equal(obs[i], o)
             assert rew[i] == r and term[i] == t and trunc[i] == tr
             assert info["zmp"][i] == inf["zmp"] and info["fell_during_push"][i] == inf["fell_during_push"]
+            assert info["time"][i] == inf["time"]
             alive[i] &= not (t or tr)
         if not alive.any():
             break
@@ -176,3 +177,23 @@ def test_vector_env_runs_any_chain():
     assert obs.shape == (4, 6) and venv.action_space.shape == (4, 3)
     obs, rew, term, trunc, info = venv.step(np.zeros((4, 3), np.float32))
     assert obs.shape == (4, 6) and info["torque"].shape == (4, 3)
+
+
+def test_randomised_pushes_are_drawn_alike_in_both_envs():
+    """With force and duration both random, one robot of the vector env draws the pushes a
+    single env draws reset after reset, from the same seed."""
+    push = {"push": {"force": (10.0, 30.0), "duration": (0.2, 0.6)}, "max_episode_steps": 3}
+    venv = make(1, push_batch=4, **push)
+    single = gym.make("FourLinkImpulse-v0", push=push["push"])
+    obs, _ = venv.reset(seed=0)
+    first, _ = single.reset(seed=0)
+    np.testing.assert_array_equal(obs[0], first)
+    zero = np.zeros((1, 4), np.float32)
+    for _ in range(3):  # three episodes: autoresets draw the next pushes
+        for _ in range(3):
+            obs, rew, term, trunc, _ = venv.step(zero)
+            o, r, t, tr, _ = single.step(zero[0])
+            np.testing.assert_array_equal(obs[0], o)
+            assert rew[0] == r
+        obs, *_ = venv.step(zero)  # NEXT_STEP: this step resets
+        np.testing.assert_array_equal(obs[0], single.reset()[0])

@@ -268,7 +268,7 @@ def readings_sweep(args: argparse.Namespace, samples: int = 40) -> list[dict[str
     """Percentiles of f1-f3 over random weights under other readings of the paper."""
     rng = np.random.default_rng(args.seed)
     base = PostureProblem()
-    weights = rng.uniform(base.xl, base.xu, (samples, 12))
+    weights = rng.uniform(base.xl, base.xu, (samples, base.n_var))
     rows = []
     for name, kwargs in READINGS:
         problem = PostureProblem(record_history=False, **kwargs)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -66,18 +67,39 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     return 0
 
 
-def ilqr_controllers(run_json: Path) -> tuple[dict[str, ILQRPolicy], PlanarChain, float]:
-    """The PSSA-selected ILQR controllers of a run record, with the run's robot and time step."""
+@dataclass
+class RecordedRun:
+    """What compare-controllers needs of a run record: its selected ILQR controllers and
+    the experiment they were measured in (robot, time step, substeps, f3 tolerance)."""
+
+    controllers: dict[str, ILQRPolicy]
+    robot: PlanarChain
+    dt: float
+    substeps: int
+    tolerance_deg: float
+
+
+def ilqr_controllers(run_json: Path) -> RecordedRun:
+    """The PSSA-selected ILQR controllers of a run record, with the run's experiment.
+
+    Anything missing or malformed in the record is a :class:`CliError` naming the file.
+    """
     if not run_json.is_file():
         raise CliError(
             f"no reproduction record at {run_json}: run posture-gym reproduce first, or pass --ilqr-run"
         )
     try:
         record = json.loads(run_json.read_text())
-        settings = record["settings"]
-        selections = record["selections"]
-    except (json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise CliError(f"{run_json} is not a posture-gym run record ({type(exc).__name__}: {exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CliError(f"{run_json} is not a posture-gym run record (not JSON: {exc})") from None
+    settings = record.get("settings") if isinstance(record, dict) else None
+    selections = record.get("selections") if isinstance(record, dict) else None
+    if not isinstance(settings, dict) or not isinstance(selections, dict):
+        raise CliError(
+            f"{run_json} is not a posture-gym run record (needs 'settings' and 'selections' dicts)"
+        )
+    if not selections:
+        raise CliError(f"{run_json} has no selected controllers")
     if not isinstance(settings.get("model"), dict):
         raise CliError(
             f"{run_json} does not record its robot's parameters (made by an older posture-gym); "
@@ -98,19 +120,21 @@ def ilqr_controllers(run_json: Path) -> tuple[dict[str, ILQRPolicy], PlanarChain
             terminal_scale=settings["terminal_scale"],
             box=settings.get("box", "clamp"),
         )
-    except (KeyError, TypeError, ValueError) as exc:
-        raise CliError(f"{run_json}: cannot rebuild its ILQR settings: {type(exc).__name__}: {exc}") from None
-    controllers = {
-        f"ILQR {label}": ILQRPolicy(
-            sel["weights"],
-            ilqr=solver,
-            max_iter=settings["max_iter"],
-            loop=settings["loop"],
-            init=settings["init"],
-        )
-        for label, sel in selections.items()
-    }
-    return controllers, robot, float(settings["dt"])
+        controllers = {
+            f"ILQR {label}": ILQRPolicy(
+                np.asarray(sel["weights"], dtype=np.float64),
+                ilqr=solver,
+                max_iter=settings["max_iter"],
+                loop=settings["loop"],
+                init=settings["init"],
+            )
+            for label, sel in selections.items()
+        }
+        substeps, tolerance = int(settings.get("substeps", 1)), float(settings.get("tolerance_deg", 5.0))
+        return RecordedRun(controllers, robot, float(settings["dt"]), substeps, tolerance)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        what = f"missing {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
+        raise CliError(f"{run_json}: cannot rebuild its controllers ({what})") from None
 
 
 def cmd_compare_controllers(args: argparse.Namespace) -> int:
@@ -121,12 +145,14 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
         if not path.is_file():
             raise CliError(f"no model file at {path}: train one with posture-gym train-rl")
         controllers[path.stem.upper()] = _rl().load_agent(path)
-    ilqr, robot, dt = ilqr_controllers(Path(args.ilqr_run))
-    controllers.update(ilqr)
+    run = ilqr_controllers(Path(args.ilqr_run))
+    controllers.update(run.controllers)
+    robot, dt = run.robot, run.dt
+    experiment = {"model": robot, "dt": dt, "substeps": run.substeps, "tolerance_deg": run.tolerance_deg}
     rows, paper_traj = [], {}
     for name, controller in controllers.items():
-        paper, traj, ret = score(controller, [PAPER_PUSH], model=robot, dt=dt)
-        held, _, held_ret = score(controller, HELD_OUT_PUSHES, model=robot, dt=dt)
+        paper, traj, ret = score(controller, [PAPER_PUSH], **experiment)
+        held, _, held_ret = score(controller, HELD_OUT_PUSHES, **experiment)
         paper_traj[name] = traj
         standing = ~held.fell
         rows.append(
@@ -167,7 +193,9 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
     toppled = [
         p
         for p in HELD_OUT_PUSHES
-        if PostureProblem(model=robot, push=p, dt=dt, record_history=False).fell_during_push
+        if PostureProblem(
+            model=robot, push=p, dt=dt, substeps=run.substeps, record_history=False
+        ).fell_during_push
     ]
     lines += [
         "",

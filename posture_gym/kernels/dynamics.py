@@ -77,11 +77,6 @@ def chain_data(
     )
 
 
-def work_arrays(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fresh per-robot work arrays (vectors, matrices) for an ``n``-link chain."""
-    return np.empty((VEC_ROWS, n)), np.empty((MAT_COUNT, n, n))
-
-
 # ----------------------------------------------------------------- building blocks
 @njit(inline="always", **JIT)
 def angles(q, dq, v):

@@ -252,7 +252,8 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
 def backward_serial(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     """The backward pass of every problem (see the module docstring).
 
-    In: ``A`` (P, N, n, n), ``B`` (P, N, n, m) (or one step, (P, 1, ...), for all), ``lx`` (P, N+1, n), ``lu`` (P, N, m),
+    In: ``A`` (P, N, n, n), ``B`` (P, N, n, m) (or one step, (P, 1, ...), for all),
+    ``lx`` (P, N+1, n), ``lu`` (P, N, m),
     ``lxx`` (P, N+1, n, n), ``luu`` (P, N, m, m), ``lux`` (P, N, m, n), ``gaps`` (P, N, n),
     the nominal controls ``U`` (P, N, m), the box ``lb``, ``ub`` (m,) if ``limited``,
     ``mu`` (P,) and the box rule ``mode``. ``kff`` (P, N, m) is read as the box QP's warm
