@@ -1,23 +1,22 @@
-"""Our batched ILQR beside crocoddyl's FDDP/BoxFDDP on the same problems, in one run.
+"""Our compiled, batched ILQR beside crocoddyl's FDDP/BoxFDDP on the same problems, in one run.
 
 The problem: the Table I robot after the paper's push (20 N at the shoulder for 0.5 s),
 N = 500 steps of dt = 0.01 s, semi-implicit Euler, the 500 N*m torque box, and the cost
 in crocoddyl's convention (running cost times dt) so that both solve the same thing.
 
 (a) ours, one batched solve of 50 weight vectors drawn within the paper's bounds,
-    3 iterations each;
-(b) crocoddyl FDDP on the same 50 problems one after another, 3 iterations each
-    (single thread; the shooting problems are built outside the timing, the solver
+    3 iterations each, torque box (clamping rule, the reproduction's setting);
+(b) crocoddyl BoxFDDP and FDDP on the same 50 problems one after another, 3 iterations
+    each (single thread; the shooting problems are built outside the timing, the solver
     objects inside);
-(c) ours on one problem at a time, 3 iterations each;
-(d) one converged solve of the issue's check problem, ours against crocoddyl FDDP
-    (no limits) and BoxFDDP (with limits), with the costs reached.
+(c) one converged solve of the check problem: ours with the clamping rule and with the
+    box QP against BoxFDDP, and ours without limits against FDDP; iterations and costs.
 
-Rounds are interleaved and the median of each is reported, with ratios. The FLOP
-estimate counts the Riccati sweep, the linearisation and the rollout (about 4 MFLOP
-per iteration of one problem).
+Rounds are interleaved and the median of each is reported, with ratios. The FLOP rate
+counts the Riccati sweep, the linearisation and one rollout per iteration (about 4
+MFLOP per iteration of one problem).
 
-    python benchmarks/ilqr_speed.py [--rounds 3]
+    python benchmarks/ilqr_speed.py [--rounds 5]
 """
 
 from __future__ import annotations
@@ -26,13 +25,13 @@ import argparse
 import statistics
 import sys
 import time
-from functools import partial
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import posture_gym  # noqa: F401
+from posture_gym.discretisation import discretise
 from posture_gym.ilqr import ILQR
 from posture_gym.model import FourLinkModel
 
@@ -58,13 +57,19 @@ def timed(fn) -> tuple[float, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args()
     model = FourLinkModel()
     x0, _ = gym.make("FourLinkImpulse-v0").reset(seed=0)
     weights = paper_weights(50)
-    ours = ILQR(model, dt=DT, horizon=N, running_scale=DT, terminal_scale=1.0)
-    ours_free = ILQR(model, dt=DT, horizon=N, running_scale=DT, terminal_scale=1.0, use_limits=False)
+    X0 = np.tile(x0, (50, 1))
+    euler = discretise(model, DT)
+    convention = {"horizon": N, "running_scale": DT, "terminal_scale": 1.0}
+    ours = {
+        "clamp": ILQR(euler, **convention, box="clamp"),
+        "qp": ILQR(euler, **convention, box="qp"),
+        "free": ILQR(euler, **convention, use_limits=False),
+    }
     try:
         import crocoddyl
         from crocoddyl_fourlink import check_one_step, shooting_problem
@@ -80,71 +85,78 @@ def main() -> None:
     except ImportError:
         crocoddyl = None
         print("crocoddyl not installed (pip install '.[bench]'): timing ours only")
+    # compile (or load the cache) outside the timing
+    ours["clamp"].solve(X0, weights, max_iter=1)
+    for solver in ours.values():
+        solver.solve(x0, CHECK_WEIGHTS, max_iter=200, tol=1e-12)
 
     times: dict[str, list[float]] = {}
-    costs: dict[str, float] = {}
+    facts: dict[str, tuple[int, float]] = {}
 
     def record(name: str, seconds: float) -> None:
         times.setdefault(name, []).append(seconds)
 
     for _ in range(args.rounds):
-        t, res = timed(lambda: ours.solve(np.tile(x0, (50, 1)), weights, max_iter=3))
+        t, _ = timed(lambda: ours["clamp"].solve(X0, weights, max_iter=3))
         record("(a) ours, 50 batched, 3 iter", t)
-        t, _ = timed(lambda: [ours.solve(x0, w, max_iter=3) for w in weights])
-        record("(c) ours, 50 one at a time, 3 iter", t)
-        t, r = timed(lambda: ours_free.solve(x0, CHECK_WEIGHTS, max_iter=200, tol=1e-12))
-        record("(d) ours converged, no limits", t)
-        costs["ours, no limits"] = float(r.cost)
-        t, r = timed(lambda: ours.solve(x0, CHECK_WEIGHTS, max_iter=200, tol=1e-12))
-        record("(d) ours converged, 500 N*m box", t)
-        costs["ours, 500 N*m box"] = float(r.cost)
+        for key, label in (("clamp", "clamping rule, box"), ("qp", "box QP, box"), ("free", "no limits")):
+            t, r = timed(lambda key=key: ours[key].solve(x0, CHECK_WEIGHTS, max_iter=200, tol=1e-12))
+            record(f"(c) ours converged, {label}", t)
+            facts[f"ours, {label}"] = (int(r.iterations), float(r.cost))
         if crocoddyl is not None:
             crocoddyl.set_nthreads(1) if hasattr(crocoddyl, "set_nthreads") else None
-
-            def fddp_all():
-                for p in problems:
-                    crocoddyl.SolverFDDP(p).solve([], [], 3)
-
-            t, _ = timed(fddp_all)
-            record("(b) crocoddyl FDDP, 50 in turn, 3 iter", t)
-            for name, solver_class in (
-                ("crocoddyl FDDP converged, no limits", crocoddyl.SolverFDDP),
-                ("crocoddyl BoxFDDP converged, 500 N*m box", crocoddyl.SolverBoxFDDP),
+            for name, cls in (("BoxFDDP", crocoddyl.SolverBoxFDDP), ("FDDP", crocoddyl.SolverFDDP)):
+                t, _ = timed(lambda cls=cls: [cls(p).solve([], [], 3) for p in problems])
+                record(f"(b) crocoddyl {name}, 50 in turn, 3 iter", t)
+            for name, cls, label in (
+                ("BoxFDDP", crocoddyl.SolverBoxFDDP, "box"),
+                ("FDDP", crocoddyl.SolverFDDP, "no limits"),
             ):
-                solver = solver_class(check)
-                t, _ = timed(partial(solver.solve, [], [], 200))
-                record(f"(d) {name}", t)
-                costs[name.replace(" converged", "")] = solver.cost
+                solver = cls(check)
+                t, _ = timed(lambda solver=solver: solver.solve([], [], 200))
+                record(f"(c) crocoddyl {name} converged, {label}", t)
+                facts[f"crocoddyl {name}, {label}"] = (int(solver.iter), float(solver.cost))
 
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"\nmedian of {args.rounds} interleaved rounds\n")
-    print("| run | seconds | FLOP rate (GFLOP/s) |")
+    print("| run | seconds | GFLOP/s |")
     print("|---|---|---|")
     for name, sec in med.items():
-        iters = 150 if "3 iter" in name else None
-        rate = f"{FLOP_PER_ITERATION * iters / sec / 1e9:.3f}" if iters else "-"
-        print(f"| {name} | {sec:.3f} | {rate} |")
-    print()
-    a, c = med["(a) ours, 50 batched, 3 iter"], med["(c) ours, 50 one at a time, 3 iter"]
-    print(f"batching: (a) / (c) = {a / c:.2f}")
+        if "3 iter" in name:
+            iters = 150
+        else:
+            key = name.split("converged, ")[-1]
+            match = [v for k, v in facts.items() if k.endswith(key) and k.startswith(name[4:].split(" ")[0])]
+            iters = match[0][0] if match else None
+        rate = f"{FLOP_PER_ITERATION * iters / sec / 1e9:.2f}" if iters else "-"
+        print(f"| {name} | {sec:.4f} | {rate} |")
+    print("\niterations and costs of the converged solves (crocoddyl's convention):")
+    for name, (iters, cost) in facts.items():
+        print(f"  {name}: {iters} iterations, cost {cost!r}")
     if crocoddyl is not None:
-        b = med["(b) crocoddyl FDDP, 50 in turn, 3 iter"]
-        print(f"(a) / (b) = {a / b:.2f}   (goal <= 0.3)")
-        print(f"(c) / (b) = {c / b:.2f}")
-        free = med["(d) ours converged, no limits"] / med["(d) crocoddyl FDDP converged, no limits"]
-        boxed = med["(d) ours converged, 500 N*m box"] / med["(d) crocoddyl BoxFDDP converged, 500 N*m box"]
-        print(f"converged, no limits: ours / FDDP = {free:.2f}   (goal <= 2)")
-        print(f"converged, 500 N*m box: ours / BoxFDDP = {boxed:.2f}")
-    print("\ncosts reached (crocoddyl's convention):")
-    for name, value in costs.items():
-        print(f"  {name}: {value!r}")
-    if crocoddyl is not None:
-        for kind, ref in (
-            ("no limits", "crocoddyl FDDP, no limits"),
-            ("500 N*m box", "crocoddyl BoxFDDP, 500 N*m box"),
+        a = med["(a) ours, 50 batched, 3 iter"]
+        for name in ("BoxFDDP", "FDDP"):
+            print(
+                f"(a) / (b) {name} = {a / med[f'(b) crocoddyl {name}, 50 in turn, 3 iter']:.3f}   (goal <= 0.15 BoxFDDP)"
+            )
+        box = med["(c) crocoddyl BoxFDDP converged, box"]
+        free = med["(c) crocoddyl FDDP converged, no limits"]
+        print(
+            f"converged, box: clamping rule / BoxFDDP = {med['(c) ours converged, clamping rule, box'] / box:.2f}"
+        )
+        print(
+            f"converged, box: box QP / BoxFDDP = {med['(c) ours converged, box QP, box'] / box:.2f}   (goal <= 1)"
+        )
+        print(
+            f"converged, no limits: ours / FDDP = {med['(c) ours converged, no limits'] / free:.2f}   (goal <= 1)"
+        )
+        for ours_key, ref_key in (
+            ("ours, clamping rule, box", "crocoddyl BoxFDDP, box"),
+            ("ours, box QP, box", "crocoddyl BoxFDDP, box"),
+            ("ours, no limits", "crocoddyl FDDP, no limits"),
         ):
-            rel = (costs[f"ours, {kind}"] - costs[ref]) / costs[ref]
-            print(f"  ours - crocoddyl, {kind}: {rel:+.2e} relative (<= 1e-6 required)")
+            rel = (facts[ours_key][1] - facts[ref_key][1]) / facts[ref_key][1]
+            print(f"  {ours_key} - {ref_key}: {rel:+.2e} relative (<= 1e-6 required)")
 
 
 if __name__ == "__main__":

@@ -241,7 +241,7 @@ def difference_rows(a, out, sign):
             out[i, c] = sign * (a[i, c] - a[i - 1, c] if i > 0 else a[i, c])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def derivatives_one(ch, q, dq, tau, fx, fy, ddq, d_q, d_dq, d_tau, v, mats):
     """Accelerations and their exact Jacobians in ``q``, ``dq`` and ``tau``.
 

@@ -147,7 +147,7 @@ def euler_parallel(ch, X, U, F, dt, out):
 
 
 # ------------------------------------------------------------------- Jacobians
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _continuous_jacobians(ch, x, u, fx, fy, k, fq, fv, fu, v, mats):
     """``k = dx/dt`` and the acceleration Jacobians ``fq, fv, fu`` (n, n) each."""
     n = u.shape[0]

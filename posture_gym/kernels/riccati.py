@@ -132,6 +132,8 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
     steps = A.shape[1]  # 1: a held start, linearised once
     for k in range(N - 1, -1, -1):
         a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
+        # the products in axpy order (innermost loop over a contiguous output row), which
+        # the compiler vectorises, rather than as dot products
         for i in range(n):
             acc = v[i]
             for j in range(n):
@@ -139,40 +141,39 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
             vn[i] = acc
         for i in range(n):
             for j in range(n):
-                acc = 0.0
-                for t in range(n):
-                    acc += V[i, t] * a[t, j]
-                VA[i, j] = acc
+                VA[i, j] = 0.0
             for j in range(m):
-                acc = 0.0
-                for t in range(n):
-                    acc += V[i, t] * b[t, j]
-                VB[i, j] = acc
+                VB[i, j] = 0.0
+            for t in range(n):
+                vit = V[i, t]
+                for j in range(n):
+                    VA[i, j] += vit * a[t, j]
+                for j in range(m):
+                    VB[i, j] += vit * b[t, j]
         for i in range(n):
-            acc = lx[p, k, i]
-            for t in range(n):
-                acc += a[t, i] * vn[t]
-            Qx[i] = acc
+            Qx[i] = lx[p, k, i]
             for j in range(n):
-                acc = lxx[p, k, i, j]
-                for t in range(n):
-                    acc += a[t, i] * VA[t, j]
-                Qxx[i, j] = acc
+                Qxx[i, j] = lxx[p, k, i, j]
         for i in range(m):
-            acc = lu[p, k, i]
-            for t in range(n):
-                acc += b[t, i] * vn[t]
-            Qu[i] = acc
+            Qu[i] = lu[p, k, i]
             for j in range(m):
-                acc = luu[p, k, i, j]
-                for t in range(n):
-                    acc += b[t, i] * VB[t, j]
-                Quu[i, j] = acc
+                Quu[i, j] = luu[p, k, i, j]
             for j in range(n):
-                acc = lux[p, k, i, j]
-                for t in range(n):
-                    acc += b[t, i] * VA[t, j]
-                Qux[i, j] = acc
+                Qux[i, j] = lux[p, k, i, j]
+        for t in range(n):
+            vt = vn[t]
+            for i in range(n):
+                ati = a[t, i]
+                Qx[i] += ati * vt
+                for j in range(n):
+                    Qxx[i, j] += ati * VA[t, j]
+            for i in range(m):
+                bti = b[t, i]
+                Qu[i] += bti * vt
+                for j in range(m):
+                    Quu[i, j] += bti * VB[t, j]
+                for j in range(n):
+                    Qux[i, j] += bti * VA[t, j]
         for i in range(m):
             qu[p, k, i] = Qu[i]
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
