@@ -13,8 +13,6 @@ from typing import Any
 import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym.model import PlanarChain
@@ -39,7 +37,7 @@ def _limits(model: PlanarChain) -> tuple[float, float, float]:
 
 
 class StickFigure:
-    """Renders poses to RGB arrays, or to a window in ``human`` mode."""
+    """Renders poses to RGB arrays (Pillow), or to a matplotlib window in ``human`` mode."""
 
     def __init__(
         self, model: PlanarChain, width: int = 480, height: int = 480, human: bool = False, fps: int = 50
@@ -47,19 +45,70 @@ class StickFigure:
         if width < 16 or height < 16:
             raise ValueError(f"render size must be at least 16x16 pixels, got {width}x{height}")
         self.model, self.width, self.height, self.fps, self.human = model, width, height, fps, human
-        dpi = 100
-        if human:
-            import matplotlib.pyplot as plt
+        self.reach, self.ymin, self.ymax = _limits(model)
+        self.half = 0.5 * (self.ymax - self.ymin) * width / height
+        self.fig = self._window() if human else None
 
-            self.fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-        else:
-            self.fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
-            FigureCanvasAgg(self.fig)
-        ax = self.fig.add_axes((0, 0, 1, 1))
-        reach, ymin, ymax = _limits(model)
-        half = 0.5 * (ymax - ymin) * width / height
-        ax.set_xlim(-half, half)
-        ax.set_ylim(ymin, ymax)
+    # ------------------------------------------------------------- rgb_array
+    def _pixels(self, xy: ArrayLike) -> NDArray[np.float64]:
+        xy = np.asarray(xy, dtype=np.float64)
+        px = (xy[..., 0] + self.half) / (2.0 * self.half) * self.width
+        py = (self.ymax - xy[..., 1]) / (self.ymax - self.ymin) * self.height
+        return np.stack([px, py], axis=-1)
+
+    def rgb(
+        self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
+    ) -> NDArray[np.uint8]:
+        """The pose as an ``(height, width, 3)`` uint8 image."""
+        from PIL import Image, ImageDraw
+
+        model = self.model
+        img = Image.new("RGB", (self.width, self.height), "white")
+        draw = ImageDraw.Draw(img)
+        scale = min(self.width, self.height) / 480.0
+        line = max(1, round(3 * scale))
+        ground = self._pixels([[-self.half, 0.0], [self.half, 0.0]])
+        draw.line([tuple(p) for p in ground], fill=(153, 153, 153), width=1)
+        foot = self._pixels([[-model.foot_heel, 0.0], [model.foot_toe, 0.0]])
+        draw.line([tuple(p) for p in foot], fill="black", width=max(2, round(5 * scale)))
+        joints = self._pixels(model.joint_positions(q))
+        for j in range(model.n):
+            draw.line([tuple(joints[j]), tuple(joints[j + 1])], fill=link_color(j), width=line)
+        r = max(1.0, 2.5 * scale)
+        for x, y in joints[:-1]:
+            draw.ellipse([x - r, y - r, x + r, y + r], fill=(51, 51, 51))
+        for (x, y), m in zip(self._pixels(model.mass_positions(q)), model.masses, strict=True):
+            rm = max(1.5, 4.0 * scale * np.sqrt(m / 10.0))
+            draw.ellipse([x - rm, y - rm, x + rm, y + rm], fill="black")
+        cx, cy = self._pixels(model.com(q))
+        c = max(2.0, 6.0 * scale)
+        draw.line([(cx - c, cy - c), (cx + c, cy + c)], fill=(77, 77, 77), width=max(1, line - 1))
+        draw.line([(cx - c, cy + c), (cx + c, cy - c)], fill=(77, 77, 77), width=max(1, line - 1))
+        if zmp is not None and np.isfinite(zmp) and abs(zmp) < 10 * self.half:
+            zx, zy = self._pixels([zmp, 0.0])
+            t = max(3.0, 8.0 * scale)
+            draw.polygon([(zx, zy - t), (zx - t, zy + 0.6 * t), (zx + t, zy + 0.6 * t)], fill=PUSH_COLOR)
+        if push_force:
+            tip = model.push_point(q)
+            tail = tip - np.array([0.25 * self.reach * np.sign(push_force), 0.0])
+            (tx, ty), (hx, hy) = self._pixels(tip), self._pixels(tail)
+            draw.line([(hx, hy), (tx, ty)], fill=PUSH_COLOR, width=line)
+            head, sgn = max(3.0, 10.0 * scale), np.sign(push_force)
+            draw.polygon([(tx, ty), (tx - sgn * head, ty - 0.6 * head), (tx - sgn * head, ty + 0.6 * head)],
+                         fill=PUSH_COLOR)  # fmt: skip
+        if time is not None:
+            draw.text((0.02 * self.width, 0.02 * self.height), f"t = {time:5.2f} s", fill="black")
+        return np.asarray(img, dtype=np.uint8).copy()
+
+    # ----------------------------------------------------------------- human
+    def _window(self) -> Any:
+        import matplotlib.pyplot as plt
+
+        model, dpi = self.model, 100
+        fig = plt.figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi)
+        ax = fig.add_axes((0, 0, 1, 1))
+        ax.set_xlim(-self.half, self.half)
+        ax.set_ylim(self.ymin, self.ymax)
         ax.set_aspect("equal")
         ax.axis("off")
         ax.axhline(0.0, color="0.6", lw=1)
@@ -68,42 +117,14 @@ class StickFigure:
             ax.plot([], [], color=link_color(j), lw=3, solid_capstyle="round")[0] for j in range(model.n)
         ]
         self.joints = ax.plot([], [], "o", color="0.2", ms=4)[0]
-        self.point_masses = ax.scatter(
-            np.zeros(model.n), np.zeros(model.n), s=6 * model.masses, color="k", zorder=3
-        )
+        self.point_masses = ax.scatter(np.zeros(model.n), np.zeros(model.n), s=6 * model.masses, color="k")
         self.com = ax.plot([], [], "x", color="0.3", ms=8, mew=2)[0]
         self.zmp = ax.plot([], [], "^", color=PUSH_COLOR, ms=9)[0]
         self.arrow = ax.annotate(
             "", xy=(0, 0), xytext=(0, 0), arrowprops={"arrowstyle": "->", "color": PUSH_COLOR, "lw": 3}
         )
         self.label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
-        self.ax, self.reach = ax, reach
-
-    def _update(self, q: ArrayLike, time: float | None, push_force: float, zmp: float | None) -> None:
-        pts = self.model.joint_positions(q)
-        for i, line in enumerate(self.links):
-            line.set_data(pts[i : i + 2, 0], pts[i : i + 2, 1])
-        self.joints.set_data(pts[:-1, 0], pts[:-1, 1])
-        self.point_masses.set_offsets(self.model.mass_positions(q))
-        com = self.model.com(q)
-        self.com.set_data([com[0]], [com[1]])
-        self.zmp.set_data(([zmp], [0.0]) if zmp is not None and np.isfinite(zmp) else ([], []))
-        visible = bool(push_force)
-        self.arrow.set_visible(visible)
-        if visible:
-            sx, sy = self.model.push_point(q)
-            self.arrow.xy = (sx, sy)
-            self.arrow.set_position((sx - 0.25 * self.reach * np.sign(push_force), sy))
-        self.label.set_text("" if time is None else f"t = {time:5.2f} s")
-
-    def rgb(
-        self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
-    ) -> NDArray[np.uint8]:
-        """The pose as an ``(height, width, 3)`` uint8 image."""
-        self._update(q, time, push_force, zmp)
-        self.fig.canvas.draw()
-        buf = np.asarray(self.fig.canvas.buffer_rgba())
-        return np.array(buf[: self.height, : self.width, :3])
+        return fig
 
     def show(
         self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
@@ -111,18 +132,33 @@ class StickFigure:
         """Draw the pose in the window (``human`` mode); no-op pause on headless backends."""
         import matplotlib.pyplot as plt
 
-        self._update(q, time, push_force, zmp)
+        if self.fig is None:
+            self.fig = self._window()
+        pts = self.model.joint_positions(q)
+        for i, link in enumerate(self.links):
+            link.set_data(pts[i : i + 2, 0], pts[i : i + 2, 1])
+        self.joints.set_data(pts[:-1, 0], pts[:-1, 1])
+        self.point_masses.set_offsets(self.model.mass_positions(q))
+        com = self.model.com(q)
+        self.com.set_data([com[0]], [com[1]])
+        self.zmp.set_data(([zmp], [0.0]) if zmp is not None and np.isfinite(zmp) else ([], []))
+        self.arrow.set_visible(bool(push_force))
+        if push_force:
+            sx, sy = self.model.push_point(q)
+            self.arrow.xy = (sx, sy)
+            self.arrow.set_position((sx - 0.25 * self.reach * np.sign(push_force), sy))
+        self.label.set_text("" if time is None else f"t = {time:5.2f} s")
         if matplotlib.get_backend().lower() in _NON_INTERACTIVE:
             self.fig.canvas.draw()
         else:
             plt.pause(1.0 / self.fps)
 
     def close(self) -> None:
-        if self.human:
+        if self.fig is not None:
             import matplotlib.pyplot as plt
 
             plt.close(self.fig)
-        self.fig = None  # type: ignore[assignment]
+        self.fig = None
 
 
 def snapshot_strip(
@@ -154,13 +190,28 @@ def snapshot_strip(
     return ax
 
 
+def _gif_palette() -> Any:
+    """A fixed palette: the drawing colours and a grey ramp (frames share it, so a GIF is
+    written without quantising every frame anew)."""
+    from PIL import Image, ImageColor
+
+    colours = [ImageColor.getrgb(c) for c in (*LINK_COLORS, PUSH_COLOR)]
+    colours += [(v, v, v) for v in range(0, 256, 17)]  # white, black and 14 greys
+    flat = [channel for rgb in colours for channel in rgb]
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(flat + flat[-3:] * (256 - len(colours)))
+    return palette
+
+
 def save_gif(frames: Sequence[NDArray[np.uint8]], path: str | Path, fps: float) -> Path:
-    """Write RGB frames as a looping GIF (Pillow, which matplotlib already needs)."""
+    """Write RGB frames as a looping GIF (Pillow, which matplotlib already needs), every
+    frame mapped onto one palette of the renderer's colours and greys."""
     from PIL import Image
 
     if not frames:
         raise ValueError("no frames to write")
     path = Path(path)
-    images = [Image.fromarray(f) for f in frames]
+    palette = _gif_palette()
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
     return path
