@@ -52,7 +52,7 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
         (["compare-optimizers", "--budgets", "30", "--pop-size", "50"], "smaller than one population"),
         (["compare-controllers", "--models", "nowhere/ppo.zip"], "no model file"),
         (["compare-controllers", "--models", "--ilqr-run", "nowhere/run.json"], "no reproduction record"),
-        (["train-rl", "--algo", "a2c"], "invalid choice"),
+        (["train-rl", "--algorithm", "a2c"], "invalid choice"),
         (["train-rl", "--steps", "0"], "--steps must be positive"),
     ],
 )
@@ -69,7 +69,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
 def test_train_rl_then_compare_controllers(tmp_path):
     pytest.importorskip("stable_baselines3")
     rl_dir, cmp_dir, run_dir = tmp_path / "rl", tmp_path / "cmp", tmp_path / "run"
-    assert main(["train-rl", "--algo", "ppo", "--steps", "2048", "--n-envs", "8", "--out", str(rl_dir)]) == 0
+    assert main(["train-rl", "--algorithm", "ppo", "--steps", "2048", "--n-envs", "8", "--out", str(rl_dir)]) == 0
     assert (rl_dir / "ppo_learning_curve.png").is_file()
     assert (
         main(

@@ -8,7 +8,8 @@ import pytest
 from PIL import Image
 
 from posture_gym.cli import main
-from posture_gym.cli.reproduce import CASES, imbalance
+from posture_gym.cli.analysis import imbalance
+from posture_gym.cli.paper import CASES
 
 REDUCED = ["--generations", "2", "--pop-size", "20", "--no-readings", "--dpi", "30", "--quiet"]
 FIGURES = {"fig2_front.png": (390, 108), "fig3_snapshots.png": (360, 228), "trajectories.png": (378, 264)}
@@ -89,12 +90,40 @@ def test_resume_from_a_checkpoint_gives_the_uninterrupted_result(run, tmp_path):
         == 0
     )
     saved = pickle.loads((tmp_path / "checkpoint.pkl").read_bytes())
-    assert saved["algorithm"].evaluator.n_eval == 20
+    assert saved["state"].evaluator.n_eval == 20
     # ... then extend it to the full budget
     assert main(["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations", "--resume"]) == 0
     a = json.loads((tmp_path / "run.json").read_text())
     b = json.loads((run / "run.json").read_text())
     assert a["front"] == b["front"] and a["selections"] == b["selections"]
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", "does not load"),
+        (b"garbage", "does not load"),
+        (pickle.dumps({"signature": {}, "algorithm": None}), "not a checkpoint of this posture-gym version"),
+    ],
+)
+def test_a_bad_checkpoint_is_refused_in_one_line_and_left_in_place(tmp_path, capsys, content, message):
+    (tmp_path / "checkpoint.pkl").write_bytes(content)
+    assert main(["reproduce", "--out", str(tmp_path), *REDUCED[2:], "--resume", "--no-animations"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "checkpoint.pkl" in err and err.count("\n") == 0
+    assert (tmp_path / "checkpoint.pkl").read_bytes() == content
+
+
+def test_resume_without_a_checkpoint_is_refused(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), *REDUCED[2:], "--resume", "--no-animations"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
+
+
+def test_a_checkpoint_of_other_settings_is_refused_naming_them(tmp_path, capsys):
+    args = ["reproduce", "--out", str(tmp_path), *REDUCED[2:], "--generations", "0", "--no-animations"]
+    assert main(args) == 0
+    assert main([*args, "--resume", "--seed", "7"]) == 2
+    assert "other settings (seed)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -27,8 +27,8 @@ from pymoo.indicators.igd_plus import IGDPlus
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from scipy.stats import ranksums
 
+from posture_gym.cli.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.cli.common import CliError, output_dir, positive
-from posture_gym.cli.reproduce import ALGORITHMS, make_algorithm
 from posture_gym.figures import COLORS, OBJECTIVE_LABELS, new_figure
 from posture_gym.problem import PostureProblem
 

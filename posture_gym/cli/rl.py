@@ -1,6 +1,6 @@
 """``posture-gym train-rl`` and ``posture-gym compare-controllers``: RL agents beside ILQR.
 
-``train-rl --algo ppo|sac --steps N`` trains a stable-baselines3 agent on
+``train-rl --algorithm ppo|sac --steps N`` trains a stable-baselines3 agent on
 ``FourLinkImpulse-v0`` with randomised pushes (10-30 N for 0.2-0.6 s) on the native
 vector env, saves it and its learning curve. ``compare-controllers`` scores saved
 agents and the PSSA-selected ILQR controllers of a reproduction run with the same
@@ -42,9 +42,9 @@ def _rl() -> Any:
 def cmd_train_rl(args: argparse.Namespace) -> int:
     rl = _rl()
     out = output_dir(args.out)
-    steps = args.steps or DEFAULT_STEPS[args.algo]
-    path = rl.train(args.algo, steps, out, seed=args.seed, n_envs=args.n_envs)
-    monitor = out / f"{args.algo}.monitor.csv"
+    steps = args.steps or DEFAULT_STEPS[args.algorithm]
+    path = rl.train(args.algorithm, steps, out, seed=args.seed, n_envs=args.n_envs)
+    monitor = out / f"{args.algorithm}.monitor.csv"
     x, returns = rl.learning_curve(monitor)
     fig = new_figure(6, 3.5)
     ax = fig.add_subplot()
@@ -56,14 +56,14 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         ax.legend(fontsize=8)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
-    ax.set_title(f"{args.algo.upper()} on FourLinkImpulse-v0, randomised pushes", fontsize=9)
+    ax.set_title(f"{args.algorithm.upper()} on FourLinkImpulse-v0, randomised pushes", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / f"{args.algo}_learning_curve.png")
+    fig.savefig(out / f"{args.algorithm}_learning_curve.png")
     tail = returns[-max(1, len(returns) // 10) :].mean() if len(returns) else float("nan")
     print(
-        f"trained {args.algo.upper()}, {steps} steps: {len(returns)} episodes, final mean return {tail:.1f}"
+        f"trained {args.algorithm.upper()}, {steps} steps: {len(returns)} episodes, final mean return {tail:.1f}"
     )
-    print(f"wrote {path}, {monitor}, {out / f'{args.algo}_learning_curve.png'}")
+    print(f"wrote {path}, {monitor}, {out / f'{args.algorithm}_learning_curve.png'}")
     return 0
 
 
@@ -219,7 +219,7 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
 
 def add_parser(sub: Any) -> None:
     t = sub.add_parser("train-rl", help="train a stable-baselines3 agent on FourLinkImpulse-v0 (rl extra)")
-    t.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    t.add_argument("--algorithm", choices=("ppo", "sac"), default="ppo", help="the SB3 agent (default: ppo)")
     t.add_argument(
         "--steps",
         type=positive(int, "--steps"),

@@ -1,0 +1,42 @@
+"""The optimisers the commands offer by name, built at one population size (MQEA and any pymoo algorithm)."""
+
+from __future__ import annotations
+
+import math
+
+from pymoo.core.algorithm import Algorithm
+
+from optimizers import MQEA, RandomSearch
+from posture_gym.cli.common import CliError
+
+ALGORITHMS = ("mqea", "nsga2", "nsga3", "moead", "random")
+
+
+def make_algorithm(name: str, pop_size: int) -> Algorithm:
+    """The named optimiser with ``pop_size`` solutions per generation."""
+    if name == "mqea":
+        if pop_size % 10:
+            raise CliError(
+                "MQEA makes 5 x 2 x K solutions per generation: "
+                f"--pop-size must be a multiple of 10, got {pop_size}"
+            )
+        return MQEA(pop_size=pop_size, n_observations=pop_size // 10)
+    if name == "random":
+        return RandomSearch(pop_size=pop_size)
+    if name == "nsga2":
+        from pymoo.algorithms.moo.nsga2 import NSGA2
+
+        return NSGA2(pop_size=pop_size)
+    from pymoo.util.ref_dirs import get_reference_directions
+
+    partitions = max(1, int((math.sqrt(8 * pop_size + 1) - 3) / 2))  # das-dennis: (p+1)(p+2)/2 <= pop_size
+    ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=partitions)
+    if name == "nsga3":
+        from pymoo.algorithms.moo.nsga3 import NSGA3
+
+        return NSGA3(ref_dirs=ref_dirs, pop_size=pop_size)
+    if name == "moead":  # pymoo's MOEAD makes one offspring per iteration; this variant a batch
+        from pymoo.algorithms.moo.moead import ParallelMOEAD
+
+        return ParallelMOEAD(ref_dirs=ref_dirs, n_neighbors=min(15, len(ref_dirs)))
+    raise CliError(f"unknown algorithm {name!r}; choose from {', '.join(ALGORITHMS)}")

@@ -1,0 +1,63 @@
+"""Checkpoints of a long run: written atomically, refused in one line when they do not fit.
+
+A checkpoint is a pickle of ``{"version", "signature", "state"}``: the package version,
+the settings that shape the run (so a checkpoint is never resumed under other settings)
+and the live state (a pymoo algorithm: its random generator is inside, so a resumed run
+continues exactly where it stopped). It is written to a temporary file in the same
+folder, flushed to disk and renamed over the old one, so a run killed mid-write leaves
+the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from posture_gym.cli.common import CliError
+
+FORMAT = 1
+"""Bumped when the layout of a checkpoint changes."""
+
+
+@dataclass
+class Checkpoint:
+    """A checkpoint file for a run with the given ``signature`` (its shaping settings)."""
+
+    path: Path
+    signature: dict[str, Any]
+
+    def save(self, state: Any) -> None:
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        payload = pickle.dumps({"format": FORMAT, "signature": self.signature, "state": state})
+        with open(tmp, "wb") as f:
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def load(self, ignore: tuple[str, ...] = ()) -> Any:
+        """The saved state; a file that does not load or fit is a :class:`CliError` naming it.
+
+        Settings in ``ignore`` may differ (e.g. a longer budget to extend a finished run).
+        """
+        try:
+            saved = pickle.loads(self.path.read_bytes())
+        except Exception as exc:  # truncated, empty, garbage, or classes that no longer exist
+            raise CliError(
+                f"{self.path} does not load ({type(exc).__name__}: {exc}); remove it or drop --resume"
+            ) from None
+        if not isinstance(saved, dict) or saved.get("format") != FORMAT or "state" not in saved:
+            raise CliError(
+                f"{self.path} is not a checkpoint of this posture-gym version; remove it or drop --resume"
+            )
+        mine = {k: v for k, v in self.signature.items() if k not in ignore}
+        theirs = {k: v for k, v in saved.get("signature", {}).items() if k not in ignore}
+        if mine != theirs:
+            changed = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+            raise CliError(
+                f"{self.path} was made with other settings ({', '.join(changed)}); remove it or drop --resume"
+            )
+        return saved["state"]

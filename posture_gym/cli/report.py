@@ -1,0 +1,142 @@
+"""Writing a run's outputs: Tables III-IV, the readings table, the figures and GIFs, JSON-ready records."""
+
+from __future__ import annotations
+
+import math
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from posture_gym.cli.paper import PAPER_TABLE_III, PAPER_TABLE_IV
+from posture_gym.figures import front_planes, snapshot_strips, trajectories
+from posture_gym.problem import PostureProblem
+from posture_gym.render import StickFigure, save_gif
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for dist in ("posture-gym", "numpy", "scipy", "pymoo", "gymnasium", "matplotlib"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def clean(value: Any) -> Any:
+    """JSON-ready: arrays to lists, NaN and inf to None."""
+    if isinstance(value, dict):
+        return {k: clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return clean(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def _fmt(values: Any, digits: int = 2) -> str:
+    return ", ".join(f"{v:.{digits}f}" if abs(v) >= 0.01 or v == 0 else f"{v:.2e}" for v in values)
+
+
+def write_tables(out: Path, selections: dict[str, dict[str, Any]], suffix: str = "", note: str = "") -> None:
+    lines = [
+        f"# Table III: objectives of the selected solutions (ours beside the paper's){note}",
+        "",
+        "| case | f1 (deg) | f2 (N m) | f3 (s) | paper f1 | paper f2 | paper f3 | peak torque (N m) "
+        "| ZMP outside foot (m) | joint past range (deg) | fell |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, s in selections.items():
+        p = PAPER_TABLE_III[label]
+        ours = f"{s['f1']:.2f} | {s['f2']:.2f} | {s['f3']:.2f}"
+        paper = f"{p[0]:.2f} | {p[1]:.2f} | {p[2]:.2f}"
+        extra = f"{s['peak_torque']:.1f} | {s['zmp_excursion']:.3f} | {s['range_excursion_deg']:.1f}"
+        extra += f" | {s['fell']}"
+        lines.append(f"| {label} | {ours} | {paper} | {extra} |")
+    (out / f"table3{suffix}.md").write_text("\n".join(lines) + "\n")
+    lines = [
+        "# Table IV: weights of the selected solutions",
+        "",
+        "| case | Q = Qf diagonal (ours) | R diagonal (ours, x1e-6) | Q diagonal (paper) "
+        "| R diagonal (paper, x1e-6) |",
+        "|---|---|---|---|---|",
+    ]
+    for label, s in selections.items():
+        w = np.asarray(s["weights"])
+        pq, pr = PAPER_TABLE_IV[label]
+        lines.append(f"| {label} | {_fmt(w[:8])} | {_fmt(w[8:] * 1e6)} | {_fmt(pq)} | {_fmt(pr)} |")
+    (out / f"table4{suffix}.md").write_text("\n".join(lines) + "\n")
+
+
+def write_readings(out: Path, rows: list[dict[str, Any]]) -> None:
+    lines = [
+        "# Readings of the paper's open details against Table III",
+        "",
+        "Random weight vectors within the paper's bounds; 10th / 50th / 90th percentiles of the "
+        "controllers that stand. Table III spans f1 2.76-4.30 deg, f2 189-398 N m, f3 1.06-2.59 s.",
+        "",
+        "| reading | falls | f1 (deg) | f2 (N m) | f3 (s) |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = ["-" if r[k] is None else " / ".join(f"{v:.2f}" for v in r[k]) for k in ("f1", "f2", "f3")]
+        lines.append(f"| {r['reading']} | {r['falls']}/{r['samples']} | " + " | ".join(cells) + " |")
+    (out / "readings.md").write_text("\n".join(lines) + "\n")
+
+
+def write_figures(
+    out: Path,
+    problem: PostureProblem,
+    front: np.ndarray,
+    others: np.ndarray,
+    picks: dict[str, int],
+    traj: Any,
+    dpi: int,
+    animations: bool,
+) -> list[Path]:
+    labels = list(picks)
+    states = {label: traj.x[k] for k, label in enumerate(labels)}
+    torques = {label: traj.u[k] for k, label in enumerate(labels)}
+    zmp = traj.zmp(problem.model)
+    written = []
+    fig = front_planes(front, picks, others=others, dpi=dpi)
+    fig.savefig(out / "fig2_front.png")
+    fig = snapshot_strips(problem.model, states, problem.dt, every=0.2, until=3.0, dpi=dpi)
+    fig.savefig(out / "fig3_snapshots.png")
+    fig = trajectories(
+        states,
+        torques,
+        problem.dt,
+        zmp={label: zmp[k] for k, label in enumerate(labels)},
+        foot=(problem.model.foot_heel, problem.model.foot_toe),
+        dpi=dpi,
+        target_q=problem.model.upright_q,
+    )
+    fig.savefig(out / "trajectories.png")
+    written += [out / "fig2_front.png", out / "fig3_snapshots.png", out / "trajectories.png"]
+    if animations:
+        size = max(64, 3 * dpi)
+        renderer = StickFigure(problem.model, size, size)
+        stride = 4  # 25 frames per second at dt = 0.01
+        for k, label in enumerate(labels):
+            name = label.lower().replace(" ", "_").replace("(", "").replace(")", "")
+            frames = [
+                renderer.rgb(
+                    traj.x[k, i, : problem.model.n],
+                    i * problem.dt,
+                    0.0,
+                    float(zmp[k, min(i, zmp.shape[1] - 1)]),
+                )
+                for i in range(0, min(traj.x.shape[1], round(3.0 / problem.dt) + 1), stride)
+            ]
+            written.append(save_gif(frames, out / f"anim_{name}.gif", fps=1.0 / (stride * problem.dt)))
+    return written
