@@ -20,7 +20,7 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -131,12 +131,34 @@ def readings_sweep(args: argparse.Namespace, samples: int = 40) -> list[dict[str
     return rows
 
 
+def background_pool() -> Executor:
+    """Where the readings and the 1-iteration rerun run while MQEA optimises.
+
+    A thread when numba's threading layer allows parallel kernels to be launched from two
+    threads at once (OpenMP, TBB): the kernels release the GIL, and a thread costs no
+    start-up. Otherwise a spawned process (numba's own workqueue layer aborts on
+    concurrent launches), which pays an import and the kernel-cache load first.
+    """
+    import numba
+
+    from posture_gym.model import FourLinkModel
+
+    chain = FourLinkModel()  # run one parallel kernel so that numba picks its threading layer
+    chain.rk4_step(np.tile(chain.upright_state, (PARALLEL_PROBE, 1)), np.zeros(4), 0.01)
+    if numba.threading_layer() in ("omp", "tbb"):
+        return ThreadPoolExecutor(max_workers=1)
+    return ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+
+
+PARALLEL_PROBE = 256
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     out = output_dir(args.out)
     started = time.perf_counter()
     readings = alternative = None
     if args.readings:  # independent of the optimisation: run them on the other core meanwhile
-        pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn"))
+        pool = background_pool()
         readings = pool.submit(readings_sweep, argparse.Namespace(seed=args.seed))
         alternative = pool.submit(
             one_iteration_reading, argparse.Namespace(**{k: v for k, v in vars(args).items() if k != "run"})

@@ -60,9 +60,8 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     fig.tight_layout()
     fig.savefig(out / f"{args.algorithm}_learning_curve.png")
     tail = returns[-max(1, len(returns) // 10) :].mean() if len(returns) else float("nan")
-    print(
-        f"trained {args.algorithm.upper()}, {steps} steps: {len(returns)} episodes, final mean return {tail:.1f}"
-    )
+    name = args.algorithm.upper()
+    print(f"trained {name}, {steps} steps: {len(returns)} episodes, final mean return {tail:.1f}")
     print(f"wrote {path}, {monitor}, {out / f'{args.algorithm}_learning_curve.png'}")
     return 0
 
