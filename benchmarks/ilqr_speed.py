@@ -136,17 +136,13 @@ def main() -> None:
     if crocoddyl is not None:
         a = med["(a) ours, 50 batched, 3 iter"]
         for name in ("BoxFDDP", "FDDP"):
-            print(
-                f"(a) / (b) {name} = {a / med[f'(b) crocoddyl {name}, 50 in turn, 3 iter']:.3f}   (goal <= 0.15 BoxFDDP)"
-            )
+            b = med[f"(b) crocoddyl {name}, 50 in turn, 3 iter"]
+            print(f"(a) / (b) {name} = {a / b:.3f}   (goal <= 0.15 BoxFDDP)")
         box = med["(c) crocoddyl BoxFDDP converged, box"]
         free = med["(c) crocoddyl FDDP converged, no limits"]
-        print(
-            f"converged, box: clamping rule / BoxFDDP = {med['(c) ours converged, clamping rule, box'] / box:.2f}"
-        )
-        print(
-            f"converged, box: box QP / BoxFDDP = {med['(c) ours converged, box QP, box'] / box:.2f}   (goal <= 1)"
-        )
+        clamp, qp = med["(c) ours converged, clamping rule, box"], med["(c) ours converged, box QP, box"]
+        print(f"converged, box: clamping rule / BoxFDDP = {clamp / box:.2f}")
+        print(f"converged, box: box QP / BoxFDDP = {qp / box:.2f}   (goal <= 1)")
         print(
             f"converged, no limits: ours / FDDP = {med['(c) ours converged, no limits'] / free:.2f}   (goal <= 1)"
         )

@@ -69,7 +69,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
 def test_train_rl_then_compare_controllers(tmp_path):
     pytest.importorskip("stable_baselines3")
     rl_dir, cmp_dir, run_dir = tmp_path / "rl", tmp_path / "cmp", tmp_path / "run"
-    assert main(["train-rl", "--algorithm", "ppo", "--steps", "2048", "--n-envs", "8", "--out", str(rl_dir)]) == 0
+    train = ["train-rl", "--algorithm", "ppo", "--steps", "2048", "--n-envs", "8", "--out", str(rl_dir)]
+    assert main(train) == 0
     assert (rl_dir / "ppo_learning_curve.png").is_file()
     assert (
         main(
