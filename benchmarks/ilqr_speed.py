@@ -143,9 +143,8 @@ def main() -> None:
         clamp, qp = med["(c) ours converged, clamping rule, box"], med["(c) ours converged, box QP, box"]
         print(f"converged, box: clamping rule / BoxFDDP = {clamp / box:.2f}")
         print(f"converged, box: box QP / BoxFDDP = {qp / box:.2f}   (goal <= 1)")
-        print(
-            f"converged, no limits: ours / FDDP = {med['(c) ours converged, no limits'] / free:.2f}   (goal <= 1)"
-        )
+        unlimited = med["(c) ours converged, no limits"]
+        print(f"converged, no limits: ours / FDDP = {unlimited / free:.2f}   (goal <= 1)")
         for ours_key, ref_key in (
             ("ours, clamping rule, box", "crocoddyl BoxFDDP, box"),
             ("ours, box QP, box", "crocoddyl BoxFDDP, box"),
