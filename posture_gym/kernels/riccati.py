@@ -190,12 +190,6 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
             _box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
             for i in range(m):
                 kff[p, k, i] = x_qp[i]
-            for j in range(n):
-                for i in range(m):
-                    rhs[i] = -Qux[i, j] if free[i] else 0.0
-                cholesky_solve(chol, inv_diag, rhs)
-                for i in range(m):
-                    K[p, k, i, j] = rhs[i] if free[i] else 0.0
         else:
             for i in range(m):
                 held = False
@@ -211,12 +205,12 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
             cholesky_solve(chol, inv_diag, rhs)
             for i in range(m):
                 kff[p, k, i] = rhs[i]
-            for j in range(n):
-                for i in range(m):
-                    rhs[i] = -Qux[i, j] if free[i] else 0.0
-                cholesky_solve(chol, inv_diag, rhs)
-                for i in range(m):
-                    K[p, k, i, j] = rhs[i]
+        for j in range(n):  # the gains on the free channels; held channels get none
+            for i in range(m):
+                rhs[i] = -Qux[i, j] if free[i] else 0.0
+            cholesky_solve(chol, inv_diag, rhs)
+            for i in range(m):
+                K[p, k, i, j] = rhs[i] if free[i] else 0.0
         # ------------------------------------------------ the value function
         Kk, kk = K[p, k], kff[p, k]
         exact = mode == BOX_QP and limited
