@@ -320,7 +320,8 @@ class BalanceTask:
         dur = np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=np.float64), (B,)))
         out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
         kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
-        kt.push_batch(
+        kernel = kt.push_parallel if B >= 64 else kt.push_serial  # a force push: 50 RK4 steps each
+        kernel(
             self.model.data,
             self.data,
             np.ascontiguousarray(x0, dtype=np.float64),

@@ -128,22 +128,13 @@ def env_step_parallel(ch, td, X, TAU, fell_before, h, substeps, out, reward, ter
 
 
 @njit(**JIT)
-def push_batch(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell):
-    """The state after each robot's push (B, 2n) into ``out`` and whether it fell (B,).
-
-    ``kind`` 1 (a force): a horizontal force ``magnitude`` (B,) at the push point held
-    for ``duration`` (B,) s under zero torque, integrated with RK4 in steps of ``h``
-    and one shorter last step, so that any duration is exact; with ``stop_at_fall``
-    a robot that falls stops at its first fallen state. ``kind`` 2 (an impulse):
-    ``dq+ = dq- + M^-1 J' p`` with ``p = (magnitude, 0)``. ``kind`` 0: no push.
-    """
-    B, n2 = X0.shape
-    n = n2 // 2
+def _push_range(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell, lo, hi):
+    n = X0.shape[1] // 2
     zero = np.zeros(n)
-    stage = np.empty((5, n2))
+    stage = np.empty((5, 2 * n))
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
-    for i in range(B):
+    for i in range(lo, hi):
         x = out[i]
         x[:] = X0[i]
         if kind == PUSH_IMPULSE:
@@ -159,6 +150,29 @@ def push_batch(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell
                 if stop_at_fall and not standing_one(ch, td, x, v):
                     break
         fell[i] = not standing_one(ch, td, x, v)
+
+
+@njit(**JIT)
+def push_serial(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell):
+    """The state after each robot's push (B, 2n) into ``out`` and whether it fell (B,).
+
+    ``kind`` 1 (a force): a horizontal force ``magnitude`` (B,) at the push point held
+    for ``duration`` (B,) s under zero torque, integrated with RK4 in steps of ``h``
+    and one shorter last step, so that any duration is exact; with ``stop_at_fall``
+    a robot that falls stops at its first fallen state. ``kind`` 2 (an impulse):
+    ``dq+ = dq- + M^-1 J' p`` with ``p = (magnitude, 0)``. ``kind`` 0: no push.
+    """
+    _push_range(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell, 0, X0.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def push_parallel(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell):
+    """:func:`push_serial` split over threads (the vector env simulates pushes in pools)."""
+    B = X0.shape[0]
+    chunks = min(B, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        lo, hi = c * B // chunks, (c + 1) * B // chunks
+        _push_range(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell, lo, hi)
 
 
 @njit(**JIT)
