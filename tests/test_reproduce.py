@@ -150,3 +150,12 @@ def test_output_path_that_is_a_file(tmp_path, capsys):
     assert main(["reproduce", "--out", str(f), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "is a file" in err
+
+
+@pytest.mark.parametrize("algorithm", ["nsga2", "nsga3", "moead", "random"])
+def test_every_offered_algorithm_checkpoints_and_resumes(tmp_path, algorithm):
+    args = ["reproduce", "--out", str(tmp_path), *REDUCED[2:], "--algorithm", algorithm, "--no-animations"]
+    assert main([*args, "--generations", "0"]) == 0
+    state = pickle.loads((tmp_path / "checkpoint.pkl").read_bytes())["state"]
+    assert state.evaluator.n_eval > 0
+    assert main([*args, "--generations", "1", "--resume"]) == 0

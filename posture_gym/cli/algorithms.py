@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from pymoo.core.algorithm import Algorithm
 
@@ -33,10 +34,24 @@ def make_algorithm(name: str, pop_size: int) -> Algorithm:
     ref_dirs = get_reference_directions("das-dennis", 3, n_partitions=partitions)
     if name == "nsga3":
         from pymoo.algorithms.moo.nsga3 import NSGA3
+        from pymoo.operators.selection.tournament import TournamentSelection
 
-        return NSGA3(ref_dirs=ref_dirs, pop_size=pop_size)
+        selection = TournamentSelection(func_comp=compare_by_cv_then_random)
+        return NSGA3(ref_dirs=ref_dirs, pop_size=pop_size, selection=selection)
     if name == "moead":  # pymoo's MOEAD makes one offspring per iteration; this variant a batch
         from pymoo.algorithms.moo.moead import ParallelMOEAD
 
         return ParallelMOEAD(ref_dirs=ref_dirs, n_neighbors=min(15, len(ref_dirs)))
     raise CliError(f"unknown algorithm {name!r}; choose from {', '.join(ALGORITHMS)}")
+
+
+def compare_by_cv_then_random(pop: Any, P: Any, random_state: Any = None, **kwargs: Any) -> Any:
+    """NSGA-III's own tournament (the less infeasible, else a random one of the pair).
+
+    A module-level function so that checkpoints pickle: pymoo 0.6.2 wraps its
+    ``comp_by_cv_then_random`` in a decorator's local function, which pickle cannot
+    find, and every NSGA-III checkpoint failed.
+    """
+    from pymoo.algorithms.moo.nsga3 import comp_by_cv_then_random
+
+    return comp_by_cv_then_random(pop, P, random_state=random_state, **kwargs)
