@@ -71,6 +71,11 @@ class CostTerm:
         """How many problems the term has parameters for (None: the same for all)."""
         return None
 
+    def dimensions(self) -> tuple[int, int] | None:
+        """The (state, control) sizes the term is written for, if it knows them; the solver
+        refuses a term that does not fit its dynamics."""
+        return None
+
 
 def _rows_of(name: str, value: ArrayLike, size: int) -> Array:
     arr = np.asarray(value, dtype=np.float64)
@@ -126,6 +131,9 @@ class DiagonalQuadratic(CostTerm):
 
     def problems(self) -> int | None:
         return self._problems
+
+    def dimensions(self) -> tuple[int, int]:
+        return self.x_ref.size, self.r.shape[1]
 
     def _weights(self, rows: NDArray[np.intp]) -> tuple[Array, Array, Array]:
         def pick(a: Array) -> Array:

@@ -33,7 +33,8 @@ class ModelDynamics:
     _scheme = -1
 
     def __init__(self, model: PlanarChain, dt: float) -> None:
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        real = isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, (bool, np.bool_))
+        if not (real and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
         self.model, self.dt = model, float(dt)
         self.state_dim, self.control_dim = model.state_dim, model.n

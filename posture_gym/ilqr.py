@@ -64,6 +64,21 @@ first; the rollout or cost stopped being finite; regularisation grew past ``mu_m
 without a decrease."""
 
 
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _check_cost(cost: Cost, n: int, m: int) -> None:
+    """Terms that know their dimensions must fit the dynamics (a kernel would read past them)."""
+    for term in cost.terms:
+        dims = term.dimensions()
+        if dims is not None and dims != (n, m):
+            raise ValueError(
+                f"cost term {type(term).__name__} is for states of {dims[0]} and controls of {dims[1]}, "
+                f"the dynamics have {n} and {m}"
+            )
+
+
 @dataclass
 class ILQRResult:
     """Trajectories and gains of a (batched) solve; leading axis P when batched.
@@ -115,7 +130,8 @@ class _Solve:
     x0: Array  # (P, n)
     X: Array  # (P, N+1, n)
     U: Array  # (P, N, m)
-    gaps: Array | None  # (P, N, n): defects f(x_k, u_k) - x_{k+1} while any remain
+    gaps: Array | None  # (P, N, n): defects f(x_k, u_k) - x_{k+1} while any problem has some
+    infeasible: NDArray[np.bool_]  # (P,): the problems whose trajectory still has defects
     cost: Cost
     J: Array  # (P,)
     K: Array  # (P, N, m, n)
@@ -162,37 +178,48 @@ class ILQR:
         mu_factor: float = 10.0,
         use_limits: bool = True,
     ) -> None:
-        if not (hasattr(dynamics, "step") and hasattr(dynamics, "linearize")):
+        if not all(hasattr(dynamics, a) for a in ("step", "linearize", "state_dim", "control_dim")):
             raise ValueError(
-                "dynamics must provide step(x, u) and linearize(x, u); for a robot use "
-                "posture_gym.discretisation.discretise(model, dt)"
+                "dynamics must provide state_dim, control_dim, step(x, u) and linearize(x, u); for a "
+                "robot use posture_gym.discretisation.discretise(model, dt)"
             )
-        if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
+        if isinstance(horizon, bool) or not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
             raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
         for name, v in (("running_scale", running_scale), ("terminal_scale", terminal_scale)):
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
-        if not (0 < mu_min <= mu_init <= mu_max and mu_factor > 1):
+            if not (_is_real(v) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        if not all(_is_real(v) for v in (mu_init, mu_min, mu_max, mu_factor)) or not (
+            0 < mu_min <= mu_init <= mu_max and mu_factor > 1
+        ):
             raise ValueError("need 0 < mu_min <= mu_init <= mu_max and mu_factor > 1")
         if box not in BOX_RULES:
             raise ValueError(f"box must be one of {sorted(BOX_RULES)}, got {box!r}")
+        steps = np.asarray(alphas, dtype=np.float64)
+        if steps.ndim != 1 or steps.size == 0 or not np.all((steps > 0) & (steps <= 1)) or steps[0] != 1.0:
+            raise ValueError(f"alphas must be step lengths in (0, 1] starting with 1, got {alphas!r}")
         self.dynamics = dynamics
         self.horizon = int(horizon)
         self.running_scale, self.terminal_scale = float(running_scale), float(terminal_scale)
+        self.n, self.m = int(dynamics.state_dim), int(dynamics.control_dim)
+        target = getattr(dynamics, "target", None)
+        self.target = None if target is None else np.asarray(target, dtype=np.float64)
+        if self.target is not None and self.target.shape != (self.n,):
+            raise ValueError(f"dynamics.target must have shape ({self.n},), got {self.target.shape}")
         self.cost_terms = list(cost_terms)
-        Cost(self.cost_terms or [DiagonalQuadratic(np.zeros(1), [0.0], [0.0])])  # validates the terms
+        if self.cost_terms:
+            _check_cost(Cost(self.cost_terms), self.n, self.m)
         self.box = box
         self.line_search = bool(line_search)
-        self.alphas = np.asarray(alphas, dtype=np.float64) if line_search else np.ones(1)
+        self.alphas = steps if line_search else np.ones(1)
         self.mu_init, self.mu_min, self.mu_max, self.mu_factor = mu_init, mu_min, mu_max, mu_factor
-        self.n, self.m = int(dynamics.state_dim), int(dynamics.control_dim)
-        self.target = np.asarray(dynamics.target, dtype=np.float64)
         limits = getattr(dynamics, "control_limits", None) if use_limits else None
         self.limits = None if limits is None else tuple(np.asarray(b, dtype=np.float64) for b in limits)
 
     # ------------------------------------------------------------------ cost
     def paper_cost(self, weights: ArrayLike) -> Cost:
         """The paper's cost for weights (P, n+m), plus the solver's ``cost_terms``."""
+        if self.target is None:
+            raise ValueError("the paper's cost tracks dynamics.target, which these dynamics lack; pass cost=")
         w = np.atleast_2d(np.asarray(weights, dtype=np.float64))
         n = self.n
         quadratic = DiagonalQuadratic(
@@ -230,12 +257,20 @@ class ILQR:
         else:
             if not isinstance(cost, Cost):
                 raise ValueError(f"cost must be a posture_gym.cost.Cost, got {type(cost).__name__}")
+            _check_cost(cost, n, m)
             size = cost.size
             batched |= size is not None
         X0 = np.atleast_2d(x)
-        P = max(len(X0), size or 1)
-        if len(X0) not in (1, P) or (size is not None and size != P):
-            raise ValueError(f"x0 and the weights disagree on the batch size: {len(X0)} vs {size}")
+        if len(X0) == 0 or size == 0:
+            raise ValueError("an empty batch: x0 and the weights need at least one problem")
+        extra = Cost(self.cost_terms).size if self.cost_terms and cost is None else None
+        sizes = {s for s in (len(X0), size, extra) if s is not None and s != 1}
+        if len(sizes) > 1:
+            raise ValueError(
+                f"x0, the weights and the cost terms disagree on the number of problems: "
+                f"{len(X0)}, {size} and {extra}"
+            )
+        P = sizes.pop() if sizes else 1
         X0 = np.ascontiguousarray(np.broadcast_to(X0, (P, n)))
         if cost is None:
             cost = self.paper_cost(np.broadcast_to(np.atleast_2d(w), (P, n + m)))
@@ -243,10 +278,10 @@ class ILQR:
             U = np.zeros((P, N, m))
         else:
             U = np.asarray(u_init, dtype=np.float64)
-            if U.shape not in ((N, m), (P, N, m)) or not np.all(np.isfinite(U)):
-                raise ValueError(
-                    f"u_init must be finite with shape ({N}, {m}) or ({P}, {N}, {m}), got {U.shape}"
-                )
+            if U.shape not in ((N, m), (P, N, m)):
+                raise ValueError(f"u_init must have shape ({N}, {m}) or ({P}, {N}, {m}), got {U.shape}")
+            if not np.all(np.isfinite(U)):
+                raise ValueError("u_init must be finite (got NaN or inf)")
             U = np.broadcast_to(U, (P, N, m)).copy()
         return X0, cost, self._clip(U), batched
 
@@ -319,6 +354,12 @@ class ILQR:
         X, U = (s.X, s.U) if every else (s.X[act], s.U[act])
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
         A, B = self.dynamics.linearize(X[:, :1], U[:, :1]) if held else self.dynamics.linearize(X[:, :-1], U)
+        steps, n, m = (1 if held else self.horizon), self.n, self.m
+        if np.shape(A) != (len(act), steps, n, n) or np.shape(B) != (len(act), steps, n, m):
+            raise ValueError(
+                f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "
+                f"got {np.shape(A)} and {np.shape(B)}"
+            )
         if s.derivatives is None or len(s.derivatives.lx) != len(act):
             s.derivatives = None  # reallocated only when the number of active problems changes
         s.derivatives = s.cost.derivatives(X, U, act, out=s.derivatives)
@@ -341,23 +382,28 @@ class ILQR:
         with np.errstate(all="ignore"):
             kernel(
                 A, B, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],
-                lb, ub, self.limits is not None, s.mu[act], self._box_rule(s), K, kff, qu, d1, d2,
+                lb, ub, self.limits is not None, s.mu[act], self._box_rules(s, act), K, kff, qu, d1, d2,
             )  # fmt: skip
         if not every:
             s.K[act], s.kff[act], s.grad_u[act] = K, kff, qu
         return d1, d2
 
-    def _box_rule(self, s: _Solve) -> int:
-        """The backward pass's box rule: the clamping rule while defects remain (a box QP
-        solved at a held nominal zeroes the feedback of every saturated channel, and the
-        gap-closing rollout then falls), afterwards the chosen one."""
-        return BOX_RULES["clamp"] if s.gaps is not None else BOX_RULES[self.box]
+    def _box_rules(self, s: _Solve, act: NDArray[np.intp]) -> NDArray[np.int64]:
+        """Each problem's box rule in the backward pass: the clamping rule while its
+        trajectory has defects (a box QP solved at a held nominal zeroes the feedback of
+        every saturated channel, and the gap-closing rollout then falls), afterwards the
+        chosen one."""
+        return np.where(s.infeasible[act], BOX_RULES["clamp"], BOX_RULES[self.box]).astype(np.int64)
 
     def _line_search(self, s: _Solve, act: NDArray[np.intp]) -> NDArray[np.bool_]:
         """Try the full step, then the half step, then every shorter step in one batch, for
-        the problems still unsatisfied; returns which of ``act`` accepted a step."""
+        the problems still unsatisfied; returns which of ``act`` accepted a step.
+
+        A problem whose trajectory still has defects takes the largest step whose
+        rollout is finite (and closes that fraction of its defects); a feasible one needs
+        a lower cost (without a line search: any finite full step).
+        """
         accepted = np.zeros(act.size, dtype=bool)
-        feasible_start = s.gaps is None
         for alphas in (self.alphas[:1], self.alphas[1:2], self.alphas[2:]):
             todo = np.flatnonzero(~accepted)
             if todo.size == 0 or alphas.size == 0:
@@ -367,7 +413,8 @@ class ILQR:
             step = np.tile(alphas, todo.size)
             Xn, Un = self._rollouts(s.x0, s.X, s.U, s.K, s.kff, step, src, s.gaps)
             Jn = s.cost.value(Xn, Un, src).reshape(todo.size, alphas.size)
-            ok = Jn < s.J[rows][:, None] if feasible_start and self.line_search else np.isfinite(Jn)
+            closing = (s.infeasible[rows] | (not self.line_search))[:, None]
+            ok = np.where(closing, np.isfinite(Jn), Jn < s.J[rows][:, None])
             found = ok.any(axis=1)
             choice = np.argmax(ok, axis=1)[found]  # the largest step that did
             pick = np.flatnonzero(found) * alphas.size + choice
@@ -376,7 +423,8 @@ class ILQR:
             accepted[todo[found]] = True
             if s.gaps is not None:
                 s.gaps[good] *= (1.0 - alphas[choice])[:, None, None]
-        if s.gaps is not None and not np.any(s.gaps):
+                s.infeasible[good] &= alphas[choice] < 1.0
+        if s.gaps is not None and not s.infeasible.any():
             s.gaps = None  # every trajectory is a rollout now
         return accepted
 
@@ -385,22 +433,28 @@ class ILQR:
         s: _Solve,
         act: NDArray[np.intp],
         accepted: NDArray[np.bool_],
+        was_infeasible: NDArray[np.bool_],
         J_old: Array,
         d: tuple,
         tol: float | None,
     ) -> None:
-        """Regularisation, convergence and failure of the problems ``act`` after a step."""
+        """Regularisation, convergence and failure of the problems ``act`` after a step.
+
+        A problem with defects none of whose steps gave a finite rollout has diverged.
+        """
         s.mu[act[accepted]] = np.maximum(s.mu[act[accepted]] / self.mu_factor, self.mu_min)
         s.mu[act[~accepted]] *= self.mu_factor
+        scale = np.maximum(np.abs(J_old), 1e-300)
+        with np.errstate(all="ignore"):
+            rel = (J_old - s.J[act]) / scale
+            expected = -(d[0] + 0.5 * d[1]) / scale
+        feasible = ~s.infeasible[act]
         if tol is not None:
-            scale = np.maximum(np.abs(J_old), 1e-300)
-            with np.errstate(all="ignore"):
-                rel = (J_old - s.J[act]) / scale
-                expected = -(d[0] + 0.5 * d[1]) / scale
-            feasible = np.ones(act.size, bool) if s.gaps is None else ~np.any(s.gaps[act], axis=(1, 2))
             done = feasible & ((accepted & (rel >= 0) & (rel < tol)) | (~accepted & (expected < tol)))
             self._finish(s, act[done], CONVERGED)
-        self._finish(s, act[~np.isfinite(s.J[act])], DIVERGED)
+        else:  # the paper's fixed budget, but a refused step that could gain nothing is an optimum
+            self._finish(s, act[feasible & ~accepted & (np.abs(expected) < 1e-13)], CONVERGED)
+        self._finish(s, act[~np.isfinite(s.J[act]) | (was_infeasible & ~accepted)], DIVERGED)
         self._finish(s, act[(s.mu[act] > self.mu_max) & s.active[act]], STALLED)
 
     @staticmethod
@@ -422,8 +476,9 @@ class ILQR:
     ) -> ILQRResult:
         """Solve one problem (``x0`` (n,), ``weights`` (n+m,)) or a batch ((P, n), (P, n+m)).
 
-        ``weights`` give the paper's cost (plus the solver's ``cost_terms``); or pass any
-        ``cost``. ``max_iter`` iterations at most (the paper: 3); with ``tol``, a problem
+        ``weights`` give the paper's cost plus the solver's ``cost_terms``; or pass any
+        ``cost``, which is then used as it is (without ``cost_terms``). ``max_iter``
+        iterations at most (the paper: 3); with ``tol``, a problem
         stops when an accepted step lowers its cost by less than ``tol`` relatively.
         Controls start at ``u_init`` (default zeros), clipped to the limits. The nominal
         states start as ``init``:
@@ -438,16 +493,19 @@ class ILQR:
         """
         if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 0):
             raise ValueError(f"max_iter must be an integer >= 0, got {max_iter!r}")
-        if tol is not None and not (math.isfinite(tol) and tol >= 0):
-            raise ValueError(f"tol must be finite and >= 0, got {tol}")
+        if tol is not None and not (_is_real(tol) and math.isfinite(tol) and tol >= 0):
+            raise ValueError(f"tol must be a finite number >= 0 or None, got {tol!r}")
         if init not in INITS:
             raise ValueError(f"init must be one of {INITS}, got {init!r}")
+        if init == "target" and self.target is None:
+            raise ValueError("init='target' needs dynamics.target")
         X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
         X, gaps = self._initial(X0, U, init, max_iter)
         J = cost.value(X, U, np.arange(P))
+        infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))
         s = _Solve(
-            X0, X, U, gaps, cost, J,
+            X0, X, U, gaps, infeasible, cost, J,
             np.zeros((P, N, self.m, self.n)), np.zeros((P, N, self.m)), np.zeros((P, N, self.m)),
             np.full(P, self.mu_init),
             np.ones(P, dtype=bool), np.full(P, MAX_ITER, dtype="<U9"), np.zeros(P, dtype=np.int64),
@@ -459,9 +517,9 @@ class ILQR:
                 break
             d = self._backward(s, act)
             s.iterations[act] += 1
-            J_old = s.J[act].copy()
+            J_old, was_infeasible = s.J[act].copy(), s.infeasible[act].copy()
             accepted = self._line_search(s, act)
-            self._update(s, act, accepted, J_old, d, tol)
+            self._update(s, act, accepted, was_infeasible, J_old, d, tol)
             s.history.append(s.J.copy())
         result = ILQRResult(s.X, s.U, s.K, s.kff, s.J, s.iterations, s.status, s.history, s.grad_u)
         return result if batched else result[0]

@@ -164,7 +164,18 @@ def test_the_compiled_solver_equals_the_numpy_solver_it_replaced(pushed_state, m
     model, P = FourLinkModel(), 12
     W, X0 = paper_weights(P, seed=5), np.tile(pushed_state, (P, 1))
     ours = robot_solver(model, horizon=300).solve(X0, W, max_iter=max_iter, tol=tol)
-    ref = NumpyILQR(model, dt=0.01, horizon=300).solve(X0, W, max_iter=max_iter, tol=tol)
+    # the reference one problem at a time: it decided the line search and the box rule for
+    # a whole batch at once (a partial first step of one problem changed the others)
+    alone = [
+        NumpyILQR(model, dt=0.01, horizon=300).solve(x, w, max_iter=max_iter, tol=tol)
+        for x, w in zip(X0, W, strict=True)
+    ]
+    ref = type(ours)(
+        *(
+            np.stack([getattr(r, f) for r in alone])
+            for f in ("x", "u", "K", "k", "cost", "iterations", "status")
+        )
+    )
 
     def upright(x):
         return np.all(np.abs(x[:, :, :4] - model.upright_q).max(axis=1) < 1.0, axis=-1)
@@ -294,7 +305,8 @@ def test_paper_mode_runs_exactly_the_requested_iterations(pushed_state):
         ((np.zeros(8), np.full(12, np.inf)), "weights must be finite"),
         ((np.zeros(7), np.ones(12)), r"x0 must have shape \(8,\)"),
         ((np.full(8, np.nan), np.ones(12)), "x0 must be finite"),
-        ((np.zeros((3, 8)), np.ones((2, 12))), "disagree on the batch size"),
+        ((np.zeros((3, 8)), np.ones((2, 12))), "disagree on the number of problems"),
+        ((np.zeros((0, 8)), np.ones(12)), "an empty batch"),
     ],
 )
 def test_bad_input_raises_value_error(args, message):
@@ -312,11 +324,115 @@ def test_bad_solver_settings_raise_value_error():
         solver.solve(np.zeros(8), np.ones(12), max_iter=-1)
     with pytest.raises(ValueError, match="init must be one of"):
         solver.solve(np.zeros(8), np.ones(12), init="warm")
-    with pytest.raises(ValueError, match="u_init must be finite"):
+    with pytest.raises(ValueError, match="u_init must have shape"):
         solver.solve(np.zeros(8), np.ones(12), u_init=np.zeros((9, 4)))
+    with pytest.raises(ValueError, match="u_init must be finite"):
+        solver.solve(np.zeros(8), np.ones(12), u_init=np.full((10, 4), np.nan))
+    with pytest.raises(ValueError, match="alphas must be step lengths"):
+        robot_solver(horizon=10, alphas=())
+    with pytest.raises(ValueError, match="alphas must be step lengths"):
+        robot_solver(horizon=10, alphas=(2.0, 1.0))
+    with pytest.raises(ValueError, match="tol must be a finite number"):
+        solver.solve(np.zeros(8), np.ones(12), tol="a")
+    with pytest.raises(ValueError, match="running_scale must be finite"):
+        robot_solver(horizon=10, running_scale="1")
+    with pytest.raises(ValueError, match="horizon must be an integer"):
+        robot_solver(horizon=True)
     with pytest.raises(ValueError, match="box must be one of"):
         robot_solver(horizon=10, box="projected")
     with pytest.raises(ValueError, match="either weights"):
         solver.solve(np.zeros(8))
     with pytest.raises(ValueError, match="dynamics must provide"):
         ILQR(FourLinkModel(), horizon=10)  # a continuous model: discretise it first
+
+
+def test_one_problem_of_a_batch_does_not_change_how_the_others_are_solved():
+    """Weights from an MQEA run whose first step closes only part of its defects: solved in
+    a batch, every other problem must still get exactly its solo result."""
+    from posture_gym.problem import PostureProblem
+
+    c = [112.612, 2280.61, 31.4488, 1966.67, 0.0759899, 0.167926, 1.9279, 1.09583]
+    c += [2.71611e-08, 5.89776e-06, 8.9781e-06, 6.28519e-07]
+    v = [1349.32, 1770.06, 2834.15, 240.101, 0.234913, 1.33799, 2.13565, 0.177386]
+    v += [8.39338e-06, 7.51354e-07, 3.95682e-06, 6.5388e-06]
+    problem = PostureProblem(record_history=False)
+    together = problem.simulate(np.array([c, v]))[0]
+    np.testing.assert_array_equal(together.F[1], problem.simulate(np.array([v]))[0].F[0])
+    np.testing.assert_array_equal(together.F[0], problem.simulate(np.array([c]))[0].F[0])
+    assert not together.fell[1]
+
+
+class Pendulum:
+    """A damped pendulum on a torque that may be limited on one side only."""
+
+    state_dim, control_dim, target = 2, 1, np.zeros(2)
+
+    def __init__(self, limits):
+        self.control_limits = limits
+
+    def step(self, x, u):
+        th, w = x[..., 0], x[..., 1]
+        w2 = w + 0.05 * (-9.81 * np.sin(th) - 0.1 * w + u[..., 0])
+        return np.stack([th + 0.05 * w2, w2], axis=-1)
+
+    def linearize(self, x, u):
+        th = x[..., 0]
+        A = np.zeros((*x.shape[:-1], 2, 2))
+        A[..., 1, 0], A[..., 1, 1] = -0.05 * 9.81 * np.cos(th), 1 - 0.005
+        A[..., 0, 0], A[..., 0, 1] = 1 + 0.05 * A[..., 1, 0], 0.05 * A[..., 1, 1]
+        B = np.zeros((*x.shape[:-1], 2, 1))
+        B[..., 1, 0], B[..., 0, 0] = 0.05, 0.0025
+        return A, B
+
+
+@pytest.mark.parametrize(
+    "limits", [(np.array([-np.inf]), np.array([5.0])), (np.array([-5.0]), np.array([np.inf]))]
+)
+def test_a_one_sided_box_is_handled_alike_by_both_rules(limits):
+    w = np.array([10.0, 1.0, 0.01])
+    free = ILQR(Pendulum(None), horizon=60).solve(np.array([0.8, 0.0]), w, max_iter=100, tol=1e-12)
+    costs = {}
+    for box in ("clamp", "qp"):
+        res = ILQR(Pendulum(limits), horizon=60, box=box).solve(
+            np.array([0.8, 0.0]), w, max_iter=100, tol=1e-12
+        )
+        assert res.status == CONVERGED
+        costs[box] = res.cost
+    assert costs["clamp"] == pytest.approx(costs["qp"], rel=1e-8)
+    assert costs["clamp"] >= free.cost * (1 - 1e-12)
+
+
+def test_a_solve_whose_every_rollout_blows_up_is_diverged(pushed_state):
+    x0 = pushed_state.copy()
+    x0[4:] += 1e3
+    res = robot_solver(horizon=200).solve(x0, CHECK_WEIGHTS, max_iter=3)
+    assert res.status == DIVERGED
+
+
+def test_cost_terms_and_jacobians_that_do_not_fit_are_refused(pushed_state):
+    model = FourLinkModel()
+    solver = robot_solver(horizon=20)
+    bad_r = Cost([DiagonalQuadratic(model.upright_state, np.ones(8), [2e-6])])
+    with pytest.raises(ValueError, match="controls of 1, the dynamics have 8 and 4"):
+        solver.solve(pushed_state, cost=bad_r)
+    with pytest.raises(ValueError, match="states of 4"):
+        robot_solver(horizon=20, cost_terms=[DiagonalQuadratic(np.zeros(4), np.ones(4), np.ones(4))])
+
+    class Transposed(Pendulum):
+        def linearize(self, x, u):
+            A, B = super().linearize(x, u)
+            return A, np.swapaxes(B, -1, -2)
+
+    with pytest.raises(ValueError, match="linearize must return"):
+        ILQR(Transposed(None), horizon=5).solve(np.array([0.3, 0.0]), np.ones(3), max_iter=2, init="rollout")
+
+
+def test_generic_dynamics_need_no_target_when_a_cost_is_given():
+    class NoTarget(Pendulum):
+        target = None
+
+    solver = ILQR(NoTarget(None), horizon=30)
+    cost = Cost([DiagonalQuadratic(np.zeros(2), [10.0, 1.0], [0.01])])
+    assert solver.solve(np.array([0.5, 0.0]), cost=cost, max_iter=20, tol=1e-10).status == CONVERGED
+    with pytest.raises(ValueError, match="dynamics.target"):
+        solver.solve(np.array([0.5, 0.0]), np.ones(3))

@@ -104,6 +104,10 @@ def test_resume_from_a_checkpoint_gives_the_uninterrupted_result(run, tmp_path):
         (b"", "does not load"),
         (b"garbage", "does not load"),
         (pickle.dumps({"signature": {}, "algorithm": None}), "not a checkpoint of this posture-gym version"),
+        (
+            pickle.dumps({"format": 1, "signature": None, "state": 3}),
+            "not a checkpoint of this posture-gym version",
+        ),
     ],
 )
 def test_a_bad_checkpoint_is_refused_in_one_line_and_left_in_place(tmp_path, capsys, content, message):
@@ -114,9 +118,17 @@ def test_a_bad_checkpoint_is_refused_in_one_line_and_left_in_place(tmp_path, cap
     assert (tmp_path / "checkpoint.pkl").read_bytes() == content
 
 
-def test_resume_without_a_checkpoint_is_refused(tmp_path, capsys):
-    assert main(["reproduce", "--out", str(tmp_path), *REDUCED[2:], "--resume", "--no-animations"]) == 2
+def test_resume_without_a_checkpoint_is_refused_before_anything_starts(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["reproduce", "--out", str(out), "--resume"]) == 2  # readings on: must not start them
     assert "no checkpoint" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_abbreviated_flags_are_not_accepted(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["reproduce", "--out", str(tmp_path), "--algo", "nsga2"])
+    assert exit_info.value.code == 2 and "unrecognized arguments: --algo" in capsys.readouterr().err
 
 
 def test_a_checkpoint_of_other_settings_is_refused_naming_them(tmp_path, capsys):

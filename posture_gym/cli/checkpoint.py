@@ -38,10 +38,11 @@ class Checkpoint:
             os.fsync(f.fileno())
         os.replace(tmp, self.path)
 
-    def load(self, ignore: tuple[str, ...] = ()) -> Any:
+    def load(self, ignore: tuple[str, ...] = (), kind: type | None = None) -> Any:
         """The saved state; a file that does not load or fit is a :class:`CliError` naming it.
 
-        Settings in ``ignore`` may differ (e.g. a longer budget to extend a finished run).
+        Settings in ``ignore`` may differ (e.g. a longer budget to extend a finished run);
+        with ``kind``, the state must be an instance of it.
         """
         try:
             saved = pickle.loads(self.path.read_bytes())
@@ -49,7 +50,12 @@ class Checkpoint:
             raise CliError(
                 f"{self.path} does not load ({type(exc).__name__}: {exc}); remove it or drop --resume"
             ) from None
-        if not isinstance(saved, dict) or saved.get("format") != FORMAT or "state" not in saved:
+        if (
+            not isinstance(saved, dict)
+            or saved.get("format") != FORMAT
+            or "state" not in saved
+            or not isinstance(saved.get("signature"), dict)
+        ):
             raise CliError(
                 f"{self.path} is not a checkpoint of this posture-gym version; remove it or drop --resume"
             )
@@ -59,5 +65,9 @@ class Checkpoint:
             changed = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
             raise CliError(
                 f"{self.path} was made with other settings ({', '.join(changed)}); remove it or drop --resume"
+            )
+        if kind is not None and not isinstance(saved["state"], kind):
+            raise CliError(
+                f"{self.path} holds a {type(saved['state']).__name__}, not a {kind.__name__}; remove it"
             )
         return saved["state"]

@@ -74,7 +74,7 @@ def optimise(problem: PostureProblem, args: argparse.Namespace, out: Path) -> Al
             raise CliError(
                 f"--resume: no checkpoint at {checkpoint.path}; run without --resume to start afresh"
             )
-        algorithm = checkpoint.load(ignore=("generations",))
+        algorithm = checkpoint.load(ignore=("generations",), kind=Algorithm)
         algorithm.termination = get_termination("n_eval", budget)
     if algorithm is None:
         algorithm = make_algorithm(args.algorithm, args.pop_size)
@@ -154,6 +154,10 @@ PARALLEL_PROBE = 256
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    if args.resume and not (Path(args.out) / "checkpoint.pkl").is_file():  # before anything starts
+        raise CliError(
+            f"--resume: no checkpoint at {Path(args.out) / 'checkpoint.pkl'}; run without --resume"
+        )
     out = output_dir(args.out)
     started = time.perf_counter()
     readings = alternative = None

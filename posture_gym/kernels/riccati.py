@@ -180,9 +180,11 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
             scale = 0.0
             for i in range(m):
                 scale += Quu[i, i]
-            reg = mu[p] * max(scale / m, 1e-300)
+            scale = abs(scale / m)
+            reg = mu[p] * (scale if scale > 0.0 else 1.0)  # a cost with no curvature in u: absolute
         # ------------------------------------------------ the step's feedback
-        if mode == BOX_QP and limited:
+        box_qp = mode[p] == BOX_QP and limited
+        if box_qp:
             for i in range(m):
                 lower[i] = lb[i] - U[p, k, i]
                 upper[i] = ub[i] - U[p, k, i]
@@ -193,10 +195,12 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
         else:
             for i in range(m):
                 held = False
-                if limited:
+                if limited:  # at a finite bound (within 1e-9 of the box's span), pushed outward
                     span = ub[i] - lb[i]
-                    at_ub = U[p, k, i] >= ub[i] - 1e-9 * span
-                    at_lb = U[p, k, i] <= lb[i] + 1e-9 * span
+                    if not span < np.inf:
+                        span = max(1.0, abs(ub[i]) if ub[i] < np.inf else abs(lb[i]))
+                    at_ub = ub[i] < np.inf and U[p, k, i] >= ub[i] - 1e-9 * span
+                    at_lb = lb[i] > -np.inf and U[p, k, i] <= lb[i] + 1e-9 * span
                     held = (at_ub and Qu[i] < 0.0) or (at_lb and Qu[i] > 0.0)
                 free[i] = not held
             _factor_free(Quu, free, reg, chol, inv_diag)
@@ -213,7 +217,7 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
                 K[p, k, i, j] = rhs[i] if free[i] else 0.0
         # ------------------------------------------------ the value function
         Kk, kk = K[p, k], kff[p, k]
-        exact = mode == BOX_QP and limited
+        exact = box_qp
         for i in range(n):
             for j in range(i, n):
                 acc = Qxx[i, j]
@@ -251,7 +255,7 @@ def backward_serial(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, m
     ``lx`` (P, N+1, n), ``lu`` (P, N, m),
     ``lxx`` (P, N+1, n, n), ``luu`` (P, N, m, m), ``lux`` (P, N, m, n), ``gaps`` (P, N, n),
     the nominal controls ``U`` (P, N, m), the box ``lb``, ``ub`` (m,) if ``limited``,
-    ``mu`` (P,) and the box rule ``mode``. ``kff`` (P, N, m) is read as the box QP's warm
+    ``mu`` (P,) and each problem's box rule ``mode`` (P,). ``kff`` (P, N, m) is read as the box QP's warm
     start. Out: gains ``K`` (P, N, m, n), steps ``kff``, the control gradients ``qu``
     (P, N, m) (``Q_u`` at the nominal: the box QP's KKT residual), and the predicted cost change
     terms ``d1 = sum k' Q_u`` and ``d2 = sum k' Q_uu k`` (P,).
