@@ -434,5 +434,5 @@ def test_generic_dynamics_need_no_target_when_a_cost_is_given():
     solver = ILQR(NoTarget(None), horizon=30)
     cost = Cost([DiagonalQuadratic(np.zeros(2), [10.0, 1.0], [0.01])])
     assert solver.solve(np.array([0.5, 0.0]), cost=cost, max_iter=20, tol=1e-10).status == CONVERGED
-    with pytest.raises(ValueError, match="dynamics.target"):
+    with pytest.raises(ValueError, match=r"dynamics\.target"):
         solver.solve(np.array([0.5, 0.0]), np.ones(3))
