@@ -61,9 +61,10 @@ def main() -> None:
             )
             walls.append(time.perf_counter() - start)
     batched, single = [], []
-    for _ in range(args.rounds):
-        batched.append(pipeline(PostureProblem))
-        single.append(pipeline(OneAtATime))
+    pipeline(PostureProblem)  # first calls (kernel cache loads) outside the timing
+    for r in range(args.rounds):  # alternate which goes first
+        for problem_class in (PostureProblem, OneAtATime) if r % 2 == 0 else (OneAtATime, PostureProblem):
+            (batched if problem_class is PostureProblem else single).append(pipeline(problem_class))
     b, s = statistics.median(batched), statistics.median(single)
     print(f"median of {args.rounds} rounds\n")
     print("| run | seconds |")

@@ -1,4 +1,4 @@
-"""posture-gym: multi-objective tuning of ILQR balance controllers for a four-link humanoid.
+"""posture-gym: multi-objective tuning of ILQR balance controllers for a humanoid (any planar chain).
 
 Importing the package registers the Gymnasium environment ``FourLinkImpulse-v0``
 (single env and native vector env)::
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from posture_gym.model import UPRIGHT_STATE, FourLinkModel
+from posture_gym.model import UPRIGHT_STATE, FourLinkModel, PlanarChain
 
-__all__ = ["ENV_ID", "UPRIGHT_STATE", "FourLinkModel", "register_envs"]
+__all__ = ["ENV_ID", "UPRIGHT_STATE", "FourLinkModel", "PlanarChain", "register_envs"]
 __version__ = "0.1.0"
 
 ENV_ID = "FourLinkImpulse-v0"
