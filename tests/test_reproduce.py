@@ -171,3 +171,16 @@ def test_every_offered_algorithm_checkpoints_and_resumes(tmp_path, algorithm):
     state = pickle.loads((tmp_path / "checkpoint.pkl").read_bytes())["state"]
     assert state.evaluator.n_eval > 0
     assert main([*args, "--generations", "1", "--resume"]) == 0
+
+
+def test_rank_correlations_equal_scipys_spearman():
+    from scipy.stats import spearmanr
+
+    from posture_gym.cli.analysis import rank_correlations
+
+    rng = np.random.default_rng(3)
+    front = np.round(rng.normal(size=(40, 3)), 1)  # with ties
+    front[:, 1] += 0.5 * front[:, 0]
+    ours = rank_correlations(front)
+    for (a, b), key in zip(((0, 1), (0, 2), (1, 2)), ("f1-f2", "f1-f3", "f2-f3"), strict=True):
+        assert ours[key] == pytest.approx(spearmanr(front[:, a], front[:, b]).statistic, abs=1e-12)

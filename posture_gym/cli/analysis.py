@@ -46,15 +46,28 @@ def selections_of(problem: PostureProblem, front_pop: Any) -> dict[str, Any]:
     }
 
 
-def rank_correlations(front: np.ndarray) -> dict[str, float | None]:
-    from scipy.stats import spearmanr
+def average_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n with ties averaged (scipy.stats.rankdata's "average", without importing
+    scipy.stats, which takes half a second)."""
+    sorter = np.argsort(x, kind="mergesort")
+    inverse = np.empty(len(x), dtype=np.intp)
+    inverse[sorter] = np.arange(len(x))
+    xs = x[sorter]
+    new = np.r_[True, xs[1:] != xs[:-1]]
+    dense = new.cumsum()[inverse]
+    count = np.r_[np.nonzero(new)[0], len(x)]
+    return 0.5 * (count[dense] + count[dense - 1] + 1)
 
+
+def rank_correlations(front: np.ndarray) -> dict[str, float | None]:
+    """Spearman rank correlations between the objectives over a front."""
     out: dict[str, float | None] = {}
     for a, b in ((0, 1), (0, 2), (1, 2)):
         if len(front) < 3 or np.ptp(front[:, a]) == 0 or np.ptp(front[:, b]) == 0:
             out[f"f{a + 1}-f{b + 1}"] = None
         else:
-            out[f"f{a + 1}-f{b + 1}"] = float(spearmanr(front[:, a], front[:, b]).statistic)
+            ra, rb = average_ranks(front[:, a]), average_ranks(front[:, b])
+            out[f"f{a + 1}-f{b + 1}"] = float(np.corrcoef(ra, rb)[0, 1])
     return out
 
 

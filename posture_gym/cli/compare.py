@@ -25,7 +25,6 @@ import numpy as np
 from pymoo.indicators.hv import HV
 from pymoo.indicators.igd_plus import IGDPlus
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
-from scipy.stats import ranksums
 
 from posture_gym.cli.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.cli.common import CliError, output_dir, positive
@@ -117,6 +116,8 @@ def cmd_compare_optimizers(args: argparse.Namespace) -> int:
         "| evaluations | algorithm | hypervolume | p | IGD+ | p |",
         "|---|---|---|---|---|---|",
     ]
+    from scipy.stats import ranksums  # here: scipy.stats takes half a second to import
+
     for budget in budgets:
         ref = table[budget].get("mqea")
         for name, cell in table[budget].items():
