@@ -438,6 +438,19 @@ class PlanarChain:
         tau, ry = self._inverse(q, dq, ddq, external_force)
         return tau[..., 0] / ry
 
+    def torque_zmp(
+        self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike, external_force: ArrayLike | None = None
+    ) -> Array:
+        """The zero-moment point (x, m) while torques ``tau`` act at ``(q, dq)``; ``(...)``.
+
+        :meth:`zmp` for the motion that ``tau`` causes, ``tau_1 / R_y``, from one forward
+        dynamics pass (its vertical reaction) instead of accelerations and then inverse
+        dynamics.
+        """
+        tau_arr = self._rows("tau", tau)
+        _, ry = self._forward(q, dq, tau_arr, external_force)
+        return tau_arr[..., 0] / ry
+
     def energy(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """Kinetic plus potential energy (J, ankle height 0); ``(...)``."""
         lead, (Q, DQ) = self._batch(("q", q, self.n), ("dq", dq, self.n))

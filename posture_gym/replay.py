@@ -42,7 +42,7 @@ class Trajectory:
         """Zero-moment point of each step's torque at the step's start state; (P, T)."""
         x, n = self.x[..., :-1, :], model.n
         with np.errstate(all="ignore"):
-            return model.zmp(x[..., :n], x[..., n:], self.accelerations(model))
+            return model.torque_zmp(x[..., :n], x[..., n:], self.u)
 
 
 def replay(

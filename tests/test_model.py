@@ -254,6 +254,7 @@ def test_zmp_is_ankle_torque_over_vertical_reaction(model):
     acc = ReferenceChain(model).mass_accelerations(q, dq, ddq)
     vertical = model.gravity * model.total_mass + acc[..., 1] @ model.masses
     np.testing.assert_allclose(model.zmp(q, dq, ddq), tau[:, 0] / vertical, rtol=1e-10)
+    np.testing.assert_allclose(model.torque_zmp(q, dq, tau), tau[:, 0] / vertical, rtol=1e-10)
 
 
 def test_static_zmp_is_the_centre_of_mass_projection():

@@ -338,12 +338,13 @@ def impulse_one(ch, q, dq, px, py, out, v, mats):
 
 
 @njit(inline="always", **JIT)
-def com_x_one(ch, v):
-    """Horizontal position of the centre of mass from the cosines in ``v``."""
-    x = 0.0
+def com_one(ch, v):
+    """The centre of mass ``sum_j b_j e(phi_j) / m_total`` from the angles in ``v``."""
+    x, y = 0.0, 0.0
     for j in range(v.shape[1]):
         x += ch.moments[j] * v[COS, j]
-    return x / ch.total_mass
+        y += ch.moments[j] * v[SIN, j]
+    return x / ch.total_mass, y / ch.total_mass
 
 
 # ----------------------------------------------------------------- batched kernels
@@ -451,31 +452,28 @@ def kinematics_batch(ch, q, joints, masses, com, push_point, push_jacobian):
     """Joint positions (B, n+1, 2), point masses (B, n, 2), centre of mass (B, 2), the
     push point (B, 2) and its Jacobian ``d p / d q`` (B, 2, n)."""
     n = q.shape[1]
+    v = np.empty((VEC_ROWS, n))
     for i in range(q.shape[0]):
-        a = 0.0
+        angles(q[i], q[i], v)  # only the angles matter here
         joints[i, 0, 0] = 0.0
         joints[i, 0, 1] = 0.0
-        com[i, 0] = 0.0
-        com[i, 1] = 0.0
         push_point[i, 0] = 0.0
         push_point[i, 1] = 0.0
         for r in range(n):
             masses[i, r, 0] = 0.0
             masses[i, r, 1] = 0.0
         for j in range(n):
-            a += q[i, j]
-            c, s = cos(a), sin(a)
+            c, s = v[COS, j], v[SIN, j]
             joints[i, j + 1, 0] = joints[i, j, 0] + ch.lengths[j] * c
             joints[i, j + 1, 1] = joints[i, j, 1] + ch.lengths[j] * s
             for r in range(n):
                 masses[i, r, 0] += ch.levers[r, j] * c
                 masses[i, r, 1] += ch.levers[r, j] * s
-            com[i, 0] += ch.moments[j] * c / ch.total_mass
-            com[i, 1] += ch.moments[j] * s / ch.total_mass
             push_point[i, 0] += ch.push_levers[j] * c
             push_point[i, 1] += ch.push_levers[j] * s
             push_jacobian[i, 0, j] = -ch.push_levers[j] * s
             push_jacobian[i, 1, j] = ch.push_levers[j] * c
+        com[i, 0], com[i, 1] = com_one(ch, v)
         for j in range(n - 2, -1, -1):  # J S: absolute-angle columns summed from the tip
             push_jacobian[i, 0, j] += push_jacobian[i, 0, j + 1]
             push_jacobian[i, 1, j] += push_jacobian[i, 1, j + 1]

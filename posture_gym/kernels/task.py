@@ -17,13 +17,11 @@ import numpy as np
 from numba import njit, prange
 
 from posture_gym.kernels.dynamics import (
-    COS,
     JIT,
     MAT_COUNT,
-    SIN,
     VEC_ROWS,
     angles,
-    com_x_one,
+    com_one,
     impulse_one,
 )
 from posture_gym.kernels.integrators import PARALLEL_CHUNKS, rk4_one, rk4_substeps_one
@@ -56,7 +54,7 @@ def standing_one(ch, td, x, v):
     the limit (False for any NaN). Leaves the state's angles in ``v``."""
     n = td.low.shape[0]
     angles(x[:n], x[n:], v)
-    com_x = com_x_one(ch, v)
+    com_x = com_one(ch, v)[0]
     if not (com_x >= -td.heel and com_x <= td.toe):
         return False
     for j in range(n):
@@ -92,13 +90,8 @@ def _step_range(ch, td, X, TAU, fell_before, h, substeps, out, reward, terminate
         ry = rk4_substeps_one(ch, X[i], TAU[i], 0.0, 0.0, h, substeps, out[i], stage, v, mats)
         z = TAU[i, 0] / ry
         zmp[i] = z
-        standing = standing_one(ch, td, out[i], v)
-        cx, cy = 0.0, 0.0
-        for j in range(n):
-            cx += ch.moments[j] * v[COS, j]
-            cy += ch.moments[j] * v[SIN, j]
-        com[i, 0] = cx / ch.total_mass
-        com[i, 1] = cy / ch.total_mass
+        standing = standing_one(ch, td, out[i], v)  # leaves the new state's angles in v
+        com[i, 0], com[i, 1] = com_one(ch, v)
         fell = fell_before[i] or not standing
         if td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe):
             fell = True
