@@ -451,6 +451,26 @@ class PlanarChain:
         _, ry = self._forward(q, dq, tau_arr, external_force)
         return tau_arr[..., 0] / ry
 
+    def ground_reaction(
+        self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike, external_force: ArrayLike | None = None
+    ) -> Array:
+        """The ground's force ``(R_x, R_y)`` (N) on the chain through the foot while torques
+        ``tau`` act at ``(q, dq)``; ``(..., 2)``.
+
+        Newton for the whole chain: ``sum_i m_i a_i = R + F + m g``, with the point masses'
+        accelerations from one forward-dynamics pass. ``R_y`` is :meth:`torque_zmp`'s
+        vertical reaction; ``|R_x| <= mu R_y`` keeps the foot from sliding.
+        """
+        tau_arr = self._rows("tau", tau)
+        ddq, ry = self._forward(q, dq, tau_arr, external_force)
+        q_arr, dq_arr = self._rows("q", q), self._rows("dq", dq)
+        phi, dphi, ddphi = (np.cumsum(a, axis=-1) for a in (q_arr, dq_arr, ddq))
+        moments = self.data.moments
+        ax = -(np.sin(phi) * ddphi + np.cos(phi) * dphi**2) @ moments  # sum_i m_i x_i''
+        fx = 0.0 if external_force is None else self._rows("external_force", external_force)[..., 0]
+        rx = ax - fx
+        return np.stack(np.broadcast_arrays(rx, ry), axis=-1)
+
     def energy(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """Kinetic plus potential energy (J, ankle height 0); ``(...)``."""
         lead, (Q, DQ) = self._batch(("q", q, self.n), ("dq", dq, self.n))

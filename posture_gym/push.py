@@ -68,6 +68,8 @@ class PushSpec:
             return cls()
         if not isinstance(push, Mapping):
             raise ValueError(f"push must be a dict like {PAPER_PUSH} or None, got {push!r}")
+        if "kind" in push:  # the recorded form of a drawn push: info["push"], a run's settings
+            return cls._recorded(push)
         unknown = set(push) - set(_KEYS)
         if unknown:
             raise ValueError(f"unknown push option(s) {sorted(unknown)}; expected keys among {_KEYS}")
@@ -81,6 +83,19 @@ class PushSpec:
         if "duration" in push:
             raise ValueError("push 'duration' given without 'force'")
         return cls()
+
+    @classmethod
+    def _recorded(cls, push: Mapping[str, Any]) -> PushSpec:
+        if set(push) - {"kind", "magnitude", "duration"}:
+            raise ValueError(f"a recorded push has keys kind, magnitude, duration; got {sorted(push)}")
+        kind = push["kind"]
+        if kind == "none":
+            return cls()
+        if kind == "impulse":
+            return cls.parse({"impulse": push.get("magnitude")})
+        if kind == "force":
+            return cls.parse({"force": push.get("magnitude"), "duration": push.get("duration", 0.5)})
+        raise ValueError(f"push kind must be 'force', 'impulse' or 'none', got {kind!r}")
 
     def sample(self, rng: np.random.Generator, size: int | None = None) -> tuple[Any, Any]:
         """Draw ``(magnitude, duration)``: floats, or arrays of ``size`` values.

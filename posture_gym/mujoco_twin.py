@@ -1,0 +1,321 @@
+"""The robot's MuJoCo twin: the same chain standing on a real foot that rests on a floor.
+
+:func:`twin_mjcf` writes an MJCF from a :class:`~posture_gym.model.PlanarChain`'s own
+parameters, so the chain and its twin always describe the same robot:
+
+* a box foot from ``-foot_heel`` to ``foot_toe`` (its sole at the ankle's height, as the
+  chain's pinned ankle), with ``foot_mass`` spread over it, on a planar root (slide x,
+  slide z, hinge about the plane's normal, as Gymnasium's walker2d) resting on a floor
+  with friction ``friction``; only the foot touches the floor;
+* the links as hinges about ``(0, -1, 0)``, pointing up at ``qpos = 0``, with their point
+  masses (tiny inertia) where the chain has them, the joint ranges as MuJoCo limits and
+  motors clipped at the torque limits;
+* with ``copies > 1``, that many independent robots side by side in one model, one
+  ``mj_step`` advancing them all (MuJoCo's constraint islands keep them apart; feet do
+  not collide with each other), so a population is simulated in one call per step.
+
+:class:`MuJoCoTwin` steps such a model at ``timestep`` (1 ms) and reads, per robot, the
+chain's state in the chain's convention (``q1`` the calf's *absolute* angle, foot
+pitch included), the foot's pose, the ground reaction and the centre of pressure from
+the contact forces. The push acts at the shoulder through ``xfrc_applied`` on the push
+link (the force at its centre of mass plus the moment that moves it to the shoulder).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from posture_gym.model import PlanarChain
+
+Array = NDArray[np.float64]
+
+FOOT_HEIGHT = 0.02
+"""Thickness of the box foot (m); its sole is at the ankle's height."""
+FOOT_WIDTH = 0.1
+ROBOT_SPACING = 1.0
+"""Distance (m, along y) between the copies of a multi-robot model."""
+CONTACT_SOLREF = "0.005 1"
+"""Contact stiffness (time constant 5 ms, critically damped): a stiffer floor than
+MuJoCo's default 20 ms, which lets a 70 kg robot sink 1.6 mm and tilt its foot 0.2 degrees."""
+LINK_INERTIA = 1e-12
+"""Rotational inertia of each point mass (MuJoCo needs one; it changes M by < 1e-11)."""
+
+
+def _check(name: str, value: float, *, positive: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
+        raise ValueError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class TwinSettings:
+    """What the twin adds to the chain: the foot, the floor and the simulation step.
+
+    ``foot_mass`` (kg) spread over the box foot; ``friction`` the floor's sliding
+    friction coefficient; ``timestep`` MuJoCo's step (s); ``weld_foot`` fixes the foot
+    to the world (no root joints: the chain alone, for checks against the model).
+    """
+
+    foot_mass: float = 1.0
+    friction: float = 0.8
+    timestep: float = 0.001
+    weld_foot: bool = False
+
+    def __post_init__(self) -> None:
+        _check("foot_mass", self.foot_mass, positive=True)
+        _check("friction", self.friction, positive=True)
+        _check("timestep", self.timestep, positive=True)
+        if not isinstance(self.weld_foot, (bool, np.bool_)):
+            raise ValueError(f"weld_foot must be True or False, got {self.weld_foot!r}")
+
+
+def _robot_xml(chain: PlanarChain, settings: TwinSettings, i: int) -> tuple[str, str]:
+    """The body tree and the motors of robot ``i``."""
+    heel, toe = chain.foot_heel, chain.foot_toe
+    half = (heel + toe) / 2
+    root = (
+        ""
+        if settings.weld_foot
+        else (
+            f'<joint name="rootx{i}" type="slide" axis="1 0 0"/>'
+            f'<joint name="rootz{i}" type="slide" axis="0 0 1"/>'
+            f'<joint name="rooty{i}" type="hinge" axis="0 -1 0"/>'
+        )
+    )
+    body = (
+        f'<body name="foot{i}" pos="0 {i * ROBOT_SPACING!r} 0">{root}'
+        f'<geom name="foot{i}" type="box" size="{half!r} {FOOT_WIDTH / 2!r} {FOOT_HEIGHT / 2!r}" '
+        f'pos="{toe - half!r} 0 {FOOT_HEIGHT / 2!r}" mass="{settings.foot_mass!r}" '
+        f'contype="1" conaffinity="0" friction="{settings.friction!r} 0.005 0.0001" rgba="0.2 0.2 0.2 1"/>'
+    )
+    close, motors = "</body>", ""
+    for j in range(chain.n):
+        c, length, mass = (float(a[j]) for a in (chain.com_fractions, chain.lengths, chain.masses))
+        lo, hi = (float(v) for v in chain.joint_ranges[j])
+        if j == 0:  # the chain's q1 is absolute from +x; the ankle hinge is 0 when the calf stands up
+            lo, hi = lo - math.pi / 2, hi - math.pi / 2
+        pos = "0 0 0" if j == 0 else f"0 0 {float(chain.lengths[j - 1])!r}"
+        body += (
+            f'<body name="link{j}_{i}" pos="{pos}">'
+            f'<joint name="q{j}_{i}" type="hinge" axis="0 -1 0" range="{lo!r} {hi!r}"/>'
+            f'<inertial pos="0 0 {c * length!r}" mass="{mass!r}" '
+            f'diaginertia="{LINK_INERTIA} {LINK_INERTIA} {LINK_INERTIA}"/>'
+            f'<geom type="capsule" fromto="0 0 0 0 0 {length!r}" size="0.02" mass="0" '
+            f'contype="0" conaffinity="0"/>'
+        )
+        close += "</body>"
+        limit = float(chain.torque_limits[j])
+        motors += f'<motor name="tau{j}_{i}" joint="q{j}_{i}" ctrlrange="{-limit!r} {limit!r}"/>'
+    return body + close, motors
+
+
+def twin_mjcf(chain: PlanarChain, settings: TwinSettings | None = None, copies: int = 1) -> str:
+    """The MJCF of ``copies`` robots ``chain`` on feet on one floor (see the module docstring)."""
+    settings = TwinSettings() if settings is None else settings
+    if not isinstance(chain, PlanarChain):
+        raise ValueError(f"chain must be a PlanarChain, got {type(chain).__name__}")
+    if isinstance(copies, bool) or not (isinstance(copies, (int, np.integer)) and copies >= 1):
+        raise ValueError(f"copies must be an integer >= 1, got {copies!r}")
+    bodies, motors = zip(*(_robot_xml(chain, settings, i) for i in range(copies)), strict=True)
+    return (
+        '<mujoco model="posture_gym_twin"><compiler angle="radian" autolimits="true"/>'
+        f'<default><geom solref="{CONTACT_SOLREF}"/></default>'
+        f'<option timestep="{settings.timestep!r}" gravity="0 0 {-float(chain.gravity)!r}" '
+        'cone="elliptic"/>'
+        '<worldbody><geom name="floor" type="plane" size="0 0 1" contype="0" conaffinity="1" '
+        f'friction="{settings.friction!r} 0.005 0.0001" rgba="0.8 0.8 0.8 1"/>'
+        f"{''.join(bodies)}</worldbody><actuator>{''.join(motors)}</actuator></mujoco>"
+    )
+
+
+@dataclass
+class Contact:
+    """Per-robot ground reaction of the current state: total normal force ``fz`` (N), the
+    horizontal force ``fx`` (N) on the foot, the centre of pressure ``cop`` (world x, m;
+    NaN without contact) and the number of contact points."""
+
+    fz: Array
+    fx: Array
+    cop: Array
+    points: NDArray[np.int64]
+
+
+class MuJoCoTwin:
+    """``copies`` robots of ``chain`` on real feet, simulated in MuJoCo (batched).
+
+    Args:
+        chain: the robot (any :class:`PlanarChain`).
+        settings: foot, floor and time step (:class:`TwinSettings`).
+        copies: how many independent robots the model holds.
+
+    State access is batched over the robots: :meth:`set_chain_state` and
+    :meth:`chain_state` use the chain's convention (``(P, 2n)``, ``q1`` absolute);
+    :meth:`foot_pose` is ``(P, 3)`` ``[x, z, pitch]`` (pitch > 0: toe up).
+    """
+
+    def __init__(self, chain: PlanarChain, settings: TwinSettings | None = None, copies: int = 1) -> None:
+        self.chain = chain
+        self.settings = TwinSettings() if settings is None else settings
+        self.copies = int(copies)
+        self.model = mujoco.MjModel.from_xml_string(twin_mjcf(chain, self.settings, copies))
+        self.data = mujoco.MjData(self.model)
+        n, P = chain.n, self.copies
+        jid = np.array([[self.model.joint(f"q{j}_{i}").id for j in range(n)] for i in range(P)])
+        self._qpos = self.model.jnt_qposadr[jid]  # (P, n)
+        self._qvel = self.model.jnt_dofadr[jid]
+        self._ctrl = np.array([[self.model.actuator(f"tau{j}_{i}").id for j in range(n)] for i in range(P)])
+        self._links = np.array([[self.model.body(f"link{j}_{i}").id for j in range(n)] for i in range(P)])
+        self._push_body = self._links[:, chain.push_link]
+        self._foot_geom = np.array([self.model.geom(f"foot{i}").id for i in range(P)])
+        self._robot_of_geom = np.full(self.model.ngeom, -1)
+        self._robot_of_geom[self._foot_geom] = np.arange(P)
+        if self.settings.weld_foot:
+            self._root_qpos = self._root_qvel = None
+        else:
+            rid = np.array([[self.model.joint(f"root{a}{i}").id for a in "xzy"] for i in range(P)])
+            self._root_qpos, self._root_qvel = self.model.jnt_qposadr[rid], self.model.jnt_dofadr[rid]
+        self._offset = np.r_[math.pi / 2, np.zeros(n - 1)]
+        self.push_force = np.zeros(P)  # horizontal push at the shoulder (N) while it is set
+        self.reset()
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of one robot, foot included (kg)."""
+        return float(self.chain.total_mass + self.settings.foot_mass)
+
+    # ---------------------------------------------------------------- state
+    def reset(self, x: ArrayLike | None = None) -> None:
+        """Every robot at chain state ``x`` ((2n,) or (P, 2n); default upright at rest), the
+        foot flat on the floor at the origin, no push and no torque."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.push_force[:] = 0.0
+        self.set_chain_state(self.chain.upright_state if x is None else x)
+
+    def set_chain_state(self, x: ArrayLike) -> None:
+        """Set every robot's joints from chain states (the foot keeps its pose)."""
+        n, P = self.chain.n, self.copies
+        X = np.broadcast_to(np.asarray(x, dtype=np.float64), (P, 2 * n))
+        if not np.all(np.isfinite(X)):
+            raise ValueError("chain states must be finite (got NaN or inf)")
+        q, dq = X[:, :n] - self._offset, X[:, n:].copy()
+        if self._root_qpos is not None:  # q1 is absolute: take the foot's pitch out
+            q[:, 0] -= self.data.qpos[self._root_qpos[:, 2]]
+            dq[:, 0] -= self.data.qvel[self._root_qvel[:, 2]]
+        self.data.qpos[self._qpos] = q
+        self.data.qvel[self._qvel] = dq
+        mujoco.mj_forward(self.model, self.data)
+
+    def chain_state(self) -> Array:
+        """The robots' states in the chain's convention, (P, 2n): ``q1`` the calf's absolute
+        angle from +x (the foot's pitch included), ``q2..qn`` relative."""
+        q = self.data.qpos[self._qpos] + self._offset
+        dq = self.data.qvel[self._qvel].copy()
+        if self._root_qpos is not None:
+            q[:, 0] += self.data.qpos[self._root_qpos[:, 2]]
+            dq[:, 0] += self.data.qvel[self._root_qvel[:, 2]]
+        return np.concatenate([q, dq], axis=1)
+
+    def foot_pose(self) -> Array:
+        """``[x, z, pitch]`` of each foot (m, m, rad; pitch > 0 lifts the toe); (P, 3)."""
+        if self._root_qpos is None:
+            return np.zeros((self.copies, 3))
+        return self.data.qpos[self._root_qpos].copy()
+
+    def foot_velocity(self) -> Array:
+        if self._root_qvel is None:
+            return np.zeros((self.copies, 3))
+        return self.data.qvel[self._root_qvel].copy()
+
+    def center_of_mass(self) -> Array:
+        """Each robot's centre of mass, foot included, in its own plane ``(x, z)``; (P, 2)."""
+        m, d = self.model, self.data
+        bodies = np.concatenate([self.model.geom_bodyid[self._foot_geom][:, None], self._links], axis=1)
+        mass = m.body_mass[bodies]  # (P, n+1)
+        pos = d.xipos[bodies][..., [0, 2]]
+        return np.einsum("pb,pbk->pk", mass, pos) / mass.sum(axis=1, keepdims=True)
+
+    def shoulder(self) -> Array:
+        """World position of each robot's push point (x, y, z); (P, 3)."""
+        d, body = self.data, self._push_body
+        length = float(self.chain.lengths[self.chain.push_link])
+        return d.xpos[body] + d.xmat[body].reshape(-1, 3, 3)[:, :, 2] * length
+
+    # ------------------------------------------------------------- contacts
+    def contact(self) -> Contact:
+        """Ground reaction and centre of pressure per robot, from the contact forces.
+
+        With elliptic cones a contact's force in its own frame is ``efc_force`` at its
+        address (normal first), the same as ``mj_contactForce`` (a test checks it); the
+        world force is ``frame' f`` and the centre of pressure ``sum(fz x) / sum(fz)``.
+        """
+        d, P = self.data, self.copies
+        fz, fx, moment = np.zeros(P), np.zeros(P), np.zeros(P)
+        points = np.zeros(P, dtype=np.int64)
+        ncon = d.ncon
+        if ncon:
+            con = d.contact
+            robot = np.maximum(self._robot_of_geom[con.geom1], self._robot_of_geom[con.geom2])
+            ok = robot >= 0
+            adr = con.efc_address
+            local = np.stack([d.efc_force[adr], d.efc_force[adr + 1], d.efc_force[adr + 2]], axis=1)
+            frame = con.frame.reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
+            world = np.einsum("cij,ci->cj", frame, local)
+            # the normal points from geom1 to geom2: the floor (geom1) pushes the foot along it
+            sign = np.where(self._robot_of_geom[con.geom2] >= 0, 1.0, -1.0)
+            world *= sign[:, None]
+            r = robot[ok]
+            np.add.at(fz, r, world[ok, 2])
+            np.add.at(fx, r, world[ok, 0])
+            np.add.at(moment, r, world[ok, 2] * con.pos[ok, 0])
+            np.add.at(points, r, 1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cop = np.where(fz > 0, moment / fz, np.nan)
+        return Contact(fz, fx, cop, points)
+
+    # ------------------------------------------------------------ stepping
+    def _apply_push(self) -> None:
+        """``xfrc_applied`` on the push link: the push at its centre of mass and the moment
+        of moving it to the shoulder."""
+        d, body = self.data, self._push_body
+        d.xfrc_applied[body] = 0.0
+        if not self.push_force.any():
+            return
+        force = np.zeros((self.copies, 3))
+        force[:, 0] = self.push_force
+        arm = self.shoulder() - d.xipos[body]
+        d.xfrc_applied[body, :3] = force
+        d.xfrc_applied[body, 3:] = np.cross(arm, force)
+
+    def step(self, tau: ArrayLike, duration: float) -> None:
+        """Hold torques ``tau`` ((n,) or (P, n), N*m; clipped at the limits by MuJoCo) for
+        ``duration`` seconds (rounded to whole time steps)."""
+        steps = max(1, round(duration / self.timestep))
+        self.data.ctrl[self._ctrl] = np.broadcast_to(np.asarray(tau, dtype=np.float64), self._ctrl.shape)
+        if self.push_force.any():
+            for _ in range(steps):  # the shoulder moves: its moment arm is updated every step
+                self._apply_push()
+                mujoco.mj_step(self.model, self.data)
+        else:
+            self.data.xfrc_applied[self._push_body] = 0.0
+            mujoco.mj_step(self.model, self.data, nstep=steps)
+        mujoco.mj_forward(self.model, self.data)  # contacts and positions of the state reached
+
+    def mass_matrix(self) -> Array:
+        """The full joint-space mass matrix (nv, nv) at the current state."""
+        out = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, out)
+        return out
+
+    def chain_dofs(self, robot: int = 0) -> NDArray[np.int64]:
+        """The dof indices of robot ``robot``'s chain joints (ankle to the last joint)."""
+        return self._qvel[robot].copy()

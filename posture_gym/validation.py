@@ -1,0 +1,185 @@
+"""Controllers replayed in the MuJoCo twin, on a real foot: what a full-physics robot does.
+
+:func:`replay_in_twin` pushes P robots in one :class:`~posture_gym.mujoco_twin.MuJoCoTwin`
+(the push under zero torque, as the env does, or with the controller acting during
+it), then runs each robot's plan closed loop (planned torque plus the ILQR gains on
+the twin's measured chain state, clipped; or open loop) at the control step ``dt``
+with MuJoCo stepping at its own 1 ms. It records the chain states, the torques, the
+foot's pose, the ground reaction, the centre of pressure and its margin to the foot's
+edges, and classifies each robot's outcome by the first event:
+
+* ``"foot tips"``: the foot's pitch exceeds ``tip_deg`` (the ZMP left the foot and
+  the foot rotated about its toe or heel);
+* ``"foot slips"``: the foot slides more than ``slip_m`` (the ground reaction left the
+  friction cone);
+* ``"falls"``: the chain falls by the env's own test (:func:`posture_gym.task.standing`:
+  a joint far past its range, the centre of mass off the foot, a joint too fast);
+* ``"stands"``: none of these over the whole horizon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from posture_gym.model import PlanarChain
+from posture_gym.mujoco_twin import MuJoCoTwin, TwinSettings
+from posture_gym.objectives import Objectives, evaluate
+from posture_gym.policy import Plan
+from posture_gym.push import PushSpec
+from posture_gym.replay import Trajectory
+from posture_gym.task import FallLimits, standing
+
+Array = NDArray[np.float64]
+
+OUTCOMES = ("stands", "foot tips", "foot slips", "falls")
+TIP_DEG = 10.0
+"""Foot pitch (degrees) past which the foot has tipped over."""
+SLIP_M = 0.02
+"""Foot travel (m) past which the foot has slipped."""
+IMPULSE_PULSE_S = 0.01
+"""An instantaneous impulse is applied in the twin as a force pulse this long (soft
+contacts have no instantaneous impulse); the chain model applies it at once."""
+
+
+@dataclass
+class TwinTrial:
+    """What P robots did in the twin; time series sampled every control step ``dt``.
+
+    ``x`` (P, T+1, 2n) chain states (``q1`` absolute), ``u`` (P, T, n) applied torques,
+    ``foot`` (P, T+1, 3) ``[x, z, pitch]``, ``fz``/``fx`` (P, T+1) ground reaction (N),
+    ``cop`` (P, T+1) world x of the centre of pressure, ``margin`` (P, T+1) its distance
+    to the nearer foot edge (m; <= 0 at an edge, NaN in the air), ``outcome`` (P,) one of
+    :data:`OUTCOMES`, ``event_time`` (P,) s after the push (NaN if it stands).
+    """
+
+    dt: float
+    x: Array
+    u: Array
+    foot: Array
+    fz: Array
+    fx: Array
+    cop: Array
+    margin: Array
+    outcome: NDArray[np.str_]
+    event_time: Array
+    push: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def stands(self) -> NDArray[np.bool_]:
+        return self.outcome == "stands"
+
+    @property
+    def max_tilt_deg(self) -> Array:
+        return np.rad2deg(np.nanmax(np.abs(self.foot[..., 2]), axis=-1))
+
+    @property
+    def max_slip_m(self) -> Array:
+        return np.nanmax(np.abs(self.foot[..., 0] - self.foot[:, :1, 0]), axis=-1)
+
+    @property
+    def min_margin(self) -> Array:
+        """Smallest centre-of-pressure margin over the trial (m; -inf once airborne)."""
+        return np.nanmin(np.where(np.isnan(self.margin), -np.inf, self.margin), axis=-1)
+
+    def objectives(self, chain: PlanarChain, tolerance_deg: float = 5.0) -> Objectives:
+        """f1-f3 and the extras of the chain's motion in the twin (as the model's are)."""
+        return evaluate(Trajectory(self.x, self.u, self.dt), chain, tolerance_deg=tolerance_deg)
+
+    def row(self, i: int) -> dict[str, Any]:
+        return {
+            "outcome": str(self.outcome[i]),
+            "event_time": float(self.event_time[i]),
+            "max_tilt_deg": float(self.max_tilt_deg[i]),
+            "max_slip_m": float(self.max_slip_m[i]),
+            "min_cop_margin": float(self.min_margin[i]),
+        }
+
+
+def cop_margin(chain: PlanarChain, cop: Array, foot: Array) -> Array:
+    """Distance (m) of the centre of pressure ``cop`` (world x) to the nearer edge of a foot
+    at pose ``foot`` (``[..., 3]``); negative outside, NaN without contact."""
+    local = (cop - foot[..., 0]) / np.cos(foot[..., 2])
+    return np.minimum(local + chain.foot_heel, chain.foot_toe - local)
+
+
+def _push_phase(twin: MuJoCoTwin, push: PushSpec, dt: float, plan: Plan | None, P: int) -> None:
+    """The push under zero torque (or ``plan``'s control law acting during it)."""
+    if push.kind == "none":
+        return
+    magnitude = float(push.magnitude) if not isinstance(push.magnitude, tuple) else np.nan
+    if not np.isfinite(magnitude):
+        raise ValueError("replay_in_twin needs a fixed push, not a range")
+    duration = IMPULSE_PULSE_S if push.kind == "impulse" else float(push.duration)
+    force = magnitude / IMPULSE_PULSE_S if push.kind == "impulse" else magnitude
+    twin.push_force[:] = force
+    steps = round(duration / dt)
+    rest = duration - steps * dt
+    for _ in range(steps):
+        tau = np.zeros((P, twin.chain.n)) if plan is None else plan.torque(0, twin.chain_state())
+        twin.step(tau, dt)
+    if rest > 0.5 * twin.timestep:
+        twin.step(np.zeros((P, twin.chain.n)), rest)
+    twin.push_force[:] = 0.0
+
+
+def replay_in_twin(
+    chain: PlanarChain,
+    plan: Plan,
+    push: dict[str, Any] | PushSpec | None,
+    steps: int,
+    dt: float = 0.01,
+    settings: TwinSettings | None = None,
+    act_during_push: bool = False,
+    tip_deg: float = TIP_DEG,
+    slip_m: float = SLIP_M,
+    max_velocity: float = 25.0,
+) -> TwinTrial:
+    """Push and then run every robot of ``plan`` for ``steps`` control steps in the twin.
+
+    ``act_during_push``: the controller acts from the push's start (holding its first
+    step's control law) instead of the joints being unactuated until it ends.
+    """
+    spec = PushSpec.parse(push)
+    P, n = len(plan.x), chain.n
+    twin = MuJoCoTwin(chain, settings, copies=P)
+    _push_phase(twin, spec, dt, plan if act_during_push else None, P)
+    T = int(steps)
+    x = np.empty((P, T + 1, 2 * n))
+    u = np.empty((P, T, n))
+    foot, fz, fx, cop = (
+        np.empty((P, T + 1, 3)),
+        np.empty((P, T + 1)),
+        np.empty((P, T + 1)),
+        np.empty((P, T + 1)),
+    )
+
+    def record(k: int) -> None:
+        x[:, k] = twin.chain_state()
+        foot[:, k] = twin.foot_pose()
+        c = twin.contact()
+        fz[:, k], fx[:, k], cop[:, k] = c.fz, c.fx, c.cop
+
+    record(0)
+    with np.errstate(all="ignore"):
+        for k in range(T):
+            state = x[:, k]
+            tau = plan.torque(k, np.where(np.isfinite(state), state, plan.x[:, min(k, plan.horizon)]))
+            u[:, k] = tau
+            twin.step(tau, dt)
+            record(k + 1)
+    margin = cop_margin(chain, cop, foot)
+    tipped = np.abs(foot[..., 2]) > np.deg2rad(tip_deg)
+    slipped = np.abs(foot[..., 0] - foot[:, :1, 0]) > slip_m
+    upright = standing(chain, FallLimits.of(chain, max_velocity), x)
+    fell = ~upright
+    events = np.stack([tipped, slipped, fell])  # (3, P, T+1), in OUTCOMES order after "stands"
+    first = np.where(events.any(-1), np.argmax(events, axis=-1), T + 1)  # (3, P)
+    which = np.argmin(first, axis=0)
+    happened = first.min(axis=0) <= T
+    outcome = np.where(happened, np.array(OUTCOMES[1:])[which], "stands")
+    event_time = np.where(happened, first.min(axis=0) * dt, np.nan)
+    return TwinTrial(dt, x, u, foot, fz, fx, cop, margin, outcome, event_time, {"kind": spec.kind})
