@@ -16,14 +16,16 @@ import gymnasium as gym
 
 from posture_gym.model import UPRIGHT_STATE, FourLinkModel, PlanarChain
 
-__all__ = ["ENV_ID", "UPRIGHT_STATE", "FourLinkModel", "PlanarChain", "register_envs"]
+__all__ = ["ENV_ID", "MUJOCO_ENV_ID", "UPRIGHT_STATE", "FourLinkModel", "PlanarChain", "register_envs"]
 __version__ = "0.1.0"
 
 ENV_ID = "FourLinkImpulse-v0"
+MUJOCO_ENV_ID = "FourLinkImpulseMuJoCo-v0"
 
 
 def register_envs() -> None:
-    """Register ``FourLinkImpulse-v0`` (idempotent). Runs on import.
+    """Register ``FourLinkImpulse-v0`` and its MuJoCo twin ``FourLinkImpulseMuJoCo-v0``
+    (idempotent). Runs on import.
 
     Also declared in the ``gymnasium.envs`` entry-point group for tools and Gymnasium
     versions that load plugins; Gymnasium 1.x has no plugin loader, so there the
@@ -34,6 +36,12 @@ def register_envs() -> None:
             id=ENV_ID,
             entry_point="posture_gym.env:FourLinkImpulseEnv",
             vector_entry_point="posture_gym.vector_env:FourLinkImpulseVectorEnv",
+            max_episode_steps=500,
+        )
+    if MUJOCO_ENV_ID not in gym.registry:
+        gym.register(
+            id=MUJOCO_ENV_ID,
+            entry_point="posture_gym.mujoco_env:FourLinkImpulseMuJoCoEnv",
             max_episode_steps=500,
         )
 

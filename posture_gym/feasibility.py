@@ -200,6 +200,22 @@ class FeasibilityPenalty(CostTerm):
     def dimensions(self) -> tuple[int, int]:
         return self.model.state_dim, self.model.n
 
+    def _jacobians(self, x: Array, u: Array) -> Array:
+        """Exact ``d g / d [x, u]`` (K, 2n + n, 3) of the contact constraints at K points."""
+        model, f = self.model, self.feasibility
+        n = model.n
+        with np.errstate(all="ignore"):
+            R, R_q, R_dq, R_tau = model.ground_reaction_derivatives(x[:, :n], x[:, n:], u)
+        dR = np.concatenate([R_q, R_dq, R_tau], axis=-1)  # (K, 2, 3n): rows R_x, R_y
+        weight = model.total_mass * model.gravity
+        toe = -(model.foot_toe - f.zmp_margin) * dR[:, 1]
+        heel = -(model.foot_heel - f.zmp_margin) * dR[:, 1]
+        toe[:, 2 * n] += 1.0
+        heel[:, 2 * n] -= 1.0
+        slide = np.sign(R[:, :1]) * dR[:, 0] - f.friction * dR[:, 1]
+        J = np.stack([toe, heel, slide], axis=-1) / weight
+        return np.where(np.isfinite(J), J, 0.0)
+
     def _running(self, X: Array, U: Array) -> Array:
         return contact_constraints(self.model, self.feasibility, X[:, :-1], U)
 
@@ -219,23 +235,13 @@ class FeasibilityPenalty(CostTerm):
         w = self.feasibility.weight
         if w == 0:
             return
-        n, m = X.shape[-1], U.shape[-1]
+        n = X.shape[-1]
         with np.errstate(all="ignore"):
             g = self._running(X, U)
         hot = np.any(g > 0, axis=-1) & np.all(np.isfinite(g), axis=-1)
         if hot.any():
             b, k = np.nonzero(hot)
-            z = np.concatenate([X[b, k], U[b, k]], axis=-1)  # (K, n+m)
-            D = n + m
-            h = self.step * np.maximum(1.0, np.abs(z))
-            pert = np.repeat(z[:, None, :], 2 * D, axis=1)
-            idx = np.arange(D)
-            pert[:, idx, idx] += h
-            pert[:, D + idx, idx] -= h
-            with np.errstate(all="ignore"):
-                gp = contact_constraints(self.model, self.feasibility, pert[..., :n], pert[..., n:])
-            J = (gp[:, :D] - gp[:, D:]) / (2 * h[:, :, None])  # (K, D, c)
-            J = np.where(np.isfinite(J), J, 0.0)
+            J = self._jacobians(X[b, k], U[b, k])  # (K, n+m, c)
             active = np.maximum(g[b, k], 0.0)  # (K, c)
             Jx, Ju = J[:, :n], J[:, n:]
             Ja_x = Jx * (active > 0)[:, None, :]

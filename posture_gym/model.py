@@ -461,15 +461,53 @@ class PlanarChain:
         accelerations from one forward-dynamics pass. ``R_y`` is :meth:`torque_zmp`'s
         vertical reaction; ``|R_x| <= mu R_y`` keeps the foot from sliding.
         """
-        tau_arr = self._rows("tau", tau)
-        ddq, ry = self._forward(q, dq, tau_arr, external_force)
+        n = self.n
+        lead, (Q, DQ, TAU, F) = self._batch(
+            ("q", q, n), ("dq", dq, n), ("tau", tau, n), ("external_force", external_force, 2)
+        )
+        out = np.empty((len(Q), 2))
+        kernel = kd.ground_reaction_parallel if len(Q) >= 4096 else kd.ground_reaction_batch
+        kernel(self.data, Q, DQ, TAU, F, out)
+        return out.reshape(*lead, 2)
+
+    def ground_reaction_derivatives(
+        self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike
+    ) -> tuple[Array, Array, Array, Array]:
+        """:meth:`ground_reaction` (no external force) and its exact Jacobians.
+
+        Returns ``(R, dR/dq, dR/d dq, dR/d tau)`` of shapes ``(..., 2)`` and ``(..., 2, n)``
+        three times (rows ``R_x, R_y``), from :meth:`forward_dynamics_derivatives`:
+        ``R = [-sum_j b_j (sin phi_j phi_j'' + cos phi_j phi_j'^2),
+        m g + sum_j b_j (cos phi_j phi_j'' - sin phi_j phi_j'^2)]`` with the absolute angles
+        ``phi = cumsum(q)``.
+        """
+        ddq, a_q, a_dq, a_tau = self.forward_dynamics_derivatives(q, dq, tau)
         q_arr, dq_arr = self._rows("q", q), self._rows("dq", dq)
-        phi, dphi, ddphi = (np.cumsum(a, axis=-1) for a in (q_arr, dq_arr, ddq))
-        moments = self.data.moments
-        ax = -(np.sin(phi) * ddphi + np.cos(phi) * dphi**2) @ moments  # sum_i m_i x_i''
-        fx = 0.0 if external_force is None else self._rows("external_force", external_force)[..., 0]
-        rx = ax - fx
-        return np.stack(np.broadcast_arrays(rx, ry), axis=-1)
+        b = self.data.moments
+        phi, w, acc = (np.cumsum(a, axis=-1) for a in (q_arr, dq_arr, ddq))
+        sin, cos = np.sin(phi), np.cos(phi)
+        rx = -((sin * acc + cos * w**2) @ b)
+        ry = self.total_mass * self.gravity + (cos * acc - sin * w**2) @ b
+
+        # d phi_j / d q_i = 1 for i <= j: a suffix sum over j
+        def suffix(a: Array) -> Array:
+            return np.flip(np.cumsum(np.flip(a, -1), -1), -1)
+
+        acc_q, acc_dq, acc_tau = (np.cumsum(a, axis=-2) for a in (a_q, a_dq, a_tau))  # phi'' rows
+        # R_x
+        drx_q = -suffix(b * (cos * acc - sin * w**2)) - np.einsum("...j,...ji->...i", b * sin, acc_q)
+        drx_dq = -np.einsum("...j,...ji->...i", b * sin, acc_dq) - suffix(2 * b * cos * w)
+        drx_tau = -np.einsum("...j,...ji->...i", b * sin, acc_tau)
+        # R_y
+        dry_q = suffix(b * (-sin * acc - cos * w**2)) + np.einsum("...j,...ji->...i", b * cos, acc_q)
+        dry_dq = np.einsum("...j,...ji->...i", b * cos, acc_dq) - suffix(2 * b * sin * w)
+        dry_tau = np.einsum("...j,...ji->...i", b * cos, acc_tau)
+        return (
+            np.stack([rx, ry], axis=-1),
+            np.stack([drx_q, dry_q], axis=-2),
+            np.stack([drx_dq, dry_dq], axis=-2),
+            np.stack([drx_tau, dry_tau], axis=-2),
+        )
 
     def energy(self, q: ArrayLike, dq: ArrayLike) -> Array:
         """Kinetic plus potential energy (J, ankle height 0); ``(...)``."""

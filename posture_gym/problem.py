@@ -25,11 +25,18 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from pymoo.core.problem import Problem
 
 from posture_gym.discretisation import discretise
 from posture_gym.env import FourLinkImpulseEnv
+from posture_gym.feasibility import (
+    CONSTRAINTS,
+    Feasibility,
+    FeasibilityPenalty,
+    constraint_values,
+    range_constraints,
+)
 from posture_gym.ilqr import ILQR
 from posture_gym.model import PlanarChain
 from posture_gym.objectives import Objectives, evaluate
@@ -37,19 +44,39 @@ from posture_gym.policy import LOOPS, Plan
 from posture_gym.push import PAPER_PUSH
 from posture_gym.replay import replay
 from posture_gym.task import build_model
+from posture_gym.validation import SLIP_M, TIP_DEG, TwinTrial, replay_in_twin
 
 ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX = 3000.0, 5.0, 1e-5
 """The paper's weight bounds (each weight's lower bound is 0)."""
 
 
-def weight_bounds(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Lower and upper bounds of the ``3n`` weights of an ``n``-link chain."""
-    upper = np.repeat([ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX], n)
-    return np.zeros(3 * n), upper
+PAPER_WEIGHT_UPPER = (ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX)
+FEASIBLE_WEIGHT_UPPER = (ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, 1e-2)
+"""The bounds of the feasible experiment: torque weights up to 1e-2 (the paper's 1e-5
+lets the ILQR ask for bang-bang torques that no foot can hold)."""
+
+
+def weight_bounds(
+    n: int, upper: ArrayLike = PAPER_WEIGHT_UPPER
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Lower (0) and upper bounds of the ``3n`` weights of an ``n``-link chain.
+
+    ``upper``: three numbers (angle, velocity and torque weights; the paper's by
+    default) or all ``3n``; each > 0 and finite.
+    """
+    up = np.asarray(upper, dtype=np.float64)
+    if up.shape == (3,):
+        up = np.repeat(up, n)
+    if up.shape != (3 * n,):
+        raise ValueError(f"weight_upper must have 3 or {3 * n} entries, got shape {up.shape}")
+    if not np.all(np.isfinite(up) & (up > 0)):
+        raise ValueError(f"weight_upper must be finite and > 0, got {up.tolist()}")
+    return np.zeros(3 * n), up
 
 
 LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
+SIMULATORS = ("model", "mujoco")
 
 
 class PostureProblem(Problem):
@@ -71,6 +98,17 @@ class PostureProblem(Problem):
         loop: ``"closed"`` (planned torque plus feedback) or ``"open"`` replay.
         tolerance_deg: the recovery-time tolerance of f3.
         record_history: keep every evaluated point in ``history``.
+        weight_upper: the weights' upper bounds (see :func:`weight_bounds`; the paper's by
+            default, :data:`FEASIBLE_WEIGHT_UPPER` for the feasible experiment).
+        feasibility: a :class:`~posture_gym.feasibility.Feasibility` (or ``True`` for the
+            defaults, or a dict of its fields): the ILQR gets its penalty term and every
+            individual three inequality constraints ``G`` (:data:`CONSTRAINTS`: the
+            foot's tipping and sliding impulses and the joint-range excursion, ``<= 0``
+            when feasible), which every pymoo algorithm honours.
+        simulator: ``"model"`` (the chain, pinned ankle) or ``"mujoco"``: the plans
+            replayed closed loop in the MuJoCo twin on a real foot, the objectives
+            measured there, and (with ``feasibility``) ``G`` the twin's own foot tilt over
+            ``TIP_DEG``, foot slide over ``SLIP_M`` (both minus 1) and joint excursion.
     """
 
     def __init__(
@@ -91,13 +129,25 @@ class PostureProblem(Problem):
         tolerance_deg: float = 5.0,
         record_history: bool = True,
         model_kwargs: Mapping[str, Any] | None = None,
+        weight_upper: ArrayLike = PAPER_WEIGHT_UPPER,
+        feasibility: Feasibility | Mapping[str, Any] | bool | None = None,
+        simulator: str = "model",
         **kwargs: Any,
     ) -> None:
         if loop not in LOOPS:
             raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
+        if simulator not in SIMULATORS:
+            raise ValueError(f"simulator must be one of {SIMULATORS}, got {simulator!r}")
         self.model = build_model(model, model_kwargs or {})
-        lower, upper = weight_bounds(self.model.n)
-        super().__init__(n_var=3 * self.model.n, n_obj=3, xl=lower, xu=upper, **kwargs)
+        self.feasibility = Feasibility.parse(
+            dict(feasibility) if isinstance(feasibility, Mapping) else feasibility
+        )
+        if self.feasibility is not None:
+            self.feasibility.check(self.model)
+        lower, upper = weight_bounds(self.model.n, weight_upper)
+        n_constr = len(CONSTRAINTS) if self.feasibility is not None else 0
+        super().__init__(n_var=3 * self.model.n, n_obj=3, n_ieq_constr=n_constr, xl=lower, xu=upper, **kwargs)
+        self.simulator = simulator
         env = FourLinkImpulseEnv(model=self.model, push=push, dt=dt, substeps=substeps)
         self.x0, info = env.reset(seed=0)
         self.push = info["push"]
@@ -109,6 +159,7 @@ class PostureProblem(Problem):
             running_scale=running_scale,
             terminal_scale=terminal_scale,
             box=box,
+            cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
         )
         if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 1):
             raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
@@ -131,6 +182,9 @@ class PostureProblem(Problem):
             "box": box,
             "loop": loop,
             "tolerance_deg": self.tolerance_deg,
+            "weight_upper": self.xu.tolist(),
+            "feasibility": None if self.feasibility is None else self.feasibility.to_dict(),
+            "simulator": simulator,
         }
 
     def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
@@ -146,16 +200,37 @@ class PostureProblem(Problem):
         x0 = np.tile(self.x0, (len(W), 1))
         res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
+        if self.simulator == "mujoco":
+            trial = replay_in_twin(self.model, plan, self.push, self.horizon, self.dt)
+            objectives = trial.objectives(self.model, self.tolerance_deg)
+            objectives.diverged |= res.diverged
+            return objectives, res, trial
         traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps)
         objectives = evaluate(traj, self.model, tolerance_deg=self.tolerance_deg)
         objectives.diverged |= res.diverged
         return objectives, res, traj
 
+    def constraints(self, trajectory: Any) -> NDArray[np.float64]:
+        """``G`` (P, 3) of what :meth:`simulate` returned as its trajectory (model or twin)."""
+        if self.feasibility is None:
+            raise ValueError("this problem has no feasibility constraints (pass feasibility=)")
+        if isinstance(trajectory, TwinTrial):
+            with np.errstate(all="ignore"):
+                joints = range_constraints(self.model, trajectory.x).max(axis=(-1, -2))
+            G = np.column_stack(
+                [trajectory.max_tilt_deg / TIP_DEG - 1.0, trajectory.max_slip_m / SLIP_M - 1.0, joints]
+            )
+            return np.where(np.isfinite(G), G, 1e3)
+        return constraint_values(self.model, self.feasibility, trajectory.x, trajectory.u, self.dt)
+
     def _evaluate(self, X: NDArray[np.float64], out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
-        objectives, res, _ = self.simulate(X)
+        objectives, res, trajectory = self.simulate(X)
         out["F"] = objectives.F
+        if self.feasibility is not None:
+            out["G"] = self.constraints(trajectory)
         for key in EXTRAS:
             out[key] = getattr(objectives, key).astype(np.float64)
         out["ilqr_diverged"] = res.diverged.astype(np.float64)
         if self.record_history:
-            self.history.append({"X": X.copy(), "F": objectives.F, **{k: out[k] for k in EXTRAS}})
+            extra = {"G": out["G"]} if self.feasibility is not None else {}
+            self.history.append({"X": X.copy(), "F": objectives.F, **extra, **{k: out[k] for k in EXTRAS}})

@@ -36,6 +36,17 @@ def _limits(model: PlanarChain) -> tuple[float, float, float]:
     return reach, -0.15 * reach, 1.1 * reach
 
 
+def foot_points(
+    model: PlanarChain, foot: ArrayLike | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The ankle and the heel/toe ends ``(2, 2)`` of a foot at pose ``[x, z, pitch]`` (None:
+    the chain's pinned foot at the origin)."""
+    x, z, pitch = (0.0, 0.0, 0.0) if foot is None else (float(v) for v in foot)
+    ankle = np.array([x, z])
+    direction = np.array([np.cos(pitch), np.sin(pitch)])
+    return ankle, np.stack([ankle - model.foot_heel * direction, ankle + model.foot_toe * direction])
+
+
 class StickFigure:
     """Renders poses to RGB arrays (Pillow), or to a matplotlib window in ``human`` mode."""
 
@@ -57,9 +68,15 @@ class StickFigure:
         return np.stack([px, py], axis=-1)
 
     def rgb(
-        self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
+        self,
+        q: ArrayLike,
+        time: float | None = None,
+        push_force: float = 0.0,
+        zmp: float | None = None,
+        foot: ArrayLike | None = None,
     ) -> NDArray[np.uint8]:
-        """The pose as an ``(height, width, 3)`` uint8 image."""
+        """The pose as an ``(height, width, 3)`` uint8 image; ``foot`` ``[x, z, pitch]`` for a
+        free foot (the MuJoCo twin), else the pinned one at the origin."""
         from PIL import Image, ImageDraw
 
         model = self.model
@@ -69,18 +86,18 @@ class StickFigure:
         line = max(1, round(3 * scale))
         ground = self._pixels([[-self.half, 0.0], [self.half, 0.0]])
         draw.line([tuple(p) for p in ground], fill=(153, 153, 153), width=1)
-        foot = self._pixels([[-model.foot_heel, 0.0], [model.foot_toe, 0.0]])
-        draw.line([tuple(p) for p in foot], fill="black", width=max(2, round(5 * scale)))
-        joints = self._pixels(model.joint_positions(q))
+        ankle, ends = foot_points(model, foot)
+        draw.line([tuple(p) for p in self._pixels(ends)], fill="black", width=max(2, round(5 * scale)))
+        joints = self._pixels(model.joint_positions(q) + ankle)
         for j in range(model.n):
             draw.line([tuple(joints[j]), tuple(joints[j + 1])], fill=link_color(j), width=line)
         r = max(1.0, 2.5 * scale)
         for x, y in joints[:-1]:
             draw.ellipse([x - r, y - r, x + r, y + r], fill=(51, 51, 51))
-        for (x, y), m in zip(self._pixels(model.mass_positions(q)), model.masses, strict=True):
+        for (x, y), m in zip(self._pixels(model.mass_positions(q) + ankle), model.masses, strict=True):
             rm = max(1.5, 4.0 * scale * np.sqrt(m / 10.0))
             draw.ellipse([x - rm, y - rm, x + rm, y + rm], fill="black")
-        cx, cy = self._pixels(model.com(q))
+        cx, cy = self._pixels(model.com(q) + ankle)
         c = max(2.0, 6.0 * scale)
         draw.line([(cx - c, cy - c), (cx + c, cy + c)], fill=(77, 77, 77), width=max(1, line - 1))
         draw.line([(cx - c, cy + c), (cx + c, cy - c)], fill=(77, 77, 77), width=max(1, line - 1))
@@ -89,7 +106,7 @@ class StickFigure:
             t = max(3.0, 8.0 * scale)
             draw.polygon([(zx, zy - t), (zx - t, zy + 0.6 * t), (zx + t, zy + 0.6 * t)], fill=PUSH_COLOR)
         if push_force:
-            tip = model.push_point(q)
+            tip = model.push_point(q) + ankle
             tail = tip - np.array([0.25 * self.reach * np.sign(push_force), 0.0])
             (tx, ty), (hx, hy) = self._pixels(tip), self._pixels(tail)
             draw.line([(hx, hy), (tx, ty)], fill=PUSH_COLOR, width=line)
@@ -112,7 +129,9 @@ class StickFigure:
         ax.set_aspect("equal")
         ax.axis("off")
         ax.axhline(0.0, color="0.6", lw=1)
-        ax.plot([-model.foot_heel, model.foot_toe], [0, 0], color="k", lw=5, solid_capstyle="butt")
+        self.foot = ax.plot(
+            [-model.foot_heel, model.foot_toe], [0, 0], color="k", lw=5, solid_capstyle="butt"
+        )[0]
         self.links = [
             ax.plot([], [], color=link_color(j), lw=3, solid_capstyle="round")[0] for j in range(model.n)
         ]
@@ -127,24 +146,31 @@ class StickFigure:
         return fig
 
     def show(
-        self, q: ArrayLike, time: float | None = None, push_force: float = 0.0, zmp: float | None = None
+        self,
+        q: ArrayLike,
+        time: float | None = None,
+        push_force: float = 0.0,
+        zmp: float | None = None,
+        foot: ArrayLike | None = None,
     ) -> None:
         """Draw the pose in the window (``human`` mode); no-op pause on headless backends."""
         import matplotlib.pyplot as plt
 
         if self.fig is None:
             self.fig = self._window()
-        pts = self.model.joint_positions(q)
+        ankle, ends = foot_points(self.model, foot)
+        self.foot.set_data(ends[:, 0], ends[:, 1])
+        pts = self.model.joint_positions(q) + ankle
         for i, link in enumerate(self.links):
             link.set_data(pts[i : i + 2, 0], pts[i : i + 2, 1])
         self.joints.set_data(pts[:-1, 0], pts[:-1, 1])
-        self.point_masses.set_offsets(self.model.mass_positions(q))
-        com = self.model.com(q)
+        self.point_masses.set_offsets(self.model.mass_positions(q) + ankle)
+        com = self.model.com(q) + ankle
         self.com.set_data([com[0]], [com[1]])
         self.zmp.set_data(([zmp], [0.0]) if zmp is not None and np.isfinite(zmp) else ([], []))
         self.arrow.set_visible(bool(push_force))
         if push_force:
-            sx, sy = self.model.push_point(q)
+            sx, sy = self.model.push_point(q) + ankle
             self.arrow.xy = (sx, sy)
             self.arrow.set_position((sx - 0.25 * self.reach * np.sign(push_force), sy))
         self.label.set_text("" if time is None else f"t = {time:5.2f} s")
@@ -168,18 +194,23 @@ def snapshot_strip(
     ax: Axes,
     spacing: float | None = None,
     title: str | None = None,
+    feet: ArrayLike | None = None,
 ) -> Any:
-    """Poses ``qs`` (T, n) drawn side by side along x, as in the paper's Fig. 3."""
+    """Poses ``qs`` (T, n) drawn side by side along x, as in the paper's Figs. 3 and 4;
+    ``feet`` (T, 3) the foot poses of a free foot (the MuJoCo twin)."""
     qs = np.asarray(qs)
     reach = _limits(model)[0]
     spacing = 0.6 * reach if spacing is None else spacing
+    feet_arr = [None] * len(qs) if feet is None else np.asarray(feet)
     for k, (q, t) in enumerate(zip(qs, np.asarray(times), strict=True)):
-        pts = model.joint_positions(q) + np.array([k * spacing, 0.0])
-        ax.plot([k * spacing - model.foot_heel, k * spacing + model.foot_toe], [0, 0], "k", lw=3)
+        ankle, ends = foot_points(model, feet_arr[k])
+        shift = np.array([k * spacing, 0.0]) + ankle
+        pts = model.joint_positions(q) + shift
+        ax.plot(ends[:, 0] + k * spacing, ends[:, 1], "k", lw=3)
         for i in range(model.n):  # links past the push point (the arm) thinner, so the torso shows
             thin = i > model.push_link
             ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=link_color(i), lw=1.2 if thin else 2.2)
-        masses = model.mass_positions(q) + np.array([k * spacing, 0.0])
+        masses = model.mass_positions(q) + shift
         ax.scatter(masses[:, 0], masses[:, 1], s=0.6 * model.masses, color="k", zorder=3)
         ax.text(k * spacing, -0.12 * reach, f"{t:.1f}", ha="center", fontsize=7)
     ax.axhline(0.0, color="0.6", lw=0.8)

@@ -307,6 +307,19 @@ class BalanceTask:
         )
         return out, reward, terminated, zmp, com
 
+    def reward(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
+        """The env's reward (B,) for states ``x`` (B, 2n) reached under torques ``tau`` (B, n),
+        ``standing`` saying which stand (for a simulator other than the chain's kernels)."""
+        out = np.empty(len(x))
+        kt.reward_batch(
+            self.data,
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(tau, dtype=np.float64),
+            np.ascontiguousarray(standing, dtype=np.bool_),
+            out,
+        )
+        return out
+
     def after_push(
         self, x0: Array, kind: str, magnitude: ArrayLike, duration: ArrayLike
     ) -> tuple[Array, NDArray[np.bool_]]:

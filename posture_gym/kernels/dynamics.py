@@ -32,7 +32,7 @@ from collections import namedtuple
 from math import cos, sin, sqrt
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 """Options of every kernel: cached on disk, IEEE semantics (x / 0 is inf, not an
@@ -174,6 +174,16 @@ def vertical_reaction(ch, v, fy):
     r = ch.gravity * ch.total_mass - fy
     for j in range(v.shape[1]):
         r += ch.moments[j] * (v[COS, j] * v[DDPHI, j] - v[SIN, j] * v[W2, j])
+    return r
+
+
+@njit(inline="always", **JIT)
+def horizontal_reaction(ch, v, fx):
+    """``R_x``: the ground's horizontal force on the foot (``sum_i m_i x_i'' - F_x``), from
+    ``phi''`` in ``v[DDPHI]``."""
+    r = -fx
+    for j in range(v.shape[1]):
+        r -= ch.moments[j] * (v[SIN, j] * v[DDPHI, j] + v[COS, j] * v[W2, j])
     return r
 
 
@@ -360,6 +370,31 @@ def _forward_dynamics_range(ch, q, dq, tau, force, ddq, ry, lo, hi):
 def forward_dynamics_batch(ch, q, dq, tau, force, ddq, ry):
     """``ddq`` (B, n) and the vertical reaction ``ry`` (B,) of states, torques and forces."""
     _forward_dynamics_range(ch, q, dq, tau, force, ddq, ry, 0, q.shape[0])
+
+
+@njit(**JIT)
+def _ground_reaction_range(ch, q, dq, tau, force, out, lo, hi):
+    v = np.empty((VEC_ROWS, q.shape[1]))
+    mats = np.empty((MAT_COUNT, q.shape[1], q.shape[1]))
+    ddq = np.empty(q.shape[1])
+    for i in range(lo, hi):
+        out[i, 1] = accelerations_one(ch, q[i], dq[i], tau[i], force[i, 0], force[i, 1], ddq, v, mats)
+        out[i, 0] = horizontal_reaction(ch, v, force[i, 0])
+
+
+@njit(**JIT)
+def ground_reaction_batch(ch, q, dq, tau, force, out):
+    """The ground reaction ``(R_x, R_y)`` (B, 2) while ``tau`` acts at ``(q, dq)``."""
+    _ground_reaction_range(ch, q, dq, tau, force, out, 0, q.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def ground_reaction_parallel(ch, q, dq, tau, force, out):
+    """:func:`ground_reaction_batch` in chunks over threads (for the ILQR's many points)."""
+    B = q.shape[0]
+    chunks = min(B, 32)
+    for c in prange(chunks):
+        _ground_reaction_range(ch, q, dq, tau, force, out, c * B // chunks, (c + 1) * B // chunks)
 
 
 @njit(**JIT)

@@ -81,6 +81,13 @@ def reward_one(td, x, tau, standing):
 
 
 @njit(**JIT)
+def reward_batch(td, X, TAU, standing, out):
+    """:func:`reward_one` of B states (B, 2n) after torques (B, n): the rewards (B,)."""
+    for i in range(X.shape[0]):
+        out[i] = reward_one(td, X[i], TAU[i], standing[i])
+
+
+@njit(**JIT)
 def _step_range(ch, td, X, TAU, fell_before, h, substeps, out, reward, terminated, zmp, com, lo, hi):
     n = TAU.shape[1]
     stage = np.empty((5, 2 * n))
