@@ -91,8 +91,11 @@ def snapshot_strips(
     until: float = 3.0,
     dpi: int = 110,
     scale: float = 1.0,
+    feet: Mapping[str, NDArray[np.float64]] | None = None,
 ) -> Figure:
-    """Fig. 3: a stick-figure strip every ``every`` seconds for each labelled trajectory."""
+    """Fig. 3: a stick-figure strip every ``every`` seconds for each labelled trajectory;
+    with ``feet`` (label -> (T+1, 3) foot poses, the MuJoCo twin's) the feet as they moved
+    (Fig. 4)."""
     rows = len(states)
     fig = new_figure(12 * scale, 1.9 * rows * scale, dpi)
     stride = max(1, round(every / dt))
@@ -100,7 +103,9 @@ def snapshot_strips(
         last = min(len(x) - 1, round(until / dt))
         pick = np.arange(0, last + 1, stride)
         ax = fig.add_subplot(rows, 1, r + 1)
-        snapshot_strip(model, x[pick, : model.n], pick * dt, ax, title=f"({'abcdefgh'[r]}) {label}")
+        foot = None if feet is None else feet[label][pick]
+        title = f"({'abcdefghijklmnop'[r % 16]}) {label}"
+        snapshot_strip(model, x[pick, : model.n], pick * dt, ax, title=title, feet=foot)
     fig.tight_layout()
     return fig
 
@@ -146,5 +151,25 @@ def trajectories(
     fig.axes[0].legend(fontsize=6, ncol=4, loc="upper right")
     for ax in fig.axes[-cols:]:
         ax.set_xlabel("time after the push (s)", fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def cop_margins(
+    margins: Mapping[str, NDArray[np.float64]], dt: float, dpi: int = 110, scale: float = 1.0
+) -> Figure:
+    """The centre of pressure's distance to the nearer foot edge over time, per controller
+    (the MuJoCo twin; 0 at an edge, gaps where the foot is in the air)."""
+    fig = new_figure(7 * scale, 3 * scale, dpi)
+    ax = fig.add_subplot(1, 1, 1)
+    for k, (label, m) in enumerate(margins.items()):
+        t = np.arange(len(m)) * dt
+        ax.plot(t, m, lw=1, color=COLORS[k % len(COLORS)], label=label)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("time after the push (s)", fontsize=8)
+    ax.set_ylabel("CoP margin to the foot edge (m)", fontsize=8)
+    ax.set_xlim(0, min(3.0, max(len(m) for m in margins.values()) * dt))
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=6, ncol=2)
     fig.tight_layout()
     return fig

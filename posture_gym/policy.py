@@ -16,6 +16,8 @@ stable-baselines3's signature, so ``evaluate_policy(policy, vec_env)`` scores it
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -105,6 +107,18 @@ class ILQRPolicy:
         if normalize_actions and not np.all(np.isfinite(self.action_scale)):
             raise ValueError("normalize_actions needs finite torque limits")
         self.plan: Plan | None = None
+        self.model: Any = getattr(self.ilqr.dynamics, "model", None)
+        self.dt: float | None = getattr(self.ilqr.dynamics, "dt", None)
+
+    @classmethod
+    def from_run(cls, run: Any, name: str, experiment: str = "paper") -> ILQRPolicy:
+        """Selected controller ``name`` of a run record (a path to ``run.json`` or the loaded
+        record) and its ``experiment`` (``"paper"``, ``"one_iteration"``, ``"feasible"``),
+        with the run's robot, cost terms and solver settings. ``policy.model`` and
+        ``policy.dt`` say which robot and control step it was tuned for."""
+        from posture_gym.runs import RunRecord
+
+        return RunRecord.load(run).policy(name, experiment)
 
     def replan(self, obs: ArrayLike, rows: NDArray | None = None) -> None:
         """Plan from states ``obs`` (P, n) in one batched solve; with ``rows``, replace

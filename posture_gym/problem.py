@@ -187,6 +187,34 @@ class PostureProblem(Problem):
             "simulator": simulator,
         }
 
+    @classmethod
+    def from_settings(cls, settings: Mapping[str, Any], **overrides: Any) -> PostureProblem:
+        """The problem a run recorded (its ``settings``): the same robot, push, solver and
+        measures. Raises ``ValueError`` naming what is missing or malformed."""
+        if not isinstance(settings, Mapping):
+            raise ValueError(f"settings must be a dict, got {type(settings).__name__}")
+        if not isinstance(settings.get("model"), Mapping):
+            raise ValueError("settings do not record the robot ('model'); made by an older posture-gym?")
+        try:
+            model = PlanarChain.from_dict(settings["model"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"cannot rebuild the robot: {exc}") from None
+        required = ("push", "horizon", "dt", "max_iter", "scheme", "running_scale", "terminal_scale")
+        missing = [k for k in required if k not in settings]
+        if missing:
+            raise ValueError(f"settings lack {', '.join(missing)}")
+        kwargs = {k: settings[k] for k in required}
+        for key in ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator"):
+            if settings.get(key) is not None:
+                kwargs[key] = settings[key]
+        if settings.get("feasibility") is not None:
+            kwargs["feasibility"] = dict(settings["feasibility"])
+        kwargs.update(overrides)
+        try:
+            return cls(model=model, **kwargs)
+        except TypeError as exc:
+            raise ValueError(f"malformed settings: {exc}") from None
+
     def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
         """Solve, replay and score weight vectors (P, 3n): (objectives, ILQR result, trajectory).
 

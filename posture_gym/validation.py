@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from posture_gym.model import PlanarChain
 from posture_gym.mujoco_twin import MuJoCoTwin, TwinSettings
@@ -106,24 +106,25 @@ def cop_margin(chain: PlanarChain, cop: Array, foot: Array) -> Array:
     return np.minimum(local + chain.foot_heel, chain.foot_toe - local)
 
 
-def _push_phase(twin: MuJoCoTwin, push: PushSpec, dt: float, plan: Plan | None, P: int) -> None:
-    """The push under zero torque (or ``plan``'s control law acting during it)."""
+def _push_phase(twin: MuJoCoTwin, push: PushSpec, magnitudes: Array, dt: float, plan: Plan | None) -> int:
+    """The push (per-robot ``magnitudes``) under zero torque, or with ``plan``'s control law
+    acting from its step 0; returns the number of control steps it took."""
     if push.kind == "none":
-        return
-    magnitude = float(push.magnitude) if not isinstance(push.magnitude, tuple) else np.nan
-    if not np.isfinite(magnitude):
-        raise ValueError("replay_in_twin needs a fixed push, not a range")
-    duration = IMPULSE_PULSE_S if push.kind == "impulse" else float(push.duration)
-    force = magnitude / IMPULSE_PULSE_S if push.kind == "impulse" else magnitude
-    twin.push_force[:] = force
+        return 0
+    P, n = twin.copies, twin.chain.n
+    pulse = push.kind == "impulse"
+    duration = IMPULSE_PULSE_S if pulse else float(push.duration)
+    twin.push_force[:] = magnitudes / IMPULSE_PULSE_S if pulse else magnitudes
     steps = round(duration / dt)
     rest = duration - steps * dt
-    for _ in range(steps):
-        tau = np.zeros((P, twin.chain.n)) if plan is None else plan.torque(0, twin.chain_state())
+    for k in range(steps):
+        tau = np.zeros((P, n)) if plan is None else plan.torque(k, twin.chain_state())
         twin.step(tau, dt)
     if rest > 0.5 * twin.timestep:
-        twin.step(np.zeros((P, twin.chain.n)), rest)
+        tau = np.zeros((P, n)) if plan is None else plan.torque(steps, twin.chain_state())
+        twin.step(tau, rest)
     twin.push_force[:] = 0.0
+    return steps if plan is None else steps + (rest > 0.5 * twin.timestep)
 
 
 def replay_in_twin(
@@ -134,19 +135,31 @@ def replay_in_twin(
     dt: float = 0.01,
     settings: TwinSettings | None = None,
     act_during_push: bool = False,
+    magnitudes: ArrayLike | None = None,
     tip_deg: float = TIP_DEG,
     slip_m: float = SLIP_M,
     max_velocity: float = 25.0,
 ) -> TwinTrial:
     """Push and then run every robot of ``plan`` for ``steps`` control steps in the twin.
 
-    ``act_during_push``: the controller acts from the push's start (holding its first
-    step's control law) instead of the joints being unactuated until it ends.
+    ``act_during_push``: the controller acts from the push's start (``plan`` then starts
+    there, planned from the state before the push) instead of the joints being
+    unactuated until the push ends. ``magnitudes`` (P,): a push of the same kind and
+    duration but its own size per robot (for envelopes). The time series start when
+    the push ends, as the objectives do.
     """
     spec = PushSpec.parse(push)
     P, n = len(plan.x), chain.n
+    if isinstance(spec.magnitude, tuple) or isinstance(spec.duration, tuple):
+        raise ValueError("replay_in_twin needs a fixed push, not a range")
+    mags = np.broadcast_to(
+        np.asarray(spec.magnitude if magnitudes is None else magnitudes, dtype=np.float64), (P,)
+    )
+    if not np.all(np.isfinite(mags)):
+        raise ValueError("push magnitudes must be finite")
     twin = MuJoCoTwin(chain, settings, copies=P)
-    _push_phase(twin, spec, dt, plan if act_during_push else None, P)
+    offset = _push_phase(twin, spec, mags, dt, plan if act_during_push else None)
+    offset = offset if act_during_push else 0
     T = int(steps)
     x = np.empty((P, T + 1, 2 * n))
     u = np.empty((P, T, n))
@@ -167,7 +180,8 @@ def replay_in_twin(
     with np.errstate(all="ignore"):
         for k in range(T):
             state = x[:, k]
-            tau = plan.torque(k, np.where(np.isfinite(state), state, plan.x[:, min(k, plan.horizon)]))
+            safe = np.where(np.isfinite(state), state, plan.x[:, min(k + offset, plan.horizon)])
+            tau = plan.torque(k + offset, safe)
             u[:, k] = tau
             twin.step(tau, dt)
             record(k + 1)

@@ -7,6 +7,7 @@ Subcommands:
 * ``compare-optimizers``: MQEA against NSGA-II, NSGA-III, MOEA/D and random search;
 * ``train-rl``, ``compare-controllers``: stable-baselines3 agents beside the ILQR
   controllers (the ``rl`` extra);
+* ``validate``: a run's selected controllers replayed in the MuJoCo twin, on a real foot;
 * ``demo``: push the robot and watch it respond without a controller.
 
 Bad input ends with a one-line message and exit status 2, never a traceback.
@@ -23,7 +24,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from posture_gym.cli import compare, demo, reproduce, rl
+from posture_gym.cli import compare, demo, reproduce, rl, validate
 from posture_gym.cli.common import CliError
 
 
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_parser(sub)
     compare.add_parser(sub)
     rl.add_parser(sub)
+    validate.add_parser(sub)
     demo.add_parser(sub)
     return parser
 

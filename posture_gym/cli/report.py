@@ -47,13 +47,21 @@ def _fmt(values: Any, digits: int = 2) -> str:
     return ", ".join(f"{v:.{digits}f}" if abs(v) >= 0.01 or v == 0 else f"{v:.2e}" for v in values)
 
 
-def write_tables(out: Path, selections: dict[str, dict[str, Any]], suffix: str = "", note: str = "") -> None:
+def write_tables(
+    out: Path,
+    selections: dict[str, dict[str, Any]],
+    suffix: str = "",
+    note: str = "",
+    outcomes: dict[str, str] | None = None,
+) -> None:
+    """Table III (with each pick's MuJoCo-twin outcome if ``outcomes`` is given) and IV."""
+    twin = outcomes is not None
     lines = [
         f"# Table III: objectives of the selected solutions (ours beside the paper's){note}",
         "",
         "| case | f1 (deg) | f2 (N m) | f3 (s) | paper f1 | paper f2 | paper f3 | peak torque (N m) "
-        "| ZMP outside foot (m) | joint past range (deg) | fell |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| ZMP outside foot (m) | joint past range (deg) | fell |" + (" MuJoCo twin |" if twin else ""),
+        "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if twin else ""),
     ]
     for label, s in selections.items():
         p = PAPER_TABLE_III[label]
@@ -61,6 +69,8 @@ def write_tables(out: Path, selections: dict[str, dict[str, Any]], suffix: str =
         paper = f"{p[0]:.2f} | {p[1]:.2f} | {p[2]:.2f}"
         extra = f"{s['peak_torque']:.1f} | {s['zmp_excursion']:.3f} | {s['range_excursion_deg']:.1f}"
         extra += f" | {s['fell']}"
+        if twin:
+            extra += f" | {outcomes.get(label, '-')}"
         lines.append(f"| {label} | {ours} | {paper} | {extra} |")
     (out / f"table3{suffix}.md").write_text("\n".join(lines) + "\n")
     lines = [

@@ -36,7 +36,9 @@ from posture_gym.cli.checkpoint import Checkpoint
 from posture_gym.cli.common import CliError, output_dir, positive
 from posture_gym.cli.paper import READINGS
 from posture_gym.cli.report import clean, versions, write_figures, write_readings, write_tables
-from posture_gym.problem import PostureProblem
+from posture_gym.cli.validate import validate_experiment, write_validation_figures, write_validation_table
+from posture_gym.feasibility import Feasibility
+from posture_gym.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 
 
 def problem_from_args(args: argparse.Namespace, **overrides: Any) -> PostureProblem:
@@ -57,19 +59,31 @@ def reference_point(problem: PostureProblem) -> np.ndarray:
     return np.array([180.0, float(problem.model.torque_limits.sum()), 2.0 * horizon])
 
 
-def optimise(problem: PostureProblem, args: argparse.Namespace, out: Path) -> Algorithm:
-    """Run the optimiser generation by generation with a progress bar and a checkpoint."""
+NOT_IN_SIGNATURE = (
+    "out", "resume", "quiet", "dpi", "readings", "no_animations", "run", "feasible", "validate",
+    "envelope_iterations",
+)  # fmt: skip
+"""Flags that do not change an optimisation (a checkpoint made with others still fits)."""
+
+
+def optimise(
+    problem: PostureProblem, args: argparse.Namespace, out: Path, experiment: str = "paper"
+) -> Algorithm:
+    """Run the optimiser generation by generation with a progress bar and a checkpoint
+    (``checkpoint.pkl``; another experiment's ``checkpoint_<experiment>.pkl``). With
+    ``--resume`` the paper's checkpoint must exist; a later experiment's starts afresh
+    when the interrupted run had not reached it."""
     from tqdm import tqdm
 
     budget = args.pop_size * (args.generations + 1)
-    signature = {
-        k: v
-        for k, v in vars(args).items()
-        if k not in ("out", "resume", "quiet", "dpi", "readings", "no_animations", "run")
-    }
-    checkpoint = Checkpoint(out / "checkpoint.pkl", signature)
+    signature = {k: v for k, v in vars(args).items() if k not in NOT_IN_SIGNATURE}
+    signature["experiment"] = experiment
+    if experiment == "paper":
+        del signature["experiment"]  # checkpoints of earlier versions stay valid
+    name = "checkpoint.pkl" if experiment == "paper" else f"checkpoint_{experiment}.pkl"
+    checkpoint = Checkpoint(out / name, signature)
     algorithm = None
-    if args.resume:
+    if args.resume and (experiment == "paper" or checkpoint.path.exists()):
         if not checkpoint.path.exists():
             raise CliError(
                 f"--resume: no checkpoint at {checkpoint.path}; run without --resume to start afresh"
@@ -85,7 +99,7 @@ def optimise(problem: PostureProblem, args: argparse.Namespace, out: Path) -> Al
         initial=algorithm.evaluator.n_eval,
         unit="eval",
         disable=args.quiet,
-        desc=args.algorithm.upper(),
+        desc=args.algorithm.upper() + ("" if experiment == "paper" else f" {experiment}"),
         file=sys.stderr,
     ) as bar:
         while algorithm.has_next():
@@ -97,6 +111,19 @@ def optimise(problem: PostureProblem, args: argparse.Namespace, out: Path) -> Al
             )
             checkpoint.save(algorithm)
     return algorithm
+
+
+FEASIBLE_SOLVER = {"max_iter": 20, "tol": 1e-6}
+"""The feasible experiment's ILQR: converged (to a relative cost decrease of 1e-6, at most 20
+iterations; 3 iterations leave the contact penalty unsatisfied)."""
+
+
+def feasible_problem(args: argparse.Namespace) -> PostureProblem:
+    """The feasible experiment: the paper's, plus the contact and joint-range constraints
+    (ILQR penalty and pymoo ``G``), torque weights up to 1e-2 and a converged ILQR."""
+    return problem_from_args(
+        args, feasibility=Feasibility(), weight_upper=FEASIBLE_WEIGHT_UPPER, **FEASIBLE_SOLVER
+    )
 
 
 def one_iteration_reading(args: argparse.Namespace) -> dict[str, Any]:
@@ -192,9 +219,51 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     all_F = evaluated.get("F", front)
     if "fell" in evaluated:
         all_F = all_F[evaluated["fell"][:, 0] < 0.5]  # fallen points sit at the penalties
-    write_tables(out, selections)
-    written = write_figures(
-        out, problem, front, all_F, picks, traj, args.dpi, animations=not args.no_animations
+    experiments: dict[str, Any] = {
+        "paper": {"settings": problem.settings, "selections": selections},
+    }
+    feasible = None
+    if args.feasible:
+        problem_f = feasible_problem(args)
+        algorithm_f = optimise(problem_f, args, out, experiment="feasible")
+        feasible = selections_of(algorithm_f.problem, algorithm_f.opt)
+        experiments["feasible"] = {
+            "settings": algorithm_f.problem.settings,
+            "selections": feasible["selections"],
+            "evaluations": int(algorithm_f.evaluator.n_eval),
+            "front": {"X": feasible["X"], "F": feasible["front"], "fell": ~feasible["standing"]},
+        }
+    validation: dict[str, Any] = {}
+    written: list[Path] = []
+    if args.validate:
+        runs = {"paper": (problem, selections)}
+        if feasible is not None:
+            runs["feasible"] = (algorithm_f.problem, feasible["selections"])
+        trials = {}
+        for exp, (prob, sels) in runs.items():
+            weights = {label: np.asarray(sel["weights"]) for label, sel in sels.items()}
+            result = validate_experiment(prob, weights, args.envelope_iterations)
+            validation[exp] = {"rows": result["rows"], "capture_impulse": result["capture_impulse"]}
+            trials[exp] = (result["trial"], list(weights))
+            validation[exp]["_result"] = result
+        write_validation_table(out, {k: v["_result"] for k, v in validation.items()})
+        written += write_validation_figures(out, problem, trials, args.dpi, not args.no_animations)
+        for v in validation.values():
+            del v["_result"]
+
+    def outcomes(exp: str) -> dict[str, str] | None:
+        if exp not in validation:
+            return None
+        return {label: row["twin"]["outcome"] for label, row in validation[exp]["rows"].items()}
+
+    write_tables(out, selections, outcomes=outcomes("paper"))
+    if feasible is not None:
+        write_tables(
+            out, feasible["selections"], "_feasible", " - feasible experiment", outcomes=outcomes("feasible")
+        )
+    written = (
+        write_figures(out, problem, front, all_F, picks, traj, args.dpi, animations=not args.no_animations)
+        + written
     )
     rows = readings.result() if readings is not None else []
     if rows:
@@ -202,6 +271,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     one_iteration = alternative.result() if alternative is not None else None
     if one_iteration:
         write_tables(out, one_iteration["selections"], "_one_iteration", " - reading: 1 ILQR iteration")
+        experiments["one_iteration"] = {
+            "settings": {**problem.settings, "max_iter": 1},
+            "selections": one_iteration["selections"],
+        }
     record = {
         "command": ["posture-gym", "reproduce", *sys.argv[2:]] if sys.argv[1:2] == ["reproduce"] else None,
         "seed": args.seed,
@@ -216,6 +289,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         "qualitative_checks": checks,
         "readings": rows,
         "one_iteration_reading": one_iteration,
+        "experiments": experiments,
+        "validation": validation,
     }
     (out / "run.json").write_text(json.dumps(clean(record), indent=1, sort_keys=True) + "\n")
     total = time.perf_counter() - started
@@ -228,6 +303,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         print(f"  [{'x' if ok else ' '}] {name}")
     print(f"\n{algorithm.evaluator.n_eval} evaluations in {opt_seconds:.1f} s; all outputs in {total:.1f} s:")
     tables = [out / "table3.md", out / "table4.md"]
+    if feasible is not None:
+        tables += [out / "table3_feasible.md", out / "table4_feasible.md"]
+    if validation:
+        tables.append(out / "validation.md")
     if one_iteration:
         tables += [out / "table3_one_iteration.md", out / "table4_one_iteration.md"]
     if rows:
@@ -283,6 +362,24 @@ def add_parser(sub: Any) -> None:
         dest="readings",
         action="store_false",
         help="skip the table of other readings of the paper",
+    )
+    p.add_argument(
+        "--no-feasible",
+        dest="feasible",
+        action="store_false",
+        help="skip the feasible experiment (contact constraints, same seed and budget)",
+    )
+    p.add_argument(
+        "--no-validate",
+        dest="validate",
+        action="store_false",
+        help="skip replaying the picks in the MuJoCo twin",
+    )
+    p.add_argument(
+        "--envelope-iterations",
+        type=positive(int, "--envelope-iterations", allow_zero=True),
+        default=5,
+        help="bisection steps of the push-recovery envelopes (0: none; default 5)",
     )
     p.add_argument("--no-animations", action="store_true")
     p.add_argument("--dpi", type=positive(int, "--dpi"), default=110)

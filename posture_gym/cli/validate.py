@@ -1,0 +1,231 @@
+"""``posture-gym validate RUN.json``: a run's selected controllers on a real foot, in MuJoCo.
+
+The paper's last step (its Fig. 4, in Webots): every PSSA pick of every experiment in
+the record is rebuilt (:class:`posture_gym.runs.RunRecord`: its robot, push, cost terms
+and solver) and replayed closed loop in the MuJoCo twin on the run's push, under two
+readings of the push (the joints unactuated during it, as the objectives are measured,
+and the controller acting during it). Written to ``--out``: ``validation.md`` (model
+and twin measures side by side, with the push-recovery envelopes), ``validation.json``,
+``fig4_twin_snapshots.png`` (snapshots every 0.2 s in the twin), ``twin_cop_margin.png``
+and a GIF per pick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from posture_gym.cli.common import CliError, output_dir, positive
+from posture_gym.cli.report import clean
+from posture_gym.envelope import capture_impulse, envelope_table
+from posture_gym.feasibility import Feasibility, contact_impulses
+from posture_gym.figures import cop_margins, snapshot_strips
+from posture_gym.policy import Plan
+from posture_gym.problem import PostureProblem
+from posture_gym.render import StickFigure, save_gif
+from posture_gym.runs import RunRecord
+from posture_gym.validation import TwinTrial, replay_in_twin
+
+
+def _zmp_margin(problem: PostureProblem, traj: Any) -> np.ndarray:
+    """The model's smallest ZMP distance to a foot edge over each trajectory (m; < 0 outside)."""
+    model = problem.model
+    with np.errstate(all="ignore"):
+        z = traj.zmp(model)
+        m = np.minimum(z + model.foot_heel, model.foot_toe - z)
+    return np.where(np.isfinite(m), m, -1e3).min(axis=-1)
+
+
+def validate_experiment(
+    problem: PostureProblem, weights: dict[str, np.ndarray], envelope_iterations: int = 0
+) -> dict[str, Any]:
+    """Model and twin measures of the named controllers of one experiment (batched).
+
+    Returns ``rows`` (name -> measures), the twin's ``trial`` (push unactuated) and the
+    model's ``traj``.
+    """
+    names = list(weights)
+    W = np.array([weights[k] for k in names])
+    model = problem.model
+    obj, res, traj = problem.simulate(W)
+    plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
+    trial = replay_in_twin(model, plan, problem.push, problem.horizon, problem.dt)
+    upright = np.tile(model.upright_state, (len(W), 1))
+    res_up = problem.ilqr.solve(upright, W, max_iter=problem.max_iter, tol=problem.tol, init=problem.init)
+    plan_up = Plan.from_result(res_up, problem.ilqr.limits, problem.loop)
+    during = replay_in_twin(model, plan_up, problem.push, problem.horizon, problem.dt, act_during_push=True)
+    twin_obj = trial.objectives(model, problem.tolerance_deg)
+    feasibility = problem.feasibility or Feasibility()
+    tip, slide = contact_impulses(
+        model, traj.x, traj.u, problem.dt, feasibility.zmp_margin, feasibility.friction
+    )
+    zmp_margin = _zmp_margin(problem, traj)
+    envelopes = envelope_table(problem, weights, envelope_iterations) if envelope_iterations else {}
+    rows = {}
+    for k, name in enumerate(names):
+        rows[name] = {
+            "weights": W[k].tolist(),
+            "model": {
+                **obj.row(k),
+                "peak_ankle_torque": float(np.abs(traj.u[k, :, 0]).max()),
+                "zmp_margin": float(zmp_margin[k]),
+                "tip_impulse": float(tip[k]),
+                "slide_impulse": float(slide[k]),
+            },
+            "twin": {
+                **trial.row(k),
+                "f1": float(twin_obj.f1[k]),
+                "f2": float(twin_obj.f2[k]),
+                "f3": float(twin_obj.f3[k]),
+            },
+            "twin_controller_in_push": during.row(k),
+            "envelope": envelopes.get(name, {}),
+        }
+    return {"rows": rows, "trial": trial, "traj": traj, "capture_impulse": capture_impulse(problem)}
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
+
+
+def write_validation_table(out: Path, results: dict[str, dict[str, Any]], title: str = "") -> Path:
+    """``validation.md``: per experiment and pick, the model's and the twin's measures."""
+    lines = [
+        f"# Selected controllers on a real foot (MuJoCo twin){title}",
+        "",
+        "Model: the chain with a pinned ankle (how the objectives are measured). Twin: the same robot",
+        "on a box foot resting on a floor (friction 0.8), closed loop. Outcome: stands / foot tips",
+        "(pitch > 10 deg) / foot slips (> 2 cm) / falls, first event; `in push`: the controller acting",
+        "during the push instead of the joints being unactuated. Envelope: the largest 0.5 s push (N)",
+        "and instantaneous impulse (N s) survived, model / twin.",
+        "",
+        "| experiment | controller | f1 | f2 | f3 | peak ankle (N m) | ZMP margin (m) | tip impulse (m s) "
+        "| joint excursion (deg) | MuJoCo | MuJoCo, in push | max foot tilt (deg) | twin f3 (s) "
+        "| envelope force (N) | envelope impulse (N s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    capture = None
+    for exp, result in results.items():
+        capture = result["capture_impulse"]
+        for name, row in result["rows"].items():
+            m, t, d, e = row["model"], row["twin"], row["twin_controller_in_push"], row["envelope"]
+            force = f"{_fmt(e.get('force_model'), 0)} / {_fmt(e.get('force_mujoco'), 0)}" if e else "-"
+            impulse = f"{_fmt(e.get('impulse_model'), 0)} / {_fmt(e.get('impulse_mujoco'), 0)}" if e else "-"
+            lines.append(
+                f"| {exp} | {name} | {_fmt(m['f1'])} | {_fmt(m['f2'])} | {_fmt(m['f3'])} "
+                f"| {_fmt(m['peak_ankle_torque'], 0)} | {_fmt(m['zmp_margin'])} "
+                f"| {_fmt(m['tip_impulse'], 4)} "
+                f"| {_fmt(m['range_excursion_deg'], 1)} | {t['outcome']} | {d['outcome']} "
+                f"| {_fmt(t['max_tilt_deg'], 1)} | {_fmt(t['f3'])} | {force} | {impulse} |"
+            )
+    if capture is not None:
+        lines += [
+            "",
+            "Ankle-strategy capture-point bound on this foot: impulse m toe sqrt(g / z_com) = "
+            f"{capture:.1f} N s.",
+        ]
+    path = out / "validation.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def write_validation_figures(
+    out: Path, problem: PostureProblem, trials: dict[str, TwinTrial], dpi: int, animations: bool
+) -> list[Path]:
+    """Fig. 4 (twin snapshots), the CoP margins and a GIF per controller."""
+    model = problem.model
+    states = {label: trial_x for label, trial_x in ((k, v[0]) for k, v in _rows(trials).items())}
+    feet = {label: v[1] for label, v in _rows(trials).items()}
+    fig = snapshot_strips(model, states, problem.dt, every=0.2, until=2.0, dpi=dpi, feet=feet)
+    written = [out / "fig4_twin_snapshots.png"]
+    fig.savefig(written[0])
+    margins = {label: v[2] for label, v in _rows(trials).items()}
+    cop_margins(margins, problem.dt, dpi=dpi).savefig(out / "twin_cop_margin.png")
+    written.append(out / "twin_cop_margin.png")
+    if animations:
+        size = max(64, 3 * dpi)
+        renderer = StickFigure(model, size, size)
+        stride = 4
+        for label, (x, foot, _) in _rows(trials).items():
+            name = label.lower().replace(" ", "_").replace("(", "").replace(")", "").replace(":", "")
+            frames = [
+                renderer.rgb(x[i, : model.n], i * problem.dt, 0.0, None, foot=foot[i])
+                for i in range(0, min(len(x), round(2.0 / problem.dt) + 1), stride)
+            ]
+            written.append(save_gif(frames, out / f"twin_{name}.gif", fps=1.0 / (stride * problem.dt)))
+    return written
+
+
+def _rows(trials: dict[str, TwinTrial]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """``"experiment: controller"`` -> (states, foot poses, CoP margins) of every trial row."""
+    out = {}
+    for exp, (trial, names) in trials.items():
+        for k, name in enumerate(names):
+            out[f"{exp}: {name}"] = (trial.x[k], trial.foot[k], trial.margin[k])
+    return out
+
+
+def validate_record(
+    run: RunRecord, experiments: list[str] | None, envelope_iterations: int
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any], PostureProblem]:
+    """Validate the named experiments of a run (default: all)."""
+    names = list(run.experiments()) if not experiments else experiments
+    results, trials, problem = {}, {}, None
+    for exp in names:
+        problem = run.problem(exp, simulator="model")
+        weights = run.weights(exp)
+        result = validate_experiment(problem, weights, envelope_iterations)
+        results[exp] = result
+        trials[exp] = (result["trial"], list(weights))
+    assert problem is not None
+    return results, trials, problem
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    try:
+        run = RunRecord.load(args.run_json)
+        results, trials, problem = validate_record(
+            run, args.experiment, 0 if args.no_envelope else args.envelope_iterations
+        )
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    out = output_dir(args.out if args.out else str(Path(args.run_json).parent / "validation"))
+    table = write_validation_table(out, results)
+    record = {exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()}
+    (out / "validation.json").write_text(json.dumps(clean(record), indent=1, sort_keys=True) + "\n")
+    written = write_validation_figures(out, problem, trials, args.dpi, not args.no_animations)
+    print(table.read_text())
+    print(f"validated in {time.perf_counter() - started:.1f} s:")
+    for path in [table, out / "validation.json", *written]:
+        print(f"  {path}")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("validate", help="replay a run's selected controllers in the MuJoCo twin (real foot)")
+    p.add_argument("run_json", help="a run record (run.json of posture-gym reproduce)")
+    p.add_argument("--out", default=None, help="output directory (default: validation/ beside RUN_JSON)")
+    p.add_argument(
+        "--experiment",
+        action="append",
+        default=None,
+        help="an experiment of the record (paper, one_iteration, feasible); repeatable; default all",
+    )
+    p.add_argument(
+        "--envelope-iterations",
+        type=positive(int, "--envelope-iterations"),
+        default=6,
+        help="bisection steps of the push-recovery envelopes (default 6)",
+    )
+    p.add_argument("--no-envelope", action="store_true", help="skip the push-recovery envelopes")
+    p.add_argument("--no-animations", action="store_true")
+    p.add_argument("--dpi", type=positive(int, "--dpi"), default=110)
+    p.set_defaults(run=cmd_validate)
