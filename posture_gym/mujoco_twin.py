@@ -256,7 +256,8 @@ class MuJoCoTwin:
 
         With elliptic cones a contact's force in its own frame is ``efc_force`` at its
         address (normal first), the same as ``mj_contactForce`` (a test checks it); the
-        world force is ``frame' f`` and the centre of pressure ``sum(fz x) / sum(fz)``.
+        world force is ``frame' f`` and the centre of pressure, the point of the floor
+        line about which the contact forces have no moment, ``sum(fz x - fx z) / sum(fz)``.
         """
         d, P = self.data, self.copies
         fz, fx, moment = np.zeros(P), np.zeros(P), np.zeros(P)
@@ -276,7 +277,9 @@ class MuJoCoTwin:
             r = robot[ok]
             np.add.at(fz, r, world[ok, 2])
             np.add.at(fx, r, world[ok, 0])
-            np.add.at(moment, r, world[ok, 2] * con.pos[ok, 0])
+            # moment about the floor line z = 0: contact points sit a penetration depth below
+            # it, where opposing friction forces at heel and toe would otherwise shift the CoP
+            np.add.at(moment, r, world[ok, 2] * con.pos[ok, 0] - world[ok, 0] * con.pos[ok, 2])
             np.add.at(points, r, 1)
         with np.errstate(invalid="ignore", divide="ignore"):
             cop = np.where(fz > 0, moment / fz, np.nan)

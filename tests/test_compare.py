@@ -122,6 +122,7 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
 
     run_dir, cmp_dir = tmp_path / "run", tmp_path / "cmp"
     common = ["--generations", "0", "--pop-size", "10", "--no-readings", "--no-animations", "--dpi", "30"]
+    common += ["--no-feasible", "--no-validate"]
     assert main(["reproduce", "--out", str(run_dir), "--com-fraction", "0.5", *common, "--quiet"]) == 0
     run = cli_rl.ilqr_controllers(run_dir / "run.json")
     controllers, robot = run.controllers, run.robot

@@ -12,6 +12,7 @@ from posture_gym.cli.analysis import imbalance
 from posture_gym.cli.paper import CASES
 
 REDUCED = ["--generations", "2", "--pop-size", "20", "--no-readings", "--dpi", "30", "--quiet"]
+REDUCED += ["--no-feasible", "--no-validate"]  # those have their own tests (test_validate.py)
 FIGURES = {"fig2_front.png": (390, 108), "fig3_snapshots.png": (360, 228), "trajectories.png": (378, 264)}
 
 

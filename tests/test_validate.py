@@ -1,0 +1,118 @@
+"""posture-gym validate and the feasible experiment of reproduce: the picks on a real foot."""
+
+import json
+
+import numpy as np
+import pytest
+
+from posture_gym.cli import main
+from posture_gym.envelope import capture_impulse, push_envelope, survives
+from posture_gym.feasibility import FeasibilityPenalty
+from posture_gym.policy import ILQRPolicy
+from posture_gym.problem import PostureProblem
+from posture_gym.runs import RunRecord
+
+SMALL = [
+    "--generations",
+    "0",
+    "--pop-size",
+    "10",
+    "--no-readings",
+    "--no-animations",
+    "--dpi",
+    "30",
+    "--quiet",
+]
+
+
+@pytest.fixture(scope="module")
+def mid_link_run(tmp_path_factory):
+    """A reduced reproduction on another robot (mid-link masses), feasible experiment and
+    validation included."""
+    out = tmp_path_factory.mktemp("midlink")
+    argv = ["reproduce", "--out", str(out), "--com-fraction", "0.5", "--envelope-iterations", "1", *SMALL]
+    assert main(argv) == 0
+    return out
+
+
+def test_reproduce_runs_the_feasible_experiment_and_validates_both(mid_link_run):
+    for name in ("table3_feasible.md", "table4_feasible.md", "validation.md", "fig4_twin_snapshots.png",
+                 "twin_cop_margin.png", "checkpoint_feasible.pkl"):  # fmt: skip
+        assert (mid_link_run / name).stat().st_size > 0
+    assert "MuJoCo twin" in (mid_link_run / "table3.md").read_text()
+    record = json.loads((mid_link_run / "run.json").read_text())
+    assert set(record["experiments"]) == {"paper", "feasible"}
+    feasible = record["experiments"]["feasible"]
+    assert feasible["settings"]["feasibility"] is not None and feasible["evaluations"] == 10
+    assert feasible["settings"]["weight_upper"][-1] == pytest.approx(1e-2)
+    for exp in ("paper", "feasible"):
+        rows = record["validation"][exp]["rows"]
+        assert set(rows) == set(record["experiments"][exp]["selections"])
+        for row in rows.values():
+            assert row["twin"]["outcome"] in ("stands", "foot tips", "foot slips", "falls")
+            assert {"force_model", "force_mujoco", "impulse_model", "impulse_mujoco"} == set(row["envelope"])
+
+
+def test_validate_rebuilds_the_runs_robot_not_the_default(mid_link_run, tmp_path, capsys):
+    run = RunRecord.load(mid_link_run / "run.json")
+    assert np.allclose(run.problem("feasible").model.com_fractions, 0.5)
+    assert main(["validate", str(mid_link_run / "run.json"), "--out", str(tmp_path), "--no-envelope",
+                 "--no-animations", "--dpi", "30"]) == 0  # fmt: skip
+    assert "validated in" in capsys.readouterr().out
+    result = json.loads((tmp_path / "validation.json").read_text())
+    record = json.loads((mid_link_run / "run.json").read_text())
+    for exp in ("paper", "feasible"):
+        for name, sel in record["experiments"][exp]["selections"].items():
+            model = result[exp]["rows"][name]["model"]
+            # the objectives measured on the robot of the run (the default robot gives others)
+            assert [model[k] for k in ("f1", "f2", "f3")] == pytest.approx(
+                [sel[k] for k in ("f1", "f2", "f3")]
+            )
+
+
+def test_a_policy_rebuilt_from_a_run_has_its_robot_cost_terms_and_solver(mid_link_run):
+    policy = ILQRPolicy.from_run(mid_link_run / "run.json", "Case 1 (belief)", experiment="feasible")
+    assert np.allclose(policy.model.com_fractions, 0.5) and policy.dt == 0.01
+    assert policy.max_iter == 20 and policy.tol == pytest.approx(1e-6)
+    assert any(isinstance(t, FeasibilityPenalty) for t in policy.ilqr.cost_terms)
+    paper = ILQRPolicy.from_run(mid_link_run / "run.json", "Case 1 (belief)")
+    assert paper.max_iter == 3 and not paper.ilqr.cost_terms
+    with pytest.raises(ValueError, match="no experiment 'robust'"):
+        ILQRPolicy.from_run(mid_link_run / "run.json", "Case 1 (belief)", experiment="robust")
+    with pytest.raises(ValueError, match="no controller"):
+        ILQRPolicy.from_run(mid_link_run / "run.json", "Case 9")
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, "no run record"),
+        ("{not json", "not JSON"),
+        ('{"settings": {}}', "needs 'settings' and 'selections'"),
+        ('{"settings": {"push": {}}, "selections": {"a": {"weights": [1]}}}', "do not record the robot"),
+        ('{"settings": {"model": {"class": "Humanoid3D"}}, "selections": {"a": {"weights": [1]}}}',
+         "cannot rebuild the robot"),
+    ],
+)  # fmt: skip
+def test_validate_refuses_a_bad_record_in_one_line(tmp_path, capsys, content, message):
+    path = tmp_path / "run.json"
+    if content is not None:
+        path.write_text(content)
+    assert main(["validate", str(path), "--out", str(tmp_path / "v")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_the_envelope_is_the_largest_push_survived():
+    problem = PostureProblem(record_history=False)
+    W = np.array([[2000] * 4 + [2] * 4 + [2e-6] * 4, [500] * 4 + [5] * 4 + [1e-5] * 4])
+    env = push_envelope(problem, W, "force", "model", high=160.0, iterations=3)
+    step = 160.0 / 2**3
+    assert np.all(env % step == 0) and np.all(env < 160)
+    assert survives(problem, W, "force", env, "model").all()
+    assert not survives(problem, W, "force", env + step, "model").any()
+    assert capture_impulse(problem) == pytest.approx(
+        problem.model.total_mass * 0.2 * np.sqrt(9.81 / problem.model.com(problem.model.upright_q)[1])
+    )
+    with pytest.raises(ValueError, match="kind"):
+        push_envelope(problem, W, "kick")
