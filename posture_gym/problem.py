@@ -195,10 +195,12 @@ class PostureProblem(Problem):
             raise ValueError(f"settings must be a dict, got {type(settings).__name__}")
         if not isinstance(settings.get("model"), Mapping):
             raise ValueError("settings do not record the robot ('model'); made by an older posture-gym?")
-        try:
-            model = PlanarChain.from_dict(settings["model"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(f"cannot rebuild the robot: {exc}") from None
+        model = overrides.pop("model", None)
+        if model is None:
+            try:
+                model = PlanarChain.from_dict(settings["model"])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ValueError(f"cannot rebuild the robot: {exc}") from None
         required = ("push", "horizon", "dt", "max_iter", "scheme", "running_scale", "terminal_scale")
         missing = [k for k in required if k not in settings]
         if missing:

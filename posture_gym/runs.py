@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +36,7 @@ class RunRecord:
 
     data: dict[str, Any]
     source: str
+    _robots: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @classmethod
     def load(cls, run: str | Path | Mapping[str, Any] | RunRecord) -> RunRecord:
@@ -94,8 +95,13 @@ class RunRecord:
     def problem(self, experiment: str = PAPER, **overrides: Any) -> PostureProblem:
         """The experiment's problem (robot, push, solver, measures) rebuilt from its settings."""
         settings = self.experiment(experiment)["settings"]
+        key = json.dumps(settings.get("model"), sort_keys=True, default=str)
         try:
-            return PostureProblem.from_settings(settings, record_history=False, **overrides)
+            if key in self._robots:  # experiments on one robot share one model object
+                overrides.setdefault("model", self._robots[key])
+            problem = PostureProblem.from_settings(settings, record_history=False, **overrides)
+            self._robots.setdefault(key, problem.model)
+            return problem
         except ValueError as exc:
             raise ValueError(f"{self.source}: experiment {experiment!r}: {exc}") from None
 

@@ -5,7 +5,9 @@ episode_start=None, deterministic=True) -> (action, state)``: an SB3 agent, an
 :class:`posture_gym.policy.ILQRPolicy`, or your own. Each push is one episode of
 ``FourLinkImpulseEnv`` (500 steps unless the robot falls); the trajectories are scored
 by :func:`posture_gym.objectives.evaluate`, so an agent and an ILQR controller are
-measured by the same f1, f2, f3 and fall flag.
+measured by the same f1, f2, f3 and fall flag. ``simulator="mujoco"`` runs the episodes
+in ``FourLinkImpulseMuJoCo-v0`` instead (the same robot on a real foot; a tipped foot
+ends the episode as a fall).
 """
 
 from __future__ import annotations
@@ -38,13 +40,21 @@ def run_episode(
     seed: int = 0,
     dt: float = 0.01,
     substeps: int = 1,
+    simulator: str = "model",
 ) -> tuple[Trajectory, float, bool]:
     """One episode; returns the trajectory (1, steps+1, 2n), the return and whether it fell.
 
     After a fall the last state is held with zero torque, so every trajectory has the
     full length and the fall shows in the objectives' ``fell`` flag.
     """
-    env = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps)
+    if simulator == "model":
+        env: Any = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps)
+    elif simulator == "mujoco":
+        from posture_gym.mujoco_env import FourLinkImpulseMuJoCoEnv
+
+        env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt)
+    else:
+        raise ValueError(f"simulator must be 'model' or 'mujoco', got {simulator!r}")
     n = env.model.n
     obs, _ = env.reset(seed=seed)
     xs = np.empty((steps + 1, 2 * n))
@@ -76,10 +86,15 @@ def score(
     tolerance_deg: float = 5.0,
     dt: float = 0.01,
     substeps: int = 1,
+    simulator: str = "model",
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
     """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
-    experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``."""
-    runs = [run_episode(controller, push, model, steps, dt=dt, substeps=substeps) for push in pushes]
+    experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``, in the chain
+    model or (``simulator="mujoco"``) in the MuJoCo twin."""
+    runs = [
+        run_episode(controller, push, model, steps, dt=dt, substeps=substeps, simulator=simulator)
+        for push in pushes
+    ]
     traj = Trajectory(
         np.concatenate([r[0].x for r in runs]), np.concatenate([r[0].u for r in runs]), runs[0][0].dt
     )

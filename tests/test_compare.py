@@ -110,6 +110,11 @@ def test_train_rl_then_compare_controllers(tmp_path):
     rows = json.loads((cmp_dir / "controllers.json").read_text())
     assert [r["controller"] for r in rows][:2] == ["PPO", "ILQR Case 1 (belief)"]
     assert all(r["held_out_n"] == 10 for r in rows)
+    # in the MuJoCo twin too; the paper-faithful picks tip the foot, the feasible ones do not
+    names = {r["controller"]: r for r in rows}
+    assert names["ILQR Case 1 (belief)"]["mujoco"]["paper_fell"]
+    assert not names["ILQR feasible Case 1 (belief)"]["mujoco"]["paper_fell"]
+    assert "MuJoCo: held-out falls" in (cmp_dir / "controllers.md").read_text()
     assert "topple the robot during the push itself" in (cmp_dir / "controllers.md").read_text()
 
 
@@ -137,6 +142,8 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
                 str(run_dir / "run.json"),
                 "--out",
                 str(cmp_dir),
+                "--simulator",
+                "model",
             ]
         )
         == 0
@@ -156,7 +163,7 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
         ("{", "not a posture-gym run record"),
         ('{"settings": {}}', "not a posture-gym run record"),
         ('{"settings": {"model": "FourLinkModel(...)"}, "selections": {"a": {}}}', "older posture-gym"),
-        ('{"settings": {"model": {"masses": [1.0]}}, "selections": {"a": {}}}', "cannot rebuild its robot"),
+        ('{"settings": {"model": {"masses": [1.0]}}, "selections": {"a": {}}}', "cannot rebuild the robot"),
         ('{"settings": {"model": {"masses": [1.0]}}, "selections": {}}', "no selected controllers"),
         ('{"settings": [1, 2], "selections": {}}', "needs 'settings' and 'selections' dicts"),
         (
@@ -166,7 +173,7 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
         (
             '{"settings": {"model": {"masses": [1.0], "lengths": [1.0]}}, '
             '"selections": {"a": {"weights": [1]}}}',
-            "cannot rebuild its controllers (missing 'dt')",
+            "settings lack push, horizon, dt",
         ),
     ],
 )

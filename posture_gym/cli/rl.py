@@ -3,8 +3,9 @@
 ``train-rl --algorithm ppo|sac --steps N`` trains a stable-baselines3 agent on
 ``FourLinkImpulse-v0`` with randomised pushes (10-30 N for 0.2-0.6 s) on the native
 vector env, saves it and its learning curve. ``compare-controllers`` scores saved
-agents and the PSSA-selected ILQR controllers of a reproduction run with the same
-objectives, on the paper's push and on held-out pushes, and draws their
+agents and the PSSA-selected ILQR controllers of a reproduction run (every experiment's:
+paper-faithful and feasible) with the same objectives, on the paper's push and on
+held-out pushes, in the chain model and in the MuJoCo twin, and draws their
 trajectories side by side.
 """
 
@@ -23,6 +24,7 @@ from posture_gym.figures import new_figure, trajectories
 from posture_gym.model import PlanarChain
 from posture_gym.policy import ILQRPolicy
 from posture_gym.push import PAPER_PUSH
+from posture_gym.runs import RunRecord
 from posture_gym.scoring import HELD_OUT_PUSHES, score
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 30_000}
@@ -68,8 +70,9 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
 
 @dataclass
 class RecordedRun:
-    """What compare-controllers needs of a run record: its selected ILQR controllers and
-    the experiment they were measured in (robot, time step, substeps, f3 tolerance)."""
+    """What compare-controllers needs of a run record: its selected ILQR controllers (of
+    every experiment) and the experiment they were measured in (robot, time step,
+    substeps, f3 tolerance)."""
 
     controllers: dict[str, ILQRPolicy]
     robot: PlanarChain
@@ -88,52 +91,20 @@ def ilqr_controllers(run_json: Path) -> RecordedRun:
             f"no reproduction record at {run_json}: run posture-gym reproduce first, or pass --ilqr-run"
         )
     try:
-        record = json.loads(run_json.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CliError(f"{run_json} is not a posture-gym run record (not JSON: {exc})") from None
-    settings = record.get("settings") if isinstance(record, dict) else None
-    selections = record.get("selections") if isinstance(record, dict) else None
-    if not isinstance(settings, dict) or not isinstance(selections, dict):
-        raise CliError(
-            f"{run_json} is not a posture-gym run record (needs 'settings' and 'selections' dicts)"
-        )
-    if not selections:
-        raise CliError(f"{run_json} has no selected controllers")
-    if not isinstance(settings.get("model"), dict):
-        raise CliError(
-            f"{run_json} does not record its robot's parameters (made by an older posture-gym); "
-            "rerun posture-gym reproduce"
-        )
-    from posture_gym.discretisation import discretise
-    from posture_gym.ilqr import ILQR
-
-    try:
-        robot = PlanarChain.from_dict(settings["model"])
+        run = RunRecord.load(run_json)
+        controllers: dict[str, ILQRPolicy] = {}
+        problem = None
+        for exp in run.experiments():
+            if exp == "one_iteration":
+                continue  # a reading of the paper, not a controller anyone would deploy
+            problem = run.problem(exp)
+            prefix = "ILQR" if exp == "paper" else f"ILQR {exp}"
+            for name in run.selections(exp):
+                controllers[f"{prefix} {name}"] = run.policy(name, exp, problem=problem)
+        paper = run.problem("paper")
     except ValueError as exc:
-        raise CliError(f"{run_json}: cannot rebuild its robot: {exc}") from None
-    try:
-        solver = ILQR(
-            discretise(robot, settings["dt"], settings["scheme"]),
-            horizon=settings["horizon"],
-            running_scale=settings["running_scale"],
-            terminal_scale=settings["terminal_scale"],
-            box=settings.get("box", "clamp"),
-        )
-        controllers = {
-            f"ILQR {label}": ILQRPolicy(
-                np.asarray(sel["weights"], dtype=np.float64),
-                ilqr=solver,
-                max_iter=settings["max_iter"],
-                loop=settings["loop"],
-                init=settings["init"],
-            )
-            for label, sel in selections.items()
-        }
-        substeps, tolerance = int(settings.get("substeps", 1)), float(settings.get("tolerance_deg", 5.0))
-        return RecordedRun(controllers, robot, float(settings["dt"]), substeps, tolerance)
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        what = f"missing {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
-        raise CliError(f"{run_json}: cannot rebuild its controllers ({what})") from None
+        raise CliError(str(exc)) from None
+    return RecordedRun(controllers, paper.model, paper.dt, paper.substeps, paper.tolerance_deg)
 
 
 def cmd_compare_controllers(args: argparse.Namespace) -> int:
@@ -149,13 +120,21 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
     robot, dt = run.robot, run.dt
     experiment = {"model": robot, "dt": dt, "substeps": run.substeps, "tolerance_deg": run.tolerance_deg}
     rows, paper_traj = [], {}
+    twin = args.simulator in ("mujoco", "both")
     for name, controller in controllers.items():
         paper, traj, ret = score(controller, [PAPER_PUSH], **experiment)
         held, _, held_ret = score(controller, HELD_OUT_PUSHES, **experiment)
         paper_traj[name] = traj
         standing = ~held.fell
+        mujoco: dict[str, Any] = {}
+        if twin:
+            twin_experiment = {k: v for k, v in experiment.items() if k != "substeps"}
+            tp, _, _ = score(controller, [PAPER_PUSH], simulator="mujoco", **twin_experiment)
+            th, _, _ = score(controller, HELD_OUT_PUSHES, simulator="mujoco", **twin_experiment)
+            mujoco = {"paper_fell": bool(tp.fell[0]), "held_out_falls": int(th.fell.sum())}
         rows.append(
             {
+                "mujoco": mujoco,
                 "controller": name,
                 "paper": paper.row(0),
                 "paper_return": float(ret[0]),
@@ -175,8 +154,9 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
         "30 N for 0.3 and 0.7 s, and 4 and 8 N s impulses; medians over the pushes survived.",
         "",
         "| controller | paper f1 (deg) | paper f2 (N m) | paper f3 (s) | paper fell | held-out falls "
-        "| held-out f1 | held-out f2 | held-out f3 | mean return (held-out) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| held-out f1 | held-out f2 | held-out f3 | mean return (held-out) |"
+        + (" MuJoCo: paper fell | MuJoCo: held-out falls |" if twin else ""),
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if twin else ""),
     ]
     for r in rows:
         p, h = r["paper"], r["held_out_median"]
@@ -186,6 +166,11 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
             f"| {r['held_out_falls']}/{r['held_out_n']} | "
             + " | ".join(cells)
             + f" | {r['held_out_mean_return']:.1f} |"
+            + (
+                f" {r['mujoco']['paper_fell']} | {r['mujoco']['held_out_falls']}/{r['held_out_n']} |"
+                if twin
+                else ""
+            )
         )
     from posture_gym.problem import PostureProblem
 
@@ -239,4 +224,10 @@ def add_parser(sub: Any) -> None:
     c.add_argument("--ilqr-run", default="out/run.json", help="the run.json of posture-gym reproduce")
     c.add_argument("--out", default="out/compare-controllers")
     c.add_argument("--dpi", type=positive(int, "--dpi"), default=110)
+    c.add_argument(
+        "--simulator",
+        choices=("model", "mujoco", "both"),
+        default="both",
+        help="score in the chain model, in the MuJoCo twin (a tipped foot is a fall), or both",
+    )
     c.set_defaults(run=cmd_compare_controllers)
