@@ -49,4 +49,8 @@ READINGS = (
         {"model_kwargs": {"com_fractions": 0.5}, "push": {"force": 20.0, "duration": 0.1}},
     ),
     ("mid-link masses, 20 N x 0.5 s", {"model_kwargs": {"com_fractions": 0.5}}),
+    (
+        "feasible: contact constraints, torque weights to 1e-2, converged ILQR",
+        {"feasibility": True, "weight_upper": (3000.0, 5.0, 1e-2), "max_iter": 20, "tol": 1e-6},
+    ),
 )

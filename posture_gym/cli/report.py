@@ -91,15 +91,22 @@ def write_readings(out: Path, rows: list[dict[str, Any]]) -> None:
     lines = [
         "# Readings of the paper's open details against Table III",
         "",
-        "Random weight vectors within the paper's bounds; 10th / 50th / 90th percentiles of the "
-        "controllers that stand. Table III spans f1 2.76-4.30 deg, f2 189-398 N m, f3 1.06-2.59 s.",
+        "Random weight vectors within each reading's bounds (the same draws); 10th / 50th / 90th "
+        "percentiles of the controllers that stand (and, for the feasible reading, satisfy its "
+        "constraints; the others count under 'falls'). Table III spans f1 2.76-4.30 deg, "
+        "f2 189-398 N m, f3 1.06-2.59 s. Distance: the median over Table III's twelve numbers of "
+        "|log10(reading's median / paper)|, f1 floored at 0.01 deg (0 = the paper's numbers; "
+        "1 = a factor of 10 off).",
         "",
-        "| reading | falls | f1 (deg) | f2 (N m) | f3 (s) |",
-        "|---|---|---|---|---|",
+        "| reading | falls | f1 (deg) | f2 (N m) | f3 (s) | distance to Table III |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = ["-" if r[k] is None else " / ".join(f"{v:.2f}" for v in r[k]) for k in ("f1", "f2", "f3")]
-        lines.append(f"| {r['reading']} | {r['falls']}/{r['samples']} | " + " | ".join(cells) + " |")
+        distance = "-" if r.get("distance") is None else f"{r['distance']:.2f}"
+        lines.append(
+            f"| {r['reading']} | {r['falls']}/{r['samples']} | " + " | ".join(cells) + f" | {distance} |"
+        )
     (out / "readings.md").write_text("\n".join(lines) + "\n")
 
 

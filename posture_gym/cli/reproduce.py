@@ -34,7 +34,7 @@ from posture_gym.cli.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.cli.analysis import selections_of
 from posture_gym.cli.checkpoint import Checkpoint
 from posture_gym.cli.common import CliError, output_dir, positive
-from posture_gym.cli.paper import READINGS
+from posture_gym.cli.paper import PAPER_TABLE_III, READINGS
 from posture_gym.cli.report import clean, versions, write_figures, write_readings, write_tables
 from posture_gym.cli.validate import validate_experiment, write_validation_figures, write_validation_table
 from posture_gym.feasibility import Feasibility
@@ -141,19 +141,33 @@ def one_iteration_reading(args: argparse.Namespace) -> dict[str, Any]:
     return {k: result[k] for k in ("selections", "correlations", "checks")}
 
 
+def table_iii_distance(f: Any) -> float:
+    """Median over Table III's twelve numbers of ``|log10(ours / paper)|``, with ``ours`` the
+    reading's median ``(f1, f2, f3)`` for every case (f1 floored at 0.01 degrees)."""
+    ours = np.maximum(np.asarray(f, dtype=np.float64), [0.01, 1e-9, 1e-9])
+    paper = np.array(list(PAPER_TABLE_III.values()))
+    return float(np.median(np.abs(np.log10(ours / paper))))
+
+
 def readings_sweep(args: argparse.Namespace, samples: int = 40) -> list[dict[str, Any]]:
-    """Percentiles of f1-f3 over random weights under other readings of the paper."""
+    """Percentiles of f1-f3 over random weights under other readings of the paper (the same
+    uniform draws scaled to each reading's weight bounds); a reading with constraints
+    counts only its feasible controllers as standing."""
     rng = np.random.default_rng(args.seed)
-    base = PostureProblem()
-    weights = rng.uniform(base.xl, base.xu, (samples, base.n_var))
+    draws = rng.random((samples, 12))
     rows = []
     for name, kwargs in READINGS:
         problem = PostureProblem(record_history=False, **kwargs)
-        obj, _, _ = problem.simulate(weights)
+        weights = problem.xl + draws[:, : problem.n_var] * (problem.xu - problem.xl)
+        obj, _, traj = problem.simulate(weights)
         ok = ~obj.fell
-        row: dict[str, Any] = {"reading": name, "falls": int(obj.fell.sum()), "samples": samples}
+        if problem.feasibility is not None:
+            ok &= np.all(problem.constraints(traj) <= 0, axis=1)
+        row: dict[str, Any] = {"reading": name, "falls": int((~ok).sum()), "samples": samples}
         for key, values in (("f1", obj.f1), ("f2", obj.f2), ("f3", obj.f3)):
             row[key] = np.percentile(values[ok], [10, 50, 90]).tolist() if ok.any() else None
+        medians = [row[k][1] if row[k] is not None else None for k in ("f1", "f2", "f3")]
+        row["distance"] = table_iii_distance(medians) if None not in medians else None
         rows.append(row)
     return rows
 
