@@ -38,31 +38,118 @@ def capture_impulse(problem: PostureProblem) -> float:
     return float(model.total_mass * model.foot_toe * math.sqrt(model.gravity / z))
 
 
+def _post_push(problem: PostureProblem, kind: str, mags: NDArray[np.float64]) -> tuple[Any, Any, float]:
+    """Post-push states of pushes ``mags`` of ``kind`` from upright, and whether each fell."""
+    duration = float(problem.push.get("duration", 0.5)) if kind == "force" else 0.0
+    model = problem.model
+    task = BalanceTask.build(model, {}, None, problem.dt, problem.substeps, True, None, 25.0, False)
+    x0, fell = task.after_push(np.tile(model.upright_state, (len(mags), 1)), kind, mags, duration)
+    return x0, fell, duration
+
+
+def survives_all(
+    problem: PostureProblem, trials: list[tuple[NDArray[np.float64], str, NDArray[np.float64], str]]
+) -> list[NDArray[np.bool_]]:
+    """Whether each controller survives its push, for several ``(weights, kind, magnitudes,
+    simulator)`` trials at once: one batched ILQR solve over all of them, the model replays
+    in one call and the twin's in one call per push kind."""
+    for _, kind, _, simulator in trials:
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        if simulator not in SIMULATORS:
+            raise ValueError(f"simulator must be one of {SIMULATORS}, got {simulator!r}")
+    sizes = [len(W) for W, _, _, _ in trials]
+    W_all = np.concatenate([W for W, _, _, _ in trials])
+    x0_all, fell_all, durations = [], [], {}
+    for _, kind, mags, _ in trials:
+        x0, fell, durations[kind] = _post_push(problem, kind, mags)
+        x0_all.append(x0)
+        fell_all.append(fell)
+    x0 = np.concatenate(x0_all)
+    res = problem.ilqr.solve(x0, W_all, max_iter=problem.max_iter, tol=problem.tol, init=problem.init)
+    plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    ok = np.zeros(len(W_all), dtype=bool)
+    model_rows = np.concatenate(
+        [np.arange(starts[i], starts[i + 1]) for i, t in enumerate(trials) if t[3] == "model"] + [[]]
+    ).astype(np.intp)
+    if model_rows.size:
+        sub = Plan(plan.x[model_rows], plan.u[model_rows], plan.K[model_rows], plan.limits, plan.loop)
+        traj = replay(problem.model, sub, x0[model_rows], problem.horizon, problem.dt, problem.substeps)
+        ok[model_rows] = ~evaluate(traj, problem.model, tolerance_deg=problem.tolerance_deg).fell
+    for kind in KINDS:
+        rows = [
+            np.arange(starts[i], starts[i + 1])
+            for i, t in enumerate(trials)
+            if t[3] == "mujoco" and t[1] == kind
+        ]
+        if not rows:
+            continue
+        r = np.concatenate(rows)
+        mags = np.concatenate(
+            [trials[i][2] for i, t in enumerate(trials) if t[3] == "mujoco" and t[1] == kind]
+        )
+        push = {"force": 1.0, "duration": durations[kind]} if kind == "force" else {"impulse": 1.0}
+        sub = Plan(plan.x[r], plan.u[r], plan.K[r], plan.limits, plan.loop)
+        ok[r] = replay_in_twin(problem.model, sub, push, problem.horizon, problem.dt, magnitudes=mags).stands
+    ok &= ~np.concatenate(fell_all) & ~res.diverged
+    return [ok[starts[i] : starts[i + 1]] for i in range(len(trials))]
+
+
 def survives(
-    problem: PostureProblem, weights: NDArray[np.float64], kind: str, magnitudes: ArrayLike, simulator: str
+    problem: PostureProblem, weights: ArrayLike, kind: str, magnitudes: ArrayLike, simulator: str
 ) -> NDArray[np.bool_]:
     """Whether each controller survives its own push ``magnitudes`` (P,) of ``kind``."""
+    W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+    mags = np.broadcast_to(np.asarray(magnitudes, dtype=np.float64), (len(W),)).copy()
+    return survives_all(problem, [(W, kind, mags, simulator)])[0]
+
+
+def _check(kind: str, simulator: str, iterations: int) -> None:
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     if simulator not in SIMULATORS:
         raise ValueError(f"simulator must be one of {SIMULATORS}, got {simulator!r}")
+    if isinstance(iterations, bool) or not (isinstance(iterations, int) and iterations >= 1):
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+
+
+def bisect_envelopes(
+    problem: PostureProblem,
+    weights: ArrayLike,
+    cases: list[tuple[str, str, float]],
+    iterations: int = 7,
+) -> list[NDArray[np.float64]]:
+    """:func:`push_envelope` for several ``(kind, simulator, high)`` cases at once: every
+    bisection step of all cases is one :func:`survives_all` call."""
     W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
     P = len(W)
-    mags = np.broadcast_to(np.asarray(magnitudes, dtype=np.float64), (P,)).copy()
-    duration = float(problem.push.get("duration", 0.5)) if kind == "force" else 0.0
-    model = problem.model
-    task = BalanceTask.build(model, {}, None, problem.dt, problem.substeps, True, None, 25.0, False)
-    x0, fell = task.after_push(np.tile(model.upright_state, (P, 1)), kind, mags, duration)
-    res = problem.ilqr.solve(x0, W, max_iter=problem.max_iter, tol=problem.tol, init=problem.init)
-    plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
-    if simulator == "model":
-        traj = replay(model, plan, x0, problem.horizon, problem.dt, problem.substeps)
-        ok = ~evaluate(traj, model, tolerance_deg=problem.tolerance_deg).fell
-    else:
-        push = {"force": 1.0, "duration": duration} if kind == "force" else {"impulse": 1.0}
-        trial = replay_in_twin(model, plan, push, problem.horizon, problem.dt, magnitudes=mags)
-        ok = trial.stands
-    return ok & ~fell & ~res.diverged
+    for kind, sim, high in cases:
+        _check(kind, sim, iterations)
+        if not (math.isfinite(high) and high > 0):
+            raise ValueError(f"high must be a positive number, got {high!r}")
+    lo = [np.zeros(P) for _ in cases]
+    hi = [np.full(P, float(c[2])) for c in cases]
+    ok = survives_all(problem, [(W, kind, hi[i], sim) for i, (kind, sim, _) in enumerate(cases)])
+    todo = []
+    for i in range(len(cases)):
+        lo[i][ok[i]] = hi[i][ok[i]]
+        todo.append(~ok[i])
+    for _ in range(iterations):
+        active = [i for i in range(len(cases)) if todo[i].any()]
+        if not active:
+            break
+        mids = {i: 0.5 * (lo[i] + hi[i]) for i in active}
+        batch = [(W[todo[i]], cases[i][0], mids[i][todo[i]], cases[i][1]) for i in active]
+        for i, passed in zip(active, survives_all(problem, batch), strict=True):
+            rows = np.flatnonzero(todo[i])
+            lo[i][rows[passed]] = mids[i][rows[passed]]
+            hi[i][rows[~passed]] = mids[i][rows[~passed]]
+    return lo
+
+
+def _default_high(problem: PostureProblem, kind: str) -> float:
+    return 200.0 if kind == "force" else 2.5 * capture_impulse(problem)
 
 
 def push_envelope(
@@ -76,39 +163,22 @@ def push_envelope(
     """The largest push (N for ``"force"``, N s for ``"impulse"``) each controller survives,
     to ``high / 2**iterations``; 0 if it does not survive the smallest, ``high`` if it
     survives that (default ``high``: 200 N, or 2.5x :func:`capture_impulse`)."""
-    W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
-    if high is None:
-        high = 200.0 if kind == "force" else 2.5 * capture_impulse(problem)
-    if not (math.isfinite(high) and high > 0):
-        raise ValueError(f"high must be a positive number, got {high!r}")
-    if isinstance(iterations, bool) or not (isinstance(iterations, int) and iterations >= 1):
-        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
-    lo, hi = np.zeros(len(W)), np.full(len(W), float(high))
-    top = survives(problem, W, kind, hi, simulator)
-    lo[top] = hi[top]
-    todo = ~top
-    for _ in range(iterations):
-        if not todo.any():
-            break
-        mid = 0.5 * (lo + hi)
-        ok = survives(problem, W[todo], kind, mid[todo], simulator)
-        rows = np.flatnonzero(todo)
-        lo[rows[ok]] = mid[rows[ok]]
-        hi[rows[~ok]] = mid[rows[~ok]]
-    return lo
+    _check(kind, simulator, iterations)
+    high = _default_high(problem, kind) if high is None else high
+    return bisect_envelopes(problem, weights, [(kind, simulator, high)], iterations)[0]
 
 
 def envelope_table(
     problem: PostureProblem, weights: dict[str, ArrayLike], iterations: int = 7, simulators: Any = SIMULATORS
 ) -> dict[str, dict[str, float]]:
     """``{name: {"force_model", "force_mujoco", "impulse_model", "impulse_mujoco"}}`` for
-    the named controllers (one batched bisection per kind and simulator)."""
+    the named controllers (all four bisections in one batch per step)."""
     names = list(weights)
     W = np.array([np.asarray(weights[k], dtype=np.float64) for k in names])
+    cases = [(kind, sim, _default_high(problem, kind)) for kind in KINDS for sim in simulators]
+    values = bisect_envelopes(problem, W, cases, iterations)
     out: dict[str, dict[str, float]] = {k: {} for k in names}
-    for kind in KINDS:
-        for sim in simulators:
-            values = push_envelope(problem, W, kind, sim, iterations=iterations)
-            for k, v in zip(names, values, strict=True):
-                out[k][f"{kind}_{sim}"] = float(v)
+    for (kind, sim, _), column in zip(cases, values, strict=True):
+        for k, v in zip(names, column, strict=True):
+            out[k][f"{kind}_{sim}"] = float(v)
     return out
