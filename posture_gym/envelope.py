@@ -175,10 +175,11 @@ def envelope_table(
     the named controllers (all four bisections in one batch per step)."""
     names = list(weights)
     W = np.array([np.asarray(weights[k], dtype=np.float64) for k in names])
+    unique, index = np.unique(W, axis=0, return_inverse=True)  # PSSA's cases often pick alike
     cases = [(kind, sim, _default_high(problem, kind)) for kind in KINDS for sim in simulators]
-    values = bisect_envelopes(problem, W, cases, iterations)
+    values = bisect_envelopes(problem, unique, cases, iterations)
     out: dict[str, dict[str, float]] = {k: {} for k in names}
     for (kind, sim, _), column in zip(cases, values, strict=True):
-        for k, v in zip(names, column, strict=True):
+        for k, v in zip(names, column[index.ravel()], strict=True):
             out[k][f"{kind}_{sim}"] = float(v)
     return out

@@ -237,6 +237,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         "paper": {"settings": problem.settings, "selections": selections},
     }
     feasible = None
+    stage = time.perf_counter()
+    seconds: dict[str, float] = {}
     if args.feasible:
         problem_f = feasible_problem(args)
         algorithm_f = optimise(problem_f, args, out, experiment="feasible")
@@ -247,6 +249,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             "evaluations": int(algorithm_f.evaluator.n_eval),
             "front": {"X": feasible["X"], "F": feasible["front"], "fell": ~feasible["standing"]},
         }
+        seconds["feasible experiment"] = time.perf_counter() - stage
+        stage = time.perf_counter()
     validation: dict[str, Any] = {}
     written: list[Path] = []
     if args.validate:
@@ -264,6 +268,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         written += write_validation_figures(out, problem, trials, args.dpi, not args.no_animations)
         for v in validation.values():
             del v["_result"]
+        seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
 
     def outcomes(exp: str) -> dict[str, str] | None:
         if exp not in validation:
@@ -315,7 +320,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     for name, ok in checks.items():
         print(f"  [{'x' if ok else ' '}] {name}")
-    print(f"\n{algorithm.evaluator.n_eval} evaluations in {opt_seconds:.1f} s; all outputs in {total:.1f} s:")
+    stages = "".join(f"; {name} {t:.1f} s" for name, t in seconds.items())
+    print(
+        f"\n{algorithm.evaluator.n_eval} evaluations in {opt_seconds:.1f} s{stages}; "
+        f"all outputs in {total:.1f} s:"
+    )
     tables = [out / "table3.md", out / "table4.md"]
     if feasible is not None:
         tables += [out / "table3_feasible.md", out / "table4_feasible.md"]
