@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.cost import CostDerivatives, CostTerm
+from posture_gym.kernels import contact as kc
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -114,17 +115,22 @@ class Feasibility:
 
 
 def contact_constraints(model: PlanarChain, feasibility: Feasibility, x: Array, u: Array) -> Array:
-    """The toe, heel and friction constraints ``(..., 3)`` at states ``x`` under torques ``u``."""
+    """The toe, heel and friction constraints ``(..., 3)`` at states ``x`` under torques ``u``
+    (one compiled pass per point, :mod:`posture_gym.kernels.contact`)."""
     n = model.n
+    x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
+    lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    X = np.ascontiguousarray(np.broadcast_to(x, (*lead, 2 * n)).reshape(-1, 2 * n))
+    U = np.ascontiguousarray(np.broadcast_to(u, (*lead, n)).reshape(-1, n))
+    out = np.empty((len(X), 3))
+    kernel = kc.constraints_parallel if len(X) >= 4096 else kc.constraints_serial
+    m = feasibility.zmp_margin
     with np.errstate(all="ignore"):
-        reaction = model.ground_reaction(x[..., :n], x[..., n:], u)
-        rx, ry = reaction[..., 0], reaction[..., 1]
-        weight = model.total_mass * model.gravity
-        m = feasibility.zmp_margin
-        toe = (u[..., 0] - (model.foot_toe - m) * ry) / weight
-        heel = (-u[..., 0] - (model.foot_heel - m) * ry) / weight
-        slide = (np.abs(rx) - feasibility.friction * ry) / weight
-    return np.stack([toe, heel, slide], axis=-1)
+        kernel(
+            model.data, X, U, model.foot_toe - m, model.foot_heel - m, feasibility.friction,
+            1.0 / (model.total_mass * model.gravity), out,
+        )  # fmt: skip
+    return out.reshape(*lead, 3)
 
 
 def range_constraints(model: PlanarChain, x: Array) -> Array:

@@ -1,0 +1,60 @@
+"""Contact constraints of a chain on a foot, compiled: the ZMP and friction-cone values.
+
+For K points (states ``X`` (K, 2n), torques ``U`` (K, n)) one forward-dynamics pass each
+gives the ground reaction ``(R_x, R_y)`` and the three constraint values (``<= 0`` when
+feasible), over the robot's weight ``m g``:
+
+    toe:      (tau_1 - toe_arm  R_y) / (m g)
+    heel:     (-tau_1 - heel_arm R_y) / (m g)
+    friction: (|R_x| - mu R_y) / (m g)
+
+with ``toe_arm = foot_toe - margin`` and ``heel_arm = foot_heel - margin``. Called on
+every candidate trajectory of the ILQR's line search, so it writes straight into its
+output instead of going through reaction arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from posture_gym.kernels.dynamics import (
+    JIT,
+    MAT_COUNT,
+    VEC_ROWS,
+    accelerations_one,
+    horizontal_reaction,
+)
+from posture_gym.kernels.integrators import PARALLEL_CHUNKS
+
+
+@njit(**JIT)
+def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, lo, hi):
+    n = U.shape[1]
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    ddq = np.empty(n)
+    for i in range(lo, hi):
+        ry = accelerations_one(ch, X[i, :n], X[i, n:], U[i], 0.0, 0.0, ddq, v, mats)
+        rx = horizontal_reaction(ch, v, 0.0)
+        tau1 = U[i, 0]
+        out[i, 0] = (tau1 - toe_arm * ry) * inv_weight
+        out[i, 1] = (-tau1 - heel_arm * ry) * inv_weight
+        out[i, 2] = (abs(rx) - mu * ry) * inv_weight
+
+
+@njit(**JIT)
+def constraints_serial(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out):
+    """The three constraint values (K, 3) of K points."""
+    _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, 0, X.shape[0])
+
+
+@njit(parallel=True, **JIT)
+def constraints_parallel(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out):
+    """:func:`constraints_serial` in chunks over threads."""
+    K = X.shape[0]
+    chunks = min(K, PARALLEL_CHUNKS)
+    for c in prange(chunks):
+        _constraints_range(
+            ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, c * K // chunks, (c + 1) * K // chunks
+        )
