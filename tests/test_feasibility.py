@@ -197,3 +197,22 @@ def test_the_mujoco_simulator_measures_objectives_and_constraints_in_the_twin():
     assert standing.sum() >= 2
     # a controller that stands in both has nearly the model's torque
     assert np.allclose(out["F"][standing, 1], obj_model.f2[standing], rtol=0.15)
+
+
+def test_the_models_zmp_formula_is_the_twins_centre_of_pressure_while_the_foot_is_flat(both_kinds):
+    """The disagreement of the peak excursion with the twin is not the ZMP formula: at the
+    twin's own states and torques, tau_1 / R_y (with the foot's weight added at its centre)
+    is the centre of pressure the twin's contact forces give."""
+    _, G, trial = both_kinds[1]
+    rows = np.flatnonzero(trial.stands)[:3]
+    k = np.arange(1, 300)
+    x, u = trial.x[rows][:, k], trial.u[rows][:, k]
+    ry = CHAIN.ground_reaction(x[..., :4], x[..., 4:], u)[..., 1]
+    foot_weight = 1.0 * CHAIN.gravity  # TwinSettings' default foot mass, at the foot's centre
+    centre = (CHAIN.foot_toe - CHAIN.foot_heel) / 2
+    predicted = (u[..., 0] + foot_weight * centre) / (ry + foot_weight)
+    measured = trial.cop[rows][:, k] - trial.foot[rows][:, k, 0]
+    assert np.median(np.abs(predicted - measured)) < 1e-3
+    assert np.median(np.abs(CHAIN.torque_zmp(x[..., :4], x[..., 4:], u) - measured)) > np.median(
+        np.abs(predicted - measured)
+    )  # and the foot's own weight is what separates them
