@@ -15,7 +15,7 @@ from posture_gym.mujoco_twin import MuJoCoTwin, TwinSettings
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.render import StickFigure
 from posture_gym.task import BalanceTask, RewardWeights, standing
-from posture_gym.validation import IMPULSE_PULSE_S, SLIP_M, TIP_DEG, cop_margin
+from posture_gym.validation import IMPULSE_PULSE_S, SLIP_M, TIP_DEG, check_control_step, cop_margin
 
 
 class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
@@ -54,22 +54,26 @@ class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]
 
     ## Episode End
 
-    Termination: the chain's fall test (``FourLinkImpulse-v0``'s), or the foot tipped
-    past ``TIP_DEG`` (10 degrees). Truncation: 500 steps, by ``TimeLimit``.
+    Termination: the chain's fall test (``FourLinkImpulse-v0``'s), a link on the floor,
+    the foot tipped past ``TIP_DEG`` (10 degrees) or slid more than ``SLIP_M`` (2 cm)
+    from where it stood before the push, or MuJoCo found the simulation unstable (as
+    ``posture-gym validate`` classifies outcomes). Truncation: 500 steps, by ``TimeLimit``.
 
     ## Info
 
     ``time``, ``torque``, ``com``; ``foot`` (``[x, z, pitch]``), ``contact_force``
     (``[fx, fz]``, N, the floor on the foot), ``cop`` (world x of the centre of
-    pressure, NaN in the air), ``cop_margin`` (m to the nearer foot edge), ``tipped``,
-    ``slipped`` (foot moved more than ``SLIP_M``), ``fell_during_push``.
+    pressure; NaN while the foot carries no load, e.g. at the instant of a reset without
+    a push), ``cop_margin`` (m to the nearer foot edge), ``tipped``, ``slipped``,
+    ``fell_during_push``.
 
     ## Arguments
 
     As ``FourLinkImpulse-v0`` (``model`` or its keyword arguments, ``push``, ``dt``,
     ``normalize_actions``, ``reward_weights``, ``max_velocity``, ``render_mode``,
     ``render_size``), plus ``twin`` (:class:`~posture_gym.mujoco_twin.TwinSettings`:
-    foot mass, floor friction, MuJoCo's time step).
+    foot mass, floor friction, MuJoCo's time step; ``dt`` must be a whole number of
+    MuJoCo steps).
 
     ```python
     >>> import gymnasium as gym, posture_gym
@@ -107,8 +111,7 @@ class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]
             raise ValueError(f"twin must be a TwinSettings, got {type(twin).__name__}")
         self.model, self.dt = self.task.model, self.task.dt
         self.twin = MuJoCoTwin(self.model, twin)
-        if self.dt < self.twin.timestep:
-            raise ValueError(f"dt {self.dt:g} s is shorter than MuJoCo's time step {self.twin.timestep:g} s")
+        check_control_step(self.dt, self.twin.timestep)
         self.action_space = self.task.action_space()
         self.observation_space = self.task.observation_space()
         self.render_mode, self.render_size = render_mode, render_size
@@ -119,11 +122,14 @@ class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]
         self._start_x = 0.0
 
     def _standing(self, x: NDArray[np.float64]) -> tuple[bool, bool, bool]:
+        """(standing, tipped, slipped): standing is the chain's fall test passed, no link on
+        the floor, the foot neither tipped nor slid, and the simulation stable."""
         pitch = float(self.twin.foot_pose()[0, 2])
         tipped = bool(abs(pitch) > np.deg2rad(TIP_DEG))
-        slipped = abs(float(self.twin.foot_pose()[0, 0]) - self._start_x) > SLIP_M
+        slipped = bool(abs(float(self.twin.foot_pose()[0, 0]) - self._start_x) > SLIP_M)
         upright = bool(standing(self.model, self.task.limits, x[None])[0])
-        return upright and not tipped, tipped, slipped
+        upright &= not bool(self.twin.links_on_floor()[0]) and not self.twin.unstable
+        return upright and not tipped and not slipped, tipped, slipped
 
     def _push(self, spec: PushSpec, magnitude: float, duration: float) -> bool:
         """The push under zero torque; True if the robot fell during it."""

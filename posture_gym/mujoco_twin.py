@@ -9,7 +9,8 @@ parameters, so the chain and its twin always describe the same robot:
   with friction ``friction``; only the foot touches the floor;
 * the links as hinges about ``(0, -1, 0)``, pointing up at ``qpos = 0``, with their point
   masses (tiny inertia) where the chain has them, the joint ranges as MuJoCo limits and
-  motors clipped at the torque limits;
+  motors clipped at the torque limits; massless capsules on the links touch the floor
+  only once the robot has fallen (a fall that the outcome reports);
 * with ``copies > 1``, that many independent robots side by side in one model, one
   ``mj_step`` advancing them all (MuJoCo's constraint islands keep them apart; feet do
   not collide with each other), so a population is simulated in one call per step.
@@ -23,8 +24,10 @@ link (the force at its centre of mass plus the moment that moves it to the shoul
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -34,22 +37,43 @@ from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
 
+_log = logging.getLogger(__name__)
+
+
+def _mujoco_warning(message: str) -> None:
+    # MuJoCo would print its warnings and append them to MUJOCO_LOG.TXT in the working
+    # directory; the twin detects instability itself (MuJoCoTwin.unstable) and reports it
+    _log.debug("MuJoCo: %s", message)
+
+
+mujoco.set_mju_user_warning(_mujoco_warning)
+
 FOOT_HEIGHT = 0.02
 """Thickness of the box foot (m); its sole is at the ankle's height."""
 FOOT_WIDTH = 0.1
 ROBOT_SPACING = 1.0
 """Distance (m, along y) between the copies of a multi-robot model."""
 CONTACT_SOLREF = "0.005 1"
+MAX_TIMESTEP = 0.0025
+"""MuJoCo needs a time step at most half the contact's time constant (5 ms)."""
 """Contact stiffness (time constant 5 ms, critically damped): a stiffer floor than
 MuJoCo's default 20 ms, which lets a 70 kg robot sink 1.6 mm and tilt its foot 0.2 degrees."""
+LINK_RADIUS = 0.02
+"""Radius of the links' capsules (m): geometry only (massless), for floor contact after a fall
+and for pictures."""
 LINK_INERTIA = 1e-12
 """Rotational inertia of each point mass (MuJoCo needs one; it changes M by < 1e-11)."""
 
 
-def _check(name: str, value: float, *, positive: bool = False) -> float:
+def _check(name: str, value: Any, *, positive: bool = False, upper: float | None = None) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
     v = float(value)
-    if not math.isfinite(v) or v < 0 or (positive and v == 0):
-        raise ValueError(f"{name} must be a finite number {'> 0' if positive else '>= 0'}, got {value!r}")
+    if not math.isfinite(v) or v < 0 or (positive and v == 0) or (upper is not None and v > upper):
+        bound = f" and <= {upper:g}" if upper is not None else ""
+        raise ValueError(
+            f"{name} must be a finite number {'> 0' if positive else '>= 0'}{bound}, got {value!r}"
+        )
     return v
 
 
@@ -70,7 +94,7 @@ class TwinSettings:
     def __post_init__(self) -> None:
         _check("foot_mass", self.foot_mass, positive=True)
         _check("friction", self.friction, positive=True)
-        _check("timestep", self.timestep, positive=True)
+        _check("timestep", self.timestep, positive=True, upper=MAX_TIMESTEP)
         if not isinstance(self.weld_foot, (bool, np.bool_)):
             raise ValueError(f"weld_foot must be True or False, got {self.weld_foot!r}")
 
@@ -101,13 +125,15 @@ def _robot_xml(chain: PlanarChain, settings: TwinSettings, i: int) -> tuple[str,
         if j == 0:  # the chain's q1 is absolute from +x; the ankle hinge is 0 when the calf stands up
             lo, hi = lo - math.pi / 2, hi - math.pi / 2
         pos = "0 0 0" if j == 0 else f"0 0 {float(chain.lengths[j - 1])!r}"
+        # links touch the floor only when the robot has fallen (the calf starts clear of it)
+        start = min(2.0 * LINK_RADIUS, 0.5 * length) if j == 0 else 0.0
         body += (
             f'<body name="link{j}_{i}" pos="{pos}">'
             f'<joint name="q{j}_{i}" type="hinge" axis="0 -1 0" range="{lo!r} {hi!r}"/>'
             f'<inertial pos="0 0 {c * length!r}" mass="{mass!r}" '
             f'diaginertia="{LINK_INERTIA} {LINK_INERTIA} {LINK_INERTIA}"/>'
-            f'<geom type="capsule" fromto="0 0 0 0 0 {length!r}" size="0.02" mass="0" '
-            f'contype="0" conaffinity="0"/>'
+            f'<geom name="linkgeom{j}_{i}" type="capsule" fromto="0 0 {start!r} 0 0 {length!r}" '
+            f'size="{LINK_RADIUS!r}" mass="0" contype="1" conaffinity="0"/>'
         )
         close += "</body>"
         limit = float(chain.torque_limits[j])
@@ -173,8 +199,13 @@ class MuJoCoTwin:
         self._links = np.array([[self.model.body(f"link{j}_{i}").id for j in range(n)] for i in range(P)])
         self._push_body = self._links[:, chain.push_link]
         self._foot_geom = np.array([self.model.geom(f"foot{i}").id for i in range(P)])
-        self._robot_of_geom = np.full(self.model.ngeom, -1)
+        self._robot_of_geom = np.full(self.model.ngeom, -1)  # foot geoms -> their robot
         self._robot_of_geom[self._foot_geom] = np.arange(P)
+        self._robot_of_link = np.full(self.model.ngeom, -1)  # link geoms -> their robot
+        for i in range(P):
+            for j in range(n):
+                self._robot_of_link[self.model.geom(f"linkgeom{j}_{i}").id] = i
+        self._bad_steps = 0
         if self.settings.weld_foot:
             self._root_qpos = self._root_qvel = None
         else:
@@ -266,9 +297,11 @@ class MuJoCoTwin:
         if ncon:
             con = d.contact
             robot = np.maximum(self._robot_of_geom[con.geom1], self._robot_of_geom[con.geom2])
-            ok = robot >= 0
             adr = con.efc_address
-            local = np.stack([d.efc_force[adr], d.efc_force[adr + 1], d.efc_force[adr + 2]], axis=1)
+            ok = (robot >= 0) & (adr >= 0)  # a contact MuJoCo excluded has no force (address -1)
+            forces = np.concatenate([d.efc_force, np.zeros(3)])  # excluded ones read zeros
+            adr = np.where(adr >= 0, adr, len(d.efc_force))
+            local = np.stack([forces[adr], forces[adr + 1], forces[adr + 2]], axis=1)
             frame = con.frame.reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
             world = np.einsum("cij,ci->cj", frame, local)
             # the normal points from geom1 to geom2: the floor (geom1) pushes the foot along it
@@ -285,6 +318,22 @@ class MuJoCoTwin:
             cop = np.where(fz > 0, moment / fz, np.nan)
         return Contact(fz, fx, cop, points)
 
+    def links_on_floor(self) -> NDArray[np.bool_]:
+        """Which robots have a link (not the foot) touching the floor: fallen; (P,)."""
+        out = np.zeros(self.copies, dtype=bool)
+        if self.data.ncon:
+            con = self.data.contact
+            robot = np.maximum(self._robot_of_link[con.geom1], self._robot_of_link[con.geom2])
+            out[robot[robot >= 0]] = True
+        return out
+
+    @property
+    def unstable(self) -> bool:
+        """Whether MuJoCo found the simulation unstable (non-finite or huge accelerations)
+        since the last reset: it then resets the whole model, so no robot's state can be
+        trusted any more."""
+        return int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > 0
+
     # ------------------------------------------------------------ stepping
     def _apply_push(self) -> None:
         """``xfrc_applied`` on the push link: the push at its centre of mass and the moment
@@ -300,10 +349,11 @@ class MuJoCoTwin:
         d.xfrc_applied[body, 3:] = np.cross(arm, force)
 
     def step(self, tau: ArrayLike, duration: float) -> None:
-        """Hold torques ``tau`` ((n,) or (P, n), N*m; clipped at the limits by MuJoCo) for
-        ``duration`` seconds (rounded to whole time steps)."""
+        """Hold torques ``tau`` ((n,) or (P, n), N*m; clipped at the limits by MuJoCo;
+        non-finite ones act as 0) for ``duration`` seconds (rounded to whole time steps)."""
         steps = max(1, round(duration / self.timestep))
-        self.data.ctrl[self._ctrl] = np.broadcast_to(np.asarray(tau, dtype=np.float64), self._ctrl.shape)
+        ctrl = np.broadcast_to(np.asarray(tau, dtype=np.float64), self._ctrl.shape)
+        self.data.ctrl[self._ctrl] = np.where(np.isfinite(ctrl), ctrl, 0.0)
         if self.push_force.any():
             for _ in range(steps):  # the shoulder moves: its moment arm is updated every step
                 self._apply_push()

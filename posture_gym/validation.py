@@ -13,8 +13,13 @@ edges, and classifies each robot's outcome by the first event:
 * ``"foot slips"``: the foot slides more than ``slip_m`` (the ground reaction left the
   friction cone);
 * ``"falls"``: the chain falls by the env's own test (:func:`posture_gym.task.standing`:
-  a joint far past its range, the centre of mass off the foot, a joint too fast);
+  a joint far past its range, the centre of mass off the foot, a joint too fast), or a
+  link touches the floor;
+* ``"diverged"``: the controller's torque stopped being finite, or MuJoCo found the
+  simulation unstable (it then resets the whole model: nothing after it can be trusted);
 * ``"stands"``: none of these over the whole horizon.
+
+Foot travel is measured from where the foot stood before the push.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from posture_gym.task import FallLimits, standing
 
 Array = NDArray[np.float64]
 
-OUTCOMES = ("stands", "foot tips", "foot slips", "falls")
+OUTCOMES = ("stands", "foot tips", "foot slips", "falls", "diverged")
 TIP_DEG = 10.0
 """Foot pitch (degrees) past which the foot has tipped over."""
 SLIP_M = 0.02
@@ -99,6 +104,25 @@ class TwinTrial:
         }
 
 
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return float(value)
+
+
+def check_control_step(dt: Any, timestep: float) -> int:
+    """The number of MuJoCo steps in a control step ``dt``; it must be a whole number."""
+    dt = _positive("dt", dt)
+    ratio = dt / timestep
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise ValueError(
+            f"the control step dt = {dt:g} s must be a whole multiple of MuJoCo's time step {timestep:g} s"
+        )
+    return round(ratio)
+
+
 def cop_margin(chain: PlanarChain, cop: Array, foot: Array) -> Array:
     """Distance (m) of the centre of pressure ``cop`` (world x) to the nearer edge of a foot
     at pose ``foot`` (``[..., 3]``); negative outside, NaN without contact."""
@@ -148,6 +172,13 @@ def replay_in_twin(
     duration but its own size per robot (for envelopes). The time series start when
     the push ends, as the objectives do.
     """
+    if not isinstance(plan, Plan):
+        raise ValueError(f"plan must be a posture_gym.policy.Plan, got {type(plan).__name__}")
+    if not isinstance(chain, PlanarChain):
+        raise ValueError(f"chain must be a PlanarChain, got {type(chain).__name__}")
+    if isinstance(steps, bool) or not (isinstance(steps, (int, np.integer)) and steps >= 1):
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    tip_deg, slip_m = _positive("tip_deg", tip_deg), _positive("slip_m", slip_m)
     spec = PushSpec.parse(push)
     P, n = len(plan.x), chain.n
     if isinstance(spec.magnitude, tuple) or isinstance(spec.duration, tuple):
@@ -158,6 +189,7 @@ def replay_in_twin(
     if not np.all(np.isfinite(mags)):
         raise ValueError("push magnitudes must be finite")
     twin = MuJoCoTwin(chain, settings, copies=P)
+    check_control_step(dt, twin.timestep)
     offset = _push_phase(twin, spec, mags, dt, plan if act_during_push else None)
     offset = offset if act_during_push else 0
     T = int(steps)
@@ -169,12 +201,16 @@ def replay_in_twin(
         np.empty((P, T + 1)),
         np.empty((P, T + 1)),
     )
+    grounded = np.zeros((P, T + 1), dtype=bool)  # a link on the floor
+    diverged = np.zeros((P, T + 1), dtype=bool)
 
     def record(k: int) -> None:
         x[:, k] = twin.chain_state()
         foot[:, k] = twin.foot_pose()
         c = twin.contact()
         fz[:, k], fx[:, k], cop[:, k] = c.fz, c.fx, c.cop
+        grounded[:, k] = twin.links_on_floor()
+        diverged[:, k] |= twin.unstable
 
     record(0)
     with np.errstate(all="ignore"):
@@ -182,18 +218,20 @@ def replay_in_twin(
             state = x[:, k]
             safe = np.where(np.isfinite(state), state, plan.x[:, min(k + offset, plan.horizon)])
             tau = plan.torque(k + offset, safe)
+            diverged[:, k + 1] = ~np.all(np.isfinite(tau), axis=1)
             u[:, k] = tau
             twin.step(tau, dt)
             record(k + 1)
-    margin = cop_margin(chain, cop, foot)
+        margin = cop_margin(chain, cop, foot)
     tipped = np.abs(foot[..., 2]) > np.deg2rad(tip_deg)
-    slipped = np.abs(foot[..., 0] - foot[:, :1, 0]) > slip_m
-    upright = standing(chain, FallLimits.of(chain, max_velocity), x)
-    fell = ~upright
-    events = np.stack([tipped, slipped, fell])  # (3, P, T+1), in OUTCOMES order after "stands"
-    first = np.where(events.any(-1), np.argmax(events, axis=-1), T + 1)  # (3, P)
+    margin = np.where(tipped, np.nan, margin)  # on an edge or in the air: no margin to speak of
+    slipped = np.abs(foot[..., 0]) > slip_m  # from where it stood before the push (x = 0)
+    fell = ~standing(chain, FallLimits.of(chain, max_velocity), x) | grounded
+    events = np.stack([diverged, tipped, slipped, fell])  # a tie goes to the first
+    first = np.where(events.any(-1), np.argmax(events, axis=-1), T + 1)  # (4, P)
     which = np.argmin(first, axis=0)
     happened = first.min(axis=0) <= T
-    outcome = np.where(happened, np.array(OUTCOMES[1:])[which], "stands")
+    names = np.array(["diverged", "foot tips", "foot slips", "falls"])
+    outcome = np.where(happened, names[which], "stands")
     event_time = np.where(happened, first.min(axis=0) * dt, np.nan)
     return TwinTrial(dt, x, u, foot, fz, fx, cop, margin, outcome, event_time, {"kind": spec.kind})

@@ -90,6 +90,9 @@ def optimise(
             )
         algorithm = checkpoint.load(ignore=("generations",), kind=Algorithm)
         algorithm.termination = get_termination("n_eval", budget)
+        # a fresh criterion starts at 0 % progress: read the restored run's, or a finished
+        # run would evaluate one more generation
+        algorithm.termination.update(algorithm)
     if algorithm is None:
         algorithm = make_algorithm(args.algorithm, args.pop_size)
         algorithm.setup(problem, termination=("n_eval", budget), seed=args.seed, verbose=False)
