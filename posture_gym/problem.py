@@ -64,7 +64,13 @@ def weight_bounds(
     ``upper``: three numbers (angle, velocity and torque weights; the paper's by
     default) or all ``3n``; each > 0 and finite.
     """
-    up = np.asarray(upper, dtype=np.float64)
+    values = np.asarray(upper, dtype=object)
+    if values.dtype == object and any(
+        isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating))
+        for v in values.ravel()
+    ):
+        raise ValueError(f"weight_upper must be numbers, got {upper!r}")
+    up = values.astype(np.float64)
     if up.shape == (3,):
         up = np.repeat(up, n)
     if up.shape != (3 * n,):
@@ -77,6 +83,35 @@ def weight_bounds(
 LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
 SIMULATORS = ("model", "mujoco")
+
+
+_SETTING_TYPES = {
+    "horizon": "integer", "max_iter": "integer", "substeps": "integer",
+    "dt": "number", "running_scale": "number", "terminal_scale": "number", "tolerance_deg": "number",
+    "tol": "number or null", "scheme": "string", "init": "string", "box": "string", "loop": "string",
+    "simulator": "string", "push": "dict", "weight_upper": "list of numbers",
+    "feasibility": "dict, true or null",
+}  # fmt: skip
+
+
+def _check_setting_types(settings: Mapping[str, Any]) -> None:
+    """Each recorded setting of the right kind, or a ValueError naming it."""
+
+    def number(v: Any) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    checks = {
+        "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+        "number": number,
+        "number or null": lambda v: v is None or number(v),
+        "string": lambda v: isinstance(v, str),
+        "dict": lambda v: isinstance(v, Mapping),
+        "list of numbers": lambda v: isinstance(v, (list, tuple)) and all(number(x) for x in v),
+        "dict, true or null": lambda v: v is None or v is True or v is False or isinstance(v, Mapping),
+    }
+    for key, kind in _SETTING_TYPES.items():
+        if key in settings and not checks[kind](settings[key]):
+            raise ValueError(f"setting {key!r} must be a {kind}, got {settings[key]!r}")
 
 
 class PostureProblem(Problem):
@@ -205,12 +240,13 @@ class PostureProblem(Problem):
         missing = [k for k in required if k not in settings]
         if missing:
             raise ValueError(f"settings lack {', '.join(missing)}")
+        _check_setting_types(settings)
         kwargs = {k: settings[k] for k in required}
         for key in ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator"):
             if settings.get(key) is not None:
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
-            kwargs["feasibility"] = dict(settings["feasibility"])
+            kwargs["feasibility"] = settings["feasibility"]
         kwargs.update(overrides)
         try:
             return cls(model=model, **kwargs)

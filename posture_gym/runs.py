@@ -45,6 +45,10 @@ class RunRecord:
             return run
         if isinstance(run, Mapping):
             return cls._checked(dict(run), "the run record")
+        if not isinstance(run, (str, Path)):
+            raise ValueError(
+                f"a run record is a path to run.json or its loaded dict, got {type(run).__name__}"
+            )
         path = Path(run)
         if not path.is_file():
             raise ValueError(f"no run record at {path}")
@@ -62,6 +66,14 @@ class RunRecord:
             raise ValueError(
                 f"{source} is not a posture-gym run record (needs 'settings' and 'selections' dicts)"
             )
+        experiments = data.get("experiments")
+        if experiments is not None:
+            if not isinstance(experiments, dict) or not all(
+                isinstance(e, dict) and isinstance(e.get("settings"), dict) for e in experiments.values()
+            ):
+                raise ValueError(
+                    f"{source}: 'experiments' must map names to dicts with 'settings' and 'selections'"
+                )
         return cls(data, source)
 
     # ---------------------------------------------------------------- experiments
@@ -73,7 +85,7 @@ class RunRecord:
         recorded = self.data.get("experiments")
         if isinstance(recorded, dict):
             for name, exp in recorded.items():
-                if isinstance(exp, dict) and isinstance(exp.get("settings"), dict):
+                if name != PAPER:  # the top-level settings and selections are the paper's
                     found[name] = exp
         old = self.data.get("one_iteration_reading")  # records from before experiments were named
         if "one_iteration" not in found and isinstance(old, dict) and isinstance(old.get("selections"), dict):
@@ -84,6 +96,8 @@ class RunRecord:
         return found
 
     def experiment(self, name: str = PAPER) -> dict[str, Any]:
+        if not isinstance(name, str):
+            raise ValueError(f"an experiment is named by a string, got {name!r}")
         experiments = self.experiments()
         if name not in experiments:
             raise ValueError(f"{self.source} has no experiment {name!r}; it has {sorted(experiments)}")
@@ -108,26 +122,45 @@ class RunRecord:
     def selections(self, experiment: str = PAPER) -> dict[str, dict[str, Any]]:
         return self.experiment(experiment)["selections"]
 
-    def weights(self, experiment: str = PAPER) -> dict[str, np.ndarray]:
-        """Each selected controller's weights."""
+    def weights(
+        self, experiment: str = PAPER, problem: PostureProblem | None = None
+    ) -> dict[str, np.ndarray]:
+        """Each selected controller's weights, checked against the experiment's problem:
+        ``3n`` numbers, finite, within its weight bounds (a weight outside them is refused,
+        not clipped: the record would describe another controller than the one replayed)."""
+        problem = self.problem(experiment) if problem is None else problem
         out = {}
         for name, sel in self.selections(experiment).items():
             w = sel.get("weights") if isinstance(sel, dict) else None
-            try:
-                out[name] = np.asarray(w, dtype=np.float64)
-            except (TypeError, ValueError):
-                raise ValueError(f"{self.source}: {name!r} has no numeric weights") from None
+            where = f"{self.source}: experiment {experiment!r}, controller {name!r}"
+            if not isinstance(w, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in w
+            ):
+                raise ValueError(f"{where}: 'weights' must be a list of numbers, got {w!r:.80}")
+            arr = np.asarray(w, dtype=np.float64)
+            if arr.shape != (problem.n_var,):
+                raise ValueError(f"{where}: {problem.n_var} weights expected, got {arr.size}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{where}: weights must be finite")
+            bad = np.flatnonzero((arr < problem.xl) | (arr > problem.xu))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(
+                    f"{where}: weight {i} = {arr[i]:g} is outside the experiment's bounds "
+                    f"[{problem.xl[i]:g}, {problem.xu[i]:g}]"
+                )
+            out[name] = arr
         return out
 
     def policy(self, name: str, experiment: str = PAPER, problem: PostureProblem | None = None) -> ILQRPolicy:
         """Selected controller ``name`` of ``experiment`` with its robot's solver and settings."""
-        weights = self.weights(experiment)
+        problem = self.problem(experiment) if problem is None else problem
+        weights = self.weights(experiment, problem)
         if name not in weights:
             raise ValueError(
                 f"{self.source}: experiment {experiment!r} has no controller {name!r}; "
                 f"it has {sorted(weights)}"
             )
-        problem = self.problem(experiment) if problem is None else problem
         try:
             policy = ILQRPolicy(
                 weights[name], ilqr=problem.ilqr, max_iter=problem.max_iter, tol=problem.tol,

@@ -173,7 +173,10 @@ def test_feasible_problem_gives_pymoo_its_constraints():
     assert np.allclose(weight_bounds(4, FEASIBLE_WEIGHT_UPPER)[1], problem.xu)
     res = minimize(problem, NSGA2(pop_size=8), ("n_gen", 2), seed=1)
     G = res.pop.get("G")
-    assert G.shape == (8, 3) and np.isfinite(G).all()
+    assert G.shape == (8, 3)
+    # pymoo reads them as inequality constraints: its violation is the sum of the positive parts
+    assert np.allclose(res.pop.get("CV")[:, 0], np.maximum(G, 0).sum(axis=1))
+    assert np.all(G <= 0, axis=1).any()
     assert problem.history[0]["G"].shape == (8, 3)
     assert problem.settings["feasibility"]["friction"] == Feasibility().friction
     rebuilt = PostureProblem.from_settings(problem.settings)

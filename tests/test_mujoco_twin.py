@@ -127,3 +127,39 @@ def test_an_ilqr_policy_runs_in_the_mujoco_env_unchanged_and_a_high_gain_one_tip
             break
     assert tipped and terminated  # 500 N m at the ankle: no foot holds it
     env.close()
+
+
+def test_a_robot_at_rest_and_a_push_of_nothing_are_fine():
+    chain = FourLinkModel()
+    twin = MuJoCoTwin(chain)  # the foot just touching the floor: MuJoCo excludes that contact
+    contact = twin.contact()
+    assert contact.fz[0] == 0.0 and np.isnan(contact.cop[0])
+    for push in (None, {"force": 0.0, "duration": 0.5}):
+        env = gym.make("FourLinkImpulseMuJoCo-v0", push=push)
+        obs, _ = env.reset(seed=0)
+        _, _, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
+        assert not terminated and info["contact_force"][1] > 0.5 * twin.total_mass * chain.gravity
+    # joints past their stops: the limit forces are not ground reaction
+    twin.reset(np.r_[chain.joint_ranges[:, 1] + 0.3, np.zeros(4)])
+    assert twin.data.nefc > 0 and twin.contact().fz[0] == 0.0
+
+
+def test_non_finite_torques_and_bad_control_steps():
+    from posture_gym.policy import Plan
+    from posture_gym.validation import replay_in_twin
+
+    chain = FourLinkModel()
+    x = np.tile(chain.upright_state, (2, 31, 1))
+    u = np.zeros((2, 30, 4))
+    u[1, 10:] = np.nan  # the second controller's plan stops being finite at step 10
+    plan = Plan(x, u, np.zeros((2, 30, 4, 8)), (-chain.torque_limits, chain.torque_limits), "open")
+    trial = replay_in_twin(chain, plan, None, 30)
+    assert list(trial.outcome) == ["stands", "diverged"] and trial.event_time[1] == pytest.approx(0.11)
+    with pytest.raises(ValueError, match="whole multiple"):
+        replay_in_twin(chain, plan, None, 30, dt=0.0015)
+    with pytest.raises(ValueError, match="whole multiple"):
+        gym.make("FourLinkImpulseMuJoCo-v0", dt=0.0005)
+    with pytest.raises(ValueError, match="steps"):
+        replay_in_twin(chain, plan, None, 2.5)
+    with pytest.raises(ValueError, match="timestep"):
+        TwinSettings(timestep=1.0)

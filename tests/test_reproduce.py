@@ -145,7 +145,7 @@ def test_a_checkpoint_of_other_settings_is_refused_naming_them(tmp_path, capsys)
         (["--algorithm", "pso"], "invalid choice"),
         (["--generations", "-1"], "--generations must be >= 0"),
         (["--pop-size", "25"], "multiple of 10"),
-        (["--seed", "x"], "--seed must be a int"),
+        (["--seed", "x"], "--seed must be an integer"),
     ],
 )
 def test_bad_command_lines_exit_2_with_one_line(tmp_path, capsys, argv, message):

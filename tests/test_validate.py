@@ -35,6 +35,39 @@ def mid_link_run(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    """A reduced reproduction on the paper's robot, feasible experiment and validation included."""
+    out = tmp_path_factory.mktemp("default")
+    assert main(["reproduce", "--out", str(out), "--envelope-iterations", "1", *SMALL]) == 0
+    return out
+
+
+def test_on_the_papers_robot_feasible_picks_stand_in_the_twin_and_paper_faithful_ones_do_not(default_run):
+    record = json.loads((default_run / "run.json").read_text())
+    paper = [r["twin"]["outcome"] for r in record["validation"]["paper"]["rows"].values()]
+    feasible = [r["twin"]["outcome"] for r in record["validation"]["feasible"]["rows"].values()]
+    assert "stands" not in paper
+    assert feasible == ["stands"] * 4
+    table = (default_run / "table3_feasible.md").read_text()
+    assert table.count("| stands |") == 4
+
+
+def test_resuming_a_finished_run_changes_nothing(default_run, tmp_path):
+    """A kill after an optimisation finished leaves a complete checkpoint; resuming must not
+    run another generation (it did: a fresh termination criterion starts at 0 %)."""
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(default_run, copy)
+    (copy / "run.json").unlink()
+    argv = ["reproduce", "--out", str(copy), "--envelope-iterations", "1", *SMALL, "--resume"]
+    assert main(argv) == 0
+    a, b = (json.loads((d / "run.json").read_text()) for d in (copy, default_run))
+    for key in ("evaluations", "experiments", "validation", "selections", "front"):
+        assert a[key] == b[key], key
+
+
 def test_reproduce_runs_the_feasible_experiment_and_validates_both(mid_link_run):
     for name in ("table3_feasible.md", "table4_feasible.md", "validation.md", "fig4_twin_snapshots.png",
                  "twin_cop_margin.png", "checkpoint_feasible.pkl"):  # fmt: skip
@@ -56,8 +89,8 @@ def test_reproduce_runs_the_feasible_experiment_and_validates_both(mid_link_run)
 def test_validate_rebuilds_the_runs_robot_not_the_default(mid_link_run, tmp_path, capsys):
     run = RunRecord.load(mid_link_run / "run.json")
     assert np.allclose(run.problem("feasible").model.com_fractions, 0.5)
-    assert main(["validate", str(mid_link_run / "run.json"), "--out", str(tmp_path), "--no-envelope",
-                 "--no-animations", "--dpi", "30"]) == 0  # fmt: skip
+    argv = ["validate", str(mid_link_run / "run.json"), "--out", str(tmp_path)]
+    assert main([*argv, "--envelope-iterations", "0", "--no-animations", "--dpi", "30"]) == 0
     assert "validated in" in capsys.readouterr().out
     result = json.loads((tmp_path / "validation.json").read_text())
     record = json.loads((mid_link_run / "run.json").read_text())
@@ -101,6 +134,26 @@ def test_validate_refuses_a_bad_record_in_one_line(tmp_path, capsys, content, me
     assert main(["validate", str(path), "--out", str(tmp_path / "v")]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("weights", "message"),
+    [
+        ([1.0] * 3, "12 weights expected"),
+        ([True] * 12, "must be a list of numbers"),
+        (["1"] * 12, "must be a list of numbers"),
+        ([1e300] * 12, "outside the experiment's bounds"),
+        ([-1.0] * 12, "outside the experiment's bounds"),
+    ],
+)
+def test_validate_names_the_controller_whose_weights_are_bad(default_run, tmp_path, capsys, weights, message):
+    record = json.loads((default_run / "run.json").read_text())
+    record["selections"]["Case 2 (belief)"]["weights"] = weights
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps(record))
+    assert main(["validate", str(path), "--out", str(tmp_path / "v"), "--envelope-iterations", "0"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Case 2 (belief)" in err and err.count("\n") == 1
 
 
 def test_the_envelope_is_the_largest_push_survived():

@@ -58,6 +58,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (CliError, ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(
+            f"posture-gym {args.command}: error: out of memory (a horizon, population or figure too large)",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         print(f"posture-gym {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,18 +22,36 @@ def output_dir(path: str) -> Path:
     return out
 
 
-def positive(kind: type, name: str, allow_zero: bool = False) -> Callable[[str], Any]:
-    """An argparse type: a number of ``kind`` that is > 0 (or >= 0)."""
+def positive(
+    kind: type, name: str, allow_zero: bool = False, upper: float | None = None
+) -> Callable[[str], Any]:
+    """An argparse type: a finite number of ``kind`` that is > 0 (or >= 0), at most ``upper``."""
+    what = "an integer" if kind is int else "a number"
 
     def parse(text: str) -> Any:
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a {kind.__name__}, got {text!r}") from None
-        if value < 0 or (value == 0 and not allow_zero):
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
+        if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
             raise argparse.ArgumentTypeError(
-                f"{name} must be {'>= 0' if allow_zero else 'positive'}, got {text}"
+                f"{name} must be {'>= 0' if allow_zero else 'positive'} and finite, got {text}"
             )
+        if upper is not None and value > upper:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {upper:g}, got {text}")
+        return value
+
+    return parse
+
+
+def dpi_type() -> Callable[[str], Any]:
+    """--dpi: matplotlib draws nothing legible below 20 and runs out of memory far above 600."""
+    base = positive(int, "--dpi", upper=600)
+
+    def parse(text: str) -> Any:
+        value = base(text)
+        if value < 20:
+            raise argparse.ArgumentTypeError(f"--dpi must be at least 20, got {text}")
         return value
 
     return parse

@@ -33,10 +33,16 @@ from pymoo.termination import get_termination
 from posture_gym.cli.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.cli.analysis import selections_of
 from posture_gym.cli.checkpoint import Checkpoint
-from posture_gym.cli.common import CliError, output_dir, positive
+from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
 from posture_gym.cli.paper import PAPER_TABLE_III, READINGS
 from posture_gym.cli.report import clean, versions, write_figures, write_readings, write_tables
-from posture_gym.cli.validate import validate_experiment, write_validation_figures, write_validation_table
+from posture_gym.cli.validate import (
+    DEFAULT_ENVELOPE_ITERATIONS,
+    MAX_ENVELOPE_ITERATIONS,
+    validate_experiment,
+    write_validation_figures,
+    write_validation_table,
+)
 from posture_gym.feasibility import Feasibility
 from posture_gym.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 
@@ -255,12 +261,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         seconds["feasible experiment"] = time.perf_counter() - stage
         stage = time.perf_counter()
     validation: dict[str, Any] = {}
-    written: list[Path] = []
+    trials: dict[str, Any] = {}
     if args.validate:
         runs = {"paper": (problem, selections)}
         if feasible is not None:
             runs["feasible"] = (algorithm_f.problem, feasible["selections"])
-        trials = {}
         for exp, (prob, sels) in runs.items():
             weights = {label: np.asarray(sel["weights"]) for label, sel in sels.items()}
             result = validate_experiment(prob, weights, args.envelope_iterations)
@@ -268,7 +273,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             trials[exp] = (result["trial"], list(weights))
             validation[exp]["_result"] = result
         write_validation_table(out, {k: v["_result"] for k, v in validation.items()})
-        written += write_validation_figures(out, problem, trials, args.dpi, not args.no_animations)
         for v in validation.values():
             del v["_result"]
         seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
@@ -283,10 +287,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         write_tables(
             out, feasible["selections"], "_feasible", " - feasible experiment", outcomes=outcomes("feasible")
         )
-    written = (
-        write_figures(out, problem, front, all_F, picks, traj, args.dpi, animations=not args.no_animations)
-        + written
-    )
     rows = readings.result() if readings is not None else []
     if rows:
         write_readings(out, rows)
@@ -315,6 +315,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         "validation": validation,
     }
     (out / "run.json").write_text(json.dumps(clean(record), indent=1, sort_keys=True) + "\n")
+    # the record first: a figure that cannot be drawn loses no computation
+    written = write_figures(
+        out, problem, front, all_F, picks, traj, args.dpi, animations=not args.no_animations
+    )
+    if validation:
+        written += write_validation_figures(out, problem, trials, args.dpi, not args.no_animations)
     total = time.perf_counter() - started
     print((out / "table3.md").read_text())
     print(
@@ -403,11 +409,11 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--envelope-iterations",
-        type=positive(int, "--envelope-iterations", allow_zero=True),
-        default=5,
-        help="bisection steps of the push-recovery envelopes (0: none; default 5)",
+        type=positive(int, "--envelope-iterations", allow_zero=True, upper=MAX_ENVELOPE_ITERATIONS),
+        default=DEFAULT_ENVELOPE_ITERATIONS,
+        help=f"bisection steps of the push envelopes (0: none; default {DEFAULT_ENVELOPE_ITERATIONS})",
     )
     p.add_argument("--no-animations", action="store_true")
-    p.add_argument("--dpi", type=positive(int, "--dpi"), default=110)
+    p.add_argument("--dpi", type=dpi_type(), default=110)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=cmd_reproduce)

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from posture_gym.cli.common import CliError, output_dir, positive
+from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
 from posture_gym.figures import new_figure, trajectories
 from posture_gym.model import PlanarChain
 from posture_gym.policy import ILQRPolicy
@@ -223,7 +223,7 @@ def add_parser(sub: Any) -> None:
     c.add_argument("--models", nargs="*", default=["out/rl/ppo.zip", "out/rl/sac.zip"])
     c.add_argument("--ilqr-run", default="out/run.json", help="the run.json of posture-gym reproduce")
     c.add_argument("--out", default="out/compare-controllers")
-    c.add_argument("--dpi", type=positive(int, "--dpi"), default=110)
+    c.add_argument("--dpi", type=dpi_type(), default=110)
     c.add_argument(
         "--simulator",
         choices=("model", "mujoco", "both"),

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from posture_gym.cli.common import CliError, output_dir, positive
+from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
 from posture_gym.cli.report import clean
 from posture_gym.envelope import capture_impulse, envelope_table
 from posture_gym.feasibility import Feasibility, contact_impulses
@@ -30,6 +30,10 @@ from posture_gym.problem import PostureProblem
 from posture_gym.render import StickFigure, save_gif
 from posture_gym.runs import RunRecord
 from posture_gym.validation import TwinTrial, replay_in_twin
+
+DEFAULT_ENVELOPE_ITERATIONS = 5
+"""Bisection steps of the envelopes in validate and reproduce alike (200 N / 2^5 = 6 N)."""
+MAX_ENVELOPE_ITERATIONS = 20
 
 
 def _zmp_margin(problem: PostureProblem, traj: Any) -> np.ndarray:
@@ -180,7 +184,7 @@ def validate_record(
     results, trials, problem = {}, {}, None
     for exp in names:
         problem = run.problem(exp, simulator="model")
-        weights = run.weights(exp)
+        weights = run.weights(exp, problem)
         result = validate_experiment(problem, weights, envelope_iterations)
         results[exp] = result
         trials[exp] = (result["trial"], list(weights))
@@ -192,12 +196,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     try:
         run = RunRecord.load(args.run_json)
-        results, trials, problem = validate_record(
-            run, args.experiment, 0 if args.no_envelope else args.envelope_iterations
-        )
     except ValueError as exc:
         raise CliError(str(exc)) from None
     out = output_dir(args.out if args.out else str(Path(args.run_json).parent / "validation"))
+    try:
+        results, trials, problem = validate_record(run, args.experiment, args.envelope_iterations)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
     table = write_validation_table(out, results)
     record = {exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()}
     (out / "validation.json").write_text(json.dumps(clean(record), indent=1, sort_keys=True) + "\n")
@@ -221,11 +226,10 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--envelope-iterations",
-        type=positive(int, "--envelope-iterations"),
-        default=6,
-        help="bisection steps of the push-recovery envelopes (default 6)",
+        type=positive(int, "--envelope-iterations", allow_zero=True, upper=MAX_ENVELOPE_ITERATIONS),
+        default=DEFAULT_ENVELOPE_ITERATIONS,
+        help=f"bisection steps of the push envelopes (0: none; default {DEFAULT_ENVELOPE_ITERATIONS})",
     )
-    p.add_argument("--no-envelope", action="store_true", help="skip the push-recovery envelopes")
     p.add_argument("--no-animations", action="store_true")
-    p.add_argument("--dpi", type=positive(int, "--dpi"), default=110)
+    p.add_argument("--dpi", type=dpi_type(), default=110)
     p.set_defaults(run=cmd_validate)
