@@ -172,7 +172,9 @@ def envelope_table(
     problem: PostureProblem, weights: dict[str, ArrayLike], iterations: int = 7, simulators: Any = SIMULATORS
 ) -> dict[str, dict[str, float]]:
     """``{name: {"force_model", "force_mujoco", "impulse_model", "impulse_mujoco"}}`` for
-    the named controllers (all four bisections in one batch per step)."""
+    the named controllers (all four bisections in one batch per step), with each kind's
+    search bound ``*_high`` and ``*_resolution``: 0 means less than the resolution, the
+    bound means at least the bound."""
     names = list(weights)
     W = np.array([np.asarray(weights[k], dtype=np.float64) for k in names])
     unique, index = np.unique(W, axis=0, return_inverse=True)  # PSSA's cases often pick alike
@@ -182,4 +184,6 @@ def envelope_table(
     for (kind, sim, _), column in zip(cases, values, strict=True):
         for k, v in zip(names, column[index.ravel()], strict=True):
             out[k][f"{kind}_{sim}"] = float(v)
+            out[k][f"{kind}_high"] = float(_default_high(problem, kind))
+            out[k][f"{kind}_resolution"] = float(_default_high(problem, kind)) / 2**iterations
     return out

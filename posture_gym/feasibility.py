@@ -99,9 +99,9 @@ class Feasibility:
     @classmethod
     def parse(cls, value: Feasibility | dict[str, Any] | bool | None) -> Feasibility | None:
         """``None``/``False``: no constraints; ``True``: the defaults; a dict of fields."""
-        if value is None or value is False:
+        if value is None or (isinstance(value, (bool, np.bool_)) and not value):
             return None
-        if value is True:
+        if isinstance(value, (bool, np.bool_)):
             return cls()
         if isinstance(value, Feasibility):
             return value
@@ -148,7 +148,7 @@ def _lindley_peak(excess: Array) -> Array:
 
 
 def contact_impulses(
-    model: PlanarChain, x: Array, u: Array, dt: float, margin: float = 0.0, friction: float = 0.6
+    model: PlanarChain, x: Array, u: Array, dt: float, margin: float = 0.0, friction: float | None = None
 ) -> tuple[Array, Array]:
     """The foot's tipping and sliding impulses of trajectories ``x`` (P, T+1, 2n), ``u`` (P, T, n).
 
@@ -160,6 +160,7 @@ def contact_impulses(
     of a large torque, which barely moves a foot, weighs as little as it does in physics.
     """
     n = model.n
+    friction = Feasibility.friction if friction is None else friction
     weight = model.total_mass * model.gravity
     with np.errstate(all="ignore"):
         reaction = model.ground_reaction(x[..., :-1, :n], x[..., :-1, n:], u)

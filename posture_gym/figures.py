@@ -159,13 +159,20 @@ def cop_margins(
     margins: Mapping[str, NDArray[np.float64]], dt: float, dpi: int = 110, scale: float = 1.0
 ) -> Figure:
     """The centre of pressure's distance to the nearer foot edge over time, per controller
-    (the MuJoCo twin; 0 at an edge, gaps where the foot is in the air)."""
+    (the MuJoCo twin; 0 at an edge; gaps where the foot carries no load or has tipped)."""
+    import matplotlib
+
     fig = new_figure(7 * scale, 3 * scale, dpi)
     ax = fig.add_subplot(1, 1, 1)
+    palette = matplotlib.colormaps["tab10"]
+    top = 0.0
     for k, (label, m) in enumerate(margins.items()):
         t = np.arange(len(m)) * dt
-        ax.plot(t, m, lw=1, color=COLORS[k % len(COLORS)], label=label)
+        ax.plot(t, m, lw=1, color=palette(k % 10), label=label)
+        if np.isfinite(m).any():
+            top = max(top, float(np.nanmax(m)))
     ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_ylim(-0.05, 1.15 * top + 0.01)  # the margin lies in [0, half the foot] while it means something
     ax.set_xlabel("time after the push (s)", fontsize=8)
     ax.set_ylabel("CoP margin to the foot edge (m)", fontsize=8)
     ax.set_xlim(0, min(3.0, max(len(m) for m in margins.values()) * dt))

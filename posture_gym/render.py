@@ -212,7 +212,7 @@ def snapshot_strip(
             ax.plot(pts[i : i + 2, 0], pts[i : i + 2, 1], color=link_color(i), lw=1.2 if thin else 2.2)
         masses = model.mass_positions(q) + shift
         ax.scatter(masses[:, 0], masses[:, 1], s=0.6 * model.masses, color="k", zorder=3)
-        ax.text(k * spacing, -0.12 * reach, f"{t:.1f}", ha="center", fontsize=7)
+        ax.text(k * spacing + ankle[0], -0.12 * reach, f"{t:.1f}", ha="center", fontsize=7)
     ax.axhline(0.0, color="0.6", lw=0.8)
     ax.set_aspect("equal")
     ax.axis("off")

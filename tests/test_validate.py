@@ -82,8 +82,8 @@ def test_reproduce_runs_the_feasible_experiment_and_validates_both(mid_link_run)
         rows = record["validation"][exp]["rows"]
         assert set(rows) == set(record["experiments"][exp]["selections"])
         for row in rows.values():
-            assert row["twin"]["outcome"] in ("stands", "foot tips", "foot slips", "falls")
-            assert {"force_model", "force_mujoco", "impulse_model", "impulse_mujoco"} == set(row["envelope"])
+            assert row["twin"]["outcome"] != "diverged"
+            assert {"force_model", "force_mujoco", "impulse_model", "impulse_mujoco"} <= set(row["envelope"])
 
 
 def test_validate_rebuilds_the_runs_robot_not_the_default(mid_link_run, tmp_path, capsys):

@@ -120,10 +120,14 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
     robot, dt = run.robot, run.dt
     experiment = {"model": robot, "dt": dt, "substeps": run.substeps, "tolerance_deg": run.tolerance_deg}
     rows, paper_traj = [], {}
-    twin = args.simulator in ("mujoco", "both")
+    twin = args.simulator == "both"  # the main columns in the model, MuJoCo's beside them
+    main_experiment = dict(experiment)
+    if args.simulator == "mujoco":  # the main columns measured in the twin
+        main_experiment = {k: v for k, v in experiment.items() if k != "substeps"}
+        main_experiment["simulator"] = "mujoco"
     for name, controller in controllers.items():
-        paper, traj, ret = score(controller, [PAPER_PUSH], **experiment)
-        held, _, held_ret = score(controller, HELD_OUT_PUSHES, **experiment)
+        paper, traj, ret = score(controller, [PAPER_PUSH], **main_experiment)
+        held, _, held_ret = score(controller, HELD_OUT_PUSHES, **main_experiment)
         paper_traj[name] = traj
         standing = ~held.fell
         mujoco: dict[str, Any] = {}
@@ -147,8 +151,9 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
                 "held_out_mean_return": float(held_ret.mean()),
             }
         )
+    where = {"model": "the chain model", "mujoco": "the MuJoCo twin (a real foot)", "both": "the chain model"}
     lines = [
-        "# Controllers on the paper's push and on held-out pushes",
+        f"# Controllers on the paper's push and on held-out pushes, in {where[args.simulator]}",
         "",
         "Same objectives for every controller (`posture_gym.scoring.score`). Held-out pushes: 10, 15, 25, "
         "30 N for 0.3 and 0.7 s, and 4 and 8 N s impulses; medians over the pushes survived.",
@@ -228,6 +233,7 @@ def add_parser(sub: Any) -> None:
         "--simulator",
         choices=("model", "mujoco", "both"),
         default="both",
-        help="score in the chain model, in the MuJoCo twin (a tipped foot is a fall), or both",
+        help="score in the chain model, in the MuJoCo twin (a tipped or slid foot is a fall), or "
+        "both (the model's columns and the twin's falls beside them; default)",
     )
     c.set_defaults(run=cmd_compare_controllers)

@@ -6,8 +6,8 @@ and solver) and replayed closed loop in the MuJoCo twin on the run's push, under
 readings of the push (the joints unactuated during it, as the objectives are measured,
 and the controller acting during it). Written to ``--out``: ``validation.md`` (model
 and twin measures side by side, with the push-recovery envelopes), ``validation.json``,
-``fig4_twin_snapshots.png`` (snapshots every 0.2 s in the twin), ``twin_cop_margin.png``
-and a GIF per pick.
+``fig4_twin_snapshots.png`` (snapshots every 0.2 s in the twin, the view following the
+foot), ``twin_cop_margin.png`` and a GIF per pick.
 """
 
 from __future__ import annotations
@@ -25,11 +25,12 @@ from posture_gym.cli.report import clean
 from posture_gym.envelope import capture_impulse, envelope_table
 from posture_gym.feasibility import Feasibility, contact_impulses
 from posture_gym.figures import cop_margins, snapshot_strips
+from posture_gym.mujoco_twin import TwinSettings
 from posture_gym.policy import Plan
 from posture_gym.problem import PostureProblem
 from posture_gym.render import StickFigure, save_gif
 from posture_gym.runs import RunRecord
-from posture_gym.validation import TwinTrial, replay_in_twin
+from posture_gym.validation import SLIP_M, TIP_DEG, TwinTrial, replay_in_twin
 
 DEFAULT_ENVELOPE_ITERATIONS = 5
 """Bisection steps of the envelopes in validate and reproduce alike (200 N / 2^5 = 6 N)."""
@@ -90,7 +91,29 @@ def validate_experiment(
             "twin_controller_in_push": during.row(k),
             "envelope": envelopes.get(name, {}),
         }
-    return {"rows": rows, "trial": trial, "traj": traj, "capture_impulse": capture_impulse(problem)}
+    return {
+        "rows": rows,
+        "trial": trial,
+        "traj": traj,
+        "capture_impulse": capture_impulse(problem),
+        "push": dict(problem.push),
+        "loop": problem.loop,
+    }
+
+
+def _envelope(e: dict[str, float], kind: str) -> str:
+    """``model / twin`` of one kind: ``< resolution`` for 0, ``>= bound`` at the bound."""
+    if not e:
+        return "-"
+
+    def one(v: float) -> str:
+        if v <= 0:
+            return f"< {e[f'{kind}_resolution']:.0f}"
+        if v >= e[f"{kind}_high"]:
+            return f">= {v:.0f}"
+        return f"{v:.0f}"
+
+    return f"{one(e[f'{kind}_model'])} / {one(e[f'{kind}_mujoco'])}"
 
 
 def _fmt(v: Any, digits: int = 2) -> str:
@@ -101,14 +124,24 @@ def _fmt(v: Any, digits: int = 2) -> str:
 
 def write_validation_table(out: Path, results: dict[str, dict[str, Any]], title: str = "") -> Path:
     """``validation.md``: per experiment and pick, the model's and the twin's measures."""
+    first = next(iter(results.values()))
+    push, twin = first["push"], TwinSettings()
+    what = (
+        f"{push['magnitude']:g} N for {push['duration']:g} s"
+        if push["kind"] == "force"
+        else (f"an impulse of {push['magnitude']:g} N s" if push["kind"] == "impulse" else "no push")
+    )
+    duration = push["duration"] if push["kind"] == "force" else 0.5
     lines = [
         f"# Selected controllers on a real foot (MuJoCo twin){title}",
         "",
-        "Model: the chain with a pinned ankle (how the objectives are measured). Twin: the same robot",
-        "on a box foot resting on a floor (friction 0.8), closed loop. Outcome: stands / foot tips",
-        "(pitch > 10 deg) / foot slips (> 2 cm) / falls, first event; `in push`: the controller acting",
-        "during the push instead of the joints being unactuated. Envelope: the largest 0.5 s push (N)",
-        "and instantaneous impulse (N s) survived, model / twin.",
+        "Model: the chain with a pinned ankle (how the objectives are measured). Twin: the same robot on",
+        f"a box foot ({twin.foot_mass:g} kg) resting on a floor (friction {twin.friction:g}), "
+        f"{first['loop']} loop, push {what}. Outcome: stands / foot tips (pitch > {TIP_DEG:g} deg) / "
+        f"foot slips (> {100 * SLIP_M:g} cm) / falls / diverged, the first event; `in push`: the "
+        "controller acting during the push instead of the joints being unactuated. Envelope: the "
+        "largest push of "
+        f"{duration:g} s (N) and instantaneous impulse (N s) survived, model / twin.",
         "",
         "| experiment | controller | f1 | f2 | f3 | peak ankle (N m) | ZMP margin (m) | tip impulse (m s) "
         "| joint excursion (deg) | MuJoCo | MuJoCo, in push | max foot tilt (deg) | twin f3 (s) "
@@ -120,14 +153,14 @@ def write_validation_table(out: Path, results: dict[str, dict[str, Any]], title:
         capture = result["capture_impulse"]
         for name, row in result["rows"].items():
             m, t, d, e = row["model"], row["twin"], row["twin_controller_in_push"], row["envelope"]
-            force = f"{_fmt(e.get('force_model'), 0)} / {_fmt(e.get('force_mujoco'), 0)}" if e else "-"
-            impulse = f"{_fmt(e.get('impulse_model'), 0)} / {_fmt(e.get('impulse_mujoco'), 0)}" if e else "-"
+            force, impulse = _envelope(e, "force"), _envelope(e, "impulse")
+            tilt = "> 90" if t["max_tilt_deg"] > 90 else _fmt(t["max_tilt_deg"], 1)
             lines.append(
                 f"| {exp} | {name} | {_fmt(m['f1'])} | {_fmt(m['f2'])} | {_fmt(m['f3'])} "
                 f"| {_fmt(m['peak_ankle_torque'], 0)} | {_fmt(m['zmp_margin'])} "
                 f"| {_fmt(m['tip_impulse'], 4)} "
                 f"| {_fmt(m['range_excursion_deg'], 1)} | {t['outcome']} | {d['outcome']} "
-                f"| {_fmt(t['max_tilt_deg'], 1)} | {_fmt(t['f3'])} | {force} | {impulse} |"
+                f"| {tilt} | {_fmt(t['f3'])} | {force} | {impulse} |"
             )
     if capture is not None:
         lines += [
@@ -145,8 +178,8 @@ def write_validation_figures(
 ) -> list[Path]:
     """Fig. 4 (twin snapshots), the CoP margins and a GIF per controller."""
     model = problem.model
-    states = {label: trial_x for label, trial_x in ((k, v[0]) for k, v in _rows(trials).items())}
-    feet = {label: v[1] for label, v in _rows(trials).items()}
+    states = {label: v[0] for label, v in _rows(trials).items()}
+    feet = {label: _follow(v[1]) for label, v in _rows(trials).items()}
     fig = snapshot_strips(model, states, problem.dt, every=0.2, until=2.0, dpi=dpi, feet=feet)
     written = [out / "fig4_twin_snapshots.png"]
     fig.savefig(written[0])
@@ -160,11 +193,19 @@ def write_validation_figures(
         for label, (x, foot, _) in _rows(trials).items():
             name = label.lower().replace(" ", "_").replace("(", "").replace(")", "").replace(":", "")
             frames = [
-                renderer.rgb(x[i, : model.n], i * problem.dt, 0.0, None, foot=foot[i])
+                renderer.rgb(x[i, : model.n], i * problem.dt, 0.0, None, foot=_follow(foot)[i])
                 for i in range(0, min(len(x), round(2.0 / problem.dt) + 1), stride)
             ]
             written.append(save_gif(frames, out / f"twin_{name}.gif", fps=1.0 / (stride * problem.dt)))
     return written
+
+
+def _follow(foot: np.ndarray) -> np.ndarray:
+    """Foot poses with the camera following the foot along x (a slid foot stays in view);
+    its height and pitch are kept."""
+    out = np.array(foot, dtype=np.float64)
+    out[..., 0] = 0.0
+    return out
 
 
 def _rows(trials: dict[str, TwinTrial]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
