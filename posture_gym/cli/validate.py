@@ -178,8 +178,11 @@ def write_validation_figures(
 ) -> list[Path]:
     """Fig. 4 (twin snapshots), the CoP margins and a GIF per controller."""
     model = problem.model
-    states = {label: v[0] for label, v in _rows(trials).items()}
-    feet = {label: _follow(v[1]) for label, v in _rows(trials).items()}
+    rows = _rows(trials)
+    # a failed robot's row ends 0.4 s after its event (a flung foot goes anywhere after)
+    ends = {label: _end(v[3], problem.dt, len(v[0])) for label, v in rows.items()}
+    states = {label: v[0][: ends[label]] for label, v in rows.items()}
+    feet = {label: _follow(v[1])[: ends[label]] for label, v in rows.items()}
     fig = snapshot_strips(model, states, problem.dt, every=0.2, until=2.0, dpi=dpi, feet=feet)
     written = [out / "fig4_twin_snapshots.png"]
     fig.savefig(written[0])
@@ -190,7 +193,8 @@ def write_validation_figures(
         size = max(64, 3 * dpi)
         renderer = StickFigure(model, size, size)
         stride = 4
-        for label, (x, foot, _) in _rows(trials).items():
+        for label, (x, foot, _, _) in _rows(trials).items():
+            label = label.split(" (foot")[0].split(" (falls")[0].split(" (diverged")[0]
             name = label.lower().replace(" ", "_").replace("(", "").replace(")", "").replace(":", "")
             frames = [
                 renderer.rgb(x[i, : model.n], i * problem.dt, 0.0, None, foot=_follow(foot)[i])
@@ -198,6 +202,12 @@ def write_validation_figures(
             ]
             written.append(save_gif(frames, out / f"twin_{name}.gif", fps=1.0 / (stride * problem.dt)))
     return written
+
+
+def _end(event_time: float, dt: float, length: int) -> int:
+    if not np.isfinite(event_time):
+        return length
+    return min(length, round((event_time + 0.4) / dt) + 1)
 
 
 def _follow(foot: np.ndarray) -> np.ndarray:
@@ -208,12 +218,14 @@ def _follow(foot: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rows(trials: dict[str, TwinTrial]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """``"experiment: controller"`` -> (states, foot poses, CoP margins) of every trial row."""
+def _rows(trials: dict[str, TwinTrial]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """``"experiment: controller"`` -> (states, foot poses, CoP margins, event time) of every
+    trial row."""
     out = {}
     for exp, (trial, names) in trials.items():
         for k, name in enumerate(names):
-            out[f"{exp}: {name}"] = (trial.x[k], trial.foot[k], trial.margin[k])
+            label = f"{exp}: {name}" + ("" if trial.stands[k] else f" ({trial.outcome[k]})")
+            out[label] = (trial.x[k], trial.foot[k], trial.margin[k], float(trial.event_time[k]))
     return out
 
 
