@@ -1,6 +1,8 @@
 """Time `posture-gym reproduce` on its defaults, and the same pipeline one individual at a time.
 
-(1) the whole command, as a user runs it (subprocess, wall time, figures included);
+(1) the whole command, as a user runs it (subprocess, wall time, figures included), and
+    the paper-faithful experiment alone (without the feasible experiment and the MuJoCo
+    validation);
 (2) in-process, interleaved: MQEA's 550 evaluations plus PSSA with the population
     solved in one batched ILQR call per generation, against a PostureProblem that
     solves and replays each individual alone. Prints the ratio.
@@ -50,16 +52,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
-    walls = []
+    variants = {
+        "`posture-gym reproduce` (defaults, all outputs, wall)": [],
+        "the paper-faithful experiment only (`--no-feasible --no-validate`, wall)": [
+            "--no-feasible",
+            "--no-validate",
+        ],
+    }
+    walls: dict[str, list[float]] = {name: [] for name in variants}
     for _ in range(args.rounds):
-        with tempfile.TemporaryDirectory() as out:
-            start = time.perf_counter()
-            subprocess.run(
-                [sys.executable, "-m", "posture_gym.cli", "reproduce", "--out", out, "--quiet"],
-                check=True,
-                stdout=subprocess.DEVNULL,
-            )
-            walls.append(time.perf_counter() - start)
+        for name, flags in variants.items():
+            with tempfile.TemporaryDirectory() as out:
+                start = time.perf_counter()
+                subprocess.run(
+                    [sys.executable, "-m", "posture_gym.cli", "reproduce", "--out", out, "--quiet", *flags],
+                    check=True,
+                    stdout=subprocess.DEVNULL,
+                )
+                walls[name].append(time.perf_counter() - start)
     batched, single = [], []
     pipeline(PostureProblem)  # first calls (kernel cache loads) outside the timing
     for r in range(args.rounds):  # alternate which goes first
@@ -69,7 +79,8 @@ def main() -> None:
     print(f"median of {args.rounds} rounds\n")
     print("| run | seconds |")
     print("|---|---|")
-    print(f"| `posture-gym reproduce` (defaults, all outputs, wall) | {statistics.median(walls):.1f} |")
+    for name, times in walls.items():
+        print(f"| {name} | {statistics.median(times):.1f} |")
     print(f"| MQEA 550 evaluations + PSSA, batched population | {b:.1f} |")
     print(f"| the same, one individual per ILQR solve | {s:.1f} |")
     print(f"\nbatched / one at a time = {b / s:.2f}")
