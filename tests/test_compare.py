@@ -87,6 +87,8 @@ def test_train_rl_then_compare_controllers(tmp_path):
                 "--dpi",
                 "30",
                 "--quiet",
+                "--envelope-iterations",
+                "0",
             ]
         )
         == 0
