@@ -105,6 +105,8 @@ def test_train_rl_then_compare_controllers(tmp_path):
                 str(cmp_dir),
                 "--dpi",
                 "30",
+                "--simulator",
+                "model",  # the twin's columns: test_validate.py
             ]
         )
         == 0
@@ -112,11 +114,7 @@ def test_train_rl_then_compare_controllers(tmp_path):
     rows = json.loads((cmp_dir / "controllers.json").read_text())
     assert [r["controller"] for r in rows][:2] == ["PPO", "ILQR Case 1 (belief)"]
     assert all(r["held_out_n"] == 10 for r in rows)
-    # in the MuJoCo twin too; the paper-faithful picks tip the foot, the feasible ones do not
-    names = {r["controller"]: r for r in rows}
-    assert names["ILQR Case 1 (belief)"]["mujoco"]["paper_fell"]
-    assert not names["ILQR feasible Case 1 (belief)"]["mujoco"]["paper_fell"]
-    assert "MuJoCo: held-out falls" in (cmp_dir / "controllers.md").read_text()
+    assert "ILQR feasible Case 1 (belief)" in {r["controller"] for r in rows}
     assert "topple the robot during the push itself" in (cmp_dir / "controllers.md").read_text()
 
 

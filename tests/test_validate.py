@@ -136,6 +136,25 @@ def test_validate_refuses_a_bad_record_in_one_line(tmp_path, capsys, content, me
     assert message in err and err.count("\n") == 1
 
 
+def test_compare_controllers_in_the_twin(default_run, tmp_path, monkeypatch):
+    """The paper-faithful picks fall in full physics on the paper's push, the feasible ones
+    stand; ``both`` puts the twin's falls beside the model's columns."""
+    import posture_gym.cli.rl as cli_rl
+
+    monkeypatch.setattr(cli_rl, "HELD_OUT_PUSHES", ({"impulse": 4.0},))  # one held-out push: fast
+    argv = ["compare-controllers", "--models", "--ilqr-run", str(default_run / "run.json"), "--dpi", "30"]
+    assert main([*argv, "--out", str(tmp_path / "both"), "--simulator", "both"]) == 0
+    rows = {r["controller"]: r for r in json.loads((tmp_path / "both" / "controllers.json").read_text())}
+    assert rows["ILQR Case 1 (belief)"]["mujoco"]["paper_fell"]
+    assert not rows["ILQR Case 1 (belief)"]["paper"]["fell"]  # the pinned model hides it
+    assert not rows["ILQR feasible Case 1 (belief)"]["mujoco"]["paper_fell"]
+    assert "MuJoCo: held-out falls" in (tmp_path / "both" / "controllers.md").read_text()
+    assert main([*argv, "--out", str(tmp_path / "twin"), "--simulator", "mujoco"]) == 0
+    twin = {r["controller"]: r for r in json.loads((tmp_path / "twin" / "controllers.json").read_text())}
+    assert twin["ILQR Case 1 (belief)"]["paper"]["fell"] and not twin["ILQR Case 1 (belief)"]["mujoco"]
+    assert "in the MuJoCo twin" in (tmp_path / "twin" / "controllers.md").read_text()
+
+
 @pytest.mark.parametrize(
     ("weights", "message"),
     [
