@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from posture_gym.objectives import evaluate
 from posture_gym.policy import Plan
 from posture_gym.problem import PostureProblem
+from posture_gym.push import PAPER_PUSH
 from posture_gym.replay import replay
 from posture_gym.task import BalanceTask
 from posture_gym.validation import replay_in_twin
@@ -38,9 +39,18 @@ def capture_impulse(problem: PostureProblem) -> float:
     return float(model.total_mass * model.foot_toe * math.sqrt(model.gravity / z))
 
 
+def force_duration(problem: PostureProblem) -> float:
+    """The duration of the force envelope's pushes: the problem's, if it is a force push of
+    some duration, else the paper's 0.5 s."""
+    push = problem.push
+    if push.get("kind") == "force" and float(push.get("duration", 0.0)) > 0:
+        return float(push["duration"])
+    return float(PAPER_PUSH["duration"])
+
+
 def _post_push(problem: PostureProblem, kind: str, mags: NDArray[np.float64]) -> tuple[Any, Any, float]:
     """Post-push states of pushes ``mags`` of ``kind`` from upright, and whether each fell."""
-    duration = float(problem.push.get("duration", 0.5)) if kind == "force" else 0.0
+    duration = force_duration(problem) if kind == "force" else 0.0
     model = problem.model
     task = BalanceTask.build(model, {}, None, problem.dt, problem.substeps, True, None, 25.0, False)
     x0, fell = task.after_push(np.tile(model.upright_state, (len(mags), 1)), kind, mags, duration)

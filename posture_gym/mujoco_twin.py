@@ -172,6 +172,10 @@ class Contact:
     points: NDArray[np.int64]
 
 
+_RESTING: dict[tuple[str, TwinSettings], Array] = {}
+"""Resting foot poses by robot and twin settings."""
+
+
 class MuJoCoTwin:
     """``copies`` robots of ``chain`` on real feet, simulated in MuJoCo (batched).
 
@@ -179,13 +183,17 @@ class MuJoCoTwin:
         chain: the robot (any :class:`PlanarChain`).
         settings: foot, floor and time step (:class:`TwinSettings`).
         copies: how many independent robots the model holds.
+        settle: start the feet resting in the floor as the robot settles them (else at
+            height 0, touching it with no force yet).
 
     State access is batched over the robots: :meth:`set_chain_state` and
     :meth:`chain_state` use the chain's convention (``(P, 2n)``, ``q1`` absolute);
     :meth:`foot_pose` is ``(P, 3)`` ``[x, z, pitch]`` (pitch > 0: toe up).
     """
 
-    def __init__(self, chain: PlanarChain, settings: TwinSettings | None = None, copies: int = 1) -> None:
+    def __init__(
+        self, chain: PlanarChain, settings: TwinSettings | None = None, copies: int = 1, settle: bool = True
+    ) -> None:
         self.chain = chain
         self.settings = TwinSettings() if settings is None else settings
         self.copies = int(copies)
@@ -213,7 +221,13 @@ class MuJoCoTwin:
             self._root_qpos, self._root_qvel = self.model.jnt_qposadr[rid], self.model.jnt_dofadr[rid]
         self._offset = np.r_[math.pi / 2, np.zeros(n - 1)]
         self.push_force = np.zeros(P)  # horizontal push at the shoulder (N) while it is set
+        # the resting foot pose, shared by twins of the same robot (a settle costs ~20 ms)
+        self._rest = None if settle else np.zeros(2)
+        if settle:
+            self._rest = _RESTING.get((repr(chain), self.settings))
         self.reset()
+        if settle:
+            _RESTING[(repr(chain), self.settings)] = self._rest
 
     @property
     def timestep(self) -> float:
@@ -227,10 +241,28 @@ class MuJoCoTwin:
     # ---------------------------------------------------------------- state
     def reset(self, x: ArrayLike | None = None) -> None:
         """Every robot at chain state ``x`` ((2n,) or (P, 2n); default upright at rest), the
-        foot flat on the floor at the origin, no push and no torque."""
+        foot at the origin resting in the floor as the upright robot settles it (a fraction
+        of a millimetre: the contact is soft), so the floor carries the weight from the
+        first instant; no push and no torque."""
         mujoco.mj_resetData(self.model, self.data)
         self.push_force[:] = 0.0
+        if self._root_qpos is not None:
+            self.data.qpos[self._root_qpos[:, 1:]] = self._resting_foot()
         self.set_chain_state(self.chain.upright_state if x is None else x)
+
+    def _resting_foot(self) -> Array:
+        """``[z, pitch]`` of the foot under the upright robot at rest (settled once per twin,
+        in a model of one robot: 0.5 s of MuJoCo with the joints held upright)."""
+        if self._rest is None:
+            one = MuJoCoTwin(self.chain, self.settings, copies=1, settle=False)
+            one.reset()
+            x0 = self.chain.upright_state
+            for _ in range(round(0.5 / one.timestep)):
+                x = one.chain_state()
+                tau = 1000.0 * (x0[: self.chain.n] - x[:, : self.chain.n]) - 600.0 * x[:, self.chain.n :]
+                one.step(tau, one.timestep)
+            self._rest = one.foot_pose()[0, 1:].copy()
+        return self._rest
 
     def set_chain_state(self, x: ArrayLike) -> None:
         """Set every robot's joints from chain states (the foot keeps its pose)."""

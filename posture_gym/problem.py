@@ -83,6 +83,10 @@ def weight_bounds(
 LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
 SIMULATORS = ("model", "mujoco")
+MAX_HORIZON = 100_000
+MIN_DT = 1e-4
+"""Sanity limits: a horizon of 100,000 steps is 1,000 s at the paper's 10 ms, and a step
+below 0.1 ms would make the push alone millions of integration steps."""
 
 
 _SETTING_TYPES = {
@@ -112,6 +116,8 @@ def _check_setting_types(settings: Mapping[str, Any]) -> None:
     for key, kind in _SETTING_TYPES.items():
         if key in settings and not checks[kind](settings[key]):
             raise ValueError(f"setting {key!r} must be a {kind}, got {settings[key]!r}")
+    if settings.get("simulator", "model") not in SIMULATORS:
+        raise ValueError(f"setting 'simulator' must be one of {SIMULATORS}, got {settings['simulator']!r}")
 
 
 class PostureProblem(Problem):
@@ -174,6 +180,14 @@ class PostureProblem(Problem):
         if simulator not in SIMULATORS:
             raise ValueError(f"simulator must be one of {SIMULATORS}, got {simulator!r}")
         self.model = build_model(model, model_kwargs or {})
+        if isinstance(horizon, (int, np.integer)) and not isinstance(horizon, bool) and horizon > MAX_HORIZON:
+            raise ValueError(f"horizon must be at most {MAX_HORIZON} steps, got {horizon}")
+        if (
+            isinstance(dt, (int, float, np.integer, np.floating))
+            and not isinstance(dt, bool)
+            and 0 < dt < MIN_DT
+        ):
+            raise ValueError(f"dt must be at least {MIN_DT:g} s, got {dt:g}")
         self.feasibility = Feasibility.parse(
             dict(feasibility) if isinstance(feasibility, Mapping) else feasibility
         )

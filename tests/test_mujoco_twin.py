@@ -131,12 +131,15 @@ def test_an_ilqr_policy_runs_in_the_mujoco_env_unchanged_and_a_high_gain_one_tip
 
 def test_a_robot_at_rest_and_a_push_of_nothing_are_fine():
     chain = FourLinkModel()
-    twin = MuJoCoTwin(chain)  # the foot just touching the floor: MuJoCo excludes that contact
-    contact = twin.contact()
+    twin = MuJoCoTwin(chain)  # the foot starts resting in the floor: it carries the weight at once
+    assert twin.contact().fz[0] == pytest.approx(twin.total_mass * chain.gravity, rel=1e-6)
+    touching = MuJoCoTwin(chain, settle=False)  # just touching: MuJoCo excludes that contact
+    contact = touching.contact()
     assert contact.fz[0] == 0.0 and np.isnan(contact.cop[0])
     for push in (None, {"force": 0.0, "duration": 0.5}):
         env = gym.make("FourLinkImpulseMuJoCo-v0", push=push)
-        obs, _ = env.reset(seed=0)
+        obs, info = env.reset(seed=0)
+        assert info["contact_force"][1] == pytest.approx(twin.total_mass * chain.gravity, rel=1e-6)
         _, _, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
         assert not terminated and info["contact_force"][1] > 0.5 * twin.total_mass * chain.gravity
     # joints past their stops: the limit forces are not ground reaction

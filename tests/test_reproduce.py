@@ -119,6 +119,16 @@ def test_a_bad_checkpoint_is_refused_in_one_line_and_left_in_place(tmp_path, cap
     assert (tmp_path / "checkpoint.pkl").read_bytes() == content
 
 
+def test_resume_with_fewer_generations_than_the_checkpoint_holds_is_refused(run, tmp_path, capsys):
+    import shutil
+
+    shutil.copy(run / "checkpoint.pkl", tmp_path / "checkpoint.pkl")
+    argv = ["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations", "--resume"]
+    assert main([*argv, "--generations", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "holds 60 evaluations, more than --generations 1 allows (40)" in err and err.count("\n") == 1
+
+
 def test_resume_without_a_checkpoint_is_refused_before_anything_starts(tmp_path, capsys):
     out = tmp_path / "never"
     assert main(["reproduce", "--out", str(out), "--resume"]) == 2  # readings on: must not start them

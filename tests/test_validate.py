@@ -125,6 +125,7 @@ def test_a_policy_rebuilt_from_a_run_has_its_robot_cost_terms_and_solver(mid_lin
         ('{"settings": {"push": {}}, "selections": {"a": {"weights": [1]}}}', "do not record the robot"),
         ('{"settings": {"model": {"class": "Humanoid3D"}}, "selections": {"a": {"weights": [1]}}}',
          "cannot rebuild the robot"),
+        ('{"settings": {"push": {}}, "selections": {"a": {}}, "experiments": []}', "'experiments' must map"),
     ],
 )  # fmt: skip
 def test_validate_refuses_a_bad_record_in_one_line(tmp_path, capsys, content, message):
@@ -173,6 +174,29 @@ def test_validate_names_the_controller_whose_weights_are_bad(default_run, tmp_pa
     assert main(["validate", str(path), "--out", str(tmp_path / "v"), "--envelope-iterations", "0"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Case 2 (belief)" in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("setting", "value", "message"),
+    [
+        ("simulator", "webots", "setting 'simulator' must be one of"),
+        ("horizon", 1_000_000, "horizon must be at most"),
+        ("dt", 1e-9, "dt must be at least"),
+        ("dt", 0.0015, "whole multiple of MuJoCo's time step"),
+        ("feasibility", [1, 2], "setting 'feasibility' must be"),
+    ],
+)
+def test_validate_refuses_settings_it_cannot_run_before_working(
+    default_run, tmp_path, capsys, setting, value, message
+):
+    record = json.loads((default_run / "run.json").read_text())
+    record["settings"][setting] = value
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps(record))
+    argv = ["validate", str(path), "--out", str(tmp_path / "v"), "--envelope-iterations", "0"]
+    assert main([*argv, "--experiment", "paper"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
 
 
 def test_the_envelope_is_the_largest_push_survived():

@@ -95,6 +95,12 @@ def optimise(
                 f"--resume: no checkpoint at {checkpoint.path}; run without --resume to start afresh"
             )
         algorithm = checkpoint.load(ignore=("generations",), kind=Algorithm)
+        if algorithm.evaluator.n_eval > budget:
+            raise CliError(
+                f"--resume: {checkpoint.path} holds {algorithm.evaluator.n_eval} evaluations, more than "
+                f"--generations {args.generations} allows ({budget}); resume with at least as many "
+                "generations, or start afresh in another --out"
+            )
         algorithm.termination = get_termination("n_eval", budget)
         # a fresh criterion starts at 0 % progress: read the restored run's, or a finished
         # run would evaluate one more generation

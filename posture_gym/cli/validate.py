@@ -30,7 +30,7 @@ from posture_gym.policy import Plan
 from posture_gym.problem import PostureProblem
 from posture_gym.render import StickFigure, save_gif
 from posture_gym.runs import RunRecord
-from posture_gym.validation import SLIP_M, TIP_DEG, TwinTrial, replay_in_twin
+from posture_gym.validation import SLIP_M, TIP_DEG, TwinTrial, check_control_step, replay_in_twin
 
 DEFAULT_ENVELOPE_ITERATIONS = 5
 """Bisection steps of the envelopes in validate and reproduce alike (200 N / 2^5 = 6 N)."""
@@ -54,6 +54,7 @@ def validate_experiment(
     Returns ``rows`` (name -> measures), the twin's ``trial`` (push unactuated) and the
     model's ``traj``.
     """
+    check_control_step(problem.dt, TwinSettings().timestep)  # before any work
     names = list(weights)
     W = np.array([weights[k] for k in names])
     model = problem.model
@@ -131,7 +132,7 @@ def write_validation_table(out: Path, results: dict[str, dict[str, Any]], title:
         if push["kind"] == "force"
         else (f"an impulse of {push['magnitude']:g} N s" if push["kind"] == "impulse" else "no push")
     )
-    duration = push["duration"] if push["kind"] == "force" else 0.5
+    duration = push["duration"] if push["kind"] == "force" and push["duration"] > 0 else 0.5
     lines = [
         f"# Selected controllers on a real foot (MuJoCo twin){title}",
         "",
