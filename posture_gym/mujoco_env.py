@@ -63,8 +63,8 @@ class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]
 
     ``time``, ``torque``, ``com``; ``foot`` (``[x, z, pitch]``), ``contact_force``
     (``[fx, fz]``, N, the floor on the foot), ``cop`` (world x of the centre of
-    pressure; NaN while the foot carries no load), ``cop_margin`` (m to the nearer foot edge), ``tipped``, ``slipped``,
-    ``fell_during_push``.
+    pressure; NaN while the foot carries no load), ``cop_margin`` (m to the nearer foot
+    edge), ``tipped``, ``slipped``, ``fell_during_push``.
 
     ## Arguments
 
