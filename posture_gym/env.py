@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from posture_gym.model import PlanarChain
 from posture_gym.push import PAPER_PUSH, PushSpec
-from posture_gym.render import StickFigure
+from posture_gym.render import RendersStickFigure, StickFigure
 from posture_gym.task import BalanceTask, RewardWeights
 
 _OPTION_KEYS = ("push", "initial_state")
@@ -36,7 +36,7 @@ def initial_state(options: Mapping[str, Any], model: PlanarChain) -> NDArray[np.
     return x0
 
 
-class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class FourLinkImpulseEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     """
     ## Description
 
@@ -263,32 +263,8 @@ class FourLinkImpulseEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
             "fell_during_push": bool(self._fell_during_push[0]),
         }
 
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render_mode; pass render_mode='rgb_array' or "
-                "'human' to gym.make('FourLinkImpulse-v0', ...)"
-            )
-            return None
-        if self._x is None:
-            raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = StickFigure(
-                self.model,
-                *self.render_size,
-                human=self.render_mode == "human",
-                fps=self.metadata["render_fps"],
-            )
-        q = self._x[0, : self.model.n]
-        if self.render_mode == "human":
-            self._renderer.show(q, self._time, self._push_force, self._zmp)
-            return None
-        return self._renderer.rgb(q, self._time, self._push_force, self._zmp)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _pose(self) -> tuple[NDArray, float, float, float | None, None]:
+        return self._x[0, : self.model.n], self._time, self._push_force, self._zmp, None
 
     # ------------------------------------------------------------- helpers
     @property

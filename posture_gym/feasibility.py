@@ -114,9 +114,12 @@ class Feasibility:
         raise ValueError(f"feasibility must be a Feasibility, a dict, True or None, got {value!r}")
 
 
-def contact_constraints(model: PlanarChain, feasibility: Feasibility, x: Array, u: Array) -> Array:
+def contact_constraints(
+    model: PlanarChain, feasibility: Feasibility, x: Array, u: Array, clip_lift: bool = False
+) -> Array:
     """The toe, heel and friction constraints ``(..., 3)`` at states ``x`` under torques ``u``
-    (one compiled pass per point, :mod:`posture_gym.kernels.contact`)."""
+    (one compiled pass per point, :mod:`posture_gym.kernels.contact`); ``clip_lift`` floors
+    ``R_y`` at 0 (a foot pulled off the ground holds nothing), as the impulses measure it."""
     n = model.n
     x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
     lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
@@ -128,7 +131,7 @@ def contact_constraints(model: PlanarChain, feasibility: Feasibility, x: Array, 
     with np.errstate(all="ignore"):
         kernel(
             model.data, X, U, model.foot_toe - m, model.foot_heel - m, feasibility.friction,
-            1.0 / (model.total_mass * model.gravity), out,
+            1.0 / (model.total_mass * model.gravity), bool(clip_lift), out,
         )  # fmt: skip
     return out.reshape(*lead, 3)
 
@@ -159,22 +162,11 @@ def contact_impulses(
     off by slack of the same size (a reflected walk); its peak is the measure, so one step
     of a large torque, which barely moves a foot, weighs as little as it does in physics.
     """
-    n = model.n
-    friction = Feasibility.friction if friction is None else friction
-    weight = model.total_mass * model.gravity
-    with np.errstate(all="ignore"):
-        reaction = model.ground_reaction(x[..., :-1, :n], x[..., :-1, n:], u)
-        rx, ry = reaction[..., 0], np.maximum(reaction[..., 1], 0.0)
-        excesses = (
-            u[..., 0] - (model.foot_toe - margin) * ry,
-            -u[..., 0] - (model.foot_heel - margin) * ry,
-            np.abs(rx) - friction * ry,
-        )
-    tip, slide = (
-        np.maximum(*(_lindley_peak(np.where(np.isfinite(e), e, 1e6) / weight * dt) for e in excesses[:2])),
-        _lindley_peak(np.where(np.isfinite(excesses[2]), excesses[2], 1e6) / weight * dt),
-    )
-    return tip, slide
+    f = Feasibility(zmp_margin=margin, friction=Feasibility.friction if friction is None else friction)
+    g = contact_constraints(model, f, x[..., :-1, :], u, clip_lift=True)  # excess over m g
+    g = np.where(np.isfinite(g), g, 1e6 / (model.total_mass * model.gravity)) * dt
+    tip = np.maximum(_lindley_peak(g[..., 0]), _lindley_peak(g[..., 1]))
+    return tip, _lindley_peak(g[..., 2])
 
 
 def constraint_values(model: PlanarChain, feasibility: Feasibility, x: Array, u: Array, dt: float) -> Array:

@@ -13,12 +13,12 @@ from posture_gym.env import check_options, initial_state
 from posture_gym.model import PlanarChain
 from posture_gym.mujoco_twin import MuJoCoTwin, TwinSettings
 from posture_gym.push import PAPER_PUSH, PushSpec
-from posture_gym.render import StickFigure
+from posture_gym.render import RendersStickFigure, StickFigure
 from posture_gym.task import BalanceTask, RewardWeights, standing
-from posture_gym.validation import IMPULSE_PULSE_S, SLIP_M, TIP_DEG, check_control_step, cop_margin
+from posture_gym.validation import SLIP_M, TIP_DEG, check_control_step, cop_margin, push_in_twin
 
 
-class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class FourLinkImpulseMuJoCoEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
     """
     ## Description
 
@@ -131,20 +131,13 @@ class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]
         return upright and not tipped and not slipped, tipped, slipped
 
     def _push(self, spec: PushSpec, magnitude: float, duration: float) -> bool:
-        """The push under zero torque; True if the robot fell during it."""
-        if spec.kind == "none" or magnitude == 0.0:
-            return False
-        pulse = spec.kind == "impulse"
-        self.twin.push_force[:] = magnitude / IMPULSE_PULSE_S if pulse else magnitude
-        remaining = IMPULSE_PULSE_S if pulse else duration
-        fell = False
-        while remaining > 0.5 * self.twin.timestep and not fell:
-            step = min(self.dt, remaining)
-            self.twin.step(np.zeros(self.model.n), step)
-            remaining -= step
-            fell = not self._standing(self.twin.chain_state()[0])[0]
-        self.twin.push_force[:] = 0.0
-        return fell
+        """The push under zero torque, stopped at a fall; True if the robot fell during it."""
+        kind = "none" if magnitude == 0.0 else spec.kind
+        _, fell = push_in_twin(
+            self.twin, kind, magnitude, duration, self.dt,
+            fallen=lambda: np.array([not self._standing(self.twin.chain_state()[0])[0]]),
+        )  # fmt: skip
+        return bool(fell[0])
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -201,30 +194,8 @@ class FourLinkImpulseMuJoCoEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]
             "fell_during_push": self._fell_during_push,
         }
 
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._x is None:
-            raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = StickFigure(
-                self.model,
-                *self.render_size,
-                human=self.render_mode == "human",
-                fps=self.metadata["render_fps"],
-            )
-        q, time = self._x[: self.model.n], self._steps * self.dt
-        foot = self.twin.foot_pose()[0]
-        if self.render_mode == "human":
-            self._renderer.show(q, time, 0.0, 0.0, foot=foot)
-            return None
-        return self._renderer.rgb(q, time, 0.0, 0.0, foot=foot)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+    def _pose(self) -> tuple[NDArray, float, float, float | None, NDArray]:
+        return self._x[: self.model.n], self._steps * self.dt, 0.0, 0.0, self.twin.foot_pose()[0]
 
     @property
     def state(self) -> NDArray[np.float64] | None:

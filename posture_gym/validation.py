@@ -24,6 +24,7 @@ Foot travel is measured from where the foot stood before the push.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -130,25 +131,41 @@ def cop_margin(chain: PlanarChain, cop: Array, foot: Array) -> Array:
     return np.minimum(local + chain.foot_heel, chain.foot_toe - local)
 
 
-def _push_phase(twin: MuJoCoTwin, push: PushSpec, magnitudes: Array, dt: float, plan: Plan | None) -> int:
-    """The push (per-robot ``magnitudes``) under zero torque, or with ``plan``'s control law
-    acting from its step 0; returns the number of control steps it took."""
-    if push.kind == "none":
-        return 0
+def push_in_twin(
+    twin: MuJoCoTwin,
+    kind: str,
+    magnitudes: ArrayLike,
+    duration: float,
+    dt: float,
+    plan: Plan | None = None,
+    fallen: Callable[[], NDArray[np.bool_]] | None = None,
+) -> tuple[int, NDArray[np.bool_]]:
+    """The push at the shoulder, in control steps of ``dt`` (the last one shorter if
+    ``duration`` is not a whole number of them): a force of per-robot ``magnitudes`` (N) for
+    ``duration``, or an impulse (N s) as a force pulse of :data:`IMPULSE_PULSE_S`. The joints
+    are unactuated, or ``plan``'s control law acts from its step 0. With ``fallen`` (which
+    robots have fallen, after each step) the push stops once all have.
+
+    Returns the control steps taken and which robots fell during the push.
+    """
     P, n = twin.copies, twin.chain.n
-    pulse = push.kind == "impulse"
-    duration = IMPULSE_PULSE_S if pulse else float(push.duration)
-    twin.push_force[:] = magnitudes / IMPULSE_PULSE_S if pulse else magnitudes
-    steps = round(duration / dt)
-    rest = duration - steps * dt
-    for k in range(steps):
-        tau = np.zeros((P, n)) if plan is None else plan.torque(k, twin.chain_state())
-        twin.step(tau, dt)
-    if rest > 0.5 * twin.timestep:
+    fell = np.zeros(P, dtype=bool)
+    if kind == "none":
+        return 0, fell
+    pulse = kind == "impulse"
+    mags = np.broadcast_to(np.asarray(magnitudes, dtype=np.float64), (P,))
+    twin.push_force[:] = mags / IMPULSE_PULSE_S if pulse else mags
+    remaining = IMPULSE_PULSE_S if pulse else float(duration)
+    steps = 0
+    while remaining > 0.5 * twin.timestep and not fell.all():
         tau = np.zeros((P, n)) if plan is None else plan.torque(steps, twin.chain_state())
-        twin.step(tau, rest)
+        twin.step(tau, min(dt, remaining))
+        remaining -= min(dt, remaining)
+        steps += 1
+        if fallen is not None:
+            fell |= fallen()
     twin.push_force[:] = 0.0
-    return steps if plan is None else steps + (rest > 0.5 * twin.timestep)
+    return steps, fell
 
 
 def replay_in_twin(
@@ -190,8 +207,10 @@ def replay_in_twin(
         raise ValueError("push magnitudes must be finite")
     twin = MuJoCoTwin(chain, settings, copies=P)
     check_control_step(dt, twin.timestep)
-    offset = _push_phase(twin, spec, mags, dt, plan if act_during_push else None)
-    offset = offset if act_during_push else 0
+    steps_taken, _ = push_in_twin(
+        twin, spec.kind, mags, float(spec.duration), dt, plan if act_during_push else None
+    )
+    offset = steps_taken if act_during_push else 0
     T = int(steps)
     x = np.empty((P, T + 1, 2 * n))
     u = np.empty((P, T, n))

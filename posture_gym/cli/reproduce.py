@@ -33,12 +33,11 @@ from pymoo.termination import get_termination
 from posture_gym.cli.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.cli.analysis import selections_of
 from posture_gym.cli.checkpoint import Checkpoint
-from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
+from posture_gym.cli.common import CliError, output_dir, positive
 from posture_gym.cli.paper import PAPER_TABLE_III, READINGS
 from posture_gym.cli.report import clean, versions, write_figures, write_readings, write_tables
 from posture_gym.cli.validate import (
-    DEFAULT_ENVELOPE_ITERATIONS,
-    MAX_ENVELOPE_ITERATIONS,
+    add_output_arguments,
     validate_experiment,
     write_validation_figures,
     write_validation_table,
@@ -413,13 +412,6 @@ def add_parser(sub: Any) -> None:
         action="store_false",
         help="skip replaying the picks in the MuJoCo twin",
     )
-    p.add_argument(
-        "--envelope-iterations",
-        type=positive(int, "--envelope-iterations", allow_zero=True, upper=MAX_ENVELOPE_ITERATIONS),
-        default=DEFAULT_ENVELOPE_ITERATIONS,
-        help=f"bisection steps of the push envelopes (0: none; default {DEFAULT_ENVELOPE_ITERATIONS})",
-    )
-    p.add_argument("--no-animations", action="store_true")
-    p.add_argument("--dpi", type=dpi_type(), default=110)
+    add_output_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=cmd_reproduce)

@@ -268,6 +268,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_output_arguments(p: argparse.ArgumentParser) -> None:
+    """``--envelope-iterations``, ``--no-animations`` and ``--dpi``, as validate and reproduce share them."""
+    p.add_argument(
+        "--envelope-iterations",
+        type=positive(int, "--envelope-iterations", allow_zero=True, upper=MAX_ENVELOPE_ITERATIONS),
+        default=DEFAULT_ENVELOPE_ITERATIONS,
+        help=f"bisection steps of the push envelopes (0: none; default {DEFAULT_ENVELOPE_ITERATIONS})",
+    )
+    p.add_argument("--no-animations", action="store_true")
+    p.add_argument("--dpi", type=dpi_type(), default=110)
+
+
 def add_parser(sub: Any) -> None:
     p = sub.add_parser("validate", help="replay a run's selected controllers in the MuJoCo twin (real foot)")
     p.add_argument("run_json", help="a run record (run.json of posture-gym reproduce)")
@@ -278,12 +290,5 @@ def add_parser(sub: Any) -> None:
         default=None,
         help="an experiment of the record (paper, one_iteration, feasible); repeatable; default all",
     )
-    p.add_argument(
-        "--envelope-iterations",
-        type=positive(int, "--envelope-iterations", allow_zero=True, upper=MAX_ENVELOPE_ITERATIONS),
-        default=DEFAULT_ENVELOPE_ITERATIONS,
-        help=f"bisection steps of the push envelopes (0: none; default {DEFAULT_ENVELOPE_ITERATIONS})",
-    )
-    p.add_argument("--no-animations", action="store_true")
-    p.add_argument("--dpi", type=dpi_type(), default=110)
+    add_output_arguments(p)
     p.set_defaults(run=cmd_validate)

@@ -29,7 +29,7 @@ from posture_gym.kernels.integrators import PARALLEL_CHUNKS
 
 
 @njit(**JIT)
-def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, lo, hi):
+def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, lo, hi):
     n = U.shape[1]
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
@@ -37,6 +37,8 @@ def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, lo, hi)
     for i in range(lo, hi):
         ry = accelerations_one(ch, X[i, :n], X[i, n:], U[i], 0.0, 0.0, ddq, v, mats)
         rx = horizontal_reaction(ch, v, 0.0)
+        if clip_lift and ry < 0.0:  # a foot pulled off the ground holds nothing (NaN stays NaN)
+            ry = 0.0
         tau1 = U[i, 0]
         out[i, 0] = (tau1 - toe_arm * ry) * inv_weight
         out[i, 1] = (-tau1 - heel_arm * ry) * inv_weight
@@ -44,17 +46,16 @@ def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, lo, hi)
 
 
 @njit(**JIT)
-def constraints_serial(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out):
-    """The three constraint values (K, 3) of K points."""
-    _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, 0, X.shape[0])
+def constraints_serial(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out):
+    """The three constraint values (K, 3) of K points (``clip_lift``: ``R_y`` floored at 0)."""
+    _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, 0, X.shape[0])
 
 
 @njit(parallel=True, **JIT)
-def constraints_parallel(ch, X, U, toe_arm, heel_arm, mu, inv_weight, out):
+def constraints_parallel(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out):
     """:func:`constraints_serial` in chunks over threads."""
     K = X.shape[0]
     chunks = min(K, PARALLEL_CHUNKS)
     for c in prange(chunks):
-        _constraints_range(
-            ch, X, U, toe_arm, heel_arm, mu, inv_weight, out, c * K // chunks, (c + 1) * K // chunks
-        )
+        lo, hi = c * K // chunks, (c + 1) * K // chunks
+        _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, lo, hi)
