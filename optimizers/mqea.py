@@ -30,6 +30,7 @@ from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from pymoo.util.display.multi import MultiObjectiveOutput
 from pymoo.util.optimum import filter_optimum
 
+from optimizers.isolation import isolation_weights, personal_bests
 from optimizers.qbits import (
     decode,
     h_epsilon,
@@ -69,16 +70,6 @@ def crowded_keys(pop: Population) -> NDArray[np.float64]:
     return keys
 
 
-def _dominates(a: Population, b: Population) -> NDArray[np.bool_]:
-    """Row-wise constraint domination of ``a`` over ``b`` (pymoo's rule: the smaller
-    violation wins; between feasible ones, Pareto dominance)."""
-    fa, fb = a.get("F"), b.get("F")
-    ca, cb = a.get("CV").reshape(-1), b.get("CV").reshape(-1)
-    pareto = np.all(fa <= fb, axis=1) & np.any(fa < fb, axis=1)
-    both_feasible = (ca <= 0) & (cb <= 0)
-    return np.where(both_feasible, pareto, ca < cb)
-
-
 def beats(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.bool_]:
     """``a`` strictly better than ``b`` lexicographically; keys broadcast over ``(..., 3)``."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
@@ -107,17 +98,18 @@ class MQEA(Algorithm):
             group ``k``).
         survival: pymoo survival for the global population (default RankAndCrowding).
         variant: ``"paper"`` (the specification above, the default) or ``"isolation"``,
-            after the idea of Moriyama, Iimura & Nakayama's MQEA/I (2022; their text was
-            not available, so this is a documented variant; docs/mqea_sources.md):
-            ``pop_size`` Q-bit individuals observed once per generation, each rotated
-            toward its own personal best (:data:`optimizers.qbits.ISOLATION_TABLE`), the
-            personal best replaced by an observation that dominates it or that enters the
-            archive while not dominated by it; an H-epsilon floor of ``1 / m`` (``m``
-            Q-bits) keeps a converged individual searching around its best. Its only
-            parameter is ``dtheta``; ``n_subpops``, ``subpop_size``, ``n_observations``,
-            ``reference``, ``use_h_epsilon`` and ``epsilon`` do not apply. Experimental:
-            as measured so far it trails the paper variant and NSGA-II (the same
-            document); it is not the reproduction's default.
+            after the idea of Moriyama, Iimura & Nakayama's MQEA/I (2022: each individual
+            evolves toward its own personal best; their text was not available, so this is
+            a documented variant, docs/mqea_sources.md). Each of the ``s * n`` Q-bit
+            individuals owns a weight vector and keeps the best solution met under its own
+            Tchebycheff scalarisation (:mod:`optimizers.isolation`: its observations and
+            the global population); every observation worse than that personal best
+            rotates toward it by Han & Kim's table
+            (:data:`optimizers.qbits.ISOLATION_TABLE`); an H-epsilon floor of ``1 / m``
+            (``m`` Q-bits per individual, about one flip per observation) keeps a converged
+            individual searching around its best. Its only parameter is ``dtheta``:
+            ``reference``, ``use_h_epsilon`` and ``epsilon`` do not apply. Not the
+            reproduction's default.
         repair: a pymoo ``Repair`` applied to every observation before it is evaluated
             (e.g. :class:`optimizers.knapsack.KnapsackRepair`); on a binary problem the
             repaired bits are what the rotation compares with the reference.
@@ -162,8 +154,6 @@ class MQEA(Algorithm):
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
         self.variant = variant
-        if variant == "isolation":  # one observation of each of pop_size individuals
-            self.n_subpops, self.subpop_size, self.n_observations = self.pop_size, 1, 1
         if reference not in REFERENCE_RULES:
             raise ValueError(f"reference must be one of {REFERENCE_RULES}, got {reference!r}")
         if use_h_epsilon and not 0.0 < epsilon < 0.5:
@@ -182,8 +172,9 @@ class MQEA(Algorithm):
         self._obs_bits: NDArray[np.bool_] | None = None  # last observations, (s, n, K, m)
         self._obs_keys: NDArray[np.float64] | None = None  # their keys after survival
         self._pop_keys: NDArray[np.float64] | None = None  # keys of the global population
-        self._best: Population | None = None  # isolation: each individual's personal best
-        self._replaced: NDArray[np.bool_] | None = None  # ... replaced by its last observation
+        self._weights: NDArray[np.float64] | None = None  # isolation: one weight per individual
+        self._best: Population | None = None  # ... its personal best
+        self._not_worse: NDArray[np.bool_] | None = None  # ... observations not worse, (s, n, K)
 
     @property
     def n_offsprings(self) -> int:
@@ -225,8 +216,8 @@ class MQEA(Algorithm):
     def _initialize_advance(self, infills: Population | None = None, **kwargs: Any) -> None:
         self._survive(Population(), infills)
         if self.variant == "isolation":
-            self._best = infills.copy()
-            self._replaced = np.ones(len(infills), dtype=bool)
+            self._weights = isolation_weights(self.problem.n_obj, self.n_subpops * self.subpop_size)
+            self._update_personal_bests(infills)
 
     def _infill(self) -> Population:
         self._rotate_toward_references()
@@ -240,14 +231,9 @@ class MQEA(Algorithm):
             self._update_personal_bests(infills)
 
     def _update_personal_bests(self, obs: Population) -> None:
-        """An observation replaces its individual's best if it dominates it, or if it is in
-        the archive now and the best does not dominate it (pymoo's constraint domination)."""
-        best = self._best
-        x_wins, b_wins = _dominates(obs, best), _dominates(best, obs)
-        in_archive = (self._obs_keys.reshape(-1, 3)[:, 0] == 0) & (self._obs_keys.reshape(-1, 3)[:, 1] == 0)
-        replace = x_wins | (~b_wins & in_archive)
-        best[replace] = obs[replace]
-        self._best, self._replaced = best, replace
+        s, n, k, _ = self._obs_bits.shape
+        self._best, not_worse = personal_bests(self._weights, self._best, obs, self.pop, k)
+        self._not_worse = not_worse.reshape(s, n, k)
 
     def _set_optimum(self) -> None:
         keys = self._pop_keys
@@ -292,11 +278,12 @@ class MQEA(Algorithm):
 
     def _rotate_toward_references(self) -> None:
         if self.variant == "isolation":
-            obs = self._obs_bits.reshape(self.pop_size, -1)
+            s, n, k, m = self._obs_bits.shape
             best = np.stack([np.asarray(b, dtype=bool) for b in self._best.get("bits")])
-            theta = table_angles(obs, best, self._replaced, self.dtheta)
-            self.qbits = rotate(self.qbits, theta.reshape(self.qbits.shape[:-1]))
-            self.qbits = h_epsilon(self.qbits, min(0.25, 1.0 / self.qbits.shape[-2]))
+            theta = table_angles(self._obs_bits, best.reshape(s, n, 1, m), self._not_worse, self.dtheta)
+            for j in range(k):  # sequential, as the paper variant
+                self.qbits = rotate(self.qbits, theta[:, :, j, :])
+            self.qbits = h_epsilon(self.qbits, min(0.25, 1.0 / m))
             return
         ref_bits, ref_keys = self._references()
         worse = beats(ref_keys[:, None, None, :], self._obs_keys)  # (s, n, K)

@@ -41,7 +41,7 @@ def rotation_angles(observed: Bits, reference: Bits, dtheta: float) -> NDArray[n
 
 
 ISOLATION_TABLE = (
-    # x, b, x better than b  ->  rotation (in units of dtheta, before the quadrant sign)
+    # x, b, f(x) not worse than f(b)  ->  rotation (in units of dtheta, before the quadrant sign)
     (0, 0, False, 0),
     (0, 0, True, 0),
     (0, 1, False, +1),
@@ -51,18 +51,19 @@ ISOLATION_TABLE = (
     (1, 1, False, 0),
     (1, 1, True, 0),
 )
-"""The lookup of ``MQEA(variant="isolation")``: each individual rotates toward its own
-personal best ``b`` wherever its observation ``x`` differs from it and did not replace
-it. The same entries as Han & Kim's 2002 table as their knapsack experiments used it
-(only ``x=0, b=1`` and ``x=1, b=0`` with ``f(x) < f(b)`` rotate, by +-dtheta); the
-isolation lies in the reference, not in the table."""
+"""The lookup of ``MQEA(variant="isolation")``, Han & Kim's 2002 table as their knapsack
+experiments used it: only ``x=0, b=1`` and ``x=1, b=0`` with ``f(x)`` worse than
+``f(b)`` rotate, by ``+dtheta`` and ``-dtheta``. ``b`` is the individual's own personal
+best and ``f`` its own scalarisation (:mod:`optimizers.isolation`); the isolation lies in
+the reference, not in the table."""
 
 
 def table_angles(
     observed: Bits, reference: Bits, better: ArrayLike, dtheta: float, table: tuple = ISOLATION_TABLE
 ) -> NDArray[np.float64]:
-    """Rotation angles from a lookup table of ``(x, b, x_better, units)`` rows, for
-    observations ``(..., m)``, references ``(..., m)`` and ``better`` broadcast to ``(...)``."""
+    """Rotation angles from a lookup table of ``(x, b, x_not_worse, units)`` rows, for
+    observations ``(..., m)``, references ``(..., m)`` and ``better`` (x not worse than
+    b) broadcast to ``(...)``."""
     units = np.zeros(8)
     for x, b, up, u in table:
         units[4 * x + 2 * b + int(up)] = u

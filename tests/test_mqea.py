@@ -148,32 +148,41 @@ def test_unbounded_problem_is_rejected():
         minimize(Unbounded(), MQEA(), ("n_gen", 2), seed=1)
 
 
-def test_the_isolation_variants_lookup_table_is_the_documented_one_on_every_case():
-    """docs/mqea_sources.md / optimizers.qbits.ISOLATION_TABLE: only x=0,b=1 and x=1,b=0 with
-    the observation not better rotate, by +dtheta and -dtheta."""
+def test_the_isolation_variants_lookup_table_is_han_and_kims_on_every_case():
+    """docs/mqea_sources.md / optimizers.qbits.ISOLATION_TABLE: of the eight cases
+    (x, b, f(x) not worse than f(b)) only x=0,b=1 and x=1,b=0 with x worse rotate, by
+    +dtheta and -dtheta (the knapsack table of Han & Kim 2002)."""
     from optimizers.qbits import ISOLATION_TABLE, table_angles
 
     documented = {(0, 1, False): +1, (1, 0, False): -1}
     assert len(ISOLATION_TABLE) == 8 and len({row[:3] for row in ISOLATION_TABLE}) == 8
     for x in (0, 1):
         for b in (0, 1):
-            for better in (False, True):
-                angle = table_angles(np.array([[x]]), np.array([[b]]), np.array([better]), 0.3)
-                assert angle[0, 0] == pytest.approx(0.3 * documented.get((x, b, better), 0))
+            for not_worse in (False, True):
+                angle = table_angles(np.array([[x]]), np.array([[b]]), np.array([not_worse]), 0.3)
+                assert angle[0, 0] == pytest.approx(0.3 * documented.get((x, b, not_worse), 0))
 
 
-def test_the_isolation_variant_evaluates_pop_size_per_generation_and_keeps_personal_bests():
-    from pymoo.util.dominator import Dominator
+def test_the_isolation_variant_evaluates_s_n_k_per_generation_and_its_bests_never_worsen():
+    """Each individual's personal best, scored under its own weight with the normalisation
+    of the generation that replaced it, is never worse than the one it replaced."""
+    from optimizers.isolation import personal_bests, tchebycheff
 
-    algorithm = MQEA(pop_size=20, variant="isolation")
+    algorithm = MQEA(variant="isolation", n_subpops=3, subpop_size=2, n_observations=4)
     problem = get_problem("zdt1", n_var=6)
-    algorithm.setup(problem, termination=("n_gen", 6), seed=3)
-    previous = None
+    algorithm.setup(problem, termination=("n_gen", 8), seed=3)
     while algorithm.has_next():
+        before = algorithm._best
         algorithm.next()
-        assert algorithm.evaluator.n_eval == 20 * (algorithm.n_gen - 1)  # pymoo counts ahead
-        best = algorithm._best.get("F")
-        if previous is not None:  # a personal best is never replaced by one it dominates
-            for old, new in zip(previous, best, strict=True):
-                assert Dominator.get_relation(old, new) != 1
-        previous = best.copy()
+        assert algorithm.evaluator.n_eval == 24 * (algorithm.n_gen - 1)  # pymoo counts ahead
+        assert len(algorithm._best) == 6 and algorithm._not_worse.shape == (3, 2, 4)
+        if before is None:
+            continue
+        F = algorithm.pop.get("F")
+        ideal, span = F.min(axis=0), np.ptp(F, axis=0)
+        w, rows = algorithm._weights, np.arange(6)
+        old = tchebycheff(before, w, ideal, span)[rows, rows]
+        new = tchebycheff(algorithm._best, w, ideal, span)[rows, rows]
+        assert np.all(new <= old + 1e-12)
+    with pytest.raises(ValueError, match="expected 6 x 4 observations"):
+        personal_bests(algorithm._weights, None, algorithm.pop[:5], algorithm.pop, 4)
