@@ -35,15 +35,18 @@ def _simplex_directions(n_obj: int, n_individuals: int) -> NDArray[np.float64]:
 def isolation_weights(n_obj: int, n_individuals: int) -> NDArray[np.float64]:
     """One weight vector per individual, spread over the simplex, ``(n_individuals, n_obj)``.
 
-    Two objectives: evenly spaced, both extremes included; more: pymoo's Riesz-energy
-    directions (seeded, so deterministic). Zero weights are raised to ``1e-6`` so every
+    One individual: equal weights; two objectives: evenly spaced, both extremes included;
+    more objectives than individuals: the first unit directions; otherwise pymoo's
+    Riesz-energy directions (seeded, so deterministic). Zero weights are raised to ``1e-6`` so every
     objective counts a little (no weakly dominated personal bests).
     """
-    if n_obj == 1:
-        w = np.ones((n_individuals, 1))
+    if n_obj == 1 or n_individuals == 1:
+        w = np.full((n_individuals, n_obj), 1.0 / n_obj)
     elif n_obj == 2:
         t = np.linspace(0.0, 1.0, n_individuals)
         w = np.stack([t, 1.0 - t], axis=1)
+    elif n_individuals < n_obj:
+        w = np.eye(n_obj)[:n_individuals]
     else:
         w = _simplex_directions(n_obj, n_individuals).copy()
     return np.maximum(w, 1e-6)

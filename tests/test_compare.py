@@ -16,6 +16,7 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
         str(tmp_path),
         "--algorithms",
         "mqea",
+        "mqea-isolation",
         "random",
         "--budgets",
         "20",
@@ -30,7 +31,7 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
     ]
     assert main(argv) == 0
     table = (tmp_path / "optimizers.md").read_text()
-    assert "| 20 | mqea |" in table and "| 40 | random |" in table
+    assert "| 20 | mqea |" in table and "| 40 | random |" in table and "| 40 | mqea-isolation |" in table
     record = json.loads((tmp_path / "optimizers.json").read_text())
     assert set(record["table"]) == {"20", "40"}
     hv = record["table"]["40"]["mqea"]["hv"]
@@ -40,7 +41,7 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
             assert im.size[0] > 300 and np.asarray(im.convert("L")).min() < 128
     # an interrupted comparison resumes from the runs it kept, and gets the same table
     kept = sorted((tmp_path / "runs").glob("*.pkl"))
-    assert len(kept) == 4
+    assert len(kept) == 6
     kept[0].unlink()
     assert main([*argv, "--resume"]) == 0
     assert (tmp_path / "optimizers.md").read_text() == table

@@ -28,6 +28,12 @@ def test_many_objective_weights_lie_on_the_simplex_and_differ(n_obj):
     assert np.array_equal(w, isolation_weights(n_obj, 10))  # seeded
 
 
+@pytest.mark.parametrize(("n_obj", "n"), [(3, 1), (3, 2), (4, 3)])
+def test_fewer_individuals_than_objectives_still_get_weights(n_obj, n):
+    w = isolation_weights(n_obj, n)
+    assert w.shape == (n, n_obj) and np.all(w > 0) and len(np.unique(w, axis=0)) == n
+
+
 def test_tchebycheff_by_hand_and_infeasible_last():
     pop = _pop([[1.0, 3.0], [2.0, 1.0]], cv=[0.0, 0.5])
     g = tchebycheff(pop, np.array([[0.5, 0.5]]), ideal=np.array([1.0, 1.0]), span=np.array([1.0, 2.0]))

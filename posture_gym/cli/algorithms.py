@@ -10,18 +10,19 @@ from pymoo.core.algorithm import Algorithm
 from optimizers import MQEA, RandomSearch
 from posture_gym.cli.common import CliError
 
-ALGORITHMS = ("mqea", "nsga2", "nsga3", "moead", "random")
+ALGORITHMS = ("mqea", "mqea-isolation", "nsga2", "nsga3", "moead", "random")
 
 
 def make_algorithm(name: str, pop_size: int) -> Algorithm:
     """The named optimiser with ``pop_size`` solutions per generation."""
-    if name == "mqea":
+    if name in ("mqea", "mqea-isolation"):
         if pop_size % 10:
             raise CliError(
                 "MQEA makes 5 x 2 x K solutions per generation: "
                 f"--pop-size must be a multiple of 10, got {pop_size}"
             )
-        return MQEA(pop_size=pop_size, n_observations=pop_size // 10)
+        variant = "isolation" if name == "mqea-isolation" else "paper"
+        return MQEA(pop_size=pop_size, n_observations=pop_size // 10, variant=variant)
     if name == "random":
         return RandomSearch(pop_size=pop_size)
     if name == "nsga2":
