@@ -129,14 +129,22 @@ def indicators(problem_name: str, fronts: list[np.ndarray]) -> tuple[Callable, C
 
 
 def main() -> None:
+    from posture_gym.cli.common import positive
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=11)
+    parser.add_argument("--seeds", type=positive(int, "--seeds"), default=11)
     parser.add_argument("--problems", nargs="+", default=[*REAL, *KNAPSACKS, POSTURE])
     parser.add_argument("--algorithms", nargs="+", default=list(ALGORITHM_NAMES), choices=ALGORITHM_NAMES)
-    parser.add_argument("--real-budgets", type=int, nargs="+", default=[550, 10000])
-    parser.add_argument("--knapsack-budgets", type=int, nargs="+", default=[5000, 25000])
-    parser.add_argument("--posture-budgets", type=int, nargs="+", default=[550, 2500])
-    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument(
+        "--real-budgets", type=positive(int, "--real-budgets"), nargs="+", default=[550, 10000]
+    )
+    parser.add_argument(
+        "--knapsack-budgets", type=positive(int, "--knapsack-budgets"), nargs="+", default=[5000, 25000]
+    )
+    parser.add_argument(
+        "--posture-budgets", type=positive(int, "--posture-budgets"), nargs="+", default=[550, 2500]
+    )
+    parser.add_argument("--workers", type=positive(int, "--workers"), default=None)
     args = parser.parse_args()
     unknown = set(args.problems) - {*REAL, *KNAPSACKS, POSTURE}
     if unknown:

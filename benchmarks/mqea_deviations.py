@@ -1,6 +1,6 @@
 """Each place where ALGORITHMS.md's MQEA reads its sources, measured one at a time.
 
-    python benchmarks/mqea_deviations.py [--seeds 11] [--workers 2]
+    python benchmarks/mqea_deviations.py [--seeds 11] [--problems KP-2x500 ...] [--workers 2]
 
 The paper variant (the specification, ``MQEA()``) against one change each, on a panel
 of problems at equal evaluations (docs/mqea_sources.md says what each source says):
@@ -101,24 +101,28 @@ def one_run(problem_name: str, change: str, budget: int, seed: int) -> np.ndarra
 
 
 def main() -> None:
+    from posture_gym.cli.common import positive
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=11)
-    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--seeds", type=positive(int, "--seeds"), default=11)
+    parser.add_argument("--problems", nargs="+", default=[p for p, _ in PANEL], choices=[p for p, _ in PANEL])
+    parser.add_argument("--workers", type=positive(int, "--workers"), default=None)
     args = parser.parse_args()
+    panel = [(p, b) for p, b in PANEL if p in args.problems]
     from moo_quality import indicators
     from scipy.stats import ranksums
 
     from posture_gym.cluster import dask_client, run_tasks
 
     names = (*CHANGES, "NSGA-II")
-    tasks = {(p, c, b, s): (one_run, p, c, b, s) for p, b in PANEL for c in names for s in range(args.seeds)}
+    tasks = {(p, c, b, s): (one_run, p, c, b, s) for p, b in panel for c in names for s in range(args.seeds)}
     with dask_client(workers=args.workers) as client:
         fronts = dict(run_tasks(client, {"|".join(map(str, k)): v for k, v in tasks.items()}, "runs"))
     print(f"{args.seeds} seeds; median hypervolume over the specification's; p: Wilcoxon rank-sum against it")
     print()
     print("| problem | evals | " + " | ".join(names[1:]) + " |")
     print("|---|---|" + "---|" * (len(names) - 1))
-    for p, b in PANEL:
+    for p, b in panel:
         per = {c: [fronts[f"{p}|{c}|{b}|{s}"] for s in range(args.seeds)] for c in names}
         hv, _, _ = indicators(p, [f for fs in per.values() for f in fs])
         hvs = {c: [hv(F) for F in fs] for c, fs in per.items()}
