@@ -146,9 +146,12 @@ def main() -> None:
     )
     parser.add_argument("--workers", type=positive(int, "--workers"), default=None)
     args = parser.parse_args()
-    unknown = set(args.problems) - {*REAL, *KNAPSACKS, POSTURE}
+    known = [*REAL, *KNAPSACKS, POSTURE]
+    unknown = set(args.problems) - set(known)
     if unknown:
-        parser.error(f"unknown problems {sorted(unknown)}")
+        parser.error(f"unknown problems {sorted(unknown)}; choose from {', '.join(known)}")
+    if "NSGA-II" not in args.algorithms:
+        parser.error("--algorithms must include NSGA-II, the reference of every ratio and p-value")
     from scipy.stats import ranksums
 
     from posture_gym.cluster import dask_client, run_tasks
@@ -168,6 +171,7 @@ def main() -> None:
     with dask_client(workers=args.workers) as client:
         results = dict(run_tasks(client, tasks, "runs"))
     others = [a for a in args.algorithms if a.startswith("MQEA")]
+    spent = {key: r["evaluations"] for key, r in results.items()}
     print(f"{args.seeds} seeds; median [IQR]; p: Wilcoxon rank-sum of the hypervolume against NSGA-II")
     print()
     head = "| problem | evals | indicators | " + " | ".join(f"{a} HV" for a in args.algorithms)
@@ -186,6 +190,9 @@ def main() -> None:
                 a: [results[f"{p}|{a}|{b}|{s}"]["F"] for s in range(args.seeds)] for a in args.algorithms
             }
             hv, igd, stated = indicators(p, [f for fs in fronts.values() for f in fs])
+            used = sorted({spent[f"{p}|{a}|{b}|{s}"] for a in args.algorithms for s in range(args.seeds)})
+            spent_text = str(used[0]) if len(used) == 1 else f"{used[0]}-{used[-1]}"
+            evals = str(b) if used == [b] else f"{b} (spent {spent_text})"
             hvs = {a: [hv(F) for F in fs] for a, fs in fronts.items()}
             med = {a: np.percentile(v, [50, 25, 75]) for a, v in hvs.items()}
             cells = [f"{m:.4f} [{lo:.4f}, {hi:.4f}]" for m, lo, hi in med.values()]
@@ -203,7 +210,7 @@ def main() -> None:
                     f"{np.median([igd(F) if len(F) else np.inf for F in fs]):.4f}" for fs in fronts.values()
                 )
             print(
-                f"| {p} | {b} | {stated} | "
+                f"| {p} | {evals} | {stated} | "
                 + " | ".join(cells)
                 + " | "
                 + " | ".join(ratios)

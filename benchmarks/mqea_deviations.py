@@ -1,4 +1,4 @@
-"""Each place where ALGORITHMS.md's MQEA reads its sources, measured one at a time.
+"""Each place where ALGORITHMS.md's MQEA reads its sources, measured on its own.
 
     python benchmarks/mqea_deviations.py [--seeds 11] [--problems KP-2x500 ...] [--workers 2]
 
@@ -12,8 +12,10 @@ of problems at equal evaluations (docs/mqea_sources.md says what each source say
   its best observation against the reference (QEA observes each individual once), instead
   of once per observation;
 * ``H-epsilon gate``: Han & Kim's 2004 gate with epsilon 0.01 after every generation;
-* ``personal bests``: every individual keeps its own best (``variant="isolation"``),
-  which is QEA's ``b_j``, here with the archive as its migration.
+* ``personal bests``: every individual keeps its own best, QEA's ``b_j``. This column is
+  the whole isolation variant (``variant="isolation"``), not one change: the personal
+  bests come with their weights, the global population as their migration and the
+  ``1/m`` H-epsilon floor (docs/mqea_sources.md).
 
 Reported: the median hypervolume of each change over the specification's (above 1 the
 change helps) and a Wilcoxon rank-sum p-value, and NSGA-II's ratio for scale. Indicators

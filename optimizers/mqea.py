@@ -47,9 +47,27 @@ _ELIMINATED = (2.0, 0.0, 0.0)  # crowded-comparison key of an observation that d
 
 
 def _positive_int(name: str, value: Any) -> int:
-    if not (isinstance(value, (int, np.integer)) and value >= 1):
+    if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     return int(value)
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _operator(name: str, value: Any) -> Any:
+    if value is not None and not callable(getattr(value, "do", None)):
+        raise ValueError(f"{name} must be a pymoo {name.capitalize()} (with a do() method), got {value!r}")
+    return value
 
 
 def crowded_keys(pop: Population) -> NDArray[np.float64]:
@@ -149,8 +167,11 @@ class MQEA(Algorithm):
         self.n_bits = _positive_int("n_bits", n_bits)
         if self.n_bits > 52:
             raise ValueError(f"n_bits must be at most 52 (float64 precision), got {n_bits}")
+        dtheta = _real("dtheta", dtheta)
         if not (math.isfinite(dtheta) and 0.0 < dtheta < math.pi / 2):
             raise ValueError(f"dtheta must lie in (0, pi/2), got {dtheta}")
+        gray, use_h_epsilon = _flag("gray", gray), _flag("use_h_epsilon", use_h_epsilon)
+        epsilon = _real("epsilon", epsilon)
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
         self.variant = variant
@@ -165,8 +186,8 @@ class MQEA(Algorithm):
             epsilon,
         )
         self.reference = reference
-        self.survival = survival if survival is not None else RankAndCrowding()
-        self.repair = repair
+        self.survival = _operator("survival", survival) or RankAndCrowding()
+        self.repair = _operator("repair", repair)
         self.binary = False
         self.qbits: NDArray[np.float64] | None = None
         self._obs_bits: NDArray[np.bool_] | None = None  # last observations, (s, n, K, m)
@@ -183,7 +204,12 @@ class MQEA(Algorithm):
 
     # -------------------------------------------------------------- pymoo hooks
     def _setup(self, problem: Any, **kwargs: Any) -> None:
-        self.binary = getattr(problem, "vtype", None) in (bool, np.bool_)
+        vtype = getattr(problem, "vtype", None)
+        if getattr(problem, "vars", None) is not None:
+            raise ValueError("MQEA handles real or binary variables, not a mixed-variable problem (vars=)")
+        if vtype is not None and vtype not in (bool, np.bool_, float, np.float64):
+            raise ValueError(f"MQEA handles real (float) or binary (bool) variables, got vtype {vtype!r}")
+        self.binary = vtype in (bool, np.bool_)
         if self.binary:
             self.qbits = init_qbits((self.n_subpops, self.subpop_size, problem.n_var))
             return
@@ -236,9 +262,16 @@ class MQEA(Algorithm):
         self._not_worse = not_worse.reshape(s, n, k)
 
     def _set_optimum(self) -> None:
+        """The archive (rank 1, feasible), one copy of each distinct solution; a single
+        objective's ties of equal X are one solution too."""
         keys = self._pop_keys
         archive = (keys[:, 0] == 0) & (keys[:, 1] == 0)
-        self.opt = self.pop[archive] if archive.any() else filter_optimum(self.pop, least_infeasible=True)
+        opt = self.pop[archive] if archive.any() else filter_optimum(self.pop, least_infeasible=True)
+        if opt is not None and len(opt) > 1:
+            X = np.asarray(opt.get("X"), dtype=float).reshape(len(opt), -1)
+            _, first = np.unique(X, axis=0, return_index=True)
+            opt = opt[np.sort(first)]
+        self.opt = opt
 
     # ---------------------------------------------------------------- the steps
     def _survive(self, parents: Population, observations: Population) -> None:

@@ -75,7 +75,10 @@ def table_angles(
 def rotate(qbits: QBits, theta: ArrayLike) -> QBits:
     """Rotation gate by ``d = sign(alpha * beta) * theta`` (``sign(0) = +1``).
 
-    The sign makes a positive ``theta`` always move probability toward 1, in any quadrant.
+    The sign makes a positive ``theta`` move probability toward 1 in any quadrant; a
+    rotation that would pass certainty (alpha or beta through 0) overshoots into the next
+    quadrant, where the next rotation's sign turns it back. Small angles (the sources use
+    0.001-0.05 pi) keep that to one step's worth.
     """
     alpha, beta = qbits[..., 0], qbits[..., 1]
     d = np.where(alpha * beta < 0, -1.0, 1.0) * np.asarray(theta)

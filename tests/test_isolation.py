@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pymoo.core.population import Population
 
-from optimizers.isolation import isolation_weights, personal_bests, tchebycheff
+from optimizers.isolation import RHO, isolation_weights, personal_bests, ranking_keys, tchebycheff
 
 
 def _pop(F, cv=None):
@@ -28,17 +28,52 @@ def test_many_objective_weights_lie_on_the_simplex_and_differ(n_obj):
     assert np.array_equal(w, isolation_weights(n_obj, 10))  # seeded
 
 
+def test_weights_refuse_zero_objectives_or_individuals():
+    with pytest.raises(ValueError, match="n_obj must be an integer >= 1"):
+        isolation_weights(0, 3)
+    with pytest.raises(ValueError, match="n_individuals must be an integer >= 1"):
+        isolation_weights(2, True)
+
+
 @pytest.mark.parametrize(("n_obj", "n"), [(3, 1), (3, 2), (4, 3)])
 def test_fewer_individuals_than_objectives_still_get_weights(n_obj, n):
     w = isolation_weights(n_obj, n)
     assert w.shape == (n, n_obj) and np.all(w > 0) and len(np.unique(w, axis=0)) == n
 
 
-def test_tchebycheff_by_hand_and_infeasible_last():
-    pop = _pop([[1.0, 3.0], [2.0, 1.0]], cv=[0.0, 0.5])
+def test_augmented_tchebycheff_by_hand():
+    pop = _pop([[1.0, 3.0], [2.0, 1.0]])
     g = tchebycheff(pop, np.array([[0.5, 0.5]]), ideal=np.array([1.0, 1.0]), span=np.array([1.0, 2.0]))
-    assert g[0, 0] == pytest.approx(max(0.5 * 0.0, 0.5 * 1.0))
-    assert g[0, 1] > 1e11  # infeasible: after every feasible value
+    assert g[0, 0] == pytest.approx(max(0.0, 0.5) + RHO * (0.0 + 0.5))
+    assert g[0, 1] == pytest.approx(max(0.5, 0.0) + RHO * 0.5)
+
+
+def test_ranking_keys_put_feasible_first_then_violations_in_order_then_nan():
+    """Tiny violations stay ordered and a feasible member with huge objectives still ranks
+    before every infeasible one; NaN objectives rank last."""
+    pop = _pop([[1e13, 0.0], [0.0, 0.0], [0.0, 0.0], [np.nan, 0.0]], cv=[0.0, 5e-5, 1e-6, 0.0])
+    g = tchebycheff(pop, np.array([[0.5, 0.5]]), ideal=np.zeros(2), span=np.ones(2))
+    keys = ranking_keys(pop, g)[0]
+    order = np.lexsort((keys[:, 2], keys[:, 1], keys[:, 0]))
+    assert order.tolist() == [0, 2, 1, 3]
+
+
+def test_a_weakly_dominated_best_is_replaced():
+    w = isolation_weights(2, 1)  # (0.5, 0.5)... one individual: equal weights
+    population = _pop([[0.0, 1.0], [1.0, 0.0]])
+    best, _ = personal_bests(w, None, _pop([[0.9, 0.9]]), _pop([[0.9, 0.9]]), 1)
+    best, _ = personal_bests(w, best, _pop([[0.1, 0.9]]), population, 1)
+    assert best[0].F.tolist() == [0.1, 0.9]
+
+
+def test_nan_objectives_neither_normalise_nor_win():
+    w = isolation_weights(2, 2)
+    population = _pop([[0.0, 4.0], [4.0, 0.0], [2.0, 2.0], [np.nan, np.nan]])
+    obs = _pop([[3.0, 1.0], [np.nan, 3.0], [1.0, 3.5], [3.5, 1.0]])
+    best, not_worse = personal_bests(w, None, obs, population, 2)
+    assert best[0].F.tolist() == [4.0, 0.0] and best[1].F.tolist() == [0.0, 4.0]
+    best2, _ = personal_bests(w, best, _pop([[np.nan, np.nan]] * 4), population, 2)
+    assert best2[0].F.tolist() == [4.0, 0.0] and best2[1].F.tolist() == [0.0, 4.0]
 
 
 def test_personal_bests_by_hand():
