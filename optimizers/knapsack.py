@@ -7,12 +7,12 @@ weights and profits as uniform integers in [10, 100] and sets every capacity to 
 knapsack's total weight (Zitzler & Thiele's distribution; their own random stream, and so
 their exact instances, are not reproduced). pymoo minimises, so ``F = -profit``.
 
-Infeasible solutions are not evaluated: :class:`KnapsackRepair` (their greedy repair)
-removes selected items, lowest maximum profit/weight ratio ``max_i p[i, j] / w[i, j]``
-first, until every knapsack fits. Pass it as an algorithm's ``repair=`` (NSGA-II, SPEA2,
-MQEA); :meth:`Knapsack._evaluate` repairs too, so that an unrepaired input still scores
-as the solution it becomes, and it reports the constraint violation ``G`` of what it was
-given (0 once repaired).
+:class:`KnapsackRepair` (their greedy repair) removes selected items, lowest maximum
+profit/weight ratio ``max_i p[i, j] / w[i, j]`` first, until every knapsack fits. Pass it
+as an algorithm's ``repair=`` (NSGA-II, SPEA2, MQEA) and no infeasible solution is ever
+evaluated. :meth:`Knapsack._evaluate` repairs too, so that an unrepaired input still
+scores as the solution it becomes; its ``G`` is the load minus the capacity of what it
+was given (``<= 0``, so a violation ``CV`` of 0, once repaired).
 
     >>> problem = Knapsack.generate(n_items=250, n_knapsacks=2, seed=1)
     >>> problem.n_var, problem.n_obj
@@ -29,8 +29,11 @@ from pymoo.core.problem import Problem
 from pymoo.core.repair import Repair
 
 
-def _integer_matrix(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    arr = np.asarray(value, dtype=np.float64)
+def _positive_matrix(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be numbers (integers or floats), got dtype {raw.dtype}")
+    arr = raw.astype(np.float64)
     if arr.ndim != 2 or arr.size == 0:
         raise ValueError(f"{name} must be a non-empty (knapsacks, items) matrix, got shape {arr.shape}")
     if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
@@ -49,13 +52,15 @@ class Knapsack(Problem):
     """
 
     def __init__(self, weights: ArrayLike, profits: ArrayLike, capacities: ArrayLike | None = None) -> None:
-        self.weights = _integer_matrix("weights", weights)
-        self.profits = _integer_matrix("profits", profits)
+        self.weights = _positive_matrix("weights", weights)
+        self.profits = _positive_matrix("profits", profits)
         if self.profits.shape != self.weights.shape:
             raise ValueError(
                 f"profits {self.profits.shape} and weights {self.weights.shape} must have one shape"
             )
         m, n = self.weights.shape
+        if capacities is not None and np.asarray(capacities).dtype.kind not in "iuf":
+            raise ValueError(f"capacities must be numbers, got {capacities!r}")
         cap = 0.5 * self.weights.sum(axis=1) if capacities is None else np.asarray(capacities, float)
         if cap.shape != (m,) or not (np.all(np.isfinite(cap)) and np.all(cap > 0)):
             raise ValueError(f"capacities must be {m} finite numbers > 0, got {capacities!r}")
@@ -71,17 +76,26 @@ class Knapsack(Problem):
         for name, v, low in (("n_items", n_items, 1), ("n_knapsacks", n_knapsacks, 1)):
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= low):
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         rng = np.random.default_rng(seed)
         weights = rng.integers(10, 101, size=(n_knapsacks, n_items))
         profits = rng.integers(10, 101, size=(n_knapsacks, n_items))
         return cls(weights, profits)
 
+    def _solutions(self, X: ArrayLike) -> NDArray[np.bool_]:
+        """Solutions ``(P, n)`` of 0/1 (or bool) values, as bools; anything else a ValueError."""
+        raw = np.asarray(X)
+        if raw.ndim != 2 or raw.shape[1] != self.n_var:
+            raise ValueError(f"solutions must have shape (P, {self.n_var}), got {raw.shape}")
+        if raw.dtype != bool and not np.all((raw == 0) | (raw == 1)):
+            raise ValueError("solutions must be 0/1 (or bool) in every item")
+        return raw.astype(bool)
+
     def repair(self, X: ArrayLike) -> NDArray[np.bool_]:
         """Zitzler & Thiele's greedy repair of solutions ``(P, n)``, all at once: selected
         items leave in :attr:`removal_order` until every knapsack fits."""
-        x = np.asarray(X).astype(bool)
-        if x.ndim != 2 or x.shape[1] != self.n_var:
-            raise ValueError(f"solutions must have shape (P, {self.n_var}), got {x.shape}")
+        x = self._solutions(X)
         excess = x @ self.weights.T - self.capacities  # (P, m): weight to shed per knapsack
         xs = x[:, self.removal_order]  # selected items, in removal order
         shed = np.cumsum(xs[None, :, :] * self.weights[:, self.removal_order][:, None, :], axis=2)
@@ -94,10 +108,10 @@ class Knapsack(Problem):
 
     def profit(self, X: ArrayLike) -> NDArray[np.float64]:
         """Each knapsack's profit ``(P, m)`` of solutions ``(P, n)`` (as given, unrepaired)."""
-        return np.asarray(X).astype(bool) @ self.profits.T
+        return self._solutions(X) @ self.profits.T
 
     def _evaluate(self, X: NDArray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
-        x = np.asarray(X).astype(bool)
+        x = self._solutions(X)
         out["G"] = x @ self.weights.T - self.capacities
         out["F"] = -self.profit(self.repair(x))
 

@@ -208,7 +208,7 @@ def test_a_bad_sweep_file_exits_2_naming_the_key(tmp_path, capsys, text, message
         (["--push", "impulse=8,impulse=9"], "each key once"),
         (["--scheduler", "tcp://h:1", "--workers", "2"], "--workers sizes a local cluster"),
         (["--push", "force=twenty"], "--push must be key=value pairs"),
-        (["--workers", "0"], "--workers must be positive"),
+        (["--workers", "0"], "--workers must be an integer >= 1"),
     ],
 )
 def test_bad_cluster_flags_exit_2_in_one_line(tmp_path, capsys, argv, message):

@@ -64,7 +64,7 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
         (["compare-controllers", "--models", "nowhere/ppo.zip"], "no model file"),
         (["compare-controllers", "--models", "--ilqr-run", "nowhere/run.json"], "no reproduction record"),
         (["train-rl", "--algorithm", "a2c"], "invalid choice"),
-        (["train-rl", "--steps", "0"], "--steps must be positive"),
+        (["train-rl", "--steps", "0"], "--steps must be an integer >= 1"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):

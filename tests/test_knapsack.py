@@ -107,3 +107,21 @@ def test_mqea_and_nsga2_run_on_the_same_knapsack():
         res = minimize(problem, algorithm, ("n_eval", 1000), seed=2)
         g = problem.normalised(res.F)
         assert np.all((0 <= g) & (g <= 1)) and len(res.F) >= 1
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [
+        (lambda: Knapsack([[True, False]], [[1, 2]]), "weights must be numbers"),
+        (lambda: Knapsack([["1", "2"]], [[1, 2]]), "weights must be numbers"),
+        (lambda: Knapsack([[1, 2]], [[1, 2]], capacities=["x"]), "capacities must be numbers"),
+        (lambda: Knapsack.generate(5, 2, seed=-1), "seed must be an integer >= 0"),
+        (lambda: Knapsack.generate(5, 2, seed=1.5), "seed must be an integer >= 0"),
+        (lambda: SMALL.repair(np.array([[0.3, 1, 0, 1]])), "must be 0/1"),
+        (lambda: SMALL.profit(np.array([[np.nan, 1, 0, 1]])), "must be 0/1"),
+        (lambda: SMALL.repair(np.ones((2, 3))), r"shape \(P, 4\)"),
+    ],
+)
+def test_bad_instances_and_solutions_are_refused(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()

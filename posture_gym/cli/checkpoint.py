@@ -46,7 +46,8 @@ def refuse_fresh_start(paths: list[Path], force: bool) -> None:
     if existing and not force:
         more = f" and {len(existing) - 3} more" if len(existing) > 3 else ""
         names = ", ".join(map(str, existing[:3])) + more
-        raise CliError(f"{names} exist from an earlier run; --resume continues it, --force starts afresh")
+        verb = "exists" if len(existing) == 1 else "exist"
+        raise CliError(f"{names} {verb} from an earlier run; --resume continues it, --force starts afresh")
     for p in existing:
         p.unlink()
 

@@ -36,8 +36,9 @@ def positive(
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
         if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+            bound = ">= 0" if allow_zero else (">= 1" if kind is int else "positive and finite")
             raise argparse.ArgumentTypeError(
-                f"{name} must be {'>= 0' if allow_zero else 'positive'} and finite, got {text}"
+                f"{name} must be {'an integer ' if kind is int else ''}{bound}, got {text}"
             )
         if upper is not None and value > upper:
             raise argparse.ArgumentTypeError(f"{name} must be at most {upper:g}, got {text}")

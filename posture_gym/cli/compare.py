@@ -5,7 +5,8 @@ smaller budget is a prefix of the same run: none of them looks at its terminatio
 Quality is measured in objectives normalised by the ideal and nadir of the union
 front (all final fronts, standing solutions only): hypervolume against the
 reference point 1.1 in every objective, and IGD+ against the union front. The table
-gives median, interquartile range and a Wilcoxon rank-sum p-value against MQEA;
+gives median, interquartile range and a Wilcoxon rank-sum p-value against the first
+algorithm named (MQEA by default);
 figures show hypervolume against evaluations and every final front in the three
 planes. Every run is one Dask task (a local cluster, or ``--scheduler``); each finished
 run is kept in ``--out/runs`` (written atomically), and ``--resume`` reuses them after an
@@ -120,7 +121,8 @@ def cmd_compare_optimizers(args: argparse.Namespace) -> int:
         f"{args.seeds} seeds each; objectives normalised by the union front's "
         f"ideal {ideal.round(4).tolist()} "
         f"and nadir {nadir.round(4).tolist()}; hypervolume against 1.1 per objective (higher is better), "
-        "IGD+ against the union front (lower is better); median [IQR]; p: Wilcoxon rank-sum against MQEA.",
+        "IGD+ against the union front (lower is better); median [IQR]; "
+        f"p: Wilcoxon rank-sum against {args.algorithms[0]} (the first algorithm named).",
         "",
         "| evaluations | algorithm | hypervolume | p | IGD+ | p |",
         "|---|---|---|---|---|---|",
@@ -128,12 +130,13 @@ def cmd_compare_optimizers(args: argparse.Namespace) -> int:
     from scipy.stats import ranksums  # here: scipy.stats takes half a second to import
 
     for budget in budgets:
-        ref = table[budget].get("mqea")
+        reference = args.algorithms[0]
+        ref = table[budget].get(reference)
         for name, cell in table[budget].items():
             row = [f"| {budget} | {name} "]
             for key in ("hv", "igd+"):
                 med, lo, hi = summarise(cell[key])
-                p = "-" if name == "mqea" or ref is None else f"{ranksums(cell[key], ref[key]).pvalue:.3f}"
+                p = "-" if name == reference or ref is None else f"{ranksums(cell[key], ref[key]).pvalue:.3f}"
                 row.append(f"| {med:.4f} [{lo:.4f}, {hi:.4f}] | {p} ")
             lines.append("".join(row) + "|")
     (out / "optimizers.md").write_text("\n".join(lines) + "\n")
