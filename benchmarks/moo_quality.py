@@ -94,7 +94,7 @@ def one_run(problem_name: str, algorithm: str, budget: int, seed: int) -> dict[s
     F = opt.get("F")
     keep = opt.get("CV").reshape(-1) <= 0
     if problem_name == POSTURE:
-        keep &= opt.get("fell").reshape(-1) < 0.5
+        keep &= opt.get("fell").reshape(-1) == 0
     return {"F": F[keep], "evaluations": int(res.algorithm.evaluator.n_eval)}
 
 

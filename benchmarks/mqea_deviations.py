@@ -98,7 +98,7 @@ def one_run(problem_name: str, change: str, budget: int, seed: int) -> np.ndarra
     opt = minimize(problem, algorithm, ("n_eval", budget), seed=seed).opt
     keep = opt.get("CV").reshape(-1) <= 0
     if problem_name == POSTURE:
-        keep &= opt.get("fell").reshape(-1) < 0.5
+        keep &= opt.get("fell").reshape(-1) == 0
     return opt.get("F")[keep]
 
 

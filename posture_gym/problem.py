@@ -44,6 +44,7 @@ from posture_gym.objectives import Objectives, evaluate
 from posture_gym.policy import LOOPS, Plan
 from posture_gym.push import PAPER_PUSH
 from posture_gym.replay import replay
+from posture_gym.scenarios import ScenarioSet
 from posture_gym.task import build_model
 from posture_gym.validation import SLIP_M, TIP_DEG, TwinTrial, replay_in_twin
 
@@ -100,7 +101,7 @@ _SETTING_TYPES = {
     "dt": "number", "running_scale": "number", "terminal_scale": "number", "tolerance_deg": "number",
     "tol": "number or null", "scheme": "string", "init": "string", "box": "string", "loop": "string",
     "simulator": "string", "push": "dict", "weight_upper": "list of numbers",
-    "feasibility": "dict, true or null",
+    "feasibility": "dict, true or null", "scenarios": "dict or null",
 }  # fmt: skip
 
 
@@ -118,6 +119,7 @@ def _check_setting_types(settings: Mapping[str, Any]) -> None:
         "dict": lambda v: isinstance(v, Mapping),
         "list of numbers": lambda v: isinstance(v, (list, tuple)) and all(number(x) for x in v),
         "dict, true or null": lambda v: v is None or v is True or v is False or isinstance(v, Mapping),
+        "dict or null": lambda v: v is None or isinstance(v, Mapping),
     }
     for key, kind in _SETTING_TYPES.items():
         if key in settings and not checks[kind](settings[key]):
@@ -165,6 +167,17 @@ class PostureProblem(Problem):
             checkpoint holds none); set ``problem.executor`` again after loading one.
         chunks: chunks per generation (default: one per Dask worker, or the executor's
             ``_max_workers``, else 2).
+        scenarios: evaluate every individual on a set of pushes and robot variations
+            instead of the one ``push`` (:class:`~posture_gym.scenarios.ScenarioSet`, a
+            named set such as ``"robust"``, a dict or a list of scenarios). The ILQR plans
+            with the nominal ``model`` from each scenario's post-push state (one batched
+            solve of every individual on every scenario); each plan is replayed on its
+            scenario's robot; each objective is aggregated over the scenarios by the
+            set's ``aggregate`` (falls count with today's penalty), each constraint by
+            its worst case. The extras become: ``fell`` the fraction of scenarios fallen,
+            ``peak_torque``, ``zmp_excursion`` and ``range_excursion_deg`` their worst,
+            ``fall_time`` the earliest fall. A set of the paper's push alone gives
+            exactly the problem without scenarios.
     """
 
     def __init__(
@@ -190,6 +203,7 @@ class PostureProblem(Problem):
         simulator: str = "model",
         executor: Any = None,
         chunks: int | None = None,
+        scenarios: Any = None,
         **kwargs: Any,
     ) -> None:
         if loop not in LOOPS:
@@ -224,6 +238,18 @@ class PostureProblem(Problem):
                 f"got {type(executor).__name__}"
             )
         self.executor, self.chunks = executor, chunks
+        self.scenarios = None if scenarios is None else ScenarioSet.parse(scenarios)
+        if self.scenarios is not None and push is not PAPER_PUSH:
+            raise ValueError("pass push or scenarios, not both (a scenario set carries its pushes)")
+        if self.scenarios is not None:
+            self.scenario_models = [sc.robot(self.model) for sc in self.scenarios.scenarios]
+            starts = [
+                FourLinkImpulseEnv(model=m, push=sc.push, dt=dt, substeps=substeps).reset(seed=0)
+                for sc, m in zip(self.scenarios.scenarios, self.scenario_models, strict=True)
+            ]
+            self.scenario_x0 = np.stack([x for x, _ in starts])
+            self.scenario_fell_during_push = np.array([bool(i["fell_during_push"]) for _, i in starts])
+            push = self.scenarios.scenarios[0].push
         env = FourLinkImpulseEnv(model=self.model, push=push, dt=dt, substeps=substeps)
         self.x0, info = env.reset(seed=0)
         self.push = info["push"]
@@ -261,6 +287,7 @@ class PostureProblem(Problem):
             "weight_upper": self.xu.tolist(),
             "feasibility": None if self.feasibility is None else self.feasibility.to_dict(),
             "simulator": simulator,
+            "scenarios": None if self.scenarios is None else self.scenarios.to_dict(),
         }
 
     @classmethod
@@ -288,6 +315,9 @@ class PostureProblem(Problem):
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
             kwargs["feasibility"] = settings["feasibility"]
+        if settings.get("scenarios") is not None:
+            kwargs["scenarios"] = settings["scenarios"]
+            kwargs.pop("push")
         kwargs.update(overrides)
         try:
             return cls(model=model, **kwargs)
@@ -329,14 +359,17 @@ class PostureProblem(Problem):
         """``G`` (P, 3) of what :meth:`simulate` returned as its trajectory (model or twin)."""
         if self.feasibility is None:
             raise ValueError("this problem has no feasibility constraints (pass feasibility=)")
+        return self._constraints_on(self.model, trajectory)
+
+    def _constraints_on(self, model: PlanarChain, trajectory: Any) -> NDArray[np.float64]:
         if isinstance(trajectory, TwinTrial):
             with np.errstate(all="ignore"):
-                joints = range_constraints(self.model, trajectory.x).max(axis=(-1, -2))
+                joints = range_constraints(model, trajectory.x).max(axis=(-1, -2))
             G = np.column_stack(
                 [trajectory.max_tilt_deg / TIP_DEG - 1.0, trajectory.max_slip_m / SLIP_M - 1.0, joints]
             )
             return np.where(np.isfinite(G), G, 1e3)
-        return constraint_values(self.model, self.feasibility, trajectory.x, trajectory.u, self.dt)
+        return constraint_values(model, self.feasibility, trajectory.x, trajectory.u, self.dt)
 
     def __getstate__(self) -> dict[str, Any]:
         """No live executor in a pickle (a checkpoint, a copy shipped to a worker)."""
@@ -347,6 +380,8 @@ class PostureProblem(Problem):
     def evaluate_batch(self, X: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         """``F``, ``G`` (with constraints), the extras and ``ilqr_diverged`` of a batch of
         weights, solved here as one batch (clipped to the bounds; nothing recorded)."""
+        if self.scenarios is not None:
+            return self._evaluate_scenarios(np.clip(X, self.xl, self.xu))
         objectives, res, trajectory = self.simulate(np.clip(X, self.xl, self.xu))
         out = {"F": objectives.F}
         if self.feasibility is not None:
@@ -354,6 +389,55 @@ class PostureProblem(Problem):
         for key in EXTRAS:
             out[key] = getattr(objectives, key).astype(np.float64)
         out["ilqr_diverged"] = res.diverged.astype(np.float64)
+        return out
+
+    def simulate_scenarios(
+        self, weights: NDArray[np.float64]
+    ) -> tuple[list[Objectives], list[NDArray[np.float64]] | None, NDArray[np.bool_]]:
+        """Every weight vector (P, 3n) on every scenario: the objectives of each scenario
+        (a list of S, each over P), their constraints ``G`` (each (P, 3), with
+        feasibility) and whether each ILQR solve diverged, (P, S)."""
+        if self.scenarios is None:
+            raise ValueError("this problem has no scenarios (pass scenarios=)")
+        W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+        P, S = len(W), len(self.scenarios)
+        x0 = np.repeat(self.scenario_x0, P, axis=0)  # scenario-major: row s * P + p
+        res = self.ilqr.solve(x0, np.tile(W, (S, 1)), max_iter=self.max_iter, tol=self.tol, init=self.init)
+        plan = Plan.from_result(res, self.ilqr.limits, self.loop)
+        objectives, constraints = [], [] if self.feasibility is not None else None
+        for s, (scenario, model) in enumerate(
+            zip(self.scenarios.scenarios, self.scenario_models, strict=True)
+        ):
+            rows = slice(s * P, (s + 1) * P)
+            part = Plan(plan.x[rows], plan.u[rows], plan.K[rows], plan.limits, plan.loop)
+            if self.simulator == "mujoco":
+                trajectory: Any = replay_in_twin(model, part, scenario.push, self.horizon, self.dt)
+                obj = trajectory.objectives(model, self.tolerance_deg)
+            else:
+                trajectory = replay(model, part, x0[rows], self.horizon, self.dt, self.substeps)
+                obj = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
+            obj.diverged |= res.diverged[rows]
+            objectives.append(obj)
+            if constraints is not None:
+                constraints.append(self._constraints_on(model, trajectory))
+        return objectives, constraints, np.asarray(res.diverged).reshape(S, P).T
+
+    def _evaluate_scenarios(self, W: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        objectives, constraints, diverged = self.simulate_scenarios(W)
+        per = lambda key: np.stack([getattr(o, key) for o in objectives], axis=1).astype(np.float64)  # noqa: E731
+        F = np.stack([o.F for o in objectives], axis=1)  # (P, S, 3)
+        out = {"F": self.scenarios.reduce(F)}
+        if constraints is not None:
+            out["G"] = np.stack(constraints, axis=1).max(axis=1)
+        out["fell"] = per("fell").mean(axis=1)
+        for key in ("peak_torque", "zmp_excursion", "range_excursion_deg"):
+            out[key] = per(key).max(axis=1)
+        fall_time = per("fall_time")
+        never = np.isnan(fall_time).all(axis=1)
+        out["fall_time"] = np.where(
+            never, np.nan, np.nanmin(np.where(never[:, None], 0.0, fall_time), axis=1)
+        )
+        out["ilqr_diverged"] = diverged.any(axis=1).astype(np.float64)
         return out
 
     def _chunk_count(self) -> int:

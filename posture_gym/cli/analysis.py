@@ -20,7 +20,7 @@ def select(front: np.ndarray, standing: np.ndarray) -> dict[str, int]:
 def selections_of(problem: PostureProblem, front_pop: Any) -> dict[str, Any]:
     """PSSA's four picks on an archive, re-simulated: their objectives, weights and trajectories."""
     front, X = front_pop.get("F"), front_pop.get("X")
-    standing = front_pop.get("fell") < 0.5
+    standing = front_pop.get("fell") == 0
     picks = select(front, standing)
     labels = list(picks)
     obj, _, traj = problem.simulate(X[[picks[label] for label in labels]])

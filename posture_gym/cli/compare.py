@@ -42,7 +42,7 @@ def run_job(name: str, seed: int, budget: int, pop_size: int) -> dict[str, Any]:
     while algorithm.has_next():
         algorithm.next()
         opt = algorithm.opt
-        history.append((int(algorithm.evaluator.n_eval), opt.get("F").copy(), opt.get("fell") < 0.5))
+        history.append((int(algorithm.evaluator.n_eval), opt.get("F").copy(), opt.get("fell") == 0))
     return {"algorithm": name, "seed": seed, "history": history}
 
 

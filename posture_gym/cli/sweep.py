@@ -188,8 +188,8 @@ def run_sweep_task(task: Mapping[str, Any]) -> dict[str, Any]:
     while algorithm.has_next():
         algorithm.next()
     opt = algorithm.opt
-    F, fell = opt.get("F"), opt.get("fell") < 0.5
-    good = fell.copy()
+    F, stood = opt.get("F"), opt.get("fell") == 0
+    good = stood.copy()
     if problem.n_ieq_constr:
         good &= np.all(opt.get("G") <= 0, axis=1)
     ref = reference_point(problem)

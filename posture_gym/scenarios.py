@@ -1,0 +1,242 @@
+"""Scenario sets: many pushes and robot variations, scored together.
+
+A :class:`Scenario` is one disturbance on one robot: a push (as
+:mod:`posture_gym.push` takes it: a sustained force or an instantaneous impulse, fixed
+values) and, for model error, factors on the robot's link masses and lengths. The
+controller does not know them: :class:`~posture_gym.problem.PostureProblem` plans with
+the nominal robot and replays the plans on each scenario's robot. A
+:class:`ScenarioSet` is a tuple of scenarios and how each objective is aggregated over
+them: ``"mean"``, ``"worst"`` (the largest, every objective being minimised) or a
+quantile in (0, 1] (``0.9``: nine scenarios in ten do at least this well).
+
+Named sets (:data:`SCENARIO_SETS`, pass the name):
+
+* ``"paper"``: the paper's push on the nominal robot (the problem without scenarios);
+* ``"held-out"``: the ten held-out pushes of ``compare-controllers``
+  (:data:`posture_gym.scoring.HELD_OUT_PUSHES`), nominal robot;
+* ``"robust"``: a training set disjoint from the held-out one: six pushes of 12-28 N
+  for 0.4-0.6 s and a 6 N s impulse, two of them with the torso 20 % heavier or every
+  link 10 % lighter.
+
+    >>> s = ScenarioSet.parse("robust")
+    >>> len(s), s.aggregate
+    (7, 'mean')
+    >>> ScenarioSet.parse({"scenarios": [{"push": {"impulse": 5.0}}], "aggregate": 0.9}).aggregate
+    0.9
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from posture_gym.model import PlanarChain
+from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.scoring import HELD_OUT_PUSHES
+
+AGGREGATES = ("mean", "worst")
+MAX_SCENARIOS = 1000
+
+
+def _scale(name: str, value: Any) -> float | tuple[float, ...]:
+    """A positive factor, or one per link."""
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"scenario {name} must be a number or one number per link, got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"scenario {name} must be a number or one number per link, got {value!r}") from None
+    if arr.ndim > 1 or arr.size == 0 or not np.all(np.isfinite(arr) & (arr > 0)):
+        raise ValueError(f"scenario {name} must be finite factors > 0, got {value!r}")
+    return float(arr) if arr.ndim == 0 else tuple(arr.tolist())
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One push on one (possibly perturbed) robot.
+
+    Args:
+        push: ``{"force": f, "duration": d}``, ``{"impulse": p}`` or ``None`` (fixed
+            numbers; ranges belong to RL training, not to a scenario).
+        mass_scale: factor on every link mass, or one per link (1.2 = 20 % heavier).
+        length_scale: factor on every link length, or one per link.
+        name: a label for reports (default: made from the push and factors).
+    """
+
+    push: Mapping[str, float] | None = field(default_factory=lambda: dict(PAPER_PUSH))
+    mass_scale: float | tuple[float, ...] = 1.0
+    length_scale: float | tuple[float, ...] = 1.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        spec = PushSpec.parse(self.push)
+        if isinstance(spec.magnitude, tuple) or isinstance(spec.duration, tuple):
+            raise ValueError(f"a scenario's push must be fixed numbers, not ranges; got {self.push!r}")
+        push = (
+            {}
+            if spec.kind == "none"
+            else (
+                {"impulse": spec.magnitude}
+                if spec.kind == "impulse"
+                else {"force": spec.magnitude, "duration": spec.duration}
+            )
+        )
+        object.__setattr__(self, "push", push or None)
+        object.__setattr__(self, "mass_scale", _scale("mass_scale", self.mass_scale))
+        object.__setattr__(self, "length_scale", _scale("length_scale", self.length_scale))
+        if not isinstance(self.name, str):
+            raise ValueError(f"scenario name must be a string, got {self.name!r}")
+        if not self.name:
+            object.__setattr__(self, "name", self.describe())
+
+    @property
+    def nominal_robot(self) -> bool:
+        """Whether the robot is the nominal one (every factor 1)."""
+        return bool(np.all(np.asarray(self.mass_scale) == 1) and np.all(np.asarray(self.length_scale) == 1))
+
+    def describe(self) -> str:
+        push = self.push or {}
+        text = (
+            f"{push['impulse']:g} N s"
+            if "impulse" in push
+            else f"{push['force']:g} N x {push['duration']:g} s"
+            if push
+            else "no push"
+        )
+        for label, value in (("mass", self.mass_scale), ("length", self.length_scale)):
+            if np.any(np.asarray(value) != 1):
+                text += f", {label} x {value if isinstance(value, float) else list(value)}"
+        return text
+
+    def robot(self, nominal: PlanarChain) -> PlanarChain:
+        """The scenario's robot: ``nominal`` with its masses and lengths scaled."""
+        if self.nominal_robot:
+            return nominal
+        for label, value in (("mass_scale", self.mass_scale), ("length_scale", self.length_scale)):
+            if not isinstance(value, float) and len(value) != nominal.n:
+                raise ValueError(f"scenario {label} has {len(value)} factors for a {nominal.n}-link robot")
+        data = nominal.to_dict()
+        data["masses"] = (np.asarray(data["masses"]) * np.asarray(self.mass_scale)).tolist()
+        data["lengths"] = (np.asarray(data["lengths"]) * np.asarray(self.length_scale)).tolist()
+        return PlanarChain.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "push": None if self.push is None else dict(self.push),
+            "mass_scale": self.mass_scale if isinstance(self.mass_scale, float) else list(self.mass_scale),
+            "length_scale": self.length_scale
+            if isinstance(self.length_scale, float)
+            else list(self.length_scale),
+            "name": self.name,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a scenario must be a dict, got {data!r}")
+        unknown = set(data) - {"push", "mass_scale", "length_scale", "name"}
+        if unknown:
+            raise ValueError(
+                f"unknown scenario key(s) {sorted(unknown)}; expected push, mass_scale, length_scale, name"
+            )
+        return cls(**{"push": dict(PAPER_PUSH), **data})
+
+
+@dataclass(frozen=True)
+class ScenarioSet:
+    """Scenarios scored together, and how each objective is aggregated over them."""
+
+    scenarios: tuple[Scenario, ...]
+    aggregate: str | float = "mean"
+
+    def __post_init__(self) -> None:
+        scenarios = tuple(self.scenarios)
+        if not scenarios or not all(isinstance(s, Scenario) for s in scenarios):
+            raise ValueError("a scenario set needs at least one Scenario")
+        if len(scenarios) > MAX_SCENARIOS:
+            raise ValueError(f"a scenario set has at most {MAX_SCENARIOS} scenarios, got {len(scenarios)}")
+        object.__setattr__(self, "scenarios", scenarios)
+        agg = self.aggregate
+        if isinstance(agg, str):
+            if agg not in AGGREGATES:
+                raise ValueError(
+                    f"aggregate must be one of {AGGREGATES} or a quantile in (0, 1], got {agg!r}"
+                )
+        elif isinstance(agg, (bool, np.bool_)) or not isinstance(agg, (int, float, np.integer, np.floating)):
+            raise ValueError(f"aggregate must be one of {AGGREGATES} or a quantile in (0, 1], got {agg!r}")
+        elif not (math.isfinite(agg) and 0 < agg <= 1):
+            raise ValueError(f"an aggregate quantile must lie in (0, 1], got {agg}")
+        else:
+            object.__setattr__(self, "aggregate", float(agg))
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def reduce(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Aggregate ``(P, S, ...)`` over the scenario axis 1: ``(P, ...)``."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.ndim < 2 or values.shape[1] != len(self):
+            raise ValueError(f"expected values of shape (P, {len(self)}, ...), got {values.shape}")
+        if self.aggregate == "mean":
+            return values.mean(axis=1)
+        if self.aggregate == "worst":
+            return values.max(axis=1)
+        return np.quantile(values, self.aggregate, axis=1)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scenarios": [s.to_dict() for s in self.scenarios], "aggregate": self.aggregate}
+
+    @classmethod
+    def parse(cls, value: ScenarioSet | str | Mapping[str, Any] | Sequence[Any]) -> ScenarioSet:
+        """A set from itself, a name in :data:`SCENARIO_SETS`, a dict
+        ``{"scenarios": [...], "aggregate": ...}`` or a sequence of scenarios (dicts or
+        :class:`Scenario`); anything else a ``ValueError``."""
+        if isinstance(value, ScenarioSet):
+            return value
+        if isinstance(value, str):
+            if value not in SCENARIO_SETS:
+                raise ValueError(f"unknown scenario set {value!r}; named sets: {', '.join(SCENARIO_SETS)}")
+            return SCENARIO_SETS[value]
+        if isinstance(value, Mapping):
+            unknown = set(value) - {"scenarios", "aggregate"}
+            if unknown or "scenarios" not in value:
+                raise ValueError(
+                    f"a scenario set dict has 'scenarios' (and 'aggregate'), got keys {sorted(value)}"
+                )
+            return cls._of(value["scenarios"], value.get("aggregate", "mean"))
+        if isinstance(value, Sequence):
+            return cls._of(value, "mean")
+        raise ValueError(f"scenarios must be a set name, a ScenarioSet, a dict or a list, got {value!r}")
+
+    @classmethod
+    def _of(cls, items: Any, aggregate: Any) -> ScenarioSet:
+        if isinstance(items, (str, bytes)) or not isinstance(items, Sequence):
+            raise ValueError(f"'scenarios' must be a list of scenarios, got {items!r}")
+        return cls(tuple(s if isinstance(s, Scenario) else Scenario.from_dict(s) for s in items), aggregate)
+
+    def with_aggregate(self, aggregate: str | float) -> ScenarioSet:
+        """The same scenarios under another aggregate."""
+        return ScenarioSet(self.scenarios, aggregate)
+
+
+SCENARIO_SETS: dict[str, ScenarioSet] = {
+    "paper": ScenarioSet((Scenario(dict(PAPER_PUSH), name="paper push"),)),
+    "held-out": ScenarioSet(tuple(Scenario(dict(p)) for p in HELD_OUT_PUSHES)),
+    "robust": ScenarioSet(
+        (
+            Scenario({"force": 20.0, "duration": 0.5}),
+            Scenario({"force": 12.0, "duration": 0.6}),
+            Scenario({"force": 28.0, "duration": 0.4}),
+            Scenario({"force": 22.0, "duration": 0.45}),
+            Scenario({"impulse": 6.0}),
+            Scenario({"force": 20.0, "duration": 0.5}, mass_scale=(1.0, 1.0, 1.2, 1.0)),
+            Scenario({"force": 18.0, "duration": 0.55}, mass_scale=0.9),
+        )
+    ),
+}
+"""The sets that ship with the package (module docstring)."""

@@ -1,0 +1,97 @@
+"""Scenario sets: one push is today's problem exactly, aggregates order as they must, model
+error changes outcomes, and bad sets are refused by name."""
+
+import numpy as np
+import pytest
+from pymoo.optimize import minimize
+
+from optimizers import MQEA
+from posture_gym.problem import PostureProblem
+from posture_gym.scenarios import SCENARIO_SETS, Scenario, ScenarioSet
+
+RNG = np.random.default_rng(0)
+
+
+def _weights(problem, n):
+    return problem.xl + RNG.random((n, problem.n_var)) * (problem.xu - problem.xl)
+
+
+def test_a_set_of_the_paper_push_is_the_single_push_problem_exactly():
+    plain = PostureProblem(record_history=False)
+    one = PostureProblem(record_history=False, scenarios="paper")
+    X = _weights(plain, 6)
+    a, b = plain.evaluate_batch(X), one.evaluate_batch(X)
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_worst_case_is_never_better_than_the_mean_and_a_quantile_lies_between():
+    robust = SCENARIO_SETS["robust"]
+    problems = {
+        agg: PostureProblem(record_history=False, scenarios=robust.with_aggregate(agg))
+        for agg in ("mean", "worst", 0.5)
+    }
+    X = _weights(problems["mean"], 6)
+    F = {agg: p.evaluate_batch(X)["F"] for agg, p in problems.items()}
+    assert np.all(F["worst"] >= F["mean"] - 1e-12)
+    assert np.all(F["worst"] >= F[0.5] - 1e-12)
+    assert np.any(F["worst"] > F["mean"])  # the scenarios do differ
+
+
+def test_some_weights_stand_on_the_nominal_robot_and_fall_with_a_20_percent_heavier_torso():
+    pair = ScenarioSet((Scenario(), Scenario(mass_scale=(1.0, 1.0, 1.2, 1.0))))
+    problem = PostureProblem(record_history=False, scenarios=pair)
+    objectives, _, _ = problem.simulate_scenarios(_weights(problem, 40))
+    nominal, heavy = objectives[0].fell, objectives[1].fell
+    assert np.any(~nominal & heavy)
+    out = problem.evaluate_batch(_weights(problem, 4))
+    assert set(np.unique(out["fell"])) <= {0.0, 0.5, 1.0}  # the fraction of scenarios fallen
+
+
+def test_scenarios_with_feasibility_take_the_worst_constraint_and_optimise():
+    problem = PostureProblem(record_history=False, scenarios="robust", feasibility=True, horizon=200)
+    res = minimize(problem, MQEA(pop_size=10, n_observations=1), ("n_eval", 20), seed=1)
+    assert res.pop.get("G").shape == (10, 3)
+    rebuilt = PostureProblem.from_settings(problem.settings, record_history=False)
+    assert rebuilt.scenarios == problem.scenarios and rebuilt.settings == problem.settings
+    X = _weights(problem, 3)
+    np.testing.assert_array_equal(rebuilt.evaluate_batch(X)["G"], problem.evaluate_batch(X)["G"])
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [
+        (lambda: ScenarioSet.parse("windy"), "unknown scenario set 'windy'"),
+        (lambda: Scenario({"force": (10.0, 20.0)}), "fixed numbers, not ranges"),
+        (lambda: Scenario(mass_scale=-1.0), "finite factors > 0"),
+        (lambda: Scenario(length_scale=float("nan")), "finite factors > 0"),
+        (lambda: Scenario(mass_scale=True), "a number or one number per link"),
+        (lambda: Scenario({"force": 10.0, "colour": 1}), "unknown push option"),
+        (lambda: ScenarioSet((), "mean"), "at least one Scenario"),
+        (lambda: ScenarioSet.parse({"scenarios": [{}], "aggregate": 1.5}), r"quantile must lie in \(0, 1\]"),
+        (lambda: ScenarioSet.parse({"scenarios": [{}], "aggregate": "median"}), "aggregate must be one of"),
+        (lambda: ScenarioSet.parse({"scenarios": [{"mass": 2}]}), "unknown scenario key"),
+        (lambda: ScenarioSet.parse({"pushes": []}), "a scenario set dict has 'scenarios'"),
+        (lambda: PostureProblem(push={"force": 5.0}, scenarios="robust"), "push or scenarios, not both"),
+        (
+            lambda: PostureProblem(scenarios=[{"mass_scale": [1.0, 1.2]}]),
+            "mass_scale has 2 factors for a 4-link robot",
+        ),
+    ],
+)
+def test_bad_scenarios_are_refused_by_name(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()
+
+
+def test_named_sets_and_a_reduce_by_hand():
+    assert len(SCENARIO_SETS["held-out"]) == 10 and len(SCENARIO_SETS["paper"]) == 1
+    held = {str(sorted(s.push.items())) for s in SCENARIO_SETS["held-out"].scenarios}
+    robust = {str(sorted(s.push.items())) for s in SCENARIO_SETS["robust"].scenarios}
+    assert not held & robust  # training and held-out pushes are disjoint
+    values = np.array([[[1.0], [3.0], [8.0]]])  # one individual, three scenarios
+    s = ScenarioSet((Scenario(), Scenario(), Scenario()))
+    assert s.reduce(values)[0, 0] == 4.0
+    assert s.with_aggregate("worst").reduce(values)[0, 0] == 8.0
+    assert s.with_aggregate(0.5).reduce(values)[0, 0] == 3.0
