@@ -249,6 +249,11 @@ class PostureProblem(Problem):
             ]
             self.scenario_x0 = np.stack([x for x, _ in starts])
             self.scenario_fell_during_push = np.array([bool(i["fell_during_push"]) for _, i in starts])
+            self.scenario_noise = [sc.noise(int(horizon), self.model.n) for sc in self.scenarios.scenarios]
+            if simulator == "mujoco" and any(sc.noisy or sc.torque_delay for sc in self.scenarios.scenarios):
+                raise ValueError(
+                    "sensor noise and torque delay are simulated in the chain model only, not in the twin"
+                )
             push = self.scenarios.scenarios[0].push
         env = FourLinkImpulseEnv(model=self.model, push=push, dt=dt, substeps=substeps)
         self.x0, info = env.reset(seed=0)
@@ -414,7 +419,16 @@ class PostureProblem(Problem):
                 trajectory: Any = replay_in_twin(model, part, scenario.push, self.horizon, self.dt)
                 obj = trajectory.objectives(model, self.tolerance_deg)
             else:
-                trajectory = replay(model, part, x0[rows], self.horizon, self.dt, self.substeps)
+                trajectory = replay(
+                    model,
+                    part,
+                    x0[rows],
+                    self.horizon,
+                    self.dt,
+                    self.substeps,
+                    sensor_noise=self.scenario_noise[s],
+                    torque_delay=scenario.torque_delay,
+                )
                 obj = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
             obj.diverged |= res.diverged[rows]
             objectives.append(obj)

@@ -46,10 +46,32 @@ class Trajectory:
 
 
 def replay(
-    model: PlanarChain, plan: Plan, x0: NDArray[np.float64], steps: int, dt: float = 0.01, substeps: int = 1
+    model: PlanarChain,
+    plan: Plan,
+    x0: NDArray[np.float64],
+    steps: int,
+    dt: float = 0.01,
+    substeps: int = 1,
+    sensor_noise: NDArray[np.float64] | None = None,
+    torque_delay: int = 0,
 ) -> Trajectory:
-    """Simulate ``steps`` env steps of every robot under ``plan`` from states ``x0`` (P, 2n)."""
+    """Simulate ``steps`` env steps of every robot under ``plan`` from states ``x0`` (P, 2n).
+
+    ``sensor_noise`` (steps, 2n): an error added to the state every robot's feedback
+    measures at each step (the same sequence for all, so that they are compared on the
+    same noise); ``torque_delay``: the torque computed at step ``k`` acts at step
+    ``k + torque_delay`` (zero torque before the first arrives).
+    """
     d = model.state_dim
+    noise = np.zeros((0, d)) if sensor_noise is None else np.asarray(sensor_noise, dtype=np.float64)
+    if sensor_noise is not None and noise.shape != (steps, d):
+        raise ValueError(f"sensor_noise must have shape ({steps}, {d}), got {noise.shape}")
+    if not (
+        isinstance(torque_delay, (int, np.integer))
+        and not isinstance(torque_delay, bool)
+        and torque_delay >= 0
+    ):
+        raise ValueError(f"torque_delay must be an integer >= 0, got {torque_delay!r}")
     x0 = np.atleast_2d(np.asarray(x0, dtype=np.float64))
     if x0.shape != (len(plan.x), d):
         raise ValueError(f"x0 must have shape ({len(plan.x)}, {d}) to match the plan, got {x0.shape}")
@@ -68,6 +90,8 @@ def replay(
         plan.loop == "closed",
         dt / substeps,
         int(substeps),
+        np.ascontiguousarray(noise),
+        int(torque_delay),
         X,
         U,
     )

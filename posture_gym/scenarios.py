@@ -2,9 +2,11 @@
 
 A :class:`Scenario` is one disturbance on one robot: a push (as
 :mod:`posture_gym.push` takes it: a sustained force or an instantaneous impulse, fixed
-values) and, for model error, factors on the robot's link masses and lengths. The
-controller does not know them: :class:`~posture_gym.problem.PostureProblem` plans with
-the nominal robot and replays the plans on each scenario's robot. A
+values) at the top of a chosen link (its height: knee, hip or shoulder on the paper's
+robot), factors on the robot's link masses and lengths (model error), sensor noise on
+the state the feedback measures, and a torque delay of whole steps. The controller does
+not know them: :class:`~posture_gym.problem.PostureProblem` plans with the nominal robot
+and replays the plans on each scenario's robot, with its noise and delay. A
 :class:`ScenarioSet` is a tuple of scenarios and how each objective is aggregated over
 them: ``"mean"``, ``"worst"`` (the largest, every objective being minimised) or a
 quantile in (0, 1] (``0.9``: nine scenarios in ten do at least this well).
@@ -14,13 +16,14 @@ Named sets (:data:`SCENARIO_SETS`, pass the name):
 * ``"paper"``: the paper's push on the nominal robot (the problem without scenarios);
 * ``"held-out"``: the ten held-out pushes of ``compare-controllers``
   (:data:`posture_gym.scoring.HELD_OUT_PUSHES`), nominal robot;
-* ``"robust"``: a training set disjoint from the held-out one: six pushes of 12-28 N
-  for 0.4-0.6 s and a 6 N s impulse, two of them with the torso 20 % heavier or every
-  link 10 % lighter.
+* ``"robust"``: a training set disjoint from the held-out one: pushes of 12-28 N for
+  0.4-0.6 s at the shoulder, one at the hip and a 6 N s impulse; the paper's push on a
+  torso 20 % heavier, with sensor noise (0.005 rad, 0.05 rad/s) and with a 2-step
+  (20 ms) torque delay; 18 N on a robot 10 % lighter.
 
     >>> s = ScenarioSet.parse("robust")
     >>> len(s), s.aggregate
-    (7, 'mean')
+    (10, 'mean')
     >>> ScenarioSet.parse({"scenarios": [{"push": {"impulse": 5.0}}], "aggregate": 0.9}).aggregate
     0.9
 """
@@ -65,12 +68,23 @@ class Scenario:
             numbers; ranges belong to RL training, not to a scenario).
         mass_scale: factor on every link mass, or one per link (1.2 = 20 % heavier).
         length_scale: factor on every link length, or one per link.
-        name: a label for reports (default: made from the push and factors).
+        push_link: the link whose top the push acts on (``None``: the robot's own, the
+            shoulder on the paper's robot; 0 the knee, 1 the hip).
+        sensor_noise: standard deviation of the Gaussian error on the measured angles
+            (rad) and velocities (rad/s): one number for both, or ``(angle, velocity)``.
+        torque_delay: steps between computing a torque and its acting (0: none).
+        seed: the noise's seed (the same noise for every individual, so that they are
+            compared on equal terms).
+        name: a label for reports (default: made from the settings).
     """
 
     push: Mapping[str, float] | None = field(default_factory=lambda: dict(PAPER_PUSH))
     mass_scale: float | tuple[float, ...] = 1.0
     length_scale: float | tuple[float, ...] = 1.0
+    push_link: int | None = None
+    sensor_noise: float | tuple[float, float] = 0.0
+    torque_delay: int = 0
+    seed: int = 0
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -89,6 +103,25 @@ class Scenario:
         object.__setattr__(self, "push", push or None)
         object.__setattr__(self, "mass_scale", _scale("mass_scale", self.mass_scale))
         object.__setattr__(self, "length_scale", _scale("length_scale", self.length_scale))
+        for label, value in (("torque_delay", self.torque_delay), ("seed", self.seed)):
+            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 0):
+                raise ValueError(f"scenario {label} must be an integer >= 0, got {value!r}")
+        object.__setattr__(self, "torque_delay", int(self.torque_delay))
+        object.__setattr__(self, "seed", int(self.seed))
+        link = self.push_link
+        if link is not None and not (
+            isinstance(link, (int, np.integer)) and not isinstance(link, bool) and link >= 0
+        ):
+            raise ValueError(f"scenario push_link must be a link index >= 0 or None, got {link!r}")
+        noise = np.asarray(
+            self.sensor_noise if not isinstance(self.sensor_noise, bool) else np.nan, dtype=float
+        )
+        if noise.shape not in ((), (2,)) or not np.all(np.isfinite(noise) & (noise >= 0)):
+            raise ValueError(
+                "scenario sensor_noise must be one finite std >= 0 or (angle, velocity), "
+                f"got {self.sensor_noise!r}"
+            )
+        object.__setattr__(self, "sensor_noise", float(noise) if noise.ndim == 0 else tuple(noise.tolist()))
         if not isinstance(self.name, str):
             raise ValueError(f"scenario name must be a string, got {self.name!r}")
         if not self.name:
@@ -96,8 +129,23 @@ class Scenario:
 
     @property
     def nominal_robot(self) -> bool:
-        """Whether the robot is the nominal one (every factor 1)."""
-        return bool(np.all(np.asarray(self.mass_scale) == 1) and np.all(np.asarray(self.length_scale) == 1))
+        """Whether the robot is the nominal one (every factor 1, its own push point)."""
+        return bool(
+            np.all(np.asarray(self.mass_scale) == 1)
+            and np.all(np.asarray(self.length_scale) == 1)
+            and self.push_link is None
+        )
+
+    @property
+    def noisy(self) -> bool:
+        return bool(np.any(np.asarray(self.sensor_noise) > 0))
+
+    def noise(self, steps: int, n: int) -> NDArray[np.float64] | None:
+        """The sensor error ``(steps, 2n)`` of this scenario (``None`` without noise)."""
+        if not self.noisy:
+            return None
+        std = np.repeat(np.broadcast_to(np.asarray(self.sensor_noise, dtype=float), (2,)), n)
+        return np.random.default_rng(self.seed).normal(size=(steps, 2 * n)) * std
 
     def describe(self) -> str:
         push = self.push or {}
@@ -111,6 +159,12 @@ class Scenario:
         for label, value in (("mass", self.mass_scale), ("length", self.length_scale)):
             if np.any(np.asarray(value) != 1):
                 text += f", {label} x {value if isinstance(value, float) else list(value)}"
+        if self.push_link is not None:
+            text += f", at the top of link {self.push_link}"
+        if self.noisy:
+            text += f", sensor noise {self.sensor_noise}"
+        if self.torque_delay:
+            text += f", torque delay {self.torque_delay} steps"
         return text
 
     def robot(self, nominal: PlanarChain) -> PlanarChain:
@@ -120,18 +174,27 @@ class Scenario:
         for label, value in (("mass_scale", self.mass_scale), ("length_scale", self.length_scale)):
             if not isinstance(value, float) and len(value) != nominal.n:
                 raise ValueError(f"scenario {label} has {len(value)} factors for a {nominal.n}-link robot")
+        if self.push_link is not None and self.push_link >= nominal.n:
+            raise ValueError(f"scenario push_link {self.push_link} is not a link of a {nominal.n}-link robot")
         data = nominal.to_dict()
         data["masses"] = (np.asarray(data["masses"]) * np.asarray(self.mass_scale)).tolist()
         data["lengths"] = (np.asarray(data["lengths"]) * np.asarray(self.length_scale)).tolist()
+        if self.push_link is not None:
+            data["push_link"] = self.push_link
         return PlanarChain.from_dict(data)
 
     def to_dict(self) -> dict[str, Any]:
+        def plain(value: Any) -> Any:
+            return list(value) if isinstance(value, tuple) else value
+
         return {
             "push": None if self.push is None else dict(self.push),
-            "mass_scale": self.mass_scale if isinstance(self.mass_scale, float) else list(self.mass_scale),
-            "length_scale": self.length_scale
-            if isinstance(self.length_scale, float)
-            else list(self.length_scale),
+            "mass_scale": plain(self.mass_scale),
+            "length_scale": plain(self.length_scale),
+            "push_link": self.push_link,
+            "sensor_noise": plain(self.sensor_noise),
+            "torque_delay": self.torque_delay,
+            "seed": self.seed,
             "name": self.name,
         }
 
@@ -139,11 +202,19 @@ class Scenario:
     def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
         if not isinstance(data, Mapping):
             raise ValueError(f"a scenario must be a dict, got {data!r}")
-        unknown = set(data) - {"push", "mass_scale", "length_scale", "name"}
+        keys = (
+            "push",
+            "mass_scale",
+            "length_scale",
+            "push_link",
+            "sensor_noise",
+            "torque_delay",
+            "seed",
+            "name",
+        )
+        unknown = set(data) - set(keys)
         if unknown:
-            raise ValueError(
-                f"unknown scenario key(s) {sorted(unknown)}; expected push, mass_scale, length_scale, name"
-            )
+            raise ValueError(f"unknown scenario key(s) {sorted(unknown)}; expected {', '.join(keys)}")
         return cls(**{"push": dict(PAPER_PUSH), **data})
 
 
@@ -236,6 +307,9 @@ SCENARIO_SETS: dict[str, ScenarioSet] = {
             Scenario({"impulse": 6.0}),
             Scenario({"force": 20.0, "duration": 0.5}, mass_scale=(1.0, 1.0, 1.2, 1.0)),
             Scenario({"force": 18.0, "duration": 0.55}, mass_scale=0.9),
+            Scenario({"force": 25.0, "duration": 0.4}, push_link=1),
+            Scenario({"force": 20.0, "duration": 0.5}, sensor_noise=(0.005, 0.05), seed=1),
+            Scenario({"force": 20.0, "duration": 0.5}, torque_delay=2),
         )
     ),
 }

@@ -8,7 +8,9 @@ from optimizers import knapsack, mqea, pssa
 from posture_gym import env, model, policy, scenarios
 
 
-@pytest.mark.parametrize("module", [env, model, policy, scenarios, pssa, mqea, knapsack], ids=lambda m: m.__name__)
+@pytest.mark.parametrize(
+    "module", [env, model, policy, scenarios, pssa, mqea, knapsack], ids=lambda m: m.__name__
+)
 def test_docstring_examples(module):
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0 and result.attempted > 0

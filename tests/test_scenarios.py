@@ -95,3 +95,35 @@ def test_named_sets_and_a_reduce_by_hand():
     assert s.reduce(values)[0, 0] == 4.0
     assert s.with_aggregate("worst").reduce(values)[0, 0] == 8.0
     assert s.with_aggregate(0.5).reduce(values)[0, 0] == 3.0
+
+
+def test_noise_delay_and_push_height_each_change_the_outcome_and_zero_changes_nothing():
+    base = PostureProblem(record_history=False, scenarios="paper")
+    X = _weights(base, 4)
+    F0 = base.evaluate_batch(X)["F"]
+    for change in ({"sensor_noise": (0.01, 0.1)}, {"torque_delay": 3}, {"push_link": 1}):
+        other = PostureProblem(record_history=False, scenarios=[change])
+        assert not np.array_equal(other.evaluate_batch(X)["F"], F0), change
+    same = PostureProblem(
+        record_history=False, scenarios=[{"sensor_noise": 0.0, "torque_delay": 0, "seed": 5}]
+    )
+    np.testing.assert_array_equal(same.evaluate_batch(X)["F"], F0)
+    noisy = Scenario(sensor_noise=0.01, seed=3)
+    np.testing.assert_array_equal(noisy.noise(10, 4), Scenario(sensor_noise=0.01, seed=3).noise(10, 4))
+    assert noisy.noise(10, 4).shape == (10, 8) and Scenario().noise(10, 4) is None
+
+
+@pytest.mark.parametrize(
+    ("scenario", "message"),
+    [
+        ({"torque_delay": -1}, "torque_delay must be an integer >= 0"),
+        ({"torque_delay": 1.5}, "torque_delay must be an integer >= 0"),
+        ({"sensor_noise": -0.1}, "sensor_noise must be one finite std >= 0"),
+        ({"sensor_noise": (0.1, 0.2, 0.3)}, "sensor_noise must be one finite std >= 0"),
+        ({"push_link": 7}, "push_link 7 is not a link of a 4-link robot"),
+        ({"seed": -2}, "seed must be an integer >= 0"),
+    ],
+)
+def test_bad_noise_delay_and_push_links_are_refused(scenario, message):
+    with pytest.raises(ValueError, match=message):
+        PostureProblem(scenarios=[scenario])

@@ -264,45 +264,53 @@ def rk4_jacobians_parallel(ch, X, U, F, h, A, Bm):
 
 # -------------------------------------------------------------- tracking rollout
 @njit(**JIT)
-def _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, lo, hi):
+def _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U, lo, hi):
     n = UP.shape[2]
     horizon = UP.shape[1]
+    T = U.shape[1]
+    noisy = noise.shape[0] > 0
     stage = np.empty((5, 2 * n))
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
+    cmd = np.zeros((T, n))
     for p in range(lo, hi):
         X[p, 0] = X0[p]
-        for k in range(U.shape[1]):
+        for k in range(T):
             kk = min(k, horizon - 1)
             for i in range(n):
                 u = UP[p, kk, i]
                 if closed:
                     for j in range(2 * n):
-                        u += K[p, kk, i, j] * (X[p, k, j] - XP[p, kk, j])
+                        x_meas = X[p, k, j] + noise[k, j] if noisy else X[p, k, j]
+                        u += K[p, kk, i, j] * (x_meas - XP[p, kk, j])
                 if u > u_high[i]:
                     u = u_high[i]
                 elif u < u_low[i]:
                     u = u_low[i]
-                U[p, k, i] = u
+                cmd[k, i] = u
+                U[p, k, i] = cmd[k - delay, i] if k >= delay else 0.0
             rk4_substeps_one(ch, X[p, k], U[p, k], 0.0, 0.0, h, substeps, X[p, k + 1], stage, v, mats)
 
 
 @njit(**JIT)
-def tracking_rollout_serial(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U):
+def tracking_rollout_serial(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U):
     """Simulate robots X0 (P, 2n) for ``U.shape[1]`` steps of ``substeps * h`` (RK4) under
-    ``u = clip(UP_k + K_k (x - XP_k))`` (``closed``) or ``clip(UP_k)``, the plan's last
-    step held past its horizon; writes the states X (P, T+1, 2n) and torques U (P, T, n)."""
-    _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, 0, X.shape[0])
+    the command ``c_k = clip(UP_k + K_k (x_k + noise_k - XP_k))`` (``closed``) or
+    ``clip(UP_k)``, the plan's last step held past its horizon; the torque applied at step
+    ``k`` is ``c_{k - delay}`` (zero for the first ``delay`` steps). ``noise`` (T, 2n) is
+    the sensor error added to every robot's measured state (length 0: none). Writes the
+    states X (P, T+1, 2n) and applied torques U (P, T, n)."""
+    _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U, 0, X.shape[0])
 
 
 @njit(parallel=True, **JIT)
-def tracking_rollout_parallel(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U):
+def tracking_rollout_parallel(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U):
     """:func:`tracking_rollout_serial` split over threads (robots are independent)."""
     P = X.shape[0]
     chunks = min(P, PARALLEL_CHUNKS)
     for c in prange(chunks):
         lo, hi = c * P // chunks, (c + 1) * P // chunks
-        _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, X, U, lo, hi)
+        _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U, lo, hi)
 
 
 # ------------------------------------------------------------ ILQR forward rollout
