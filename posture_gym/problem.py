@@ -322,8 +322,9 @@ class PostureProblem(Problem):
             kwargs["feasibility"] = settings["feasibility"]
         if settings.get("scenarios") is not None:
             kwargs["scenarios"] = settings["scenarios"]
-            kwargs.pop("push")
         kwargs.update(overrides)
+        if kwargs.get("scenarios") is not None and "push" not in overrides:
+            kwargs.pop("push")  # the scenarios carry the pushes
         try:
             return cls(model=model, **kwargs)
         except TypeError as exc:

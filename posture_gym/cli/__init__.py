@@ -25,7 +25,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from posture_gym.cli import compare, demo, reproduce, rl, sweep, validate
+from posture_gym.cli import compare, demo, reproduce, rl, robustness, sweep, validate
 from posture_gym.cli.common import CliError
 
 
@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_parser(sub)
     rl.add_parser(sub)
     validate.add_parser(sub)
+    robustness.add_parser(sub)
     demo.add_parser(sub)
     return parser
 

@@ -1,0 +1,76 @@
+"""posture-gym robustness: a run's selected controllers on a scenario set (the docs' run)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from posture_gym.cli import main
+from posture_gym.cli.robustness import trials_of
+from posture_gym.runs import RunRecord
+from posture_gym.scenarios import ScenarioSet
+
+RUN = Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "run.json"
+
+
+def test_robustness_of_the_docs_run_matches_the_scenario_problem(tmp_path):
+    out = tmp_path / "rob"
+    argv = [
+        "robustness",
+        str(RUN),
+        "--scenarios",
+        "robust",
+        "--loops",
+        "closed",
+        "--out",
+        str(out),
+        "--dpi",
+        "30",
+    ]
+    assert main(argv) == 0
+    record = json.loads((out / "robustness.json").read_text())
+    rows = record["rows"]
+    assert {r["experiment"] for r in rows} == {"paper", "feasible"}  # not the one-iteration reading
+    assert len(rows) == 8 and all(r["scenarios"] == 10 for r in rows)
+    # the same controllers through PostureProblem(scenarios=...) directly
+    run = RunRecord.load(RUN)
+    weights = run.weights("feasible")
+    problem = run.problem("feasible", scenarios="robust")
+    fell = problem.evaluate_batch(np.stack(list(weights.values())))["fell"]
+    by_name = {r["controller"]: r for r in rows if r["experiment"] == "feasible"}
+    for name, f in zip(weights, fell, strict=True):
+        assert by_name[name]["stood"] == round((1 - f) * 10)
+        assert len(by_name[name]["fell_on"]) == 10 - by_name[name]["stood"]
+    assert "| feasible | Case 1 (belief) | model | closed |" in (out / "robustness.md").read_text()
+    with Image.open(out / "robustness.png") as im:
+        assert np.asarray(im.convert("L")).min() < 128
+
+
+def test_noisy_scenarios_repeat_over_trials_and_others_do_not():
+    noisy = ScenarioSet.parse([{"sensor_noise": 0.01, "seed": 4}, {}])
+    expanded = trials_of(noisy, 3)
+    assert len(expanded) == 4 and [s.seed for s in expanded.scenarios[:3]] == [4, 5, 6]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["robustness", "missing.json"], "no run record at missing.json"),
+        (["robustness", str(RUN), "--scenarios", "windy"], "unknown scenario set 'windy'"),
+        (
+            ["robustness", str(RUN), "--scenarios", "robust", "--simulators", "mujoco"],
+            "only the model simulates",
+        ),
+        (["robustness", str(RUN), "--trials", "0"], "--trials must be an integer >= 1"),
+    ],
+)
+def test_bad_robustness_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    try:
+        code = main([*argv, "--out", str(tmp_path / "o")])
+    except SystemExit as exit_info:  # argparse's own refusals
+        code = exit_info.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and err.count("\n") == 0
