@@ -262,3 +262,22 @@ def test_sigkill_then_resume_gives_byte_identical_outputs(tmp_path):
     assert a.pop("command")[-1] == "--resume"
     b.pop("command")
     assert a == b
+
+
+def test_the_robust_experiment_tunes_on_its_scenario_set_and_is_recorded(tmp_path, capsys):
+    out = tmp_path / "robust"
+    argv = ["reproduce", "--out", str(out), "--generations", "0", "--pop-size", "10", "--no-readings"]
+    argv += ["--dpi", "30", "--quiet", "--no-feasible", "--no-validate", "--no-animations"]
+    assert main([*argv, "--robust", "windy"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--robust" in err and "unknown scenario set 'windy'" in err and err.count("\n") == 0
+    assert not (out / "checkpoint_robust.pkl").exists()
+    assert main([*argv, "--robust", "robust"]) == 0
+    record = json.loads((out / "run.json").read_text())
+    robust = record["experiments"]["robust"]
+    assert len(robust["settings"]["scenarios"]["scenarios"]) == 10 and robust["evaluations"] == 10
+    assert "robust experiment (scenario set 'robust')" in (out / "table3_robust.md").read_text()
+    from posture_gym.runs import RunRecord
+
+    problem = RunRecord.load(out / "run.json").problem("robust")
+    assert len(problem.scenarios) == 10 and problem.feasibility is not None

@@ -55,6 +55,7 @@ from posture_gym.cli.validate import (
 )
 from posture_gym.feasibility import Feasibility
 from posture_gym.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
+from posture_gym.push import PAPER_PUSH
 
 
 def problem_from_args(args: argparse.Namespace, **overrides: Any) -> PostureProblem:
@@ -77,7 +78,7 @@ def reference_point(problem: PostureProblem) -> np.ndarray:
 
 NOT_IN_SIGNATURE = (
     "out", "resume", "quiet", "dpi", "readings", "no_animations", "run", "feasible", "validate",
-    "envelope_iterations", "force", "scheduler", "workers", "dashboard",
+    "envelope_iterations", "force", "scheduler", "workers", "dashboard", "robust",
 )  # fmt: skip
 """Flags that do not change an optimisation (a checkpoint made with others still fits)."""
 
@@ -86,6 +87,8 @@ def checkpoint_of(args: argparse.Namespace, out: Path, experiment: str = "paper"
     """``checkpoint.pkl`` (the paper's experiment) or ``checkpoint_<experiment>.pkl``."""
     signature = {k: v for k, v in vars(args).items() if k not in NOT_IN_SIGNATURE}
     signature["experiment"] = experiment
+    if experiment == "robust":
+        signature["scenarios"] = args.robust
     if experiment == "paper":
         del signature["experiment"]  # checkpoints of earlier versions stay valid
     name = "checkpoint.pkl" if experiment == "paper" else f"checkpoint_{experiment}.pkl"
@@ -165,6 +168,19 @@ def feasible_problem(args: argparse.Namespace) -> PostureProblem:
     )
 
 
+def robust_problem(args: argparse.Namespace) -> PostureProblem:
+    """The robust experiment: the feasible one, scored on the scenario set ``--robust``
+    (aggregated by its own rule) instead of the one push."""
+    return problem_from_args(
+        args,
+        feasibility=Feasibility(),
+        weight_upper=FEASIBLE_WEIGHT_UPPER,
+        scenarios=args.robust,
+        push=PAPER_PUSH,
+        **FEASIBLE_SOLVER,
+    )
+
+
 def one_iteration_reading(args: argparse.Namespace) -> dict[str, Any]:
     """The same experiment with 1 ILQR iteration, a reading in which f1 is a live objective."""
     from pymoo.optimize import minimize
@@ -220,9 +236,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     make_algorithm(args.algorithm, args.pop_size)  # MQEA's population rule
     problem = problem_from_args(args)
     problem_f = feasible_problem(args) if args.feasible else None
+    try:
+        problem_r = robust_problem(args) if args.robust else None
+    except ValueError as exc:
+        raise CliError(f"--robust: {exc}") from None
     out = output_dir(args.out)
     if not args.resume:
-        experiments_run = ["paper", *(["feasible"] if args.feasible else [])]
+        experiments_run = [
+            "paper",
+            *(["feasible"] if args.feasible else []),
+            *(["robust"] if args.robust else []),
+        ]
         refuse_fresh_start([checkpoint_of(args, out, e).path for e in experiments_run], args.force)
     if problem.fell_during_push:
         print(
@@ -230,9 +254,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     started = time.perf_counter()
-    fan_out = args.readings or args.feasible or args.scheduler is not None
+    fan_out = args.readings or args.feasible or args.robust or args.scheduler is not None
     with cluster_from_args(args) if fan_out else contextlib.nullcontext() as client:
-        readings = alternative = background = None
+        readings = alternative = background = background_r = None
         if args.readings:  # independent of the optimisation: tasks beside it
             readings = client.submit(readings_sweep, argparse.Namespace(seed=args.seed), pure=False)
             plain = argparse.Namespace(**{k: v for k, v in vars(args).items() if k != "run"})
@@ -241,8 +265,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             pool = ThreadPoolExecutor(max_workers=1)  # its generations are cluster tasks
             background = pool.submit(optimise, problem_f, args, out, "feasible", client, 1)
             pool.shutdown(wait=False)
+        if problem_r is not None:
+            pool_r = ThreadPoolExecutor(max_workers=1)
+            background_r = pool_r.submit(optimise, problem_r, args, out, "robust", client, 2)
+            pool_r.shutdown(wait=False)
         algorithm = optimise(problem, args, out, executor=client)
         algorithm_f = background.result() if background is not None else None
+        algorithm_r = background_r.result() if background_r is not None else None
         rows = readings.result() if readings is not None else []
         one_iteration = alternative.result() if alternative is not None else None
     problem = algorithm.problem
@@ -276,12 +305,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             "evaluations": int(algorithm_f.evaluator.n_eval),
             "front": {"X": feasible["X"], "F": feasible["front"], "fell": ~feasible["standing"]},
         }
+    robust = None
+    if algorithm_r is not None:
+        robust = selections_of(algorithm_r.problem, algorithm_r.opt)
+        experiments["robust"] = {
+            "settings": algorithm_r.problem.settings,
+            "selections": robust["selections"],
+            "evaluations": int(algorithm_r.evaluator.n_eval),
+            "front": {"X": robust["X"], "F": robust["front"], "fell": ~robust["standing"]},
+        }
     validation: dict[str, Any] = {}
     trials: dict[str, Any] = {}
     if args.validate:
         runs = {"paper": (problem, selections)}
         if feasible is not None:
             runs["feasible"] = (algorithm_f.problem, feasible["selections"])
+        if robust is not None:
+            runs["robust"] = (algorithm_r.problem, robust["selections"])
         for exp, (prob, sels) in runs.items():
             weights = {label: np.asarray(sel["weights"]) for label, sel in sels.items()}
             result = validate_experiment(prob, weights, args.envelope_iterations)
@@ -302,6 +342,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if feasible is not None:
         write_tables(
             out, feasible["selections"], "_feasible", " - feasible experiment", outcomes=outcomes("feasible")
+        )
+    if robust is not None:
+        write_tables(
+            out,
+            robust["selections"],
+            "_robust",
+            f" - robust experiment (scenario set {args.robust!r})",
+            outcomes=outcomes("robust"),
         )
     if rows:
         write_readings(out, rows)
@@ -351,6 +399,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     tables = [out / "table3.md", out / "table4.md"]
     if feasible is not None:
         tables += [out / "table3_feasible.md", out / "table4_feasible.md"]
+    if robust is not None:
+        tables += [out / "table3_robust.md", out / "table4_robust.md"]
     if validation:
         tables.append(out / "validation.md")
     if one_iteration:
@@ -415,6 +465,13 @@ def add_parser(sub: Any) -> None:
         dest="feasible",
         action="store_false",
         help="skip the feasible experiment (contact constraints, same seed and budget)",
+    )
+    p.add_argument(
+        "--robust",
+        metavar="SET",
+        default=None,
+        help="also run the robust experiment: the feasible one scored on this scenario set "
+        "(e.g. robust; see posture_gym.scenarios); off by default",
     )
     p.add_argument(
         "--no-validate",
