@@ -186,3 +186,40 @@ def test_the_isolation_variant_evaluates_s_n_k_per_generation_and_its_bests_neve
         assert np.all(new <= old + 1e-12)
     with pytest.raises(ValueError, match="expected 6 x 4 observations"):
         personal_bests(algorithm._weights, None, algorithm.pop[:5], algorithm.pop, 4)
+
+
+def test_integer_and_mixed_variable_problems_are_refused_and_bad_arguments_named():
+    from pymoo.core.variable import Integer, Real
+
+    class Ints(Problem):
+        def __init__(self):
+            super().__init__(n_var=3, n_obj=1, xl=0, xu=10, vtype=int)
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            out["F"] = X.sum(axis=1)
+
+    class Mixed(Problem):
+        def __init__(self):
+            super().__init__(vars={"a": Integer(bounds=(0, 3)), "b": Real(bounds=(0, 1))}, n_obj=1)
+
+    with pytest.raises(ValueError, match="real \\(float\\) or binary \\(bool\\) variables"):
+        minimize(Ints(), MQEA(), ("n_eval", 100), seed=1)
+    with pytest.raises(ValueError, match="not a mixed-variable problem"):
+        minimize(Mixed(), MQEA(), ("n_eval", 100), seed=1)
+    for kwargs, message in (
+        ({"pop_size": True}, "pop_size must be an integer >= 1"),
+        ({"dtheta": "0.1"}, "dtheta must be a number"),
+        ({"gray": "no"}, "gray must be True or False"),
+        ({"repair": "x"}, "repair must be a pymoo Repair"),
+        ({"use_h_epsilon": True, "epsilon": "x"}, "epsilon must be a number"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            MQEA(**kwargs)
+
+
+@pytest.mark.parametrize("variant", ["paper", "isolation"])
+def test_the_result_holds_each_distinct_solution_once(variant):
+    res = minimize(get_problem("sphere", n_var=4), MQEA(variant=variant), ("n_eval", 600), seed=1)
+    assert np.atleast_2d(res.X).shape[0] == 1  # one best, not fifty copies of it
+    knap = minimize(CountingZDT1(), MQEA(variant=variant), ("n_eval", 600), seed=2).opt.get("X")
+    assert len(np.unique(knap, axis=0)) == len(knap)
