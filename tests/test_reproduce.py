@@ -157,7 +157,7 @@ def test_a_checkpoint_of_other_settings_is_refused_naming_them(tmp_path, capsys)
     ("argv", "message"),
     [
         (["--algorithm", "pso"], "invalid choice"),
-        (["--generations", "-1"], "--generations must be >= 0"),
+        (["--generations", "-1"], "--generations must be an integer >= 0"),
         (["--pop-size", "25"], "multiple of 10"),
         (["--seed", "x"], "--seed must be an integer"),
         (["--push-force", "nan"], "--push-force must be finite"),
@@ -210,7 +210,7 @@ def test_a_fresh_start_does_not_overwrite_a_checkpoint_without_force(run, tmp_pa
     argv = ["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "checkpoint.pkl exist from an earlier run" in err and err.count("\n") == 1
+    assert "checkpoint.pkl exists from an earlier run" in err and err.count("\n") == 1
     assert (tmp_path / "checkpoint.pkl").read_bytes() == (run / "checkpoint.pkl").read_bytes()
     assert main([*argv, "--force"]) == 0
     assert (tmp_path / "table3.md").read_bytes() == (run / "table3.md").read_bytes()
