@@ -123,7 +123,7 @@ class MQEA(Algorithm):
             Tchebycheff scalarisation (:mod:`optimizers.isolation`: its observations and
             the global population); every observation worse than that personal best
             rotates toward it by Han & Kim's table
-            (:data:`optimizers.qbits.ISOLATION_TABLE`); an H-epsilon floor of ``1 / m``
+            (:data:`optimizers.qbits.ISOLATION_TABLE`); an H-epsilon floor of ``1 / m`` (at most 1/4)
             (``m`` Q-bits per individual, about one flip per observation) keeps a converged
             individual searching around its best. Its only parameter is ``dtheta``:
             ``reference``, ``use_h_epsilon`` and ``epsilon`` do not apply. Not the
