@@ -120,12 +120,12 @@ class MQEA(Algorithm):
             evolves toward its own personal best; their text was not available, so this is
             a documented variant, docs/mqea_sources.md). Each of the ``s * n`` Q-bit
             individuals owns a weight vector and keeps the best solution met under its own
-            Tchebycheff scalarisation (:mod:`optimizers.isolation`: its observations and
-            the global population); every observation worse than that personal best
-            rotates toward it by Han & Kim's table
-            (:data:`optimizers.qbits.ISOLATION_TABLE`); an H-epsilon floor of ``1 / m`` (at most 1/4)
-            (``m`` Q-bits per individual, about one flip per observation) keeps a converged
-            individual searching around its best. Its only parameter is ``dtheta``:
+            augmented Tchebycheff scalarisation (:mod:`optimizers.isolation`: its old best,
+            its observations and the global population); every observation worse than that
+            personal best rotates toward it by Han & Kim's table
+            (:data:`optimizers.qbits.ISOLATION_TABLE`); an H-epsilon floor of ``1 / m``, at
+            most 1/4 (``m`` Q-bits per individual, about one flip per observation), keeps a
+            converged individual searching around its best. Its only parameter is ``dtheta``:
             ``reference``, ``use_h_epsilon`` and ``epsilon`` do not apply. Not the
             reproduction's default.
         repair: a pymoo ``Repair`` applied to every observation before it is evaluated
