@@ -4,7 +4,10 @@
         [--real-budgets 550 10000] [--knapsack-budgets 5000 25000]
         [--posture-budgets 550 2500] [--workers 2]
 
-Every (problem, algorithm, budget, seed) is one run, a Dask task on a local cluster.
+Every (problem, algorithm, budget, seed) is one run, a Dask task on a local cluster. The
+workers import parts of the package when they start and the rest at their first task, so
+do not edit the tree while a long run goes on: run it from a fixed checkout instead
+(``git worktree add /tmp/bench HEAD`` and ``PYTHONPATH=/tmp/bench``).
 Indicators, stated per row:
 
 * ZDT1-3 and 3-objective DTLZ2 (true front known): hypervolume at the customary
