@@ -22,6 +22,7 @@ objectives and its flag; it never stops the run.
 from __future__ import annotations
 
 import copy
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -249,7 +250,28 @@ class PostureProblem(Problem):
             ]
             self.scenario_x0 = np.stack([x for x, _ in starts])
             self.scenario_fell_during_push = np.array([bool(i["fell_during_push"]) for _, i in starts])
-            self.scenario_noise = [sc.noise(int(horizon), self.model.n) for sc in self.scenarios.scenarios]
+            steps = (
+                int(horizon)
+                if isinstance(horizon, (int, np.integer)) and not isinstance(horizon, bool)
+                else 0
+            )
+            if steps < 1:
+                raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+            late = [sc.name for sc in self.scenarios.scenarios if sc.torque_delay >= steps]
+            if late:
+                raise ValueError(f"a torque delay of at least the horizon ({steps} steps) never acts: {late}")
+            self.scenario_noise = [sc.noise(steps, self.model.n) for sc in self.scenarios.scenarios]
+            toppled = [
+                sc.name
+                for sc, f in zip(self.scenarios.scenarios, self.scenario_fell_during_push, strict=True)
+                if f
+            ]
+            if toppled:
+                warnings.warn(
+                    "these scenarios topple the robot during the push, before control starts; every "
+                    f"controller falls on them: {toppled}",
+                    stacklevel=2,
+                )
             if simulator == "mujoco" and any(sc.noisy or sc.torque_delay for sc in self.scenarios.scenarios):
                 raise ValueError(
                     "sensor noise and torque delay are simulated in the chain model only, not in the twin"
@@ -330,13 +352,8 @@ class PostureProblem(Problem):
         except TypeError as exc:
             raise ValueError(f"malformed settings: {exc}") from None
 
-    def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
-        """Solve, replay and score weight vectors (P, 3n): (objectives, ILQR result, trajectory).
-
-        A weight outside the bounds or NaN is a ``ValueError`` naming it (pymoo's own
-        operators go through ``_evaluate``, which clips to the bounds, so one stray
-        individual cannot end a long run).
-        """
+    def _checked_weights(self, weights: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Weights (P, 3n) within the bounds, or a ValueError naming the first outside."""
         W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
         if W.ndim != 2 or W.shape[-1] != self.n_var:
             raise ValueError(f"weights must have shape (P, {self.n_var}), got {W.shape}")
@@ -348,6 +365,18 @@ class PostureProblem(Problem):
                 f"weight {name} of individual {row} is {W[row, col]:g}, outside its bounds "
                 f"[{self.xl[col]:g}, {self.xu[col]:g}] ({len(bad)} value(s) out of bounds)"
             )
+        return W
+
+    def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
+        """Solve, replay and score weight vectors (P, 3n): (objectives, ILQR result, trajectory).
+
+        A weight outside the bounds or NaN is a ``ValueError`` naming it (pymoo's own
+        operators go through ``_evaluate``, which clips to the bounds, so one stray
+        individual cannot end a long run). With ``scenarios`` this is the first
+        scenario's push on the nominal robot (``push``, ``x0`` and ``fell_during_push``
+        are that scenario's too); :meth:`simulate_scenarios` scores the whole set.
+        """
+        W = self._checked_weights(weights)
         x0 = np.tile(self.x0, (len(W), 1))
         res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
@@ -405,7 +434,7 @@ class PostureProblem(Problem):
         feasibility) and whether each ILQR solve diverged, (P, S)."""
         if self.scenarios is None:
             raise ValueError("this problem has no scenarios (pass scenarios=)")
-        W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+        W = self._checked_weights(weights)
         P, S = len(W), len(self.scenarios)
         x0 = np.repeat(self.scenario_x0, P, axis=0)  # scenario-major: row s * P + p
         res = self.ilqr.solve(x0, np.tile(W, (S, 1)), max_iter=self.max_iter, tol=self.tol, init=self.init)

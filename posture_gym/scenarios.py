@@ -17,7 +17,8 @@ Named sets (:data:`SCENARIO_SETS`, pass the name):
 * ``"held-out"``: the ten held-out pushes of ``compare-controllers``
   (:data:`posture_gym.scoring.HELD_OUT_PUSHES`), nominal robot;
 * ``"robust"``: a training set disjoint from the held-out one: pushes of 12-28 N for
-  0.4-0.6 s at the shoulder, one at the hip and a 6 N s impulse; the paper's push on a
+  0.4-0.6 s at the shoulder, 8 N for 0.3 s at the hip (4 N for 0.4 s there already folds
+  the unactuated hip past its range) and a 6 N s impulse; the paper's push on a
   torso 20 % heavier, with sensor noise (0.005 rad, 0.05 rad/s) and with a 2-step
   (20 ms) torque delay; 18 N on a robot 10 % lighter.
 
@@ -48,7 +49,8 @@ MAX_SCENARIOS = 1000
 
 def _scale(name: str, value: Any) -> float | tuple[float, ...]:
     """A positive factor, or one per link."""
-    if isinstance(value, (bool, np.bool_)):
+    items = value if isinstance(value, (tuple, list, np.ndarray)) else [value]
+    if any(isinstance(v, (bool, np.bool_, str, bytes)) for v in items):
         raise ValueError(f"scenario {name} must be a number or one number per link, got {value!r}")
     try:
         arr = np.asarray(value, dtype=np.float64)
@@ -113,13 +115,16 @@ class Scenario:
             isinstance(link, (int, np.integer)) and not isinstance(link, bool) and link >= 0
         ):
             raise ValueError(f"scenario push_link must be a link index >= 0 or None, got {link!r}")
-        noise = np.asarray(
-            self.sensor_noise if not isinstance(self.sensor_noise, bool) else np.nan, dtype=float
+        raw = self.sensor_noise
+        items = raw if isinstance(raw, (tuple, list)) else [raw]
+        numbers = all(
+            isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+            for v in items
         )
+        noise = np.asarray(raw if numbers else np.nan, dtype=float)
         if noise.shape not in ((), (2,)) or not np.all(np.isfinite(noise) & (noise >= 0)):
             raise ValueError(
-                "scenario sensor_noise must be one finite std >= 0 or (angle, velocity), "
-                f"got {self.sensor_noise!r}"
+                f"scenario sensor_noise must be one finite std >= 0 or (angle, velocity), got {raw!r}"
             )
         object.__setattr__(self, "sensor_noise", float(noise) if noise.ndim == 0 else tuple(noise.tolist()))
         if not isinstance(self.name, str):
@@ -169,11 +174,11 @@ class Scenario:
 
     def robot(self, nominal: PlanarChain) -> PlanarChain:
         """The scenario's robot: ``nominal`` with its masses and lengths scaled."""
-        if self.nominal_robot:
-            return nominal
         for label, value in (("mass_scale", self.mass_scale), ("length_scale", self.length_scale)):
             if not isinstance(value, float) and len(value) != nominal.n:
                 raise ValueError(f"scenario {label} has {len(value)} factors for a {nominal.n}-link robot")
+        if self.nominal_robot:
+            return nominal
         if self.push_link is not None and self.push_link >= nominal.n:
             raise ValueError(f"scenario push_link {self.push_link} is not a link of a {nominal.n}-link robot")
         data = nominal.to_dict()
@@ -307,7 +312,7 @@ SCENARIO_SETS: dict[str, ScenarioSet] = {
             Scenario({"impulse": 6.0}),
             Scenario({"force": 20.0, "duration": 0.5}, mass_scale=(1.0, 1.0, 1.2, 1.0)),
             Scenario({"force": 18.0, "duration": 0.55}, mass_scale=0.9),
-            Scenario({"force": 25.0, "duration": 0.4}, push_link=1),
+            Scenario({"force": 8.0, "duration": 0.3}, push_link=1),
             Scenario({"force": 20.0, "duration": 0.5}, sensor_noise=(0.005, 0.05), seed=1),
             Scenario({"force": 20.0, "duration": 0.5}, torque_delay=2),
         )

@@ -276,7 +276,7 @@ def test_the_robust_experiment_tunes_on_its_scenario_set_and_is_recorded(tmp_pat
     record = json.loads((out / "run.json").read_text())
     robust = record["experiments"]["robust"]
     assert len(robust["settings"]["scenarios"]["scenarios"]) == 10 and robust["evaluations"] == 10
-    assert "robust experiment (scenario set 'robust')" in (out / "table3_robust.md").read_text()
+    assert "robust experiment (tuned on scenario set 'robust'" in (out / "table3_robust.md").read_text()
     from posture_gym.runs import RunRecord
 
     problem = RunRecord.load(out / "run.json").problem("robust")

@@ -101,9 +101,13 @@ def test_noise_delay_and_push_height_each_change_the_outcome_and_zero_changes_no
     base = PostureProblem(record_history=False, scenarios="paper")
     X = _weights(base, 4)
     F0 = base.evaluate_batch(X)["F"]
-    for change in ({"sensor_noise": (0.01, 0.1)}, {"torque_delay": 3}, {"push_link": 1}):
+    for change in ({"sensor_noise": (0.01, 0.1)}, {"torque_delay": 3}):
         other = PostureProblem(record_history=False, scenarios=[change])
         assert not np.array_equal(other.evaluate_batch(X)["F"], F0), change
+    small = {"force": 8.0, "duration": 0.3}
+    shoulder = PostureProblem(record_history=False, scenarios=[{"push": small}])
+    hip = PostureProblem(record_history=False, scenarios=[{"push": small, "push_link": 1}])
+    assert not np.array_equal(hip.evaluate_batch(X)["F"], shoulder.evaluate_batch(X)["F"])
     same = PostureProblem(
         record_history=False, scenarios=[{"sensor_noise": 0.0, "torque_delay": 0, "seed": 5}]
     )
@@ -122,8 +126,21 @@ def test_noise_delay_and_push_height_each_change_the_outcome_and_zero_changes_no
         ({"sensor_noise": (0.1, 0.2, 0.3)}, "sensor_noise must be one finite std >= 0"),
         ({"push_link": 7}, "push_link 7 is not a link of a 4-link robot"),
         ({"seed": -2}, "seed must be an integer >= 0"),
+        ({"sensor_noise": "0.1"}, "sensor_noise must be one finite std >= 0"),
+        ({"sensor_noise": [True, 0.0]}, "sensor_noise must be one finite std >= 0"),
+        ({"mass_scale": [1.0, 1.0, 1.0]}, "mass_scale has 3 factors for a 4-link robot"),
+        ({"mass_scale": "1.2"}, "a number or one number per link"),
+        ({"torque_delay": 500}, "a torque delay of at least the horizon"),
     ],
 )
 def test_bad_noise_delay_and_push_links_are_refused(scenario, message):
     with pytest.raises(ValueError, match=message):
         PostureProblem(scenarios=[scenario])
+
+
+def test_a_scenario_that_topples_the_robot_during_the_push_is_warned_of_and_weights_are_checked():
+    with pytest.warns(UserWarning, match="topple the robot during the push"):
+        PostureProblem(scenarios=[{"push": {"force": 25.0, "duration": 0.4}, "push_link": 1}])
+    problem = PostureProblem(record_history=False, scenarios="paper")
+    with pytest.raises(ValueError, match="outside its bounds"):
+        problem.simulate_scenarios(problem.xu[None] * 2)

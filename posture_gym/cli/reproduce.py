@@ -236,6 +236,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     make_algorithm(args.algorithm, args.pop_size)  # MQEA's population rule
     problem = problem_from_args(args)
     problem_f = feasible_problem(args) if args.feasible else None
+    if args.robust is not None and not args.robust.strip():
+        raise CliError("--robust needs a scenario set name, e.g. --robust robust")
     try:
         problem_r = robust_problem(args) if args.robust else None
     except ValueError as exc:
@@ -348,7 +350,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             out,
             robust["selections"],
             "_robust",
-            f" - robust experiment (scenario set {args.robust!r})",
+            f" - robust experiment (tuned on scenario set {args.robust!r}; shown on the paper's push)",
             outcomes=outcomes("robust"),
         )
     if rows:
