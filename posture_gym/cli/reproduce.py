@@ -227,6 +227,22 @@ def readings_sweep(args: argparse.Namespace, samples: int = 40) -> list[dict[str
     return rows
 
 
+def side_experiment(
+    algorithm: Algorithm | None, experiments: dict[str, Any], name: str
+) -> dict[str, Any] | None:
+    """The picks of a finished side experiment (feasible, robust), entered in ``experiments``."""
+    if algorithm is None:
+        return None
+    run = selections_of(algorithm.problem, algorithm.opt)
+    experiments[name] = {
+        "settings": algorithm.problem.settings,
+        "selections": run["selections"],
+        "evaluations": int(algorithm.evaluator.n_eval),
+        "front": {"X": run["X"], "F": run["front"], "fell": ~run["standing"]},
+    }
+    return run
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     # everything that can be refused is checked before a cluster or a run starts
     if args.resume and not (Path(args.out) / "checkpoint.pkl").is_file():
@@ -258,22 +274,22 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     fan_out = args.readings or args.feasible or args.robust or args.scheduler is not None
     with cluster_from_args(args) if fan_out else contextlib.nullcontext() as client:
-        readings = alternative = background = background_r = None
+        readings = alternative = None
         if args.readings:  # independent of the optimisation: tasks beside it
             readings = client.submit(readings_sweep, argparse.Namespace(seed=args.seed), pure=False)
             plain = argparse.Namespace(**{k: v for k, v in vars(args).items() if k != "run"})
             alternative = client.submit(one_iteration_reading, plain, pure=False)
-        if problem_f is not None:
-            pool = ThreadPoolExecutor(max_workers=1)  # its generations are cluster tasks
-            background = pool.submit(optimise, problem_f, args, out, "feasible", client, 1)
-            pool.shutdown(wait=False)
-        if problem_r is not None:
-            pool_r = ThreadPoolExecutor(max_workers=1)
-            background_r = pool_r.submit(optimise, problem_r, args, out, "robust", client, 2)
-            pool_r.shutdown(wait=False)
+        side = {"feasible": problem_f, "robust": problem_r}
+        pool = ThreadPoolExecutor(max_workers=2)  # their generations are cluster tasks
+        background = {
+            name: pool.submit(optimise, prob, args, out, name, client, bar)
+            for bar, (name, prob) in enumerate(side.items(), start=1)
+            if prob is not None
+        }
+        pool.shutdown(wait=False)
         algorithm = optimise(problem, args, out, executor=client)
-        algorithm_f = background.result() if background is not None else None
-        algorithm_r = background_r.result() if background_r is not None else None
+        side_runs = {name: future.result() for name, future in background.items()}
+        algorithm_f, algorithm_r = side_runs.get("feasible"), side_runs.get("robust")
         rows = readings.result() if readings is not None else []
         one_iteration = alternative.result() if alternative is not None else None
     problem = algorithm.problem
@@ -296,26 +312,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     experiments: dict[str, Any] = {
         "paper": {"settings": problem.settings, "selections": selections},
     }
-    feasible = None
     stage = time.perf_counter()
     seconds: dict[str, float] = {}
-    if algorithm_f is not None:
-        feasible = selections_of(algorithm_f.problem, algorithm_f.opt)
-        experiments["feasible"] = {
-            "settings": algorithm_f.problem.settings,
-            "selections": feasible["selections"],
-            "evaluations": int(algorithm_f.evaluator.n_eval),
-            "front": {"X": feasible["X"], "F": feasible["front"], "fell": ~feasible["standing"]},
-        }
-    robust = None
-    if algorithm_r is not None:
-        robust = selections_of(algorithm_r.problem, algorithm_r.opt)
-        experiments["robust"] = {
-            "settings": algorithm_r.problem.settings,
-            "selections": robust["selections"],
-            "evaluations": int(algorithm_r.evaluator.n_eval),
-            "front": {"X": robust["X"], "F": robust["front"], "fell": ~robust["standing"]},
-        }
+    feasible = side_experiment(algorithm_f, experiments, "feasible")
+    robust = side_experiment(algorithm_r, experiments, "robust")
     validation: dict[str, Any] = {}
     trials: dict[str, Any] = {}
     if args.validate:
