@@ -90,7 +90,10 @@ class FourLinkImpulseEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArra
     (0.5, 1] with ``q* = [pi/2, 0, 0, pi]`` (the chain's ``upright_q``): half for every
     step that ends standing (so the step that falls earns less than 0.5), half for
     being upright, still and unforced. Weights (``angle``, ``velocity``, ``torque``,
-    ``alive``) settable with ``reward_weights``.
+    ``alive``) settable with ``reward_weights``. ``reward_weights={"form": "linear"}``
+    gives instead the weighted sum of the per-step terms behind f1-f3 (posture error,
+    torque, recovered; :class:`posture_gym.task.RewardWeights`), which is what
+    ``mo_gymnasium.LinearReward`` makes of ``mo-FourLinkImpulse-v0``'s vector reward.
 
     ## Starting State
 

@@ -24,43 +24,67 @@ from posture_gym.push import PushSpec
 Array = NDArray[np.float64]
 
 
+REWARD_FORMS = ("exp", "linear")
+
+
 @dataclass(frozen=True)
 class RewardWeights:
-    """``r = alive + (1 - alive) exp(-(angle |q - q*|^2 + velocity |dq|^2 + torque |tau / tau_max|^2))``.
+    """The env's reward, in one of two forms.
 
-    Units: ``angle`` per rad^2, ``velocity`` per (rad/s)^2, ``torque`` per squared
-    fraction of the torque limit; ``alive`` in [0, 1] is earned every step that ends
-    standing. The reward lies in (alive, 1] while standing (1 is upright, still and
-    unforced) and below ``alive`` for the step that falls. The alive part
-    makes every step standing worth more than falling, and the weights are gentle
-    enough that the shaping term still varies right after the push (with the
-    paper's push it starts near 0.02 of its range, not at 1e-6), so that an agent
-    feels the way to upright.
+    ``form="exp"`` (the default): ``r = alive + (1 - alive) exp(-(angle |q - q*|^2 +
+    velocity |dq|^2 + torque |tau / tau_max|^2))`` for a step that ends standing, without
+    the ``alive`` part for the step that falls. Units: ``angle`` per rad^2, ``velocity``
+    per (rad/s)^2, ``torque`` per squared fraction of the torque limit; ``alive`` in
+    [0, 1]. The reward lies in (alive, 1] while standing (1 is upright, still and
+    unforced) and below ``alive`` for the step that falls. The alive part makes every
+    step standing worth more than falling, and the weights are gentle enough that the
+    shaping term still varies right after the push (with the paper's push it starts near
+    0.02 of its range, not at 1e-6), so that an agent feels the way to upright.
+
+    ``form="linear"``: ``r = angle * posture + torque * effort + recovery * recovered``,
+    the weighted sum of the per-step terms behind f1-f3 (``posture = -|q - q*|^2``,
+    ``effort = -sum |tau / tau_max|``, ``recovered`` 1 while standing with every joint
+    within ``tolerance_deg`` of upright, else 0); ``velocity`` and ``alive`` are not
+    read. These are the components of ``mo-FourLinkImpulse-v0``'s vector reward, so
+    ``mo_gymnasium.LinearReward(weight=[angle, torque, recovery])`` recovers this reward.
     """
 
     angle: float = 5.0
     velocity: float = 0.1
     torque: float = 0.5
     alive: float = 0.5
+    recovery: float = 1.0
+    tolerance_deg: float = 5.0
+    form: str = "exp"
 
     @classmethod
-    def parse(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
+    def parse(cls, value: RewardWeights | Mapping[str, Any] | None) -> RewardWeights:
         if value is None:
             return cls()
         if isinstance(value, RewardWeights):
             weights = value
         else:
+            if not isinstance(value, Mapping):
+                raise ValueError(f"reward_weights must be a dict or RewardWeights, got {value!r}")
             names = {f.name for f in fields(cls)}
             unknown = set(value) - names
             if unknown:
                 raise ValueError(f"unknown reward weight(s) {sorted(unknown)}; expected {sorted(names)}")
-            weights = cls(**{k: float(v) for k, v in value.items()})
+            weights = cls(
+                **{k: v if k == "form" else _real(f"reward weight {k!r}", v) for k, v in value.items()}
+            )
+        if weights.form not in REWARD_FORMS:
+            raise ValueError(f"reward form must be one of {REWARD_FORMS}, got {weights.form!r}")
         for f in fields(weights):
-            v = getattr(weights, f.name)
+            if f.name == "form":
+                continue
+            v = _real(f"reward weight {f.name!r}", getattr(weights, f.name))
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"reward weight {f.name!r} must be finite and >= 0, got {v}")
         if weights.alive > 1:
             raise ValueError(f"reward weight 'alive' must lie in [0, 1], got {weights.alive}")
+        if not weights.tolerance_deg > 0:
+            raise ValueError(f"reward tolerance_deg must be positive, got {weights.tolerance_deg}")
         return weights
 
 
@@ -156,6 +180,9 @@ def task_data(
         reward.velocity,
         reward.torque,
         reward.alive,
+        reward.recovery,
+        math.radians(reward.tolerance_deg),
+        reward.form == "linear",
         bool(terminate_on_zmp),
     )
 
@@ -323,6 +350,19 @@ class BalanceTask:
         ``standing`` saying which stand (for a simulator other than the chain's kernels)."""
         out = np.empty(len(x))
         kt.reward_batch(
+            self.data,
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(tau, dtype=np.float64),
+            np.ascontiguousarray(standing, dtype=np.bool_),
+            out,
+        )
+        return out
+
+    def reward_terms(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
+        """The per-step reward terms (B, 3) behind f1-f3 (see :class:`RewardWeights`,
+        ``form="linear"``) of states ``x`` (B, 2n) reached under torques ``tau`` (B, n)."""
+        out = np.empty((len(x), 3))
+        kt.reward_terms_batch(
             self.data,
             np.ascontiguousarray(x, dtype=np.float64),
             np.ascontiguousarray(tau, dtype=np.float64),

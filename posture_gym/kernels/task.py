@@ -5,7 +5,8 @@ so they step, reward, terminate and push identically.
 
 ``TaskData`` holds the task's constants: the fall limits (joint ranges widened by the
 fall margin, the foot ``[-heel, toe]`` for the centre of mass, the speed limit), the
-target posture, the torque limits and the reward weights.
+target posture, the torque limits, the reward weights, the recovery tolerance (rad)
+and which reward form is used (``linear``: the weighted sum of :func:`reward_terms`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ TaskData = namedtuple(
         "w_velocity",
         "w_torque",
         "w_alive",
+        "w_recovery",
+        "tolerance",
+        "linear",
         "terminate_on_zmp",
     ],
 )
@@ -66,9 +70,32 @@ def standing_one(ch, td, x, v):
 
 
 @njit(**JIT)
-def reward_one(td, x, tau, standing):
-    """``alive * standing + (1 - alive) exp(-(a |q - q*|^2 + v |dq|^2 + t |tau / limit|^2))``."""
+def reward_terms(td, x, tau, standing):
+    """The per-step terms behind f1-f3, each larger is better:
+    ``(-|q - q*|^2, -sum |tau / limit|, 1 if standing with every joint within the
+    tolerance of q* else 0)``: posture error (rad^2), torque (fractions of the limits,
+    f2's L1 norm) and recovered (the complement of f3's not-yet-recovered)."""
     n = td.low.shape[0]
+    angle, effort = 0.0, 0.0
+    recovered = standing
+    for j in range(n):
+        e = x[j] - td.target_q[j]
+        angle += e * e
+        if not abs(e) <= td.tolerance:
+            recovered = False
+        effort += abs(tau[j] / td.torque_limits[j])
+    return -angle, -effort, 1.0 if recovered else 0.0
+
+
+@njit(**JIT)
+def reward_one(td, x, tau, standing):
+    """The exp form ``alive * standing + (1 - alive) exp(-(a |q - q*|^2 + v |dq|^2 +
+    t |tau / limit|^2))``, or with ``td.linear`` the weighted sum of :func:`reward_terms`
+    ``angle * posture + torque * torque_term + recovery * recovered``."""
+    n = td.low.shape[0]
+    if td.linear:
+        posture, torque, recovered = reward_terms(td, x, tau, standing)
+        return td.w_angle * posture + td.w_torque * torque + td.w_recovery * recovered
     angle, speed, effort = 0.0, 0.0, 0.0
     for j in range(n):
         e = x[j] - td.target_q[j]
@@ -78,6 +105,13 @@ def reward_one(td, x, tau, standing):
         effort += f * f
     shaping = exp(-(td.w_angle * angle + td.w_velocity * speed + td.w_torque * effort))
     return td.w_alive * (1.0 if standing else 0.0) + (1.0 - td.w_alive) * shaping
+
+
+@njit(**JIT)
+def reward_terms_batch(td, X, TAU, standing, out):
+    """:func:`reward_terms` of B states (B, 2n) after torques (B, n) into ``out`` (B, 3)."""
+    for i in range(X.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = reward_terms(td, X[i], TAU[i], standing[i])
 
 
 @njit(**JIT)
