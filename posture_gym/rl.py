@@ -20,6 +20,8 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
+from posture_gym.model import FourLinkModel, PlanarChain
+from posture_gym.scenarios import ScenarioSet
 from posture_gym.vector_env import FourLinkImpulseVectorEnv
 
 TRAINING_PUSH: dict[str, tuple[float, float]] = {"force": (10.0, 30.0), "duration": (0.2, 0.6)}
@@ -83,31 +85,157 @@ class NativeVecEnv(VecEnv):
         return [False] * len(self._get_indices(indices))
 
 
+class ScenarioVecEnv(VecEnv):
+    """Robots spread evenly over the scenarios of a :class:`~posture_gym.scenarios.ScenarioSet`,
+    behind SB3's ``VecEnv`` interface: a training env for robust agents.
+
+    Each scenario's ``robots_per_scenario`` robots are one native vector env
+    (``same_step`` autoreset) with the scenario's robot (masses, lengths, push point)
+    and push. A scenario's sensor noise is added to the observations the agent sees
+    (fresh Gaussian noise every step, from the env's seeded generator; falls are judged
+    on the true state) and its torque delay of ``k`` steps holds each robot's actions in
+    a queue, empty (zero torque) at the start of every episode.
+    """
+
+    def __init__(
+        self, scenarios: ScenarioSet, robots_per_scenario: int, model: PlanarChain | None = None
+    ) -> None:
+        nominal = FourLinkModel() if model is None else model
+        self.scenarios = ScenarioSet.parse(scenarios)
+        m = int(robots_per_scenario)
+        if m < 1:
+            raise ValueError(f"robots_per_scenario must be >= 1, got {robots_per_scenario!r}")
+        self.parts = [
+            FourLinkImpulseVectorEnv(
+                num_envs=m, model=s.robot(nominal), push=s.push, autoreset_mode="same_step"
+            )
+            for s in self.scenarios.scenarios
+        ]
+        n = nominal.n
+        self._noise = [
+            np.repeat(np.broadcast_to(np.asarray(s.sensor_noise, float), (2,)), n)
+            for s in self.scenarios.scenarios
+        ]
+        self._queues = [np.zeros((s.torque_delay, m, n), dtype=np.float32) for s in self.scenarios.scenarios]
+        self._m = m
+        self._rng = np.random.default_rng(0)
+        first = self.parts[0]
+        super().__init__(m * len(self.parts), first.single_observation_space, first.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    def _noisy(self, j: int, obs: np.ndarray) -> np.ndarray:
+        std = self._noise[j]
+        return obs + self._rng.normal(size=obs.shape) * std if np.any(std > 0) else obs
+
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0]
+        self._rng = np.random.default_rng(seed)
+        obs = []
+        for j, part in enumerate(self.parts):
+            o, _ = part.reset(seed=None if seed is None else seed + j)
+            self._queues[j][:] = 0.0
+            obs.append(self._noisy(j, o))
+        self._reset_seeds()
+        self._reset_options()
+        return np.concatenate(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.float32)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        m = self._m
+        obs, rewards, dones, infos = [], [], [], []
+        for j, part in enumerate(self.parts):
+            act = self._actions[j * m : (j + 1) * m]
+            queue = self._queues[j]
+            if len(queue):  # the oldest queued actions act now; this step's join the queue
+                applied = queue[0].copy()
+                queue[:-1] = queue[1:].copy()
+                queue[-1] = act
+                act = applied
+            o, r, terminated, truncated, info = part.step(act)
+            done = terminated | truncated
+            if len(queue):
+                queue[:, done] = 0.0
+            for i in range(m):
+                entry: dict[str, Any] = {"TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
+                if done[i]:
+                    entry["terminal_observation"] = self._noisy(j, info["final_obs"][i])
+                infos.append(entry)
+            obs.append(self._noisy(j, o))
+            rewards.append(r)
+            dones.append(done)
+        return np.concatenate(obs), np.concatenate(rewards).astype(np.float32), np.concatenate(dones), infos
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.parts[i // self._m], attr_name) for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for part in self.parts:
+            setattr(part, attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        raise NotImplementedError("the native vector envs have no per-robot sub-envs")
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+
 def make_training_env(
-    n_envs: int, seed: int, monitor_file: Path | None = None, push: dict[str, Any] | None = None
+    n_envs: int,
+    seed: int,
+    monitor_file: Path | None = None,
+    push: dict[str, Any] | None = None,
+    scenarios: ScenarioSet | str | None = None,
 ) -> VecMonitor:
-    """The native vector env with randomised pushes, as an SB3 VecEnv with episode logging."""
-    venv = FourLinkImpulseVectorEnv(num_envs=n_envs, push=push or TRAINING_PUSH, autoreset_mode="same_step")
-    env = NativeVecEnv(venv)
+    """The training env as an SB3 VecEnv with episode logging: the native vector env with
+    randomised pushes (:data:`TRAINING_PUSH`, or ``push``), or with ``scenarios`` a
+    :class:`ScenarioVecEnv` of at least ``n_envs`` robots spread evenly over the set."""
+    if scenarios is not None:
+        scenario_set = ScenarioSet.parse(scenarios)
+        env: VecEnv = ScenarioVecEnv(scenario_set, -(-n_envs // len(scenario_set)))
+    else:
+        venv = FourLinkImpulseVectorEnv(
+            num_envs=n_envs, push=push or TRAINING_PUSH, autoreset_mode="same_step"
+        )
+        env = NativeVecEnv(venv)
     env.seed(seed)
     return VecMonitor(env, filename=None if monitor_file is None else str(monitor_file))
 
 
-def train(algo: str, steps: int, out: Path, seed: int = 0, n_envs: int | None = None) -> Path:
+def train(
+    algo: str,
+    steps: int,
+    out: Path,
+    seed: int = 0,
+    n_envs: int | None = None,
+    scenarios: ScenarioSet | str | None = None,
+) -> Path:
     """Train ``algo`` ("ppo" or "sac") for ``steps`` env steps; save ``out/<algo>.zip``.
 
-    The learning curve (episode returns against steps) is logged to
-    ``out/<algo>.monitor.csv``.
+    The training env is the native vector env with randomised pushes, or with
+    ``scenarios`` (a set or its name) a :class:`ScenarioVecEnv`. The learning curve
+    (episode returns against steps) is logged to ``out/<algo>.monitor.csv``.
     """
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown RL algorithm {algo!r}; choose from {sorted(ALGORITHMS)}")
-    if steps < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
+    if isinstance(steps, bool) or not (isinstance(steps, (int, np.integer)) and steps >= 1):
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     cls, kwargs, default_envs = ALGORITHMS[algo]
-    env = make_training_env(n_envs or default_envs, seed, out / f"{algo}.monitor.csv")
+    env = make_training_env(n_envs or default_envs, seed, out / f"{algo}.monitor.csv", scenarios=scenarios)
     if algo == "ppo":
         kwargs = {**kwargs, "n_steps": max(8, min(kwargs["n_steps"], steps // env.num_envs))}
-        kwargs["batch_size"] = min(kwargs["batch_size"], kwargs["n_steps"] * env.num_envs)
+        rollout = kwargs["n_steps"] * env.num_envs
+        batch = min(kwargs["batch_size"], rollout)
+        while rollout % batch:  # SB3 warns of a truncated last mini-batch
+            batch -= 1
+        kwargs["batch_size"] = batch
+    else:
+        kwargs = {**kwargs, "learning_starts": min(kwargs["learning_starts"], steps // 2)}
     model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
     model.learn(total_timesteps=steps)
     path = out / f"{algo}.zip"

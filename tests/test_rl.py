@@ -68,3 +68,62 @@ def test_bad_input(tmp_path):
         rl.train("dqn", 100, tmp_path)
     with pytest.raises(FileNotFoundError, match="no model file"):
         rl.load_agent(tmp_path / "missing.zip")
+
+
+def test_scenario_vec_env_runs_each_scenarios_robot_push_noise_and_delay():
+    from posture_gym.scenarios import Scenario, ScenarioSet
+
+    scenarios = ScenarioSet(
+        (
+            Scenario({"force": 20.0, "duration": 0.5}),
+            Scenario({"force": 20.0, "duration": 0.5}, mass_scale=(1.0, 1.0, 1.2, 1.0)),
+            Scenario({"force": 20.0, "duration": 0.5}, sensor_noise=0.01, seed=4),
+            Scenario({"force": 20.0, "duration": 0.5}, torque_delay=3),
+        )
+    )
+    env = rl.ScenarioVecEnv(scenarios, robots_per_scenario=2)
+    assert env.num_envs == 8
+    env.seed(0)
+    obs = env.reset()
+    np.testing.assert_array_equal(obs[0], obs[1])  # a scenario's robots start alike
+    assert not np.allclose(obs[0], obs[4])  # noise is on what the agent sees
+    assert np.abs(obs[0] - obs[4]).max() < 0.1
+    push_only = rl.NativeVecEnv(
+        FourLinkImpulseVectorEnv(
+            num_envs=1, push={"force": 20.0, "duration": 0.5}, autoreset_mode="same_step"
+        )
+    )
+    push_only.seed(0)
+    start = push_only.reset()[0]
+    heavy = FourLinkImpulseVectorEnv(
+        num_envs=1,
+        model=scenarios.scenarios[1].robot(posture_gym.FourLinkModel()),
+        push=scenarios.scenarios[1].push,
+    ).reset()[0][0]
+    np.testing.assert_allclose(obs[0], start)
+    np.testing.assert_allclose(obs[2], heavy)
+    assert not np.allclose(start, heavy)  # the heavier torso moves differently under the push
+    action = np.full((8, 4), 0.3, dtype=np.float32)
+    delayed = [env.step(action)[0] for _ in range(4)]
+    reference = [push_only.step(action[:1])[0][0] for _ in range(4)]
+    np.testing.assert_allclose(delayed[-1][0], reference[-1])  # no delay: acts at once
+    free = rl.NativeVecEnv(
+        FourLinkImpulseVectorEnv(
+            num_envs=1, push={"force": 20.0, "duration": 0.5}, autoreset_mode="same_step"
+        )
+    )
+    free.seed(0)
+    free.reset()
+    late = [free.step(np.zeros((1, 4), np.float32))[0][0] for _ in range(3)]
+    late.append(free.step(action[:1])[0][0])
+    np.testing.assert_allclose(delayed[2][6], late[2])  # three steps of zero torque, then the first action
+    np.testing.assert_allclose(delayed[3][6], late[3])
+
+
+def test_ppo_trains_on_a_named_scenario_set(tmp_path):
+    path = rl.train("ppo", 1024, tmp_path, seed=0, n_envs=10, scenarios="robust")
+    assert path.is_file()
+    _, returns = rl.learning_curve(tmp_path / "ppo.monitor.csv")
+    assert len(returns) > 0 and np.all(np.isfinite(returns))
+    with pytest.raises(ValueError, match="unknown scenario set"):
+        rl.train("ppo", 100, tmp_path, scenarios="nope")

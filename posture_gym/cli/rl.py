@@ -25,9 +25,19 @@ from posture_gym.model import PlanarChain
 from posture_gym.policy import ILQRPolicy
 from posture_gym.push import PAPER_PUSH
 from posture_gym.runs import RunRecord
+from posture_gym.scenarios import SCENARIO_SETS
 from posture_gym.scoring import HELD_OUT_PUSHES, score
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 30_000}
+
+
+def scenario_set_name(value: str) -> str:
+    """argparse type: the name of a shipped scenario set."""
+    if value not in SCENARIO_SETS:
+        raise argparse.ArgumentTypeError(
+            f"unknown scenario set {value!r}; choose from {sorted(SCENARIO_SETS)}"
+        )
+    return value
 
 
 def _rl() -> Any:
@@ -45,7 +55,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
     rl = _rl()
     out = output_dir(args.out)
     steps = args.steps or DEFAULT_STEPS[args.algorithm]
-    path = rl.train(args.algorithm, steps, out, seed=args.seed, n_envs=args.n_envs)
+    path = rl.train(args.algorithm, steps, out, seed=args.seed, n_envs=args.n_envs, scenarios=args.scenarios)
     monitor = out / f"{args.algorithm}.monitor.csv"
     x, returns = rl.learning_curve(monitor)
     fig = new_figure(6, 3.5)
@@ -58,7 +68,8 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
         ax.legend(fontsize=8)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("episode return")
-    ax.set_title(f"{args.algorithm.upper()} on FourLinkImpulse-v0, randomised pushes", fontsize=9)
+    where = "randomised pushes" if args.scenarios is None else f"scenario set {args.scenarios!r}"
+    ax.set_title(f"{args.algorithm.upper()} on FourLinkImpulse-v0, {where}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / f"{args.algorithm}_learning_curve.png")
     tail = returns[-max(1, len(returns) // 10) :].mean() if len(returns) else float("nan")
@@ -222,6 +233,13 @@ def add_parser(sub: Any) -> None:
         type=positive(int, "--n-envs"),
         default=None,
         help="robots in the native vector env (default: 16 for PPO, 1 for SAC)",
+    )
+    t.add_argument(
+        "--scenarios",
+        type=scenario_set_name,
+        default=None,
+        help=f"train on a named scenario set ({', '.join(SCENARIO_SETS)}) instead of randomised pushes: "
+        "robots spread evenly over its scenarios, with their robots, noise and delays",
     )
     t.set_defaults(run=cmd_train_rl)
     c = sub.add_parser("compare-controllers", help="RL agents beside the PSSA-selected ILQR controllers")
