@@ -13,15 +13,20 @@ ends the episode as a fall).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from dataclasses import fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from posture_gym.env import FourLinkImpulseEnv
 from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.objectives import Objectives, evaluate
 from posture_gym.push import PAPER_PUSH
 from posture_gym.replay import Trajectory
+
+if TYPE_CHECKING:
+    from posture_gym.scenarios import ScenarioSet
 
 HELD_OUT_PUSHES: tuple[dict[str, float], ...] = (
     *({"force": f, "duration": d} for f in (10.0, 15.0, 25.0, 30.0) for d in (0.3, 0.7)),
@@ -41,11 +46,16 @@ def run_episode(
     dt: float = 0.01,
     substeps: int = 1,
     simulator: str = "model",
+    sensor_noise: NDArray[np.float64] | None = None,
+    torque_delay: int = 0,
 ) -> tuple[Trajectory, float, bool]:
     """One episode; returns the trajectory (1, steps+1, 2n), the return and whether it fell.
 
-    After a fall the last state is held with zero torque, so every trajectory has the
-    full length and the fall shows in the objectives' ``fell`` flag.
+    ``sensor_noise`` (steps, 2n) is added to the observation the controller sees at each
+    step (the trajectory records the true state); with ``torque_delay`` k the action
+    chosen at step t acts at step t + k (zero torque before). After a fall the last
+    state is held with zero torque, so every trajectory has the full length and the fall
+    shows in the objectives' ``fell`` flag.
     """
     if simulator == "model":
         env: Any = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps)
@@ -56,17 +66,26 @@ def run_episode(
     else:
         raise ValueError(f"simulator must be 'model' or 'mujoco', got {simulator!r}")
     n = env.model.n
+    if sensor_noise is not None and np.shape(sensor_noise) != (steps, 2 * n):
+        raise ValueError(f"sensor_noise must have shape {(steps, 2 * n)}, got {np.shape(sensor_noise)}")
+    if isinstance(torque_delay, bool) or not (
+        isinstance(torque_delay, (int, np.integer)) and torque_delay >= 0
+    ):
+        raise ValueError(f"torque_delay must be an integer >= 0, got {torque_delay!r}")
     obs, _ = env.reset(seed=seed)
     xs = np.empty((steps + 1, 2 * n))
     us = np.zeros((steps, n))
     xs[0] = obs
+    queue = [np.zeros(n, dtype=np.float32)] * int(torque_delay)
     state, start, total, fell, k = None, True, 0.0, False, 0
     while k < steps:
+        seen = obs if sensor_noise is None else obs + sensor_noise[k]
         action, state = controller.predict(
-            obs, state=state, episode_start=np.array([start]), deterministic=True
+            seen, state=state, episode_start=np.array([start]), deterministic=True
         )
         start = False
-        obs, reward, terminated, _, info = env.step(np.asarray(action, dtype=np.float32).reshape(n))
+        queue.append(np.asarray(action, dtype=np.float32).reshape(n))
+        obs, reward, terminated, _, info = env.step(queue.pop(0))
         total += reward
         us[k] = info["torque"]
         xs[k + 1] = obs
@@ -101,3 +120,41 @@ def score(
     objectives = evaluate(traj, model if model is not None else FourLinkModel(), tolerance_deg=tolerance_deg)
     objectives.fell |= np.array([r[2] for r in runs])
     return objectives, traj, np.array([r[1] for r in runs])
+
+
+def score_scenarios(
+    controller: Any,
+    scenarios: ScenarioSet,
+    model: PlanarChain | None = None,
+    steps: int = 500,
+    tolerance_deg: float = 5.0,
+    dt: float = 0.01,
+    substeps: int = 1,
+    simulator: str = "model",
+) -> tuple[Objectives, np.ndarray]:
+    """Objectives (S,) of ``controller`` on each scenario of a set and the returns (S,):
+    each scenario's robot (``model`` perturbed) under its push, with its sensor noise on
+    the observations and its torque delay; objectives against the scenario's robot."""
+    nominal = model if model is not None else FourLinkModel()
+    rows, returns = [], []
+    for sc in scenarios.scenarios:
+        robot = sc.robot(nominal)
+        traj, ret, fell = run_episode(
+            controller,
+            sc.push,
+            robot,
+            steps,
+            dt=dt,
+            substeps=substeps,
+            simulator=simulator,
+            sensor_noise=sc.noise(steps, robot.n),
+            torque_delay=sc.torque_delay,
+        )
+        objectives = evaluate(traj, robot, tolerance_deg=tolerance_deg)
+        objectives.fell |= fell
+        rows.append(objectives)
+        returns.append(ret)
+    stacked = Objectives(
+        **{f.name: np.concatenate([getattr(o, f.name) for o in rows]) for f in fields(Objectives)}
+    )
+    return stacked, np.array(returns)

@@ -16,6 +16,8 @@ RUN = Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "run.json"
 
 
 def test_robustness_of_the_docs_run_matches_the_scenario_problem(tmp_path):
+    rl = pytest.importorskip("posture_gym.rl")
+    agent = rl.train("ppo", 256, tmp_path, seed=0, n_envs=4)
     out = tmp_path / "rob"
     argv = [
         "robustness",
@@ -28,12 +30,16 @@ def test_robustness_of_the_docs_run_matches_the_scenario_problem(tmp_path):
         str(out),
         "--dpi",
         "30",
+        "--models",
+        str(agent),
     ]
     assert main(argv) == 0
     record = json.loads((out / "robustness.json").read_text())
     rows = record["rows"]
-    assert {r["experiment"] for r in rows} == {"paper", "feasible"}  # not the one-iteration reading
-    assert len(rows) == 8 and all(r["scenarios"] == 10 for r in rows)
+    assert {r["experiment"] for r in rows} == {"rl", "paper", "feasible"}  # not the one-iteration reading
+    assert len(rows) == 9 and all(r["scenarios"] == 10 for r in rows)
+    (ppo,) = [r for r in rows if r["experiment"] == "rl"]
+    assert ppo["controller"] == "PPO" and len(ppo["fell_on"]) == 10 - ppo["stood"]
     # the same controllers through PostureProblem(scenarios=...) directly
     run = RunRecord.load(RUN)
     weights = run.weights("feasible")
@@ -46,6 +52,33 @@ def test_robustness_of_the_docs_run_matches_the_scenario_problem(tmp_path):
     assert "| feasible | Case 1 (belief) | model | closed |" in (out / "robustness.md").read_text()
     with Image.open(out / "robustness.png") as im:
         assert np.asarray(im.convert("L")).min() < 128
+
+
+def test_an_ilqr_policy_scored_as_an_agent_on_scenarios_matches_the_scenario_problem():
+    """The agents' path (episodes of the env with the scenario's robot, push point and
+    delay) and the problem's batched replay agree for the same controller."""
+    from posture_gym.scoring import score_scenarios
+
+    run = RunRecord.load(RUN)
+    scenarios = ScenarioSet.parse(
+        [
+            {"push": {"force": 20.0, "duration": 0.5}, "mass_scale": [1, 1, 1.2, 1]},
+            {"push": {"force": 8.0, "duration": 0.3}, "push_link": 1},
+            {"torque_delay": 2},
+            {"push": {"impulse": 5.0}, "length_scale": 1.1},
+        ]
+    )
+    problem = run.problem("feasible", scenarios=scenarios)
+    name, w = next(iter(run.weights("feasible").items()))
+    expected, _, _ = problem.simulate_scenarios(w[None])
+    policy = run.policy(name, "feasible", problem=run.problem("feasible"))
+    got, returns = score_scenarios(
+        policy, scenarios, problem.model, tolerance_deg=problem.tolerance_deg, dt=problem.dt
+    )
+    np.testing.assert_array_equal(got.fell, [o.fell[0] for o in expected])
+    assert got.fell.any() and not got.fell.all()
+    np.testing.assert_allclose(got.F, np.concatenate([o.F for o in expected]), rtol=1e-6, atol=1e-9)
+    assert returns.shape == (4,)
 
 
 def test_noisy_scenarios_repeat_over_trials_and_others_do_not():

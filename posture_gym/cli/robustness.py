@@ -1,9 +1,9 @@
 """``posture-gym robustness RUN.json``: the selected controllers of a run on a scenario set.
 
 Every PSSA-selected ILQR controller of every experiment of a run record (paper-faithful,
-feasible, robust: whatever the run has) is replayed on every scenario of a set
-(:mod:`posture_gym.scenarios`; default the ten held-out pushes), closed loop and open
-loop, in the chain model and, where asked, in the MuJoCo twin. Noisy scenarios are
+feasible, robust: whatever the run has), and any trained agents (``--models``), is
+replayed on every scenario of a set (:mod:`posture_gym.scenarios`; default the ten
+held-out pushes), closed loop and open loop (agents: closed), in the chain model and, where asked, in the MuJoCo twin. Noisy scenarios are
 repeated over ``--trials`` seeds. Reported per controller, loop and simulator: the
 success rate (scenarios stood), and the median and range of f1, f2 and f3 over the
 scenarios it stood. Writes ``robustness.md``, ``robustness.json`` and ``robustness.png``.
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
+from posture_gym.cli.rl import _rl
 from posture_gym.figures import new_figure
 from posture_gym.runs import RunRecord
 from posture_gym.scenarios import SCENARIO_SETS, ScenarioSet
@@ -60,12 +61,7 @@ def score_run(
                 F = np.stack([o.F for o in objectives], axis=1)  # (P, S, 3)
                 for i, name in enumerate(names):
                     stood = ~fell[i]
-                    spread = {}
-                    for j, key in enumerate(("f1", "f2", "f3")):
-                        v = F[i, stood, j]
-                        spread[key] = (
-                            [float(np.median(v)), float(v.min()), float(v.max())] if v.size else None
-                        )
+                    spread = _spread(F[i], stood)
                     rows.append(
                         {
                             "experiment": exp,
@@ -78,6 +74,52 @@ def score_run(
                             **spread,
                         }
                     )
+    return rows
+
+
+def _spread(F: np.ndarray, stood: np.ndarray) -> dict[str, list[float] | None]:
+    """Median, min and max of each objective over the scenarios stood (None if none)."""
+    out = {}
+    for j, key in enumerate(("f1", "f2", "f3")):
+        v = F[stood, j]
+        out[key] = [float(np.median(v)), float(v.min()), float(v.max())] if v.size else None
+    return out
+
+
+def score_agents(
+    agents: dict[str, Any], run: RunRecord, scenarios: ScenarioSet, simulators: list[str]
+) -> list[dict[str, Any]]:
+    """One row per (agent, simulator): trained RL agents (closed loop by nature) on the set,
+    in the run's paper experiment (robot, time step, substeps, f3 tolerance)."""
+    from posture_gym.scoring import score_scenarios
+
+    paper = run.problem("paper")
+    rows = []
+    for name, agent in agents.items():
+        for simulator in simulators:
+            objectives, _ = score_scenarios(
+                agent,
+                scenarios,
+                paper.model,
+                steps=paper.horizon,
+                tolerance_deg=paper.tolerance_deg,
+                dt=paper.dt,
+                substeps=paper.substeps,
+                simulator=simulator,
+            )
+            stood = ~objectives.fell
+            rows.append(
+                {
+                    "experiment": "rl",
+                    "controller": name,
+                    "loop": "closed",
+                    "simulator": simulator,
+                    "stood": int(stood.sum()),
+                    "scenarios": int(stood.size),
+                    "fell_on": [scenarios.scenarios[s].name for s in np.flatnonzero(~stood)],
+                    **_spread(objectives.F, stood),
+                }
+            )
     return rows
 
 
@@ -135,9 +177,17 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     simulators = args.simulators
     if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenarios.scenarios):
         raise CliError(f"scenario set {args.scenarios!r} has noise or delays, which only the model simulates")
+    agents = {}
+    for model_path in map(Path, args.models):
+        if not model_path.is_file():
+            raise CliError(f"no model file at {model_path}: train one with posture-gym train-rl")
+        agents[model_path.stem.upper()] = _rl().load_agent(model_path)
     out = output_dir(args.out)
     try:
-        rows = score_run(RunRecord.load(path), scenarios, args.loops, simulators)
+        run = RunRecord.load(path)
+        rows = score_agents(agents, run, scenarios, simulators) + score_run(
+            run, scenarios, args.loops, simulators
+        )
     except ValueError as exc:
         raise CliError(str(exc)) from None
     write_report(out, rows, args.scenarios, scenarios, args.dpi)
@@ -157,6 +207,12 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("--loops", nargs="+", choices=("closed", "open"), default=["closed", "open"])
     p.add_argument("--simulators", nargs="+", choices=("model", "mujoco"), default=["model"])
+    p.add_argument(
+        "--models",
+        nargs="*",
+        default=[],
+        help="trained agents (ppo*.zip, sac*.zip of posture-gym train-rl) scored beside the controllers",
+    )
     p.add_argument("--trials", type=positive(int, "--trials"), default=1, help="seeds of each noisy scenario")
     p.add_argument("--out", default="out/robustness", help="output directory (default: out/robustness)")
     p.add_argument("--dpi", type=dpi_type(), default=110)
