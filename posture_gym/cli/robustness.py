@@ -4,9 +4,9 @@ Every PSSA-selected ILQR controller of every experiment of a run record (paper-f
 feasible, robust: whatever the run has), and any trained agents (``--models``), is
 replayed on every scenario of a set (:mod:`posture_gym.scenarios`; default the ten
 held-out pushes), closed loop and open loop (agents: closed), in the chain model and,
-where asked, in the MuJoCo twin. Noisy scenarios are repeated over ``--trials`` seeds. Reported per controller, loop and simulator: the
-success rate (scenarios stood), and the median and range of f1, f2 and f3 over the
-scenarios it stood. Writes ``robustness.md``, ``robustness.json`` and ``robustness.png``.
+where asked, in the MuJoCo twin. Noisy scenarios are repeated over ``--trials`` seeds.
+Reported per controller, loop and simulator: the success rate (scenarios stood), and the
+median and range of f1, f2 and f3 over the scenarios it stood. Writes ``robustness.md``, ``robustness.json`` and ``robustness.png``.
 """
 
 from __future__ import annotations
