@@ -6,7 +6,8 @@ replayed on every scenario of a set (:mod:`posture_gym.scenarios`; default the t
 held-out pushes), closed loop and open loop (agents: closed), in the chain model and,
 where asked, in the MuJoCo twin. Noisy scenarios are repeated over ``--trials`` seeds.
 Reported per controller, loop and simulator: the success rate (scenarios stood), and the
-median and range of f1, f2 and f3 over the scenarios it stood. Writes ``robustness.md``, ``robustness.json`` and ``robustness.png``.
+median and range of f1, f2 and f3 over the scenarios it stood. Writes
+``robustness.md``, ``robustness.json`` and ``robustness.png``.
 """
 
 from __future__ import annotations
