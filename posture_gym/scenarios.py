@@ -31,6 +31,7 @@ Named sets (:data:`SCENARIO_SETS`, pass the name):
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -187,6 +188,9 @@ class Scenario:
         if self.push_link is not None:
             data["push_link"] = self.push_link
         return PlanarChain.from_dict(data)
+
+    def __hash__(self) -> int:  # the push is a dict; hash what equality compares
+        return hash(json.dumps(self.to_dict(), sort_keys=True))
 
     def to_dict(self) -> dict[str, Any]:
         def plain(value: Any) -> Any:

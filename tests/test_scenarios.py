@@ -144,3 +144,11 @@ def test_a_scenario_that_topples_the_robot_during_the_push_is_warned_of_and_weig
     problem = PostureProblem(record_history=False, scenarios="paper")
     with pytest.raises(ValueError, match="outside its bounds"):
         problem.simulate_scenarios(problem.xu[None] * 2)
+
+
+def test_scenarios_and_sets_are_hashable_and_equal_ones_hash_alike():
+    a = Scenario({"force": 20.0, "duration": 0.5}, mass_scale=(1.0, 1.0, 1.2, 1.0))
+    b = Scenario.from_dict(a.to_dict())
+    assert a == b and hash(a) == hash(b)
+    assert len({a, b, Scenario({"impulse": 3.0})}) == 2
+    assert {ScenarioSet.parse("robust"): 1}[ScenarioSet.parse("robust")] == 1
