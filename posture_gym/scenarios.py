@@ -17,10 +17,11 @@ Named sets (:data:`SCENARIO_SETS`, pass the name):
 * ``"held-out"``: the ten held-out pushes of ``compare-controllers``
   (:data:`posture_gym.scoring.HELD_OUT_PUSHES`), nominal robot;
 * ``"robust"``: a training set disjoint from the held-out one: pushes of 12-28 N for
-  0.4-0.6 s at the shoulder, 8 N for 0.3 s at the hip (4 N for 0.4 s there already folds
-  the unactuated hip past its range) and a 6 N s impulse; the paper's push on a
-  torso 20 % heavier, with sensor noise (0.005 rad, 0.05 rad/s) and with a 2-step
-  (20 ms) torque delay; 18 N on a robot 10 % lighter.
+  0.4-0.75 s at the shoulder (two long ones: 12 N for 0.75 s, 22 N for 0.65 s), 8 N for
+  0.3 s at the hip (4 N for 0.4 s there already folds the unactuated hip past its range)
+  and a 6 N s impulse; the paper's push on a torso 20 % heavier, with sensor noise
+  (0.005 rad, 0.05 rad/s) and with a 2-step (20 ms) torque delay; 18 N on a robot 10 %
+  lighter.
 
     >>> s = ScenarioSet.parse("robust")
     >>> len(s), s.aggregate
@@ -310,9 +311,9 @@ SCENARIO_SETS: dict[str, ScenarioSet] = {
     "robust": ScenarioSet(
         (
             Scenario({"force": 20.0, "duration": 0.5}),
-            Scenario({"force": 12.0, "duration": 0.6}),
+            Scenario({"force": 12.0, "duration": 0.75}),
             Scenario({"force": 28.0, "duration": 0.4}),
-            Scenario({"force": 22.0, "duration": 0.45}),
+            Scenario({"force": 22.0, "duration": 0.65}),
             Scenario({"impulse": 6.0}),
             Scenario({"force": 20.0, "duration": 0.5}, mass_scale=(1.0, 1.0, 1.2, 1.0)),
             Scenario({"force": 18.0, "duration": 0.55}, mass_scale=0.9),

@@ -56,6 +56,7 @@ from posture_gym.cli.validate import (
 from posture_gym.feasibility import Feasibility
 from posture_gym.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 from posture_gym.push import PAPER_PUSH
+from posture_gym.scenarios import ScenarioSet
 
 
 def problem_from_args(args: argparse.Namespace, **overrides: Any) -> PostureProblem:
@@ -78,7 +79,7 @@ def reference_point(problem: PostureProblem) -> np.ndarray:
 
 NOT_IN_SIGNATURE = (
     "out", "resume", "quiet", "dpi", "readings", "no_animations", "run", "feasible", "validate",
-    "envelope_iterations", "force", "scheduler", "workers", "dashboard", "robust",
+    "envelope_iterations", "force", "scheduler", "workers", "dashboard", "robust", "robust_unconstrained",
 )  # fmt: skip
 """Flags that do not change an optimisation (a checkpoint made with others still fits)."""
 
@@ -87,8 +88,9 @@ def checkpoint_of(args: argparse.Namespace, out: Path, experiment: str = "paper"
     """``checkpoint.pkl`` (the paper's experiment) or ``checkpoint_<experiment>.pkl``."""
     signature = {k: v for k, v in vars(args).items() if k not in NOT_IN_SIGNATURE}
     signature["experiment"] = experiment
-    if experiment == "robust":
-        signature["scenarios"] = args.robust
+    if experiment == "robust":  # the set itself: a named set that changes invalidates the checkpoint
+        signature["scenarios"] = ScenarioSet.parse(args.robust).to_dict()
+        signature["unconstrained"] = bool(args.robust_unconstrained)
     if experiment == "paper":
         del signature["experiment"]  # checkpoints of earlier versions stay valid
     name = "checkpoint.pkl" if experiment == "paper" else f"checkpoint_{experiment}.pkl"
@@ -170,10 +172,11 @@ def feasible_problem(args: argparse.Namespace) -> PostureProblem:
 
 def robust_problem(args: argparse.Namespace) -> PostureProblem:
     """The robust experiment: the feasible one, scored on the scenario set ``--robust``
-    (aggregated by its own rule) instead of the one push."""
+    (aggregated by its own rule) instead of the one push; with ``--robust-unconstrained``
+    without the contact and joint-range constraints (the paper's problem on the set)."""
     return problem_from_args(
         args,
-        feasibility=Feasibility(),
+        feasibility=None if args.robust_unconstrained else Feasibility(),
         weight_upper=FEASIBLE_WEIGHT_UPPER,
         scenarios=args.robust,
         push=PAPER_PUSH,
@@ -474,6 +477,12 @@ def add_parser(sub: Any) -> None:
         default=None,
         help="also run the robust experiment: the feasible one scored on this scenario set "
         "(e.g. robust; see posture_gym.scenarios); off by default",
+    )
+    p.add_argument(
+        "--robust-unconstrained",
+        action="store_true",
+        help="tune the robust experiment without the contact and joint-range constraints (the "
+        "paper's problem on the scenario set: picks a pinned foot can execute, a real foot may not)",
     )
     p.add_argument(
         "--no-validate",
