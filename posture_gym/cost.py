@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym.kernels import cost as kc
+from posture_gym.kernels import kernel_array
 
 Array = NDArray[np.float64]
 
@@ -109,7 +110,7 @@ class DiagonalQuadratic(CostTerm):
         running_scale: float = 1.0,
         terminal_scale: float = 2.0,
     ) -> None:
-        self.x_ref = np.ascontiguousarray(x_ref, dtype=np.float64)
+        self.x_ref = kernel_array(x_ref, dtype=np.float64)
         if self.x_ref.ndim != 1 or not np.all(np.isfinite(self.x_ref)):
             raise ValueError(f"x_ref must be a finite 1-d state, got shape {self.x_ref.shape}")
         n = self.x_ref.size
@@ -117,7 +118,7 @@ class DiagonalQuadratic(CostTerm):
         self.r = _rows_of("r", r, np.shape(r)[-1] if np.ndim(r) else 1)
         self.qf = self.q if qf is None else _rows_of("qf", qf, n)
         m = self.r.shape[1]
-        self.u_ref = np.zeros(m) if u_ref is None else np.ascontiguousarray(u_ref, dtype=np.float64)
+        self.u_ref = np.zeros(m) if u_ref is None else kernel_array(u_ref, dtype=np.float64)
         if self.u_ref.shape != (m,):
             raise ValueError(f"u_ref must have shape ({m},), got {self.u_ref.shape}")
         for name, v in (("running_scale", running_scale), ("terminal_scale", terminal_scale)):
@@ -137,9 +138,7 @@ class DiagonalQuadratic(CostTerm):
 
     def _weights(self, rows: NDArray[np.intp]) -> tuple[Array, Array, Array]:
         def pick(a: Array) -> Array:
-            return np.ascontiguousarray(
-                np.broadcast_to(a, (len(rows), a.shape[1])) if len(a) == 1 else a[rows]
-            )
+            return kernel_array(np.broadcast_to(a, (len(rows), a.shape[1])) if len(a) == 1 else a[rows])
 
         return pick(self.q), pick(self.r), pick(self.qf)
 
@@ -178,7 +177,7 @@ class Cost:
 
     def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
         """Total cost per trajectory (B,); inf where it is not finite."""
-        X, U = np.ascontiguousarray(X), np.ascontiguousarray(U)
+        X, U = kernel_array(X), kernel_array(U)
         with np.errstate(all="ignore"):
             total = sum(t.value(X, U, rows) for t in self.terms)
         return np.where(np.isfinite(total), total, np.inf)
@@ -193,7 +192,7 @@ class Cost:
         else:
             for a in (out.lx, out.lu, out.lxx, out.luu, out.lux):
                 a.fill(0.0)
-        X, U = np.ascontiguousarray(X), np.ascontiguousarray(U)
+        X, U = kernel_array(X), kernel_array(U)
         for t in self.terms:
             t.add_derivatives(X, U, rows, out)
         return out

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.kernels import integrators as ki
+from posture_gym.kernels import kernel_array
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -86,10 +87,10 @@ class ModelDynamics:
         with np.errstate(all="ignore"):
             kernel(
                 self.model.data, self._scheme, self.dt,
-                *(np.ascontiguousarray(a, dtype=np.float64) for a in (x0, X, U, K, kff, alpha)),
-                np.ascontiguousarray(src, dtype=np.intp),
-                np.zeros((0, 1, 1)) if gaps is None else np.ascontiguousarray(gaps),
-                np.ascontiguousarray(lb, dtype=np.float64), np.ascontiguousarray(ub, dtype=np.float64),
+                *(kernel_array(a, dtype=np.float64) for a in (x0, X, U, K, kff, alpha)),
+                kernel_array(src, dtype=np.intp),
+                np.zeros((0, 1, 1)) if gaps is None else kernel_array(gaps),
+                kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),
                 Xn, Un,
             )  # fmt: skip
         return Xn, Un

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from posture_gym.cost import CostDerivatives, CostTerm
 from posture_gym.kernels import contact as kc
+from posture_gym.kernels import kernel_array
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -123,8 +124,8 @@ def contact_constraints(
     n = model.n
     x, u = np.asarray(x, dtype=np.float64), np.asarray(u, dtype=np.float64)
     lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-    X = np.ascontiguousarray(np.broadcast_to(x, (*lead, 2 * n)).reshape(-1, 2 * n))
-    U = np.ascontiguousarray(np.broadcast_to(u, (*lead, n)).reshape(-1, n))
+    X = kernel_array(np.broadcast_to(x, (*lead, 2 * n)).reshape(-1, 2 * n))
+    U = kernel_array(np.broadcast_to(u, (*lead, n)).reshape(-1, n))
     out = np.empty((len(X), 3))
     kernel = kc.constraints_parallel if len(X) >= 4096 else kc.constraints_serial
     m = feasibility.zmp_margin

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym.cost import Cost, CostTerm, DiagonalQuadratic
-from posture_gym.kernels import riccati
+from posture_gym.kernels import kernel_array, riccati
 
 Array = NDArray[np.float64]
 
@@ -271,7 +271,7 @@ class ILQR:
                 f"{len(X0)}, {size} and {extra}"
             )
         P = sizes.pop() if sizes else 1
-        X0 = np.ascontiguousarray(np.broadcast_to(X0, (P, n)))
+        X0 = kernel_array(np.broadcast_to(X0, (P, n)))
         if cost is None:
             cost = self.paper_cost(np.broadcast_to(np.atleast_2d(w), (P, n + m)))
         if u_init is None:
@@ -363,7 +363,7 @@ class ILQR:
         if s.derivatives is None or len(s.derivatives.lx) != len(act):
             s.derivatives = None  # reallocated only when the number of active problems changes
         s.derivatives = s.cost.derivatives(X, U, act, out=s.derivatives)
-        return np.ascontiguousarray(A), np.ascontiguousarray(B), s.derivatives
+        return kernel_array(A), kernel_array(B), s.derivatives
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
         """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``."""

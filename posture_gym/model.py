@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from posture_gym.kernels import dynamics as kd
 from posture_gym.kernels import integrators as ki
+from posture_gym.kernels import kernel_array
 
 Array = NDArray[np.float64]
 
@@ -289,7 +290,7 @@ class PlanarChain:
             if a is None:
                 out.append(np.zeros((B, size)))
             else:
-                out.append(np.ascontiguousarray(np.broadcast_to(a, (*lead, size)).reshape(B, size)))
+                out.append(kernel_array(np.broadcast_to(a, (*lead, size)).reshape(B, size)))
         return lead, out
 
     # -------------------------------------------------------------- kinematics

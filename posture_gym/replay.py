@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.kernels import integrators as ki
+from posture_gym.kernels import kernel_array
 from posture_gym.model import PlanarChain
 from posture_gym.policy import Plan
 
@@ -81,16 +82,16 @@ def replay(
     kernel = ki.tracking_rollout_parallel if P > 1 else ki.tracking_rollout_serial
     kernel(
         model.data,
-        np.ascontiguousarray(x0),
-        np.ascontiguousarray(plan.x, dtype=np.float64),
-        np.ascontiguousarray(plan.u, dtype=np.float64),
-        np.ascontiguousarray(plan.K, dtype=np.float64),
-        np.ascontiguousarray(np.broadcast_to(plan.limits[0], (model.n,)), dtype=np.float64),
-        np.ascontiguousarray(np.broadcast_to(plan.limits[1], (model.n,)), dtype=np.float64),
+        kernel_array(x0),
+        kernel_array(plan.x, dtype=np.float64),
+        kernel_array(plan.u, dtype=np.float64),
+        kernel_array(plan.K, dtype=np.float64),
+        kernel_array(np.broadcast_to(plan.limits[0], (model.n,)), dtype=np.float64),
+        kernel_array(np.broadcast_to(plan.limits[1], (model.n,)), dtype=np.float64),
         plan.loop == "closed",
         dt / substeps,
         int(substeps),
-        np.ascontiguousarray(noise),
+        kernel_array(noise),
         int(torque_delay),
         X,
         U,

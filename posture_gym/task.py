@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
 from posture_gym.model import FourLinkModel, PlanarChain
@@ -169,13 +170,13 @@ def task_data(
     """The constants the task kernels read."""
     reward = RewardWeights() if reward is None else reward
     return kt.TaskData(
-        np.ascontiguousarray(limits.low),
-        np.ascontiguousarray(limits.high),
+        kernel_array(limits.low),
+        kernel_array(limits.high),
         limits.heel,
         limits.toe,
         limits.max_velocity,
-        np.ascontiguousarray(model.upright_q),
-        np.ascontiguousarray(model.torque_limits),
+        kernel_array(model.upright_q),
+        kernel_array(model.torque_limits),
         reward.angle,
         reward.velocity,
         reward.torque,
@@ -192,7 +193,7 @@ def standing(model: PlanarChain, limits: FallLimits, x: ArrayLike) -> NDArray[np
     x = np.asarray(x, dtype=np.float64)
     if x.ndim == 0 or x.shape[-1] != model.state_dim:
         raise ValueError(f"states must have shape (..., {model.state_dim}), got {x.shape}")
-    flat = np.ascontiguousarray(x.reshape(-1, model.state_dim))
+    flat = kernel_array(x.reshape(-1, model.state_dim))
     out = np.empty(len(flat), dtype=np.bool_)
     kt.standing_batch(model.data, task_data(model, limits), flat, out)
     return out.reshape(x.shape[:-1])
@@ -351,9 +352,9 @@ class BalanceTask:
         out = np.empty(len(x))
         kt.reward_batch(
             self.data,
-            np.ascontiguousarray(x, dtype=np.float64),
-            np.ascontiguousarray(tau, dtype=np.float64),
-            np.ascontiguousarray(standing, dtype=np.bool_),
+            kernel_array(x, dtype=np.float64),
+            kernel_array(tau, dtype=np.float64),
+            kernel_array(standing, dtype=np.bool_),
             out,
         )
         return out
@@ -364,9 +365,9 @@ class BalanceTask:
         out = np.empty((len(x), 3))
         kt.reward_terms_batch(
             self.data,
-            np.ascontiguousarray(x, dtype=np.float64),
-            np.ascontiguousarray(tau, dtype=np.float64),
-            np.ascontiguousarray(standing, dtype=np.bool_),
+            kernel_array(x, dtype=np.float64),
+            kernel_array(tau, dtype=np.float64),
+            kernel_array(standing, dtype=np.bool_),
             out,
         )
         return out
@@ -380,15 +381,15 @@ class BalanceTask:
         at the first fallen state (the env's episode then ends at its first step).
         """
         B = len(x0)
-        mag = np.ascontiguousarray(np.broadcast_to(np.asarray(magnitude, dtype=np.float64), (B,)))
-        dur = np.ascontiguousarray(np.broadcast_to(np.asarray(duration, dtype=np.float64), (B,)))
+        mag = kernel_array(np.broadcast_to(np.asarray(magnitude, dtype=np.float64), (B,)))
+        dur = kernel_array(np.broadcast_to(np.asarray(duration, dtype=np.float64), (B,)))
         out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
         kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
         kernel = kt.push_parallel if B >= 64 else kt.push_serial  # a force push: 50 RK4 steps each
         kernel(
             self.model.data,
             self.data,
-            np.ascontiguousarray(x0, dtype=np.float64),
+            kernel_array(x0, dtype=np.float64),
             kinds[kind],
             mag,
             dur,

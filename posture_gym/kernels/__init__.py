@@ -14,3 +14,19 @@ validated, shape-flexible front end. Kernels are compiled with ``cache=True``, s
 fresh install pays the compilation once (see README); ``NUMBA_CACHE_DIR`` moves the
 cache when the package directory is read-only.
 """
+
+import numpy as np
+from numpy.typing import ArrayLike, DTypeLike
+
+
+def kernel_array(a: ArrayLike, dtype: DTypeLike = np.float64) -> np.ndarray:
+    """``a`` as every kernel takes its arrays: C-contiguous, of ``dtype`` and writable.
+
+    Numba compiles a kernel once per argument type, and read-only is part of an array's
+    type, so a read-only view (``np.broadcast_to``, a frozen model attribute) passed
+    where a writable array was passed before compiles the whole kernel again, and caches
+    that copy too. A read-only ``a`` is copied (small arrays: the constants, the inputs);
+    a writable contiguous one is returned as it is, so output arrays stay the caller's.
+    """
+    out = np.ascontiguousarray(a, dtype=dtype)
+    return out if out.flags.writeable else out.copy()

@@ -34,6 +34,8 @@ from math import cos, sin, sqrt
 import numpy as np
 from numba import njit, prange
 
+from posture_gym.kernels import kernel_array
+
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
 """Options of every kernel: cached on disk, IEEE semantics (x / 0 is inf, not an
 exception), and the GIL released so threads can share the work."""
@@ -67,11 +69,11 @@ def chain_data(
     levers[np.diag_indices(n)] = com_fractions * lengths
     push_levers = np.where(np.arange(n) <= push_link, lengths, 0.0)
     return ChainData(
-        np.ascontiguousarray(levers.T @ (masses[:, None] * levers)),
-        np.ascontiguousarray(levers),
-        np.ascontiguousarray(levers.T @ masses),
-        np.ascontiguousarray(push_levers),
-        np.ascontiguousarray(lengths, dtype=np.float64),
+        kernel_array(levers.T @ (masses[:, None] * levers)),
+        kernel_array(levers),
+        kernel_array(levers.T @ masses),
+        kernel_array(push_levers),
+        np.array(lengths, dtype=np.float64),  # a copy: the model freezes its own
         float(gravity),
         float(masses.sum()),
     )
