@@ -327,6 +327,7 @@ class BalanceTask:
         ZMP of the step's torque at its start state and the centres of mass (B, 2).
         """
         B = len(x)
+        x, tau, fell_before = kernel_array(x), kernel_array(tau), kernel_array(fell_before, np.bool_)
         out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
         terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
         kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else kt.env_step_serial
