@@ -281,3 +281,11 @@ def test_the_robust_experiment_tunes_on_its_scenario_set_and_is_recorded(tmp_pat
 
     problem = RunRecord.load(out / "run.json").problem("robust")
     assert len(problem.scenarios) == 10 and problem.feasibility is not None
+    unconstrained = tmp_path / "unconstrained"
+    argv_u = [*argv[:2], str(unconstrained), *argv[3:], "--robust", "robust", "--robust-unconstrained"]
+    assert main(argv_u) == 0
+    assert RunRecord.load(unconstrained / "run.json").problem("robust").feasibility is None
+    capsys.readouterr()
+    # the robust checkpoint of the constrained run does not resume as an unconstrained one
+    assert main([*argv, "--robust", "robust", "--robust-unconstrained", "--resume"]) == 2
+    assert "checkpoint_robust.pkl was made with other settings (unconstrained)" in capsys.readouterr().err
