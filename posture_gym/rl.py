@@ -30,7 +30,24 @@ TRAINING_PUSH: dict[str, tuple[float, float]] = {"force": (10.0, 30.0), "duratio
 ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], dict[str, Any], int]] = {
     # class, keyword arguments, parallel envs
     "ppo": (PPO, {"n_steps": 256, "batch_size": 512, "n_epochs": 5, "gae_lambda": 0.95, "gamma": 0.99}, 16),
-    "sac": (SAC, {"learning_starts": 1000, "batch_size": 256, "gamma": 0.99}, 1),
+    # 16 robots, 2 gradient steps per vector step (one per 8 transitions: SAC's cost is its
+    # gradient steps, so more robots buy more experience per second), a lower initial
+    # entropy coefficient (0.1: with rewards of at most 1 per step, SB3's default 1.0 makes
+    # the first 100k steps pure exploration) and SB3's defaults otherwise
+    "sac": (
+        SAC,
+        {
+            "learning_starts": 10_000,
+            "batch_size": 256,
+            "buffer_size": 300_000,
+            "gamma": 0.99,
+            "train_freq": 1,
+            "gradient_steps": 2,
+            "ent_coef": "auto_0.1",
+            "policy_kwargs": {"net_arch": [256, 256]},
+        },
+        16,
+    ),
 }
 
 

@@ -127,3 +127,12 @@ def test_ppo_trains_on_a_named_scenario_set(tmp_path):
     assert len(returns) > 0 and np.all(np.isfinite(returns))
     with pytest.raises(ValueError, match="unknown scenario set"):
         rl.train("ppo", 100, tmp_path, scenarios="nope")
+
+
+def test_sac_at_its_defaults_trains_and_saves(tmp_path):
+    path = rl.train("sac", 400, tmp_path, seed=0, n_envs=4)
+    agent = rl.load_agent(path)
+    assert agent.learning_starts == 200 and agent.gradient_steps == 2 and agent.n_envs == 4
+    assert agent.num_timesteps >= 400
+    objectives, _, _ = score(agent, [PAPER_PUSH])
+    assert np.all(np.isfinite(objectives.F))

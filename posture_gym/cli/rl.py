@@ -232,7 +232,7 @@ def add_parser(sub: Any) -> None:
         "--n-envs",
         type=positive(int, "--n-envs"),
         default=None,
-        help="robots in the native vector env (default: 16 for PPO, 1 for SAC)",
+        help="robots in the native vector env (default: 16)",
     )
     t.add_argument(
         "--scenarios",
