@@ -1,11 +1,9 @@
 """posture-gym: multi-objective tuning of ILQR balance controllers for a humanoid (any planar chain).
 
 Importing the package registers the Gymnasium environment ``FourLinkImpulse-v0``
-(single env and native vector env)::
+(single env and native vector env; and ``mo-FourLinkImpulse-v0`` with the ``mo`` extra)::
 
-    from importlib.util import find_spec
-
-import gymnasium as gym
+    import gymnasium as gym
     import posture_gym  # noqa: F401  (or gym.make("posture_gym:FourLinkImpulse-v0"))
 
     env = gym.make("FourLinkImpulse-v0")

@@ -50,7 +50,7 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
     spent recovered, and a fall, which ends the episode, forfeits all the rest, as f3's
     fall penalty does.
 
-    **Scalarisation.** ``mo_gymnasium.LinearReward(env, weight=w)`` with
+    **Scalarisation.** ``mo_gymnasium.wrappers.LinearReward(env, weight=w)`` with
     ``w = [angle, torque, recovery]`` gives, step for step, the reward of
     ``gym.make("FourLinkImpulse-v0", reward_weights={"form": "linear", "angle":
     angle, "torque": torque, "recovery": recovery})``; with this env's own

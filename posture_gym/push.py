@@ -30,6 +30,9 @@ Number = float | tuple[float, float]
 
 
 def _number(name: str, value: Any, *, nonnegative: bool = False) -> Number:
+    items = value if isinstance(value, (tuple, list, np.ndarray)) else [value]
+    if any(isinstance(v, (bool, np.bool_, str, bytes)) for v in np.ravel(np.asarray(items, dtype=object))):
+        raise ValueError(f"push {name} must be a number or a (low, high) pair, got {value!r}")
     if isinstance(value, (tuple, list, np.ndarray)):
         if len(value) != 2:
             raise ValueError(f"push {name} must be a number or a (low, high) pair, got {value!r}")

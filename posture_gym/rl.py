@@ -12,6 +12,8 @@ Needs ``pip install torch==2.13.0`` then ``pip install "posture-gym[rl]"``.
 from __future__ import annotations
 
 import csv
+import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -261,16 +263,29 @@ def train(
     return path
 
 
+def algorithm_of(path: Path) -> str:
+    """ "ppo" or "sac": read from the saved agent's own record (its policy class), not its
+    file name; anything else, or a file that is not an SB3 save, is a ``ValueError``."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            module = json.loads(archive.read("data"))["policy_class"]["__module__"]
+    except (zipfile.BadZipFile, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path} is not an agent saved by stable-baselines3 ({exc})") from None
+    if module.startswith("stable_baselines3.sac"):
+        return "sac"
+    if module == "stable_baselines3.common.policies":  # the actor-critic policy of PPO
+        return "ppo"
+    raise ValueError(f"{path.name} holds a {module} policy; posture-gym loads PPO and SAC agents")
+
+
 def load_agent(path: Path) -> BaseAlgorithm:
-    """Load a saved agent; the algorithm is read from the file name (``ppo*.zip``, ``sac*.zip``)."""
+    """Load a saved PPO or SAC agent (the algorithm is read from the file)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
-    name = path.stem.lower()
-    for algo, (cls, _, _) in ALGORITHMS.items():
-        if name.startswith(algo):
-            return cls.load(path, device="cpu")
-    raise ValueError(f"cannot tell the algorithm of {path.name}: name it ppo*.zip or sac*.zip")
+    cls = ALGORITHMS[algorithm_of(path)][0]
+    return cls.load(path, device="cpu")
 
 
 def learning_curve(monitor_file: Path) -> tuple[np.ndarray, np.ndarray]:

@@ -117,6 +117,8 @@ class Scenario:
             isinstance(link, (int, np.integer)) and not isinstance(link, bool) and link >= 0
         ):
             raise ValueError(f"scenario push_link must be a link index >= 0 or None, got {link!r}")
+        if link is not None:
+            object.__setattr__(self, "push_link", int(link))
         raw = self.sensor_noise
         items = raw if isinstance(raw, (tuple, list)) else [raw]
         numbers = all(

@@ -289,3 +289,9 @@ def test_the_robust_experiment_tunes_on_its_scenario_set_and_is_recorded(tmp_pat
     # the robust checkpoint of the constrained run does not resume as an unconstrained one
     assert main([*argv, "--robust", "robust", "--robust-unconstrained", "--resume"]) == 2
     assert "checkpoint_robust.pkl was made with other settings (unconstrained)" in capsys.readouterr().err
+    assert "shown on its first scenario, 20 N x 0.5 s" in (out / "table3_robust.md").read_text()
+    capsys.readouterr()
+    assert main([*argv, "--robust-unconstrained"]) == 2  # without --robust
+    assert "pass --robust SET as well" in capsys.readouterr().err
+    assert main([*argv, "--resume"]) == 2  # would drop the finished robust experiment
+    assert "checkpoint_robust.pkl holds a robust experiment" in capsys.readouterr().err

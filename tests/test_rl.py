@@ -1,5 +1,7 @@
 """RL baselines (stable-baselines3): the SB3 adapter of the native vector env, a PPO smoke run."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -136,3 +138,23 @@ def test_sac_at_its_defaults_trains_and_saves(tmp_path):
     assert agent.num_timesteps >= 400
     objectives, _, _ = score(agent, [PAPER_PUSH])
     assert np.all(np.isfinite(objectives.F))
+
+
+def test_the_algorithm_is_read_from_the_saved_agent_not_its_name(tmp_path):
+    import shutil
+    import zipfile
+
+    path = rl.train("ppo", 256, tmp_path, seed=0, n_envs=4)
+    renamed = shutil.copy(path, tmp_path / "sac_but_really_ppo.zip")
+    assert type(rl.load_agent(renamed)).__name__ == "PPO"
+    with zipfile.ZipFile(tmp_path / "ppo_not_an_agent.zip", "w") as z:
+        z.writestr("data", "{}")
+    with pytest.raises(ValueError, match="not an agent saved by stable-baselines3"):
+        rl.load_agent(tmp_path / "ppo_not_an_agent.zip")
+    from posture_gym.cli import main
+
+    run = Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "run.json"
+    argv = ["robustness", str(run), "--out", str(tmp_path / "r"), "--models"]
+    (tmp_path / "b").mkdir()
+    assert main([*argv, str(path), str(shutil.copy(path, tmp_path / "b" / "ppo.zip"))]) == 2
+    assert main([*argv, str(tmp_path / "ppo_not_an_agent.zip")]) == 2

@@ -257,6 +257,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     problem_f = feasible_problem(args) if args.feasible else None
     if args.robust is not None and not args.robust.strip():
         raise CliError("--robust needs a scenario set name, e.g. --robust robust")
+    if args.robust_unconstrained and not args.robust:
+        raise CliError("--robust-unconstrained tunes the robust experiment: pass --robust SET as well")
+    robust_checkpoint = Path(args.out) / "checkpoint_robust.pkl"
+    if args.resume and not args.robust and robust_checkpoint.is_file():
+        raise CliError(
+            f"--resume: {robust_checkpoint} holds a robust experiment; pass the --robust SET it was "
+            "started with (and --robust-unconstrained if it was), or remove the file to drop it"
+        )
     try:
         problem_r = robust_problem(args) if args.robust else None
     except ValueError as exc:
@@ -353,7 +361,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             out,
             robust["selections"],
             "_robust",
-            f" - robust experiment (tuned on scenario set {args.robust!r}; shown on the paper's push)",
+            f" - robust experiment (tuned on scenario set {args.robust!r}"
+            f"{', without the contact constraints' if args.robust_unconstrained else ''}; shown on "
+            f"its first scenario, {problem_r.scenarios.scenarios[0].name})",
             outcomes=outcomes("robust"),
         )
     if rows:

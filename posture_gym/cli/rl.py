@@ -51,6 +51,23 @@ def _rl() -> Any:
     return rl
 
 
+def load_agents(paths: list[str]) -> dict[str, Any]:
+    """Saved agents by name (the file's stem, upper case); a missing file, a file that is
+    not a PPO or SAC agent, or two agents of one name are a :class:`CliError`."""
+    agents: dict[str, Any] = {}
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise CliError(f"no model file at {path}: train one with posture-gym train-rl")
+        name = path.stem.upper()
+        if name in agents:
+            raise CliError(f"two agents named {name} ({path} and another); rename one of the files")
+        try:
+            agents[name] = _rl().load_agent(path)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+    return agents
+
+
 def cmd_train_rl(args: argparse.Namespace) -> int:
     rl = _rl()
     out = output_dir(args.out)
@@ -120,12 +137,7 @@ def ilqr_controllers(run_json: Path) -> RecordedRun:
 
 def cmd_compare_controllers(args: argparse.Namespace) -> int:
     out = output_dir(args.out)
-    controllers: dict[str, Any] = {}
-    for path in args.models:
-        path = Path(path)
-        if not path.is_file():
-            raise CliError(f"no model file at {path}: train one with posture-gym train-rl")
-        controllers[path.stem.upper()] = _rl().load_agent(path)
+    controllers: dict[str, Any] = load_agents(args.models)
     run = ilqr_controllers(Path(args.ilqr_run))
     controllers.update(run.controllers)
     robot, dt = run.robot, run.dt

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
-from posture_gym.cli.rl import _rl
+from posture_gym.cli.rl import load_agents
 from posture_gym.figures import new_figure
 from posture_gym.runs import RunRecord
 from posture_gym.scenarios import SCENARIO_SETS, ScenarioSet
@@ -178,11 +178,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     simulators = args.simulators
     if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenarios.scenarios):
         raise CliError(f"scenario set {args.scenarios!r} has noise or delays, which only the model simulates")
-    agents = {}
-    for model_path in map(Path, args.models):
-        if not model_path.is_file():
-            raise CliError(f"no model file at {model_path}: train one with posture-gym train-rl")
-        agents[model_path.stem.upper()] = _rl().load_agent(model_path)
+    agents = load_agents(args.models)
     out = output_dir(args.out)
     try:
         run = RunRecord.load(path)
