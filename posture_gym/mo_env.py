@@ -67,8 +67,8 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
     """
 
     def __init__(self, *args: Any, reward_weights: Any = None, **kwargs: Any) -> None:
-        if isinstance(reward_weights, RewardWeights):
-            weights = asdict(reward_weights)
+        if isinstance(reward_weights, RewardWeights):  # its weights, whatever its form
+            weights = {**asdict(reward_weights), "form": "linear"}
         elif reward_weights is None or isinstance(reward_weights, Mapping):
             weights = dict(reward_weights or {})
         else:

@@ -131,6 +131,11 @@ class ScenarioVecEnv(VecEnv):
             for s in self.scenarios.scenarios
         ]
         n = nominal.n
+        late = [s.name for s in self.scenarios.scenarios if s.torque_delay >= self.parts[0].max_episode_steps]
+        if late:
+            raise ValueError(
+                f"torque delays of at least the episode ({self.parts[0].max_episode_steps} steps): {late}"
+            )
         self._noise = [
             np.repeat(np.broadcast_to(np.asarray(s.sensor_noise, float), (2,)), n)
             for s in self.scenarios.scenarios
@@ -159,6 +164,7 @@ class ScenarioVecEnv(VecEnv):
         return np.concatenate(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
+        self.parts[0].task.torques(actions, self.num_envs)  # shape, NaN and range, before any queue
         self._actions = np.asarray(actions, dtype=np.float32)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:

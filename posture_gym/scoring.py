@@ -66,12 +66,19 @@ def run_episode(
     else:
         raise ValueError(f"simulator must be 'model' or 'mujoco', got {simulator!r}")
     n = env.model.n
+    if isinstance(steps, bool) or not (isinstance(steps, (int, np.integer)) and steps >= 1):
+        raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
+    if sensor_noise is not None:
+        try:
+            sensor_noise = np.asarray(sensor_noise, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"sensor_noise must be an array of numbers, got {sensor_noise!r}") from None
     if sensor_noise is not None and np.shape(sensor_noise) != (steps, 2 * n):
         raise ValueError(f"sensor_noise must have shape {(steps, 2 * n)}, got {np.shape(sensor_noise)}")
     if isinstance(torque_delay, bool) or not (
-        isinstance(torque_delay, (int, np.integer)) and torque_delay >= 0
+        isinstance(torque_delay, (int, np.integer)) and 0 <= torque_delay < steps
     ):
-        raise ValueError(f"torque_delay must be an integer >= 0, got {torque_delay!r}")
+        raise ValueError(f"torque_delay must be an integer in [0, steps = {steps}), got {torque_delay!r}")
     obs, _ = env.reset(seed=seed)
     xs = np.empty((steps + 1, 2 * n))
     us = np.zeros((steps, n))
@@ -110,6 +117,8 @@ def score(
     """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
     experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``, in the chain
     model or (``simulator="mujoco"``) in the MuJoCo twin."""
+    if len(pushes) == 0:
+        raise ValueError("score needs at least one push")
     runs = [
         run_episode(controller, push, model, steps, dt=dt, substeps=substeps, simulator=simulator)
         for push in pushes
@@ -124,7 +133,7 @@ def score(
 
 def score_scenarios(
     controller: Any,
-    scenarios: ScenarioSet,
+    scenarios: ScenarioSet | str,
     model: PlanarChain | None = None,
     steps: int = 500,
     tolerance_deg: float = 5.0,
@@ -132,9 +141,19 @@ def score_scenarios(
     substeps: int = 1,
     simulator: str = "model",
 ) -> tuple[Objectives, np.ndarray]:
-    """Objectives (S,) of ``controller`` on each scenario of a set and the returns (S,):
-    each scenario's robot (``model`` perturbed) under its push, with its sensor noise on
-    the observations and its torque delay; objectives against the scenario's robot."""
+    """Objectives (S,) of ``controller`` on each scenario of a set (a
+    :class:`~posture_gym.scenarios.ScenarioSet` or its name) and the returns (S,): each
+    scenario's robot (``model`` perturbed) under its push, with its sensor noise on the
+    observations and its torque delay; objectives against the scenario's robot.
+
+    The controller sees only noisy observations, the first one too: an
+    :class:`~posture_gym.policy.ILQRPolicy` plans from a noisy post-push state here, while
+    ``PostureProblem.simulate_scenarios`` plans from the true one and puts the noise in
+    the feedback only. Without noise the two agree (a test, to 1e-6).
+    """
+    from posture_gym.scenarios import ScenarioSet
+
+    scenarios = ScenarioSet.parse(scenarios)
     nominal = model if model is not None else FourLinkModel()
     rows, returns = [], []
     for sc in scenarios.scenarios:

@@ -105,3 +105,10 @@ def test_bad_reward_weights_are_refused(kwargs, match):
 def test_the_scalar_env_refuses_an_unknown_reward_form():
     with pytest.raises(ValueError, match="reward form"):
         gym.make(posture_gym.ENV_ID, reward_weights={"form": "quadratic"})
+
+
+def test_a_reward_weights_object_gives_its_weights_to_the_linear_form():
+    from posture_gym.task import RewardWeights
+
+    env = mo_gym.make(posture_gym.MO_ENV_ID, reward_weights=RewardWeights(angle=2.0, recovery=3.0))
+    np.testing.assert_array_equal(env.unwrapped.linear_weights, [2.0, 0.5, 3.0])

@@ -158,3 +158,20 @@ def test_the_algorithm_is_read_from_the_saved_agent_not_its_name(tmp_path):
     (tmp_path / "b").mkdir()
     assert main([*argv, str(path), str(shutil.copy(path, tmp_path / "b" / "ppo.zip"))]) == 2
     assert main([*argv, str(tmp_path / "ppo_not_an_agent.zip")]) == 2
+
+
+def test_scenario_vec_env_refuses_bad_actions_at_once_and_delays_past_the_episode():
+    from posture_gym.scenarios import Scenario, ScenarioSet
+
+    delayed = ScenarioSet((Scenario(torque_delay=3), Scenario()))
+    env = rl.ScenarioVecEnv(delayed, robots_per_scenario=1)
+    env.reset()
+    for bad, match in (
+        (np.zeros((5, 4), np.float32), "shape"),
+        (np.full((2, 4), np.nan, np.float32), "NaN"),
+        (np.full((2, 4), 2.0, np.float32), "out of range"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            env.step(bad)
+    with pytest.raises(ValueError, match="torque delays of at least the episode"):
+        rl.ScenarioVecEnv(ScenarioSet((Scenario(torque_delay=500),)), robots_per_scenario=1)

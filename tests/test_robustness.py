@@ -107,3 +107,23 @@ def test_bad_robustness_input_is_one_line_and_exit_2(tmp_path, capsys, argv, mes
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and err.count("\n") == 0
+
+
+def test_scoring_refuses_bad_episodes_and_takes_set_names():
+    from posture_gym.policy import ILQRPolicy
+    from posture_gym.scoring import run_episode, score, score_scenarios
+
+    policy = ILQRPolicy([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])
+    for kwargs, match in (
+        ({"steps": 2.5}, "steps must be an integer"),
+        ({"steps": True}, "steps must be an integer"),
+        ({"steps": 10, "torque_delay": 10}, "torque_delay must be an integer in"),
+        ({"steps": 10, "sensor_noise": [["a"] * 8] * 10}, "sensor_noise must be an array of numbers"),
+        ({"steps": 10, "sensor_noise": np.zeros((9, 8))}, "sensor_noise must have shape"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            run_episode(policy, **kwargs)
+    with pytest.raises(ValueError, match="at least one push"):
+        score(policy, [])
+    objectives, returns = score_scenarios(policy, "paper", steps=50)
+    assert objectives.F.shape == (1, 3) and returns.shape == (1,)
