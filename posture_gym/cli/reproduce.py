@@ -10,7 +10,9 @@ angle, torque and ZMP trajectories, a GIF per selection, a table of how other
 readings of the paper's open details compare with Table III, Table III-IV again under
 the reading with 1 ILQR iteration (where f1 is a live objective), and ``run.json``
 (the settings, seed, versions, every evaluated point, the front and the selections).
-The paper's and the feasible experiment are optimised side by side, each generation's
+``--robust SET`` adds a third experiment, the feasible one tuned on a scenario set
+(``--robust-unconstrained``: without the contact constraints).
+The paper's and the side experiments are optimised side by side, each generation's
 population evaluated in chunks on a Dask cluster (a local one, or ``--scheduler``), with
 the readings and the 1-iteration rerun as tasks beside them; the results equal a serial
 run's bit for bit. Every generation of either experiment is checkpointed here

@@ -2,9 +2,10 @@
 
 ``train-rl --algorithm ppo|sac --steps N`` trains a stable-baselines3 agent on
 ``FourLinkImpulse-v0`` with randomised pushes (10-30 N for 0.2-0.6 s) on the native
-vector env, saves it and its learning curve. ``compare-controllers`` scores saved
+vector env, or with ``--scenarios SET`` on a scenario set's robots, pushes, noise and
+delays, and saves it and its learning curve. ``compare-controllers`` scores saved
 agents and the PSSA-selected ILQR controllers of a reproduction run (every experiment's:
-paper-faithful and feasible) with the same objectives, on the paper's push and on
+paper-faithful, feasible, robust) with the same objectives, on the paper's push and on
 held-out pushes, in the chain model and in the MuJoCo twin, and draws their
 trajectories side by side.
 """

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from posture_gym.cli.checkpoint import atomic_write
 from posture_gym.cli.common import CliError, dpi_type, output_dir, positive
 from posture_gym.cli.rl import load_agents
 from posture_gym.figures import new_figure
@@ -149,9 +150,9 @@ def write_report(
             f"{r['stood']}/{r['scenarios']} | {_cell(r['f1'], 3)} | {_cell(r['f2'], 1)} | "
             f"{_cell(r['f3'], 2)} |"
         )
-    (out / "robustness.md").write_text("\n".join(lines) + "\n")
+    atomic_write(out / "robustness.md", ("\n".join(lines) + "\n").encode())
     record = {"scenario_set": set_name, "scenarios": scenarios.to_dict(), "rows": rows}
-    (out / "robustness.json").write_text(json.dumps(record, indent=1) + "\n")
+    atomic_write(out / "robustness.json", (json.dumps(record, indent=1) + "\n").encode())
     fig = new_figure(8, 0.35 * len(rows) + 1.2, dpi=dpi)
     ax = fig.add_subplot()
     labels = [f"{r['experiment']} {r['controller']} ({r['simulator']}, {r['loop']})" for r in rows]
