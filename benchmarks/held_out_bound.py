@@ -8,8 +8,9 @@ final population, and that individual's objectives (mean over the set).
 
     python benchmarks/held_out_bound.py [--generations 20] [--pop-size 50] [--seed 1]
 
-Measured (README, "Robust controllers"): unconstrained, the final population has
-weights standing on all ten; with the contact constraints none stands on more than six.
+Measured (README, "Robust controllers: scenario sets"): unconstrained, the final
+population has weights standing on all ten; with the contact constraints none stands on
+more than six.
 """
 
 from __future__ import annotations
