@@ -60,6 +60,11 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
     the joint speeds), so no weights recover it; ``info["scalar_reward"]`` carries the
     linear form's value.
 
+    ## Vector envs
+
+    The reward is a vector, so Gymnasium's ``SyncVectorEnv`` cannot batch it; use
+    ``mo_gymnasium.wrappers.vector.MOSyncVectorEnv`` (MO-Gymnasium's own).
+
     ## Arguments
 
     Those of :class:`~posture_gym.env.FourLinkImpulseEnv`; ``reward_weights`` sets the
@@ -78,7 +83,10 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
         super().__init__(*args, reward_weights={**weights, "form": "linear"}, **kwargs)
         n = self.model.n
         self.reward_space = spaces.Box(
-            low=np.array([-np.inf, -float(n), 0.0]), high=np.array([0.0, 0.0, 1.0]), dtype=np.float64
+            # the action check admits |a| up to 1 + 1e-6 (float32 rounding), so the torque term too
+            low=np.array([-np.inf, -float(n) * (1 + 1e-6), 0.0]),
+            high=np.array([0.0, 0.0, 1.0]),
+            dtype=np.float64,
         )
         self.reward_dim = 3
 

@@ -148,8 +148,12 @@ class ScenarioVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     def _noisy(self, j: int, obs: np.ndarray) -> np.ndarray:
+        """What robot group ``j`` measures: ``obs`` plus its noise, inside the observation box."""
         std = self._noise[j]
-        return obs + self._rng.normal(size=obs.shape) * std if np.any(std > 0) else obs
+        if not np.any(std > 0):
+            return obs
+        space = self.observation_space
+        return np.clip(obs + self._rng.normal(size=obs.shape) * std, space.low, space.high)
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]
@@ -251,7 +255,10 @@ def train(
     if isinstance(steps, bool) or not (isinstance(steps, (int, np.integer)) and steps >= 1):
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
     cls, kwargs, default_envs = ALGORITHMS[algo]
-    env = make_training_env(n_envs or default_envs, seed, out / f"{algo}.monitor.csv", scenarios=scenarios)
+    n_envs = default_envs if n_envs is None else n_envs
+    if isinstance(n_envs, bool) or not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
+        raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+    env = make_training_env(n_envs, seed, out / f"{algo}.monitor.csv", scenarios=scenarios)
     if algo == "ppo":
         kwargs = {**kwargs, "n_steps": max(8, min(kwargs["n_steps"], steps // env.num_envs))}
         rollout = kwargs["n_steps"] * env.num_envs
