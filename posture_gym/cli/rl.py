@@ -29,7 +29,7 @@ from posture_gym.runs import RunRecord
 from posture_gym.scenarios import SCENARIO_SETS
 from posture_gym.scoring import HELD_OUT_PUSHES, score
 
-DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 300_000}
+DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 400_000}
 
 
 def scenario_set_name(value: str) -> str:
