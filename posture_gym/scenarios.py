@@ -120,6 +120,8 @@ class Scenario:
         if link is not None:
             object.__setattr__(self, "push_link", int(link))
         raw = self.sensor_noise
+        if isinstance(raw, np.ndarray):  # (angle, velocity) as an array, as the factors may be
+            raw = raw.tolist()
         items = raw if isinstance(raw, (tuple, list)) else [raw]
         numbers = all(
             isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))

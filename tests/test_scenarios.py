@@ -152,3 +152,8 @@ def test_scenarios_and_sets_are_hashable_and_equal_ones_hash_alike():
     assert a == b and hash(a) == hash(b)
     assert len({a, b, Scenario({"impulse": 3.0})}) == 2
     assert {ScenarioSet.parse("robust"): 1}[ScenarioSet.parse("robust")] == 1
+
+
+def test_sensor_noise_may_be_a_numpy_array_like_the_factors():
+    a = Scenario(sensor_noise=np.array([0.005, 0.05]), mass_scale=np.array([1.0, 1.0, 1.2, 1.0]))
+    assert a == Scenario(sensor_noise=(0.005, 0.05), mass_scale=(1.0, 1.0, 1.2, 1.0))
