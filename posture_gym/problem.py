@@ -257,9 +257,7 @@ class PostureProblem(Problem):
             )
             if steps < 1:
                 raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
-            late = [sc.name for sc in self.scenarios.scenarios if sc.torque_delay >= steps]
-            if late:
-                raise ValueError(f"a torque delay of at least the horizon ({steps} steps) never acts: {late}")
+            self.scenarios.check_delays(steps, "horizon")
             self.scenario_noise = [sc.noise(steps, self.model.n) for sc in self.scenarios.scenarios]
             toppled = [
                 sc.name

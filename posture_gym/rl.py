@@ -108,12 +108,12 @@ class ScenarioVecEnv(VecEnv):
     """Robots spread evenly over the scenarios of a :class:`~posture_gym.scenarios.ScenarioSet`,
     behind SB3's ``VecEnv`` interface: a training env for robust agents.
 
-    Each scenario's ``robots_per_scenario`` robots are one native vector env
-    (``same_step`` autoreset) with the scenario's robot (masses, lengths, push point)
-    and push. A scenario's sensor noise is added to the observations the agent sees
-    (fresh Gaussian noise every step, from the env's seeded generator; falls are judged
-    on the true state) and its torque delay of ``k`` steps holds each robot's actions in
-    a queue, empty (zero torque) at the start of every episode.
+    Each scenario's ``robots_per_scenario`` robots are one :class:`NativeVecEnv` with the
+    scenario's robot (masses, lengths, push point) and push. A scenario's sensor noise is
+    added to the observations the agent sees (fresh Gaussian noise every step, from the
+    env's seeded generator; falls are judged on the true state) and its torque delay of
+    ``k`` steps holds each robot's actions in a queue, empty (zero torque) at the start of
+    every episode.
     """
 
     def __init__(
@@ -125,17 +125,15 @@ class ScenarioVecEnv(VecEnv):
         if m < 1:
             raise ValueError(f"robots_per_scenario must be >= 1, got {robots_per_scenario!r}")
         self.parts = [
-            FourLinkImpulseVectorEnv(
-                num_envs=m, model=s.robot(nominal), push=s.push, autoreset_mode="same_step"
+            NativeVecEnv(
+                FourLinkImpulseVectorEnv(
+                    num_envs=m, model=s.robot(nominal), push=s.push, autoreset_mode="same_step"
+                )
             )
             for s in self.scenarios.scenarios
         ]
+        self.scenarios.check_delays(self.parts[0].venv.max_episode_steps, "episode")
         n = nominal.n
-        late = [s.name for s in self.scenarios.scenarios if s.torque_delay >= self.parts[0].max_episode_steps]
-        if late:
-            raise ValueError(
-                f"torque delays of at least the episode ({self.parts[0].max_episode_steps} steps): {late}"
-            )
         self._noise = [
             np.repeat(np.broadcast_to(np.asarray(s.sensor_noise, float), (2,)), n)
             for s in self.scenarios.scenarios
@@ -144,7 +142,7 @@ class ScenarioVecEnv(VecEnv):
         self._m = m
         self._rng = np.random.default_rng(0)
         first = self.parts[0]
-        super().__init__(m * len(self.parts), first.single_observation_space, first.single_action_space)
+        super().__init__(m * len(self.parts), first.observation_space, first.action_space)
         self._actions: np.ndarray | None = None
 
     def _noisy(self, j: int, obs: np.ndarray) -> np.ndarray:
@@ -160,15 +158,16 @@ class ScenarioVecEnv(VecEnv):
         self._rng = np.random.default_rng(seed)
         obs = []
         for j, part in enumerate(self.parts):
-            o, _ = part.reset(seed=None if seed is None else seed + j)
+            if seed is not None:
+                part.seed(seed + j)
             self._queues[j][:] = 0.0
-            obs.append(self._noisy(j, o))
+            obs.append(self._noisy(j, part.reset()))
         self._reset_seeds()
         self._reset_options()
         return np.concatenate(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.parts[0].task.torques(actions, self.num_envs)  # shape, NaN and range, before any queue
+        self.parts[0].venv.task.torques(actions, self.num_envs)  # shape, NaN and range, before any queue
         self._actions = np.asarray(actions, dtype=np.float32)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
@@ -182,30 +181,27 @@ class ScenarioVecEnv(VecEnv):
                 queue[:-1] = queue[1:].copy()
                 queue[-1] = act
                 act = applied
-            o, r, terminated, truncated, info = part.step(act)
-            done = terminated | truncated
+            o, r, done, info = part.step(act)
             if len(queue):
                 queue[:, done] = 0.0
-            for i in range(m):
-                entry: dict[str, Any] = {"TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
-                if done[i]:
-                    entry["terminal_observation"] = self._noisy(j, info["final_obs"][i])
-                infos.append(entry)
+            for i in np.flatnonzero(done):
+                info[i]["terminal_observation"] = self._noisy(j, info[i]["terminal_observation"])
             obs.append(self._noisy(j, o))
             rewards.append(r)
             dones.append(done)
-        return np.concatenate(obs), np.concatenate(rewards).astype(np.float32), np.concatenate(dones), infos
+            infos += info
+        return np.concatenate(obs), np.concatenate(rewards), np.concatenate(dones), infos
 
     def close(self) -> None:
         for part in self.parts:
             part.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        return [getattr(self.parts[i // self._m], attr_name) for i in self._get_indices(indices)]
+        return [getattr(self.parts[i // self._m].venv, attr_name) for i in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
         for part in self.parts:
-            setattr(part, attr_name, value)
+            setattr(part.venv, attr_name, value)
 
     def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
         raise NotImplementedError("the native vector envs have no per-robot sub-envs")

@@ -262,6 +262,13 @@ class ScenarioSet:
     def __len__(self) -> int:
         return len(self.scenarios)
 
+    def check_delays(self, steps: int, span: str) -> None:
+        """Refuse scenarios whose torque delay is at least ``steps`` (the ``span``: a
+        horizon, an episode): such a delay never lets a torque act."""
+        late = [sc.name for sc in self.scenarios if sc.torque_delay >= steps]
+        if late:
+            raise ValueError(f"a torque delay of at least the {span} ({steps} steps) never acts: {late}")
+
     def reduce(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
         """Aggregate ``(P, S, ...)`` over the scenario axis 1: ``(P, ...)``."""
         values = np.asarray(values, dtype=np.float64)

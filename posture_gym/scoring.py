@@ -104,6 +104,45 @@ def run_episode(
     return Trajectory(xs[None], us[None], env.dt), total, fell
 
 
+def _score_episodes(
+    controller: Any,
+    episodes: Sequence[tuple[Mapping[str, Any] | None, PlanarChain, NDArray[np.float64] | None, int]],
+    steps: int,
+    tolerance_deg: float,
+    dt: float,
+    substeps: int,
+    simulator: str,
+) -> tuple[Objectives, Trajectory, np.ndarray]:
+    """One episode per ``(push, robot, sensor noise, torque delay)``: the objectives (E,),
+    each against its own robot, the trajectories and the returns (E,)."""
+    if len(episodes) == 0:
+        raise ValueError("scoring needs at least one push or scenario")
+    rows, runs = [], []
+    for push, robot, noise, delay in episodes:
+        traj, ret, fell = run_episode(
+            controller,
+            push,
+            robot,
+            steps,
+            dt=dt,
+            substeps=substeps,
+            simulator=simulator,
+            sensor_noise=noise,
+            torque_delay=delay,
+        )
+        objectives = evaluate(traj, robot, tolerance_deg=tolerance_deg)
+        objectives.fell |= fell
+        rows.append(objectives)
+        runs.append((traj, ret))
+    stacked = Objectives(
+        **{f.name: np.concatenate([getattr(o, f.name) for o in rows]) for f in fields(Objectives)}
+    )
+    traj = Trajectory(
+        np.concatenate([t.x for t, _ in runs]), np.concatenate([t.u for t, _ in runs]), runs[0][0].dt
+    )
+    return stacked, traj, np.array([r for _, r in runs])
+
+
 def score(
     controller: Any,
     pushes: Sequence[Mapping[str, Any] | None],
@@ -117,18 +156,9 @@ def score(
     """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
     experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``, in the chain
     model or (``simulator="mujoco"``) in the MuJoCo twin."""
-    if len(pushes) == 0:
-        raise ValueError("score needs at least one push")
-    runs = [
-        run_episode(controller, push, model, steps, dt=dt, substeps=substeps, simulator=simulator)
-        for push in pushes
-    ]
-    traj = Trajectory(
-        np.concatenate([r[0].x for r in runs]), np.concatenate([r[0].u for r in runs]), runs[0][0].dt
-    )
-    objectives = evaluate(traj, model if model is not None else FourLinkModel(), tolerance_deg=tolerance_deg)
-    objectives.fell |= np.array([r[2] for r in runs])
-    return objectives, traj, np.array([r[1] for r in runs])
+    robot = model if model is not None else FourLinkModel()
+    episodes = [(push, robot, None, 0) for push in pushes]
+    return _score_episodes(controller, episodes, steps, tolerance_deg, dt, substeps, simulator)
 
 
 def score_scenarios(
@@ -153,27 +183,12 @@ def score_scenarios(
     """
     from posture_gym.scenarios import ScenarioSet
 
-    scenarios = ScenarioSet.parse(scenarios)
     nominal = model if model is not None else FourLinkModel()
-    rows, returns = [], []
-    for sc in scenarios.scenarios:
+    episodes = []
+    for sc in ScenarioSet.parse(scenarios).scenarios:
         robot = sc.robot(nominal)
-        traj, ret, fell = run_episode(
-            controller,
-            sc.push,
-            robot,
-            steps,
-            dt=dt,
-            substeps=substeps,
-            simulator=simulator,
-            sensor_noise=sc.noise(steps, robot.n),
-            torque_delay=sc.torque_delay,
-        )
-        objectives = evaluate(traj, robot, tolerance_deg=tolerance_deg)
-        objectives.fell |= fell
-        rows.append(objectives)
-        returns.append(ret)
-    stacked = Objectives(
-        **{f.name: np.concatenate([getattr(o, f.name) for o in rows]) for f in fields(Objectives)}
+        episodes.append((sc.push, robot, sc.noise(steps, robot.n), sc.torque_delay))
+    objectives, _, returns = _score_episodes(
+        controller, episodes, steps, tolerance_deg, dt, substeps, simulator
     )
-    return stacked, np.array(returns)
+    return objectives, returns

@@ -173,5 +173,5 @@ def test_scenario_vec_env_refuses_bad_actions_at_once_and_delays_past_the_episod
     ):
         with pytest.raises(ValueError, match=match):
             env.step(bad)
-    with pytest.raises(ValueError, match="torque delays of at least the episode"):
+    with pytest.raises(ValueError, match="a torque delay of at least the episode"):
         rl.ScenarioVecEnv(ScenarioSet((Scenario(torque_delay=500),)), robots_per_scenario=1)

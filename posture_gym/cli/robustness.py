@@ -61,31 +61,37 @@ def score_run(
                 objectives, _, _ = problem.simulate_scenarios(W)
                 fell = np.stack([o.fell for o in objectives], axis=1)  # (P, S)
                 F = np.stack([o.F for o in objectives], axis=1)  # (P, S, 3)
-                for i, name in enumerate(names):
-                    stood = ~fell[i]
-                    spread = _spread(F[i], stood)
-                    rows.append(
-                        {
-                            "experiment": exp,
-                            "controller": name,
-                            "loop": loop,
-                            "simulator": simulator,
-                            "stood": int(stood.sum()),
-                            "scenarios": int(stood.size),
-                            "fell_on": [scenarios.scenarios[s].name for s in np.flatnonzero(~stood)],
-                            **spread,
-                        }
-                    )
+                rows += [
+                    _row(exp, name, loop, simulator, scenarios, F[i], ~fell[i])
+                    for i, name in enumerate(names)
+                ]
     return rows
 
 
-def _spread(F: np.ndarray, stood: np.ndarray) -> dict[str, list[float] | None]:
-    """Median, min and max of each objective over the scenarios stood (None if none)."""
-    out = {}
+def _row(
+    experiment: str,
+    controller: str,
+    loop: str,
+    simulator: str,
+    scenarios: ScenarioSet,
+    F: np.ndarray,
+    stood: np.ndarray,
+) -> dict[str, Any]:
+    """One report row: scenarios stood and fallen on, and the median, min and max of each
+    objective (``F`` (S, 3)) over the scenarios stood (None if none)."""
+    row: dict[str, Any] = {
+        "experiment": experiment,
+        "controller": controller,
+        "loop": loop,
+        "simulator": simulator,
+        "stood": int(stood.sum()),
+        "scenarios": int(stood.size),
+        "fell_on": [scenarios.scenarios[s].name for s in np.flatnonzero(~stood)],
+    }
     for j, key in enumerate(("f1", "f2", "f3")):
         v = F[stood, j]
-        out[key] = [float(np.median(v)), float(v.min()), float(v.max())] if v.size else None
-    return out
+        row[key] = [float(np.median(v)), float(v.min()), float(v.max())] if v.size else None
+    return row
 
 
 def score_agents(
@@ -109,19 +115,7 @@ def score_agents(
                 substeps=paper.substeps,
                 simulator=simulator,
             )
-            stood = ~objectives.fell
-            rows.append(
-                {
-                    "experiment": "rl",
-                    "controller": name,
-                    "loop": "closed",
-                    "simulator": simulator,
-                    "stood": int(stood.sum()),
-                    "scenarios": int(stood.size),
-                    "fell_on": [scenarios.scenarios[s].name for s in np.flatnonzero(~stood)],
-                    **_spread(objectives.F, stood),
-                }
-            )
+            rows.append(_row("rl", name, "closed", simulator, scenarios, objectives.F, ~objectives.fell))
     return rows
 
 
