@@ -20,7 +20,12 @@ from __future__ import annotations
 import argparse
 import time
 
+import numba
 import numpy as np
+
+from posture_gym.cluster import dask_client
+from posture_gym.experiments.sweep import SweepSpec, run_sweep, run_sweep_task
+from posture_gym.tuning.problem import PostureProblem
 
 
 def best_of(repeats: int, fn) -> float:
@@ -39,10 +44,6 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=200)
     args = parser.parse_args()
 
-    from posture_gym.cli.sweep import SweepSpec, run_sweep, run_sweep_task
-    from posture_gym.cluster import dask_client
-    from posture_gym.problem import PostureProblem
-
     spec = SweepSpec.from_mapping(
         {
             "seeds": list(range(1, args.runs // 2 + 1)),
@@ -52,8 +53,6 @@ def main() -> None:
         }
     )
     tasks = list(spec.tasks().values())
-    import numba
-
     run_sweep_task(tasks[0])  # compile and warm up here
     threads = numba.get_num_threads()
     numba.set_num_threads(1)

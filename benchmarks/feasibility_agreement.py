@@ -6,7 +6,7 @@ or up to 1e-3, 1e-2, 3e-2; the ILQR with no contact penalty or with weight 1e3 o
 paper's push. Each measure of the model's trajectory is scored by how often "feasible
 and not fallen in the model" equals "stands in the twin": the peak ZMP excursion (what
 posture-gym reported before), the number of steps with the ZMP off the foot, and the
-tipping and sliding impulses of :mod:`posture_gym.feasibility` at its default thresholds.
+tipping and sliding impulses of :mod:`posture_gym.control.feasibility` at its default thresholds.
 The thresholds are also scanned on the even-numbered controllers and checked on the odd.
 
     python benchmarks/feasibility_agreement.py [--per-cell 16] [--seed 11]
@@ -20,14 +20,14 @@ import time
 
 import numpy as np
 
-from posture_gym.discretisation import discretise
-from posture_gym.feasibility import Feasibility, FeasibilityPenalty, contact_impulses
-from posture_gym.ilqr import ILQR
+from posture_gym.control.discretization import discretize
+from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty, contact_impulses
+from posture_gym.control.ilqr import ILQR
+from posture_gym.control.policy import Plan
+from posture_gym.control.replay import replay
 from posture_gym.objectives import evaluate
-from posture_gym.policy import Plan
-from posture_gym.problem import PostureProblem, weight_bounds
-from posture_gym.replay import replay
-from posture_gym.validation import replay_in_twin
+from posture_gym.tuning.problem import PostureProblem, weight_bounds
+from posture_gym.twin.replay import replay_in_twin
 
 
 def collect(per_cell: int, seed: int) -> dict[str, np.ndarray]:
@@ -38,7 +38,7 @@ def collect(per_cell: int, seed: int) -> dict[str, np.ndarray]:
     cols: dict[str, list] = {k: [] for k in ("stands", "fell", "excursion", "steps_out", "tip", "slide")}
     for penalty, r_max, iterations in itertools.product((0.0, 1e3, 1e5), (1e-5, 1e-3, 1e-2, 3e-2), (3, 20)):
         terms = [FeasibilityPenalty(model, Feasibility(weight=penalty))] if penalty else []
-        ilqr = ILQR(discretise(model, problem.dt, "euler"), problem.horizon, 1.0, 2.0, cost_terms=terms)
+        ilqr = ILQR(discretize(model, problem.dt, "euler"), problem.horizon, 1.0, 2.0, cost_terms=terms)
         lo, hi = weight_bounds(model.n, (3000.0, 5.0, r_max))
         W = rng.uniform(lo, hi, (per_cell, 3 * model.n))
         x0 = np.tile(problem.x0, (per_cell, 1))

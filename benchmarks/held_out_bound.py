@@ -22,8 +22,8 @@ import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.optimize import minimize
 
-from posture_gym.feasibility import Feasibility
-from posture_gym.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
+from posture_gym.control.feasibility import Feasibility
+from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 
 
 def bound(constrained: bool, pop_size: int, generations: int, seed: int) -> dict:

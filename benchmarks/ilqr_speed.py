@@ -23,19 +23,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import posture_gym  # noqa: F401
-from posture_gym.discretisation import discretise
-from posture_gym.ilqr import ILQR
+from posture_gym.control.discretization import discretize
+from posture_gym.control.ilqr import ILQR
 from posture_gym.model import FourLinkModel
-
-sys.path.insert(0, str(Path(__file__).parent))
 
 CHECK_WEIGHTS = np.array([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])
 FLOP_PER_ITERATION = 4e6
@@ -63,7 +59,7 @@ def main() -> None:
     x0, _ = gym.make("FourLinkImpulse-v0").reset(seed=0)
     weights = paper_weights(50)
     X0 = np.tile(x0, (50, 1))
-    euler = discretise(model, DT)
+    euler = discretize(model, DT)
     convention = {"horizon": N, "running_scale": DT, "terminal_scale": 1.0}
     ours = {
         "clamp": ILQR(euler, **convention, box="clamp"),
@@ -72,7 +68,8 @@ def main() -> None:
     }
     try:
         import crocoddyl
-        from crocoddyl_fourlink import check_one_step, shooting_problem
+
+        from posture_gym.control.crocoddyl_reference import check_one_step, shooting_problem
 
         step_error = check_one_step(model)
         if step_error > 1e-10:

@@ -30,124 +30,38 @@ same repair on the knapsacks; MQEA observes one Q-bit per item there.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-from typing import Any
 
 import numpy as np
+from scipy.stats import ranksums
 
-REAL = ("ZDT1", "ZDT2", "ZDT3", "DTLZ2")
-KNAPSACKS = {f"KP-{m}x{n}": (m, n) for m in (2, 3, 4) for n in (250, 500, 750)}
-POSTURE = "Posture"
-ALGORITHM_NAMES = ("MQEA", "MQEA/isolation", "NSGA-II", "SPEA2")
-
-
-def make_problem(name: str) -> Any:
-    from pymoo.problems import get_problem
-
-    if name in KNAPSACKS:
-        from optimizers.knapsack import Knapsack
-
-        m, n = KNAPSACKS[name]
-        return Knapsack.generate(n_items=n, n_knapsacks=m, seed=0)
-    if name == POSTURE:
-        from posture_gym.problem import PostureProblem
-
-        return PostureProblem(record_history=False)
-    return get_problem(name.lower(), n_obj=3) if name == "DTLZ2" else get_problem(name.lower())
+from posture_gym.cluster import dask_client, run_tasks
+from posture_gym.experiments.moo_suite import (
+    ALGORITHM_NAMES,
+    KNAPSACKS,
+    POSTURE,
+    REAL,
+    indicators,
+    one_run,
+)
 
 
-def make_algorithm(name: str, binary: bool) -> Any:
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.algorithms.moo.spea2 import SPEA2
-
-    from optimizers import MQEA
-    from optimizers.knapsack import KnapsackRepair
-
-    repair = KnapsackRepair() if binary else None
-    if name == "MQEA":
-        return MQEA(repair=repair)
-    if name == "MQEA/isolation":
-        return MQEA(variant="isolation", repair=repair)
-    cls = {"NSGA-II": NSGA2, "SPEA2": SPEA2}[name]
-    if not binary:
-        return cls(pop_size=50)
-    from pymoo.operators.crossover.pntx import TwoPointCrossover
-    from pymoo.operators.mutation.bitflip import BitflipMutation
-    from pymoo.operators.sampling.rnd import BinaryRandomSampling
-
-    return cls(
-        pop_size=50,
-        sampling=BinaryRandomSampling(),
-        crossover=TwoPointCrossover(),
-        mutation=BitflipMutation(),
-        repair=repair,
-        eliminate_duplicates=True,
-    )
-
-
-def one_run(problem_name: str, algorithm: str, budget: int, seed: int) -> dict[str, Any]:
-    """A final front (feasible members only), as a task."""
-    from pymoo.optimize import minimize
-
-    problem = make_problem(problem_name)
-    res = minimize(
-        problem, make_algorithm(algorithm, problem_name in KNAPSACKS), ("n_eval", budget), seed=seed
-    )
-    opt = res.opt
-    F = opt.get("F")
-    keep = opt.get("CV").reshape(-1) <= 0
-    if problem_name == POSTURE:
-        keep &= opt.get("fell").reshape(-1) == 0
-    return {"F": F[keep], "evaluations": int(res.algorithm.evaluator.n_eval)}
-
-
-def indicators(problem_name: str, fronts: list[np.ndarray]) -> tuple[Callable, Callable | None, str]:
-    """Hypervolume and IGD+ (or None) on the row's normalisation, and its statement."""
-    from pymoo.indicators.hv import HV
-    from pymoo.indicators.igd_plus import IGDPlus
-    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
-
-    if problem_name in REAL:
-        problem = make_problem(problem_name)
-        hv = HV(ref_point=np.full(problem.n_obj, 1.1))
-        return (
-            (lambda F: hv(F) if len(F) else 0.0),
-            IGDPlus(problem.pareto_front()),
-            "ref 1.1; IGD+ vs true front",
-        )
-    if problem_name in KNAPSACKS:
-        problem = make_problem(problem_name)
-        hv = HV(ref_point=np.ones(problem.n_obj))
-        return (lambda F: hv(problem.normalised(F)) if len(F) else 0.0), None, "1 - profit/total, ref 1"
-    union = np.vstack([f for f in fronts if len(f)])
-    union = union[NonDominatedSorting().do(union, only_non_dominated_front=True)]
-    ideal, nadir = union.min(axis=0), union.max(axis=0)
-    nadir = np.where(nadir > ideal, nadir, ideal + 1.0)
-    hv = HV(ref_point=np.full(len(ideal), 1.1))
-    return (
-        (lambda F: hv((F - ideal) / (nadir - ideal)) if len(F) else 0.0),
-        None,
-        "union-front normalised, ref 1.1",
-    )
+def count(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
 
 
 def main() -> None:
-    from posture_gym.cli.common import positive
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=positive(int, "--seeds"), default=11)
+    parser.add_argument("--seeds", type=count, default=11)
     parser.add_argument("--problems", nargs="+", default=[*REAL, *KNAPSACKS, POSTURE])
     parser.add_argument("--algorithms", nargs="+", default=list(ALGORITHM_NAMES), choices=ALGORITHM_NAMES)
-    parser.add_argument(
-        "--real-budgets", type=positive(int, "--real-budgets"), nargs="+", default=[550, 10000]
-    )
-    parser.add_argument(
-        "--knapsack-budgets", type=positive(int, "--knapsack-budgets"), nargs="+", default=[5000, 25000]
-    )
-    parser.add_argument(
-        "--posture-budgets", type=positive(int, "--posture-budgets"), nargs="+", default=[550, 2500]
-    )
-    parser.add_argument("--workers", type=positive(int, "--workers"), default=None)
+    parser.add_argument("--real-budgets", type=count, nargs="+", default=[550, 10000])
+    parser.add_argument("--knapsack-budgets", type=count, nargs="+", default=[5000, 25000])
+    parser.add_argument("--posture-budgets", type=count, nargs="+", default=[550, 2500])
+    parser.add_argument("--workers", type=count, default=None)
     args = parser.parse_args()
     known = [*REAL, *KNAPSACKS, POSTURE]
     unknown = set(args.problems) - set(known)
@@ -155,9 +69,6 @@ def main() -> None:
         parser.error(f"unknown problems {sorted(unknown)}; choose from {', '.join(known)}")
     if "NSGA-II" not in args.algorithms:
         parser.error("--algorithms must include NSGA-II, the reference of every ratio and p-value")
-    from scipy.stats import ranksums
-
-    from posture_gym.cluster import dask_client, run_tasks
 
     def budgets(name: str) -> list[int]:
         if name in KNAPSACKS:

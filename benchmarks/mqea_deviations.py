@@ -28,6 +28,15 @@ import argparse
 from typing import Any
 
 import numpy as np
+from pymoo.optimize import minimize
+from scipy.stats import ranksums
+
+from optimizers import MQEA
+from optimizers.knapsack import KnapsackRepair
+from optimizers.mqea import beats
+from optimizers.qbits import rotate, rotation_angles
+from posture_gym.cluster import dask_client, run_tasks
+from posture_gym.experiments.moo_suite import KNAPSACKS, POSTURE, indicators, make_algorithm, make_problem
 
 PANEL = (
     ("KP-2x500", 25000),
@@ -48,9 +57,6 @@ CHANGES = (
 
 def once_per_individual() -> Any:
     """MQEA whose individuals rotate once per generation, by their best observation."""
-    from optimizers import MQEA
-    from optimizers.mqea import beats
-    from optimizers.qbits import rotate, rotation_angles
 
     class OncePerIndividual(MQEA):
         def _rotate_toward_references(self) -> None:
@@ -67,8 +73,6 @@ def once_per_individual() -> Any:
 
 
 def make_variant(change: str, repair: Any) -> Any:
-    from optimizers import MQEA
-
     if change == "specification":
         return MQEA(repair=repair)
     if change == "subpopulation best":
@@ -84,11 +88,6 @@ def make_variant(change: str, repair: Any) -> Any:
 
 def one_run(problem_name: str, change: str, budget: int, seed: int) -> np.ndarray:
     """The final feasible front of one run, as a task."""
-    from moo_quality import KNAPSACKS, POSTURE, make_algorithm, make_problem
-    from pymoo.optimize import minimize
-
-    from optimizers.knapsack import KnapsackRepair
-
     problem = make_problem(problem_name)
     binary = problem_name in KNAPSACKS
     if change == "NSGA-II":
@@ -103,19 +102,14 @@ def one_run(problem_name: str, change: str, budget: int, seed: int) -> np.ndarra
 
 
 def main() -> None:
-    from posture_gym.cli.common import positive
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=positive(int, "--seeds"), default=11)
+    parser.add_argument("--seeds", type=int, default=11)
     parser.add_argument("--problems", nargs="+", default=[p for p, _ in PANEL], choices=[p for p, _ in PANEL])
-    parser.add_argument("--workers", type=positive(int, "--workers"), default=None)
+    parser.add_argument("--workers", type=int, default=None)
     args = parser.parse_args()
+    if args.seeds < 1 or (args.workers is not None and args.workers < 1):
+        parser.error("--seeds and --workers must be integers >= 1")
     panel = [(p, b) for p, b in PANEL if p in args.problems]
-    from moo_quality import indicators
-    from scipy.stats import ranksums
-
-    from posture_gym.cluster import dask_client, run_tasks
-
     names = (*CHANGES, "NSGA-II")
     tasks = {(p, c, b, s): (one_run, p, c, b, s) for p, b in panel for c in names for s in range(args.seeds)}
     with dask_client(workers=args.workers) as client:

@@ -23,7 +23,7 @@ import numpy as np
 from pymoo.optimize import minimize
 
 from optimizers import MQEA, PSSA
-from posture_gym.problem import PostureProblem
+from posture_gym.tuning.problem import PostureProblem
 
 
 class OneAtATime(PostureProblem):

@@ -19,7 +19,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from posture_gym import rl
 from posture_gym.push import PAPER_PUSH
-from posture_gym.scoring import HELD_OUT_PUSHES, score
+from posture_gym.tuning.scoring import HELD_OUT_PUSHES, score
 
 
 class HeldOutEvery(BaseCallback):

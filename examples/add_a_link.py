@@ -10,7 +10,7 @@ from pymoo.optimize import minimize
 import posture_gym  # noqa: F401  (registers FourLinkImpulse-v0)
 from optimizers import MQEA
 from posture_gym.model import PlanarChain
-from posture_gym.problem import PostureProblem
+from posture_gym.tuning import PostureProblem
 
 five = PlanarChain(
     masses=(17.5, 17.5, 13.125, 13.125, 8.75),  # calf, thigh, lower trunk, chest, arm

@@ -8,7 +8,7 @@ import mo_gymnasium as mo_gym
 import numpy as np
 
 import posture_gym  # noqa: F401  (registers mo-FourLinkImpulse-v0)
-from posture_gym.policy import ILQRPolicy
+from posture_gym.control import ILQRPolicy
 
 env = mo_gym.make("mo-FourLinkImpulse-v0")
 controller = ILQRPolicy([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])

@@ -9,8 +9,8 @@ from pymoo.optimize import minimize
 
 import posture_gym
 from optimizers import MQEA, PSSA
-from posture_gym.policy import ILQRPolicy
-from posture_gym.problem import PostureProblem
+from posture_gym.control import ILQRPolicy
+from posture_gym.tuning import PostureProblem
 
 problem = PostureProblem()  # Table I robot, 20 N for 0.5 s, 3 ILQR iterations, closed loop
 res = minimize(problem, MQEA(), ("n_eval", 550), seed=1, verbose=True)  # Table II settings

@@ -7,9 +7,9 @@ python examples/rl_baseline.py
 from pathlib import Path
 
 from posture_gym import rl
-from posture_gym.policy import ILQRPolicy
-from posture_gym.push import PAPER_PUSH
-from posture_gym.scoring import HELD_OUT_PUSHES, score
+from posture_gym.control import ILQRPolicy
+from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
+from posture_gym.tuning import score
 
 out = Path("out/rl-example")
 out.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ from pymoo.indicators.hv import HV
 from pymoo.optimize import minimize
 
 from optimizers import MQEA, PSSA
-from posture_gym.problem import PostureProblem
+from posture_gym.tuning import PostureProblem
 
 hv = HV(ref_point=np.array([180.0, 2000.0, 10.0]))  # the fall penalties bound every objective
 for name, algorithm in (("MQEA", MQEA()), ("NSGA-II", NSGA2(pop_size=50))):

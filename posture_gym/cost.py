@@ -1,198 +1,23 @@
-"""Costs for the ILQR: a sum of terms, each with its value, gradient and Gauss-Newton Hessian.
+"""Deprecated: ``posture_gym.cost`` moved to :mod:`posture_gym.control.cost`
+(import from ``posture_gym.control``).
 
-A term sees trajectories ``X`` (B, N+1, n) and ``U`` (B, N, m) of B problems of a
-population (``rows`` says which, for terms with per-problem parameters) and provides::
-
-    value(X, U, rows) -> (B,)                      # the term's total cost per trajectory
-    add_derivatives(X, U, rows, d: CostDerivatives) # adds l_x, l_u, l_xx, l_uu, l_ux
-
-with terminal derivatives at step N. :class:`Cost` sums terms; the solver never knows
-what a term means, so a ZMP margin, a joint-range barrier or a centre-of-mass term is
-added without editing it. :class:`DiagonalQuadratic` is the paper's cost (eq. 8):
-
-    J = running_scale * sum_{k<N} 1/2 (dx_k' Q dx_k + du_k' R du_k)
-        + terminal_scale * 1/2 dx_N' Qf dx_N,     dx = x - x_ref, du = u - u_ref
-
-with ``Q = Qf = diag(q)``, ``R = diag(r)``; the paper's scales are 1 and 2 (its running
-cost has the 1/2, its terminal cost not), crocoddyl's ``dt`` and 1.
-
-    >>> import numpy as np
-    >>> term = DiagonalQuadratic(x_ref=np.zeros(2), q=[1.0, 2.0], r=[0.5])
-    >>> X, U = np.ones((1, 3, 2)), np.ones((1, 2, 1))
-    >>> float(term.value(X, U, np.arange(1))[0])  # 2 steps of (1 + 2 + 0.5)/2 + 2 (1 + 2)/2
-    6.5
+Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
+and posture-gym 0.3 removes it.
 """
 
-from __future__ import annotations
+import warnings
 
-import math
-from collections.abc import Sequence
-from dataclasses import dataclass
+from posture_gym.control.cost import Cost, CostDerivatives, CostTerm, DiagonalQuadratic
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
+__all__ = [
+    "Cost",
+    "CostDerivatives",
+    "CostTerm",
+    "DiagonalQuadratic",
+]
 
-from posture_gym.kernels import cost as kc
-from posture_gym.kernels import kernel_array
-
-Array = NDArray[np.float64]
-
-
-@dataclass
-class CostDerivatives:
-    """First and (Gauss-Newton) second derivatives of a cost along B trajectories."""
-
-    lx: Array  # (B, N+1, n)
-    lu: Array  # (B, N, m)
-    lxx: Array  # (B, N+1, n, n)
-    luu: Array  # (B, N, m, m)
-    lux: Array  # (B, N, m, n)
-
-    @classmethod
-    def zeros(cls, batch: int, horizon: int, n: int, m: int) -> CostDerivatives:
-        return cls(
-            np.zeros((batch, horizon + 1, n)),
-            np.zeros((batch, horizon, m)),
-            np.zeros((batch, horizon + 1, n, n)),
-            np.zeros((batch, horizon, m, m)),
-            np.zeros((batch, horizon, m, n)),
-        )
-
-
-class CostTerm:
-    """Base of a cost term; subclasses implement :meth:`value` and :meth:`add_derivatives`."""
-
-    def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
-        raise NotImplementedError
-
-    def add_derivatives(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
-        raise NotImplementedError
-
-    def problems(self) -> int | None:
-        """How many problems the term has parameters for (None: the same for all)."""
-        return None
-
-    def dimensions(self) -> tuple[int, int] | None:
-        """The (state, control) sizes the term is written for, if it knows them; the solver
-        refuses a term that does not fit its dynamics."""
-        return None
-
-
-def _rows_of(name: str, value: ArrayLike, size: int) -> Array:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != size:
-        raise ValueError(f"{name} must have shape ({size},) or (P, {size}), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (got NaN or inf)")
-    if np.any(arr < 0):
-        raise ValueError(f"{name} must be >= 0, got a minimum of {arr.min():g}")
-    return np.atleast_2d(arr)
-
-
-class DiagonalQuadratic(CostTerm):
-    """A quadratic tracking cost with diagonal weights, one weight row per problem or shared.
-
-    Args:
-        x_ref: the target state (n,).
-        q, r: state and control weights, (n,) and (m,) or (P, n) and (P, m); >= 0.
-        qf: terminal state weights (default ``q``).
-        u_ref: the control reference (default 0).
-        running_scale, terminal_scale: the factors of the running and terminal sums.
-    """
-
-    def __init__(
-        self,
-        x_ref: ArrayLike,
-        q: ArrayLike,
-        r: ArrayLike,
-        qf: ArrayLike | None = None,
-        u_ref: ArrayLike | None = None,
-        running_scale: float = 1.0,
-        terminal_scale: float = 2.0,
-    ) -> None:
-        self.x_ref = kernel_array(x_ref, dtype=np.float64)
-        if self.x_ref.ndim != 1 or not np.all(np.isfinite(self.x_ref)):
-            raise ValueError(f"x_ref must be a finite 1-d state, got shape {self.x_ref.shape}")
-        n = self.x_ref.size
-        self.q = _rows_of("q", q, n)
-        self.r = _rows_of("r", r, np.shape(r)[-1] if np.ndim(r) else 1)
-        self.qf = self.q if qf is None else _rows_of("qf", qf, n)
-        m = self.r.shape[1]
-        self.u_ref = np.zeros(m) if u_ref is None else kernel_array(u_ref, dtype=np.float64)
-        if self.u_ref.shape != (m,):
-            raise ValueError(f"u_ref must have shape ({m},), got {self.u_ref.shape}")
-        for name, v in (("running_scale", running_scale), ("terminal_scale", terminal_scale)):
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v}")
-        self.running_scale, self.terminal_scale = float(running_scale), float(terminal_scale)
-        sizes = {len(a) for a in (self.q, self.r, self.qf)} - {1}
-        if len(sizes) > 1:
-            raise ValueError(f"q, r and qf disagree on the number of problems: {sorted(sizes)}")
-        self._problems = sizes.pop() if sizes else None
-
-    def problems(self) -> int | None:
-        return self._problems
-
-    def dimensions(self) -> tuple[int, int]:
-        return self.x_ref.size, self.r.shape[1]
-
-    def _weights(self, rows: NDArray[np.intp]) -> tuple[Array, Array, Array]:
-        def pick(a: Array) -> Array:
-            return kernel_array(np.broadcast_to(a, (len(rows), a.shape[1])) if len(a) == 1 else a[rows])
-
-        return pick(self.q), pick(self.r), pick(self.qf)
-
-    def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
-        out = np.empty(len(X))
-        kc.diagonal_quadratic_value(
-            X, U, self.x_ref, self.u_ref, *self._weights(rows), self.running_scale, self.terminal_scale, out
-        )
-        return out
-
-    def add_derivatives(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
-        q, r, qf = self._weights(rows)
-        kc.diagonal_quadratic_derivatives(
-            X, U, self.x_ref, self.u_ref, q, r, qf, self.running_scale, self.terminal_scale,
-            d.lx, d.lu, d.lxx, d.luu,
-        )  # fmt: skip
-
-
-class Cost:
-    """A sum of cost terms."""
-
-    def __init__(self, terms: Sequence[CostTerm]) -> None:
-        self.terms = list(terms)
-        if not self.terms:
-            raise ValueError("a cost needs at least one term")
-        for term in self.terms:
-            if not isinstance(term, CostTerm):
-                raise ValueError(f"cost terms must be CostTerm instances, got {type(term).__name__}")
-        sizes = {t.problems() for t in self.terms} - {None}
-        if len(sizes) > 1:
-            raise ValueError(f"cost terms disagree on the number of problems: {sorted(sizes)}")
-        self.size = sizes.pop() if sizes else None
-
-    def __add__(self, other: Cost | CostTerm) -> Cost:
-        return Cost(self.terms + (other.terms if isinstance(other, Cost) else [other]))
-
-    def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
-        """Total cost per trajectory (B,); inf where it is not finite."""
-        X, U = kernel_array(X), kernel_array(U)
-        with np.errstate(all="ignore"):
-            total = sum(t.value(X, U, rows) for t in self.terms)
-        return np.where(np.isfinite(total), total, np.inf)
-
-    def derivatives(
-        self, X: Array, U: Array, rows: NDArray[np.intp], out: CostDerivatives | None = None
-    ) -> CostDerivatives:
-        """Derivatives along trajectories, summed over the terms (into ``out``, zeroed, if given)."""
-        B, N1, n = X.shape
-        if out is None:
-            out = CostDerivatives.zeros(B, N1 - 1, n, U.shape[2])
-        else:
-            for a in (out.lx, out.lu, out.lxx, out.luu, out.lux):
-                a.fill(0.0)
-        X, U = kernel_array(X), kernel_array(U)
-        for t in self.terms:
-            t.add_derivatives(X, U, rows, out)
-        return out
+warnings.warn(
+    "posture_gym.cost is deprecated (removed in posture-gym 0.3); import from posture_gym.control",
+    DeprecationWarning,
+    stacklevel=2,
+)

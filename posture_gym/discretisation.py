@@ -1,130 +1,32 @@
-"""Discrete-time dynamics of a planar chain with exact Jacobians, for the ILQR.
+"""Deprecated: ``posture_gym.discretisation`` moved to :mod:`posture_gym.control.discretization`
+(import from ``posture_gym.control``).
 
-Each class turns :class:`~posture_gym.model.PlanarChain`'s continuous dynamics into
-``x+ = f(x, u)`` and offers what :class:`posture_gym.ilqr.ILQR` needs and nothing
-pendulum-specific: ``state_dim``, ``control_dim``, ``target``, ``control_limits``,
-``step(x, u)`` and ``linearize(x, u) -> (A, B)``, all batched over leading
-dimensions. Both are thin fronts on the compiled kernels of
-:mod:`posture_gym.kernels.integrators`, the same ones the env integrates with.
-
-* :class:`SemiImplicitEuler`: ``v+ = v + dt a(q, v, u)``, ``q+ = q + dt v+``
-  (crocoddyl's Euler scheme; one dynamics evaluation per step).
-* :class:`RK4`: classic Runge-Kutta with the torque held over the step (the env's
-  integrator), Jacobians by the chain rule through the four stages.
+Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
+and posture-gym 0.3 removes it.
 """
 
-from __future__ import annotations
+import warnings
 
-import math
+from posture_gym.control.discretization import (
+    RK4,
+    SCHEMES,
+    ModelDynamics,
+    SemiImplicitEuler,
+    discretise,
+    discretize,
+)
 
-import numpy as np
-from numpy.typing import NDArray
+__all__ = [
+    "RK4",
+    "SCHEMES",
+    "ModelDynamics",
+    "SemiImplicitEuler",
+    "discretise",
+    "discretize",
+]
 
-from posture_gym.kernels import integrators as ki
-from posture_gym.kernels import kernel_array
-from posture_gym.model import PlanarChain
-
-Array = NDArray[np.float64]
-
-
-class ModelDynamics:
-    """Base: the chain, the time step, the target (upright) and the torque box."""
-
-    _jacobian_kernels: tuple = ()
-    _scheme = -1
-
-    def __init__(self, model: PlanarChain, dt: float) -> None:
-        real = isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, (bool, np.bool_))
-        if not (real and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
-        self.model, self.dt = model, float(dt)
-        self.state_dim, self.control_dim = model.state_dim, model.n
-        self.target = model.upright_state
-        self.control_limits = (-model.torque_limits.copy(), model.torque_limits.copy())
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(dt={self.dt})"
-
-    def _flat(self, x: Array, u: Array) -> tuple[tuple[int, ...], Array, Array, Array]:
-        lead, (X, U, F) = self.model._batch(
-            ("x", x, self.state_dim), ("u", u, self.control_dim), ("external_force", None, 2)
-        )
-        return lead, X, U, F
-
-    def step(self, x: Array, u: Array) -> Array:
-        """``x+`` for states ``(..., 2n)`` and controls ``(..., n)``."""
-        lead, X, U, F = self._flat(x, u)
-        out = np.empty_like(X)
-        self._step(X, U, F, out)
-        return out.reshape(*lead, self.state_dim)
-
-    def linearize(self, x: Array, u: Array) -> tuple[Array, Array]:
-        """``A = dx+/dx`` ``(..., 2n, 2n)`` and ``B = dx+/du`` ``(..., 2n, n)``."""
-        lead, X, U, F = self._flat(x, u)
-        d, m = self.state_dim, self.control_dim
-        A, B = np.empty((len(X), d, d)), np.empty((len(X), d, m))
-        ki.pick(*self._jacobian_kernels, len(X) // 16)(self.model.data, X, U, F, self.dt, A, B)
-        return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
-
-    def feedback_rollout(
-        self,
-        x0: Array,
-        X: Array,
-        U: Array,
-        K: Array,
-        kff: Array,
-        alpha: Array,
-        src: NDArray[np.intp],
-        gaps: Array | None,
-        lb: Array,
-        ub: Array,
-    ) -> tuple[Array, Array]:
-        """The ILQR's closed-loop candidate rollouts, compiled (see
-        :func:`posture_gym.kernels.integrators.feedback_rollout_serial`)."""
-        C, N = len(src), U.shape[1]
-        Xn, Un = np.empty((C, N + 1, self.state_dim)), np.empty((C, N, self.control_dim))
-        kernel = ki.feedback_rollout_parallel if C >= 16 else ki.feedback_rollout_serial
-        with np.errstate(all="ignore"):
-            kernel(
-                self.model.data, self._scheme, self.dt,
-                *(kernel_array(a, dtype=np.float64) for a in (x0, X, U, K, kff, alpha)),
-                kernel_array(src, dtype=np.intp),
-                np.zeros((0, 1, 1)) if gaps is None else kernel_array(gaps),
-                kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),
-                Xn, Un,
-            )  # fmt: skip
-        return Xn, Un
-
-    def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
-        raise NotImplementedError
-
-
-class SemiImplicitEuler(ModelDynamics):
-    """``v+ = v + dt a``, ``q+ = q + dt v+`` (symplectic Euler)."""
-
-    _jacobian_kernels = (ki.euler_jacobians_serial, ki.euler_jacobians_parallel)
-    _scheme = ki.EULER
-
-    def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
-        ki.pick(ki.euler_serial, ki.euler_parallel, len(X) // 16)(self.model.data, X, U, F, self.dt, out)
-
-
-class RK4(ModelDynamics):
-    """Classic fourth-order Runge-Kutta over ``dt`` with the control held constant."""
-
-    _jacobian_kernels = (ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel)
-    _scheme = ki.RK4
-
-    def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
-        ry = np.empty(len(X))
-        ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.model.data, X, U, F, self.dt, 1, out, ry)
-
-
-SCHEMES = {"euler": SemiImplicitEuler, "semi-implicit-euler": SemiImplicitEuler, "rk4": RK4}
-
-
-def discretise(model: PlanarChain, dt: float, scheme: str = "euler") -> ModelDynamics:
-    """The chain's discrete dynamics under ``scheme`` (``"euler"`` or ``"rk4"``)."""
-    if scheme not in SCHEMES:
-        raise ValueError(f"scheme must be one of {sorted(SCHEMES)}, got {scheme!r}")
-    return SCHEMES[scheme](model, dt)
+warnings.warn(
+    "posture_gym.discretisation is deprecated (removed in posture-gym 0.3); import from posture_gym.control",
+    DeprecationWarning,
+    stacklevel=2,
+)

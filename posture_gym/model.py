@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from posture_gym._checks import integer, positive, real_array, vector
 from posture_gym.kernels import dynamics as kd
 from posture_gym.kernels import integrators as ki
 from posture_gym.kernels import kernel_array
@@ -65,37 +66,6 @@ _SERIALISED = (
     "gravity",
     "upright_q",
 )
-
-
-def _numbers(name: str, value: ArrayLike) -> Array:
-    """``value`` as float64, refusing strings, booleans, complex and other non-numbers."""
-    raw = np.asarray(value) if not isinstance(value, str) else None
-    if raw is None or raw.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be real numbers, got {value!r}")
-    return np.array(raw, dtype=np.float64)
-
-
-def _vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> Array:
-    arr = _numbers(name, value)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be a scalar or have {n} entries, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    if positive and np.any(arr <= 0):
-        raise ValueError(f"{name} must be positive, got {arr.tolist()}")
-    return arr
-
-
-def _finite_nonnegative(name: str, value: Any) -> float:
-    arr = _numbers(name, value)
-    if arr.ndim != 0:
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    v = float(arr)
-    if not (math.isfinite(v) and v >= 0):
-        raise ValueError(f"{name} must be finite and >= 0, got {v}")
-    return v
 
 
 class PlanarChain:
@@ -143,33 +113,33 @@ class PlanarChain:
         gravity: float = 9.81,
         upright_q: ArrayLike | None = None,
     ) -> None:
-        m = _numbers("masses", masses)
+        m = real_array("masses", masses)
         if m.ndim != 1 or m.size < 1:
             raise ValueError(f"masses must be a 1-d sequence of at least one mass, got shape {m.shape}")
         n = m.size
-        self.masses = _vector("masses", m, n, positive=True)
-        self.lengths = _vector("lengths", lengths, n, positive=True)
-        self.com_fractions = _vector(
+        self.masses = vector("masses", m, n, positive=True)
+        self.lengths = vector("lengths", lengths, n, positive=True)
+        self.com_fractions = vector(
             "com_fractions", 1.0 if com_fractions is None else com_fractions, n, positive=True
         )
         if np.any(self.com_fractions > 1):
             raise ValueError(f"com_fractions must lie in (0, 1], got {self.com_fractions.tolist()}")
-        garr = _numbers("gravity", gravity)
+        garr = real_array("gravity", gravity)
         if garr.ndim != 0:
             raise ValueError(f"gravity must be a number, got {gravity!r}")
         g = float(garr)
         if not (math.isfinite(g) and g > 0):
             raise ValueError(f"gravity must be finite and > 0 (a balance task needs weight), got {gravity}")
         self.gravity = g
-        self.torque_limits = _vector("torque_limits", torque_limits, n, positive=True)
-        self.upright_q = _vector(
+        self.torque_limits = vector("torque_limits", torque_limits, n, positive=True)
+        self.upright_q = vector(
             "upright_q", np.r_[np.pi / 2, np.zeros(n - 1)] if upright_q is None else upright_q, n
         )
         if joint_ranges is None:
             half = np.deg2rad(np.r_[ANKLE_RANGE_DEG, np.full(n - 1, OTHER_RANGE_DEG)])
             ranges = np.stack([self.upright_q - half, self.upright_q + half], axis=-1)
         else:
-            ranges = _numbers("joint_ranges", joint_ranges)
+            ranges = real_array("joint_ranges", joint_ranges)
         if ranges.shape != (n, 2) or not np.all(np.isfinite(ranges)):
             raise ValueError(f"joint_ranges must be a finite ({n}, 2) array, got shape {ranges.shape}")
         if np.any(ranges[:, 0] >= ranges[:, 1]):
@@ -180,14 +150,12 @@ class PlanarChain:
                 "a robot whose target posture is out of range falls at once"
             )
         self.joint_ranges = ranges
-        self.foot_heel = _finite_nonnegative("foot_heel", foot_heel)
-        self.foot_toe = _finite_nonnegative("foot_toe", foot_toe)
+        self.foot_heel = positive("foot_heel", foot_heel, allow_zero=True)
+        self.foot_toe = positive("foot_toe", foot_toe, allow_zero=True)
         if self.foot_heel + self.foot_toe <= 0:
             raise ValueError("the foot must have a positive length (foot_heel + foot_toe > 0)")
         link = n - 1 if push_link is None else push_link
-        if not (isinstance(link, (int, np.integer)) and not isinstance(link, bool) and 0 <= link < n):
-            raise ValueError(f"push_link must be a link index in [0, {n - 1}], got {push_link!r}")
-        self.push_link = int(link)
+        self.push_link = integer("push_link", link, minimum=0, maximum=n - 1)
         self.data = kd.chain_data(self.masses, self.lengths, self.com_fractions, self.push_link, g)
         for arr in (
             self.masses,
@@ -537,9 +505,8 @@ class PlanarChain:
         ``tau`` and ``external_force`` (``(..., 2)`` at the push point) are held constant.
         """
         n = self.n
-        dt = _step_length(dt)
-        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool) and substeps >= 1):
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        dt = positive("dt", dt)
+        substeps = integer("substeps", substeps, minimum=1)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out, ry = np.empty_like(X), np.empty(len(X))
         ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.data, X, U, F, dt / substeps, substeps, out, ry)
@@ -550,18 +517,11 @@ class PlanarChain:
     ) -> Array:
         """One semi-implicit Euler step: ``v+ = v + dt a``, ``q+ = q + dt v+``; ``(..., 2n)``."""
         n = self.n
-        dt = _step_length(dt)
+        dt = positive("dt", dt)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out = np.empty_like(X)
         ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.data, X, U, F, dt, out)
         return out.reshape(*lead, 2 * n)
-
-
-def _step_length(dt: Any) -> float:
-    arr = _numbers("dt", dt)
-    if arr.ndim != 0 or not (math.isfinite(float(arr)) and float(arr) > 0):
-        raise ValueError(f"dt must be one positive finite number of seconds, got {dt!r}")
-    return float(arr)
 
 
 class FourLinkModel(PlanarChain):
@@ -614,7 +574,7 @@ class FourLinkModel(PlanarChain):
             if shape not in ((), (4,)):
                 raise ValueError(f"{name} must be a scalar or have 4 entries, got shape {shape}")
         super().__init__(
-            masses=np.broadcast_to(_numbers("masses", masses), (4,)),
+            masses=np.broadcast_to(real_array("masses", masses), (4,)),
             lengths=lengths,
             com_fractions=com_fractions,
             torque_limits=500.0 if limits is None else limits,

@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.model import PlanarChain
-from posture_gym.replay import Trajectory
 from posture_gym.task import FallLimits, standing
+from posture_gym.trajectory import Trajectory
 
 FALL_F1_DEG = 180.0
 

@@ -1,173 +1,37 @@
-"""``ILQRPolicy``: a 12-weight vector turned into a controller that acts in the env.
+"""Deprecated: ``posture_gym.policy`` moved to :mod:`posture_gym.control.policy` (import from
+``posture_gym.control``); ``ILQRPolicy.from_run`` is :func:`posture_gym.tuning.load_policy`.
 
-At the start of an episode the policy plans with :class:`posture_gym.ilqr.ILQR` from
-the observed post-push state, then acts open loop (the planned torques) or closed
-loop (planned torques plus the ILQR feedback gains on the measured state, clipped
-to the torque limits). ``predict(obs, state, episode_start, deterministic)`` has
-stable-baselines3's signature, so ``evaluate_policy(policy, vec_env)`` scores it; the
-``state`` it returns is each env's step counter.
-
-    >>> import gymnasium as gym, posture_gym
-    >>> env = gym.make("FourLinkImpulse-v0")
-    >>> policy = ILQRPolicy([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])
-    >>> obs, _ = env.reset(seed=0)
-    >>> action, state = policy.predict(obs, episode_start=True)
+Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
+and posture-gym 0.3 removes it.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from posture_gym.control.policy import LOOPS, Plan
+from posture_gym.control.policy import ILQRPolicy as _ILQRPolicy
+from posture_gym.tuning.runs import load_policy
 
-from posture_gym.discretisation import discretise
-from posture_gym.ilqr import ILQR, ILQRResult
-from posture_gym.model import FourLinkModel
+__all__ = ["LOOPS", "ILQRPolicy", "Plan"]
 
-LOOPS = ("closed", "open")
+warnings.warn(
+    "posture_gym.policy is deprecated (removed in posture-gym 0.3); import from posture_gym.control",
+    DeprecationWarning,
+    stacklevel=2,
+)
 
 
-class Plan:
-    """Planned trajectories and gains for a batch of robots: what a controller follows.
-
-    ``x`` (P, N+1, n), ``u`` (P, N, m), ``K`` (P, N, m, n). ``torque(k, x)`` is the
-    control at step ``k`` for measured states ``x`` (P, n); past the horizon the last
-    step's control law is held.
-    """
-
-    def __init__(
-        self, x: NDArray, u: NDArray, K: NDArray, limits: tuple[NDArray, NDArray], loop: str
-    ) -> None:
-        if loop not in LOOPS:
-            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
-        self.x, self.u, self.K, self.limits, self.loop = x, u, K, limits, loop
+class ILQRPolicy(_ILQRPolicy):
+    """:class:`posture_gym.control.ILQRPolicy` with the deprecated :meth:`from_run`."""
 
     @classmethod
-    def from_result(cls, result: ILQRResult, limits: tuple[NDArray, NDArray], loop: str) -> Plan:
-        x, u, K = result.x, result.u, result.K
-        if not result.batched:
-            x, u, K = x[None], u[None], K[None]
-        return cls(x, u, K, limits, loop)
-
-    @property
-    def horizon(self) -> int:
-        return self.u.shape[1]
-
-    def torque(self, k: ArrayLike, x: NDArray, rows: ArrayLike | None = None) -> NDArray:
-        """Torques (len(x), m) at steps ``k`` (scalar or per row) for states ``x``."""
-        rows = np.arange(len(x)) if rows is None else np.asarray(rows)
-        k = np.minimum(np.broadcast_to(np.asarray(k), rows.shape), self.horizon - 1)
-        u = self.u[rows, k]
-        if self.loop == "closed":
-            dx = x - self.x[rows, k]
-            u = u + np.einsum("pij,pj->pi", self.K[rows, k], dx)
-        return np.clip(u, self.limits[0], self.limits[1])
-
-
-class ILQRPolicy:
-    """An ILQR controller with fixed cost weights, usable like an SB3 model.
-
-    Args:
-        weights: the ``3n`` weights ``[q_angle (n), q_velocity (n), r_torque (n)]`` (12 for
-            the paper's robot).
-        ilqr: the solver (default: ``ILQR(discretise(FourLinkModel(), 0.01), horizon=500)``).
-        max_iter: ILQR iterations per plan (paper: 3); ``tol`` to converge instead.
-        loop: ``"closed"`` (default, feedback gains) or ``"open"`` (planned torques).
-        normalize_actions: return actions as fractions of the torque limit, as the
-            env expects by default.
-        init: the ILQR start (see :meth:`ILQR.solve`).
-    """
-
-    def __init__(
-        self,
-        weights: ArrayLike,
-        ilqr: ILQR | None = None,
-        max_iter: int = 3,
-        tol: float | None = None,
-        loop: str = "closed",
-        normalize_actions: bool = True,
-        init: str = "hold",
-    ) -> None:
-        if loop not in LOOPS:
-            raise ValueError(f"loop must be one of {LOOPS}, got {loop!r}")
-        self.ilqr = ilqr if ilqr is not None else ILQR(discretise(FourLinkModel(), 0.01), horizon=500)
-        n = self.ilqr.n + self.ilqr.m
-        w = np.asarray(weights, dtype=np.float64)
-        if w.shape != (n,):
-            raise ValueError(f"weights must have shape ({n},), got {w.shape}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
-        self.weights, self.max_iter, self.tol, self.loop, self.init = w, max_iter, tol, loop, init
-        limits = self.ilqr.limits
-        self.limits = (
-            limits if limits is not None else (np.full(self.ilqr.m, -np.inf), np.full(self.ilqr.m, np.inf))
+    def from_run(cls, run: Any, name: str, experiment: str = "paper") -> _ILQRPolicy:
+        """Deprecated: :func:`posture_gym.tuning.load_policy` (removed in posture-gym 0.3)."""
+        warnings.warn(
+            "ILQRPolicy.from_run is deprecated; use posture_gym.tuning.load_policy(run, name, experiment)",
+            DeprecationWarning,
+            stacklevel=2,
         )
-        self.action_scale = self.limits[1] if normalize_actions else np.ones(self.ilqr.m)
-        if normalize_actions and not np.all(np.isfinite(self.action_scale)):
-            raise ValueError("normalize_actions needs finite torque limits")
-        self.plan: Plan | None = None
-        self.model: Any = getattr(self.ilqr.dynamics, "model", None)
-        self.dt: float | None = getattr(self.ilqr.dynamics, "dt", None)
-
-    @classmethod
-    def from_run(cls, run: Any, name: str, experiment: str = "paper") -> ILQRPolicy:
-        """Selected controller ``name`` of a run record (a path to ``run.json`` or the loaded
-        record) and its ``experiment`` (``"paper"``, ``"one_iteration"``, ``"feasible"``),
-        with the run's robot, cost terms and solver settings. ``policy.model`` and
-        ``policy.dt`` say which robot and control step it was tuned for."""
-        from posture_gym.runs import RunRecord
-
-        return RunRecord.load(run).policy(name, experiment)
-
-    def replan(self, obs: ArrayLike, rows: NDArray | None = None) -> None:
-        """Plan from states ``obs`` (P, n) in one batched solve; with ``rows``, replace
-        only those robots' plans (the others keep theirs)."""
-        obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-        weights = np.tile(self.weights, (len(obs), 1))
-        res = self.ilqr.solve(obs, weights, max_iter=self.max_iter, tol=self.tol, init=self.init)
-        new = Plan.from_result(res, self.limits, self.loop)
-        if rows is None or self.plan is None:
-            self.plan = new
-        else:
-            self.plan.x[rows], self.plan.u[rows], self.plan.K[rows] = new.x, new.u, new.K
-
-    def predict(
-        self,
-        observation: ArrayLike,
-        state: NDArray | None = None,
-        episode_start: ArrayLike | None = None,
-        deterministic: bool = True,
-    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
-        """SB3-style: actions for ``observation`` (n,) or (n_envs, n) and the next state.
-
-        ``state`` holds each env's step count; ``episode_start`` (True for a fresh
-        post-push observation) triggers a new plan. ``deterministic`` is accepted for
-        compatibility: the controller is deterministic.
-        """
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
-        n_envs = len(obs)
-        steps = (
-            np.zeros(n_envs, dtype=np.int64)
-            if state is None
-            else np.array(state, dtype=np.int64).reshape(n_envs)
-        )
-        starts = (
-            np.ones(n_envs, dtype=bool)
-            if episode_start is None
-            else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n_envs,)).copy()
-        )
-        if self.plan is None or len(self.plan.x) != n_envs:
-            self.replan(obs)
-            steps[:] = 0
-        elif starts.any():
-            rows = np.flatnonzero(starts)
-            self.replan(obs[rows], rows)
-            steps[rows] = 0
-        torque = self.plan.torque(steps, obs)
-        action = (torque / self.action_scale).astype(np.float32)
-        if single:
-            action = action[0]
-        return action, steps + 1
+        return load_policy(run, name, experiment)

@@ -1,16 +1,22 @@
 """The external disturbance: a horizontal push at the push point, sustained or instantaneous.
 
-A push is given as a dict, the way ``reset(options=...)`` and env kwargs take it:
+A push is a :class:`PushSpec` everywhere inside posture-gym, from where it enters (a
+keyword argument, ``reset(options=...)``, a command-line flag, a TOML file, a recorded
+run) to the kernels that simulate it. :meth:`PushSpec.parse` takes every outside form:
 
 * ``{"force": 20.0, "duration": 0.5}``: a horizontal force (N, + toward the toes)
   at the push point (the four-link robot's shoulder) held for ``duration`` seconds
   while the joints are unactuated (the paper's push; ``duration`` defaults to 0.5 s);
 * ``{"impulse": 10.0}``: an instantaneous impulse (N*s), ``dq+ = dq- + M^-1 J^T p``;
-* ``None`` or ``{}``: no push.
+* ``None`` or ``{}``: no push;
+* ``{"kind": "force", "magnitude": 20.0, "duration": 0.5}``: the recorded form
+  (:meth:`PushSpec.to_dict`, as ``info["push"]`` and a run's settings hold it).
 
-Any number may instead be a ``(low, high)`` pair, drawn uniformly with the env's
-``np_random`` at each reset (randomised pushes for RL). The simulation of a push is
-:meth:`posture_gym.task.BalanceTask.after_push` (a compiled kernel).
+:meth:`PushSpec.from_text` reads the command line's ``force=20,duration=0.5``. Any
+number may instead be a ``(low, high)`` pair, drawn uniformly with the env's
+``np_random`` at each reset (randomised pushes for RL). The chain model simulates a
+push with :func:`posture_gym.task.post_push` (a compiled kernel), the MuJoCo twin with
+:func:`posture_gym.twin.push.push_in_twin`.
 """
 
 from __future__ import annotations
@@ -22,55 +28,82 @@ from typing import Any
 
 import numpy as np
 
-PAPER_PUSH: dict[str, float] = {"force": 20.0, "duration": 0.5}
-"""The paper's push: 20 N at the shoulder for 0.5 s under zero joint torque."""
+from posture_gym._checks import is_number
 
+KINDS = ("none", "force", "impulse")
 _KEYS = ("force", "duration", "impulse")
+_RECORDED_KEYS = ("kind", "magnitude", "duration")
+DEFAULT_DURATION = 0.5
+"""The duration of a force push that gives none (the paper's 0.5 s)."""
+MAX_DURATION = 1e6
+"""The longest push, in seconds (11.6 days: far past any episode)."""
 Number = float | tuple[float, float]
 
 
-def _number(name: str, value: Any, *, nonnegative: bool = False) -> Number:
-    items = value if isinstance(value, (tuple, list, np.ndarray)) else [value]
-    if any(isinstance(v, (bool, np.bool_, str, bytes)) for v in np.ravel(np.asarray(items, dtype=object))):
-        raise ValueError(f"push {name} must be a number or a (low, high) pair, got {value!r}")
+def _number(name: str, value: Any, *, nonnegative: bool = False, maximum: float | None = None) -> Number:
+    """A finite number or a ``(low, high)`` pair of them (a range), checked."""
+    what = f"push {name} must be a number or a (low, high) pair"
     if isinstance(value, (tuple, list, np.ndarray)):
-        if len(value) != 2:
-            raise ValueError(f"push {name} must be a number or a (low, high) pair, got {value!r}")
-        try:
-            lo, hi = (float(v) for v in value)
-        except (TypeError, ValueError):
-            raise ValueError(f"push {name} range must be two numbers, got {value!r}") from None
+        if len(value) != 2 or not all(is_number(v) for v in value):
+            raise ValueError(f"{what}, got {value!r}")
+        lo, hi = (float(v) for v in value)
         if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
             raise ValueError(f"push {name} range must be finite with low <= high, got {value!r}")
-        if nonnegative and lo < 0:
-            raise ValueError(f"push {name} must be >= 0, got {value!r}")
-        return (lo, hi)
-    try:
+        checked = (lo, hi)
+    elif is_number(value):
         v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"push {name} must be a number or a (low, high) pair, got {value!r}") from None
-    if not math.isfinite(v) or (nonnegative and v < 0):
-        raise ValueError(f"push {name} must be finite{' and >= 0' if nonnegative else ''}, got {v}")
-    return v
+        if not math.isfinite(v):
+            raise ValueError(f"push {name} must be finite, got {v}")
+        checked = v
+    else:
+        raise ValueError(f"{what}, got {value!r}")
+    low, high = (checked, checked) if isinstance(checked, float) else checked
+    if nonnegative and low < 0:
+        raise ValueError(f"push {name} must be >= 0, got {value!r}")
+    if maximum is not None and high > maximum:
+        raise ValueError(f"push {name} must be at most {maximum:g}, got {value!r}")
+    return checked
 
 
 @dataclass(frozen=True)
 class PushSpec:
-    """A validated push description; numbers or ``(low, high)`` ranges."""
+    """A validated push: its ``kind`` (``"force"``, ``"impulse"`` or ``"none"``), its
+    ``magnitude`` (N, or N s) and ``duration`` (s; 0 for an impulse), each a number or a
+    ``(low, high)`` range. Build one with :meth:`parse`, :meth:`force`, :meth:`impulse` or
+    :meth:`from_text`; equal pushes compare and hash equal."""
 
-    kind: str = "none"  # "force", "impulse" or "none"
+    kind: str = "none"
     magnitude: Number = 0.0
     duration: Number = 0.0
 
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"push kind must be one of {KINDS}, got {self.kind!r}")
+        object.__setattr__(self, "magnitude", _number("magnitude", self.magnitude))
+        object.__setattr__(
+            self, "duration", _number("duration", self.duration, nonnegative=True, maximum=MAX_DURATION)
+        )
+
+    @classmethod
+    def force(cls, force: Number, duration: Number = DEFAULT_DURATION) -> PushSpec:
+        """A force ``force`` (N) held for ``duration`` (s)."""
+        return cls("force", force, duration)
+
+    @classmethod
+    def impulse(cls, impulse: Number) -> PushSpec:
+        """An instantaneous impulse (N s)."""
+        return cls("impulse", impulse, 0.0)
+
     @classmethod
     def parse(cls, push: Mapping[str, Any] | PushSpec | None) -> PushSpec:
-        """Validate a push dict; unknown keys or mixed kinds raise ``ValueError``."""
+        """A push from any of its outside forms (module docstring); unknown keys or mixed
+        kinds raise ``ValueError``."""
         if isinstance(push, PushSpec):
             return push
         if push is None:
             return cls()
         if not isinstance(push, Mapping):
-            raise ValueError(f"push must be a dict like {PAPER_PUSH} or None, got {push!r}")
+            raise ValueError(f"push must be a dict like {PAPER_PUSH.to_options()} or None, got {push!r}")
         if "kind" in push:  # the recorded form of a drawn push: info["push"], a run's settings
             return cls._recorded(push)
         unknown = set(push) - set(_KEYS)
@@ -79,18 +112,17 @@ class PushSpec:
         if "impulse" in push:
             if "force" in push or "duration" in push:
                 raise ValueError("a push is either {'impulse': p} or {'force': f, 'duration': d}, not both")
-            return cls("impulse", _number("impulse", push["impulse"]), 0.0)
+            return cls.impulse(_number("impulse", push["impulse"]))
         if "force" in push:
-            duration = _number("duration", push.get("duration", PAPER_PUSH["duration"]), nonnegative=True)
-            return cls("force", _number("force", push["force"]), duration)
+            return cls.force(_number("force", push["force"]), push.get("duration", DEFAULT_DURATION))
         if "duration" in push:
             raise ValueError("push 'duration' given without 'force'")
         return cls()
 
     @classmethod
     def _recorded(cls, push: Mapping[str, Any]) -> PushSpec:
-        if set(push) - {"kind", "magnitude", "duration"}:
-            raise ValueError(f"a recorded push has keys kind, magnitude, duration; got {sorted(push)}")
+        if set(push) - set(_RECORDED_KEYS):
+            raise ValueError(f"a recorded push has keys {', '.join(_RECORDED_KEYS)}; got {sorted(push)}")
         kind = push["kind"]
         if kind == "none":
             return cls()
@@ -99,6 +131,67 @@ class PushSpec:
         if kind == "force":
             return cls.parse({"force": push.get("magnitude"), "duration": push.get("duration", 0.5)})
         raise ValueError(f"push kind must be 'force', 'impulse' or 'none', got {kind!r}")
+
+    @classmethod
+    def from_text(cls, text: str) -> PushSpec:
+        """A push from ``key=value`` pairs: ``force=20,duration=0.5`` or ``impulse=8``."""
+        push: dict[str, float] = {}
+        for part in str(text).split(","):
+            key, sep, value = part.partition("=")
+            try:
+                number = float(value)
+            except ValueError:
+                number = math.nan
+            if not sep or not math.isfinite(number) or key.strip() in push:
+                raise ValueError(
+                    "a push must be key=value pairs like force=20,duration=0.5 or impulse=8, each key "
+                    f"once, got {text!r}"
+                )
+            push[key.strip()] = number
+        return cls.parse(push)
+
+    # ------------------------------------------------------------------ forms
+    @property
+    def is_fixed(self) -> bool:
+        """Whether every number is fixed (no ``(low, high)`` range)."""
+        return not (isinstance(self.magnitude, tuple) or isinstance(self.duration, tuple))
+
+    def fixed(self, where: str) -> PushSpec:
+        """This push, or a ``ValueError`` saying that ``where`` needs fixed numbers."""
+        if not self.is_fixed:
+            raise ValueError(f"{where} needs a fixed push, not a range; got {self.to_options()}")
+        return self
+
+    @property
+    def is_push(self) -> bool:
+        """Whether the push moves the robot at all (a kind, a non-zero size and, for a force,
+        a duration)."""
+        if self.kind == "none" or self.magnitude in (0.0, (0.0, 0.0)):
+            return False
+        return self.kind == "impulse" or self.duration not in (0.0, (0.0, 0.0))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The recorded form ``{"kind", "magnitude", "duration"}`` (JSON-ready)."""
+        return {"kind": self.kind, "magnitude": _plain(self.magnitude), "duration": _plain(self.duration)}
+
+    def to_options(self) -> dict[str, Any] | None:
+        """The form ``reset(options={"push": ...})`` and TOML take: ``{"force", "duration"}``,
+        ``{"impulse"}``, or ``None`` for no push."""
+        if self.kind == "none":
+            return None
+        if self.kind == "impulse":
+            return {"impulse": _plain(self.magnitude)}
+        return {"force": _plain(self.magnitude), "duration": _plain(self.duration)}
+
+    def label(self, exact: bool = False) -> str:
+        """``20 N x 0.5 s``, ``impulse 8 N s`` or ``no push``; ``exact``: every digit (so that
+        two pushes that differ in the 7th digit stay two)."""
+        f = repr if exact else (lambda v: f"{v:g}")
+        if self.kind == "none":
+            return "no push"
+        if self.kind == "impulse":
+            return f"impulse {f(self.magnitude)} N s"
+        return f"{f(self.magnitude)} N x {f(self.duration)} s"
 
     def sample(self, rng: np.random.Generator, size: int | None = None) -> tuple[Any, Any]:
         """Draw ``(magnitude, duration)``: floats, or arrays of ``size`` values.
@@ -118,3 +211,26 @@ class PushSpec:
                 value = np.full(len(u), v)
             drawn.append(float(value[0]) if size is None else value)
         return drawn[0], drawn[1]
+
+    def drawn(self, rng: np.random.Generator) -> PushSpec:
+        """One fixed push drawn from this one's ranges (itself if it has none)."""
+        if self.is_fixed:
+            return self
+        magnitude, duration = self.sample(rng)
+        return PushSpec(self.kind, magnitude, duration)
+
+
+def _plain(value: Number) -> float | list[float]:
+    return list(value) if isinstance(value, tuple) else value
+
+
+PAPER_PUSH = PushSpec.force(20.0, 0.5)
+"""The paper's push: 20 N at the shoulder for 0.5 s under zero joint torque."""
+
+HELD_OUT_PUSHES: tuple[PushSpec, ...] = (
+    *(PushSpec.force(f, d) for f in (10.0, 15.0, 25.0, 30.0) for d in (0.3, 0.7)),
+    PushSpec.impulse(4.0),
+    PushSpec.impulse(8.0),
+)
+"""Pushes unlike the paper's and unlike RL training's range (10-30 N for 0.2-0.6 s):
+longer and shorter, weaker and stronger, and instantaneous impulses."""

@@ -16,6 +16,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
+from posture_gym._checks import flag, integer, positive, real
 from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
@@ -26,6 +27,8 @@ Array = NDArray[np.float64]
 
 
 REWARD_FORMS = ("exp", "linear")
+OPTION_KEYS = ("push", "initial_state")
+"""The keys ``reset(options=...)`` takes."""
 
 
 @dataclass(frozen=True)
@@ -72,16 +75,14 @@ class RewardWeights:
             if unknown:
                 raise ValueError(f"unknown reward weight(s) {sorted(unknown)}; expected {sorted(names)}")
             weights = cls(
-                **{k: v if k == "form" else _real(f"reward weight {k!r}", v) for k, v in value.items()}
+                **{k: v if k == "form" else real(f"reward weight {k!r}", v) for k, v in value.items()}
             )
         if weights.form not in REWARD_FORMS:
             raise ValueError(f"reward form must be one of {REWARD_FORMS}, got {weights.form!r}")
         for f in fields(weights):
             if f.name == "form":
                 continue
-            v = _real(f"reward weight {f.name!r}", getattr(weights, f.name))
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"reward weight {f.name!r} must be finite and >= 0, got {v}")
+            positive(f"reward weight {f.name!r}", getattr(weights, f.name), allow_zero=True)
         if weights.alive > 1:
             raise ValueError(f"reward weight 'alive' must lie in [0, 1], got {weights.alive}")
         if not weights.tolerance_deg > 0:
@@ -120,13 +121,6 @@ def build_model(model: PlanarChain | None, model_kwargs: Mapping[str, Any]) -> P
         raise ValueError(f"bad robot keyword argument(s) {sorted(kwargs)}: {exc}") from None
 
 
-def _real(name: str, value: Any) -> float:
-    """One real number (ints, floats, numpy scalars; not bools or strings) as a float."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    return float(value)
-
-
 @dataclass(frozen=True)
 class FallLimits:
     """What standing means: every joint inside the model's ``joint_ranges`` widened by
@@ -143,14 +137,8 @@ class FallLimits:
     def of(
         cls, model: PlanarChain, max_velocity: float, joint_margin_deg: float = JOINT_MARGIN_DEG
     ) -> FallLimits:
-        max_velocity, joint_margin_deg = (
-            _real("max_velocity", max_velocity),
-            _real("joint_margin_deg", joint_margin_deg),
-        )
-        if not (math.isfinite(max_velocity) and max_velocity > 0):
-            raise ValueError(f"max_velocity must be positive and finite, got {max_velocity}")
-        if not (math.isfinite(joint_margin_deg) and joint_margin_deg >= 0):
-            raise ValueError(f"joint_margin_deg must be finite and >= 0, got {joint_margin_deg}")
+        max_velocity = positive("max_velocity", max_velocity)
+        joint_margin_deg = positive("joint_margin_deg", joint_margin_deg, allow_zero=True)
         margin = math.radians(joint_margin_deg)
         return cls(
             model.joint_ranges[:, 0] - margin,
@@ -238,39 +226,39 @@ class BalanceTask:
     @classmethod
     def build(
         cls,
-        model: PlanarChain | None,
-        model_kwargs: Mapping[str, Any],
-        push: Mapping[str, Any] | PushSpec | None,
-        dt: float,
-        substeps: int,
-        normalize_actions: bool,
-        reward_weights: RewardWeights | Mapping[str, float] | None,
-        max_velocity: float,
-        terminate_on_zmp: bool,
+        model: PlanarChain | None = None,
+        model_kwargs: Mapping[str, Any] | None = None,
+        *,
+        push: Mapping[str, Any] | PushSpec | None = None,
+        dt: float = 0.01,
+        substeps: int = 1,
+        normalize_actions: bool = True,
+        reward_weights: RewardWeights | Mapping[str, float] | None = None,
+        max_velocity: float = 25.0,
+        terminate_on_zmp: bool = False,
     ) -> BalanceTask:
-        model = build_model(model, model_kwargs)
-        dt = _real("dt", dt)
-        if not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
-        if not (isinstance(substeps, (int, np.integer)) and not isinstance(substeps, bool) and substeps >= 1):
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        """The task of an env: its robot (``model``, or one built from ``model_kwargs``), push,
+        control step ``dt`` with ``substeps`` RK4 steps each, action scaling, reward and fall
+        test, every argument checked (``ValueError`` naming the first bad one)."""
+        model = build_model(model, model_kwargs or {})
+        dt = positive("dt", dt)
+        substeps = integer("substeps", substeps, minimum=1)
+        normalize_actions = flag("normalize_actions", normalize_actions)
+        terminate_on_zmp = flag("terminate_on_zmp", terminate_on_zmp)
         if not normalize_actions and np.ptp(model.torque_limits) > 0:
             raise ValueError("normalize_actions=False needs one torque limit for all joints")
-        for name, flag in (("normalize_actions", normalize_actions), ("terminate_on_zmp", terminate_on_zmp)):
-            if not isinstance(flag, (bool, np.bool_)):
-                raise ValueError(f"{name} must be True or False, got {flag!r}")
         limits = FallLimits.of(model, max_velocity)
         weights = RewardWeights.parse(reward_weights)
         return cls(
             model,
             PushSpec.parse(push),
-            float(dt),
-            int(substeps),
+            dt,
+            substeps,
             weights,
             limits,
-            bool(normalize_actions),
-            bool(terminate_on_zmp),
-            task_data(model, limits, weights, bool(terminate_on_zmp)),
+            normalize_actions,
+            terminate_on_zmp,
+            task_data(model, limits, weights, terminate_on_zmp),
         )
 
     # ---------------------------------------------------------------- spaces
@@ -373,30 +361,82 @@ class BalanceTask:
         )
         return out
 
-    def after_push(
-        self, x0: Array, kind: str, magnitude: ArrayLike, duration: ArrayLike
-    ) -> tuple[Array, NDArray[np.bool_]]:
-        """States just after a push of each robot ``x0`` (B, 2n) and whether it fell.
 
-        A force push is integrated under zero torque for exactly ``duration`` and stops
-        at the first fallen state (the env's episode then ends at its first step).
-        """
-        B = len(x0)
-        mag = kernel_array(np.broadcast_to(np.asarray(magnitude, dtype=np.float64), (B,)))
-        dur = kernel_array(np.broadcast_to(np.asarray(duration, dtype=np.float64), (B,)))
-        out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
-        kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
-        kernel = kt.push_parallel if B >= 64 else kt.push_serial  # a force push: 50 RK4 steps each
-        kernel(
-            self.model.data,
-            self.data,
-            kernel_array(x0, dtype=np.float64),
-            kinds[kind],
-            mag,
-            dur,
-            self.dt / self.substeps,
-            True,
-            out,
-            fell,
+def post_push(
+    model: PlanarChain,
+    push: PushSpec | Mapping[str, Any] | None,
+    dt: float,
+    substeps: int = 1,
+    start: ArrayLike | None = None,
+    *,
+    magnitudes: ArrayLike | None = None,
+    durations: ArrayLike | None = None,
+    limits: FallLimits | None = None,
+) -> tuple[Array, NDArray[np.bool_]]:
+    """The states just after ``push`` and whether each robot fell during it: the one place the
+    chain model simulates a push (the envs, :class:`~posture_gym.tuning.PostureProblem` and
+    the envelopes all call it).
+
+    A force push is integrated under zero torque for exactly its duration, in RK4 steps of
+    ``dt / substeps``, and stops at the first fallen state (``limits``: the fall test, the
+    default :class:`FallLimits` if None); an impulse is applied at once.
+
+    Args:
+        model: the robot.
+        push: a fixed push (a :class:`~posture_gym.push.PushSpec` or any form it parses).
+        dt, substeps: the control step (s) and the RK4 steps in each.
+        start: the pre-push states, ``(2n,)`` or ``(B, 2n)`` (default: upright at rest).
+        magnitudes, durations: ``(B,)`` sizes and durations of each robot's own push of
+            ``push``'s kind (drawn pushes, envelopes); default ``push``'s own.
+        limits: the fall test of the push.
+
+    Returns:
+        ``(x, fell)``: states ``(B, 2n)`` and flags ``(B,)``.
+    """
+    spec = PushSpec.parse(push)
+    x0 = np.asarray(model.upright_state if start is None else start, dtype=np.float64)
+    x0 = np.atleast_2d(x0)
+    if x0.ndim != 2 or x0.shape[1] != model.state_dim:
+        raise ValueError(f"start states must have shape (B, {model.state_dim}), got {x0.shape}")
+    if magnitudes is None or durations is None:
+        spec = spec.fixed("post_push")
+    sizes = {np.size(a) for a in (magnitudes, durations) if a is not None}
+    if len(sizes) > 1:
+        raise ValueError(f"magnitudes and durations must be as many, got {sorted(sizes)}")
+    B = sizes.pop() if sizes else len(x0)
+    if len(x0) not in (1, B):
+        raise ValueError(f"{len(x0)} start states for {B} pushes")
+    x0 = np.broadcast_to(x0, (B, model.state_dim))
+
+    def per_robot(values: ArrayLike | None, default: Any) -> Array:
+        return kernel_array(
+            np.broadcast_to(np.asarray(default if values is None else values, np.float64), (B,))
         )
-        return out, fell
+
+    mag, dur = per_robot(magnitudes, spec.magnitude), per_robot(durations, spec.duration)
+    data = task_data(model, FallLimits.of(model, 25.0) if limits is None else limits)
+    out, fell = np.empty((B, model.state_dim)), np.empty(B, dtype=np.bool_)
+    kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
+    kernel = kt.push_parallel if B >= 64 else kt.push_serial  # a force push: 50 RK4 steps each
+    h = positive("dt", dt) / integer("substeps", substeps, minimum=1)
+    kernel(model.data, data, kernel_array(x0), kinds[spec.kind], mag, dur, h, True, out, fell)
+    return out, fell
+
+
+def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    """Validate ``reset(options=...)``: only ``push`` and ``initial_state`` are known."""
+    options = {} if options is None else options
+    if not isinstance(options, Mapping):
+        raise ValueError(f"options must be a dict, got {type(options).__name__}")
+    unknown = set(options) - set(OPTION_KEYS)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected keys among {OPTION_KEYS}")
+    return options
+
+
+def initial_state(options: Mapping[str, Any], model: PlanarChain) -> Array:
+    """The pre-push state: ``options["initial_state"]`` or upright at rest; ``(2n,)``."""
+    x0 = np.array(options.get("initial_state", model.upright_state), dtype=np.float64)
+    if x0.shape != (model.state_dim,) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"initial_state must be {model.state_dim} finite numbers, got {x0!r}")
+    return x0

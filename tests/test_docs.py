@@ -5,11 +5,16 @@ import doctest
 import pytest
 
 from optimizers import knapsack, mqea, pssa
-from posture_gym import env, model, policy, scenarios
+from posture_gym import _checks, model
+from posture_gym.control import policy
+from posture_gym.envs import env, mujoco_env
+from posture_gym.tuning import scenarios
 
 
 @pytest.mark.parametrize(
-    "module", [env, model, policy, scenarios, pssa, mqea, knapsack], ids=lambda m: m.__name__
+    "module",
+    [_checks, env, mujoco_env, model, policy, scenarios, pssa, mqea, knapsack],
+    ids=lambda m: m.__name__,
 )
 def test_docstring_examples(module):
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from posture_gym.model import FourLinkModel, PlanarChain
-from tests.mujoco_chain import MujocoChain
-from tests.reference_chain import ReferenceChain
+from tests.reference.chain import ReferenceChain
+from tests.reference.mujoco_chain import MujocoChain
 
 RNG = np.random.default_rng(12345)
 
@@ -384,7 +384,7 @@ def test_from_dict_refuses_bad_records(record, message):
         ({"torque_limits": 100.0, "torque_limit": 100.0}, "not both"),
         ({"joint_ranges": [[0, 1]] * 3}, "joint_ranges must be a finite"),
         ({"joint_ranges": [[1, 0]] * 4}, "low < high"),
-        ({"foot_heel": -0.1}, "foot_heel must be finite"),
+        ({"foot_heel": -0.1}, "foot_heel must be a finite number >= 0"),
         ({"foot_heel": 0.0, "foot_toe": 0.0}, "positive length"),
         ({"masses": (1.0, np.inf, 1.0, 1.0)}, "must be finite"),
     ],
@@ -402,7 +402,7 @@ def test_bad_parameters_raise_value_error(kwargs, message):
         ({"masses": (1.0, 2.0), "lengths": (1.0, 2.0, 3.0)}, "lengths must be a scalar or have 2"),
         (
             {"masses": (1.0, 2.0), "lengths": 1.0, "push_link": 2},
-            r"push_link must be a link index in \[0, 1\]",
+            r"push_link must be an integer >= 0 and <= 1",
         ),
         ({"masses": (1.0, 2.0), "lengths": 1.0, "push_link": 0.5}, "push_link"),
         ({"masses": (1.0, 2.0), "lengths": 1.0, "upright_q": (1.0,)}, "upright_q"),
@@ -467,9 +467,9 @@ def test_chains_that_cannot_work_are_refused(kwargs, message):
     [
         ({"substeps": 0}, "substeps must be an integer >= 1"),
         ({"substeps": 2.5}, "substeps must be an integer >= 1"),
-        ({"dt": -0.01}, "dt must be one positive finite number"),
-        ({"dt": np.array([0.01])}, "dt must be one positive finite number"),
-        ({"dt": float("nan")}, "dt must be one positive finite number"),
+        ({"dt": -0.01}, r"dt must be a (finite )?number"),
+        ({"dt": np.array([0.01])}, r"dt must be a (finite )?number"),
+        ({"dt": float("nan")}, r"dt must be a (finite )?number"),
     ],
 )
 def test_bad_integration_settings_raise_value_error(kwargs, message):

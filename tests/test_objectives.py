@@ -5,7 +5,7 @@ import pytest
 
 from posture_gym.model import UPRIGHT_STATE, FourLinkModel
 from posture_gym.objectives import FALL_F1_DEG, evaluate
-from posture_gym.replay import Trajectory
+from posture_gym.trajectory import Trajectory
 
 MODEL = FourLinkModel()
 

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from posture_gym.problem import PostureProblem
+from posture_gym.tuning.problem import PostureProblem
 
 pytestmark = pytest.mark.slow
 

@@ -1,4 +1,4 @@
-"""The ``posture-gym`` command: the only place that composes posture_gym and optimizers.
+"""The ``posture-gym`` command: argparse over :mod:`posture_gym.experiments`, one module per command.
 
 Subcommands:
 
@@ -9,6 +9,7 @@ Subcommands:
 * ``train-rl``, ``compare-controllers``: stable-baselines3 agents beside the ILQR
   controllers (the ``rl`` extra);
 * ``validate``: a run's selected controllers replayed in the MuJoCo twin, on a real foot;
+* ``robustness``: a run's selected controllers (and agents) on a scenario set;
 * ``demo``: push the robot and watch it respond without a controller.
 
 Bad input ends with a one-line message and exit status 2, never a traceback.
@@ -25,8 +26,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from posture_gym.cli import compare, demo, reproduce, rl, robustness, sweep, validate
-from posture_gym.cli.common import CliError
+from posture_gym.cli import (
+    compare_controllers,
+    compare_optimizers,
+    demo,
+    reproduce,
+    robustness,
+    sweep,
+    train_rl,
+    validate,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,9 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="posture-gym", description=__doc__.splitlines()[0], allow_abbrev=False)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     reproduce.add_parser(sub)
-    compare.add_parser(sub)
+    compare_optimizers.add_parser(sub)
     sweep.add_parser(sub)
-    rl.add_parser(sub)
+    train_rl.add_parser(sub)
+    compare_controllers.add_parser(sub)
     validate.add_parser(sub)
     robustness.add_parser(sub)
     demo.add_parser(sub)
@@ -58,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (CliError, ValueError, OSError) as exc:
+    except (ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except MemoryError:

@@ -1,0 +1,121 @@
+"""Argument checks shared by the package, so that every refusal reads the same.
+
+Each check takes the argument's name as the user spells it and its value, and returns
+the value as the type the code works with, or raises a ``ValueError`` that names the
+argument, says what it must be and shows what it got::
+
+    >>> integer("horizon", 0, minimum=1)
+    Traceback (most recent call last):
+    ...
+    ValueError: horizon must be an integer >= 1, got 0
+
+Booleans are not numbers here (``True`` is an ``int`` to Python, never a weight or a
+step count to a user), strings are not numbers, and NaN is not finite.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is one real number: a Python or numpy int or float, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def is_integer(value: Any) -> bool:
+    """Whether ``value`` is one Python or numpy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _bounds(minimum: float | None, maximum: float | None, strict: bool) -> str:
+    low = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
+    high = "" if maximum is None else f" <= {maximum:g}"
+    return low + ("" if not (low and high) else " and") + high
+
+
+def real(name: str, value: Any) -> float:
+    """One real number (see :func:`is_number`) as a float; inf and NaN pass."""
+    if not is_number(value):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def finite(
+    name: str,
+    value: Any,
+    *,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    strict: bool = False,
+) -> float:
+    """One finite number within ``[minimum, maximum]`` (``(minimum, maximum]`` if
+    ``strict``), as a float."""
+    v = real(name, value)
+    if (
+        not math.isfinite(v)
+        or (minimum is not None and (v <= minimum if strict else v < minimum))
+        or (maximum is not None and v > maximum)
+    ):
+        raise ValueError(f"{name} must be a finite number{_bounds(minimum, maximum, strict)}, got {value!r}")
+    return v
+
+
+def positive(name: str, value: Any, *, allow_zero: bool = False, maximum: float | None = None) -> float:
+    """One finite number > 0 (``>= 0`` with ``allow_zero``), at most ``maximum``."""
+    return finite(name, value, minimum=0.0, maximum=maximum, strict=not allow_zero)
+
+
+def integer(name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """One integer (see :func:`is_integer`) within ``[minimum, maximum]``, as an int."""
+    if (
+        not is_integer(value)
+        or (minimum is not None and value < minimum)
+        or (maximum is not None and value > maximum)
+    ):
+        raise ValueError(f"{name} must be an integer{_bounds(minimum, maximum, False)}, got {value!r}")
+    return int(value)
+
+
+def flag(name: str, value: Any) -> bool:
+    """``True`` or ``False`` (a numpy bool too), as a bool."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def choice(name: str, value: Any, choices: Collection[str]) -> str:
+    """One of ``choices``."""
+    if not isinstance(value, str) or value not in choices:
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return value
+
+
+def real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """``value`` as a float64 array, refusing strings, booleans, complex and other
+    non-numbers."""
+    raw = np.asarray(value) if not isinstance(value, str) else None
+    if raw is None or raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be real numbers, got {value!r}")
+    return np.array(raw, dtype=np.float64)
+
+
+def vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> NDArray[np.float64]:
+    """``n`` finite numbers (a scalar is repeated ``n`` times), each > 0 if ``positive``."""
+    arr = real_array(name, value)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or have {n} entries, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if positive and np.any(arr <= 0):
+        raise ValueError(f"{name} must be positive, got {arr.tolist()}")
+    return arr

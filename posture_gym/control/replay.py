@@ -1,0 +1,69 @@
+"""Replaying plans in the env's own dynamics, for a whole population at once.
+
+The objectives are measured on what the env would do with a controller, not on
+the ILQR's internal (possibly cheaper) discretisation: :func:`replay` integrates the
+env's equations (RK4 at the env's ``dt`` and ``substeps``, torque held over a step)
+for P robots in one compiled call, with the controls of a
+:class:`posture_gym.control.policy.Plan` (closed loop: planned torque plus feedback on the
+measured state, clipped). A test checks it against stepping ``FourLinkImpulseEnv``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from posture_gym._checks import integer
+from posture_gym.control.policy import Plan
+from posture_gym.kernels import integrators as ki
+from posture_gym.kernels import kernel_array
+from posture_gym.model import PlanarChain
+from posture_gym.trajectory import Trajectory
+
+
+def replay(
+    model: PlanarChain,
+    plan: Plan,
+    x0: NDArray[np.float64],
+    steps: int,
+    dt: float = 0.01,
+    substeps: int = 1,
+    sensor_noise: NDArray[np.float64] | None = None,
+    torque_delay: int = 0,
+) -> Trajectory:
+    """Simulate ``steps`` env steps of every robot under ``plan`` from states ``x0`` (P, 2n).
+
+    ``sensor_noise`` (steps, 2n): an error added to the state every robot's feedback
+    measures at each step (the same sequence for all, so that they are compared on the
+    same noise); ``torque_delay``: the torque computed at step ``k`` acts at step
+    ``k + torque_delay`` (zero torque before the first arrives).
+    """
+    d = model.state_dim
+    noise = np.zeros((0, d)) if sensor_noise is None else np.asarray(sensor_noise, dtype=np.float64)
+    if sensor_noise is not None and noise.shape != (steps, d):
+        raise ValueError(f"sensor_noise must have shape ({steps}, {d}), got {noise.shape}")
+    integer("torque_delay", torque_delay, minimum=0)
+    x0 = np.atleast_2d(np.asarray(x0, dtype=np.float64))
+    if x0.shape != (len(plan.x), d):
+        raise ValueError(f"x0 must have shape ({len(plan.x)}, {d}) to match the plan, got {x0.shape}")
+    P = len(x0)
+    X, U = np.empty((P, steps + 1, d)), np.empty((P, steps, model.n))
+    # every robot is hundreds of steps of work: threads pay from two robots on
+    kernel = ki.tracking_rollout_parallel if P > 1 else ki.tracking_rollout_serial
+    kernel(
+        model.data,
+        kernel_array(x0),
+        kernel_array(plan.x, dtype=np.float64),
+        kernel_array(plan.u, dtype=np.float64),
+        kernel_array(plan.K, dtype=np.float64),
+        kernel_array(np.broadcast_to(plan.limits[0], (model.n,)), dtype=np.float64),
+        kernel_array(np.broadcast_to(plan.limits[1], (model.n,)), dtype=np.float64),
+        plan.loop == "closed",
+        dt / substeps,
+        int(substeps),
+        kernel_array(noise),
+        int(torque_delay),
+        X,
+        U,
+    )
+    return Trajectory(X, U, dt)

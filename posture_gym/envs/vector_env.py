@@ -1,0 +1,230 @@
+"""A native vector env: N robots stepped by one compiled kernel call, for RL at scale.
+
+``gym.make_vec("FourLinkImpulse-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+builds it. Same physics, spaces, reward, push and episode end as
+:class:`posture_gym.envs.env.FourLinkImpulseEnv`: both call
+:meth:`posture_gym.task.BalanceTask.step` and :func:`~posture_gym.task.post_push`,
+the single env with a batch of one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from posture_gym.envs.render import StickFigure
+from posture_gym.model import PlanarChain
+from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.task import BalanceTask, RewardWeights, check_options, initial_state, post_push
+
+
+class FourLinkImpulseVectorEnv(VectorEnv):
+    """``num_envs`` robots in one batch (see :class:`FourLinkImpulseEnv`).
+
+    Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after an
+    episode ends resets that robot (its action is ignored, reward 0, not done).
+    With ``autoreset_mode="same_step"`` a robot whose episode ends is reset within
+    that step: the returned observation is its new start and ``info["final_obs"]``
+    (masked by ``info["_final_obs"]``) holds the last one, as SB3's vec envs expect.
+    Post-push start states for randomised pushes are simulated in batches of
+    ``push_batch`` and drawn in order, so an autoreset costs no extra simulation
+    on most steps while every start state stays an exact simulation of its
+    sampled push. ``reset(options=...)`` takes the single env's options; an
+    ``initial_state`` may be ``(2n,)`` or ``(num_envs, 2n)``.
+
+    Infos are arrays over the batch: ``time``, ``com`` ``(N, 2)``, ``zmp``,
+    ``torque`` ``(N, n)`` and ``fell_during_push`` (of each robot's current
+    episode), each with its ``_key`` mask.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        max_episode_steps: int = 500,
+        render_mode: str | None = None,
+        model: PlanarChain | None = None,
+        push: Mapping[str, Any] | None = PAPER_PUSH,
+        dt: float = 0.01,
+        substeps: int = 1,
+        normalize_actions: bool = True,
+        reward_weights: RewardWeights | Mapping[str, float] | None = None,
+        max_velocity: float = 25.0,
+        terminate_on_zmp: bool = False,
+        render_size: tuple[int, int] = (240, 240),
+        push_batch: int = 1024,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **model_kwargs: Any,
+    ) -> None:
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not (isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1):
+            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
+        self.task = BalanceTask.build(
+            model,
+            model_kwargs,
+            push=push,
+            dt=dt,
+            substeps=substeps,
+            normalize_actions=normalize_actions,
+            reward_weights=reward_weights,
+            max_velocity=max_velocity,
+            terminate_on_zmp=terminate_on_zmp,
+        )
+        self.model, self.dt = self.task.model, self.task.dt
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps)
+        self.single_action_space = self.task.action_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.single_observation_space = self.task.observation_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        modes = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+        modes.update({m.value: m for m in modes.values()})
+        mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else modes.get(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
+        self.render_mode, self.render_size = render_mode, render_size
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
+        self.push_batch = int(push_batch)
+        self._renderer: StickFigure | None = None
+        n, d = self.num_envs, self.model.state_dim
+        self._x = np.zeros((n, d))
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._prev_done = np.zeros(n, dtype=bool)
+        self._fell_during_push = np.zeros(n, dtype=bool)
+        self._zmp = np.zeros(n)
+        self._reset_called = False
+        self._pool: tuple[NDArray, NDArray] | None = None  # (states (K, 2n), fell (K,))
+        self._pool_pos = 0
+
+    # ----------------------------------------------------------- push states
+    def _simulate(self, spec: PushSpec, x0: NDArray, size: int) -> tuple[NDArray, NDArray]:
+        magnitude, duration = spec.sample(self.np_random, size)
+        x0 = np.broadcast_to(x0.reshape(-1, self.model.state_dim), (size, self.model.state_dim))
+        task = self.task
+        return post_push(
+            task.model, spec, task.dt, task.substeps, x0,
+            magnitudes=magnitude, durations=duration, limits=task.limits,
+        )  # fmt: skip
+
+    def _draw_starts(self, size: int) -> tuple[NDArray, NDArray]:
+        """``size`` post-push start states for autoresets under the env's own push."""
+        push = self.task.push
+        start = initial_state({}, self.model)
+        if push.is_fixed:
+            if self._pool is None:
+                self._pool = self._simulate(push, start, 1)
+            state, fell = self._pool
+            return np.repeat(state, size, axis=0), np.repeat(fell, size)
+        out_x, out_f = [], []
+        while size > 0:
+            if self._pool is None or self._pool_pos >= len(self._pool[0]):
+                self._pool = self._simulate(push, start, max(self.push_batch, size))
+                self._pool_pos = 0
+            take = min(size, len(self._pool[0]) - self._pool_pos)
+            sl = slice(self._pool_pos, self._pool_pos + take)
+            out_x.append(self._pool[0][sl])
+            out_f.append(self._pool[1][sl])
+            self._pool_pos += take
+            size -= take
+        return np.concatenate(out_x), np.concatenate(out_f)
+
+    # --------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = check_options(options)
+        n, d = self.num_envs, self.model.state_dim
+        self._pool, self._pool_pos = None, 0
+        if options:
+            x0 = np.array(options.get("initial_state", self.model.upright_state), dtype=np.float64)
+            if x0.shape == (d,):
+                x0 = initial_state({"initial_state": x0}, self.model)[None]
+            elif not (x0.shape == (n, d) and np.all(np.isfinite(x0))):
+                raise ValueError(
+                    f"initial_state must be ({d},) or ({n}, {d}) finite numbers, got shape {x0.shape}"
+                )
+            spec = PushSpec.parse(options["push"]) if "push" in options else self.task.push
+            self._x, self._fell_during_push = self._simulate(spec, x0, n)
+        else:
+            self._x, self._fell_during_push = self._draw_starts(n)
+        self._steps[:] = 0
+        self._prev_done[:] = False
+        self._zmp[:] = 0.0
+        self._reset_called = True
+        com = self.model.com(self._x[:, : self.model.n])
+        return self.task.observe(self._x), self._infos(np.zeros((n, self.model.n)), com)
+
+    def step(
+        self, actions: NDArray[np.float32]
+    ) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        if not self._reset_called:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        task = self.task
+        tau = task.torques(actions, self.num_envs)
+        self._x, reward, terminated, self._zmp, com = task.step(self._x, tau, self._fell_during_push)
+        self._steps += 1
+        truncated = self._steps >= self.max_episode_steps
+
+        same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+        done = (terminated | truncated) if same_step else self._prev_done
+        final_obs = task.observe(self._x[done])
+        if done.any():
+            self._x[done], self._fell_during_push[done] = self._draw_starts(int(done.sum()))
+            self._steps[done] = 0
+            self._zmp[done] = 0.0
+            com[done] = self.model.com(self._x[done, : self.model.n])
+            if not same_step:  # this step was the reset: its action is ignored
+                reward[done] = 0.0
+                terminated[done] = False
+                truncated[done] = False
+                tau[done] = 0.0
+        self._prev_done = terminated | truncated
+        infos = self._infos(tau, com)
+        if same_step:
+            infos["final_obs"] = np.zeros_like(self._x)
+            infos["final_obs"][done] = final_obs
+            infos["_final_obs"] = done.copy()
+        return task.observe(self._x), reward, terminated, truncated, infos
+
+    def _infos(self, tau: NDArray, com: NDArray) -> dict[str, Any]:
+        mask = np.ones(self.num_envs, dtype=bool)
+        info: dict[str, Any] = {
+            "time": self._steps * self.dt,
+            "com": com,
+            "zmp": self._zmp.copy(),
+            "torque": tau,
+            "fell_during_push": self._fell_during_push.copy(),
+        }
+        for key in list(info):
+            info[f"_{key}"] = mask.copy()
+        return info
+
+    def render(self) -> tuple[NDArray[np.uint8], ...] | None:
+        """One stick-figure frame per robot (a tuple), in ``rgb_array`` mode."""
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = StickFigure(self.model, *self.render_size)
+        t = self._steps * self.dt
+        return tuple(
+            self._renderer.rgb(self._x[i, : self.model.n], float(t[i]), 0.0, float(self._zmp[i]))
+            for i in range(self.num_envs)
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

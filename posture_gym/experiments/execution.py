@@ -1,0 +1,51 @@
+"""How an experiment runs: where it writes, whether it resumes, its progress bar, its cluster."""
+
+from __future__ import annotations
+
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from posture_gym.cluster.client import check_address, dask_client
+from posture_gym.experiments.outputs import output_dir
+
+
+@dataclass(frozen=True)
+class Execution:
+    """The settings of a run that do not change its results.
+
+    Args:
+        out: the output folder (created on :meth:`folder`).
+        resume: continue from the checkpoints in ``out``.
+        force: start afresh over the checkpoints in ``out`` (a fresh start refuses to
+            overwrite them otherwise).
+        quiet: no progress bars.
+        scheduler: a running Dask scheduler, ``tcp://HOST:PORT`` (default: a local cluster).
+        workers: worker processes of the local cluster (default: one per core).
+        dashboard: serve the local cluster's Dask dashboard on :8787.
+    """
+
+    out: Path = Path("out")
+    resume: bool = False
+    force: bool = False
+    quiet: bool = False
+    scheduler: str | None = None
+    workers: int | None = None
+    dashboard: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "out", Path(self.out))
+        if self.scheduler is not None:
+            check_address(self.scheduler)
+            if self.workers is not None:
+                raise ValueError("--workers sizes a local cluster; with --scheduler, start the workers there")
+
+    def folder(self) -> Path:
+        """The output folder, created if needed."""
+        return output_dir(self.out)
+
+    def client(self) -> AbstractContextManager[Any]:
+        """The Dask client these settings ask for (see
+        :func:`posture_gym.cluster.client.dask_client`)."""
+        return dask_client(self.scheduler, self.workers, self.dashboard)

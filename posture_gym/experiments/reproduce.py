@@ -1,0 +1,445 @@
+"""The paper's experiment, end to end, with its tables and figures (``posture-gym reproduce``).
+
+The robot is pushed (20 N at the shoulder for 0.5 s), MQEA (Table II: 50 solutions
+per generation, 10 generations after the first, so 550 evaluations) tunes the 12 ILQR
+weights for f1-f3, and PSSA picks a solution for Case 1 (10:2:1) and Case 2 (1:2:10)
+under the belief (xi = 0.25) and plausibility (xi = 0.75) measures. Written to the
+output folder: Table III and IV beside the paper's numbers, Fig. 2 (the front in the three
+planes and in 3-D, selections marked), Fig. 3 (snapshots every 0.2 s), the joint
+angle, torque and ZMP trajectories, a GIF per selection, a table of how other
+readings of the paper's open details compare with Table III, Table III-IV again under
+the reading with 1 ILQR iteration (where f1 is a live objective), and ``run.json``
+(the settings, seed, versions, every evaluated point, the front and the selections).
+``robust=SET`` adds a third experiment, the feasible one tuned on a scenario set
+(``robust_unconstrained``: without the contact constraints).
+
+The paper's and the side experiments are optimized side by side, each generation's
+population evaluated in chunks on a Dask cluster (a local one, or a scheduler), with
+the readings and the 1-iteration rerun as tasks beside them; the results equal a serial
+run's bit for bit. Every generation of either experiment is checkpointed (atomically);
+``resume`` continues both, and a fresh start refuses to overwrite the checkpoints without
+``force``. Same seed, same output::
+
+    >>> from posture_gym.experiments import Execution, ReproduceConfig, reproduce
+    >>> result = reproduce(ReproduceConfig(generations=2), Execution(out="out"))  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymoo.core.algorithm import Algorithm
+
+from posture_gym._checks import choice, integer, positive
+from posture_gym.control.feasibility import Feasibility
+from posture_gym.control.policy import LOOPS
+from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
+from posture_gym.experiments.analysis import selections_of
+from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
+from posture_gym.experiments.execution import Execution
+from posture_gym.experiments.optimize import optimize, run_to_budget
+from posture_gym.experiments.outputs import versions, write_json
+from posture_gym.experiments.readings import readings_sweep
+from posture_gym.experiments.report import write_figures, write_readings, write_tables
+from posture_gym.experiments.validate import (
+    DEFAULT_ENVELOPE_ITERATIONS,
+    MAX_ENVELOPE_ITERATIONS,
+    validate_experiment,
+    write_validation_figures,
+    write_validation_table,
+)
+from posture_gym.push import PAPER_PUSH
+from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
+from posture_gym.tuning.scenarios import ScenarioSet
+
+FEASIBLE_SOLVER = {"max_iter": 20, "tol": 1e-6}
+"""The feasible experiment's ILQR: converged (to a relative cost decrease of 1e-6, at most 20
+iterations; 3 iterations leave the contact penalty unsatisfied)."""
+
+SHAPING = (
+    "seed", "algorithm", "generations", "pop_size", "max_iter", "loop", "tolerance", "push_force",
+    "push_duration", "com_fraction",
+)  # fmt: skip
+"""The settings that shape an optimization: a checkpoint made with others does not resume."""
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """The settings of a reproduction; the defaults are the paper's (Table II, the text).
+
+    Args:
+        seed: the optimizers' seed (same seed, same output).
+        algorithm: the optimizer, a name of :data:`~posture_gym.experiments.algorithms.ALGORITHMS`.
+        generations: generations after the first (Table II: 10, so 550 evaluations).
+        pop_size: solutions per generation (Table II: 50).
+        max_iter: ILQR iterations per solve (the paper: 3).
+        loop: ``"closed"`` (feedback gains) or ``"open"`` replay.
+        tolerance: recovery-time tolerance of f3 (degrees).
+        push_force, push_duration: the push at the shoulder (N, s).
+        com_fraction: where the point masses sit along the links (1 = distal ends).
+        readings: also score other readings of the paper and rerun with 1 ILQR iteration.
+        feasible: also run the feasible experiment (contact constraints, same seed and budget).
+        robust: also run the robust experiment on this scenario set (a name or ``None``).
+        robust_unconstrained: tune the robust experiment without the contact constraints.
+        validate: replay the picks in the MuJoCo twin, with push envelopes of
+            ``envelope_iterations`` bisection steps.
+        animations: write a GIF per pick.
+        dpi: the figures' resolution.
+    """
+
+    seed: int = 1
+    algorithm: str = "mqea"
+    generations: int = 10
+    pop_size: int = 50
+    max_iter: int = 3
+    loop: str = "closed"
+    tolerance: float = 5.0
+    push_force: float = 20.0
+    push_duration: float = 0.5
+    com_fraction: float = 1.0
+    readings: bool = True
+    feasible: bool = True
+    robust: str | None = None
+    robust_unconstrained: bool = False
+    validate: bool = True
+    envelope_iterations: int = DEFAULT_ENVELOPE_ITERATIONS
+    animations: bool = True
+    dpi: int = 110
+
+    def __post_init__(self) -> None:
+        integer("seed", self.seed, minimum=0)
+        choice("algorithm", self.algorithm, ALGORITHMS)
+        integer("generations", self.generations, minimum=0)
+        integer("pop_size", self.pop_size, minimum=1)
+        integer("envelope_iterations", self.envelope_iterations, minimum=0, maximum=MAX_ENVELOPE_ITERATIONS)
+        choice("loop", self.loop, LOOPS)
+        positive("tolerance", self.tolerance)
+        if self.robust is not None and not self.robust.strip():
+            raise ValueError("--robust needs a scenario set name, e.g. --robust robust")
+        if self.robust_unconstrained and not self.robust:
+            raise ValueError("--robust-unconstrained tunes the robust experiment: pass --robust SET as well")
+        make_algorithm(self.algorithm, self.pop_size)  # MQEA's population rule
+
+    @property
+    def budget(self) -> int:
+        """Evaluations of each experiment: a population per generation, the first included."""
+        return self.pop_size * (self.generations + 1)
+
+    def problem(self, **overrides: Any) -> PostureProblem:
+        """The paper experiment's problem (``overrides`` change its keyword arguments)."""
+        kwargs: dict[str, Any] = {
+            "push": {"force": self.push_force, "duration": self.push_duration},
+            "max_iter": self.max_iter,
+            "loop": self.loop,
+            "tolerance_deg": self.tolerance,
+            "model_kwargs": {"com_fractions": self.com_fraction},
+        }
+        kwargs.update(overrides)
+        return PostureProblem(**kwargs)
+
+    def feasible_problem(self) -> PostureProblem:
+        """The feasible experiment: the paper's, plus the contact and joint-range constraints
+        (ILQR penalty and pymoo ``G``), torque weights up to 1e-2 and a converged ILQR."""
+        return self.problem(feasibility=Feasibility(), weight_upper=FEASIBLE_WEIGHT_UPPER, **FEASIBLE_SOLVER)
+
+    def robust_problem(self) -> PostureProblem:
+        """The robust experiment: the feasible one, scored on the scenario set ``robust``
+        (aggregated by its own rule) instead of the one push; with ``robust_unconstrained``
+        without the contact and joint-range constraints (the paper's problem on the set)."""
+        return self.problem(
+            feasibility=None if self.robust_unconstrained else Feasibility(),
+            weight_upper=FEASIBLE_WEIGHT_UPPER,
+            scenarios=self.robust,
+            push=PAPER_PUSH,
+            **FEASIBLE_SOLVER,
+        )
+
+    def signature(self, experiment: str = "paper") -> dict[str, Any]:
+        """What a checkpoint of ``experiment`` must have been made with to resume."""
+        signature: dict[str, Any] = {k: getattr(self, k) for k in SHAPING}
+        if experiment != "paper":
+            signature["experiment"] = experiment
+        if experiment == "robust":  # the set itself: a named set that changes invalidates it
+            signature["scenarios"] = ScenarioSet.parse(self.robust).to_dict()
+            signature["unconstrained"] = self.robust_unconstrained
+        return signature
+
+
+def checkpoint_of(config: ReproduceConfig, out: Path, experiment: str = "paper") -> Checkpoint:
+    """``checkpoint.pkl`` (the paper's experiment) or ``checkpoint_<experiment>.pkl``."""
+    name = "checkpoint.pkl" if experiment == "paper" else f"checkpoint_{experiment}.pkl"
+    return Checkpoint(out / name, config.signature(experiment))
+
+
+@dataclass
+class Experiments:
+    """The problems of a reproduction: the paper's, and the side experiments asked for."""
+
+    paper: PostureProblem
+    side: dict[str, PostureProblem] = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return ["paper", *self.side]
+
+
+def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
+    """Every refusal before a cluster or a run starts: the problems, the checkpoints a
+    resume needs or a fresh start would overwrite (removed with ``force``)."""
+    out = execution.out
+    if execution.resume and not (out / "checkpoint.pkl").is_file():
+        raise ValueError(f"--resume: no checkpoint at {out / 'checkpoint.pkl'}; run without --resume")
+    experiments = Experiments(config.problem())
+    if config.feasible:
+        experiments.side["feasible"] = config.feasible_problem()
+    robust_checkpoint = out / "checkpoint_robust.pkl"
+    if execution.resume and not config.robust and robust_checkpoint.is_file():
+        raise ValueError(
+            f"--resume: {robust_checkpoint} holds a robust experiment; pass the --robust SET it was "
+            "started with (and --robust-unconstrained if it was), or remove the file to drop it"
+        )
+    if config.robust:
+        try:
+            experiments.side["robust"] = config.robust_problem()
+        except ValueError as exc:
+            raise ValueError(f"--robust: {exc}") from None
+    folder = execution.folder()
+    if not execution.resume:
+        refuse_fresh_start(
+            [checkpoint_of(config, folder, e).path for e in experiments.names], execution.force
+        )
+    return experiments
+
+
+def one_iteration_reading(config: ReproduceConfig) -> dict[str, Any]:
+    """The same experiment with 1 ILQR iteration, a reading in which f1 is a live objective
+    (a task beside the optimization)."""
+    problem = config.problem(max_iter=1, record_history=False)
+    optimizer = run_to_budget(problem, config.algorithm, config.pop_size, config.budget, config.seed)
+    result = selections_of(problem, optimizer.opt)
+    return {k: result[k] for k in ("selections", "correlations", "checks")}
+
+
+@dataclass
+class Optimized:
+    """The finished optimizers of a reproduction and the tasks run beside them."""
+
+    paper: Algorithm
+    side: dict[str, Algorithm]
+    readings: list[dict[str, Any]]
+    one_iteration: dict[str, Any] | None
+    seconds: float
+
+
+def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Experiments) -> Optimized:
+    """Optimize the paper's and the side experiments side by side (their generations are
+    cluster tasks), with the readings and the 1-iteration rerun as tasks beside them."""
+    started = time.perf_counter()
+    fan_out = config.readings or experiments.side or execution.scheduler is not None
+    out = execution.out
+
+    def run(name: str, problem: PostureProblem, client: Any, position: int) -> Algorithm:
+        desc = config.algorithm.upper() + ("" if name == "paper" else f" {name}")
+        return optimize(
+            problem, config.algorithm, config.pop_size, config.budget, config.seed,
+            checkpoint_of(config, out, name), execution.resume, client, execution.quiet, desc, position,
+        )  # fmt: skip
+
+    with execution.client() if fan_out else contextlib.nullcontext() as client:
+        readings = alternative = None
+        if config.readings:  # independent of the optimization: tasks beside it
+            readings = client.submit(readings_sweep, config.seed, pure=False)
+            alternative = client.submit(one_iteration_reading, config, pure=False)
+        pool = ThreadPoolExecutor(max_workers=2)
+        background = {
+            name: pool.submit(run, name, problem, client, bar)
+            for bar, (name, problem) in enumerate(experiments.side.items(), start=1)
+        }
+        pool.shutdown(wait=False)
+        paper = run("paper", experiments.paper, client, 0)
+        side = {name: future.result() for name, future in background.items()}
+        rows = readings.result() if readings is not None else []
+        one_iteration = alternative.result() if alternative is not None else None
+    return Optimized(paper, side, rows, one_iteration, time.perf_counter() - started)
+
+
+def evaluated_points(problem: PostureProblem) -> dict[str, np.ndarray]:
+    """Every evaluation of a run, stacked (``X``, ``F``, ``G`` and the extras)."""
+    if not problem.history:
+        return {}
+    return {
+        k: np.vstack([h[k] if np.ndim(h[k]) > 1 else np.asarray(h[k])[:, None] for h in problem.history])
+        for k in problem.history[0]
+    }
+
+
+def side_record(optimizer: Algorithm) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The picks of a finished side experiment (feasible, robust) and its record entry."""
+    run = selections_of(optimizer.problem, optimizer.opt)
+    entry = {
+        "settings": optimizer.problem.settings,
+        "selections": run["selections"],
+        "evaluations": int(optimizer.evaluator.n_eval),
+        "front": {"X": run["X"], "F": run["front"], "fell": ~run["standing"]},
+    }
+    return run, entry
+
+
+def validate_picks(
+    out: Path, runs: dict[str, tuple[PostureProblem, dict[str, Any]]], envelope_iterations: int
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Every experiment's picks replayed in the twin: the record's ``validation`` entries and
+    the trials to draw; ``validation.md`` written."""
+    validation: dict[str, Any] = {}
+    trials: dict[str, Any] = {}
+    results: dict[str, Any] = {}
+    for exp, (problem, selections) in runs.items():
+        weights = {label: np.asarray(sel["weights"]) for label, sel in selections.items()}
+        result = validate_experiment(problem, weights, envelope_iterations)
+        validation[exp] = {"rows": result["rows"], "capture_impulse": result["capture_impulse"]}
+        trials[exp] = (result["trial"], list(weights))
+        results[exp] = result
+    write_validation_table(out, results)
+    return validation, trials
+
+
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` computed and wrote."""
+
+    out: Path
+    evaluations: int
+    correlations: dict[str, float | None]
+    checks: dict[str, bool]
+    tables: list[Path]
+    figures: list[Path]
+    seconds: dict[str, float]
+
+    @property
+    def record(self) -> Path:
+        return self.out / "run.json"
+
+    @property
+    def written(self) -> list[Path]:
+        return [*self.tables, *self.figures, self.record]
+
+
+def reproduce(
+    config: ReproduceConfig, execution: Execution, command: list[str] | None = None
+) -> Reproduction:
+    """Run the reproduction ``config`` describes, as ``execution`` says, and write its
+    outputs; ``command`` (the command line, if any) is recorded in ``run.json``."""
+    started = time.perf_counter()
+    experiments = prepare(config, execution)
+    if experiments.paper.fell_during_push:
+        print(
+            "warning: the push topples the robot before control starts; every controller will fall",
+            file=sys.stderr,
+        )
+    optimized = optimize_all(config, execution, experiments)
+    seconds = {"optimization": optimized.seconds}
+    out, problem = execution.out, optimized.paper.problem
+    main_run = selections_of(problem, optimized.paper.opt)
+    record_experiments: dict[str, Any] = {
+        "paper": {"settings": problem.settings, "selections": main_run["selections"]}
+    }
+    side_runs = {}
+    for name, optimizer in optimized.side.items():
+        side_runs[name], record_experiments[name] = side_record(optimizer)
+    validation, trials = {}, {}
+    if config.validate:
+        stage = time.perf_counter()
+        runs = {"paper": (problem, main_run["selections"])}
+        runs.update(
+            {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
+        )
+        validation, trials = validate_picks(out, runs, config.envelope_iterations)
+        seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
+    tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
+    if optimized.one_iteration:
+        record_experiments["one_iteration"] = {
+            "settings": {**problem.settings, "max_iter": 1},
+            "selections": optimized.one_iteration["selections"],
+        }
+    evaluated = evaluated_points(problem)
+    record = {
+        "command": command,
+        "seed": config.seed,
+        "algorithm": config.algorithm,
+        "evaluations": int(optimized.paper.evaluator.n_eval),
+        "settings": problem.settings,
+        "versions": versions(),
+        "evaluated": evaluated,
+        "front": {"X": main_run["X"], "F": main_run["front"], "fell": ~main_run["standing"]},
+        "selections": main_run["selections"],
+        "rank_correlations": main_run["correlations"],
+        "qualitative_checks": main_run["checks"],
+        "readings": optimized.readings,
+        "one_iteration_reading": optimized.one_iteration,
+        "experiments": record_experiments,
+        "validation": validation,
+    }
+    write_json(out / "run.json", record)  # the record first: a figure that cannot be drawn loses nothing
+    all_F = evaluated.get("F", main_run["front"])
+    if "fell" in evaluated:
+        all_F = all_F[evaluated["fell"][:, 0] < 0.5]  # fallen points sit at the penalties
+    figures = write_figures(
+        out, problem, main_run["front"], all_F, main_run["picks"], main_run["traj"], config.dpi,
+        animations=config.animations,
+    )  # fmt: skip
+    if validation:
+        figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
+    seconds["all outputs"] = time.perf_counter() - started
+    return Reproduction(
+        out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],
+        tables, figures, seconds,
+    )  # fmt: skip
+
+
+def _write_tables(
+    out: Path,
+    config: ReproduceConfig,
+    experiments: Experiments,
+    main_run: dict[str, Any],
+    side_runs: dict[str, dict[str, Any]],
+    validation: dict[str, Any],
+    optimized: Optimized,
+) -> list[Path]:
+    """Tables III and IV of every experiment (with the twin's outcomes), the readings'
+    table and the 1-iteration reading's tables."""
+
+    def outcomes(exp: str) -> dict[str, str] | None:
+        if exp not in validation:
+            return None
+        return {label: row["twin"]["outcome"] for label, row in validation[exp]["rows"].items()}
+
+    tables = write_tables(out, main_run["selections"], outcomes=outcomes("paper"))
+    if "feasible" in side_runs:
+        tables += write_tables(
+            out, side_runs["feasible"]["selections"], "_feasible", " - feasible experiment",
+            outcomes=outcomes("feasible"),
+        )  # fmt: skip
+    if "robust" in side_runs:
+        first = experiments.side["robust"].scenarios.scenarios[0].name
+        unconstrained = ", without the contact constraints" if config.robust_unconstrained else ""
+        note = (
+            f" - robust experiment (tuned on scenario set {config.robust!r}{unconstrained}; shown on "
+            f"its first scenario, {first})"
+        )
+        tables += write_tables(out, side_runs["robust"]["selections"], "_robust", note, outcomes("robust"))
+    if validation:
+        tables.append(out / "validation.md")
+    if optimized.one_iteration:
+        tables += write_tables(
+            out, optimized.one_iteration["selections"], "_one_iteration", " - reading: 1 ILQR iteration"
+        )
+    if optimized.readings:
+        tables.append(write_readings(out, optimized.readings))
+    return tables

@@ -1,0 +1,190 @@
+"""The selected controllers of a run on a scenario set (``posture-gym robustness RUN.json``).
+
+Every PSSA-selected ILQR controller of every experiment of a run record (paper-faithful,
+feasible, robust: whatever the run has), and any trained agents (``--models``), is
+replayed on every scenario of a set (:mod:`posture_gym.tuning.scenarios`; default the ten
+held-out pushes), closed loop and open loop (agents: closed), in the chain model and,
+where asked, in the MuJoCo twin. Noisy scenarios are repeated over ``--trials`` seeds.
+Reported per controller, loop and simulator: the success rate (scenarios stood), and the
+median and range of f1, f2 and f3 over the scenarios it stood. Writes
+``robustness.md``, ``robustness.json`` and ``robustness.png``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from posture_gym._checks import choice, integer
+from posture_gym.control.policy import LOOPS
+from posture_gym.experiments.compare_controllers import SKIPPED_EXPERIMENTS, load_agents
+from posture_gym.experiments.figures import new_figure
+from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
+from posture_gym.tuning.problem import SIMULATORS
+from posture_gym.tuning.runs import RunRecord
+from posture_gym.tuning.scenarios import ScenarioSet
+from posture_gym.tuning.scoring import score_scenarios
+
+
+def trials_of(scenarios: ScenarioSet, trials: int) -> ScenarioSet:
+    """Each noisy scenario repeated with seeds ``seed .. seed + trials - 1``."""
+    out = []
+    for sc in scenarios.scenarios:
+        if sc.noisy and trials > 1:
+            out += [
+                replace(sc, seed=sc.seed + t, name=f"{sc.name} (seed {sc.seed + t})") for t in range(trials)
+            ]
+        else:
+            out.append(sc)
+    return ScenarioSet(tuple(out), scenarios.aggregate)
+
+
+def score_run(
+    run: RunRecord, scenarios: ScenarioSet, loops: list[str], simulators: list[str]
+) -> list[dict[str, Any]]:
+    """One row per (experiment, controller, loop, simulator): success and objective spread."""
+    rows = []
+    for exp in run.experiments():
+        if exp in SKIPPED_EXPERIMENTS:
+            continue
+        weights = run.weights(exp)
+        names, W = list(weights), np.stack(list(weights.values()))
+        for simulator in simulators:
+            for loop in loops:
+                problem = run.problem(exp, scenarios=scenarios, loop=loop, simulator=simulator)
+                objectives, _, _ = problem.simulate_scenarios(W)
+                fell = np.stack([o.fell for o in objectives], axis=1)  # (P, S)
+                F = np.stack([o.F for o in objectives], axis=1)  # (P, S, 3)
+                rows += [
+                    _row(exp, name, loop, simulator, scenarios, F[i], ~fell[i])
+                    for i, name in enumerate(names)
+                ]
+    return rows
+
+
+def _row(
+    experiment: str,
+    controller: str,
+    loop: str,
+    simulator: str,
+    scenarios: ScenarioSet,
+    F: np.ndarray,
+    stood: np.ndarray,
+) -> dict[str, Any]:
+    """One report row: scenarios stood and fallen on, and the median, min and max of each
+    objective (``F`` (S, 3)) over the scenarios stood (None if none)."""
+    row: dict[str, Any] = {
+        "experiment": experiment,
+        "controller": controller,
+        "loop": loop,
+        "simulator": simulator,
+        "stood": int(stood.sum()),
+        "scenarios": int(stood.size),
+        "fell_on": [scenarios.scenarios[s].name for s in np.flatnonzero(~stood)],
+    }
+    for j, key in enumerate(("f1", "f2", "f3")):
+        v = F[stood, j]
+        row[key] = [float(np.median(v)), float(v.min()), float(v.max())] if v.size else None
+    return row
+
+
+def score_agents(
+    agents: dict[str, Any], run: RunRecord, scenarios: ScenarioSet, simulators: list[str]
+) -> list[dict[str, Any]]:
+    """One row per (agent, simulator): trained RL agents (closed loop by nature) on the set,
+    in the run's paper experiment (robot, time step, substeps, f3 tolerance)."""
+    paper = run.problem("paper")
+    rows = []
+    for name, agent in agents.items():
+        for simulator in simulators:
+            objectives, _ = score_scenarios(
+                agent,
+                scenarios,
+                paper.model,
+                steps=paper.horizon,
+                tolerance_deg=paper.tolerance_deg,
+                dt=paper.dt,
+                substeps=paper.substeps,
+                simulator=simulator,
+            )
+            rows.append(_row("rl", name, "closed", simulator, scenarios, objectives.F, ~objectives.fell))
+    return rows
+
+
+def _cell(spread: list[float] | None, digits: int) -> str:
+    if spread is None:
+        return "-"
+    med, lo, hi = spread
+    return f"{med:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def write_report(
+    out: Path, rows: list[dict[str, Any]], set_name: str, scenarios: ScenarioSet, dpi: int
+) -> None:
+    lines = [
+        f"# Robustness of the selected controllers: scenario set {set_name!r} ({len(scenarios)} scenarios)",
+        "",
+        "Success: scenarios stood. f1 (deg), f2 (N m), f3 (s): median [min, max] over the "
+        "scenarios stood. Scenarios: " + "; ".join(s.name for s in scenarios.scenarios) + ".",
+        "",
+        "| experiment | controller | simulator | loop | success | f1 | f2 | f3 |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['experiment']} | {r['controller']} | {r['simulator']} | {r['loop']} | "
+            f"{r['stood']}/{r['scenarios']} | {_cell(r['f1'], 3)} | {_cell(r['f2'], 1)} | "
+            f"{_cell(r['f3'], 2)} |"
+        )
+    atomic_write(out / "robustness.md", ("\n".join(lines) + "\n").encode())
+    record = {"scenario_set": set_name, "scenarios": scenarios.to_dict(), "rows": rows}
+    write_json(out / "robustness.json", record, sort_keys=False)
+    fig = new_figure(8, 0.35 * len(rows) + 1.2, dpi=dpi)
+    ax = fig.add_subplot()
+    labels = [f"{r['experiment']} {r['controller']} ({r['simulator']}, {r['loop']})" for r in rows]
+    rate = [r["stood"] / r["scenarios"] for r in rows]
+    colors = ["0.3" if r["loop"] == "closed" else "0.7" for r in rows]
+    ax.barh(np.arange(len(rows)), rate, color=colors)
+    ax.set_yticks(np.arange(len(rows)), labels, fontsize=6)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1)
+    ax.set_xlabel(f"success rate on {set_name!r} (dark: closed loop, light: open loop)")
+    fig.tight_layout()
+    fig.savefig(out / "robustness.png")
+
+
+def robustness(
+    record: str | Path,
+    scenarios: str = "held-out",
+    loops: tuple[str, ...] = LOOPS,
+    simulators: tuple[str, ...] = ("model",),
+    models: tuple[str | Path, ...] = (),
+    trials: int = 1,
+    out: str | Path = "out/robustness",
+    dpi: int = 110,
+) -> tuple[list[dict[str, Any]], list[Path]]:
+    """Score the run record's selected controllers (and the agents saved at ``models``) on
+    the scenario set ``scenarios`` (each noisy scenario over ``trials`` seeds), for every
+    loop and simulator; write ``robustness.md``, ``robustness.json`` and ``robustness.png``.
+    Returns the rows and the files."""
+    path = Path(record)
+    if not path.is_file():
+        raise ValueError(f"no run record at {path}: run posture-gym reproduce first")
+    for loop in loops:
+        choice("loop", loop, LOOPS)
+    for simulator in simulators:
+        choice("simulator", simulator, SIMULATORS)
+    scenario_set = trials_of(ScenarioSet.parse(scenarios), integer("trials", trials, minimum=1))
+    if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenario_set.scenarios):
+        raise ValueError(f"scenario set {scenarios!r} has noise or delays, which only the model simulates")
+    agents = load_agents(list(models))
+    folder = output_dir(out)
+    run = RunRecord.load(path)
+    rows = score_agents(agents, run, scenario_set, list(simulators)) + score_run(
+        run, scenario_set, list(loops), list(simulators)
+    )
+    write_report(folder, rows, scenarios, scenario_set, dpi)
+    return rows, [folder / "robustness.md", folder / "robustness.json", folder / "robustness.png"]

@@ -1,0 +1,321 @@
+"""A grid of whole optimization runs, one Dask task each (``posture-gym sweep``).
+
+The grid is seeds x algorithms x pushes x readings, from a TOML file, flags, or both
+(flags win)::
+
+    # sweep.toml
+    seeds = [1, 2, 3, 4]
+    algorithms = ["mqea", "nsga2"]
+    readings = ["paper", "feasible"]      # keys of posture_gym.experiments.paper.READINGS
+    budget = 550                          # evaluations per run
+    pop_size = 50
+    [[pushes]]                            # each a push of FourLinkImpulse-v0
+    force = 20.0
+    duration = 0.5
+    [[pushes]]
+    impulse = 8.0
+
+A push of the grid replaces the reading's own. Every run optimises the 12 ILQR weights,
+then PSSA picks its four preferred solutions. Each finished run is written atomically
+to ``--out/tasks`` the moment it is gathered; ``--resume`` reuses them, and a fresh
+start refuses to overwrite them without ``--force``. ``sweep.md`` has one row per run
+and the median over seeds per cell; ``sweep.json`` holds every front and pick.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymoo.indicators.hv import HV
+
+from posture_gym._checks import is_integer, is_number
+from posture_gym.cluster.tasks import run_tasks
+from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
+from posture_gym.experiments.analysis import selections_of
+from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
+from posture_gym.experiments.execution import Execution
+from posture_gym.experiments.optimize import reference_point, run_to_budget
+from posture_gym.experiments.outputs import atomic_write, write_json
+from posture_gym.experiments.paper import CASES, READINGS
+from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.tuning.problem import PostureProblem
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+READING_KWARGS = {key: kwargs for key, _, kwargs in READINGS}
+KEYS = ("seeds", "algorithms", "readings", "pushes", "budget", "pop_size")
+MAX_TASKS = 10_000
+MAX_BUDGET = 10_000_000
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated grid; :meth:`tasks` lists its runs in a fixed order."""
+
+    seeds: tuple[int, ...] = (1, 2, 3, 4)
+    algorithms: tuple[str, ...] = ("mqea",)
+    readings: tuple[str, ...] = ("paper",)
+    pushes: tuple[PushSpec, ...] = (PAPER_PUSH,)
+    budget: int = 550
+    pop_size: int = 50
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], source: str = "sweep") -> SweepSpec:
+        """Check every key and value; a ``ValueError`` names the first bad one."""
+        unknown = sorted(set(data) - set(KEYS))
+        if unknown:
+            raise ValueError(f"{source}: unknown key {unknown[0]!r} (expected {', '.join(KEYS)})")
+
+        def items(key: str, default: tuple[Any, ...]) -> list[Any]:
+            value = data.get(key, list(default))
+            if not isinstance(value, (list, tuple)):
+                raise ValueError(f"{source}: {key!r} must be a list, got {value!r}")
+            if not value:
+                raise ValueError(f"{source}: {key!r} is empty; the grid needs at least one")
+            return list(value)
+
+        def integer(key: str, value: Any, low: int) -> int:
+            if not is_integer(value) or value < low:
+                raise ValueError(f"{source}: {key!r} must be an integer >= {low}, got {value!r}")
+            return value
+
+        base = cls()
+        seeds = tuple(dict.fromkeys(integer("seeds", s, 0) for s in items("seeds", base.seeds)))
+        algorithms = tuple(items("algorithms", base.algorithms))
+        for name in algorithms:
+            if name not in ALGORITHMS:
+                raise ValueError(f"{source}: 'algorithms' has {name!r}; choose from {', '.join(ALGORITHMS)}")
+        readings = tuple(items("readings", base.readings))
+        for name in readings:
+            if name not in READING_KWARGS:
+                choices = ", ".join(READING_KWARGS)
+                raise ValueError(f"{source}: 'readings' has {name!r}; choose from {choices}")
+        pushes = [
+            canonical_push(push, f"{source}: 'pushes' entry {k}")
+            for k, push in enumerate(items("pushes", (PAPER_PUSH,)))
+        ]
+        pop_size = integer("pop_size", data.get("pop_size", base.pop_size), 1)
+        budget = integer("budget", data.get("budget", base.budget), pop_size)
+        if budget > MAX_BUDGET:
+            raise ValueError(f"{source}: 'budget' must be at most {MAX_BUDGET}, got {budget}")
+        for name in algorithms:
+            try:
+                make_algorithm(name, pop_size)  # MQEA's population rule, now and not in a worker
+            except ValueError as exc:
+                raise ValueError(f"{source}: 'pop_size' {pop_size} does not suit {name}: {exc}") from None
+        spec = cls(seeds, algorithms, readings, tuple(dict.fromkeys(pushes)), budget, pop_size)
+        runs = len(seeds) * len(algorithms) * len(readings) * len(spec.pushes)
+        if runs > MAX_TASKS:
+            raise ValueError(f"{source}: the grid has {runs} runs, more than {MAX_TASKS}")
+        return spec
+
+    def to_dict(self) -> dict[str, Any]:
+        """The grid as the TOML file spells it (JSON-ready)."""
+        return {
+            "seeds": list(self.seeds),
+            "algorithms": list(self.algorithms),
+            "readings": list(self.readings),
+            "pushes": [push.to_options() for push in self.pushes],
+            "budget": self.budget,
+            "pop_size": self.pop_size,
+        }
+
+    def tasks(self) -> dict[str, dict[str, Any]]:
+        """``{key: task}`` for every cell and seed; a task is plain data (it pickles)."""
+        out = {}
+        for reading in self.readings:
+            for push in self.pushes:
+                for algorithm in self.algorithms:
+                    for seed in self.seeds:
+                        task = {
+                            "reading": reading,
+                            "push": push,
+                            "algorithm": algorithm,
+                            "seed": seed,
+                            "budget": self.budget,
+                            "pop_size": self.pop_size,
+                        }
+                        out[task_key(task)] = task
+        return out
+
+
+def canonical_push(push: Any, where: str) -> PushSpec:
+    """One fixed push of a grid (a :class:`~posture_gym.push.PushSpec`, or a table such as
+    ``{force = 20.0, duration = 0.5}``); a range, a zero push, a bool or a recorded ``kind``
+    form is refused (``where`` names it)."""
+    if isinstance(push, PushSpec):
+        spec = push
+    else:
+        if not isinstance(push, Mapping):
+            raise ValueError(f"{where} must be a table like {{force = 20.0, duration = 0.5}}, got {push!r}")
+        unknown = sorted(set(push) - {"force", "duration", "impulse"})
+        if unknown:
+            raise ValueError(
+                f"{where}: unknown push option {unknown[0]!r} (expected force, duration or impulse)"
+            )
+        for key, value in push.items():
+            if not is_number(value):
+                raise ValueError(f"{where}: {key!r} must be one number, got {value!r}")
+            try:
+                float(value)
+            except OverflowError:
+                raise ValueError(f"{where}: {key!r} is too large, got {value}") from None
+        try:
+            spec = PushSpec.parse(push)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+    if not spec.is_fixed:
+        raise ValueError(f"{where} is a range; a grid's pushes are fixed numbers")
+    if not spec.is_push:
+        raise ValueError(f"{where} is no push; give a non-zero force and duration, or impulse")
+    return spec
+
+
+def task_key(task: Mapping[str, Any]) -> str:
+    push = task["push"].label(exact=True)
+    return f"{task['reading']} | {push} | {task['algorithm']} | seed {task['seed']}"
+
+
+def task_file(task: Mapping[str, Any]) -> str:
+    """A file name for the task: its key made safe, and a hash of the key so that keys
+    that read alike once made safe (``1e16`` and ``1e-16``) stay two files."""
+    digest = hashlib.sha1(task_key(task).encode()).hexdigest()[:8]
+    return re.sub(r"[^A-Za-z0-9.]+", "-", task_key(task)).strip("-") + f"-{digest}.pkl"
+
+
+def run_sweep_task(task: Mapping[str, Any]) -> dict[str, Any]:
+    """One run of the grid: optimise, then PSSA's picks re-simulated (on a worker)."""
+    kwargs = {**READING_KWARGS[task["reading"]], "push": task["push"], "record_history": False}
+    problem = PostureProblem(**kwargs)
+    algorithm = run_to_budget(problem, task["algorithm"], task["pop_size"], task["budget"], task["seed"])
+    opt = algorithm.opt
+    F, stood = opt.get("F"), opt.get("fell") == 0
+    good = stood.copy()
+    if problem.n_ieq_constr:
+        good &= np.all(opt.get("G") <= 0, axis=1)
+    ref = reference_point(problem)
+    hv = float(HV(ref_point=ref)(F[good])) / float(np.prod(ref)) if good.any() else 0.0
+    picks = selections_of(problem, opt)["selections"]
+    return {
+        "task": {**task, "push": task["push"].to_options()},
+        "evaluations": int(algorithm.evaluator.n_eval),
+        "front": {"X": opt.get("X").tolist(), "F": F.tolist(), "standing": good.tolist()},
+        "hypervolume": hv,
+        "reference_point": ref.tolist(),
+        "selections": {
+            label: {k: sel[k] for k in ("f1", "f2", "f3", "fell", "weights")} for label, sel in picks.items()
+        },
+    }
+
+
+def kept_runs(
+    spec: SweepSpec, out: Path, resume: bool = False, force: bool = False
+) -> tuple[dict[str, Checkpoint], dict[str, dict[str, Any]]]:
+    """Every run's checkpoint in ``out/tasks``, and the finished runs among them (with
+    ``resume``; a file that does not load is refused by name). A fresh start refuses to
+    overwrite them without ``force``. Nothing here needs a cluster."""
+    folder = out / "tasks"
+    folder.mkdir(parents=True, exist_ok=True)
+    kept = {key: Checkpoint(folder / task_file(task), task) for key, task in spec.tasks().items()}
+    if resume:
+        return kept, {key: c.load(kind=dict) for key, c in kept.items() if c.path.exists()}
+    refuse_fresh_start([c.path for c in kept.values()], force)
+    return kept, {}
+
+
+def run_sweep(
+    spec: SweepSpec,
+    client: Any,
+    out: Path,
+    resume: bool = False,
+    force: bool = False,
+    quiet: bool = False,
+    kept: tuple[dict[str, Checkpoint], dict[str, dict[str, Any]]] | None = None,
+) -> list[dict[str, Any]]:
+    """Every run of ``spec`` in :meth:`SweepSpec.tasks` order, the missing ones computed on
+    ``client`` (each saved the moment it is gathered); ``kept`` from :func:`kept_runs`."""
+    files, results = kept if kept is not None else kept_runs(spec, out, resume, force)
+    tasks = spec.tasks()
+    todo = {key: (run_sweep_task, task) for key, task in tasks.items() if key not in results}
+    if todo:
+        for key, result in run_tasks(client, todo, "runs", quiet=quiet):
+            files[key].save(result)
+            results[key] = result
+    return [results[key] for key in tasks]
+
+
+def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> list[Path]:
+    """``sweep.md`` (a row per run, the median over seeds per cell) and ``sweep.json``."""
+    label = CASES[0][0]
+    lines = [
+        "# Sweep",
+        "",
+        f"{len(results)} runs of {spec.budget} evaluations (population {spec.pop_size}). HV: hypervolume "
+        "of the standing (and feasible) front against the fall penalties (180 deg, the summed torque "
+        "limits, twice the horizon), as a fraction of the reference box (higher is better). "
+        f"{label}: PSSA's pick.",
+        "",
+        "| reading | push | algorithm | seed | front | standing | HV "
+        f"| {label} f1 (deg) | f2 (N m) | f3 (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        t, sel = r["task"], r["selections"][label]
+        lines.append(
+            f"| {t['reading']} | {PushSpec.parse(t['push']).label()} | {t['algorithm']} | {t['seed']} "
+            f"| {len(r['front']['F'])} | {sum(r['front']['standing'])} | {r['hypervolume']:.4f} "
+            f"| {sel['f1']:.3f} | {sel['f2']:.2f} | {sel['f3']:.2f} |"
+        )
+    lines += [
+        "",
+        "Median [min, max] over seeds:",
+        "",
+        "| reading | push | algorithm | HV |",
+        "|---|---|---|---|",
+    ]
+    cells: dict[tuple[str, str, str], list[float]] = {}
+    for r in results:
+        t = r["task"]
+        key = (t["reading"], PushSpec.parse(t["push"]).label(), t["algorithm"])
+        cells.setdefault(key, []).append(r["hypervolume"])
+    for (reading, push, algorithm), hv in cells.items():
+        lines.append(
+            f"| {reading} | {push} | {algorithm} | {np.median(hv):.4f} [{min(hv):.4f}, {max(hv):.4f}] |"
+        )
+    atomic_write(out / "sweep.md", ("\n".join(lines) + "\n").encode())
+    write_json(out / "sweep.json", {"spec": spec.to_dict(), "runs": results})
+    return [out / "sweep.md", out / "sweep.json"]
+
+
+def read_sweep_file(path: str | Path) -> dict[str, Any]:
+    """The grid of a TOML file (see the module docstring), not yet checked."""
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"no sweep file at {path}")
+    try:
+        return tomllib.loads(file.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not valid TOML: {exc}") from None
+
+
+def sweep(spec: SweepSpec, execution: Execution) -> tuple[list[dict[str, Any]], list[Path]]:
+    """Run every task of ``spec`` not yet kept in ``execution.out/tasks`` on a cluster (none
+    is started when all are kept) and write the report; returns the runs and the files."""
+    out = execution.folder()
+    kept = kept_runs(spec, out, execution.resume, execution.force)  # refusals before a cluster starts
+    if len(kept[1]) < len(spec.tasks()):
+        with execution.client() as client:
+            results = run_sweep(spec, client, out, quiet=execution.quiet, kept=kept)
+    else:
+        results = run_sweep(spec, None, out, kept=kept)
+    return results, write_report(out, spec, results)

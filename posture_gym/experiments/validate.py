@@ -1,0 +1,282 @@
+"""A run's selected controllers on a real foot, in MuJoCo (``posture-gym validate``).
+
+The paper's last step (its Fig. 4, in Webots): every PSSA pick of every experiment in
+the record is rebuilt (:class:`posture_gym.tuning.runs.RunRecord`: its robot, push, cost terms
+and solver) and replayed closed loop in the MuJoCo twin on the run's push, under two
+readings of the push (the joints unactuated during it, as the objectives are measured,
+and the controller acting during it). Written to ``--out``: ``validation.md`` (model
+and twin measures side by side, with the push-recovery envelopes), ``validation.json``,
+``fig4_twin_snapshots.png`` (snapshots every 0.2 s in the twin, the view following the
+foot), ``twin_cop_margin.png`` and a GIF per pick.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from posture_gym._checks import integer
+from posture_gym.control.feasibility import Feasibility, contact_impulses
+from posture_gym.control.policy import Plan
+from posture_gym.envs.render import StickFigure, save_gif
+from posture_gym.experiments.figures import cop_margins, snapshot_strips
+from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
+from posture_gym.tuning.envelope import capture_impulse, envelope_table
+from posture_gym.tuning.problem import PostureProblem
+from posture_gym.tuning.runs import RunRecord
+from posture_gym.twin.foot import SLIP_M, TIP_DEG
+from posture_gym.twin.mjcf import TwinSettings
+from posture_gym.twin.replay import TwinTrial, replay_in_twin
+from posture_gym.twin.simulator import check_control_step
+
+DEFAULT_ENVELOPE_ITERATIONS = 5
+"""Bisection steps of the envelopes in validate and reproduce alike (200 N / 2^5 = 6 N)."""
+MAX_ENVELOPE_ITERATIONS = 20
+
+
+def _zmp_margin(problem: PostureProblem, traj: Any) -> np.ndarray:
+    """The model's smallest ZMP distance to a foot edge over each trajectory (m; < 0 outside)."""
+    model = problem.model
+    with np.errstate(all="ignore"):
+        z = traj.zmp(model)
+        m = np.minimum(z + model.foot_heel, model.foot_toe - z)
+    return np.where(np.isfinite(m), m, -1e3).min(axis=-1)
+
+
+def validate_experiment(
+    problem: PostureProblem, weights: dict[str, np.ndarray], envelope_iterations: int = 0
+) -> dict[str, Any]:
+    """Model and twin measures of the named controllers of one experiment (batched).
+
+    Returns ``rows`` (name -> measures), the twin's ``trial`` (push unactuated) and the
+    model's ``traj``.
+    """
+    check_control_step(problem.dt, TwinSettings().timestep)  # before any work
+    names = list(weights)
+    W = np.array([weights[k] for k in names])
+    model = problem.model
+    obj, res, traj = problem.simulate(W)
+    plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
+    trial = replay_in_twin(model, plan, problem.push, problem.horizon, problem.dt)
+    upright = np.tile(model.upright_state, (len(W), 1))
+    res_up = problem.ilqr.solve(upright, W, max_iter=problem.max_iter, tol=problem.tol, init=problem.init)
+    plan_up = Plan.from_result(res_up, problem.ilqr.limits, problem.loop)
+    during = replay_in_twin(model, plan_up, problem.push, problem.horizon, problem.dt, act_during_push=True)
+    twin_obj = trial.objectives(model, problem.tolerance_deg)
+    feasibility = problem.feasibility or Feasibility()
+    tip, slide = contact_impulses(
+        model, traj.x, traj.u, problem.dt, feasibility.zmp_margin, feasibility.friction
+    )
+    zmp_margin = _zmp_margin(problem, traj)
+    envelopes = envelope_table(problem, weights, envelope_iterations) if envelope_iterations else {}
+    rows = {}
+    for k, name in enumerate(names):
+        rows[name] = {
+            "weights": W[k].tolist(),
+            "model": {
+                **obj.row(k),
+                "peak_ankle_torque": float(np.abs(traj.u[k, :, 0]).max()),
+                "zmp_margin": float(zmp_margin[k]),
+                "tip_impulse": float(tip[k]),
+                "slide_impulse": float(slide[k]),
+            },
+            "twin": {
+                **trial.row(k),
+                "f1": float(twin_obj.f1[k]),
+                "f2": float(twin_obj.f2[k]),
+                "f3": float(twin_obj.f3[k]),
+            },
+            "twin_controller_in_push": during.row(k),
+            "envelope": envelopes.get(name, {}),
+        }
+    return {
+        "rows": rows,
+        "trial": trial,
+        "traj": traj,
+        "capture_impulse": capture_impulse(problem),
+        "push": problem.push,
+        "loop": problem.loop,
+    }
+
+
+def _envelope(e: dict[str, float], kind: str) -> str:
+    """``model / twin`` of one kind: ``< resolution`` for 0, ``>= bound`` at the bound."""
+    if not e:
+        return "-"
+
+    def one(v: float) -> str:
+        if v <= 0:
+            return f"< {e[f'{kind}_resolution']:.0f}"
+        if v >= e[f"{kind}_high"]:
+            return f">= {v:.0f}"
+        return f"{v:.0f}"
+
+    return f"{one(e[f'{kind}_model'])} / {one(e[f'{kind}_mujoco'])}"
+
+
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
+
+
+def write_validation_table(out: Path, results: dict[str, dict[str, Any]], title: str = "") -> Path:
+    """``validation.md``: per experiment and pick, the model's and the twin's measures."""
+    first = next(iter(results.values()))
+    push, twin = first["push"], TwinSettings()
+    what = (
+        f"{push.magnitude:g} N for {push.duration:g} s"
+        if push.kind == "force"
+        else (f"an impulse of {push.magnitude:g} N s" if push.kind == "impulse" else "no push")
+    )
+    duration = push.duration if push.kind == "force" and push.duration > 0 else 0.5
+    lines = [
+        f"# Selected controllers on a real foot (MuJoCo twin){title}",
+        "",
+        "Model: the chain with a pinned ankle (how the objectives are measured). Twin: the same robot on",
+        f"a box foot ({twin.foot_mass:g} kg) resting on a floor (friction {twin.friction:g}), "
+        f"{first['loop']} loop, push {what}. Outcome: stands / foot tips (pitch > {TIP_DEG:g} deg) / "
+        f"foot slips (> {100 * SLIP_M:g} cm) / falls / diverged, the first event; `in push`: the "
+        "controller acting during the push instead of the joints being unactuated. Envelope: the "
+        "largest push of "
+        f"{duration:g} s (N) and instantaneous impulse (N s) survived, model / twin.",
+        "",
+        "| experiment | controller | f1 | f2 | f3 | peak ankle (N m) | ZMP margin (m) | tip impulse (m s) "
+        "| joint excursion (deg) | MuJoCo | MuJoCo, in push | max foot tilt (deg) | twin f3 (s) "
+        "| envelope force (N) | envelope impulse (N s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    capture = None
+    for exp, result in results.items():
+        capture = result["capture_impulse"]
+        for name, row in result["rows"].items():
+            m, t, d, e = row["model"], row["twin"], row["twin_controller_in_push"], row["envelope"]
+            force, impulse = _envelope(e, "force"), _envelope(e, "impulse")
+            tilt = "> 90" if t["max_tilt_deg"] > 90 else _fmt(t["max_tilt_deg"], 1)
+            lines.append(
+                f"| {exp} | {name} | {_fmt(m['f1'])} | {_fmt(m['f2'])} | {_fmt(m['f3'])} "
+                f"| {_fmt(m['peak_ankle_torque'], 0)} | {_fmt(m['zmp_margin'])} "
+                f"| {_fmt(m['tip_impulse'], 4)} "
+                f"| {_fmt(m['range_excursion_deg'], 1)} | {t['outcome']} | {d['outcome']} "
+                f"| {tilt} | {_fmt(t['f3'])} | {force} | {impulse} |"
+            )
+    if capture is not None:
+        lines += [
+            "",
+            "Ankle-strategy capture-point bound on this foot: impulse m toe sqrt(g / z_com) = "
+            f"{capture:.1f} N s.",
+        ]
+    path = out / "validation.md"
+    atomic_write(path, ("\n".join(lines) + "\n").encode())
+    return path
+
+
+def write_validation_figures(
+    out: Path, problem: PostureProblem, trials: dict[str, TwinTrial], dpi: int, animations: bool
+) -> list[Path]:
+    """Fig. 4 (twin snapshots), the CoP margins and a GIF per controller."""
+    model = problem.model
+    rows = _rows(trials)
+    # a failed robot's row ends 0.4 s after its event (a flung foot goes anywhere after)
+    ends = {label: _end(v[3], problem.dt, len(v[0])) for label, v in rows.items()}
+    states = {label: v[0][: ends[label]] for label, v in rows.items()}
+    feet = {label: _follow(v[1])[: ends[label]] for label, v in rows.items()}
+    fig = snapshot_strips(model, states, problem.dt, every=0.2, until=2.0, dpi=dpi, feet=feet)
+    written = [out / "fig4_twin_snapshots.png"]
+    fig.savefig(written[0])
+    margins = {label: v[2] for label, v in _rows(trials).items()}
+    cop_margins(margins, problem.dt, dpi=dpi).savefig(out / "twin_cop_margin.png")
+    written.append(out / "twin_cop_margin.png")
+    if animations:
+        size = max(64, 3 * dpi)
+        renderer = StickFigure(model, size, size)
+        stride = 4
+        for label, (x, foot, _, _) in _rows(trials).items():
+            label = label.split(" (foot")[0].split(" (falls")[0].split(" (diverged")[0]
+            name = label.lower().replace(" ", "_").replace("(", "").replace(")", "").replace(":", "")
+            frames = [
+                renderer.rgb(x[i, : model.n], i * problem.dt, 0.0, None, foot=_follow(foot)[i])
+                for i in range(0, min(len(x), round(2.0 / problem.dt) + 1), stride)
+            ]
+            written.append(save_gif(frames, out / f"twin_{name}.gif", fps=1.0 / (stride * problem.dt)))
+    return written
+
+
+def _end(event_time: float, dt: float, length: int) -> int:
+    if not np.isfinite(event_time):
+        return length
+    return min(length, round((event_time + 0.4) / dt) + 1)
+
+
+def _follow(foot: np.ndarray) -> np.ndarray:
+    """Foot poses with the camera following the foot along x (a slid foot stays in view);
+    its height and pitch are kept."""
+    out = np.array(foot, dtype=np.float64)
+    out[..., 0] = 0.0
+    return out
+
+
+def _rows(trials: dict[str, TwinTrial]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+    """``"experiment: controller"`` -> (states, foot poses, CoP margins, event time) of every
+    trial row."""
+    out = {}
+    for exp, (trial, names) in trials.items():
+        for k, name in enumerate(names):
+            label = f"{exp}: {name}" + ("" if trial.stands[k] else f" ({trial.outcome[k]})")
+            out[label] = (trial.x[k], trial.foot[k], trial.margin[k], float(trial.event_time[k]))
+    return out
+
+
+def validate_record(
+    run: RunRecord, experiments: list[str] | None, envelope_iterations: int
+) -> tuple[dict[str, dict[str, Any]], dict[str, Any], PostureProblem]:
+    """Validate the named experiments of a run (default: all)."""
+    names = list(run.experiments()) if not experiments else experiments
+    results, trials, problem = {}, {}, None
+    for exp in names:
+        problem = run.problem(exp, simulator="model")
+        weights = run.weights(exp, problem)
+        result = validate_experiment(problem, weights, envelope_iterations)
+        results[exp] = result
+        trials[exp] = (result["trial"], list(weights))
+    assert problem is not None
+    return results, trials, problem
+
+
+@dataclass
+class Validation:
+    """What :func:`validate_run` wrote: the table, the record and the figures."""
+
+    table: Path
+    record: Path
+    figures: list[Path]
+
+    @property
+    def written(self) -> list[Path]:
+        return [self.table, self.record, *self.figures]
+
+
+def validate_run(
+    run_json: str | Path,
+    out: str | Path | None = None,
+    experiments: list[str] | None = None,
+    envelope_iterations: int = DEFAULT_ENVELOPE_ITERATIONS,
+    dpi: int = 110,
+    animations: bool = True,
+) -> Validation:
+    """Replay every pick of the named ``experiments`` of a run record (default all) in the
+    twin and write ``validation.md``, ``validation.json`` and the figures to ``out``
+    (default: ``validation/`` beside the record). A record that is missing or malformed
+    is a ``ValueError`` naming it, before anything is written."""
+    integer("envelope_iterations", envelope_iterations, minimum=0, maximum=MAX_ENVELOPE_ITERATIONS)
+    run = RunRecord.load(run_json)
+    folder = output_dir(out if out else Path(run_json).parent / "validation")
+    results, trials, problem = validate_record(run, experiments, envelope_iterations)
+    table = write_validation_table(folder, results)
+    record = {exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()}
+    path = write_json(folder / "validation.json", record)
+    figures = write_validation_figures(folder, problem, trials, dpi, animations)
+    return Validation(table, path, figures)

@@ -1,0 +1,499 @@
+"""``PostureProblem``: the paper's multi-objective problem as a vectorised pymoo Problem.
+
+Decision variables: the ``3n`` ILQR weights ``[q_angle (n), q_velocity (n), r_torque (n)]``
+of an ``n``-link chain (12 for the paper's robot) within the paper's bounds (angles
+[0, 3000], velocities [0, 5], torques [0, 1e-5]);
+``Q = Qf = diag(q)``, ``R = diag(r)``. Objectives (minimised): f1 final-angle RMSE (deg),
+f2 mean torque (N*m), f3 recovery time (s); see :mod:`posture_gym.objectives`.
+
+``_evaluate`` takes the whole population: one batched ILQR solve from the post-push
+state, then the plans replayed in the env's own dynamics (RK4; closed loop by
+default), then the objectives on those trajectories. Besides ``F`` each individual
+carries ``fell``, ``peak_torque``, ``zmp_excursion``, ``range_excursion_deg`` and
+``fall_time`` (``res.pop.get("fell")``), and every evaluation is appended to
+``history`` for the run record. A diverging or falling individual gets penalised
+objectives and its flag; it never stops the run.
+
+    >>> from pymoo.optimize import minimize
+    >>> from optimizers import MQEA
+    >>> res = minimize(PostureProblem(), MQEA(), ("n_eval", 550), seed=1)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import copy
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium.utils.seeding import np_random
+from numpy.typing import ArrayLike, NDArray
+from pymoo.core.problem import Problem
+
+from posture_gym._checks import choice, integer, is_integer, is_number, positive
+from posture_gym.cluster.client import n_workers
+from posture_gym.control.discretization import discretize
+from posture_gym.control.feasibility import (
+    CONSTRAINTS,
+    Feasibility,
+    FeasibilityPenalty,
+    constraint_values,
+    range_constraints,
+)
+from posture_gym.control.ilqr import ILQR
+from posture_gym.control.policy import LOOPS, Plan
+from posture_gym.control.replay import replay
+from posture_gym.model import PlanarChain
+from posture_gym.objectives import Objectives, evaluate
+from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.task import build_model, post_push
+from posture_gym.tuning.scenarios import ScenarioSet
+from posture_gym.twin.foot import SLIP_M, TIP_DEG
+from posture_gym.twin.replay import TwinTrial, replay_in_twin
+
+ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX = 3000.0, 5.0, 1e-5
+"""The paper's weight bounds (each weight's lower bound is 0)."""
+
+
+PAPER_WEIGHT_UPPER = (ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, TORQUE_WEIGHT_MAX)
+FEASIBLE_WEIGHT_UPPER = (ANGLE_WEIGHT_MAX, VELOCITY_WEIGHT_MAX, 1e-2)
+"""The bounds of the feasible experiment: torque weights up to 1e-2 (the paper's 1e-5
+lets the ILQR ask for bang-bang torques that no foot can hold)."""
+
+
+def weight_bounds(
+    n: int, upper: ArrayLike = PAPER_WEIGHT_UPPER
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Lower (0) and upper bounds of the ``3n`` weights of an ``n``-link chain.
+
+    ``upper``: three numbers (angle, velocity and torque weights; the paper's by
+    default) or all ``3n``; each > 0 and finite.
+    """
+    values = np.asarray(upper, dtype=object)
+    if values.dtype == object and not all(is_number(v) for v in values.ravel()):
+        raise ValueError(f"weight_upper must be numbers, got {upper!r}")
+    up = values.astype(np.float64)
+    if up.shape == (3,):
+        up = np.repeat(up, n)
+    if up.shape != (3 * n,):
+        raise ValueError(f"weight_upper must have 3 or {3 * n} entries, got shape {up.shape}")
+    if not np.all(np.isfinite(up) & (up > 0)):
+        raise ValueError(f"weight_upper must be finite and > 0, got {up.tolist()}")
+    return np.zeros(3 * n), up
+
+
+def weight_names(n: int) -> list[str]:
+    """The ``3n`` decision variables' names: ``q_angle[i]``, ``q_velocity[i]``, ``r_torque[i]``."""
+    return [f"{kind}[{i}]" for kind in ("q_angle", "q_velocity", "r_torque") for i in range(n)]
+
+
+LOWER, UPPER = weight_bounds(4)
+EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
+SIMULATORS = ("model", "mujoco")
+MAX_HORIZON = 100_000
+MIN_DT = 1e-4
+"""Sanity limits: a horizon of 100,000 steps is 1,000 s at the paper's 10 ms, and a step
+below 0.1 ms would make the push alone millions of integration steps."""
+
+
+_SETTING_TYPES = {
+    "horizon": "integer", "max_iter": "integer", "substeps": "integer",
+    "dt": "number", "running_scale": "number", "terminal_scale": "number", "tolerance_deg": "number",
+    "tol": "number or null", "scheme": "string", "init": "string", "box": "string", "loop": "string",
+    "simulator": "string", "push": "dict", "weight_upper": "list of numbers",
+    "feasibility": "dict, true or null", "scenarios": "dict or null",
+}  # fmt: skip
+
+
+def _check_setting_types(settings: Mapping[str, Any]) -> None:
+    """Each recorded setting of the right kind, or a ValueError naming it."""
+
+    checks = {
+        "integer": is_integer,
+        "number": is_number,
+        "number or null": lambda v: v is None or is_number(v),
+        "string": lambda v: isinstance(v, str),
+        "dict": lambda v: isinstance(v, Mapping),
+        "list of numbers": lambda v: isinstance(v, (list, tuple)) and all(is_number(x) for x in v),
+        "dict, true or null": lambda v: v is None or v is True or v is False or isinstance(v, Mapping),
+        "dict or null": lambda v: v is None or isinstance(v, Mapping),
+    }
+    for key, kind in _SETTING_TYPES.items():
+        if key in settings and not checks[kind](settings[key]):
+            raise ValueError(f"setting {key!r} must be a {kind}, got {settings[key]!r}")
+    if settings.get("simulator", "model") not in SIMULATORS:
+        raise ValueError(f"setting 'simulator' must be one of {SIMULATORS}, got {settings['simulator']!r}")
+
+
+class PostureProblem(Problem):
+    """Tune the ``3n`` ILQR weights for final-angle error, mean torque and recovery time.
+
+    Args:
+        model: the robot, any :class:`PlanarChain` (default the paper's
+            :class:`FourLinkModel`: Table I, distal point masses); or ``model_kwargs``.
+        push: the disturbance (default: the paper's 20 N for 0.5 s at the shoulder).
+        horizon: control steps N (paper: 500 of dt = 0.01 s).
+        dt: time step (s); substeps: RK4 steps per dt in the replay.
+        max_iter: ILQR iterations per solve (paper: 3); with ``tol``, a
+            convergence limit instead.
+        tol: stop each solve when its relative cost decrease is below this.
+        scheme: the ILQR's discretisation (``"euler"``, as crocoddyl; or ``"rk4"``).
+        running_scale, terminal_scale: the cost convention (paper eq. 8: 1 and 2).
+        init: the ILQR start (``"hold"``, ``"target"`` or ``"rollout"``).
+        box: the ILQR's torque-box rule (``"clamp"`` or ``"qp"``, see :class:`ILQR`).
+        loop: ``"closed"`` (planned torque plus feedback) or ``"open"`` replay.
+        tolerance_deg: the recovery-time tolerance of f3.
+        record_history: keep every evaluated point in ``history``.
+        weight_upper: the weights' upper bounds (see :func:`weight_bounds`; the paper's by
+            default, :data:`FEASIBLE_WEIGHT_UPPER` for the feasible experiment).
+        feasibility: a :class:`~posture_gym.control.feasibility.Feasibility` (or ``True`` for the
+            defaults, or a dict of its fields): the ILQR gets its penalty term and every
+            individual three inequality constraints ``G`` (:data:`CONSTRAINTS`: the
+            foot's tipping and sliding impulses and the joint-range excursion, ``<= 0``
+            when feasible), which every pymoo algorithm honours.
+        simulator: ``"model"`` (the chain, pinned ankle) or ``"mujoco"``: the plans
+            replayed closed loop in the MuJoCo twin on a real foot, the objectives
+            measured there, and (with ``feasibility``) ``G`` the twin's own foot tilt over
+            ``TIP_DEG``, foot slide over ``SLIP_M`` (both minus 1) and joint excursion.
+        executor: where to evaluate a population: ``None`` (here, one batched solve), a
+            :class:`dask.distributed.Client` or a ``concurrent.futures`` executor. Each
+            generation is split into ``chunks`` contiguous chunks, each solved as one
+            batched ILQR on a worker, and ``F``, ``G`` and the extras are put back in
+            order: the results equal the serial ones bit for bit (each individual's solve
+            does not depend on its batch-mates). The executor is not pickled (a
+            checkpoint holds none); set ``problem.executor`` again after loading one.
+        chunks: chunks per generation (default: one per Dask worker, or the executor's
+            ``_max_workers``, else 2).
+        scenarios: evaluate every individual on a set of pushes and robot variations
+            instead of the one ``push`` (:class:`~posture_gym.tuning.scenarios.ScenarioSet`, a
+            named set such as ``"robust"``, a dict or a list of scenarios). The ILQR plans
+            with the nominal ``model`` from each scenario's post-push state (one batched
+            solve of every individual on every scenario); each plan is replayed on its
+            scenario's robot; each objective is aggregated over the scenarios by the
+            set's ``aggregate`` (falls count with today's penalty), each constraint by
+            its worst case. The extras become: ``fell`` the fraction of scenarios fallen,
+            ``peak_torque``, ``zmp_excursion`` and ``range_excursion_deg`` their worst,
+            ``fall_time`` the earliest fall. A set of the paper's push alone gives
+            exactly the problem without scenarios.
+    """
+
+    def __init__(
+        self,
+        model: PlanarChain | None = None,
+        push: PushSpec | Mapping[str, Any] | None = PAPER_PUSH,
+        horizon: int = 500,
+        dt: float = 0.01,
+        substeps: int = 1,
+        max_iter: int = 3,
+        tol: float | None = None,
+        scheme: str = "euler",
+        running_scale: float = 1.0,
+        terminal_scale: float = 2.0,
+        init: str = "hold",
+        box: str = "clamp",
+        loop: str = "closed",
+        tolerance_deg: float = 5.0,
+        record_history: bool = True,
+        model_kwargs: Mapping[str, Any] | None = None,
+        weight_upper: ArrayLike = PAPER_WEIGHT_UPPER,
+        feasibility: Feasibility | Mapping[str, Any] | bool | None = None,
+        simulator: str = "model",
+        executor: Any = None,
+        chunks: int | None = None,
+        scenarios: Any = None,
+        **kwargs: Any,
+    ) -> None:
+        choice("loop", loop, LOOPS)
+        choice("simulator", simulator, SIMULATORS)
+        self.model = build_model(model, model_kwargs or {})
+        self.horizon = integer("horizon", horizon, minimum=1, maximum=MAX_HORIZON)
+        self.dt = positive("dt", dt)
+        if self.dt < MIN_DT:
+            raise ValueError(f"dt must be at least {MIN_DT:g} s, got {dt:g}")
+        self.substeps = integer("substeps", substeps, minimum=1)
+        self.feasibility = Feasibility.parse(
+            dict(feasibility) if isinstance(feasibility, Mapping) else feasibility
+        )
+        if self.feasibility is not None:
+            self.feasibility.check(self.model)
+        lower, upper = weight_bounds(self.model.n, weight_upper)
+        n_constr = len(CONSTRAINTS) if self.feasibility is not None else 0
+        super().__init__(n_var=3 * self.model.n, n_obj=3, n_ieq_constr=n_constr, xl=lower, xu=upper, **kwargs)
+        self.simulator = simulator
+        if chunks is not None:
+            integer("chunks", chunks, minimum=1)
+        if executor is not None and not callable(getattr(executor, "submit", None)):
+            raise ValueError(
+                f"executor must have a submit() method (a Dask Client or an Executor), "
+                f"got {type(executor).__name__}"
+            )
+        self.executor, self.chunks = executor, chunks
+        self.scenarios = None if scenarios is None else ScenarioSet.parse(scenarios)
+        if self.scenarios is not None:
+            if push is not PAPER_PUSH:
+                raise ValueError("pass push or scenarios, not both (a scenario set carries its pushes)")
+            self._set_up_scenarios(simulator)
+            push = self.scenarios.scenarios[0].push
+        # a push with ranges is drawn once, as an env's reset(seed=0) draws it
+        self.push = PushSpec.parse(push).drawn(np_random(0)[0])
+        x0, fell = post_push(self.model, self.push, self.dt, self.substeps)
+        self.x0, self.fell_during_push = x0[0], bool(fell[0])
+        self.ilqr = ILQR(
+            discretize(self.model, self.dt, scheme),
+            horizon=self.horizon,
+            running_scale=running_scale,
+            terminal_scale=terminal_scale,
+            box=box,
+            cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
+        )
+        self.max_iter = integer("max_iter", max_iter, minimum=1)
+        self.tol, self.init, self.loop = tol, init, loop
+        self.tolerance_deg = positive("tolerance_deg", tolerance_deg)
+        self.record_history = record_history
+        self.history: list[dict[str, NDArray]] = []
+        self.settings = self._settings(scheme, running_scale, terminal_scale, box)
+
+    def _set_up_scenarios(self, simulator: str) -> None:
+        """Each scenario's robot, post-push start, sensor noise; the set refused where it
+        cannot be simulated, and a warning for scenarios that topple the robot."""
+        scenarios = self.scenarios.scenarios
+        self.scenario_models = [sc.robot(self.model) for sc in scenarios]
+        starts = [
+            post_push(m, sc.push, self.dt, self.substeps)
+            for sc, m in zip(scenarios, self.scenario_models, strict=True)
+        ]
+        self.scenario_x0 = np.concatenate([x for x, _ in starts])
+        self.scenario_fell_during_push = np.concatenate([f for _, f in starts])
+        self.scenarios.check_delays(self.horizon, "horizon")
+        self.scenario_noise = [sc.noise(self.horizon, self.model.n) for sc in scenarios]
+        toppled = [sc.name for sc, f in zip(scenarios, self.scenario_fell_during_push, strict=True) if f]
+        if toppled:
+            warnings.warn(
+                "these scenarios topple the robot during the push, before control starts; every "
+                f"controller falls on them: {toppled}",
+                stacklevel=3,
+            )
+        if simulator == "mujoco" and any(sc.noisy or sc.torque_delay for sc in scenarios):
+            raise ValueError(
+                "sensor noise and torque delay are simulated in the chain model only, not in the twin"
+            )
+
+    def _settings(self, scheme: str, running_scale: float, terminal_scale: float, box: str) -> dict[str, Any]:
+        """What :meth:`from_settings` rebuilds the problem from (JSON-ready)."""
+        return {
+            "model": self.model.to_dict(),
+            "push": self.push.to_dict(),
+            "horizon": self.horizon,
+            "dt": self.dt,
+            "substeps": self.substeps,
+            "max_iter": self.max_iter,
+            "tol": self.tol,
+            "scheme": scheme,
+            "running_scale": running_scale,
+            "terminal_scale": terminal_scale,
+            "init": self.init,
+            "box": box,
+            "loop": self.loop,
+            "tolerance_deg": self.tolerance_deg,
+            "weight_upper": self.xu.tolist(),
+            "feasibility": None if self.feasibility is None else self.feasibility.to_dict(),
+            "simulator": self.simulator,
+            "scenarios": None if self.scenarios is None else self.scenarios.to_dict(),
+        }
+
+    @classmethod
+    def from_settings(cls, settings: Mapping[str, Any], **overrides: Any) -> PostureProblem:
+        """The problem a run recorded (its ``settings``): the same robot, push, solver and
+        measures. Raises ``ValueError`` naming what is missing or malformed."""
+        if not isinstance(settings, Mapping):
+            raise ValueError(f"settings must be a dict, got {type(settings).__name__}")
+        if not isinstance(settings.get("model"), Mapping):
+            raise ValueError("settings do not record the robot ('model'); made by an older posture-gym?")
+        model = overrides.pop("model", None)
+        if model is None:
+            try:
+                model = PlanarChain.from_dict(settings["model"])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ValueError(f"cannot rebuild the robot: {exc}") from None
+        required = ("push", "horizon", "dt", "max_iter", "scheme", "running_scale", "terminal_scale")
+        missing = [k for k in required if k not in settings]
+        if missing:
+            raise ValueError(f"settings lack {', '.join(missing)}")
+        _check_setting_types(settings)
+        kwargs = {k: settings[k] for k in required}
+        for key in ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator"):
+            if settings.get(key) is not None:
+                kwargs[key] = settings[key]
+        if settings.get("feasibility") is not None:
+            kwargs["feasibility"] = settings["feasibility"]
+        if settings.get("scenarios") is not None:
+            kwargs["scenarios"] = settings["scenarios"]
+        kwargs.update(overrides)
+        if kwargs.get("scenarios") is not None and "push" not in overrides:
+            kwargs.pop("push")  # the scenarios carry the pushes
+        try:
+            return cls(model=model, **kwargs)
+        except TypeError as exc:
+            raise ValueError(f"malformed settings: {exc}") from None
+
+    def _checked_weights(self, weights: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Weights (P, 3n) within the bounds, or a ValueError naming the first outside."""
+        W = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+        if W.ndim != 2 or W.shape[-1] != self.n_var:
+            raise ValueError(f"weights must have shape (P, {self.n_var}), got {W.shape}")
+        bad = np.argwhere(~((W >= self.xl) & (W <= self.xu)))  # NaN too
+        if len(bad):
+            row, col = bad[0]
+            name = weight_names(self.model.n)[col]
+            raise ValueError(
+                f"weight {name} of individual {row} is {W[row, col]:g}, outside its bounds "
+                f"[{self.xl[col]:g}, {self.xu[col]:g}] ({len(bad)} value(s) out of bounds)"
+            )
+        return W
+
+    def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
+        """Solve, replay and score weight vectors (P, 3n): (objectives, ILQR result, trajectory).
+
+        A weight outside the bounds or NaN is a ``ValueError`` naming it (pymoo's own
+        operators go through ``_evaluate``, which clips to the bounds, so one stray
+        individual cannot end a long run). With ``scenarios`` this is the first
+        scenario's push on the nominal robot (``push``, ``x0`` and ``fell_during_push``
+        are that scenario's too); :meth:`simulate_scenarios` scores the whole set.
+        """
+        W = self._checked_weights(weights)
+        x0 = np.tile(self.x0, (len(W), 1))
+        res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
+        plan = Plan.from_result(res, self.ilqr.limits, self.loop)
+        if self.simulator == "mujoco":
+            trial = replay_in_twin(self.model, plan, self.push, self.horizon, self.dt)
+            objectives = trial.objectives(self.model, self.tolerance_deg)
+            objectives.diverged |= res.diverged
+            return objectives, res, trial
+        traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps)
+        objectives = evaluate(traj, self.model, tolerance_deg=self.tolerance_deg)
+        objectives.diverged |= res.diverged
+        return objectives, res, traj
+
+    def constraints(self, trajectory: Any) -> NDArray[np.float64]:
+        """``G`` (P, 3) of what :meth:`simulate` returned as its trajectory (model or twin)."""
+        if self.feasibility is None:
+            raise ValueError("this problem has no feasibility constraints (pass feasibility=)")
+        return self._constraints_on(self.model, trajectory)
+
+    def _constraints_on(self, model: PlanarChain, trajectory: Any) -> NDArray[np.float64]:
+        if isinstance(trajectory, TwinTrial):
+            with np.errstate(all="ignore"):
+                joints = range_constraints(model, trajectory.x).max(axis=(-1, -2))
+            G = np.column_stack(
+                [trajectory.max_tilt_deg / TIP_DEG - 1.0, trajectory.max_slip_m / SLIP_M - 1.0, joints]
+            )
+            return np.where(np.isfinite(G), G, 1e3)
+        return constraint_values(model, self.feasibility, trajectory.x, trajectory.u, self.dt)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """No live executor in a pickle (a checkpoint, a copy shipped to a worker)."""
+        state = self.__dict__.copy()
+        state["executor"] = None
+        return state
+
+    def evaluate_batch(self, X: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        """``F``, ``G`` (with constraints), the extras and ``ilqr_diverged`` of a batch of
+        weights, solved here as one batch (clipped to the bounds; nothing recorded)."""
+        if self.scenarios is not None:
+            return self._evaluate_scenarios(np.clip(X, self.xl, self.xu))
+        objectives, res, trajectory = self.simulate(np.clip(X, self.xl, self.xu))
+        out = {"F": objectives.F}
+        if self.feasibility is not None:
+            out["G"] = self.constraints(trajectory)
+        for key in EXTRAS:
+            out[key] = getattr(objectives, key).astype(np.float64)
+        out["ilqr_diverged"] = res.diverged.astype(np.float64)
+        return out
+
+    def simulate_scenarios(
+        self, weights: NDArray[np.float64]
+    ) -> tuple[list[Objectives], list[NDArray[np.float64]] | None, NDArray[np.bool_]]:
+        """Every weight vector (P, 3n) on every scenario: the objectives of each scenario
+        (a list of S, each over P), their constraints ``G`` (each (P, 3), with
+        feasibility) and whether each ILQR solve diverged, (P, S)."""
+        if self.scenarios is None:
+            raise ValueError("this problem has no scenarios (pass scenarios=)")
+        W = self._checked_weights(weights)
+        P, S = len(W), len(self.scenarios)
+        x0 = np.repeat(self.scenario_x0, P, axis=0)  # scenario-major: row s * P + p
+        res = self.ilqr.solve(x0, np.tile(W, (S, 1)), max_iter=self.max_iter, tol=self.tol, init=self.init)
+        plan = Plan.from_result(res, self.ilqr.limits, self.loop)
+        objectives, constraints = [], [] if self.feasibility is not None else None
+        for s, (scenario, model) in enumerate(
+            zip(self.scenarios.scenarios, self.scenario_models, strict=True)
+        ):
+            rows = slice(s * P, (s + 1) * P)
+            part = Plan(plan.x[rows], plan.u[rows], plan.K[rows], plan.limits, plan.loop)
+            if self.simulator == "mujoco":
+                trajectory: Any = replay_in_twin(model, part, scenario.push, self.horizon, self.dt)
+                obj = trajectory.objectives(model, self.tolerance_deg)
+            else:
+                trajectory = replay(
+                    model,
+                    part,
+                    x0[rows],
+                    self.horizon,
+                    self.dt,
+                    self.substeps,
+                    sensor_noise=self.scenario_noise[s],
+                    torque_delay=scenario.torque_delay,
+                )
+                obj = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
+            obj.diverged |= res.diverged[rows]
+            objectives.append(obj)
+            if constraints is not None:
+                constraints.append(self._constraints_on(model, trajectory))
+        return objectives, constraints, np.asarray(res.diverged).reshape(S, P).T
+
+    def _evaluate_scenarios(self, W: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        objectives, constraints, diverged = self.simulate_scenarios(W)
+        per = lambda key: np.stack([getattr(o, key) for o in objectives], axis=1).astype(np.float64)  # noqa: E731
+        F = np.stack([o.F for o in objectives], axis=1)  # (P, S, 3)
+        out = {"F": self.scenarios.reduce(F)}
+        if constraints is not None:
+            out["G"] = np.stack(constraints, axis=1).max(axis=1)
+        out["fell"] = per("fell").mean(axis=1)
+        for key in ("peak_torque", "zmp_excursion", "range_excursion_deg"):
+            out[key] = per(key).max(axis=1)
+        fall_time = per("fall_time")
+        never = np.isnan(fall_time).all(axis=1)
+        out["fall_time"] = np.where(
+            never, np.nan, np.nanmin(np.where(never[:, None], 0.0, fall_time), axis=1)
+        )
+        out["ilqr_diverged"] = diverged.any(axis=1).astype(np.float64)
+        return out
+
+    def _chunk_count(self) -> int:
+        if self.chunks is not None:
+            return self.chunks
+        if hasattr(self.executor, "scheduler_info"):  # a Dask client
+            return n_workers(self.executor)
+        return int(getattr(self.executor, "_max_workers", 2) or 2)
+
+    def _evaluate_chunked(self, X: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        parts = [c for c in np.array_split(X, min(len(X), self._chunk_count())) if len(c)]
+        shipped = copy.copy(self)  # light: no history, no executor
+        shipped.history, shipped.record_history, shipped.executor = [], False, None
+        futures = [self.executor.submit(_evaluate_chunk, shipped, part) for part in parts]
+        results = [f.result() for f in futures]
+        return {key: np.concatenate([r[key] for r in results]) for key in results[0]}
+
+    def _evaluate(self, X: NDArray[np.float64], out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+        if self.executor is not None and len(X) > 1:
+            out.update(self._evaluate_chunked(X))
+        else:
+            out.update(self.evaluate_batch(X))
+        if self.record_history:
+            extra = {"G": out["G"]} if self.feasibility is not None else {}
+            self.history.append({"X": X.copy(), "F": out["F"], **extra, **{k: out[k] for k in EXTRAS}})
+
+
+def _evaluate_chunk(problem: PostureProblem, X: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    """A worker's share of a generation (module-level, so that it pickles by name)."""
+    return problem.evaluate_batch(X)

@@ -1,0 +1,185 @@
+"""Run records (``run.json`` of ``posture-gym reproduce``): their experiments and controllers.
+
+A record holds one or more *experiments*, each the settings of a
+:class:`~posture_gym.tuning.problem.PostureProblem` and PSSA's selected weights:
+``"paper"`` (the paper-faithful one; also the record's top-level ``settings`` and
+``selections``), ``"one_iteration"`` (the same with 1 ILQR iteration) and
+``"feasible"`` (contact constraints, wider weight bounds, converged ILQR). A record
+rebuilds each experiment's robot, problem and controllers::
+
+    >>> run = RunRecord.load("docs/reproduction/run.json")          # doctest: +SKIP
+    >>> policy = run.policy("Case 1 (belief)", experiment="feasible")  # doctest: +SKIP
+
+Anything missing or malformed is a ``ValueError`` whose message names the record and
+the problem, in one line.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from posture_gym._checks import is_number
+from posture_gym.control.policy import ILQRPolicy
+from posture_gym.tuning.problem import PostureProblem
+
+PAPER = "paper"
+
+
+@dataclass
+class RunRecord:
+    """A loaded run record; ``source`` names it in error messages."""
+
+    data: dict[str, Any]
+    source: str
+    _robots: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def load(cls, run: str | Path | Mapping[str, Any] | RunRecord) -> RunRecord:
+        """Read a record from a path, or take an already loaded one."""
+        if isinstance(run, RunRecord):
+            return run
+        if isinstance(run, Mapping):
+            return cls._checked(dict(run), "the run record")
+        if not isinstance(run, (str, Path)):
+            raise ValueError(
+                f"a run record is a path to run.json or its loaded dict, got {type(run).__name__}"
+            )
+        path = Path(run)
+        if not path.is_file():
+            raise ValueError(f"no run record at {path}")
+        try:
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{path} is not a posture-gym run record (not JSON: {exc})") from None
+        return cls._checked(data, str(path))
+
+    @classmethod
+    def _checked(cls, data: Any, source: str) -> RunRecord:
+        if not isinstance(data, dict) or not (
+            isinstance(data.get("settings"), dict) and isinstance(data.get("selections"), dict)
+        ):
+            raise ValueError(
+                f"{source} is not a posture-gym run record (needs 'settings' and 'selections' dicts)"
+            )
+        experiments = data.get("experiments")
+        if experiments is not None:
+            if not isinstance(experiments, dict) or not all(
+                isinstance(e, dict) and isinstance(e.get("settings"), dict) for e in experiments.values()
+            ):
+                raise ValueError(
+                    f"{source}: 'experiments' must map names to dicts with 'settings' and 'selections'"
+                )
+        return cls(data, source)
+
+    # ---------------------------------------------------------------- experiments
+    def experiments(self) -> dict[str, dict[str, Any]]:
+        """Every experiment of the record: name -> ``{"settings", "selections", ...}``."""
+        found: dict[str, dict[str, Any]] = {
+            PAPER: {"settings": self.data["settings"], "selections": self.data["selections"]}
+        }
+        recorded = self.data.get("experiments")
+        if isinstance(recorded, dict):
+            for name, exp in recorded.items():
+                if name != PAPER:  # the top-level settings and selections are the paper's
+                    found[name] = exp
+        old = self.data.get("one_iteration_reading")  # records from before experiments were named
+        if "one_iteration" not in found and isinstance(old, dict) and isinstance(old.get("selections"), dict):
+            found["one_iteration"] = {
+                "settings": {**self.data["settings"], "max_iter": 1},
+                "selections": old["selections"],
+            }
+        return found
+
+    def experiment(self, name: str = PAPER) -> dict[str, Any]:
+        if not isinstance(name, str):
+            raise ValueError(f"an experiment is named by a string, got {name!r}")
+        experiments = self.experiments()
+        if name not in experiments:
+            raise ValueError(f"{self.source} has no experiment {name!r}; it has {sorted(experiments)}")
+        exp = experiments[name]
+        if not isinstance(exp.get("selections"), dict) or not exp["selections"]:
+            raise ValueError(f"{self.source}: experiment {name!r} has no selected controllers")
+        return exp
+
+    def problem(self, experiment: str = PAPER, **overrides: Any) -> PostureProblem:
+        """The experiment's problem (robot, push, solver, measures) rebuilt from its settings."""
+        settings = self.experiment(experiment)["settings"]
+        key = json.dumps(settings.get("model"), sort_keys=True, default=str)
+        try:
+            if key in self._robots:  # experiments on one robot share one model object
+                overrides.setdefault("model", self._robots[key])
+            problem = PostureProblem.from_settings(settings, record_history=False, **overrides)
+            self._robots.setdefault(key, problem.model)
+            return problem
+        except ValueError as exc:
+            raise ValueError(f"{self.source}: experiment {experiment!r}: {exc}") from None
+
+    def selections(self, experiment: str = PAPER) -> dict[str, dict[str, Any]]:
+        return self.experiment(experiment)["selections"]
+
+    def weights(
+        self, experiment: str = PAPER, problem: PostureProblem | None = None
+    ) -> dict[str, np.ndarray]:
+        """Each selected controller's weights, checked against the experiment's problem:
+        ``3n`` numbers, finite, within its weight bounds (a weight outside them is refused,
+        not clipped: the record would describe another controller than the one replayed)."""
+        problem = self.problem(experiment) if problem is None else problem
+        out = {}
+        for name, sel in self.selections(experiment).items():
+            w = sel.get("weights") if isinstance(sel, dict) else None
+            where = f"{self.source}: experiment {experiment!r}, controller {name!r}"
+            if not isinstance(w, list) or not all(is_number(v) for v in w):
+                raise ValueError(f"{where}: 'weights' must be a list of numbers, got {w!r:.80}")
+            arr = np.asarray(w, dtype=np.float64)
+            if arr.shape != (problem.n_var,):
+                raise ValueError(f"{where}: {problem.n_var} weights expected, got {arr.size}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{where}: weights must be finite")
+            bad = np.flatnonzero((arr < problem.xl) | (arr > problem.xu))
+            if bad.size:
+                i = int(bad[0])
+                raise ValueError(
+                    f"{where}: weight {i} = {arr[i]:g} is outside the experiment's bounds "
+                    f"[{problem.xl[i]:g}, {problem.xu[i]:g}]"
+                )
+            out[name] = arr
+        return out
+
+    def policy(self, name: str, experiment: str = PAPER, problem: PostureProblem | None = None) -> ILQRPolicy:
+        """Selected controller ``name`` of ``experiment`` with its robot's solver and settings."""
+        problem = self.problem(experiment) if problem is None else problem
+        weights = self.weights(experiment, problem)
+        if name not in weights:
+            raise ValueError(
+                f"{self.source}: experiment {experiment!r} has no controller {name!r}; "
+                f"it has {sorted(weights)}"
+            )
+        try:
+            policy = ILQRPolicy(
+                weights[name], ilqr=problem.ilqr, max_iter=problem.max_iter, tol=problem.tol,
+                loop=problem.loop, init=problem.init,
+            )  # fmt: skip
+        except ValueError as exc:
+            raise ValueError(f"{self.source}: {name!r}: {exc}") from None
+        policy.model, policy.dt = problem.model, problem.dt
+        return policy
+
+
+def load_policy(
+    run: str | Path | Mapping[str, Any] | RunRecord, name: str, experiment: str = PAPER
+) -> ILQRPolicy:
+    """Selected controller ``name`` of a run record (a path to ``run.json``, the loaded
+    record or a :class:`RunRecord`) and its ``experiment`` (``"paper"``,
+    ``"one_iteration"``, ``"feasible"``, ``"robust"``), with the run's robot, cost terms and
+    solver settings; ``policy.model`` and ``policy.dt`` say which robot and control step it
+    was tuned for::
+
+        >>> policy = load_policy("docs/reproduction/run.json", "Case 1 (belief)")  # doctest: +SKIP
+    """
+    return RunRecord.load(run).policy(name, experiment)
