@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from posture_gym.cluster import dask_client
-from posture_gym.experiments.sweep import SweepSpec, run_sweep, run_sweep_task
+from posture_gym.experiments.sweeps import SweepSpec, run_sweep, run_sweep_task
 from posture_gym.tuning.problem import PostureProblem
 
 

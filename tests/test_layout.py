@@ -199,6 +199,20 @@ def test_every_subpackage_says_what_lives_in_it():
         assert len(doc.splitlines()[0]) <= 110, name
 
 
+def test_no_face_hides_a_submodule_behind_a_name():
+    """``import posture_gym.x.y`` is the module y, never a name ``y`` that x re-exports."""
+    hidden = []
+    for package in _packages():
+        faces = {
+            a.asname or a.name
+            for n in MODULES[package].body
+            if isinstance(n, ast.ImportFrom) and n.module != package  # not its own submodules
+            for a in n.names
+        }
+        hidden += [f"{package}.{name}" for name in faces if f"{package}.{name}" in MODULES]
+    assert not hidden
+
+
 def test_the_deprecated_modules_only_re_export_and_warn():
     for old in DEPRECATED:
         tree = MODULES[f"posture_gym.{old}"]

@@ -1,6 +1,6 @@
 """``posture-gym compare-controllers``: RL agents beside the PSSA-selected ILQR controllers.
 
-See :mod:`posture_gym.experiments.compare_controllers`.
+See :mod:`posture_gym.experiments.controller_comparison`.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import argparse
 from typing import Any
 
 from posture_gym.cli.arguments import dpi_type
-from posture_gym.experiments.compare_controllers import SIMULATORS, compare_controllers
+from posture_gym.experiments.controller_comparison import SIMULATORS, compare_controllers
 
 
 def cmd_compare_controllers(args: argparse.Namespace) -> int:

@@ -1,6 +1,6 @@
 """``posture-gym compare-optimizers``: MQEA against other pymoo algorithms on PostureProblem.
 
-See :mod:`posture_gym.experiments.compare_optimizers` for how they are scored.
+See :mod:`posture_gym.experiments.optimizer_comparison` for how they are scored.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Any
 
 from posture_gym.cli.arguments import add_cluster_arguments, execution_from_args, positive
 from posture_gym.experiments.algorithms import ALGORITHMS
-from posture_gym.experiments.compare_optimizers import ComparisonConfig, compare_optimizers
+from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
 
 DEFAULTS = ComparisonConfig()
 

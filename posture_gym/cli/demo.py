@@ -9,11 +9,11 @@ import argparse
 from typing import Any
 
 from posture_gym.cli.arguments import finite, positive
-from posture_gym.experiments.demo import TORQUES, demo
+from posture_gym.experiments.demo import TORQUES, push_demo
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    written = demo(
+    written = push_demo(
         args.out, args.torque, args.force, args.duration, args.seconds, args.dt, args.snapshot_every, args.fps
     )
     for r in written.responses:

@@ -1,6 +1,6 @@
 """``posture-gym reproduce``: the paper's experiment, end to end, with its tables and figures.
 
-See :mod:`posture_gym.experiments.reproduce` for what is computed and written.
+See :mod:`posture_gym.experiments.reproduction` for what is computed and written.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from posture_gym.cli.arguments import add_cluster_arguments, execution_from_args
 from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS
-from posture_gym.experiments.reproduce import ReproduceConfig, Reproduction, reproduce
+from posture_gym.experiments.reproduction import ReproduceConfig, Reproduction, reproduce
 
 DEFAULTS = ReproduceConfig()
 

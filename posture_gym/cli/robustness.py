@@ -11,14 +11,14 @@ from typing import Any
 
 from posture_gym.cli.arguments import dpi_type, positive
 from posture_gym.control.policy import LOOPS
-from posture_gym.experiments.robustness import robustness
+from posture_gym.experiments.robustness import score_robustness
 from posture_gym.tuning.problem import SIMULATORS
 from posture_gym.tuning.scenarios import SCENARIO_SETS
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
     started = time.perf_counter()
-    rows, written = robustness(
+    rows, written = score_robustness(
         args.record, args.scenarios, tuple(args.loops), tuple(args.simulators), tuple(args.models),
         args.trials, args.out, args.dpi,
     )  # fmt: skip

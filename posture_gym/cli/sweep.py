@@ -1,6 +1,6 @@
 """``posture-gym sweep``: a grid of whole optimization runs, one Dask task each.
 
-See :mod:`posture_gym.experiments.sweep` for the grid's file format and what is written.
+See :mod:`posture_gym.experiments.sweeps` for the grid's file format and what is written.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from typing import Any
 
 from posture_gym.cli.arguments import add_cluster_arguments, execution_from_args, positive
 from posture_gym.experiments.algorithms import ALGORITHMS
-from posture_gym.experiments.sweep import KEYS, READING_KWARGS, SweepSpec, read_sweep_file, sweep
+from posture_gym.experiments.sweeps import KEYS, READING_KWARGS, SweepSpec, read_sweep_file, sweep
 from posture_gym.push import PushSpec
 
 

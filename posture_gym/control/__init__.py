@@ -13,7 +13,6 @@ from posture_gym.control.discretization import RK4, SemiImplicitEuler, discretiz
 from posture_gym.control.feasibility import CONSTRAINTS, Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import ILQR, ILQRResult
 from posture_gym.control.policy import ILQRPolicy, Plan
-from posture_gym.control.replay import replay
 
 __all__ = [
     "CONSTRAINTS",
@@ -30,5 +29,4 @@ __all__ = [
     "Plan",
     "SemiImplicitEuler",
     "discretize",
-    "replay",
 ]

@@ -2,18 +2,18 @@
 
 :func:`reproduce` (the paper's experiment), :func:`compare_optimizers`,
 :func:`compare_controllers`, :func:`train_agent`, :func:`sweep`, :func:`validate_run`,
-:func:`robustness` and :func:`demo`; each checks its arguments (``ValueError``), writes
+:func:`score_robustness` and :func:`push_demo`; each checks its arguments (``ValueError``), writes
 into an output folder and returns what it wrote. :class:`Execution` says where and how an
 experiment runs (its folder, resume, progress, Dask cluster).
 """
 
-from posture_gym.experiments.compare_controllers import compare_controllers
-from posture_gym.experiments.compare_optimizers import ComparisonConfig, compare_optimizers
-from posture_gym.experiments.demo import demo
+from posture_gym.experiments.controller_comparison import compare_controllers
+from posture_gym.experiments.demo import push_demo
 from posture_gym.experiments.execution import Execution
-from posture_gym.experiments.reproduce import ReproduceConfig, reproduce
-from posture_gym.experiments.robustness import robustness
-from posture_gym.experiments.sweep import SweepSpec, sweep
+from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
+from posture_gym.experiments.reproduction import ReproduceConfig, reproduce
+from posture_gym.experiments.robustness import score_robustness
+from posture_gym.experiments.sweeps import SweepSpec, sweep
 from posture_gym.experiments.train_rl import train_agent
 from posture_gym.experiments.validate import validate_run
 
@@ -24,9 +24,9 @@ __all__ = [
     "SweepSpec",
     "compare_controllers",
     "compare_optimizers",
-    "demo",
+    "push_demo",
     "reproduce",
-    "robustness",
+    "score_robustness",
     "sweep",
     "train_agent",
     "validate_run",

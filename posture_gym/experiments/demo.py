@@ -60,13 +60,13 @@ class Response:
 
 @dataclass
 class Demo:
-    """What :func:`demo` wrote."""
+    """What :func:`push_demo` wrote."""
 
     responses: list[Response]
     figure: Path
 
 
-def demo(
+def push_demo(
     out: str | Path = "out",
     torque: str = "both",
     force: float = 20.0,

@@ -20,7 +20,7 @@ import numpy as np
 
 from posture_gym._checks import choice, integer
 from posture_gym.control.policy import LOOPS
-from posture_gym.experiments.compare_controllers import SKIPPED_EXPERIMENTS, load_agents
+from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
 from posture_gym.experiments.figures import new_figure
 from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
 from posture_gym.tuning.problem import SIMULATORS
@@ -156,7 +156,7 @@ def write_report(
     fig.savefig(out / "robustness.png")
 
 
-def robustness(
+def score_robustness(
     record: str | Path,
     scenarios: str = "held-out",
     loops: tuple[str, ...] = LOOPS,

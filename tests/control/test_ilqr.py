@@ -330,7 +330,7 @@ def test_bad_solver_settings_raise_value_error():
         robot_solver(horizon=10, alphas=(2.0, 1.0))
     with pytest.raises(ValueError, match=r"tol must be a (finite )?number"):
         solver.solve(np.zeros(8), np.ones(12), tol="a")
-    with pytest.raises(ValueError, match="running_scale must be finite"):
+    with pytest.raises(ValueError, match="running_scale must be a"):
         robot_solver(horizon=10, running_scale="1")
     with pytest.raises(ValueError, match="horizon must be an integer"):
         robot_solver(horizon=True)

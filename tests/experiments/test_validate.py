@@ -140,7 +140,7 @@ def test_validate_refuses_a_bad_record_in_one_line(tmp_path, capsys, content, me
 def test_compare_controllers_in_the_twin(default_run, tmp_path, monkeypatch):
     """The paper-faithful picks fall in full physics on the paper's push, the feasible ones
     stand; ``both`` puts the twin's falls beside the model's columns."""
-    import posture_gym.experiments.compare_controllers as experiment
+    import posture_gym.experiments.controller_comparison as experiment
     from posture_gym.push import PushSpec
 
     monkeypatch.setattr(experiment, "HELD_OUT_PUSHES", (PushSpec.impulse(4.0),))  # one held-out push: fast

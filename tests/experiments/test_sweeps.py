@@ -16,7 +16,7 @@ from optimizers import MQEA
 from posture_gym.cli import main
 from posture_gym.cluster.client import dask_client, n_workers
 from posture_gym.control.feasibility import Feasibility
-from posture_gym.experiments.sweep import SweepSpec, run_sweep, run_sweep_task
+from posture_gym.experiments.sweeps import SweepSpec, run_sweep, run_sweep_task
 from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 
 GRID = {"seeds": [1, 2], "algorithms": ["mqea", "nsga2"], "budget": 60, "pop_size": 10}

@@ -130,7 +130,7 @@ def test_train_rl_then_compare_controllers(tmp_path):
 
 def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
     """A run made with mid-link masses is compared on that robot, not on the default one."""
-    from posture_gym.experiments.compare_controllers import ilqr_controllers
+    from posture_gym.experiments.controller_comparison import ilqr_controllers
     from posture_gym.push import PAPER_PUSH
     from posture_gym.tuning import PostureProblem, score
 
