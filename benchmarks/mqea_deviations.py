@@ -1,4 +1,4 @@
-"""Each place where ALGORITHMS.md's MQEA reads its sources, measured on its own.
+"""Each place where docs/specification.md's MQEA reads its sources, measured on its own.
 
     python benchmarks/mqea_deviations.py [--seeds 11] [--problems KP-2x500 ...] [--workers 2]
 

@@ -6,7 +6,7 @@ individuals are each observed ``K`` times per generation; the ``s * n * K`` new
 solutions join the global population, which keeps the best ``N_g`` by rank and
 crowding; the rank-1 members form the archive; every Q-bit individual is rotated
 toward a reference solution from the archive whenever that reference beats one of
-its observations in the crowded comparison. ALGORITHMS.md section 2 is the
+its observations in the crowded comparison. docs/specification.md section 2 is the
 specification; defaults are the paper's Table II.
 
     >>> from pymoo.optimize import minimize

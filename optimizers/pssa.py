@@ -3,7 +3,7 @@
 A pymoo decision-making method: ``PSSA(preferences=(10, 2, 1), xi=0.25).do(res.F)``
 returns the index of the preferred solution among the candidates ``F`` (minimised).
 
-Steps (ALGORITHMS.md section 3): preference ratios or a pairwise comparison matrix give
+Steps (docs/specification.md section 3): preference ratios or a pairwise comparison matrix give
 criterion weights; the interaction degree ``xi`` gives lambda (belief measure for
 ``xi < 0.5``, plausibility for ``xi > 0.5``, additive at 0.5) and the densities; each
 candidate's partial evaluations ``h`` (1 = best on that objective among the candidates)

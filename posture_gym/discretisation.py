@@ -1,12 +1,6 @@
-"""Deprecated: ``posture_gym.discretisation`` moved to :mod:`posture_gym.control.discretization`
-(import from ``posture_gym.control``).
+"""Deprecated alias of :mod:`posture_gym.control.discretization` (removed in posture-gym 0.3)."""
 
-Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
-and posture-gym 0.3 removes it.
-"""
-
-import warnings
-
+from posture_gym._deprecation import warn_moved
 from posture_gym.control.discretization import (
     RK4,
     SCHEMES,
@@ -25,8 +19,4 @@ __all__ = [
     "discretize",
 ]
 
-warnings.warn(
-    "posture_gym.discretisation is deprecated (removed in posture-gym 0.3); import from posture_gym.control",
-    DeprecationWarning,
-    stacklevel=2,
-)
+warn_moved(__name__, "posture_gym.control")

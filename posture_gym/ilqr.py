@@ -1,12 +1,6 @@
-"""Deprecated: ``posture_gym.ilqr`` moved to :mod:`posture_gym.control.ilqr`
-(import from ``posture_gym.control``).
+"""Deprecated alias of :mod:`posture_gym.control.ilqr` (removed in posture-gym 0.3)."""
 
-Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
-and posture-gym 0.3 removes it.
-"""
-
-import warnings
-
+from posture_gym._deprecation import warn_moved
 from posture_gym.control.ilqr import BOX_RULES, CONVERGED, DIVERGED, ILQR, INITS, ILQRResult
 
 __all__ = [
@@ -18,8 +12,4 @@ __all__ = [
     "ILQRResult",
 ]
 
-warnings.warn(
-    "posture_gym.ilqr is deprecated (removed in posture-gym 0.3); import from posture_gym.control",
-    DeprecationWarning,
-    stacklevel=2,
-)
+warn_moved(__name__, "posture_gym.control")

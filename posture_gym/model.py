@@ -1,6 +1,6 @@
 """The robot: a planar serial chain of point masses on a pinned ankle, and the paper's instance.
 
-Conventions (DESIGN.md, PHYSICS.md):
+Conventions (the same in the envs, the ILQR and the MuJoCo twin):
 
 * ``q = [q1, ..., qn]``: ``q1`` is the first link's absolute angle from the +x axis,
   counter-clockwise positive (upright is pi/2); ``q2..qn`` are relative joint
@@ -46,7 +46,7 @@ DEFAULT_JOINT_RANGES_DEG = np.array(
 """The four-link robot's joint ranges in degrees, as ``[low, high]`` of ``q`` (ankle:
 within 45 degrees of upright; knee -5..140 with flexion positive; hip flexion 110 and
 extension 30, flexion negative in this convention; shoulder -85..140 around the
-hanging arm). The paper's column is garbled; these are the ALGORITHMS.md reading and
+hanging arm). The paper's column is garbled; these are the reading of docs/specification.md and
 only flag falls."""
 
 ANKLE_RANGE_DEG = 45.0
@@ -329,13 +329,21 @@ class PlanarChain:
     def _forward(
         self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike, external_force: ArrayLike | None
     ) -> tuple[Array, Array]:
+        """Accelerations of torques ``tau``, and the vertical ground reaction."""
+        return self._dynamics(kd.forward_dynamics_batch, q, dq, ("tau", tau), external_force)
+
+    def _dynamics(
+        self, kernel: Any, q: ArrayLike, dq: ArrayLike, given: tuple[str, ArrayLike], external_force: Any
+    ) -> tuple[Array, Array]:
+        """Forward or inverse dynamics (``kernel``) of the ``given`` torques or accelerations:
+        the other of the two ``(..., n)``, and the vertical ground reaction ``(...)``."""
         n = self.n
-        lead, (Q, DQ, TAU, F) = self._batch(
-            ("q", q, n), ("dq", dq, n), ("tau", tau, n), ("external_force", external_force, 2)
+        lead, (Q, DQ, G, F) = self._batch(
+            ("q", q, n), ("dq", dq, n), (*given, n), ("external_force", external_force, 2)
         )
-        ddq, ry = np.empty_like(Q), np.empty(len(Q))
-        kd.forward_dynamics_batch(self.data, Q, DQ, TAU, F, ddq, ry)
-        return ddq.reshape(*lead, n), ry.reshape(lead)
+        out, ry = np.empty_like(Q), np.empty(len(Q))
+        kernel(self.data, Q, DQ, G, F, out, ry)
+        return out.reshape(*lead, n), ry.reshape(lead)
 
     def forward_dynamics_derivatives(
         self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike, external_force: ArrayLike | None = None
@@ -374,13 +382,8 @@ class PlanarChain:
     def _inverse(
         self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, external_force: ArrayLike | None
     ) -> tuple[Array, Array]:
-        n = self.n
-        lead, (Q, DQ, DDQ, F) = self._batch(
-            ("q", q, n), ("dq", dq, n), ("ddq", ddq, n), ("external_force", external_force, 2)
-        )
-        tau, ry = np.empty_like(Q), np.empty(len(Q))
-        kd.inverse_dynamics_batch(self.data, Q, DQ, DDQ, F, tau, ry)
-        return tau.reshape(*lead, n), ry.reshape(lead)
+        """Torques of accelerations ``ddq``, and the vertical ground reaction."""
+        return self._dynamics(kd.inverse_dynamics_batch, q, dq, ("ddq", ddq), external_force)
 
     def apply_impulse(self, q: ArrayLike, dq: ArrayLike, impulse: ArrayLike) -> Array:
         """Velocity jump of an instantaneous impulse ``p`` (N*s, ``(..., 2)``) at the push point.

@@ -10,17 +10,14 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
+from posture_gym._deprecation import warn_moved
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.policy import ILQRPolicy as _ILQRPolicy
 from posture_gym.tuning.runs import load_policy
 
 __all__ = ["LOOPS", "ILQRPolicy", "Plan"]
 
-warnings.warn(
-    "posture_gym.policy is deprecated (removed in posture-gym 0.3); import from posture_gym.control",
-    DeprecationWarning,
-    stacklevel=2,
-)
+warn_moved(__name__, "posture_gym.control")
 
 
 class ILQRPolicy(_ILQRPolicy):

@@ -1,12 +1,6 @@
-"""Deprecated: ``posture_gym.problem`` moved to :mod:`posture_gym.tuning.problem`
-(import from ``posture_gym.tuning``).
+"""Deprecated alias of :mod:`posture_gym.tuning.problem` (removed in posture-gym 0.3)."""
 
-Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
-and posture-gym 0.3 removes it.
-"""
-
-import warnings
-
+from posture_gym._deprecation import warn_moved
 from posture_gym.tuning.problem import (
     EXTRAS,
     FEASIBLE_WEIGHT_UPPER,
@@ -31,8 +25,4 @@ __all__ = [
     "weight_names",
 ]
 
-warnings.warn(
-    "posture_gym.problem is deprecated (removed in posture-gym 0.3); import from posture_gym.tuning",
-    DeprecationWarning,
-    stacklevel=2,
-)
+warn_moved(__name__, "posture_gym.tuning")

@@ -21,7 +21,7 @@ from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
 from posture_gym.model import FourLinkModel, PlanarChain
-from posture_gym.push import PushSpec
+from posture_gym.push import PAPER_PUSH, PushSpec
 
 Array = NDArray[np.float64]
 
@@ -227,20 +227,32 @@ class BalanceTask:
     def build(
         cls,
         model: PlanarChain | None = None,
-        model_kwargs: Mapping[str, Any] | None = None,
         *,
-        push: Mapping[str, Any] | PushSpec | None = None,
+        push: Mapping[str, Any] | PushSpec | None = PAPER_PUSH,
         dt: float = 0.01,
         substeps: int = 1,
         normalize_actions: bool = True,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
         max_velocity: float = 25.0,
         terminate_on_zmp: bool = False,
+        **model_kwargs: Any,
     ) -> BalanceTask:
-        """The task of an env: its robot (``model``, or one built from ``model_kwargs``), push,
-        control step ``dt`` with ``substeps`` RK4 steps each, action scaling, reward and fall
-        test, every argument checked (``ValueError`` naming the first bad one)."""
-        model = build_model(model, model_kwargs or {})
+        """The task of an env, from the env's keyword arguments (their one definition):
+
+        Args:
+            model: the robot (default the paper's :class:`~posture_gym.model.FourLinkModel`);
+                or ``model_kwargs`` (``masses``, ``lengths``, ``com_fractions``, ...) that
+                change the paper's robot or build a :class:`~posture_gym.model.PlanarChain`.
+            push: the push after each reset (a :class:`~posture_gym.push.PushSpec` or a dict;
+                numbers may be ``(low, high)`` ranges).
+            dt: the control step (s); substeps: RK4 steps in each.
+            normalize_actions: actions are fractions of the torque limits (else N*m).
+            reward_weights: the reward (:class:`RewardWeights` or a dict of its fields).
+            max_velocity: a joint faster than this (rad/s) has fallen.
+            terminate_on_zmp: also end the episode when the zero-moment point leaves the foot.
+
+        Every argument is checked (``ValueError`` naming the first bad one)."""
+        model = build_model(model, model_kwargs)
         dt = positive("dt", dt)
         substeps = integer("substeps", substeps, minimum=1)
         normalize_actions = flag("normalize_actions", normalize_actions)
@@ -338,27 +350,20 @@ class BalanceTask:
     def reward(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
         """The env's reward (B,) for states ``x`` (B, 2n) reached under torques ``tau`` (B, n),
         ``standing`` saying which stand (for a simulator other than the chain's kernels)."""
-        out = np.empty(len(x))
-        kt.reward_batch(
-            self.data,
-            kernel_array(x, dtype=np.float64),
-            kernel_array(tau, dtype=np.float64),
-            kernel_array(standing, dtype=np.bool_),
-            out,
-        )
-        return out
+        return self._per_step(kt.reward_batch, x, tau, standing, ())
 
     def reward_terms(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
         """The per-step reward terms (B, 3) behind f1-f3 (see :class:`RewardWeights`,
         ``form="linear"``) of states ``x`` (B, 2n) reached under torques ``tau`` (B, n)."""
-        out = np.empty((len(x), 3))
-        kt.reward_terms_batch(
-            self.data,
-            kernel_array(x, dtype=np.float64),
-            kernel_array(tau, dtype=np.float64),
-            kernel_array(standing, dtype=np.bool_),
-            out,
-        )
+        return self._per_step(kt.reward_terms_batch, x, tau, standing, (3,))
+
+    def _per_step(
+        self, kernel: Any, x: Array, tau: Array, standing: NDArray[np.bool_], shape: tuple[int, ...]
+    ) -> Array:
+        """A per-step kernel of the task's constants, states, torques and standing flags."""
+        out = np.empty((len(x), *shape))
+        x, tau = kernel_array(x, dtype=np.float64), kernel_array(tau, dtype=np.float64)
+        kernel(self.data, x, tau, kernel_array(standing, dtype=np.bool_), out)
         return out
 
 

@@ -19,7 +19,13 @@ PACKAGES = ("posture_gym", "optimizers")
 # bottom up: a module may import from its own layer and the layers before it
 LAYERS = (
     ("optimizers",),
-    ("posture_gym.kernels", "posture_gym._checks", "posture_gym._version", "posture_gym.cluster"),
+    (
+        "posture_gym.kernels",
+        "posture_gym._checks",
+        "posture_gym._version",
+        "posture_gym._deprecation",
+        "posture_gym.cluster",
+    ),
     ("posture_gym.model", "posture_gym.push"),
     ("posture_gym.task", "posture_gym.trajectory"),
     ("posture_gym.objectives",),
@@ -218,4 +224,4 @@ def test_the_deprecated_modules_only_re_export_and_warn():
         tree = MODULES[f"posture_gym.{old}"]
         defined = [n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
         assert defined in ([], ["ILQRPolicy"]), old  # the policy keeps from_run on a subclass
-        assert "DeprecationWarning" in ast.unparse(tree), old
+        assert "warn_moved(__name__" in ast.unparse(tree), old

@@ -18,7 +18,7 @@ crocoddyl's convention), plus any ``cost_terms`` given to the solver.
 
 Each iteration of every still-active problem, in one batch:
 
-1. :meth:`ILQR._linearise`: ``A_k, B_k`` along the nominal trajectories and the cost
+1. :meth:`ILQR._linearize`: ``A_k, B_k`` along the nominal trajectories and the cost
    derivatives;
 2. the backward pass (:mod:`posture_gym.kernels.riccati`, compiled, parallel over
    problems) with the box rule ``box="clamp"`` (an active set taken at the nominal
@@ -337,7 +337,7 @@ class ILQR:
         return X, self.gaps(X, U)
 
     # ------------------------------------------------------------ one iteration
-    def _linearise(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array, Any]:
+    def _linearize(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array, Any]:
         """``A, B`` along the nominal trajectories of problems ``act`` and the cost derivatives.
 
         A held start (the same point at every step, no control) is linearised once: ``A``
@@ -360,7 +360,7 @@ class ILQR:
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
         """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``."""
-        A, B, d = self._linearise(s, act)
+        A, B, d = self._linearize(s, act)
         P, every = len(act), len(act) == len(s.X)
         if s.gaps is None:
             gaps = np.zeros((P, self.horizon, self.n))

@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym.envs.render import RendersStickFigure, StickFigure
-from posture_gym.model import PlanarChain
-from posture_gym.push import PAPER_PUSH, PushSpec
-from posture_gym.task import BalanceTask, RewardWeights, check_options, initial_state, post_push
+from posture_gym.envs.base import BalanceEnv
+from posture_gym.push import PushSpec
+from posture_gym.task import BalanceTask, initial_state, post_push
 
 
-class FourLinkImpulseEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class FourLinkImpulseEnv(BalanceEnv):
     """
     ## Description
 
@@ -124,52 +121,21 @@ class FourLinkImpulseEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArra
 
     ```
 
-    ``model`` (a :class:`PlanarChain`, e.g. :class:`FourLinkModel`) or its keyword
-    arguments (``masses``, ``lengths``, ``com_fractions``, ``gravity``,
-    ``torque_limits``, ``joint_ranges``, ``foot_heel``, ``foot_toe``, ``push_link``,
-    ``upright_q``); ``push``; ``dt``; ``substeps``; ``normalize_actions``;
-    ``reward_weights``; ``max_velocity``; ``terminate_on_zmp``; ``render_mode``
-    (``"rgb_array"`` or ``"human"``); ``render_size`` (width, height).
+    ``render_mode`` (``"rgb_array"`` or ``"human"``), ``render_size`` (width, height), and
+    the task's, defined and checked in one place (:meth:`posture_gym.task.BalanceTask.build`,
+    shared by the vector env and the MuJoCo env): ``model`` (a :class:`PlanarChain`, e.g.
+    :class:`FourLinkModel`) or its keyword arguments (``masses``, ``lengths``,
+    ``com_fractions``, ``gravity``, ``torque_limits``, ``joint_ranges``, ``foot_heel``,
+    ``foot_toe``, ``push_link``, ``upright_q``); ``push``; ``dt``; ``substeps``;
+    ``normalize_actions``; ``reward_weights``; ``max_velocity``; ``terminate_on_zmp``.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
-
     def __init__(
-        self,
-        render_mode: str | None = None,
-        model: PlanarChain | None = None,
-        push: Mapping[str, Any] | None = PAPER_PUSH,
-        dt: float = 0.01,
-        substeps: int = 1,
-        normalize_actions: bool = True,
-        reward_weights: RewardWeights | Mapping[str, float] | None = None,
-        max_velocity: float = 25.0,
-        terminate_on_zmp: bool = False,
-        render_size: tuple[int, int] = (480, 480),
-        **model_kwargs: Any,
+        self, render_mode: str | None = None, render_size: tuple[int, int] = (480, 480), **kwargs: Any
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        self.task = BalanceTask.build(
-            model,
-            model_kwargs,
-            push=push,
-            dt=dt,
-            substeps=substeps,
-            normalize_actions=normalize_actions,
-            reward_weights=reward_weights,
-            max_velocity=max_velocity,
-            terminate_on_zmp=terminate_on_zmp,
-        )
-        self.model, self.dt = self.task.model, self.task.dt
-        self.action_space = self.task.action_space()
-        self.observation_space = self.task.observation_space()
-        self.render_mode = render_mode
-        self.render_size = render_size
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
-        self._renderer: StickFigure | None = None
+        """``kwargs``: the task's (``model``, ``push``, ``dt``, ``substeps``, ...; see
+        :meth:`~posture_gym.task.BalanceTask.build`)."""
+        super().__init__(BalanceTask.build(**kwargs), render_mode, render_size)
         self._push_cache: dict[tuple, tuple[NDArray, bool]] = {}
         self._x: NDArray[np.float64] | None = None  # (1, 2n): a batch of one for the task kernels
         self._time = 0.0
@@ -183,35 +149,32 @@ class FourLinkImpulseEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArra
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
-        super().reset(seed=seed)
-        options = check_options(options)
-        push = PushSpec.parse(options["push"]) if "push" in options else self.task.push
-        magnitude, duration = push.sample(self.np_random)
-        x, fell = self._after_push(initial_state(options, self.model), push.kind, magnitude, duration)
+        options, push = self._start(seed, options)
+        x, fell = self._after_push(initial_state(options, self.model), push)
         self._x = x[None].copy()
         self._fell_during_push[0] = fell
         self._time, self._steps, self._zmp, self._terminated = 0.0, 0, 0.0, False
-        self._push_force = magnitude if push.kind != "none" else 0.0
+        self._push_force = push.magnitude if push.kind != "none" else 0.0
         info = {
             "time": 0.0,
             "com": self.model.com(x[: self.model.n]),
             "zmp": 0.0,
             "torque": np.zeros(self.model.n),
-            "push": PushSpec(push.kind, magnitude, duration).to_dict(),
+            "push": push.to_dict(),
             "fell_during_push": fell,
         }
         if self.render_mode == "human":
             self.render()
         return self.task.observe(x), info
 
-    def _after_push(self, x0: NDArray, kind: str, magnitude: float, duration: float) -> tuple[NDArray, bool]:
-        """Simulate the push (memoised: a fixed push is simulated once, not every reset)."""
-        key = (kind, magnitude, duration, *x0.tolist())
+    def _after_push(self, x0: NDArray, push: PushSpec) -> tuple[NDArray, bool]:
+        """Simulate the fixed ``push`` (memoised: a fixed push is simulated once, not every
+        reset)."""
+        key = (push, *x0.tolist())
         hit = self._push_cache.get(key)
         if hit is None:
             task = self.task
-            drawn = PushSpec(kind, magnitude, duration)
-            x, fell = post_push(task.model, drawn, task.dt, task.substeps, x0, limits=task.limits)
+            x, fell = post_push(task.model, push, task.dt, task.substeps, x0, limits=task.limits)
             if len(self._push_cache) >= 256:
                 self._push_cache.clear()
             hit = self._push_cache[key] = (x[0], bool(fell[0]))
@@ -220,14 +183,8 @@ class FourLinkImpulseEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArra
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
-        if self._x is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        tau = self.task.torques(action)
+        tau = self._torques(action)
         if self._terminated:
-            gym.logger.warn(
-                "step() called after the episode terminated; call reset(). "
-                "Returning the terminal observation with reward 0."
-            )
             n = self.model.n
             info = self._info(tau[0], self.model.com(self._x[0, :n]))
             return self.task.observe(self._x[0]), 0.0, True, False, info

@@ -2,24 +2,21 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym.envs.render import RendersStickFigure, StickFigure
-from posture_gym.model import PlanarChain
-from posture_gym.push import PAPER_PUSH, PushSpec
-from posture_gym.task import BalanceTask, RewardWeights, check_options, initial_state, standing
+from posture_gym.envs.base import BalanceEnv
+from posture_gym.push import PushSpec
+from posture_gym.task import BalanceTask, initial_state, standing
 from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin
 from posture_gym.twin.mjcf import TwinSettings
 from posture_gym.twin.push import push_in_twin
 from posture_gym.twin.simulator import MuJoCoTwin, check_control_step
 
 
-class FourLinkImpulseMuJoCoEnv(RendersStickFigure, gym.Env[NDArray[np.float64], NDArray[np.float32]]):
+class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     """
     ## Description
 
@@ -90,40 +87,21 @@ class FourLinkImpulseMuJoCoEnv(RendersStickFigure, gym.Env[NDArray[np.float64], 
     def __init__(
         self,
         render_mode: str | None = None,
-        model: PlanarChain | None = None,
-        push: Mapping[str, Any] | None = PAPER_PUSH,
-        dt: float = 0.01,
-        normalize_actions: bool = True,
-        reward_weights: RewardWeights | Mapping[str, float] | None = None,
-        max_velocity: float = 25.0,
-        twin: TwinSettings | None = None,
         render_size: tuple[int, int] = (480, 480),
-        **model_kwargs: Any,
+        twin: TwinSettings | None = None,
+        **kwargs: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        self.task = BalanceTask.build(
-            model,
-            model_kwargs,
-            push=push,
-            dt=dt,
-            normalize_actions=normalize_actions,
-            reward_weights=reward_weights,
-            max_velocity=max_velocity,
-        )
+        """``kwargs``: the task's, but ``substeps`` and ``terminate_on_zmp`` (MuJoCo steps the
+        physics, and a tipped foot ends the episode); see
+        :meth:`~posture_gym.task.BalanceTask.build`."""
+        chain_only = sorted({"substeps", "terminate_on_zmp"} & set(kwargs))
+        if chain_only:
+            raise ValueError(f"{chain_only} are FourLinkImpulse-v0's; the twin steps at MuJoCo's time step")
         if twin is not None and not isinstance(twin, TwinSettings):
             raise ValueError(f"twin must be a TwinSettings, got {type(twin).__name__}")
-        self.model, self.dt = self.task.model, self.task.dt
+        super().__init__(BalanceTask.build(**kwargs), render_mode, render_size)
         self.twin = MuJoCoTwin(self.model, twin)
         check_control_step(self.dt, self.twin.timestep)
-        self.action_space = self.task.action_space()
-        self.observation_space = self.task.observation_space()
-        self.render_mode, self.render_size = render_mode, render_size
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
-        self._renderer: StickFigure | None = None
-        self._x: NDArray[np.float64] | None = None
         self._steps, self._terminated, self._fell_during_push = 0, False, False
         self._start_x = 0.0
 
@@ -149,10 +127,7 @@ class FourLinkImpulseMuJoCoEnv(RendersStickFigure, gym.Env[NDArray[np.float64], 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
-        super().reset(seed=seed)
-        options = check_options(options)
-        push = PushSpec.parse(options["push"]) if "push" in options else self.task.push
-        push = push.drawn(self.np_random)
+        options, push = self._start(seed, options)
         self.twin.reset(initial_state(options, self.model))
         self._start_x = float(self.twin.foot_pose()[0, 0])
         self._fell_during_push = self._push(push)
@@ -167,11 +142,8 @@ class FourLinkImpulseMuJoCoEnv(RendersStickFigure, gym.Env[NDArray[np.float64], 
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
-        if self._x is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
-        tau = self.task.torques(action)
+        tau = self._torques(action)
         if self._terminated:
-            gym.logger.warn("step() called after the episode terminated; call reset(). Returning reward 0.")
             return self.task.observe(self._x), 0.0, True, False, self._info(tau[0])
         self.twin.step(tau[0], self.dt)
         x = self.twin.chain_state()[0]

@@ -10,7 +10,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
@@ -185,46 +184,6 @@ class StickFigure:
 
             plt.close(self.fig)
         self.fig = None
-
-
-class RendersStickFigure:
-    """Gymnasium's ``render()`` and ``close()`` for a single env drawn by :class:`StickFigure`.
-
-    The env sets ``model``, ``render_mode``, ``render_size``, ``metadata`` and ``_x`` (None
-    before the first reset) and implements ``_pose() -> (q, time, push_force, zmp, foot)``.
-    """
-
-    _renderer: StickFigure | None = None
-
-    def _pose(self) -> tuple[NDArray[np.float64], float, float, float | None, Any]:
-        raise NotImplementedError
-
-    def render(self) -> NDArray[np.uint8] | None:
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render_mode; pass render_mode='rgb_array' or 'human' "
-                "to gym.make(...)"
-            )
-            return None
-        if self._x is None:
-            raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = StickFigure(
-                self.model,
-                *self.render_size,
-                human=self.render_mode == "human",
-                fps=self.metadata["render_fps"],
-            )
-        q, time, push_force, zmp, foot = self._pose()
-        if self.render_mode == "human":
-            self._renderer.show(q, time, push_force, zmp, foot=foot)
-            return None
-        return self._renderer.rgb(q, time, push_force, zmp, foot=foot)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
 
 def snapshot_strip(

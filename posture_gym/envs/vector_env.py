@@ -9,7 +9,6 @@ the single env with a batch of one.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -18,10 +17,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from posture_gym._checks import integer
+from posture_gym.envs.base import check_render_mode
 from posture_gym.envs.render import StickFigure
-from posture_gym.model import PlanarChain
-from posture_gym.push import PAPER_PUSH, PushSpec
-from posture_gym.task import BalanceTask, RewardWeights, check_options, initial_state, post_push
+from posture_gym.push import PushSpec
+from posture_gym.task import BalanceTask, check_options, initial_state, post_push
 
 
 class FourLinkImpulseVectorEnv(VectorEnv):
@@ -50,39 +50,19 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         num_envs: int = 1,
         max_episode_steps: int = 500,
         render_mode: str | None = None,
-        model: PlanarChain | None = None,
-        push: Mapping[str, Any] | None = PAPER_PUSH,
-        dt: float = 0.01,
-        substeps: int = 1,
-        normalize_actions: bool = True,
-        reward_weights: RewardWeights | Mapping[str, float] | None = None,
-        max_velocity: float = 25.0,
-        terminate_on_zmp: bool = False,
         render_size: tuple[int, int] = (240, 240),
         push_batch: int = 1024,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        **model_kwargs: Any,
+        **kwargs: Any,
     ) -> None:
-        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not (isinstance(max_episode_steps, (int, np.integer)) and max_episode_steps >= 1):
-            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be 'rgb_array' or None, got {render_mode!r}")
-        self.task = BalanceTask.build(
-            model,
-            model_kwargs,
-            push=push,
-            dt=dt,
-            substeps=substeps,
-            normalize_actions=normalize_actions,
-            reward_weights=reward_weights,
-            max_velocity=max_velocity,
-            terminate_on_zmp=terminate_on_zmp,
-        )
+        """``kwargs``: the single env's task (``model``, ``push``, ``dt``, ``substeps``, ...; see
+        :meth:`~posture_gym.task.BalanceTask.build`)."""
+        self.num_envs = integer("num_envs", num_envs, minimum=1)
+        self.max_episode_steps = integer("max_episode_steps", max_episode_steps, minimum=1)
+        self.push_batch = integer("push_batch", push_batch, minimum=1)
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        self.task = BalanceTask.build(**kwargs)
         self.model, self.dt = self.task.model, self.task.dt
-        self.num_envs = int(num_envs)
-        self.max_episode_steps = int(max_episode_steps)
         self.single_action_space = self.task.action_space()
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.single_observation_space = self.task.observation_space()
@@ -94,7 +74,6 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
         self.render_mode, self.render_size = render_mode, render_size
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
-        self.push_batch = int(push_batch)
         self._renderer: StickFigure | None = None
         n, d = self.num_envs, self.model.state_dim
         self._x = np.zeros((n, d))

@@ -19,24 +19,20 @@ PAPER_TABLE_III = {
 
 
 # Table IV. R's third column is pieced together from fragments of the OCR copy.
-PAPER_TABLE_IV = {
-    "Case 1 (belief)": (
-        (2335.58, 2217.02, 1462.69, 1591.24, 0.06, 1.53, 4.15, 4.24),
-        (2.37, 8.52, 7.58, 2.77),
-    ),
-    "Case 1 (plausibility)": (
-        (2071.99, 1252.48, 1474.14, 994.66, 3.36, 0.29, 4.87, 2.61),
-        (2.65, 1.99, 2.65, 6.27),
-    ),
-    "Case 2 (belief)": (
-        (2562.27, 2655.66, 1958.65, 1737.63, 1.81, 1.98, 1.66, 0.44),
-        (3.88, 7.96, 1.22, 9.34),
-    ),
-    "Case 2 (plausibility)": (
-        (2687.34, 2544.51, 374.37, 920.32, 2.05, 1.76, 1.70, 0.43),
-        (4.51, 9.44, 8.52, 2.87),
-    ),
+_Q_DIAGONALS = {
+    "Case 1 (belief)": (2335.58, 2217.02, 1462.69, 1591.24, 0.06, 1.53, 4.15, 4.24),
+    "Case 1 (plausibility)": (2071.99, 1252.48, 1474.14, 994.66, 3.36, 0.29, 4.87, 2.61),
+    "Case 2 (belief)": (2562.27, 2655.66, 1958.65, 1737.63, 1.81, 1.98, 1.66, 0.44),
+    "Case 2 (plausibility)": (2687.34, 2544.51, 374.37, 920.32, 2.05, 1.76, 1.70, 0.43),
 }
+_R_DIAGONALS_E6 = {
+    "Case 1 (belief)": (2.37, 8.52, 7.58, 2.77),
+    "Case 1 (plausibility)": (2.65, 1.99, 2.65, 6.27),
+    "Case 2 (belief)": (3.88, 7.96, 1.22, 9.34),
+    "Case 2 (plausibility)": (4.51, 9.44, 8.52, 2.87),
+}
+PAPER_TABLE_IV = {case: (q, _R_DIAGONALS_E6[case]) for case, q in _Q_DIAGONALS.items()}
+"""Table IV: each case's ``(Q = Qf diagonal, R diagonal x 1e6)``."""
 
 
 READINGS = (

@@ -237,14 +237,13 @@ def run_sweep(
     spec: SweepSpec,
     client: Any,
     out: Path,
-    resume: bool = False,
-    force: bool = False,
     quiet: bool = False,
     kept: tuple[dict[str, Checkpoint], dict[str, dict[str, Any]]] | None = None,
 ) -> list[dict[str, Any]]:
     """Every run of ``spec`` in :meth:`SweepSpec.tasks` order, the missing ones computed on
-    ``client`` (each saved the moment it is gathered); ``kept`` from :func:`kept_runs`."""
-    files, results = kept if kept is not None else kept_runs(spec, out, resume, force)
+    ``client`` (each saved the moment it is gathered); ``kept`` from :func:`kept_runs` (by
+    default a fresh start in ``out``)."""
+    files, results = kept if kept is not None else kept_runs(spec, out)
     tasks = spec.tasks()
     todo = {key: (run_sweep_task, task) for key, task in tasks.items() if key not in results}
     if todo:

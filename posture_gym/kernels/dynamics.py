@@ -128,7 +128,7 @@ def bias_abs(ch, v, j):
 
 
 @njit(inline="always", **JIT)
-def generalised_force_abs(ch, v, j, fx, fy):
+def generalized_force_abs(ch, v, j, fx, fy):
     """``Q_j``: the push force's generalised force on absolute angle ``j``."""
     return ch.push_levers[j] * (-v[SIN, j] * fx + v[COS, j] * fy)
 
@@ -323,7 +323,7 @@ def inverse_dynamics_one(ch, q, dq, ddq, fx, fy, tau, v, mats):
         ddphi[j] = acc
     total = 0.0
     for j in range(n - 1, -1, -1):
-        r = bias_abs(ch, v, j) - generalised_force_abs(ch, v, j, fx, fy)
+        r = bias_abs(ch, v, j) - generalized_force_abs(ch, v, j, fx, fy)
         for k in range(n):
             r += m_abs[j, k] * ddphi[k]
         total += r
@@ -341,7 +341,7 @@ def impulse_one(ch, q, dq, px, py, out, v, mats):
     cholesky(chol, v[INVD])
     jump = v[TMP]
     for j in range(n):
-        jump[j] = generalised_force_abs(ch, v, j, px, py)
+        jump[j] = generalized_force_abs(ch, v, j, px, py)
     cholesky_solve(chol, v[INVD], jump)
     prev = 0.0
     for j in range(n):

@@ -49,7 +49,7 @@ def test_an_absurd_weight_vector_falls():
 
 
 def test_open_loop_replay_of_a_converged_plan_drifts_and_falls():
-    """DESIGN.md: replaying planned torques open loop (Euler plan, RK4 env) is unstable."""
+    """Replaying planned torques open loop (Euler plan, RK4 env) is unstable."""
     model = FourLinkModel()
     x0 = gym.make("FourLinkImpulse-v0").reset(seed=0)[0]
     solver = ILQR(discretize(model, 0.01), horizon=500)

@@ -1,4 +1,4 @@
-"""Lambda-measures and fuzzy integrals against ALGORITHMS.md section 3's check values."""
+"""Lambda-measures and fuzzy integrals against docs/specification.md section 3's check values."""
 
 import numpy as np
 import pytest

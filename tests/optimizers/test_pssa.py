@@ -8,7 +8,7 @@ from pymoo.problems import get_problem
 
 from optimizers import PSSA
 
-# The paper's Table III rows P1..P4 plus a fifth candidate (ALGORITHMS.md section 3).
+# The paper's Table III rows P1..P4 plus a fifth candidate (docs/specification.md section 3).
 TABLE_III = np.array(
     [
         [3.32, 231.03, 1.69],

@@ -1,4 +1,4 @@
-"""An independently built MuJoCo chain (PHYSICS.md's mapping), to check the chain against."""
+"""An independently built MuJoCo chain (q_mujoco = q - pi/2 at the ankle), to check the chain against."""
 
 from __future__ import annotations
 
