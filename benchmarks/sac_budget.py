@@ -18,8 +18,8 @@ import time
 from stable_baselines3.common.callbacks import BaseCallback
 
 from posture_gym import rl
-from posture_gym.push import PAPER_PUSH
-from posture_gym.tuning.scoring import HELD_OUT_PUSHES, score
+from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
+from posture_gym.tuning import score
 
 
 class HeldOutEvery(BaseCallback):

@@ -22,6 +22,7 @@ push with :func:`posture_gym.task.post_push` (a compiled kernel), the MuJoCo twi
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -192,6 +193,28 @@ class PushSpec:
         if self.kind == "impulse":
             return f"impulse {f(self.magnitude)} N s"
         return f"{f(self.magnitude)} N x {f(self.duration)} s"
+
+    def keys(self) -> list[str]:
+        """Deprecated dict access (``PAPER_PUSH`` was a dict in posture-gym 0.1): the keys of
+        :meth:`to_options`, so that ``dict(push)`` and ``push["force"]`` still work until 0.3."""
+        warnings.warn(
+            "a push is a PushSpec now; read push.magnitude and push.duration, or push.to_options()",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return list(self.to_options() or {})
+
+    def __getitem__(self, key: str) -> Any:
+        """Deprecated dict access (see :meth:`keys`)."""
+        options = self.to_options() or {}
+        if key not in options:
+            raise KeyError(key)
+        warnings.warn(
+            f"a push is a PushSpec now; push[{key!r}] is push.to_options()[{key!r}]",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return options[key]
 
     def sample(self, rng: np.random.Generator, size: int | None = None) -> tuple[Any, Any]:
         """Draw ``(magnitude, duration)``: floats, or arrays of ``size`` values.

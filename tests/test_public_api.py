@@ -68,3 +68,14 @@ def test_the_readme_quick_start_runs_on_the_new_paths():
     obs, _ = gym.make("FourLinkImpulse-v0").reset(seed=0)
     action, state = policy.predict(obs, episode_start=True)
     assert problem.n_var == 12 and action.shape == (4,) and state.tolist() == [1]
+
+
+def test_the_papers_push_still_reads_as_the_dict_it_was():
+    from posture_gym.push import PAPER_PUSH
+
+    with pytest.deprecated_call():
+        assert dict(PAPER_PUSH) == {"force": 20.0, "duration": 0.5}
+    with pytest.deprecated_call():
+        assert PAPER_PUSH["force"] == 20.0
+    with pytest.raises(KeyError):
+        PAPER_PUSH["impulse"]

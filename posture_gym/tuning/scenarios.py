@@ -15,7 +15,7 @@ Named sets (:data:`SCENARIO_SETS`, pass the name):
 
 * ``"paper"``: the paper's push on the nominal robot (the problem without scenarios);
 * ``"held-out"``: the ten held-out pushes of ``compare-controllers``
-  (:data:`posture_gym.tuning.scoring.HELD_OUT_PUSHES`), nominal robot;
+  (:data:`posture_gym.push.HELD_OUT_PUSHES`), nominal robot;
 * ``"robust"``: a training set disjoint from the held-out one: pushes of 12-28 N for
   0.4-0.75 s at the shoulder (two long ones: 12 N for 0.75 s, 22 N for 0.65 s), 8 N for
   0.3 s at the hip (4 N for 0.4 s there already folds the unactuated hip past its range)
