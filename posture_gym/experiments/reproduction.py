@@ -369,23 +369,7 @@ def reproduce(
             "selections": optimized.one_iteration["selections"],
         }
     evaluated = evaluated_points(problem)
-    record = {
-        "command": command,
-        "seed": config.seed,
-        "algorithm": config.algorithm,
-        "evaluations": int(optimized.paper.evaluator.n_eval),
-        "settings": problem.settings,
-        "versions": versions(),
-        "evaluated": evaluated,
-        "front": {"X": main_run["X"], "F": main_run["front"], "fell": ~main_run["standing"]},
-        "selections": main_run["selections"],
-        "rank_correlations": main_run["correlations"],
-        "qualitative_checks": main_run["checks"],
-        "readings": optimized.readings,
-        "one_iteration_reading": optimized.one_iteration,
-        "experiments": record_experiments,
-        "validation": validation,
-    }
+    record = run_record(config, optimized, main_run, record_experiments, validation, evaluated, command)
     write_json(out / "run.json", record)  # the record first: a figure that cannot be drawn loses nothing
     all_F = evaluated.get("F", main_run["front"])
     if "fell" in evaluated:
@@ -401,6 +385,36 @@ def reproduce(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],
         tables, figures, seconds,
     )  # fmt: skip
+
+
+def run_record(
+    config: ReproduceConfig,
+    optimized: Optimized,
+    main_run: dict[str, Any],
+    experiments: dict[str, Any],
+    validation: dict[str, Any],
+    evaluated: dict[str, np.ndarray],
+    command: list[str] | None,
+) -> dict[str, Any]:
+    """``run.json``: the settings, seed, versions, every evaluated point, the front, the
+    picks of every experiment, the readings and the twin's validation."""
+    return {
+        "command": command,
+        "seed": config.seed,
+        "algorithm": config.algorithm,
+        "evaluations": int(optimized.paper.evaluator.n_eval),
+        "settings": optimized.paper.problem.settings,
+        "versions": versions(),
+        "evaluated": evaluated,
+        "front": {"X": main_run["X"], "F": main_run["front"], "fell": ~main_run["standing"]},
+        "selections": main_run["selections"],
+        "rank_correlations": main_run["correlations"],
+        "qualitative_checks": main_run["checks"],
+        "readings": optimized.readings,
+        "one_iteration_reading": optimized.one_iteration,
+        "experiments": experiments,
+        "validation": validation,
+    }
 
 
 def _write_tables(
