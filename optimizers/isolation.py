@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 from pymoo.core.population import Population
 from pymoo.util.ref_dirs import get_reference_directions
 
+from optimizers._checks import integer
+
 RHO = 1e-4
 """Weight of the augmented Tchebycheff term: it breaks ties of the max toward the solution
 that is better in the other objectives, so a weakly dominated best is always replaced."""
@@ -42,9 +44,8 @@ def isolation_weights(n_obj: int, n_individuals: int) -> NDArray[np.float64]:
     Riesz-energy directions (seeded, so deterministic; they take seconds beyond a few
     hundred individuals). Zero weights are raised to ``1e-6``.
     """
-    for name, value in (("n_obj", n_obj), ("n_individuals", n_individuals)):
-        if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
-            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    integer("n_obj", n_obj)
+    integer("n_individuals", n_individuals)
     if n_obj == 1 or n_individuals == 1:
         w = np.full((n_individuals, n_obj), 1.0 / n_obj)
     elif n_obj == 2:

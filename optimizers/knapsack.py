@@ -28,6 +28,8 @@ from numpy.typing import ArrayLike, NDArray
 from pymoo.core.problem import Problem
 from pymoo.core.repair import Repair
 
+from optimizers._checks import integer
+
 
 def _positive_matrix(name: str, value: ArrayLike) -> NDArray[np.float64]:
     raw = np.asarray(value)
@@ -73,11 +75,9 @@ class Knapsack(Problem):
     @classmethod
     def generate(cls, n_items: int, n_knapsacks: int = 2, seed: int = 0) -> Knapsack:
         """A random instance from Zitzler & Thiele's distribution (integers in [10, 100])."""
-        for name, v, low in (("n_items", n_items, 1), ("n_knapsacks", n_knapsacks, 1)):
-            if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= low):
-                raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
-        if not (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0):
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        integer("n_items", n_items)
+        integer("n_knapsacks", n_knapsacks)
+        integer("seed", seed, minimum=0)
         rng = np.random.default_rng(seed)
         weights = rng.integers(10, 101, size=(n_knapsacks, n_items))
         profits = rng.integers(10, 101, size=(n_knapsacks, n_items))

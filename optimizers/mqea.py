@@ -30,6 +30,7 @@ from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from pymoo.util.display.multi import MultiObjectiveOutput
 from pymoo.util.optimum import filter_optimum
 
+from optimizers._checks import flag, integer, real
 from optimizers.isolation import isolation_weights, personal_bests
 from optimizers.qbits import (
     decode,
@@ -44,24 +45,6 @@ from optimizers.qbits import (
 REFERENCE_RULES = ("random-archive", "sorted-groups")
 VARIANTS = ("paper", "isolation")
 _ELIMINATED = (2.0, 0.0, 0.0)  # crowded-comparison key of an observation that did not survive
-
-
-def _positive_int(name: str, value: Any) -> int:
-    if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
-def _real(name: str, value: Any) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    return float(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
 
 
 def _operator(name: str, value: Any) -> Any:
@@ -160,18 +143,18 @@ class MQEA(Algorithm):
         **kwargs: Any,
     ) -> None:
         super().__init__(output=output if output is not None else MultiObjectiveOutput(), **kwargs)
-        self.pop_size = _positive_int("pop_size", pop_size)
-        self.n_subpops = _positive_int("n_subpops", n_subpops)
-        self.subpop_size = _positive_int("subpop_size", subpop_size)
-        self.n_observations = _positive_int("n_observations", n_observations)
-        self.n_bits = _positive_int("n_bits", n_bits)
+        self.pop_size = integer("pop_size", pop_size)
+        self.n_subpops = integer("n_subpops", n_subpops)
+        self.subpop_size = integer("subpop_size", subpop_size)
+        self.n_observations = integer("n_observations", n_observations)
+        self.n_bits = integer("n_bits", n_bits)
         if self.n_bits > 52:
             raise ValueError(f"n_bits must be at most 52 (float64 precision), got {n_bits}")
-        dtheta = _real("dtheta", dtheta)
+        dtheta = real("dtheta", dtheta)
         if not (math.isfinite(dtheta) and 0.0 < dtheta < math.pi / 2):
             raise ValueError(f"dtheta must lie in (0, pi/2), got {dtheta}")
-        gray, use_h_epsilon = _flag("gray", gray), _flag("use_h_epsilon", use_h_epsilon)
-        epsilon = _real("epsilon", epsilon)
+        gray, use_h_epsilon = flag("gray", gray), flag("use_h_epsilon", use_h_epsilon)
+        epsilon = real("epsilon", epsilon)
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
         self.variant = variant

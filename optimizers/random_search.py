@@ -9,6 +9,8 @@ from pymoo.core.population import Population
 from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from pymoo.util.display.multi import MultiObjectiveOutput
 
+from optimizers._checks import integer
+
 
 class RandomSearch(Algorithm):
     """Samples ``pop_size`` points uniformly within the bounds per generation and keeps the
@@ -16,9 +18,8 @@ class RandomSearch(Algorithm):
 
     def __init__(self, pop_size: int = 50, **kwargs: Any) -> None:
         super().__init__(output=MultiObjectiveOutput(), **kwargs)
-        if not (isinstance(pop_size, int) and pop_size >= 1):
-            raise ValueError(f"pop_size must be an integer >= 1, got {pop_size!r}")
-        self.pop_size, self.survival = pop_size, RankAndCrowding()
+        self.pop_size = integer("pop_size", pop_size)
+        self.survival = RankAndCrowding()
 
     def _sample(self) -> Population:
         xl, xu = self.problem.bounds()

@@ -222,7 +222,7 @@ class ScenarioSet:
                 raise ValueError(
                     f"aggregate must be one of {AGGREGATES} or a quantile in (0, 1], got {agg!r}"
                 )
-        elif isinstance(agg, (bool, np.bool_)) or not isinstance(agg, (int, float, np.integer, np.floating)):
+        elif not is_number(agg):
             raise ValueError(f"aggregate must be one of {AGGREGATES} or a quantile in (0, 1], got {agg!r}")
         elif not (math.isfinite(agg) and 0 < agg <= 1):
             raise ValueError(f"an aggregate quantile must lie in (0, 1], got {agg}")

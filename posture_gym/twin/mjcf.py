@@ -23,11 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from posture_gym._checks import flag, integer, positive
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -49,18 +49,6 @@ LINK_INERTIA = 1e-12
 """Rotational inertia of each point mass (MuJoCo needs one; it changes M by < 1e-11)."""
 
 
-def _check(name: str, value: Any, *, positive: bool = False, upper: float | None = None) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (positive and v == 0) or (upper is not None and v > upper):
-        bound = f" and <= {upper:g}" if upper is not None else ""
-        raise ValueError(
-            f"{name} must be a finite number {'> 0' if positive else '>= 0'}{bound}, got {value!r}"
-        )
-    return v
-
-
 @dataclass(frozen=True)
 class TwinSettings:
     """What the twin adds to the chain: the foot, the floor and the simulation step.
@@ -76,11 +64,10 @@ class TwinSettings:
     weld_foot: bool = False
 
     def __post_init__(self) -> None:
-        _check("foot_mass", self.foot_mass, positive=True)
-        _check("friction", self.friction, positive=True)
-        _check("timestep", self.timestep, positive=True, upper=MAX_TIMESTEP)
-        if not isinstance(self.weld_foot, (bool, np.bool_)):
-            raise ValueError(f"weld_foot must be True or False, got {self.weld_foot!r}")
+        positive("foot_mass", self.foot_mass)
+        positive("friction", self.friction)
+        positive("timestep", self.timestep, maximum=MAX_TIMESTEP)
+        flag("weld_foot", self.weld_foot)
 
 
 def _robot_xml(chain: PlanarChain, settings: TwinSettings, i: int) -> tuple[str, str]:
@@ -130,8 +117,7 @@ def twin_mjcf(chain: PlanarChain, settings: TwinSettings | None = None, copies: 
     settings = TwinSettings() if settings is None else settings
     if not isinstance(chain, PlanarChain):
         raise ValueError(f"chain must be a PlanarChain, got {type(chain).__name__}")
-    if isinstance(copies, bool) or not (isinstance(copies, (int, np.integer)) and copies >= 1):
-        raise ValueError(f"copies must be an integer >= 1, got {copies!r}")
+    copies = integer("copies", copies, minimum=1)
     bodies, motors = zip(*(_robot_xml(chain, settings, i) for i in range(copies)), strict=True)
     return (
         '<mujoco model="posture_gym_twin"><compiler angle="radian" autolimits="true"/>'
