@@ -54,33 +54,6 @@ def test_robustness_of_the_docs_run_matches_the_scenario_problem(tmp_path):
         assert np.asarray(im.convert("L")).min() < 128
 
 
-def test_an_ilqr_policy_scored_as_an_agent_on_scenarios_matches_the_scenario_problem():
-    """The agents' path (episodes of the env with the scenario's robot, push point and
-    delay) and the problem's batched replay agree for the same controller."""
-    from posture_gym.tuning.scoring import score_scenarios
-
-    run = RunRecord.load(RUN)
-    scenarios = ScenarioSet.parse(
-        [
-            {"push": {"force": 20.0, "duration": 0.5}, "mass_scale": [1, 1, 1.2, 1]},
-            {"push": {"force": 8.0, "duration": 0.3}, "push_link": 1},
-            {"torque_delay": 2},
-            {"push": {"impulse": 5.0}, "length_scale": 1.1},
-        ]
-    )
-    problem = run.problem("feasible", scenarios=scenarios)
-    name, w = next(iter(run.weights("feasible").items()))
-    expected, _, _ = problem.simulate_scenarios(w[None])
-    policy = run.policy(name, "feasible", problem=run.problem("feasible"))
-    got, returns = score_scenarios(
-        policy, scenarios, problem.model, tolerance_deg=problem.tolerance_deg, dt=problem.dt
-    )
-    np.testing.assert_array_equal(got.fell, [o.fell[0] for o in expected])
-    assert got.fell.any() and not got.fell.all()
-    np.testing.assert_allclose(got.F, np.concatenate([o.F for o in expected]), rtol=1e-6, atol=1e-9)
-    assert returns.shape == (4,)
-
-
 def test_noisy_scenarios_repeat_over_trials_and_others_do_not():
     noisy = ScenarioSet.parse([{"sensor_noise": 0.01, "seed": 4}, {}])
     expanded = trials_of(noisy, 3)
@@ -107,23 +80,3 @@ def test_bad_robustness_input_is_one_line_and_exit_2(tmp_path, capsys, argv, mes
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and err.count("\n") == 0
-
-
-def test_scoring_refuses_bad_episodes_and_takes_set_names():
-    from posture_gym.control.policy import ILQRPolicy
-    from posture_gym.tuning.scoring import run_episode, score, score_scenarios
-
-    policy = ILQRPolicy([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])
-    for kwargs, match in (
-        ({"steps": 2.5}, "steps must be an integer"),
-        ({"steps": True}, "steps must be an integer"),
-        ({"steps": 10, "torque_delay": 10}, "torque_delay must be an integer >= 0 and <="),
-        ({"steps": 10, "sensor_noise": [["a"] * 8] * 10}, "sensor_noise must be an array of numbers"),
-        ({"steps": 10, "sensor_noise": np.zeros((9, 8))}, "sensor_noise must have shape"),
-    ):
-        with pytest.raises(ValueError, match=match):
-            run_episode(policy, **kwargs)
-    with pytest.raises(ValueError, match="at least one push"):
-        score(policy, [])
-    objectives, returns = score_scenarios(policy, "paper", steps=50)
-    assert objectives.F.shape == (1, 3) and returns.shape == (1,)

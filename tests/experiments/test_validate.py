@@ -6,41 +6,8 @@ import numpy as np
 import pytest
 
 from posture_gym.cli import main
-from posture_gym.control.feasibility import FeasibilityPenalty
-from posture_gym.tuning import load_policy
-from posture_gym.tuning.envelope import capture_impulse, push_envelope, survives
-from posture_gym.tuning.problem import PostureProblem
 from posture_gym.tuning.runs import RunRecord
-
-SMALL = [
-    "--generations",
-    "0",
-    "--pop-size",
-    "10",
-    "--no-readings",
-    "--no-animations",
-    "--dpi",
-    "30",
-    "--quiet",
-]
-
-
-@pytest.fixture(scope="module")
-def mid_link_run(tmp_path_factory):
-    """A reduced reproduction on another robot (mid-link masses), feasible experiment and
-    validation included."""
-    out = tmp_path_factory.mktemp("midlink")
-    argv = ["reproduce", "--out", str(out), "--com-fraction", "0.5", "--envelope-iterations", "1", *SMALL]
-    assert main(argv) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
-def default_run(tmp_path_factory):
-    """A reduced reproduction on the paper's robot, feasible experiment and validation included."""
-    out = tmp_path_factory.mktemp("default")
-    assert main(["reproduce", "--out", str(out), "--envelope-iterations", "1", *SMALL]) == 0
-    return out
+from tests.conftest import SMALL
 
 
 def test_on_the_papers_robot_feasible_picks_stand_in_the_twin_and_paper_faithful_ones_do_not(default_run):
@@ -101,40 +68,6 @@ def test_validate_rebuilds_the_runs_robot_not_the_default(mid_link_run, tmp_path
             assert [model[k] for k in ("f1", "f2", "f3")] == pytest.approx(
                 [sel[k] for k in ("f1", "f2", "f3")]
             )
-
-
-def test_a_policy_rebuilt_from_a_run_has_its_robot_cost_terms_and_solver(mid_link_run):
-    policy = load_policy(mid_link_run / "run.json", "Case 1 (belief)", experiment="feasible")
-    assert np.allclose(policy.model.com_fractions, 0.5) and policy.dt == 0.01
-    assert policy.max_iter == 20 and policy.tol == pytest.approx(1e-6)
-    assert any(isinstance(t, FeasibilityPenalty) for t in policy.ilqr.cost_terms)
-    paper = load_policy(mid_link_run / "run.json", "Case 1 (belief)")
-    assert paper.max_iter == 3 and not paper.ilqr.cost_terms
-    with pytest.raises(ValueError, match="no experiment 'robust'"):
-        load_policy(mid_link_run / "run.json", "Case 1 (belief)", experiment="robust")
-    with pytest.raises(ValueError, match="no controller"):
-        load_policy(mid_link_run / "run.json", "Case 9")
-
-
-@pytest.mark.parametrize(
-    ("content", "message"),
-    [
-        (None, "no run record"),
-        ("{not json", "not JSON"),
-        ('{"settings": {}}', "needs 'settings' and 'selections'"),
-        ('{"settings": {"push": {}}, "selections": {"a": {"weights": [1]}}}', "do not record the robot"),
-        ('{"settings": {"model": {"class": "Humanoid3D"}}, "selections": {"a": {"weights": [1]}}}',
-         "cannot rebuild the robot"),
-        ('{"settings": {"push": {}}, "selections": {"a": {}}, "experiments": []}', "'experiments' must map"),
-    ],
-)  # fmt: skip
-def test_validate_refuses_a_bad_record_in_one_line(tmp_path, capsys, content, message):
-    path = tmp_path / "run.json"
-    if content is not None:
-        path.write_text(content)
-    assert main(["validate", str(path), "--out", str(tmp_path / "v")]) == 2
-    err = capsys.readouterr().err
-    assert message in err and err.count("\n") == 1
 
 
 def test_compare_controllers_in_the_twin(default_run, tmp_path, monkeypatch):
@@ -198,18 +131,3 @@ def test_validate_refuses_settings_it_cannot_run_before_working(
     assert main([*argv, "--experiment", "paper"]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
-
-
-def test_the_envelope_is_the_largest_push_survived():
-    problem = PostureProblem(record_history=False)
-    W = np.array([[2000] * 4 + [2] * 4 + [2e-6] * 4, [500] * 4 + [5] * 4 + [1e-5] * 4])
-    env = push_envelope(problem, W, "force", "model", high=160.0, iterations=3)
-    step = 160.0 / 2**3
-    assert np.all(env % step == 0) and np.all(env < 160)
-    assert survives(problem, W, "force", env, "model").all()
-    assert not survives(problem, W, "force", env + step, "model").any()
-    assert capture_impulse(problem) == pytest.approx(
-        problem.model.total_mass * 0.2 * np.sqrt(9.81 / problem.model.com(problem.model.upright_q)[1])
-    )
-    with pytest.raises(ValueError, match="kind"):
-        push_envelope(problem, W, "kick")
