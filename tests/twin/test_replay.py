@@ -6,7 +6,7 @@ import pytest
 
 import posture_gym  # noqa: F401
 from posture_gym.model import FourLinkModel
-from posture_gym.twin.simulator import TwinSettings
+from posture_gym.twin.mjcf import TwinSettings
 
 
 def test_non_finite_torques_and_bad_control_steps():
