@@ -8,7 +8,7 @@ final population, and that individual's objectives (mean over the set).
 
     python benchmarks/held_out_bound.py [--generations 20] [--pop-size 50] [--seed 1]
 
-Measured (README, "Robust controllers: scenario sets"): unconstrained, the final
+Measured (docs/robustness.md): unconstrained, the final
 population has weights standing on all ten; with the contact constraints none stands on
 more than six.
 """

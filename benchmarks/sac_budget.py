@@ -6,7 +6,7 @@ on the paper's push and the ten held-out pushes, as ``compare-controllers`` does
 
     python benchmarks/sac_budget.py [--steps 600000] [--every 100000] [--seed 0]
 
-Measured (README, "RL agents"): falls on all ten up to 300k steps, on two at 400k and
+Measured (docs/baselines.md): falls on all ten up to 300k steps, on two at 400k and
 500k, on all ten again at 600k (about 2 minutes per 100k steps here).
 """
 

@@ -1,7 +1,16 @@
 """Deprecated alias of :mod:`posture_gym.control.ilqr` (removed in posture-gym 0.3)."""
 
 from posture_gym._deprecation import warn_moved
-from posture_gym.control.ilqr import BOX_RULES, CONVERGED, DIVERGED, ILQR, INITS, ILQRResult
+from posture_gym.control.ilqr import (
+    BOX_RULES,
+    CONVERGED,
+    DIVERGED,
+    ILQR,
+    INITS,
+    MAX_ITER,
+    STALLED,
+    ILQRResult,
+)
 
 __all__ = [
     "BOX_RULES",
@@ -9,6 +18,8 @@ __all__ = [
     "DIVERGED",
     "ILQR",
     "INITS",
+    "MAX_ITER",
+    "STALLED",
     "ILQRResult",
 ]
 

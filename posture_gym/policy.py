@@ -1,8 +1,8 @@
-"""Deprecated: ``posture_gym.policy`` moved to :mod:`posture_gym.control.policy` (import from
-``posture_gym.control``); ``ILQRPolicy.from_run`` is :func:`posture_gym.tuning.load_policy`.
+"""Deprecated alias of :mod:`posture_gym.control.policy` (removed in posture-gym 0.3).
 
-Kept for one release so that code written for posture-gym 0.1 runs; importing it warns,
-and posture-gym 0.3 removes it.
+Importing it also gives :class:`~posture_gym.control.ILQRPolicy` back its 0.1 classmethod
+``from_run``, now :func:`posture_gym.tuning.load_policy`: the class stays the same object
+(policies compare, ``isinstance`` and pickle as ``posture_gym.control.policy.ILQRPolicy``).
 """
 
 from __future__ import annotations
@@ -11,8 +11,7 @@ import warnings
 from typing import Any
 
 from posture_gym._deprecation import warn_moved
-from posture_gym.control.policy import LOOPS, Plan
-from posture_gym.control.policy import ILQRPolicy as _ILQRPolicy
+from posture_gym.control.policy import LOOPS, ILQRPolicy, Plan
 from posture_gym.tuning.runs import load_policy
 
 __all__ = ["LOOPS", "ILQRPolicy", "Plan"]
@@ -20,15 +19,14 @@ __all__ = ["LOOPS", "ILQRPolicy", "Plan"]
 warn_moved(__name__, "posture_gym.control")
 
 
-class ILQRPolicy(_ILQRPolicy):
-    """:class:`posture_gym.control.ILQRPolicy` with the deprecated :meth:`from_run`."""
+def _from_run(cls: type[ILQRPolicy], run: Any, name: str, experiment: str = "paper") -> ILQRPolicy:
+    """Deprecated: :func:`posture_gym.tuning.load_policy` (removed in posture-gym 0.3)."""
+    warnings.warn(
+        "ILQRPolicy.from_run is deprecated; use posture_gym.tuning.load_policy(run, name, experiment)",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return load_policy(run, name, experiment)
 
-    @classmethod
-    def from_run(cls, run: Any, name: str, experiment: str = "paper") -> _ILQRPolicy:
-        """Deprecated: :func:`posture_gym.tuning.load_policy` (removed in posture-gym 0.3)."""
-        warnings.warn(
-            "ILQRPolicy.from_run is deprecated; use posture_gym.tuning.load_policy(run, name, experiment)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return load_policy(run, name, experiment)
+
+ILQRPolicy.from_run = classmethod(_from_run)  # type: ignore[attr-defined]

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,32 +38,44 @@ DEFAULT_DURATION = 0.5
 """The duration of a force push that gives none (the paper's 0.5 s)."""
 MAX_DURATION = 1e6
 """The longest push, in seconds (11.6 days: far past any episode)."""
+MAX_MAGNITUDE = 1e6
+"""The largest push, in N or N s (a 70 kg robot flung at 14 km/s: far past any fall; larger
+ones overflow the integrator)."""
 Number = float | tuple[float, float]
 
 
-def _number(name: str, value: Any, *, nonnegative: bool = False, maximum: float | None = None) -> Number:
-    """A finite number or a ``(low, high)`` pair of them (a range), checked."""
+def _number(name: str, value: Any, *, nonnegative: bool = False, maximum: float = MAX_MAGNITUDE) -> Number:
+    """A finite number or a ``(low, high)`` pair of them (a range), checked: within
+    ``[-maximum, maximum]`` (``[0, maximum]`` if ``nonnegative``)."""
     what = f"push {name} must be a number or a (low, high) pair"
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
     if isinstance(value, (tuple, list, np.ndarray)):
         if len(value) != 2 or not all(is_number(v) for v in value):
             raise ValueError(f"{what}, got {value!r}")
-        lo, hi = (float(v) for v in value)
-        if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        checked: Number = (_finite(name, value[0]), _finite(name, value[1]))
+        if checked[0] > checked[1]:
             raise ValueError(f"push {name} range must be finite with low <= high, got {value!r}")
-        checked = (lo, hi)
     elif is_number(value):
-        v = float(value)
-        if not math.isfinite(v):
-            raise ValueError(f"push {name} must be finite, got {v}")
-        checked = v
+        checked = _finite(name, value)
     else:
         raise ValueError(f"{what}, got {value!r}")
     low, high = (checked, checked) if isinstance(checked, float) else checked
     if nonnegative and low < 0:
         raise ValueError(f"push {name} must be >= 0, got {value!r}")
-    if maximum is not None and high > maximum:
-        raise ValueError(f"push {name} must be at most {maximum:g}, got {value!r}")
+    if max(abs(low), abs(high)) > maximum:
+        raise ValueError(f"push {name} must be at most {maximum:g} in size, got {value!r}")
     return checked
+
+
+def _finite(name: str, value: Any) -> float:
+    try:
+        v = float(value)
+    except OverflowError:  # an int past float's range
+        v = math.inf
+    if not math.isfinite(v):
+        raise ValueError(f"push {name} must be a finite number, got {value!r:.40}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -84,6 +96,10 @@ class PushSpec:
         object.__setattr__(
             self, "duration", _number("duration", self.duration, nonnegative=True, maximum=MAX_DURATION)
         )
+        if self.kind != "force" and self.duration != 0.0:
+            raise ValueError(f"a push of kind {self.kind!r} has no duration, got {self.duration!r}")
+        if self.kind == "none" and self.magnitude != 0.0:
+            raise ValueError(f"no push (kind 'none') has no magnitude, got {self.magnitude!r}")
 
     @classmethod
     def force(cls, force: Number, duration: Number = DEFAULT_DURATION) -> PushSpec:
@@ -193,6 +209,22 @@ class PushSpec:
         if self.kind == "impulse":
             return f"impulse {f(self.magnitude)} N s"
         return f"{f(self.magnitude)} N x {f(self.duration)} s"
+
+    def __iter__(self) -> Iterator[str]:
+        """Deprecated dict access (see :meth:`keys`)."""
+        return iter(self.keys())
+
+    def __contains__(self, key: object) -> bool:
+        """Deprecated dict access (see :meth:`keys`)."""
+        return key in self.keys()
+
+    def get(self, key: str, default: Any = None) -> Any:
+        """Deprecated dict access (see :meth:`keys`)."""
+        return self[key] if key in (self.to_options() or {}) else default
+
+    def items(self) -> list[tuple[str, Any]]:
+        """Deprecated dict access (see :meth:`keys`)."""
+        return [(key, self[key]) for key in self.keys()]
 
     def keys(self) -> list[str]:
         """Deprecated dict access (``PAPER_PUSH`` was a dict in posture-gym 0.1): the keys of

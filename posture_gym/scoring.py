@@ -2,10 +2,12 @@
 
 from posture_gym._deprecation import warn_moved
 from posture_gym.push import HELD_OUT_PUSHES
-from posture_gym.tuning.scoring import run_episode, score, score_scenarios
+from posture_gym.tuning.scoring import PAPER_PUSH, SIMULATORS, run_episode, score, score_scenarios
 
 __all__ = [
     "HELD_OUT_PUSHES",
+    "PAPER_PUSH",
+    "SIMULATORS",
     "run_episode",
     "score",
     "score_scenarios",

@@ -7,9 +7,11 @@ both envs push, step, reward and terminate with the same code.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from difflib import get_close_matches
 from typing import Any
 
 import numpy as np
@@ -21,7 +23,7 @@ from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
 from posture_gym.model import FourLinkModel, PlanarChain
-from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.push import MAX_DURATION, MAX_MAGNITUDE, PAPER_PUSH, PushSpec
 
 Array = NDArray[np.float64]
 
@@ -118,7 +120,19 @@ def build_model(model: PlanarChain | None, model_kwargs: Mapping[str, Any]) -> P
     try:
         return cls(**kwargs)
     except TypeError as exc:  # an unknown keyword, or a value of the wrong kind
-        raise ValueError(f"bad robot keyword argument(s) {sorted(kwargs)}: {exc}") from None
+        settings = [
+            k for k in inspect.signature(BalanceTask.build).parameters if k not in ("cls", "model_kwargs")
+        ]
+        known = [*inspect.signature(cls.__init__).parameters, *settings]
+        hints = "".join(
+            f"; did you mean {match[0]!r} for {k!r}?"
+            for k in kwargs
+            if (match := get_close_matches(k, known, 1))
+        )
+        raise ValueError(
+            f"keyword argument(s) {sorted(kwargs)} are neither env settings ({', '.join(settings)}) "
+            f"nor robot parameters of {cls.__name__} ({exc}){hints}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -398,27 +412,26 @@ def post_push(
     Returns:
         ``(x, fell)``: states ``(B, 2n)`` and flags ``(B,)``.
     """
+    if not isinstance(model, PlanarChain):
+        raise ValueError(f"model must be a PlanarChain, got {type(model).__name__}")
     spec = PushSpec.parse(push)
-    x0 = np.asarray(model.upright_state if start is None else start, dtype=np.float64)
-    x0 = np.atleast_2d(x0)
-    if x0.ndim != 2 or x0.shape[1] != model.state_dim:
-        raise ValueError(f"start states must have shape (B, {model.state_dim}), got {x0.shape}")
+    x0 = np.atleast_2d(np.asarray(model.upright_state if start is None else start, dtype=np.float64))
+    if x0.ndim != 2 or x0.shape[1] != model.state_dim or not np.all(np.isfinite(x0)):
+        raise ValueError(f"start states must be finite, of shape (B, {model.state_dim}); got {x0.shape}")
     if magnitudes is None or durations is None:
         spec = spec.fixed("post_push")
-    sizes = {np.size(a) for a in (magnitudes, durations) if a is not None}
-    if len(sizes) > 1:
-        raise ValueError(f"magnitudes and durations must be as many, got {sorted(sizes)}")
-    B = sizes.pop() if sizes else len(x0)
+    mag = _per_robot(magnitudes, spec.magnitude, "magnitudes", MAX_MAGNITUDE, nonnegative=False)
+    dur = _per_robot(durations, spec.duration, "durations", MAX_DURATION, nonnegative=True)
+    if spec.kind == "none" and (np.any(mag) or np.any(dur)):
+        raise ValueError("per-robot magnitudes or durations need a push of a kind, not no push")
+    given = {len(a) for a, v in ((mag, magnitudes), (dur, durations)) if v is not None}
+    if len(given) > 1:
+        raise ValueError(f"magnitudes and durations must be as many, got {sorted(given)}")
+    B = given.pop() if given else len(x0)
     if len(x0) not in (1, B):
         raise ValueError(f"{len(x0)} start states for {B} pushes")
     x0 = np.broadcast_to(x0, (B, model.state_dim))
-
-    def per_robot(values: ArrayLike | None, default: Any) -> Array:
-        return kernel_array(
-            np.broadcast_to(np.asarray(default if values is None else values, np.float64), (B,))
-        )
-
-    mag, dur = per_robot(magnitudes, spec.magnitude), per_robot(durations, spec.duration)
+    mag, dur = kernel_array(np.broadcast_to(mag, (B,))), kernel_array(np.broadcast_to(dur, (B,)))
     data = task_data(model, FallLimits.of(model, 25.0) if limits is None else limits)
     out, fell = np.empty((B, model.state_dim)), np.empty(B, dtype=np.bool_)
     kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
@@ -426,6 +439,24 @@ def post_push(
     h = positive("dt", dt) / integer("substeps", substeps, minimum=1)
     kernel(model.data, data, kernel_array(x0), kinds[spec.kind], mag, dur, h, True, out, fell)
     return out, fell
+
+
+def _per_robot(values: ArrayLike | None, default: Any, name: str, maximum: float, nonnegative: bool) -> Array:
+    """A push's per-robot sizes or durations (its own, once, if none are given), checked as a
+    push's numbers are."""
+    if values is None:
+        return np.array([default], dtype=np.float64)
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim > 1:
+        raise ValueError(f"{name} must be one number per robot, got shape {arr.shape}")
+    arr = arr.reshape(-1)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite numbers, got {arr[~np.isfinite(arr)][:3].tolist()}")
+    if nonnegative and arr.min(initial=0.0) < 0:
+        raise ValueError(f"{name} must be >= 0, got {arr.min():g}")
+    if np.abs(arr).max(initial=0.0) > maximum:
+        raise ValueError(f"{name} must be at most {maximum:g} in size, got {np.abs(arr).max():g}")
+    return arr
 
 
 def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:

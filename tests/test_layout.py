@@ -223,5 +223,5 @@ def test_the_deprecated_modules_only_re_export_and_warn():
     for old in DEPRECATED:
         tree = MODULES[f"posture_gym.{old}"]
         defined = [n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
-        assert defined in ([], ["ILQRPolicy"]), old  # the policy keeps from_run on a subclass
+        assert defined in ([], ["_from_run"]), old  # the policy gives ILQRPolicy back from_run
         assert "warn_moved(__name__" in ast.unparse(tree), old

@@ -151,7 +151,7 @@ FIVE_LINK = PlanarChain(
     upright_q=(np.pi / 2, 0.0, 0.0, 0.0, np.pi),
     push_link=3,
 )
-"""The paper's robot with its torso split in two (README's "add a link" example)."""
+"""The paper's robot with its torso split in two (the "add a link" example of docs/environment.md)."""
 
 
 def test_energy_is_conserved_by_zero_torque_rk4_on_a_five_link_chain():

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -21,7 +22,7 @@ from posture_gym.rl import NativeVecEnv, ScenarioVecEnv
 OLD_IMPORTS = {
     # module of posture-gym 0.1: (names the README imported from it, where they live now)
     "posture_gym.problem": (("PostureProblem",), tuning),
-    "posture_gym.policy": (("Plan",), control),
+    "posture_gym.policy": (("ILQRPolicy", "Plan"), control),
     "posture_gym.ilqr": (("ILQR",), control),
     "posture_gym.cost": (("Cost", "DiagonalQuadratic"), control),
     "posture_gym.scenarios": (("Scenario", "ScenarioSet"), tuning),
@@ -57,9 +58,29 @@ def test_the_deprecated_names_still_work_and_say_what_replaces_them(tmp_path):
     with pytest.deprecated_call(match="discretize"):
         dynamics = discretise(FourLinkModel(), 0.01)
     assert isinstance(dynamics, type(control.discretize(FourLinkModel(), 0.01)))
-    assert issubclass(ILQRPolicy, control.ILQRPolicy)
+    assert ILQRPolicy is control.ILQRPolicy
     with pytest.deprecated_call(match="load_policy"), pytest.raises(ValueError, match="no run record"):
         ILQRPolicy.from_run(tmp_path / "run.json", "Case 1 (belief)")
+    run = Path(__file__).resolve().parents[1] / "docs" / "reproduction" / "run.json"
+    with pytest.deprecated_call(match="load_policy"):
+        policy = ILQRPolicy.from_run(run, "Case 1 (belief)", experiment="feasible")
+    assert isinstance(policy, control.ILQRPolicy) and policy.max_iter == 20
+
+
+@pytest.mark.parametrize(
+    ("old", "names"),
+    [
+        ("posture_gym.ilqr", ("STALLED", "MAX_ITER", "CONVERGED", "DIVERGED")),
+        ("posture_gym.problem", ("TORQUE_WEIGHT_MAX", "MAX_HORIZON", "MIN_DT", "LOWER", "UPPER", "EXTRAS")),
+        ("posture_gym.scenarios", ("MAX_SCENARIOS", "SCENARIO_SETS", "HELD_OUT_PUSHES")),
+        ("posture_gym.scoring", ("HELD_OUT_PUSHES", "run_episode")),
+        ("posture_gym.env", ("PAPER_PUSH", "check_options", "initial_state")),
+    ],
+)
+def test_the_old_modules_keep_their_other_public_names(old, names):
+    with pytest.deprecated_call():
+        module = importlib.reload(importlib.import_module(old))
+    assert all(hasattr(module, name) for name in names)
 
 
 def test_the_readme_quick_start_runs_on_the_new_paths():

@@ -38,7 +38,8 @@ def test_the_recorded_and_the_options_forms_round_trip(push):
 
 def test_labels_and_what_counts_as_a_push():
     assert PAPER_PUSH.label() == "20 N x 0.5 s" and PushSpec.impulse(8).label() == "impulse 8 N s"
-    assert PushSpec.force(1e16).label(exact=True) != PushSpec.force(1e-16).label(exact=True)
+    one, other = PushSpec.impulse(1.0000001), PushSpec.impulse(1.0000002)
+    assert one.label() == other.label() and one.label(exact=True) != other.label(exact=True)
     assert PAPER_PUSH.is_push and not PushSpec().is_push and not PushSpec.force(20, 0).is_push
     assert len(set(HELD_OUT_PUSHES)) == 10 and PAPER_PUSH not in HELD_OUT_PUSHES
 
@@ -47,6 +48,8 @@ def test_labels_and_what_counts_as_a_push():
     ("form", "message"),
     [
         ({"force": 20, "duration": 1e17}, "duration must be at most"),
+        ({"force": 1e300}, "force must be at most 1e\\+06 in size"),
+        ({"impulse": 10**400}, "impulse must be a finite number"),
         ({"force": True}, "must be a number or a"),
         ({"force": "20"}, "must be a number or a"),
         ({"force": (3, 1)}, "low <= high"),
@@ -58,6 +61,13 @@ def test_labels_and_what_counts_as_a_push():
 def test_bad_pushes_are_refused_naming_what_is_wrong(form, message):
     with pytest.raises(ValueError, match=message):
         PushSpec.parse(form)
+
+
+def test_a_kind_without_a_duration_or_size_refuses_one():
+    with pytest.raises(ValueError, match="kind 'impulse' has no duration"):
+        PushSpec("impulse", 8.0, 0.5)
+    with pytest.raises(ValueError, match="has no magnitude"):
+        PushSpec("none", 8.0)
 
 
 def test_bad_text_is_refused():

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from posture_gym.experiments.execution import Execution
+from posture_gym.experiments.figures import MAX_DPI, MIN_DPI
 
 
 def positive(
@@ -54,7 +55,7 @@ def finite(name: str) -> Callable[[str], float]:
 
 def dpi_type() -> Callable[[str], Any]:
     """--dpi: matplotlib draws nothing legible below 20 and runs out of memory far above 600."""
-    return positive(int, "--dpi", lower=20, upper=600)
+    return positive(int, "--dpi", lower=MIN_DPI, upper=MAX_DPI)
 
 
 def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:

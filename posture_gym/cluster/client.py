@@ -45,7 +45,7 @@ def check_address(address: str) -> str:
     port 1-65535); else ValueError. (TLS needs Dask's security settings: not offered.)"""
     match = _ADDRESS.fullmatch(address) if isinstance(address, str) else None
     if match is None or not 1 <= int(match.group(2)) <= 65535:
-        raise ValueError(f"--scheduler must look like tcp://HOST:PORT, got {address!r}")
+        raise ValueError(f"the scheduler (--scheduler) must look like tcp://HOST:PORT, got {address!r}")
     return address
 
 
@@ -116,7 +116,9 @@ def dask_client(
     if scheduler is not None:
         check_address(scheduler)
         if workers is not None:
-            raise ValueError("--workers sizes a local cluster; with --scheduler, start the workers there")
+            raise ValueError(
+                "workers (--workers) size a local cluster; with a scheduler, start the workers there"
+            )
         with _remote_client(scheduler, timeout) as client:
             yield client
         return

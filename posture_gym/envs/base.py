@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from posture_gym._checks import is_integer
 from posture_gym.envs.render import StickFigure
 from posture_gym.push import PushSpec
 from posture_gym.task import BalanceTask, check_options
@@ -26,6 +27,15 @@ def check_render_mode(render_mode: str | None, modes: Sequence[str]) -> str | No
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be one of {list(modes)} or None, got {render_mode!r}")
     return render_mode
+
+
+def check_render_size(size: Any) -> tuple[int, int]:
+    """``(width, height)``: two integers of at least 16 pixels."""
+    if not (
+        isinstance(size, (tuple, list)) and len(size) == 2 and all(is_integer(v) and v >= 16 for v in size)
+    ):
+        raise ValueError(f"render_size must be (width, height), two integers >= 16, got {size!r}")
+    return int(size[0]), int(size[1])
 
 
 class BalanceEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
@@ -45,7 +55,7 @@ class BalanceEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self.model, self.dt = task.model, task.dt
         self.action_space = task.action_space()
         self.observation_space = task.observation_space()
-        self.render_size = render_size
+        self.render_size = check_render_size(render_size)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
         self._renderer: StickFigure | None = None
         self._x: NDArray[np.float64] | None = None

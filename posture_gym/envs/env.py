@@ -131,7 +131,7 @@ class FourLinkImpulseEnv(BalanceEnv):
     """
 
     def __init__(
-        self, render_mode: str | None = None, render_size: tuple[int, int] = (480, 480), **kwargs: Any
+        self, render_mode: str | None = None, *, render_size: tuple[int, int] = (480, 480), **kwargs: Any
     ) -> None:
         """``kwargs``: the task's (``model``, ``push``, ``dt``, ``substeps``, ...; see
         :meth:`~posture_gym.task.BalanceTask.build`)."""

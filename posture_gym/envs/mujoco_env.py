@@ -21,7 +21,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     ## Description
 
     ``FourLinkImpulse-v0``'s robot as a MuJoCo model standing on a real foot: the chain
-    (the same parameters, generated into MJCF by :mod:`posture_gym.twin.simulator`) on a
+    (the same parameters, generated into MJCF by :mod:`posture_gym.twin.mjcf`) on a
     box foot from heel to toe that rests on a floor with contact and friction, on a
     planar root (slide x, slide z, pitch). Nothing holds the foot down: an ankle
     torque the foot cannot hold (the zero-moment point off the foot) tips it, a
@@ -87,6 +87,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     def __init__(
         self,
         render_mode: str | None = None,
+        *,
         render_size: tuple[int, int] = (480, 480),
         twin: TwinSettings | None = None,
         **kwargs: Any,
@@ -94,7 +95,11 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         """``kwargs``: the task's, but ``substeps`` and ``terminate_on_zmp`` (MuJoCo steps the
         physics, and a tipped foot ends the episode); see
         :meth:`~posture_gym.task.BalanceTask.build`."""
-        chain_only = sorted({"substeps", "terminate_on_zmp"} & set(kwargs))
+        chain_only = sorted(
+            k
+            for k, default in (("substeps", 1), ("terminate_on_zmp", False))
+            if kwargs.get(k, default) != default
+        )
         if chain_only:
             raise ValueError(f"{chain_only} are FourLinkImpulse-v0's; the twin steps at MuJoCo's time step")
         if twin is not None and not isinstance(twin, TwinSettings):

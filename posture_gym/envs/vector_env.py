@@ -18,7 +18,7 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from posture_gym._checks import integer
-from posture_gym.envs.base import check_render_mode
+from posture_gym.envs.base import check_render_mode, check_render_size
 from posture_gym.envs.render import StickFigure
 from posture_gym.push import PushSpec
 from posture_gym.task import BalanceTask, check_options, initial_state, post_push
@@ -50,6 +50,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         num_envs: int = 1,
         max_episode_steps: int = 500,
         render_mode: str | None = None,
+        *,
         render_size: tuple[int, int] = (240, 240),
         push_batch: int = 1024,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
@@ -72,7 +73,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else modes.get(autoreset_mode)
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
-        self.render_mode, self.render_size = render_mode, render_size
+        self.render_mode, self.render_size = render_mode, check_render_size(render_size)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
         self._renderer: StickFigure | None = None
         n, d = self.num_envs, self.model.state_dim

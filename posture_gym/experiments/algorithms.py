@@ -23,7 +23,7 @@ def make_algorithm(name: str, pop_size: int) -> Algorithm:
         if pop_size % 10:
             raise ValueError(
                 "MQEA makes 5 x 2 x K solutions per generation: "
-                f"--pop-size must be a multiple of 10, got {pop_size}"
+                f"the population size (--pop-size) must be a multiple of 10, got {pop_size}"
             )
         variant = "isolation" if name == "mqea-isolation" else "paper"
         return MQEA(pop_size=pop_size, n_observations=pop_size // 10, variant=variant)

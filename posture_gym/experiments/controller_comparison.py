@@ -16,8 +16,8 @@ import numpy as np
 
 from posture_gym._checks import choice
 from posture_gym.control.policy import ILQRPolicy
-from posture_gym.experiments.figures import trajectories
-from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
+from posture_gym.experiments.figures import check_dpi, trajectories
+from posture_gym.experiments.outputs import atomic_write, listed, output_dir, write_json
 from posture_gym.experiments.train_rl import rl_module
 from posture_gym.model import PlanarChain
 from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
@@ -168,8 +168,9 @@ def compare_controllers(
     and the twin's falls beside them); write ``controllers.md``, ``controllers.png`` and
     ``controllers.json``."""
     choice("simulator", simulator, SIMULATORS)
+    check_dpi(dpi)
+    controllers: dict[str, Any] = load_agents(list(listed("models", models)))
     folder = output_dir(out)
-    controllers: dict[str, Any] = load_agents(models)
     run = ilqr_controllers(Path(ilqr_run))
     controllers.update(run.controllers)
     rows, paper_traj = [], {}

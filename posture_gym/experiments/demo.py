@@ -20,6 +20,10 @@ from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.push import PushSpec
 
 TORQUES = ("zero", "gravity", "both")
+MAX_SECONDS = 60.0
+"""The longest push and response a demo draws (s)."""
+MIN_DT = 1e-4
+"""The shortest time step a demo integrates (s), as the problem's."""
 
 
 def push_response(
@@ -80,8 +84,12 @@ def push_demo(
     under ``torque`` (``"zero"``, ``"gravity"``-compensating or ``"both"``); write a snapshot
     strip (``demo.png``) and a GIF per torque."""
     choice("torque", torque, TORQUES)
-    for name, value in (("seconds", seconds), ("dt", dt), ("snapshot_every", snapshot_every), ("fps", fps)):
-        positive(name, value)
+    PushSpec.force(force, positive("duration", duration, maximum=MAX_SECONDS))
+    positive("seconds", seconds, maximum=MAX_SECONDS)
+    if positive("dt", dt, maximum=0.1) < MIN_DT:
+        raise ValueError(f"dt must be at least {MIN_DT:g} s, got {dt:g}")
+    positive("snapshot_every", snapshot_every)
+    positive("fps", fps, maximum=100.0)
     folder = output_dir(out)
     model = FourLinkModel()
     modes = ("zero", "gravity") if torque == "both" else (torque,)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from posture_gym._checks import flag, integer
 from posture_gym.cluster.client import check_address, dask_client
 from posture_gym.experiments.outputs import output_dir
 
@@ -35,11 +36,21 @@ class Execution:
     dashboard: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.out, (str, Path)) or not str(self.out):
+            raise ValueError(f"out must be a folder's path, got {self.out!r}")
         object.__setattr__(self, "out", Path(self.out))
+        for name in ("resume", "force", "quiet", "dashboard"):
+            flag(name, getattr(self, name))
+        if self.resume and self.force:
+            raise ValueError("resume continues a run and force starts afresh: ask for one of them")
+        if self.workers is not None:
+            integer("workers", self.workers, minimum=1)
         if self.scheduler is not None:
             check_address(self.scheduler)
             if self.workers is not None:
-                raise ValueError("--workers sizes a local cluster; with --scheduler, start the workers there")
+                raise ValueError(
+                    "workers (--workers) size a local cluster; with a scheduler, start the workers there"
+                )
 
     def folder(self) -> Path:
         """The output folder, created if needed."""

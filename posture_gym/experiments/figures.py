@@ -15,6 +15,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from posture_gym._checks import integer
 from posture_gym.envs.render import snapshot_strip
 from posture_gym.model import UPRIGHT_STATE, PlanarChain
 
@@ -27,6 +28,16 @@ JOINTS = ("ankle", "knee", "hip", "shoulder")
 def joint_name(j: int) -> str:
     """The paper's joint names, then ``joint 5``, ``joint 6``, ... for longer chains."""
     return JOINTS[j] if j < len(JOINTS) else f"joint {j + 1}"
+
+
+MIN_DPI, MAX_DPI = 20, 600
+"""Figures' resolutions: matplotlib draws nothing legible below 20 and runs out of memory far
+above 600."""
+
+
+def check_dpi(dpi: int) -> int:
+    """``dpi`` if it is an integer in [:data:`MIN_DPI`, :data:`MAX_DPI`], else a ``ValueError``."""
+    return integer("dpi", dpi, minimum=MIN_DPI, maximum=MAX_DPI)
 
 
 def new_figure(width: float, height: float, dpi: int = 110) -> Figure:

@@ -25,13 +25,13 @@ from pymoo.indicators.igd_plus import IGDPlus
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from scipy.stats import ranksums
 
-from posture_gym._checks import choice, integer
+from posture_gym._checks import choice, integer, is_integer
 from posture_gym.cluster.tasks import run_tasks
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import COLORS, OBJECTIVE_LABELS, new_figure
-from posture_gym.experiments.outputs import atomic_write, write_json
+from posture_gym.experiments.outputs import atomic_write, listed, write_json
 from posture_gym.tuning.problem import PostureProblem
 
 
@@ -80,12 +80,12 @@ class ComparisonConfig:
     pop_size: int = 50
 
     def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "algorithms", tuple(choice("algorithm", a, ALGORITHMS) for a in self.algorithms)
-        )
+        algorithms = tuple(choice("algorithm", a, ALGORITHMS) for a in listed("algorithms", self.algorithms))
+        object.__setattr__(self, "algorithms", algorithms)
         if not self.algorithms:
             raise ValueError("a comparison needs at least one algorithm")
-        budgets = tuple(sorted({integer("budget", b, minimum=1) for b in self.budgets}))
+        given = (self.budgets,) if is_integer(self.budgets) else listed("budgets", self.budgets)
+        budgets = tuple(sorted({integer("budget", b, minimum=1) for b in given}))
         if not budgets:
             raise ValueError("a comparison needs at least one budget")
         object.__setattr__(self, "budgets", budgets)

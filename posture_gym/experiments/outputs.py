@@ -12,13 +12,31 @@ from typing import Any
 
 import numpy as np
 
+from posture_gym._version import __version__
 
-def output_dir(path: str | Path, name: str = "--out") -> Path:
-    """The output folder, created if needed; a path that is a file is a ``ValueError``."""
+
+def listed(what: str, value: Any) -> tuple[Any, ...]:
+    """A sequence of names or paths as a tuple; one (a string or a path) is a tuple of one,
+    not its characters."""
+    if isinstance(value, (str, Path)):
+        return (value,)
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{what} must be a list, got {value!r}")
+    return tuple(value)
+
+
+def output_dir(path: str | Path) -> Path:
+    """The output folder, created if needed; a path that is a file, or one that cannot be
+    made, is a ``ValueError``."""
     out = Path(path)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{name} {str(path)!r} is a file, not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+        raise ValueError(f"the output folder (--out) {str(path)!r} is a file, not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(
+            f"cannot make the output folder (--out) {str(path)!r}: {exc.strerror or exc}"
+        ) from None
     return out
 
 
@@ -45,8 +63,8 @@ def write_json(path: Path, record: Any, sort_keys: bool = True) -> Path:
 
 def versions() -> dict[str, str]:
     """The versions of Python and the packages a run's numbers depend on."""
-    out = {"python": platform.python_version()}
-    for dist in ("posture-gym", "numpy", "scipy", "pymoo", "gymnasium", "matplotlib"):
+    out = {"python": platform.python_version(), "posture-gym": __version__}  # the code that ran
+    for dist in ("numpy", "scipy", "pymoo", "gymnasium", "matplotlib"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:

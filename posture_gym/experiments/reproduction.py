@@ -37,13 +37,14 @@ from typing import Any
 import numpy as np
 from pymoo.core.algorithm import Algorithm
 
-from posture_gym._checks import choice, integer, positive
+from posture_gym._checks import choice, finite, flag, integer, positive
 from posture_gym.control.feasibility import Feasibility
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
 from posture_gym.experiments.execution import Execution
+from posture_gym.experiments.figures import check_dpi
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import versions, write_json
 from posture_gym.experiments.readings import readings_sweep
@@ -119,12 +120,23 @@ class ReproduceConfig:
         integer("generations", self.generations, minimum=0)
         integer("pop_size", self.pop_size, minimum=1)
         integer("envelope_iterations", self.envelope_iterations, minimum=0, maximum=MAX_ENVELOPE_ITERATIONS)
+        integer("max_iter", self.max_iter, minimum=1)
         choice("loop", self.loop, LOOPS)
         positive("tolerance", self.tolerance)
-        if self.robust is not None and not self.robust.strip():
-            raise ValueError("--robust needs a scenario set name, e.g. --robust robust")
+        finite("push_force", self.push_force)
+        positive("push_duration", self.push_duration, allow_zero=True)
+        positive("com_fraction", self.com_fraction, maximum=1.0)
+        for name in ("readings", "feasible", "robust_unconstrained", "validate", "animations"):
+            flag(name, getattr(self, name))
+        check_dpi(self.dpi)
+        if self.robust is not None and not (isinstance(self.robust, str) and self.robust.strip()):
+            raise ValueError(
+                f"robust (--robust) needs a scenario set name such as 'robust', got {self.robust!r}"
+            )
         if self.robust_unconstrained and not self.robust:
-            raise ValueError("--robust-unconstrained tunes the robust experiment: pass --robust SET as well")
+            raise ValueError(
+                "robust_unconstrained tunes the robust experiment: name its scenario set (--robust SET)"
+            )
         make_algorithm(self.algorithm, self.pop_size)  # MQEA's population rule
 
     @property
@@ -336,6 +348,8 @@ def reproduce(
 ) -> Reproduction:
     """Run the reproduction ``config`` describes, as ``execution`` says, and write its
     outputs; ``command`` (the command line, if any) is recorded in ``run.json``."""
+    if not isinstance(config, ReproduceConfig) or not isinstance(execution, Execution):
+        raise ValueError("reproduce takes a ReproduceConfig and an Execution (see their docstrings)")
     started = time.perf_counter()
     experiments = prepare(config, execution)
     if experiments.paper.fell_during_push:

@@ -21,8 +21,8 @@ import numpy as np
 from posture_gym._checks import choice, integer
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
-from posture_gym.experiments.figures import new_figure
-from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
+from posture_gym.experiments.figures import check_dpi, new_figure
+from posture_gym.experiments.outputs import atomic_write, listed, output_dir, write_json
 from posture_gym.tuning.problem import SIMULATORS
 from posture_gym.tuning.runs import RunRecord
 from posture_gym.tuning.scenarios import ScenarioSet
@@ -173,10 +173,16 @@ def score_robustness(
     path = Path(record)
     if not path.is_file():
         raise ValueError(f"no run record at {path}: run posture-gym reproduce first")
+    loops, simulators, models = (
+        listed("loops", loops),
+        listed("simulators", simulators),
+        listed("models", models),
+    )
     for loop in loops:
         choice("loop", loop, LOOPS)
     for simulator in simulators:
         choice("simulator", simulator, SIMULATORS)
+    check_dpi(dpi)
     scenario_set = trials_of(ScenarioSet.parse(scenarios), integer("trials", trials, minimum=1))
     if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenario_set.scenarios):
         raise ValueError(f"scenario set {scenarios!r} has noise or delays, which only the model simulates")

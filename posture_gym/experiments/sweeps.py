@@ -69,55 +69,68 @@ class SweepSpec:
     budget: int = 550
     pop_size: int = 50
 
-    @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], source: str = "sweep") -> SweepSpec:
-        """Check every key and value; a ``ValueError`` names the first bad one."""
-        unknown = sorted(set(data) - set(KEYS))
-        if unknown:
-            raise ValueError(f"{source}: unknown key {unknown[0]!r} (expected {', '.join(KEYS)})")
+    def __post_init__(self) -> None:
+        """Every value checked (``ValueError`` naming the first bad one); lists become tuples,
+        repeated seeds and pushes are dropped, pushes become :class:`PushSpec`."""
 
-        def items(key: str, default: tuple[Any, ...]) -> list[Any]:
-            value = data.get(key, list(default))
+        def items(key: str) -> tuple[Any, ...]:
+            value = getattr(self, key)
             if not isinstance(value, (list, tuple)):
-                raise ValueError(f"{source}: {key!r} must be a list, got {value!r}")
+                raise ValueError(f"{key!r} must be a list, got {value!r}")
             if not value:
-                raise ValueError(f"{source}: {key!r} is empty; the grid needs at least one")
-            return list(value)
+                raise ValueError(f"{key!r} is empty; the grid needs at least one")
+            return tuple(value)
 
-        def integer(key: str, value: Any, low: int) -> int:
+        def whole(key: str, value: Any, low: int) -> int:
             if not is_integer(value) or value < low:
-                raise ValueError(f"{source}: {key!r} must be an integer >= {low}, got {value!r}")
-            return value
+                raise ValueError(f"{key!r} must be an integer >= {low}, got {value!r}")
+            return int(value)
 
-        base = cls()
-        seeds = tuple(dict.fromkeys(integer("seeds", s, 0) for s in items("seeds", base.seeds)))
-        algorithms = tuple(items("algorithms", base.algorithms))
-        for name in algorithms:
-            if name not in ALGORITHMS:
-                raise ValueError(f"{source}: 'algorithms' has {name!r}; choose from {', '.join(ALGORITHMS)}")
-        readings = tuple(items("readings", base.readings))
-        for name in readings:
-            if name not in READING_KWARGS:
-                choices = ", ".join(READING_KWARGS)
-                raise ValueError(f"{source}: 'readings' has {name!r}; choose from {choices}")
-        pushes = [
-            canonical_push(push, f"{source}: 'pushes' entry {k}")
-            for k, push in enumerate(items("pushes", (PAPER_PUSH,)))
-        ]
-        pop_size = integer("pop_size", data.get("pop_size", base.pop_size), 1)
-        budget = integer("budget", data.get("budget", base.budget), pop_size)
+        seeds = tuple(dict.fromkeys(whole("seeds", s, 0) for s in items("seeds")))
+        for key, choices in (("algorithms", ALGORITHMS), ("readings", tuple(READING_KWARGS))):
+            for name in items(key):
+                if name not in choices:
+                    raise ValueError(f"{key!r} has {name!r}; choose from {', '.join(choices)}")
+        pushes = tuple(
+            dict.fromkeys(
+                canonical_push(push, f"'pushes' entry {k}") for k, push in enumerate(items("pushes"))
+            )
+        )
+        pop_size = whole("pop_size", self.pop_size, 1)
+        budget = whole("budget", self.budget, pop_size)
         if budget > MAX_BUDGET:
-            raise ValueError(f"{source}: 'budget' must be at most {MAX_BUDGET}, got {budget}")
-        for name in algorithms:
+            raise ValueError(f"'budget' must be at most {MAX_BUDGET}, got {budget}")
+        for name in items("algorithms"):
             try:
                 make_algorithm(name, pop_size)  # MQEA's population rule, now and not in a worker
             except ValueError as exc:
-                raise ValueError(f"{source}: 'pop_size' {pop_size} does not suit {name}: {exc}") from None
-        spec = cls(seeds, algorithms, readings, tuple(dict.fromkeys(pushes)), budget, pop_size)
-        runs = len(seeds) * len(algorithms) * len(readings) * len(spec.pushes)
+                raise ValueError(f"'pop_size' {pop_size} does not suit {name}: {exc}") from None
+        for key, value in (
+            ("seeds", seeds),
+            ("algorithms", items("algorithms")),
+            ("readings", items("readings")),
+        ):
+            object.__setattr__(self, key, value)
+        object.__setattr__(self, "pushes", pushes)
+        object.__setattr__(self, "budget", budget)
+        object.__setattr__(self, "pop_size", pop_size)
+        runs = len(self.seeds) * len(self.algorithms) * len(self.readings) * len(self.pushes)
         if runs > MAX_TASKS:
-            raise ValueError(f"{source}: the grid has {runs} runs, more than {MAX_TASKS}")
-        return spec
+            raise ValueError(f"the grid has {runs} runs, more than {MAX_TASKS}")
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], source: str = "sweep") -> SweepSpec:
+        """The grid of a TOML table or the flags (the defaults where a key is missing); a
+        ``ValueError`` names the source and the first bad key or value."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"{source}: a sweep is a table of {', '.join(KEYS)}, got {data!r}")
+        unknown = sorted(set(data) - set(KEYS))
+        if unknown:
+            raise ValueError(f"{source}: unknown key {unknown[0]!r} (expected {', '.join(KEYS)})")
+        try:
+            return cls(**data)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         """The grid as the TOML file spells it (JSON-ready)."""
@@ -181,6 +194,15 @@ def canonical_push(push: Any, where: str) -> PushSpec:
     return spec
 
 
+def push_labels(pushes: list[PushSpec]) -> dict[PushSpec, str]:
+    """Each push's label in a report: the short one, or every digit where two pushes would
+    otherwise read alike."""
+    short: dict[str, set[PushSpec]] = {}
+    for push in pushes:
+        short.setdefault(push.label(), set()).add(push)
+    return {p: p.label(exact=len(short[p.label()]) > 1) for p in pushes}
+
+
 def task_key(task: Mapping[str, Any]) -> str:
     push = task["push"].label(exact=True)
     return f"{task['reading']} | {push} | {task['algorithm']} | seed {task['seed']}"
@@ -190,7 +212,8 @@ def task_file(task: Mapping[str, Any]) -> str:
     """A file name for the task: its key made safe, and a hash of the key so that keys
     that read alike once made safe (``1e16`` and ``1e-16``) stay two files."""
     digest = hashlib.sha1(task_key(task).encode()).hexdigest()[:8]
-    return re.sub(r"[^A-Za-z0-9.]+", "-", task_key(task)).strip("-") + f"-{digest}.pkl"
+    safe = re.sub(r"[^A-Za-z0-9.]+", "-", task_key(task).replace("e+", "e")).strip("-")
+    return f"{safe}-{digest}.pkl"
 
 
 def run_sweep_task(task: Mapping[str, Any]) -> dict[str, Any]:
@@ -268,10 +291,11 @@ def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> l
         f"| {label} f1 (deg) | f2 (N m) | f3 (s) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
+    shown = push_labels([PushSpec.parse(r["task"]["push"]) for r in results])
     for r in results:
         t, sel = r["task"], r["selections"][label]
         lines.append(
-            f"| {t['reading']} | {PushSpec.parse(t['push']).label()} | {t['algorithm']} | {t['seed']} "
+            f"| {t['reading']} | {shown[PushSpec.parse(t['push'])]} | {t['algorithm']} | {t['seed']} "
             f"| {len(r['front']['F'])} | {sum(r['front']['standing'])} | {r['hypervolume']:.4f} "
             f"| {sel['f1']:.3f} | {sel['f2']:.2f} | {sel['f3']:.2f} |"
         )
@@ -282,14 +306,16 @@ def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> l
         "| reading | push | algorithm | HV |",
         "|---|---|---|---|",
     ]
-    cells: dict[tuple[str, str, str], list[float]] = {}
+    cells: dict[tuple[str, PushSpec, str], list[float]] = {}
     for r in results:
         t = r["task"]
-        key = (t["reading"], PushSpec.parse(t["push"]).label(), t["algorithm"])
-        cells.setdefault(key, []).append(r["hypervolume"])
+        cells.setdefault((t["reading"], PushSpec.parse(t["push"]), t["algorithm"]), []).append(
+            r["hypervolume"]
+        )
     for (reading, push, algorithm), hv in cells.items():
         lines.append(
-            f"| {reading} | {push} | {algorithm} | {np.median(hv):.4f} [{min(hv):.4f}, {max(hv):.4f}] |"
+            f"| {reading} | {shown[push]} | {algorithm} "
+            f"| {np.median(hv):.4f} [{min(hv):.4f}, {max(hv):.4f}] |"
         )
     atomic_write(out / "sweep.md", ("\n".join(lines) + "\n").encode())
     write_json(out / "sweep.json", {"spec": spec.to_dict(), "runs": results})
@@ -310,6 +336,8 @@ def read_sweep_file(path: str | Path) -> dict[str, Any]:
 def sweep(spec: SweepSpec, execution: Execution) -> tuple[list[dict[str, Any]], list[Path]]:
     """Run every task of ``spec`` not yet kept in ``execution.out/tasks`` on a cluster (none
     is started when all are kept) and write the report; returns the runs and the files."""
+    if not isinstance(spec, SweepSpec):
+        raise ValueError(f"spec must be a SweepSpec (SweepSpec.from_mapping reads a dict), got {spec!r:.60}")
     out = execution.folder()
     kept = kept_runs(spec, out, execution.resume, execution.force)  # refusals before a cluster starts
     if len(kept[1]) < len(spec.tasks()):

@@ -15,7 +15,7 @@ from types import ModuleType
 import numpy as np
 
 from posture_gym._checks import choice, integer
-from posture_gym.experiments.figures import new_figure
+from posture_gym.experiments.figures import check_dpi, new_figure
 from posture_gym.experiments.outputs import output_dir
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 400_000}
@@ -61,6 +61,10 @@ def train_agent(
     ``scenarios`` set; write the agent, its monitor file and its learning curve."""
     choice("algorithm", algorithm, tuple(DEFAULT_STEPS))
     steps = integer("steps", DEFAULT_STEPS[algorithm] if steps is None else steps, minimum=1)
+    integer("seed", seed, minimum=0, maximum=2**32 - 1)
+    if n_envs is not None:
+        integer("n_envs", n_envs, minimum=1)
+    check_dpi(dpi)
     rl = rl_module()
     folder = output_dir(out)
     path = rl.train(algorithm, steps, folder, seed=seed, n_envs=n_envs, scenarios=scenarios)

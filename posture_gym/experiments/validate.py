@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from posture_gym._checks import integer
+from posture_gym._checks import flag, integer
 from posture_gym.control.feasibility import Feasibility, contact_impulses
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure, save_gif
-from posture_gym.experiments.figures import cop_margins, snapshot_strips
-from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
+from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
+from posture_gym.experiments.outputs import atomic_write, listed, output_dir, write_json
 from posture_gym.tuning.envelope import capture_impulse, envelope_table
 from posture_gym.tuning.problem import PostureProblem
 from posture_gym.tuning.runs import RunRecord
@@ -272,6 +272,9 @@ def validate_run(
     (default: ``validation/`` beside the record). A record that is missing or malformed
     is a ``ValueError`` naming it, before anything is written."""
     integer("envelope_iterations", envelope_iterations, minimum=0, maximum=MAX_ENVELOPE_ITERATIONS)
+    check_dpi(dpi)
+    flag("animations", animations)
+    experiments = None if experiments is None else list(listed("experiments", experiments))
     run = RunRecord.load(run_json)
     folder = output_dir(out if out else Path(run_json).parent / "validation")
     results, trials, problem = validate_record(run, experiments, envelope_iterations)

@@ -11,7 +11,7 @@
 Every public kernel works on a batch ``(B, ...)`` of robots and writes into output
 arrays the caller allocates; :class:`posture_gym.model.PlanarChain` is the friendly,
 validated, shape-flexible front end. Kernels are compiled with ``cache=True``, so a
-fresh install pays the compilation once (see README); ``NUMBA_CACHE_DIR`` moves the
+fresh install pays the compilation once (see docs/benchmarks.md); ``NUMBA_CACHE_DIR`` moves the
 cache when the package directory is read-only.
 """
 

@@ -1,6 +1,6 @@
 """The native vector envs behind stable-baselines3's ``VecEnv`` interface.
 
-:class:`NativeVecEnv` wraps :class:`~posture_gym.envs.FourLinkImpulseVectorEnv` (one
+:class:`NativeVecEnv` wraps :class:`~posture_gym.envs.vector_env.FourLinkImpulseVectorEnv` (one
 numpy call steps every robot); :class:`ScenarioVecEnv` spreads robots over a scenario
 set's robots and pushes, with its sensor noise and torque delays.
 """

@@ -22,8 +22,10 @@ objectives and its flag; it never stops the run.
 from __future__ import annotations
 
 import copy
+import inspect
 import warnings
 from collections.abc import Mapping
+from difflib import get_close_matches
 from typing import Any
 
 import numpy as np
@@ -31,7 +33,7 @@ from gymnasium.utils.seeding import np_random
 from numpy.typing import ArrayLike, NDArray
 from pymoo.core.problem import Problem
 
-from posture_gym._checks import choice, integer, is_integer, is_number, positive
+from posture_gym._checks import choice, flag, integer, is_integer, is_number, positive
 from posture_gym.cluster.client import n_workers
 from posture_gym.control.discretization import discretize
 from posture_gym.control.feasibility import (
@@ -41,7 +43,7 @@ from posture_gym.control.feasibility import (
     constraint_values,
     range_constraints,
 )
-from posture_gym.control.ilqr import ILQR
+from posture_gym.control.ilqr import ILQR, INITS
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay
 from posture_gym.model import PlanarChain
@@ -124,6 +126,27 @@ def _check_setting_types(settings: Mapping[str, Any]) -> None:
             raise ValueError(f"setting {key!r} must be a {kind}, got {settings[key]!r}")
     if settings.get("simulator", "model") not in SIMULATORS:
         raise ValueError(f"setting 'simulator' must be one of {SIMULATORS}, got {settings['simulator']!r}")
+
+
+PYMOO_KEYWORDS = tuple(
+    name
+    for name in inspect.signature(Problem.__init__).parameters
+    if name not in ("self", "n_var", "n_obj", "n_ieq_constr", "n_eq_constr", "xl", "xu", "kwargs")
+)
+"""What :class:`PostureProblem` hands on to pymoo's ``Problem`` (its own arguments aside)."""
+
+
+def _refuse_unknown(kwargs: Mapping[str, Any]) -> None:
+    """A ``TypeError`` naming keyword arguments that neither the problem nor pymoo takes (a
+    misspelt ``feasibility=`` would otherwise vanish into pymoo's ``**kwargs``)."""
+    unknown = [k for k in kwargs if k not in PYMOO_KEYWORDS]
+    if unknown:
+        known = [*inspect.signature(PostureProblem.__init__).parameters, *PYMOO_KEYWORDS]
+        hints = [
+            f"{k!r}" + "".join(f" (did you mean {m!r}?)" for m in get_close_matches(k, known, 1))
+            for k in unknown
+        ]
+        raise TypeError(f"PostureProblem got unexpected keyword argument(s) {', '.join(hints)}")
 
 
 class PostureProblem(Problem):
@@ -219,6 +242,7 @@ class PostureProblem(Problem):
             self.feasibility.check(self.model)
         lower, upper = weight_bounds(self.model.n, weight_upper)
         n_constr = len(CONSTRAINTS) if self.feasibility is not None else 0
+        _refuse_unknown(kwargs)
         super().__init__(n_var=3 * self.model.n, n_obj=3, n_ieq_constr=n_constr, xl=lower, xu=upper, **kwargs)
         self.simulator = simulator
         if chunks is not None:
@@ -238,6 +262,8 @@ class PostureProblem(Problem):
         # a push with ranges is drawn once, as an env's reset(seed=0) draws it
         self.push = PushSpec.parse(push).drawn(np_random(0)[0])
         x0, fell = post_push(self.model, self.push, self.dt, self.substeps)
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
         self.x0, self.fell_during_push = x0[0], bool(fell[0])
         self.ilqr = ILQR(
             discretize(self.model, self.dt, scheme),
@@ -248,9 +274,10 @@ class PostureProblem(Problem):
             cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
         )
         self.max_iter = integer("max_iter", max_iter, minimum=1)
-        self.tol, self.init, self.loop = tol, init, loop
+        self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
+        self.init, self.loop = choice("init", init, INITS), loop
         self.tolerance_deg = positive("tolerance_deg", tolerance_deg)
-        self.record_history = record_history
+        self.record_history = flag("record_history", record_history)
         self.history: list[dict[str, NDArray]] = []
         self.settings = self._settings(scheme, running_scale, terminal_scale, box)
 

@@ -355,7 +355,7 @@ def test_keyword_arguments_build_the_expected_robot(kwargs, expected):
     ("kwargs", "message"),
     [
         ({"masses": (1.0, 2.0, 3.0)}, "needs lengths="),
-        ({"bogus": 1}, "bad robot keyword argument"),
+        ({"bogus": 1}, "are neither env settings"),
         ({"max_velocity": "25"}, "max_velocity must be a number"),
         ({"push": {"force": ([1], [2])}}, "must be a number or a \\(low, high\\) pair"),
     ],
@@ -385,3 +385,15 @@ def test_every_observation_lies_in_the_observation_space_even_at_extremes(kwargs
     assert terminated
     assert all(env.observation_space.contains(o) for o in seen)
     assert not env.observation_space.contains(env.unwrapped.state)  # the state itself is kept
+
+
+def test_settings_are_keywords_and_render_sizes_are_checked():
+    from posture_gym.envs.env import FourLinkImpulseEnv
+    from posture_gym.model import FourLinkModel
+
+    with pytest.raises(TypeError):
+        FourLinkImpulseEnv(None, FourLinkModel())  # 0.1 took the model second; now it is model=
+    with pytest.raises(ValueError, match="render_size must be"):
+        FourLinkImpulseEnv(render_size="x")
+    with pytest.raises(ValueError, match="did you mean 'push'"):
+        FourLinkImpulseEnv(pushh={"force": 20.0})

@@ -161,7 +161,7 @@ def test_a_checkpoint_of_other_settings_is_refused_naming_them(tmp_path, capsys)
         (["--pop-size", "25"], "multiple of 10"),
         (["--seed", "x"], "--seed must be an integer"),
         (["--push-force", "nan"], "--push-force must be finite"),
-        (["--scheduler", "8786"], "--scheduler must look like tcp://HOST:PORT"),
+        (["--scheduler", "8786"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
     ],
 )
 def test_bad_command_lines_exit_2_with_one_line(tmp_path, capsys, argv, message):
@@ -222,7 +222,7 @@ def test_a_bad_setting_is_refused_before_any_cluster_or_run_starts(tmp_path, cap
     started = time.monotonic()
     assert main(["reproduce", "--out", str(tmp_path / "o"), "--com-fraction", "5", "--quiet"]) == 2
     assert time.monotonic() - started < 3  # no cluster was started (that takes seconds)
-    assert "com_fractions" in capsys.readouterr().err
+    assert "com_fraction" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
@@ -292,6 +292,6 @@ def test_the_robust_experiment_tunes_on_its_scenario_set_and_is_recorded(tmp_pat
     assert "shown on its first scenario, 20 N x 0.5 s" in (out / "table3_robust.md").read_text()
     capsys.readouterr()
     assert main([*argv, "--robust-unconstrained"]) == 2  # without --robust
-    assert "pass --robust SET as well" in capsys.readouterr().err
+    assert "name its scenario set (--robust SET)" in capsys.readouterr().err
     assert main([*argv, "--resume"]) == 2  # would drop the finished robust experiment
     assert "checkpoint_robust.pkl holds a robust experiment" in capsys.readouterr().err

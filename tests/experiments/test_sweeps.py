@@ -200,13 +200,13 @@ def test_a_bad_sweep_file_exits_2_naming_the_key(tmp_path, capsys, text, message
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--scheduler", "localhost:8786"], "--scheduler must look like tcp://HOST:PORT"),
-        (["--scheduler", "TCP://h:1"], "--scheduler must look like tcp://HOST:PORT"),
-        (["--scheduler", "tcp://u:p@h:1"], "--scheduler must look like tcp://HOST:PORT"),
-        (["--scheduler", "tcp://h:0"], "--scheduler must look like tcp://HOST:PORT"),
-        (["--scheduler", "tls://h:1"], "--scheduler must look like tcp://HOST:PORT"),
+        (["--scheduler", "localhost:8786"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
+        (["--scheduler", "TCP://h:1"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
+        (["--scheduler", "tcp://u:p@h:1"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
+        (["--scheduler", "tcp://h:0"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
+        (["--scheduler", "tls://h:1"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
         (["--push", "impulse=8,impulse=9"], "each key once"),
-        (["--scheduler", "tcp://h:1", "--workers", "2"], "--workers sizes a local cluster"),
+        (["--scheduler", "tcp://h:1", "--workers", "2"], "workers (--workers) size a local cluster"),
         (["--push", "force=twenty"], "a push must be key=value pairs"),
         (["--workers", "0"], "--workers must be an integer >= 1"),
     ],
@@ -245,3 +245,12 @@ def test_the_sweep_command_keeps_runs_resumes_and_refuses_to_overwrite(tmp_path,
     kept[0].unlink()
     assert main([*argv, "--resume"]) == 0  # recomputes only the missing run
     assert (tmp_path / "out" / "sweep.md").read_text() == table
+
+
+def test_pushes_that_read_alike_are_told_apart_in_the_report():
+    from posture_gym.experiments.sweeps import push_labels
+    from posture_gym.push import PushSpec
+
+    close = [PushSpec.impulse(1.0000001), PushSpec.impulse(1.0000002), PushSpec.impulse(8.0)]
+    labels = push_labels(close)
+    assert len(set(labels.values())) == 3 and labels[close[2]] == "impulse 8 N s"

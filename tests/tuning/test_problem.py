@@ -90,3 +90,11 @@ def test_a_five_link_chain_is_tuned_with_weights_sized_from_it():
     assert out["F"].shape == (4, 3) and np.all(np.isfinite(out["F"]))
     with pytest.raises(ValueError, match=r"weights must have shape \(P, 15\)"):
         p.simulate(np.zeros((2, 12)))
+
+
+def test_a_misspelt_keyword_is_refused_naming_the_close_match():
+    with pytest.raises(TypeError, match=r"'feasiblity' \(did you mean 'feasibility'\?\)"):
+        PostureProblem(feasiblity=True)
+    with pytest.raises(ValueError, match="init must be one of"):
+        PostureProblem(init="warm")
+    assert PostureProblem(elementwise=False, record_history=False).n_var == 12  # pymoo's own keywords pass

@@ -1,0 +1,76 @@
+"""The experiments API refuses bad input with a ValueError before it writes or deletes anything."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from posture_gym._version import __version__
+from posture_gym.cli import main
+from posture_gym.experiments import (
+    ComparisonConfig,
+    Execution,
+    ReproduceConfig,
+    SweepSpec,
+    reproduce,
+    score_robustness,
+    validate_run,
+)
+from posture_gym.experiments.outputs import versions
+
+RUN = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "run.json"
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Execution(resume=True, force=True), "ask for one of them"),
+        (lambda: Execution(workers=0), "workers must be an integer >= 1"),
+        (lambda: Execution(resume="yes"), "resume must be True or False"),
+        (lambda: Execution(out=None), "out must be a folder's path"),
+        (lambda: ReproduceConfig(dpi=0), "dpi must be an integer >= 20"),
+        (lambda: ReproduceConfig(animations="False"), "animations must be True or False"),
+        (lambda: ReproduceConfig(robust=5), "needs a scenario set name"),
+        (lambda: ReproduceConfig(pop_size=25), "multiple of 10"),
+        (lambda: ComparisonConfig(algorithms=("nsga2", "simplex")), "algorithm must be one of"),
+        (lambda: SweepSpec(algorithms=("bogus",)), "'algorithms' has 'bogus'"),
+        (lambda: SweepSpec(seeds=(-1,)), "'seeds' must be an integer >= 0"),
+        (lambda: SweepSpec(pushes=({"force": (10.0, 30.0)},)), "'force' must be one number"),
+    ],
+)
+def test_configs_refuse_bad_values(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_one_name_is_a_list_of_one_not_of_its_characters():
+    assert ComparisonConfig(algorithms="nsga2", budgets=100, seeds=1).algorithms == ("nsga2",)
+    assert SweepSpec(pushes=({"force": 20},)).pushes == SweepSpec().pushes
+
+
+def test_refusals_come_before_any_file_is_written(tmp_path):
+    with pytest.raises(ValueError, match="dpi"):
+        validate_run(RUN, tmp_path / "v", dpi=0)
+    with pytest.raises(ValueError, match="dpi"):
+        score_robustness(RUN, out=tmp_path / "r", dpi=5)
+    with pytest.raises(ValueError, match="ReproduceConfig and an Execution"):
+        reproduce({"seed": 1}, Execution(out=tmp_path / "p"))
+    assert not any(tmp_path.iterdir())
+
+
+def test_force_keeps_the_checkpoints_when_the_new_run_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "checkpoint.pkl").write_bytes(b"an earlier run")
+    argv = ["reproduce", "--out", str(out), "--force", "--push-force", "1e300", "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "push force must be at most" in err
+    assert (out / "checkpoint.pkl").read_bytes() == b"an earlier run"
+    assert main(["reproduce", "--out", str(out), "--resume", "--force", "--quiet"]) == 2
+    assert "ask for one of them" in capsys.readouterr().err
+
+
+def test_a_record_names_the_code_that_ran():
+    assert versions()["posture-gym"] == __version__
