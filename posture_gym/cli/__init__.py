@@ -24,6 +24,8 @@ from typing import Any
 
 import matplotlib
 
+from posture_gym._version import __version__
+
 matplotlib.use("Agg")
 
 from posture_gym.cli import (
@@ -51,7 +53,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="posture-gym", description=__doc__.splitlines()[0], allow_abbrev=False)
+    parser = _Parser(
+        prog="posture-gym",
+        description="Multi-objective tuning of ILQR balance controllers for a pushed humanoid: the "
+        "paper's experiment, its baselines and their checks on a real foot.",
+        allow_abbrev=False,
+    )
+    parser.add_argument("--version", action="version", version=f"posture-gym {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     reproduce.add_parser(sub)
     compare_optimizers.add_parser(sub)

@@ -32,3 +32,17 @@ def test_frame_rates_a_gif_cannot_hold_are_refused_naming_the_flag(tmp_path, cap
         with pytest.raises(SystemExit) as exit_info:
             main(["demo", "--out", str(tmp_path), "--fps", fps])
         assert exit_info.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_version_and_help_read_as_text(capsys):
+    import pytest
+
+    from posture_gym import __version__
+
+    with pytest.raises(SystemExit):
+        main(["--version"])
+    assert capsys.readouterr().out.strip() == f"posture-gym {__version__}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert "reproduce" in out and "``" not in out and ":mod:" not in out
