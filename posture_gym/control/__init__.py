@@ -8,6 +8,7 @@ as constraints), :mod:`~posture_gym.control.ilqr` (the solver),
 :mod:`~posture_gym.control.replay` (plans replayed in the env's own dynamics).
 """
 
+from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostDerivatives, CostTerm, DiagonalQuadratic
 from posture_gym.control.discretization import RK4, SemiImplicitEuler, discretize
 from posture_gym.control.feasibility import CONSTRAINTS, Feasibility, FeasibilityPenalty
@@ -18,6 +19,7 @@ __all__ = [
     "CONSTRAINTS",
     "ILQR",
     "RK4",
+    "Candidates",
     "Cost",
     "CostDerivatives",
     "CostTerm",

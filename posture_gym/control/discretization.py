@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym._checks import choice, positive
+from posture_gym.control.candidates import Candidates
 from posture_gym.kernels import integrators as ki
 from posture_gym.kernels import kernel_array
 from posture_gym.model import PlanarChain
@@ -64,30 +65,19 @@ class ModelDynamics:
         ki.pick(*self._jacobian_kernels, len(X) // 16)(self.model.data, X, U, F, self.dt, A, B)
         return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
 
-    def feedback_rollout(
-        self,
-        x0: Array,
-        X: Array,
-        U: Array,
-        K: Array,
-        kff: Array,
-        alpha: Array,
-        src: NDArray[np.intp],
-        gaps: Array | None,
-        lb: Array,
-        ub: Array,
-    ) -> tuple[Array, Array]:
+    def feedback_rollout(self, c: Candidates, lb: Array, ub: Array) -> tuple[Array, Array]:
         """The ILQR's closed-loop candidate rollouts, compiled (see
-        :func:`posture_gym.kernels.integrators.feedback_rollout_serial`)."""
-        C, N = len(src), U.shape[1]
+        :func:`posture_gym.kernels.integrators.feedback_rollout_serial`), their controls
+        clipped to ``[lb, ub]``: states (C, N+1, n) and controls (C, N, m)."""
+        C, N = len(c.src), c.U.shape[1]
         Xn, Un = np.empty((C, N + 1, self.state_dim)), np.empty((C, N, self.control_dim))
         kernel = ki.feedback_rollout_parallel if C >= 16 else ki.feedback_rollout_serial
         with np.errstate(all="ignore"):
             kernel(
                 self.model.data, self._scheme, self.dt,
-                *(kernel_array(a, dtype=np.float64) for a in (x0, X, U, K, kff, alpha)),
-                kernel_array(src, dtype=np.intp),
-                np.zeros((0, 1, 1)) if gaps is None else kernel_array(gaps),
+                *(kernel_array(a, dtype=np.float64) for a in (c.x0, c.X, c.U, c.K, c.kff, c.alpha)),
+                kernel_array(c.src, dtype=np.intp),
+                np.zeros((0, 1, 1)) if c.gaps is None else kernel_array(c.gaps),
                 kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),
                 Xn, Un,
             )  # fmt: skip

@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym._checks import choice, integer, is_number, positive
+from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
 from posture_gym.kernels import kernel_array, riccati
 
@@ -287,32 +288,24 @@ class ILQR:
         P = len(x0)
         zeros = np.zeros((P, self.horizon, self.m, self.n))
         X = np.repeat(x0[:, None], self.horizon + 1, axis=1)
-        return self._rollouts(x0, X, U, zeros, np.zeros_like(U), np.ones(P), np.arange(P), None)[0]
+        free = Candidates(x0, X, U, zeros, np.zeros_like(U), np.ones(P), np.arange(P), None)
+        return self._rollouts(free)[0]
 
     def gaps(self, X: Array, U: Array) -> Array:
         """Defects ``f(x_k, u_k) - x_{k+1}`` of a trajectory, all steps in one call."""
         with np.errstate(all="ignore"):
             return self.dynamics.step(X[:, :-1], U) - X[:, 1:]
 
-    def _rollouts(
-        self,
-        x0: Array,
-        X: Array,
-        U: Array,
-        K: Array,
-        kff: Array,
-        alpha: Array,
-        src: NDArray[np.intp],
-        gaps: Array | None,
-    ) -> tuple[Array, Array]:
-        """Closed-loop rollouts of candidates ``c``: problem ``src[c]`` with step ``alpha[c]``,
-        ``u = clip(U_k + alpha k_k + K_k (x - X_k))``, ``x+ = f(x, u) - (1 - alpha) gap_k``."""
+    def _rollouts(self, c: Candidates) -> tuple[Array, Array]:
+        """Closed-loop rollouts of the candidates (:mod:`posture_gym.control.candidates`): by
+        the dynamics' own compiled ``feedback_rollout`` if it has one, else step by step."""
         lb, ub = (
             self.limits if self.limits is not None else (np.full(self.m, -np.inf), np.full(self.m, np.inf))
         )
         compiled = getattr(self.dynamics, "feedback_rollout", None)
         if compiled is not None:
-            return compiled(x0, X, U, K, kff, alpha, src, gaps, lb, ub)
+            return compiled(c, lb, ub)
+        x0, X, U, K, kff, alpha, src, gaps = c
         C, N = len(src), self.horizon
         Xn, Un = np.empty((C, N + 1, self.n)), np.empty((C, N, self.m))
         Xn[:, 0] = x = x0[src]
@@ -404,7 +397,7 @@ class ILQR:
             rows = act[todo]
             src = np.repeat(rows, alphas.size)
             step = np.tile(alphas, todo.size)
-            Xn, Un = self._rollouts(s.x0, s.X, s.U, s.K, s.kff, step, src, s.gaps)
+            Xn, Un = self._rollouts(Candidates(s.x0, s.X, s.U, s.K, s.kff, step, src, s.gaps))
             Jn = s.cost.value(Xn, Un, src).reshape(todo.size, alphas.size)
             closing = (s.infeasible[rows] | (not self.line_search))[:, None]
             ok = np.where(closing, np.isfinite(Jn), Jn < s.J[rows][:, None])

@@ -104,10 +104,11 @@ class BalanceEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
                 fps=self.metadata["render_fps"],
             )
         q, time, push_force, zmp, foot = self._pose()
+        frame = self._renderer.rgb(q, time, push_force, zmp, foot=foot)
         if self.render_mode == "human":
-            self._renderer.show(q, time, push_force, zmp, foot=foot)
+            self._renderer.show(frame)
             return None
-        return self._renderer.rgb(q, time, push_force, zmp, foot=foot)
+        return frame
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -120,59 +120,21 @@ class StickFigure:
     def _window(self) -> Any:
         import matplotlib.pyplot as plt
 
-        model, dpi = self.model, 100
+        dpi = 100
         fig = plt.figure(figsize=(self.width / dpi, self.height / dpi), dpi=dpi)
         ax = fig.add_axes((0, 0, 1, 1))
-        ax.set_xlim(-self.half, self.half)
-        ax.set_ylim(self.ymin, self.ymax)
-        ax.set_aspect("equal")
         ax.axis("off")
-        ax.axhline(0.0, color="0.6", lw=1)
-        self.foot = ax.plot(
-            [-model.foot_heel, model.foot_toe], [0, 0], color="k", lw=5, solid_capstyle="butt"
-        )[0]
-        self.links = [
-            ax.plot([], [], color=link_color(j), lw=3, solid_capstyle="round")[0] for j in range(model.n)
-        ]
-        self.joints = ax.plot([], [], "o", color="0.2", ms=4)[0]
-        self.point_masses = ax.scatter(np.zeros(model.n), np.zeros(model.n), s=6 * model.masses, color="k")
-        self.com = ax.plot([], [], "x", color="0.3", ms=8, mew=2)[0]
-        self.zmp = ax.plot([], [], "^", color=PUSH_COLOR, ms=9)[0]
-        self.arrow = ax.annotate(
-            "", xy=(0, 0), xytext=(0, 0), arrowprops={"arrowstyle": "->", "color": PUSH_COLOR, "lw": 3}
-        )
-        self.label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
+        self.image = ax.imshow(np.full((self.height, self.width, 3), 255, dtype=np.uint8))
         return fig
 
-    def show(
-        self,
-        q: ArrayLike,
-        time: float | None = None,
-        push_force: float = 0.0,
-        zmp: float | None = None,
-        foot: ArrayLike | None = None,
-    ) -> None:
-        """Draw the pose in the window (``human`` mode); no-op pause on headless backends."""
+    def show(self, frame: NDArray[np.uint8]) -> None:
+        """Show a frame of :meth:`rgb` in the window (``human`` mode); no pause on headless
+        backends. The window shows exactly what ``rgb_array`` returns."""
         import matplotlib.pyplot as plt
 
         if self.fig is None:
             self.fig = self._window()
-        ankle, ends = foot_points(self.model, foot)
-        self.foot.set_data(ends[:, 0], ends[:, 1])
-        pts = self.model.joint_positions(q) + ankle
-        for i, link in enumerate(self.links):
-            link.set_data(pts[i : i + 2, 0], pts[i : i + 2, 1])
-        self.joints.set_data(pts[:-1, 0], pts[:-1, 1])
-        self.point_masses.set_offsets(self.model.mass_positions(q) + ankle)
-        com = self.model.com(q) + ankle
-        self.com.set_data([com[0]], [com[1]])
-        self.zmp.set_data(([zmp], [0.0]) if zmp is not None and np.isfinite(zmp) else ([], []))
-        self.arrow.set_visible(bool(push_force))
-        if push_force:
-            sx, sy = self.model.push_point(q) + ankle
-            self.arrow.xy = (sx, sy)
-            self.arrow.set_position((sx - 0.25 * self.reach * np.sign(push_force), sy))
-        self.label.set_text("" if time is None else f"t = {time:5.2f} s")
+        self.image.set_data(frame)
         if matplotlib.get_backend().lower() in _NON_INTERACTIVE:
             self.fig.canvas.draw()
         else:

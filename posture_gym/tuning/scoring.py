@@ -142,6 +142,8 @@ def score(
     """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
     experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``, in the chain
     model or (``simulator="mujoco"``) in the MuJoCo twin."""
+    if isinstance(pushes, (PushSpec, Mapping)) or not isinstance(pushes, Sequence):
+        raise ValueError(f"pushes must be a list of pushes (for one, [push]), got {pushes!r:.60}")
     robot = model if model is not None else FourLinkModel()
     episodes = [(PushSpec.parse(push), robot, None, 0) for push in pushes]
     return _score_episodes(controller, episodes, steps, tolerance_deg, dt, substeps, simulator)

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import posture_gym  # noqa: F401
+from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, DiagonalQuadratic
 from posture_gym.control.discretization import SemiImplicitEuler, discretize
 from posture_gym.control.ilqr import CONVERGED, DIVERGED, ILQR
@@ -100,7 +101,7 @@ def test_converged_solution_is_a_local_minimum(pushed_state, use_limits, box):
         direction = rng.normal(0, 1, U.shape)
         for eps in (1e-1, -1e-1, 1e-3):
             Xp, Up = solver._rollouts(
-                pushed_state[None], X, U, K, eps * direction, np.ones(1), np.zeros(1, int), None
+                Candidates(pushed_state[None], X, U, K, eps * direction, np.ones(1), np.zeros(1, int), None)
             )
             assert solver.cost(Xp, Up, CHECK_WEIGHTS[None])[0] >= res.cost * (1 - 1e-12)
     if use_limits:
