@@ -45,7 +45,10 @@ def real(name: str, value: Any) -> float:
     """One real number (see :func:`is_number`) as a float; inf and NaN pass."""
     if not is_number(value):
         raise ValueError(f"{name} must be a number, got {value!r}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an int past float's range
+        return math.inf if value > 0 else -math.inf
 
 
 def finite(
@@ -64,7 +67,9 @@ def finite(
         or (minimum is not None and (v <= minimum if strict else v < minimum))
         or (maximum is not None and v > maximum)
     ):
-        raise ValueError(f"{name} must be a finite number{_bounds(minimum, maximum, strict)}, got {value!r}")
+        raise ValueError(
+            f"{name} must be a finite number{_bounds(minimum, maximum, strict)}, got {value!r:.40}"
+        )
     return v
 
 

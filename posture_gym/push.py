@@ -92,7 +92,8 @@ class PushSpec:
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"push kind must be one of {KINDS}, got {self.kind!r}")
-        object.__setattr__(self, "magnitude", _number("magnitude", self.magnitude))
+        size = self.kind if self.kind in ("force", "impulse") else "magnitude"
+        object.__setattr__(self, "magnitude", _number(size, self.magnitude))
         object.__setattr__(
             self, "duration", _number("duration", self.duration, nonnegative=True, maximum=MAX_DURATION)
         )
@@ -141,13 +142,8 @@ class PushSpec:
         if set(push) - set(_RECORDED_KEYS):
             raise ValueError(f"a recorded push has keys {', '.join(_RECORDED_KEYS)}; got {sorted(push)}")
         kind = push["kind"]
-        if kind == "none":
-            return cls()
-        if kind == "impulse":
-            return cls.parse({"impulse": push.get("magnitude")})
-        if kind == "force":
-            return cls.parse({"force": push.get("magnitude"), "duration": push.get("duration", 0.5)})
-        raise ValueError(f"push kind must be 'force', 'impulse' or 'none', got {kind!r}")
+        default = DEFAULT_DURATION if kind == "force" else 0.0
+        return cls(kind, push.get("magnitude", 0.0), push.get("duration", default))
 
     @classmethod
     def from_text(cls, text: str) -> PushSpec:
@@ -203,7 +199,12 @@ class PushSpec:
     def label(self, exact: bool = False) -> str:
         """``20 N x 0.5 s``, ``impulse 8 N s`` or ``no push``; ``exact``: every digit (so that
         two pushes that differ in the 7th digit stay two)."""
-        f = repr if exact else (lambda v: f"{v:g}")
+
+        def f(v: Number) -> str:
+            if isinstance(v, tuple):  # a range
+                return "-".join(f(x) for x in v)
+            return repr(v) if exact else f"{v:g}"
+
         if self.kind == "none":
             return "no push"
         if self.kind == "impulse":

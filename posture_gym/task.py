@@ -123,7 +123,7 @@ def build_model(model: PlanarChain | None, model_kwargs: Mapping[str, Any]) -> P
         settings = [
             k for k in inspect.signature(BalanceTask.build).parameters if k not in ("cls", "model_kwargs")
         ]
-        known = [*inspect.signature(cls.__init__).parameters, *settings]
+        known = [*inspect.signature(cls.__init__).parameters, *settings, "render_mode", "render_size"]
         hints = "".join(
             f"; did you mean {match[0]!r} for {k!r}?"
             for k in kwargs
@@ -424,6 +424,8 @@ def post_push(
     dur = _per_robot(durations, spec.duration, "durations", MAX_DURATION, nonnegative=True)
     if spec.kind == "none" and (np.any(mag) or np.any(dur)):
         raise ValueError("per-robot magnitudes or durations need a push of a kind, not no push")
+    if spec.kind == "impulse" and np.any(dur):
+        raise ValueError("an impulse has no duration: durations must be 0 or left out")
     given = {len(a) for a, v in ((mag, magnitudes), (dur, durations)) if v is not None}
     if len(given) > 1:
         raise ValueError(f"magnitudes and durations must be as many, got {sorted(given)}")
@@ -446,7 +448,10 @@ def _per_robot(values: ArrayLike | None, default: Any, name: str, maximum: float
     push's numbers are."""
     if values is None:
         return np.array([default], dtype=np.float64)
-    arr = np.asarray(values, dtype=np.float64)
+    arr = np.asarray(values)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be numbers, got {values!r:.60}")
+    arr = arr.astype(np.float64)
     if arr.ndim > 1:
         raise ValueError(f"{name} must be one number per robot, got shape {arr.shape}")
     arr = arr.reshape(-1)

@@ -70,6 +70,14 @@ def test_a_kind_without_a_duration_or_size_refuses_one():
         PushSpec("none", 8.0)
 
 
+def test_the_recorded_form_is_checked_as_the_others_are():
+    with pytest.raises(ValueError, match="has no magnitude"):
+        PushSpec.parse({"kind": "none", "magnitude": 5.0})
+    with pytest.raises(ValueError, match="has no duration"):
+        PushSpec.parse({"kind": "impulse", "magnitude": 5.0, "duration": 0.5})
+    assert PushSpec.force((10.0, 30.0), (0.2, 0.6)).label() == "10-30 N x 0.2-0.6 s"
+
+
 def test_bad_text_is_refused():
     for text in ("force=twenty", "force=1,force=2", "force"):
         with pytest.raises(ValueError, match="key=value pairs"):
@@ -98,5 +106,9 @@ def test_per_robot_sizes_match_one_push_each_and_a_range_needs_them():
         assert fell[k] == one_fell[0]
     with pytest.raises(ValueError, match="needs a fixed push"):
         post_push(model, PushSpec.force((10.0, 30.0)), 0.01)
+    with pytest.raises(ValueError, match="an impulse has no duration"):
+        post_push(model, PushSpec.impulse(5.0), 0.01, durations=[0.5, 0.5])
+    with pytest.raises(ValueError, match="magnitudes must be numbers"):
+        post_push(model, PushSpec.force(1.0), 0.01, magnitudes=[True])
     with pytest.raises(ValueError, match="as many"):
         post_push(model, PAPER_PUSH, 0.01, magnitudes=[1.0, 2.0], durations=[0.5])

@@ -56,7 +56,7 @@ class BalanceEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         self.action_space = task.action_space()
         self.observation_space = task.observation_space()
         self.render_size = check_render_size(render_size)
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt)}
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.dt))}
         self._renderer: StickFigure | None = None
         self._x: NDArray[np.float64] | None = None
         self._terminated = False

@@ -74,7 +74,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
             raise ValueError(f"autoreset_mode must be 'next_step' or 'same_step', got {autoreset_mode!r}")
         self.render_mode, self.render_size = render_mode, check_render_size(render_size)
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.dt), "autoreset_mode": mode}
+        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / self.dt)), "autoreset_mode": mode}
         self._renderer: StickFigure | None = None
         n, d = self.num_envs, self.model.state_dim
         self._x = np.zeros((n, d))

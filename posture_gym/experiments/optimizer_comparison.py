@@ -80,7 +80,9 @@ class ComparisonConfig:
     pop_size: int = 50
 
     def __post_init__(self) -> None:
-        algorithms = tuple(choice("algorithm", a, ALGORITHMS) for a in listed("algorithms", self.algorithms))
+        algorithms = tuple(
+            dict.fromkeys(choice("algorithm", a, ALGORITHMS) for a in listed("algorithms", self.algorithms))
+        )
         object.__setattr__(self, "algorithms", algorithms)
         if not self.algorithms:
             raise ValueError("a comparison needs at least one algorithm")

@@ -56,7 +56,7 @@ from posture_gym.experiments.validate import (
     write_validation_figures,
     write_validation_table,
 )
-from posture_gym.push import PAPER_PUSH
+from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 from posture_gym.tuning.scenarios import ScenarioSet
 
@@ -138,6 +138,18 @@ class ReproduceConfig:
                 "robust_unconstrained tunes the robust experiment: name its scenario set (--robust SET)"
             )
         make_algorithm(self.algorithm, self.pop_size)  # MQEA's population rule
+        PushSpec.force(self.push_force, self.push_duration)
+        if self.robust is not None:
+            try:
+                ScenarioSet.parse(self.robust)
+            except ValueError as exc:
+                raise ValueError(f"robust (--robust): {exc}") from None
+        constrained = self.feasible or (self.robust is not None and not self.robust_unconstrained)
+        if self.algorithm == "moead" and constrained:
+            raise ValueError(
+                "pymoo's MOEA/D handles no constraints, and the feasible and robust experiments have "
+                "them: run moead with --no-feasible (and --robust-unconstrained)"
+            )
 
     @property
     def budget(self) -> int:
@@ -223,10 +235,10 @@ def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
         except ValueError as exc:
             raise ValueError(f"--robust: {exc}") from None
     folder = execution.folder()
-    if not execution.resume:
-        refuse_fresh_start(
-            [checkpoint_of(config, folder, e).path for e in experiments.names], execution.force
-        )
+    if not execution.resume:  # every experiment's checkpoint, also one this run does not ask for
+        mine = [checkpoint_of(config, folder, e).path for e in experiments.names]
+        others = [p for p in sorted(folder.glob("checkpoint_*.pkl")) if p not in mine]
+        refuse_fresh_start([*mine, *others], execution.force)
     return experiments
 
 

@@ -187,10 +187,10 @@ def score_robustness(
     if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenario_set.scenarios):
         raise ValueError(f"scenario set {scenarios!r} has noise or delays, which only the model simulates")
     agents = load_agents(list(models))
-    folder = output_dir(out)
     run = RunRecord.load(path)
     rows = score_agents(agents, run, scenario_set, list(simulators)) + score_run(
         run, scenario_set, list(loops), list(simulators)
     )
+    folder = output_dir(out)
     write_report(folder, rows, scenarios, scenario_set, dpi)
     return rows, [folder / "robustness.md", folder / "robustness.json", folder / "robustness.png"]

@@ -100,6 +100,9 @@ class SweepSpec:
         budget = whole("budget", self.budget, pop_size)
         if budget > MAX_BUDGET:
             raise ValueError(f"'budget' must be at most {MAX_BUDGET}, got {budget}")
+        constrained = [r for r in items("readings") if READING_KWARGS[r].get("feasibility")]
+        if "moead" in items("algorithms") and constrained:
+            raise ValueError(f"pymoo's MOEA/D handles no constraints, and readings {constrained} have them")
         for name in items("algorithms"):
             try:
                 make_algorithm(name, pop_size)  # MQEA's population rule, now and not in a worker

@@ -17,6 +17,7 @@ import numpy as np
 from posture_gym._checks import choice, integer
 from posture_gym.experiments.figures import check_dpi, new_figure
 from posture_gym.experiments.outputs import output_dir
+from posture_gym.tuning.scenarios import ScenarioSet
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 400_000}
 """Environment steps of each agent's training by default (the budgets at which each
@@ -61,11 +62,13 @@ def train_agent(
     ``scenarios`` set; write the agent, its monitor file and its learning curve."""
     choice("algorithm", algorithm, tuple(DEFAULT_STEPS))
     steps = integer("steps", DEFAULT_STEPS[algorithm] if steps is None else steps, minimum=1)
-    integer("seed", seed, minimum=0, maximum=2**32 - 1)
+    seed = integer("seed", seed, minimum=0, maximum=2**32 - 1)
     if n_envs is not None:
         integer("n_envs", n_envs, minimum=1)
     check_dpi(dpi)
     rl = rl_module()
+    if scenarios is not None:
+        ScenarioSet.parse(scenarios)  # an unknown set is refused before anything is written
     folder = output_dir(out)
     path = rl.train(algorithm, steps, folder, seed=seed, n_envs=n_envs, scenarios=scenarios)
     monitor = folder / f"{algorithm}.monitor.csv"

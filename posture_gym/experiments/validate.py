@@ -276,8 +276,10 @@ def validate_run(
     flag("animations", animations)
     experiments = None if experiments is None else list(listed("experiments", experiments))
     run = RunRecord.load(run_json)
-    folder = output_dir(out if out else Path(run_json).parent / "validation")
+    for name in experiments or ():
+        run.weights(name)  # an experiment the record lacks, or its picks malformed: refused now
     results, trials, problem = validate_record(run, experiments, envelope_iterations)
+    folder = output_dir(out if out else Path(run_json).parent / "validation")
     table = write_validation_table(folder, results)
     record = {exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()}
     path = write_json(folder / "validation.json", record)

@@ -57,6 +57,7 @@ def run_episode(
         env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt)
     n = env.model.n
     steps = integer("steps", steps, minimum=1)
+    seed = integer("seed", seed, minimum=0)
     if sensor_noise is not None:
         try:
             sensor_noise = np.asarray(sensor_noise, dtype=np.float64)

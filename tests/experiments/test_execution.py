@@ -33,6 +33,10 @@ RUN = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "run.json"
         (lambda: ReproduceConfig(animations="False"), "animations must be True or False"),
         (lambda: ReproduceConfig(robust=5), "needs a scenario set name"),
         (lambda: ReproduceConfig(pop_size=25), "multiple of 10"),
+        (lambda: ReproduceConfig(push_force=10**400), "push_force must be a finite number"),
+        (lambda: ReproduceConfig(robust="windy"), "unknown scenario set 'windy'"),
+        (lambda: ReproduceConfig(algorithm="moead"), "MOEA/D handles no constraints"),
+        (lambda: SweepSpec(algorithms=("moead",), readings=("feasible",)), "MOEA/D handles no constraints"),
         (lambda: ComparisonConfig(algorithms=("nsga2", "simplex")), "algorithm must be one of"),
         (lambda: SweepSpec(algorithms=("bogus",)), "'algorithms' has 'bogus'"),
         (lambda: SweepSpec(seeds=(-1,)), "'seeds' must be an integer >= 0"),
@@ -74,3 +78,18 @@ def test_force_keeps_the_checkpoints_when_the_new_run_is_refused(tmp_path, capsy
 
 def test_a_record_names_the_code_that_ran():
     assert versions()["posture-gym"] == __version__
+
+
+def test_a_forced_fresh_start_removes_every_earlier_checkpoint(tmp_path):
+    from posture_gym.experiments.reproduction import prepare
+
+    out = tmp_path / "run"
+    out.mkdir()
+    for name in ("checkpoint.pkl", "checkpoint_feasible.pkl", "checkpoint_robust.pkl"):
+        (out / name).write_bytes(b"an earlier run")
+    config = ReproduceConfig(generations=0, pop_size=10, readings=False)
+    with pytest.raises(ValueError, match="--force starts afresh"):
+        prepare(config, Execution(out=out))
+    prepare(config, Execution(out=out, force=True))  # no robust experiment asked for this time
+    assert not list(out.glob("checkpoint*.pkl"))
+    assert ReproduceConfig(algorithm="moead", feasible=False).algorithm == "moead"

@@ -56,3 +56,14 @@ def test_scoring_refuses_bad_episodes_and_takes_set_names():
         score(policy, [])
     objectives, returns = score_scenarios(policy, "paper", steps=50)
     assert objectives.F.shape == (1, 3) and returns.shape == (1,)
+
+
+def test_an_episode_takes_a_numpy_seed():
+    from posture_gym.control import ILQRPolicy
+    from posture_gym.push import PAPER_PUSH
+    from posture_gym.tuning.scoring import run_episode
+
+    policy = ILQRPolicy([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])
+    a = run_episode(policy, PAPER_PUSH, steps=20, seed=np.int64(3))
+    b = run_episode(policy, PAPER_PUSH, steps=20, seed=3)
+    np.testing.assert_array_equal(a[0].x, b[0].x)
