@@ -24,17 +24,23 @@ FORMAT = 1
 """Bumped when the layout of a checkpoint changes."""
 
 
-def refuse_fresh_start(paths: list[Path], force: bool) -> None:
+def refuse_fresh_start(paths: list[Path], force: bool) -> list[Path]:
     """A fresh start must not overwrite the checkpoints of an earlier run: a ``ValueError``
-    naming them, unless ``force`` (then they are removed)."""
+    naming them, unless ``force``. Returns the earlier checkpoints for :func:`remove`, which
+    the caller calls once everything else that can fail (the cluster) has not."""
     existing = [p for p in paths if p.exists()]
     if existing and not force:
         more = f" and {len(existing) - 3} more" if len(existing) > 3 else ""
         names = ", ".join(map(str, existing[:3])) + more
         verb = "exists" if len(existing) == 1 else "exist"
         raise ValueError(f"{names} {verb} from an earlier run; --resume continues it, --force starts afresh")
-    for p in existing:
-        p.unlink()
+    return existing
+
+
+def remove(paths: list[Path]) -> None:
+    """Remove the earlier run's checkpoints of a forced fresh start."""
+    for p in paths:
+        p.unlink(missing_ok=True)
 
 
 @dataclass

@@ -28,7 +28,7 @@ from scipy.stats import ranksums
 from posture_gym._checks import choice, integer, is_integer
 from posture_gym.cluster.tasks import run_tasks
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
-from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
+from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import COLORS, OBJECTIVE_LABELS, new_figure
 from posture_gym.experiments.outputs import atomic_write, listed, write_json
@@ -119,12 +119,13 @@ def gather_runs(config: ComparisonConfig, execution: Execution) -> list[dict[str
     out = execution.folder()
     (out / "runs").mkdir(exist_ok=True)
     runs: dict[tuple[str, int], dict[str, Any]] = {}
+    stale: list[Path] = []
     if execution.resume:  # finished runs of an interrupted comparison are kept, not repeated
         for job in config.jobs:
             if kept_run(config, out, *job).path.exists():
                 runs[job] = kept_run(config, out, *job).load(kind=dict)
     else:
-        refuse_fresh_start([kept_run(config, out, *job).path for job in config.jobs], execution.force)
+        stale = refuse_fresh_start([kept_run(config, out, *job).path for job in config.jobs], execution.force)
     tasks = {
         f"{name}/seed{seed}": (run_job, name, seed, config.budgets[-1], config.pop_size)
         for name, seed in config.jobs
@@ -132,6 +133,7 @@ def gather_runs(config: ComparisonConfig, execution: Execution) -> list[dict[str
     }
     if tasks:
         with execution.client() as client:
+            remove(stale)  # only now: an unreachable cluster loses nothing
             for _, result in run_tasks(client, tasks, "runs", quiet=execution.quiet):
                 job = (result["algorithm"], result["seed"])
                 kept_run(config, out, *job).save(result)

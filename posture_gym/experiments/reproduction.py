@@ -42,7 +42,7 @@ from posture_gym.control.feasibility import Feasibility
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
-from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
+from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
 from posture_gym.experiments.optimize import optimize, run_to_budget
@@ -208,6 +208,8 @@ class Experiments:
 
     paper: PostureProblem
     side: dict[str, PostureProblem] = field(default_factory=dict)
+    stale: list[Path] = field(default_factory=list)
+    """An earlier run's checkpoints that a forced fresh start removes once the cluster is up."""
 
     @property
     def names(self) -> list[str]:
@@ -238,7 +240,7 @@ def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
     if not execution.resume:  # every experiment's checkpoint, also one this run does not ask for
         mine = [checkpoint_of(config, folder, e).path for e in experiments.names]
         others = [p for p in sorted(folder.glob("checkpoint_*.pkl")) if p not in mine]
-        refuse_fresh_start([*mine, *others], execution.force)
+        experiments.stale = refuse_fresh_start([*mine, *others], execution.force)
     return experiments
 
 
@@ -277,6 +279,7 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
         )  # fmt: skip
 
     with execution.client() if fan_out else contextlib.nullcontext() as client:
+        remove(experiments.stale)  # only now: an unreachable cluster loses nothing
         readings = alternative = None
         if config.readings:  # independent of the optimization: tasks beside it
             readings = client.submit(readings_sweep, config.seed, pure=False)

@@ -39,7 +39,7 @@ from posture_gym._checks import is_integer, is_number
 from posture_gym.cluster.tasks import run_tasks
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
-from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start
+from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.optimize import reference_point, run_to_budget
 from posture_gym.experiments.outputs import atomic_write, write_json
@@ -249,7 +249,8 @@ def kept_runs(
 ) -> tuple[dict[str, Checkpoint], dict[str, dict[str, Any]]]:
     """Every run's checkpoint in ``out/tasks``, and the finished runs among them (with
     ``resume``; a file that does not load is refused by name). A fresh start refuses to
-    overwrite them without ``force``. Nothing here needs a cluster."""
+    overwrite them without ``force``, and with it starts with none kept (the files are
+    removed by :func:`sweep` once its cluster is up). Nothing here needs a cluster."""
     folder = out / "tasks"
     folder.mkdir(parents=True, exist_ok=True)
     kept = {key: Checkpoint(folder / task_file(task), task) for key, task in spec.tasks().items()}
@@ -257,6 +258,11 @@ def kept_runs(
         return kept, {key: c.load(kind=dict) for key, c in kept.items() if c.path.exists()}
     refuse_fresh_start([c.path for c in kept.values()], force)
     return kept, {}
+
+
+def stale_runs(kept: dict[str, Checkpoint], results: dict[str, Any]) -> list[Path]:
+    """The kept files a fresh start leaves behind: runs of an earlier sweep, not resumed."""
+    return [c.path for key, c in kept.items() if key not in results and c.path.exists()]
 
 
 def run_sweep(
@@ -345,6 +351,7 @@ def sweep(spec: SweepSpec, execution: Execution) -> tuple[list[dict[str, Any]], 
     kept = kept_runs(spec, out, execution.resume, execution.force)  # refusals before a cluster starts
     if len(kept[1]) < len(spec.tasks()):
         with execution.client() as client:
+            remove(stale_runs(*kept))  # only now: an unreachable cluster loses nothing
             results = run_sweep(spec, client, out, quiet=execution.quiet, kept=kept)
     else:
         results = run_sweep(spec, None, out, kept=kept)

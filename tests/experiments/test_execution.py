@@ -90,6 +90,35 @@ def test_a_forced_fresh_start_removes_every_earlier_checkpoint(tmp_path):
     config = ReproduceConfig(generations=0, pop_size=10, readings=False)
     with pytest.raises(ValueError, match="--force starts afresh"):
         prepare(config, Execution(out=out))
-    prepare(config, Execution(out=out, force=True))  # no robust experiment asked for this time
-    assert not list(out.glob("checkpoint*.pkl"))
+    experiments = prepare(config, Execution(out=out, force=True))  # no robust experiment this time
+    assert sorted(p.name for p in experiments.stale) == sorted(p.name for p in out.glob("checkpoint*.pkl"))
+    assert len(experiments.stale) == 3  # removed once the cluster is up (the next test)
     assert ReproduceConfig(algorithm="moead", feasible=False).algorithm == "moead"
+
+
+@pytest.mark.parametrize("command", ["reproduce", "sweep", "compare-optimizers"])
+def test_an_unreachable_cluster_under_force_deletes_nothing(command, tmp_path, capsys):
+    out = tmp_path / command
+    folder = {"reproduce": out, "sweep": out / "tasks", "compare-optimizers": out / "runs"}[command]
+    folder.mkdir(parents=True)
+    earlier = {
+        "reproduce": ["checkpoint.pkl", "checkpoint_feasible.pkl"],
+        "sweep": [],  # below: the file of the grid's one run
+        "compare-optimizers": ["nsga2-seed0-pop10-evals20.pkl"],
+    }[command]
+    argv = {
+        "reproduce": ["reproduce", "--generations", "0", "--pop-size", "10", "--no-readings"],
+        "sweep": ["sweep", "--seeds", "1", "--budget", "20", "--pop-size", "10"],
+        "compare-optimizers": ["compare-optimizers", "--algorithms", "nsga2", "--seeds", "1",
+                               "--budgets", "20", "--pop-size", "10"],
+    }[command]  # fmt: skip
+    if command == "sweep":  # the file the grid's one run keeps
+        from posture_gym.experiments.sweeps import SweepSpec, task_file
+
+        task = next(iter(SweepSpec(seeds=(1,), budget=20, pop_size=10).tasks().values()))
+        earlier = [task_file(task)]
+    for name in earlier:
+        (folder / name).write_bytes(b"an earlier run")
+    code = main([*argv, "--out", str(out), "--force", "--quiet", "--scheduler", "tcp://127.0.0.1:1"])
+    assert code == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
+    assert all((folder / name).read_bytes() == b"an earlier run" for name in earlier)
