@@ -255,7 +255,7 @@ class PostureProblem(Problem):
         self.executor, self.chunks = executor, chunks
         self.scenarios = None if scenarios is None else ScenarioSet.parse(scenarios)
         if self.scenarios is not None:
-            if push is not PAPER_PUSH:
+            if PushSpec.parse(push) != PAPER_PUSH:  # the default, however it is spelt
                 raise ValueError("pass push or scenarios, not both (a scenario set carries its pushes)")
             self._set_up_scenarios(simulator)
             push = self.scenarios.scenarios[0].push

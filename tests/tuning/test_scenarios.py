@@ -157,3 +157,12 @@ def test_scenarios_and_sets_are_hashable_and_equal_ones_hash_alike():
 def test_sensor_noise_may_be_a_numpy_array_like_the_factors():
     a = Scenario(sensor_noise=np.array([0.005, 0.05]), mass_scale=np.array([1.0, 1.0, 1.2, 1.0]))
     assert a == Scenario(sensor_noise=(0.005, 0.05), mass_scale=(1.0, 1.0, 1.2, 1.0))
+
+
+def test_the_papers_push_spelt_as_a_dict_goes_with_scenarios_and_another_push_does_not():
+    from posture_gym.tuning import PostureProblem
+
+    problem = PostureProblem(scenarios="paper", push={"force": 20.0, "duration": 0.5}, record_history=False)
+    assert problem.scenarios is not None
+    with pytest.raises(ValueError, match="pass push or scenarios, not both"):
+        PostureProblem(scenarios="paper", push={"impulse": 5.0}, record_history=False)
