@@ -130,9 +130,9 @@ class PushSpec:
         if "impulse" in push:
             if "force" in push or "duration" in push:
                 raise ValueError("a push is either {'impulse': p} or {'force': f, 'duration': d}, not both")
-            return cls.impulse(_number("impulse", push["impulse"]))
+            return cls.impulse(push["impulse"])
         if "force" in push:
-            return cls.force(_number("force", push["force"]), push.get("duration", DEFAULT_DURATION))
+            return cls.force(push["force"], push.get("duration", DEFAULT_DURATION))
         if "duration" in push:
             raise ValueError("push 'duration' given without 'force'")
         return cls()

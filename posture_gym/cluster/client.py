@@ -49,6 +49,17 @@ def check_address(address: str) -> str:
     return address
 
 
+def check_cluster(scheduler: str | None, workers: int | None) -> None:
+    """A scheduler address (if any) of the right form, and no worker count beside it."""
+    if scheduler is None:
+        return
+    check_address(scheduler)
+    if workers is not None:
+        raise ValueError(
+            "workers (--workers) size a local cluster; with a scheduler, start the workers there"
+        )
+
+
 def _scheduler_answers(address: str, timeout: float) -> None:
     """Raise ConnectionError unless a Dask scheduler answers at ``address`` within
     ``timeout`` s: a refused port fails at once, a silent or foreign service (an HTTP
@@ -113,12 +124,8 @@ def dask_client(
             (the message names the address).
         ValueError: a malformed address, or a worker count with a scheduler.
     """
+    check_cluster(scheduler, workers)
     if scheduler is not None:
-        check_address(scheduler)
-        if workers is not None:
-            raise ValueError(
-                "workers (--workers) size a local cluster; with a scheduler, start the workers there"
-            )
         with _remote_client(scheduler, timeout) as client:
             yield client
         return

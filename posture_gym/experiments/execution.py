@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from posture_gym._checks import flag, integer
-from posture_gym.cluster.client import check_address, dask_client
+from posture_gym.cluster.client import check_cluster, dask_client
 from posture_gym.experiments.outputs import output_dir
 
 
@@ -45,12 +45,7 @@ class Execution:
             raise ValueError("resume continues a run and force starts afresh: ask for one of them")
         if self.workers is not None:
             integer("workers", self.workers, minimum=1)
-        if self.scheduler is not None:
-            check_address(self.scheduler)
-            if self.workers is not None:
-                raise ValueError(
-                    "workers (--workers) size a local cluster; with a scheduler, start the workers there"
-                )
+        check_cluster(self.scheduler, self.workers)
 
     def folder(self) -> Path:
         """The output folder, created if needed."""

@@ -7,6 +7,7 @@ import pytest
 from PIL import Image
 
 from posture_gym.cli import main
+from tests.conftest import SMALL
 
 
 def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
@@ -83,26 +84,8 @@ def test_train_rl_then_compare_controllers(tmp_path):
     train = ["train-rl", "--algorithm", "ppo", "--steps", "2048", "--n-envs", "8", "--out", str(rl_dir)]
     assert main(train) == 0
     assert (rl_dir / "ppo_learning_curve.png").is_file()
-    assert (
-        main(
-            [
-                "reproduce",
-                "--out",
-                str(run_dir),
-                "--generations",
-                "0",
-                "--pop-size",
-                "10",
-                "--no-readings",
-                "--no-animations",
-                "--dpi",
-                "30",
-                "--quiet",
-                "--no-validate",  # the twin's replays: test_validate.py
-            ]
-        )
-        == 0
-    )
+    # the twin's replays: test_validate.py
+    assert main(["reproduce", "--out", str(run_dir), *SMALL, "--no-validate"]) == 0
     assert (
         main(
             [
