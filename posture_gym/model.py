@@ -54,6 +54,44 @@ OTHER_RANGE_DEG = 150.0
 """Default joint ranges of a generic chain: the first joint within 45 degrees of
 upright, every other joint within 150 degrees of its upright angle."""
 
+PHYSICAL_RANGES = {
+    "masses": (1e-3, 1e6, "kg"),
+    "lengths": (1e-3, 1e3, "m"),
+    "gravity": (1e-3, 1e3, "m/s^2"),
+    "torque_limits": (1e-6, 1e7, "N*m"),
+}
+"""The ranges a chain's parameters must lie in: wide enough for any robot or toy (a gram to
+a thousand tonnes, a millimetre to a kilometre, a thousandth of g to a hundred g), narrow
+enough that the dynamics stay finite in double precision (a chain of 1e-300 kg, or of
+gravity 1e308, gives NaN states and rewards)."""
+
+
+def _physical(name: str, values: Array) -> Array:
+    """``values`` if each lies in :data:`PHYSICAL_RANGES`' range for ``name``, else a
+    ``ValueError`` saying the range."""
+    low, high, unit = PHYSICAL_RANGES[name]
+    if np.any(values < low) or np.any(values > high):
+        shown = values.tolist() if np.ndim(values) else float(values)
+        raise ValueError(f"{name} must lie in [{low:g}, {high:g}] {unit} (a physical robot), got {shown}")
+    return values
+
+
+MAX_SUBSTEPS = 1000
+"""The most RK4 steps in one control step (each env step and rollout step costs this many
+dynamics evaluations; more is minutes inside compiled code, where Ctrl-C cannot stop it)."""
+MAX_DT = 10.0
+"""The longest control step, in seconds."""
+
+
+def check_step(dt: Any, substeps: Any = 1) -> tuple[float, int]:
+    """A control step ``dt`` (s, in ``(0, MAX_DT]``) and its RK4 ``substeps`` (an integer
+    in ``[1, MAX_SUBSTEPS]``), checked; ``ValueError`` naming the bad one."""
+    return (
+        positive("dt", dt, maximum=MAX_DT),
+        integer("substeps", substeps, minimum=1, maximum=MAX_SUBSTEPS),
+    )
+
+
 _SERIALISED = (
     "masses",
     "lengths",
@@ -117,8 +155,8 @@ class PlanarChain:
         if m.ndim != 1 or m.size < 1:
             raise ValueError(f"masses must be a 1-d sequence of at least one mass, got shape {m.shape}")
         n = m.size
-        self.masses = vector("masses", m, n, positive=True)
-        self.lengths = vector("lengths", lengths, n, positive=True)
+        self.masses = _physical("masses", vector("masses", m, n, positive=True))
+        self.lengths = _physical("lengths", vector("lengths", lengths, n, positive=True))
         self.com_fractions = vector(
             "com_fractions", 1.0 if com_fractions is None else com_fractions, n, positive=True
         )
@@ -130,8 +168,10 @@ class PlanarChain:
         g = float(garr)
         if not (math.isfinite(g) and g > 0):
             raise ValueError(f"gravity must be finite and > 0 (a balance task needs weight), got {gravity}")
-        self.gravity = g
-        self.torque_limits = vector("torque_limits", torque_limits, n, positive=True)
+        self.gravity = float(_physical("gravity", np.float64(g)))
+        self.torque_limits = _physical(
+            "torque_limits", vector("torque_limits", torque_limits, n, positive=True)
+        )
         self.upright_q = vector(
             "upright_q", np.r_[np.pi / 2, np.zeros(n - 1)] if upright_q is None else upright_q, n
         )
@@ -508,8 +548,7 @@ class PlanarChain:
         ``tau`` and ``external_force`` (``(..., 2)`` at the push point) are held constant.
         """
         n = self.n
-        dt = positive("dt", dt)
-        substeps = integer("substeps", substeps, minimum=1)
+        dt, substeps = check_step(dt, substeps)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out, ry = np.empty_like(X), np.empty(len(X))
         ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.data, X, U, F, dt / substeps, substeps, out, ry)
@@ -520,7 +559,7 @@ class PlanarChain:
     ) -> Array:
         """One semi-implicit Euler step: ``v+ = v + dt a``, ``q+ = q + dt v+``; ``(..., 2n)``."""
         n = self.n
-        dt = positive("dt", dt)
+        dt, _ = check_step(dt)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out = np.empty_like(X)
         ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.data, X, U, F, dt, out)

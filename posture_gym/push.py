@@ -36,8 +36,8 @@ _KEYS = ("force", "duration", "impulse")
 _RECORDED_KEYS = ("kind", "magnitude", "duration")
 DEFAULT_DURATION = 0.5
 """The duration of a force push that gives none (the paper's 0.5 s)."""
-MAX_DURATION = 1e6
-"""The longest push, in seconds (11.6 days: far past any episode)."""
+MAX_DURATION = 100.0
+"""The longest push, in seconds (a push, not a slope: twenty times the paper's episode)."""
 MAX_MAGNITUDE = 1e6
 """The largest push, in N or N s (a 70 kg robot flung at 14 km/s: far past any fall; larger
 ones overflow the integrator)."""

@@ -18,12 +18,17 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
-from posture_gym._checks import flag, integer, positive, real
+from posture_gym._checks import flag, positive, real
 from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
-from posture_gym.model import FourLinkModel, PlanarChain
+from posture_gym.model import FourLinkModel, PlanarChain, check_step
 from posture_gym.push import MAX_DURATION, MAX_MAGNITUDE, PAPER_PUSH, PushSpec
+
+MAX_PUSH_STEPS = 10**7
+"""The most RK4 steps a force push may be integrated in (about ten seconds of compiled
+code: a long push at a tiny ``dt`` would otherwise run for minutes where Ctrl-C cannot
+reach)."""
 
 Array = NDArray[np.float64]
 
@@ -267,8 +272,7 @@ class BalanceTask:
 
         Every argument is checked (``ValueError`` naming the first bad one)."""
         model = build_model(model, model_kwargs)
-        dt = positive("dt", dt)
-        substeps = integer("substeps", substeps, minimum=1)
+        dt, substeps = check_step(dt, substeps)
         normalize_actions = flag("normalize_actions", normalize_actions)
         terminate_on_zmp = flag("terminate_on_zmp", terminate_on_zmp)
         if not normalize_actions and np.ptp(model.torque_limits) > 0:
@@ -438,7 +442,14 @@ def post_push(
     out, fell = np.empty((B, model.state_dim)), np.empty(B, dtype=np.bool_)
     kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
     kernel = kt.push_parallel if B >= 64 else kt.push_serial  # a force push: 50 RK4 steps each
-    h = positive("dt", dt) / integer("substeps", substeps, minimum=1)
+    dt, substeps = check_step(dt, substeps)
+    steps = float(dur.max(initial=0.0)) / dt * substeps
+    if spec.kind == "force" and steps > MAX_PUSH_STEPS:
+        raise ValueError(
+            f"a push of {dur.max():g} s in RK4 steps of {dt / substeps:g} s is {steps:.3g} steps, "
+            f"more than the {MAX_PUSH_STEPS:.0e} a push may take: lengthen dt or shorten the push"
+        )
+    h = dt / substeps
     kernel(model.data, data, kernel_array(x0), kinds[spec.kind], mag, dur, h, True, out, fell)
     return out, fell
 

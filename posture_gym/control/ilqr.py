@@ -59,6 +59,10 @@ Array = NDArray[np.float64]
 INITS = ("hold", "target", "rollout")
 BOX_RULES = {"clamp": riccati.CLAMP, "qp": riccati.BOX_QP}
 
+ITERATION_LIMIT = 1000
+"""The most ILQR iterations one solve may run (each is a Riccati sweep and line search in
+compiled code, where Ctrl-C cannot stop it; converged solves take 5-30)."""
+
 CONVERGED, MAX_ITER, DIVERGED, STALLED = "converged", "max_iter", "diverged", "stalled"
 """Final per-problem status: the stopping rule was met; the iteration budget ran out
 first; the rollout or cost stopped being finite; regularisation grew past ``mu_max``
@@ -477,7 +481,7 @@ class ILQR:
         * ``"rollout"``: the open-loop rollout of ``u_init`` (classic ILQR; from zero
           torque the robot falls, and the linearisation follows the fall).
         """
-        integer("max_iter", max_iter, minimum=0)
+        integer("max_iter", max_iter, minimum=0, maximum=ITERATION_LIMIT)
         if tol is not None:
             positive("tol", tol, allow_zero=True)
         choice("init", init, INITS)

@@ -48,21 +48,25 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
 
     Upright at rest on a flat foot (or ``options["initial_state"]``), then the push at
     the shoulder under zero torque (``xfrc_applied``); an impulse is a force pulse of
-    ``IMPULSE_PULSE_S``. The first observation is the post-push state.
+    ``IMPULSE_PULSE_S``; a push shorter than MuJoCo's time step acts over one step with
+    the force scaled to the same impulse. The first observation is the post-push state.
 
     ## Episode End
 
     Termination: the chain's fall test (``FourLinkImpulse-v0``'s), a link on the floor,
     the foot tipped past ``TIP_DEG`` (10 degrees) or slid more than ``SLIP_M`` (2 cm)
     from where it stood before the push, or MuJoCo found the simulation unstable (as
-    ``posture-gym validate`` classifies outcomes). Truncation: 500 steps, by ``TimeLimit``.
+    ``posture-gym validate`` classifies outcomes; that step returns the last state
+    reached, reward 0 and ``info["unstable"]``, never the state MuJoCo reset to; a push
+    that blows the simulation up is refused at ``reset`` with a ``ValueError``).
+    Truncation: 500 steps, by ``TimeLimit``.
 
     ## Info
 
     ``time``, ``torque``, ``com``; ``foot`` (``[x, z, pitch]``), ``contact_force``
     (``[fx, fz]``, N, the floor on the foot), ``cop`` (world x of the centre of
     pressure; NaN while the foot carries no load), ``cop_margin`` (m to the nearer foot
-    edge), ``tipped``, ``slipped``, ``fell_during_push``.
+    edge), ``tipped``, ``slipped``, ``fell_during_push``, ``unstable``.
 
     ## Arguments
 
@@ -136,6 +140,12 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         self.twin.reset(initial_state(options, self.model))
         self._start_x = float(self.twin.foot_pose()[0, 0])
         self._fell_during_push = self._push(push)
+        if self.twin.unstable:  # MuJoCo reset its state: what it shows now is not the push's
+            self._x = None
+            raise ValueError(
+                f"the push {push.label()} made MuJoCo's simulation unstable (it blew up and was "
+                "reset): the twin cannot simulate it; use a smaller push"
+            )
         self._x = self.twin.chain_state()[0]
         self._steps, self._terminated = 0, False
         info = self._info(np.zeros(self.model.n))
@@ -151,6 +161,10 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         if self._terminated:
             return self.task.observe(self._x), 0.0, True, False, self._info(tau[0])
         self.twin.step(tau[0], self.dt)
+        if self.twin.unstable:  # blown up: MuJoCo reset it, so the state shown is not reached
+            self._terminated = True
+            self._steps += 1
+            return self.task.observe(self._x), 0.0, True, False, self._info(tau[0])
         x = self.twin.chain_state()[0]
         upright, _, _ = self._standing(x)
         fell = self._fell_during_push or not upright
@@ -176,6 +190,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
             "tipped": tipped,
             "slipped": slipped,
             "fell_during_push": self._fell_during_push,
+            "unstable": self.twin.unstable,
         }
 
     def _pose(self) -> tuple[NDArray, float, float, float | None, NDArray]:

@@ -39,6 +39,7 @@ from pymoo.core.algorithm import Algorithm
 
 from posture_gym._checks import choice, finite, flag, integer, positive
 from posture_gym.control.feasibility import Feasibility
+from posture_gym.control.ilqr import ITERATION_LIMIT
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
@@ -120,7 +121,7 @@ class ReproduceConfig:
         integer("generations", self.generations, minimum=0)
         integer("pop_size", self.pop_size, minimum=1)
         integer("envelope_iterations", self.envelope_iterations, minimum=0, maximum=MAX_ENVELOPE_ITERATIONS)
-        integer("max_iter", self.max_iter, minimum=1)
+        integer("max_iter", self.max_iter, minimum=1, maximum=ITERATION_LIMIT)
         choice("loop", self.loop, LOOPS)
         positive("tolerance", self.tolerance)
         finite("push_force", self.push_force)

@@ -43,10 +43,10 @@ from posture_gym.control.feasibility import (
     constraint_values,
     range_constraints,
 )
-from posture_gym.control.ilqr import ILQR, INITS
+from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay
-from posture_gym.model import PlanarChain
+from posture_gym.model import PlanarChain, check_step
 from posture_gym.objectives import Objectives, evaluate
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.task import build_model, post_push
@@ -231,10 +231,9 @@ class PostureProblem(Problem):
         choice("simulator", simulator, SIMULATORS)
         self.model = build_model(model, model_kwargs or {})
         self.horizon = integer("horizon", horizon, minimum=1, maximum=MAX_HORIZON)
-        self.dt = positive("dt", dt)
+        self.dt, self.substeps = check_step(dt, substeps)
         if self.dt < MIN_DT:
             raise ValueError(f"dt must be at least {MIN_DT:g} s, got {dt:g}")
-        self.substeps = integer("substeps", substeps, minimum=1)
         self.feasibility = Feasibility.parse(
             dict(feasibility) if isinstance(feasibility, Mapping) else feasibility
         )
@@ -273,7 +272,7 @@ class PostureProblem(Problem):
             box=box,
             cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
         )
-        self.max_iter = integer("max_iter", max_iter, minimum=1)
+        self.max_iter = integer("max_iter", max_iter, minimum=1, maximum=ITERATION_LIMIT)
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
         self.init, self.loop = choice("init", init, INITS), loop
         self.tolerance_deg = positive("tolerance_deg", tolerance_deg)

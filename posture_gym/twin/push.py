@@ -31,7 +31,8 @@ def push_in_twin(
 ) -> tuple[int, NDArray[np.bool_]]:
     """Push every robot of ``twin`` with the fixed ``push``, in control steps of ``dt`` (the
     last one shorter if the duration is not a whole number of them): a force (N) for its
-    duration, or an impulse (N s) as a force pulse of :data:`IMPULSE_PULSE_S`.
+    duration, or an impulse (N s) as a force pulse of :data:`IMPULSE_PULSE_S`, in whole
+    MuJoCo steps (at least one) with the force scaled so that force x time is exact.
     ``magnitudes`` (P,) gives each robot a push of its own size (of the same kind and
     duration). The joints are unactuated, or ``plan``'s control law acts from its step 0.
     With ``fallen`` (which robots have fallen, after each step) the push stops once all have.
@@ -45,13 +46,20 @@ def push_in_twin(
     pulse = push.kind == "impulse"
     size = push.magnitude if magnitudes is None else magnitudes
     mags = np.broadcast_to(np.asarray(size, dtype=np.float64), (P,))
-    twin.push_force[:] = mags / IMPULSE_PULSE_S if pulse else mags
-    remaining = IMPULSE_PULSE_S if pulse else float(push.duration)
+    duration = IMPULSE_PULSE_S if pulse else float(push.duration)
+    # whole MuJoCo steps, at least one, with the force scaled so that the impulse (force x
+    # time) is exactly the push's: a push shorter than a MuJoCo step is not lost
+    mj_steps = max(1, round(duration / twin.timestep))
+    twin.push_force[:] = (
+        mags * (duration / (mj_steps * twin.timestep)) * (1 / IMPULSE_PULSE_S if pulse else 1)
+    )
+    per_control = max(1, round(dt / twin.timestep))
     steps = 0
-    while remaining > 0.5 * twin.timestep and not fell.all():
+    while mj_steps > 0 and not fell.all():
         tau = np.zeros((P, n)) if plan is None else plan.torque(steps, twin.chain_state())
-        twin.step(tau, min(dt, remaining))
-        remaining -= min(dt, remaining)
+        chunk = min(per_control, mj_steps)
+        twin.step(tau, chunk * twin.timestep)
+        mj_steps -= chunk
         steps += 1
         if fallen is not None:
             fell |= fallen()

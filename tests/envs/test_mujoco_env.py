@@ -59,3 +59,27 @@ def test_a_robot_at_rest_and_a_push_of_nothing_are_fine():
     # joints past their stops: the limit forces are not ground reaction
     twin.reset(np.r_[chain.joint_ranges[:, 1] + 0.3, np.zeros(4)])
     assert twin.data.nefc > 0 and twin.contact().fz[0] == 0.0
+
+
+def test_a_push_shorter_than_a_mujoco_step_keeps_its_impulse():
+    """20 N for 0.4 ms (less than the twin's 1 ms step) used to vanish: the robot stood."""
+    short = gym.make("FourLinkImpulseMuJoCo-v0", push={"force": 20.0, "duration": 0.0004})
+    same = gym.make("FourLinkImpulseMuJoCo-v0", push={"force": 8.0, "duration": 0.001})
+    a, _ = short.reset(seed=0)
+    b, _ = same.reset(seed=0)
+    assert abs(a[-1]) > 0 or abs(a[-2]) > 0  # the push moved the robot
+    np.testing.assert_allclose(a, b, atol=1e-12)  # the same impulse, 8 mN s, in one step
+    for _ in range(500):
+        _, _, terminated, _, _ = short.step(np.zeros(4))
+        if terminated:
+            break
+    assert terminated  # under zero torque it falls, as in the chain env
+
+
+def test_a_push_that_blows_the_twin_up_is_refused_not_reset_silently():
+    env = gym.make("FourLinkImpulseMuJoCo-v0", push={"impulse": 1e6})
+    with pytest.raises(ValueError, match="made MuJoCo's simulation unstable"):
+        env.reset(seed=0)
+    env = gym.make("FourLinkImpulseMuJoCo-v0")
+    obs, info = env.reset(seed=0)
+    assert info["unstable"] is False
