@@ -31,3 +31,14 @@ def flag(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
+
+
+def check_budget(termination: Any) -> None:
+    """Refuse a pymoo termination of zero or fewer evaluations or generations (pymoo's own
+    progress update divides by it: ``ZeroDivisionError`` inside ``minimize``)."""
+    for attribute, name in (("n_max_evals", "n_eval"), ("n_max_gen", "n_gen")):
+        limit = getattr(termination, attribute, None)
+        if limit is not None and not limit >= 1:
+            raise ValueError(
+                f"the termination ({name!r}, {limit!r}) runs nothing: give ({name!r}, 1) or more"
+            )

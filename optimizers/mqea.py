@@ -30,7 +30,7 @@ from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from pymoo.util.display.multi import MultiObjectiveOutput
 from pymoo.util.optimum import filter_optimum
 
-from optimizers._checks import flag, integer, real
+from optimizers._checks import check_budget, flag, integer, real
 from optimizers.isolation import isolation_weights, personal_bests
 from optimizers.qbits import (
     decode,
@@ -187,6 +187,7 @@ class MQEA(Algorithm):
 
     # -------------------------------------------------------------- pymoo hooks
     def _setup(self, problem: Any, **kwargs: Any) -> None:
+        check_budget(self.termination)
         vtype = getattr(problem, "vtype", None)
         if getattr(problem, "vars", None) is not None:
             raise ValueError("MQEA handles real or binary variables, not a mixed-variable problem (vars=)")

@@ -51,8 +51,9 @@ class PSSA(DecisionMaking):
             mapping from frozenset to value, or a callable); checked to be monotone and
             normalised.
         ideal, nadir, zero_to_one: pymoo's normalisation arguments. Partial evaluations
-            use ``ideal``/``nadir`` as the bounds when given, else the candidates' own
-            min and max.
+            use ``ideal``/``nadir`` as the bounds when given (here or to :meth:`do`), else
+            the candidates' own min and max; given bounds must be finite, one per
+            objective, with ``ideal < nadir`` in each.
 
     Example:
         >>> import numpy as np
@@ -97,10 +98,19 @@ class PSSA(DecisionMaking):
     def n_criteria(self) -> int | None:
         return None if self.weights is None else len(self.weights)
 
-    def do(self, F: ArrayLike, *args: Any, **kwargs: Any) -> Any:
+    def do(
+        self,
+        F: ArrayLike,
+        *args: Any,
+        ideal: ArrayLike | None = None,
+        nadir: ArrayLike | None = None,
+        **kwargs: Any,
+    ) -> Any:
         """Index of the preferred row of ``F``; None for an empty ``F`` (pymoo's convention).
 
-        ``return_global_evaluation=True`` also returns every candidate's global evaluation.
+        ``ideal`` and ``nadir`` bound the partial evaluations of this call (default: the
+        constructor's, else the candidates' own range). ``return_global_evaluation=True``
+        also returns every candidate's global evaluation.
         """
         F = np.asarray(F, dtype=np.float64)
         if F.ndim == 1:
@@ -114,12 +124,25 @@ class PSSA(DecisionMaking):
         n = self.n_criteria
         if n is not None and F.shape[1] != n:
             raise ValueError(f"F has {F.shape[1]} objectives but {n} preferences were given")
-        return super().do(F, *args, **kwargs)
+        lower = check_bound("ideal", self.ideal if ideal is None else ideal, F.shape[1])
+        upper = check_bound("nadir", self.nadir if nadir is None else nadir, F.shape[1])
+        if lower is not None and upper is not None and np.any(lower >= upper):
+            raise ValueError(
+                f"ideal must be below nadir in every objective, got ideal {lower.tolist()} "
+                f"and nadir {upper.tolist()}"
+            )
+        return super().do(F, *args, bounds=(lower, upper), **kwargs)
 
-    def _do(self, F: NDArray[np.float64], return_global_evaluation: bool = False, **kwargs: Any) -> Any:
+    def _do(
+        self,
+        F: NDArray[np.float64],
+        return_global_evaluation: bool = False,
+        bounds: tuple[NDArray[np.float64] | None, NDArray[np.float64] | None] = (None, None),
+        **kwargs: Any,
+    ) -> Any:
         if not isinstance(self.capacity, LambdaMeasure):
             check_capacity(self.capacity, F.shape[1])
-        h = partial_evaluations(F, self.ideal, self.nadir)
+        h = partial_evaluations(F, *bounds)
         scores = np.asarray(INTEGRALS[self.integral](h, self.capacity), dtype=np.float64)
         best = self._argmax_with_ties(scores, h)
         return (best, scores) if return_global_evaluation else best
@@ -131,3 +154,15 @@ class PSSA(DecisionMaking):
             return int(top[0])
         key = int(np.argmax(self.weights)) if self.weights is not None else 0
         return int(top[np.argmax(h[top, key])])
+
+
+def check_bound(name: str, value: ArrayLike | None, n_objectives: int) -> NDArray[np.float64] | None:
+    """An ideal or nadir point: None, or ``n_objectives`` finite numbers."""
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (n_objectives,):
+        raise ValueError(f"{name} must have one value per objective ({n_objectives}), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr

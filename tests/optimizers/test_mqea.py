@@ -223,3 +223,14 @@ def test_the_result_holds_each_distinct_solution_once(variant):
     assert np.atleast_2d(res.X).shape[0] == 1  # one best, not fifty copies of it
     knap = minimize(CountingZDT1(), MQEA(variant=variant), ("n_eval", 600), seed=2).opt.get("X")
     assert len(np.unique(knap, axis=0)) == len(knap)
+
+
+@pytest.mark.parametrize("termination", [("n_eval", 0), ("n_gen", 0), ("n_eval", -5)])
+def test_a_budget_of_nothing_is_refused_before_pymoo_divides_by_it(termination):
+    from pymoo.optimize import minimize
+    from pymoo.problems import get_problem
+
+    with pytest.raises(
+        ValueError, match=f"the termination \\('{termination[0]}', {termination[1]}\\) runs nothing"
+    ):
+        minimize(get_problem("zdt1"), MQEA(pop_size=10), termination, seed=1)

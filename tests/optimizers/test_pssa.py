@@ -81,6 +81,27 @@ def test_ideal_and_nadir_normalisation_are_honoured():
     assert dm.do(F) == 1
 
 
+def test_ideal_and_nadir_given_to_do_are_used_and_checked():
+    F = np.array([[1.0, 10.0], [2.0, 5.0], [50.0, 5.5]])
+    dm = PSSA(preferences=(1, 1), xi=0.5)
+    ideal, nadir = np.array([0.0, 5.0]), np.array([100.0, 10.0])
+    by_call = dm.do(F, ideal=ideal, nadir=nadir, return_global_evaluation=True)
+    by_init = PSSA(preferences=(1, 1), xi=0.5, ideal=ideal, nadir=nadir).do(F, return_global_evaluation=True)
+    assert by_call[0] == by_init[0] == 1
+    np.testing.assert_array_equal(by_call[1], by_init[1])
+    assert not np.array_equal(by_call[1], dm.do(F, return_global_evaluation=True)[1])  # they mattered
+    for bad, message in [
+        (dict(ideal=[np.nan] * 2, nadir=[1.0] * 2), "ideal must be finite"),
+        (dict(ideal=[-np.inf] * 2, nadir=[1.0] * 2), "ideal must be finite"),
+        (dict(ideal=[1.0] * 2, nadir=[1.0] * 2), "ideal must be below nadir in every objective"),
+        (dict(ideal=[0.0, 20.0], nadir=[1.0, 10.0]), "ideal must be below nadir"),
+        (dict(ideal=[0.0] * 3), "ideal must have one value per objective \\(2\\)"),
+        (dict(nadir=[np.inf, 1.0]), "nadir must be finite"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            dm.do(F, **bad)
+
+
 def test_ties_go_to_the_better_value_on_the_most_weighted_objective():
     F = np.array([[0.0, 1.0], [1.0, 0.0]])  # symmetric under equal weights
     assert PSSA(preferences=(1, 1), xi=0.5).do(F) == 0
