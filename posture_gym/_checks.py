@@ -16,7 +16,8 @@ step count to a user), strings are not numbers, and NaN is not finite.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection
+from collections.abc import Collection, Iterable
+from difflib import get_close_matches
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,11 @@ def is_number(value: Any) -> bool:
 def is_integer(value: Any) -> bool:
     """Whether ``value`` is one Python or numpy integer, not a bool."""
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def article(noun: str) -> str:
+    """``noun`` after its indefinite article, for a message: ``an integer``, ``a number``."""
+    return f"{'an' if noun[:1].lower() in 'aeiou' else 'a'} {noun}"
 
 
 def _bounds(minimum: float | None, maximum: float | None, strict: bool) -> str:
@@ -101,6 +107,22 @@ def choice(name: str, value: Any, choices: Collection[str]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
     return value
+
+
+def known(what: str, keys: Iterable[Any], allowed: Collection[str]) -> None:
+    """Every one of ``keys`` in ``allowed``; else a ``ValueError`` naming the first that is
+    not (``what`` says what the keys are, e.g. ``setting``) and the close match if any::
+
+        >>> known("setting", ["horizn"], ["horizon", "dt"])
+        Traceback (most recent call last):
+        ...
+        ValueError: unknown setting 'horizn' (did you mean 'horizon'?)
+    """
+    for key in keys:
+        if key not in allowed:
+            close = get_close_matches(key, list(allowed), 1) if isinstance(key, str) else []
+            hint = f" (did you mean {close[0]!r}?)" if close else f"; known: {', '.join(sorted(allowed))}"
+            raise ValueError(f"unknown {what} {key!r}{hint}")
 
 
 def real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:

@@ -10,13 +10,16 @@ rebuilds each experiment's robot, problem and controllers::
     >>> run = RunRecord.load("docs/reproduction/run.json")          # doctest: +SKIP
     >>> policy = run.policy("Case 1 (belief)", experiment="feasible")  # doctest: +SKIP
 
-Anything missing or malformed is a ``ValueError`` whose message names the record and
-the problem, in one line.
+Anything missing or malformed is a ``ValueError`` whose message names the record (and
+the experiment and controller concerned), in one line; so is a record written by a newer
+posture-gym than this one, or one with a setting this one does not know.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,11 +27,61 @@ from typing import Any
 
 import numpy as np
 
-from posture_gym._checks import is_number
+from posture_gym._checks import is_integer, is_number, known, real
+from posture_gym._version import __version__
 from posture_gym.control.policy import ILQRPolicy
 from posture_gym.tuning.problem import PostureProblem
 
 PAPER = "paper"
+SETTING_KEYS = (
+    "model", "push", "horizon", "dt", "substeps", "max_iter", "tol", "scheme", "running_scale",
+    "terminal_scale", "init", "box", "loop", "tolerance_deg", "weight_upper", "feasibility",
+    "simulator", "scenarios",
+)  # fmt: skip
+"""The settings of an experiment: what :attr:`PostureProblem.settings` records and
+:meth:`PostureProblem.from_settings` reads."""
+OLDER_SETTING_KEYS = ("ilqr_iterations",)
+"""Settings of records older than 0.1 (``max_iter`` once was ``ilqr_iterations``): not
+unknown, refused for what they lack."""
+
+
+def _release(version: str) -> tuple[int, ...] | None:
+    """The release numbers of a version string (``"0.2.0rc1"`` -> ``(0, 2, 0)``), or None."""
+    match = re.match(r"\d+(\.\d+)*", version.strip()) if isinstance(version, str) else None
+    return None if match is None else tuple(int(part) for part in match.group().split("."))
+
+
+def _check_version(data: dict[str, Any], source: str) -> None:
+    """A record written by a newer posture-gym is refused: this one may misread it. Records
+    without a version (hand-made, or older than the versions' record) load."""
+    versions = data.get("versions")
+    if versions is None:
+        return
+    if not isinstance(versions, dict):
+        raise ValueError(f"{source}: 'versions' must map packages to versions, got {versions!r:.60}")
+    written = versions.get("posture-gym")
+    if written is None:
+        return
+    release = _release(written)
+    if release is None:
+        raise ValueError(f"{source}: 'versions' records posture-gym {written!r:.40}, which is no version")
+    if release > (_release(__version__) or ()):
+        raise ValueError(
+            f"{source}: written by posture-gym {written}, newer than this one ({__version__}); "
+            "read it with that version"
+        )
+
+
+def _too_large(value: Any) -> int | None:
+    """The first integer in ``value`` (nested dicts and lists) past a float's range, or None."""
+    todo = [value]
+    while todo:
+        v = todo.pop()
+        if isinstance(v, (dict, list)):
+            todo += reversed(list(v.values()) if isinstance(v, dict) else v)
+        elif is_integer(v) and not math.isfinite(real("value", v)):
+            return int(v)
+    return None
 
 
 @dataclass
@@ -54,33 +107,51 @@ class RunRecord:
         if not path.is_file():
             raise ValueError(f"no run record at {path}")
         try:
-            data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            data = json.loads(path.read_text(encoding="utf-8-sig"))  # a BOM is no error
+        except (ValueError, RecursionError) as exc:  # not JSON, not UTF-8, or too deep
             raise ValueError(f"{path} is not a posture-gym run record (not JSON: {exc})") from None
         return cls._checked(data, str(path))
 
     @classmethod
     def _checked(cls, data: Any, source: str) -> RunRecord:
-        if not isinstance(data, dict) or not (
-            isinstance(data.get("settings"), dict) and isinstance(data.get("selections"), dict)
-        ):
+        if not isinstance(data, dict) or not ("settings" in data and "selections" in data):
             raise ValueError(
                 f"{source} is not a posture-gym run record (needs 'settings' and 'selections' dicts)"
             )
+        _check_version(data, source)
         experiments = data.get("experiments")
-        if experiments is not None:
-            if not isinstance(experiments, dict) or not all(
-                isinstance(e, dict) and isinstance(e.get("settings"), dict) for e in experiments.values()
-            ):
+        if experiments is not None and not isinstance(experiments, dict):
+            raise ValueError(
+                f"{source}: 'experiments' must map names to dicts with 'settings' and 'selections'"
+            )
+        record = cls(data, source)
+        for name, exp in record.experiments().items():
+            where = f"{source}: experiment {name!r}"
+            if not isinstance(exp, dict):
+                raise ValueError(f"{where} must be a dict with 'settings' and 'selections', got {exp!r:.60}")
+            settings, selections = exp.get("settings"), exp.get("selections")
+            if not isinstance(settings, dict):
+                raise ValueError(f"{where}: 'settings' must be a dict, got {settings!r:.60}")
+            try:
+                known("setting", [k for k in settings if k not in OLDER_SETTING_KEYS], SETTING_KEYS)
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            for key, value in settings.items():
+                if (huge := _too_large(value)) is not None:
+                    raise ValueError(
+                        f"{where}: setting {key!r} holds a number too large for a float "
+                        f"({len(str(abs(huge)))} digits)"
+                    )
+            if selections is not None and not isinstance(selections, dict):
                 raise ValueError(
-                    f"{source}: 'experiments' must map names to dicts with 'settings' and 'selections'"
+                    f"{where}: 'selections' must map controller names to their picks, got {selections!r:.60}"
                 )
-        return cls(data, source)
+        return record
 
     # ---------------------------------------------------------------- experiments
     def experiments(self) -> dict[str, dict[str, Any]]:
         """Every experiment of the record: name -> ``{"settings", "selections", ...}``."""
-        found: dict[str, dict[str, Any]] = {
+        found: dict[str, Any] = {
             PAPER: {"settings": self.data["settings"], "selections": self.data["selections"]}
         }
         recorded = self.data.get("experiments")
@@ -90,8 +161,9 @@ class RunRecord:
                     found[name] = exp
         old = self.data.get("one_iteration_reading")  # records from before experiments were named
         if "one_iteration" not in found and isinstance(old, dict) and isinstance(old.get("selections"), dict):
+            settings = self.data["settings"]
             found["one_iteration"] = {
-                "settings": {**self.data["settings"], "max_iter": 1},
+                "settings": {**settings, "max_iter": 1} if isinstance(settings, dict) else settings,
                 "selections": old["selections"],
             }
         return found
@@ -132,15 +204,18 @@ class RunRecord:
         problem = self.problem(experiment) if problem is None else problem
         out = {}
         for name, sel in self.selections(experiment).items():
-            w = sel.get("weights") if isinstance(sel, dict) else None
             where = f"{self.source}: experiment {experiment!r}, controller {name!r}"
+            if not isinstance(sel, dict):
+                raise ValueError(f"{where}: a pick must be a dict with 'weights', got {sel!r:.60}")
+            w = sel.get("weights")
             if not isinstance(w, list) or not all(is_number(v) for v in w):
                 raise ValueError(f"{where}: 'weights' must be a list of numbers, got {w!r:.80}")
-            arr = np.asarray(w, dtype=np.float64)
+            arr = np.array([real("weight", v) for v in w], dtype=np.float64)  # past float's range: inf
             if arr.shape != (problem.n_var,):
                 raise ValueError(f"{where}: {problem.n_var} weights expected, got {arr.size}")
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{where}: weights must be finite")
+                i = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise ValueError(f"{where}: weight {i} must be a finite number, got {w[i]!r:.40}")
             bad = np.flatnonzero((arr < problem.xl) | (arr > problem.xu))
             if bad.size:
                 i = int(bad[0])
@@ -166,7 +241,8 @@ class RunRecord:
                 loop=problem.loop, init=problem.init,
             )  # fmt: skip
         except ValueError as exc:
-            raise ValueError(f"{self.source}: {name!r}: {exc}") from None
+            where = f"{self.source}: experiment {experiment!r}, controller {name!r}"
+            raise ValueError(f"{where}: {exc}") from None
         policy.model, policy.dt = problem.model, problem.dt
         return policy
 
