@@ -6,22 +6,65 @@ settings that shape the run (so a checkpoint is never resumed under other settin
 the live state (a pymoo algorithm: its random generator is inside, so a resumed run
 continues exactly where it stopped). It is written to a temporary file in the same
 folder, flushed to disk and renamed over the old one, so a run killed mid-write leaves
-the previous checkpoint intact. Being a pickle, loading one runs code: resume only
-checkpoints you made.
+the previous checkpoint intact. A checkpoint that does not load or does not fit (another
+version's, one without a version, other settings, an algorithm never set up) is an
+:class:`UnfitCheckpoint`, a ``ValueError`` naming the file in one line. Being a pickle,
+loading one runs code: resume only checkpoints you made.
 """
 
 from __future__ import annotations
 
 import pickle
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pymoo.core.algorithm import Algorithm
+from pymoo.core.problem import Problem
+
+from posture_gym._checks import article, is_integer
 from posture_gym._version import __version__
 from posture_gym.experiments.outputs import atomic_write
 
 FORMAT = 1
 """Bumped when the layout of a checkpoint changes."""
+FRESH_START = "start afresh with --force"
+"""What to do about a checkpoint that does not fit, unless the caller knows better."""
+
+
+class UnfitCheckpoint(ValueError):
+    """A checkpoint that does not load or does not fit this run: its ``path``, the
+    ``reason`` (``"does not load (...)"``), and in the message what to do (``remedy``)."""
+
+    def __init__(self, path: Path, reason: str, remedy: str = FRESH_START) -> None:
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"{path} {reason}; {remedy}")
+
+
+def _unset(algorithm: Algorithm) -> str | None:
+    """What keeps a loaded pymoo algorithm from resuming, or None: one never set up on a
+    problem, or one that never ran a generation (every checkpoint is saved after one)."""
+    if not isinstance(getattr(algorithm, "problem", None), Problem):
+        return "holds an algorithm that was never set up on a problem"
+    if (
+        not getattr(algorithm, "is_initialized", False)
+        or getattr(algorithm, "termination", None) is None
+        or not is_integer(getattr(getattr(algorithm, "evaluator", None), "n_eval", None))
+        or getattr(algorithm, "pop", None) is None
+        or getattr(algorithm, "opt", None) is None
+        or not is_integer(getattr(algorithm, "n_gen", None))
+    ):
+        return "holds an algorithm that never ran a generation"
+    return None
+
+
+def _differ(a: Any, b: Any) -> bool:
+    """Whether two recorded settings differ (ones that do not compare, such as arrays, do)."""
+    try:
+        return bool(a != b)
+    except Exception:
+        return True
 
 
 def refuse_fresh_start(paths: list[Path], force: bool) -> list[Path]:
@@ -54,41 +97,50 @@ class Checkpoint:
         payload = {"format": FORMAT, "version": __version__, "signature": self.signature, "state": state}
         atomic_write(self.path, pickle.dumps(payload))
 
-    def load(self, ignore: tuple[str, ...] = (), kind: type | None = None) -> Any:
-        """The saved state; a file that does not load or fit is a ``ValueError`` naming it.
+    def load(
+        self,
+        ignore: tuple[str, ...] = (),
+        kind: type | None = None,
+        check: Callable[[Any], str | None] | None = None,
+    ) -> Any:
+        """The saved state; a file that does not load or fit is an :class:`UnfitCheckpoint`
+        naming it.
 
         Settings in ``ignore`` may differ (e.g. a longer budget to extend a finished run);
-        with ``kind``, the state must be an instance of it.
+        with ``kind``, the state must be an instance of it (a pymoo algorithm must also have
+        been set up and run); ``check`` returns what else is wrong with the state, or None.
         """
         try:
             saved = pickle.loads(self.path.read_bytes())
         except Exception as exc:  # truncated, empty, garbage, or classes that no longer exist
-            raise ValueError(
-                f"{self.path} does not load ({type(exc).__name__}: {exc}); remove it or drop --resume"
-            ) from None
+            raise UnfitCheckpoint(self.path, f"does not load ({type(exc).__name__}: {exc})") from None
         if (
             not isinstance(saved, dict)
             or saved.get("format") != FORMAT
             or "state" not in saved
             or not isinstance(saved.get("signature"), dict)
         ):
-            raise ValueError(
-                f"{self.path} is not a checkpoint of this posture-gym version; remove it or drop --resume"
-            )
-        if saved.get("version", __version__) != __version__:
-            raise ValueError(
-                f"{self.path} was made by posture-gym {saved['version']}, this is {__version__}; "
-                "remove it or drop --resume"
+            raise UnfitCheckpoint(self.path, "is not a checkpoint of this posture-gym version")
+        if "version" not in saved:
+            raise UnfitCheckpoint(self.path, "was written by an older posture-gym without a version")
+        if saved["version"] != __version__:
+            raise UnfitCheckpoint(
+                self.path, f"was made by posture-gym {saved['version']!s:.40}, this is {__version__}"
             )
         mine = {k: v for k, v in self.signature.items() if k not in ignore}
-        theirs = {k: v for k, v in saved.get("signature", {}).items() if k not in ignore}
-        if mine != theirs:
-            changed = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
-            raise ValueError(
-                f"{self.path} was made with other settings ({', '.join(changed)}); remove it or drop --resume"
-            )
-        if kind is not None and not isinstance(saved["state"], kind):
-            raise ValueError(
-                f"{self.path} holds a {type(saved['state']).__name__}, not a {kind.__name__}; remove it"
-            )
-        return saved["state"]
+        theirs = {k: v for k, v in saved["signature"].items() if k not in ignore}
+        if _differ(mine, theirs):
+            changed = sorted(str(k) for k in set(mine) | set(theirs) if _differ(mine.get(k), theirs.get(k)))
+            raise UnfitCheckpoint(self.path, f"was made with other settings ({', '.join(changed)})")
+        state = saved["state"]
+        if kind is not None and not isinstance(state, kind):
+            held, wanted = article(type(state).__name__), article(kind.__name__)
+            raise UnfitCheckpoint(self.path, f"holds {held}, not {wanted}")
+        try:
+            wrong = _unset(state) if isinstance(state, Algorithm) else None
+            wrong = wrong or (check(state) if check is not None else None)
+        except Exception as exc:  # a hand-made state: whatever reading it raises
+            wrong = f"holds an unusable state ({type(exc).__name__}: {exc})"
+        if wrong:
+            raise UnfitCheckpoint(self.path, wrong)
+        return state
