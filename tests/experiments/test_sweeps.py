@@ -16,6 +16,7 @@ from optimizers import MQEA
 from posture_gym.cli import main
 from posture_gym.cluster.client import dask_client, n_workers
 from posture_gym.control.feasibility import Feasibility
+from posture_gym.experiments.checkpoint import Checkpoint
 from posture_gym.experiments.sweeps import SweepSpec, run_sweep, run_sweep_task
 from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
 
@@ -242,9 +243,45 @@ def test_the_sweep_command_keeps_runs_resumes_and_refuses_to_overwrite(tmp_path,
     assert main([*argv, "--resume"]) == 2
     err = capsys.readouterr().err
     assert kept[0].name in err and "does not load" in err and len(kept[0].read_bytes()) == 50
+    # the way out keeps the good run: dropping --resume is refused, --force deletes it
+    assert (
+        err.count("\n") == 1
+        and "delete it and run again with --resume; the other finished run is kept" in err
+    )
     kept[0].unlink()
     assert main([*argv, "--resume"]) == 0  # recomputes only the missing run
     assert (tmp_path / "out" / "sweep.md").read_text() == table
+
+
+def test_a_grid_file_with_a_byte_order_mark_reads(tmp_path):
+    from posture_gym.experiments.sweeps import read_sweep_file
+
+    file = tmp_path / "grid.toml"
+    file.write_bytes("\ufeffseeds = [1, 2]\n# \u00e9\n".encode())
+    assert read_sweep_file(file) == {"seeds": [1, 2]}
+
+
+def test_kept_runs_that_do_not_fit_are_named_with_the_way_out(tmp_path):
+    from posture_gym.experiments.sweeps import kept_runs, task_file
+
+    spec = SweepSpec(seeds=(1, 2, 3), budget=20, pop_size=10)
+    files = [tmp_path / "tasks" / task_file(task) for task in spec.tasks().values()]
+    kept_runs(spec, tmp_path)  # makes the folder
+    for file in files[:2]:
+        file.write_bytes(b"cut short")
+    with pytest.raises(ValueError) as info:
+        kept_runs(spec, tmp_path, resume=True)
+    assert str(info.value).startswith(f"{files[0]} does not load (")
+    assert str(info.value).endswith(
+        f" (and 1 more such file in {tmp_path / 'tasks'}): delete them and run again with --resume; "
+        "no other run had finished"
+    )
+    for file in files[:2]:
+        file.unlink()
+    tasks = list(spec.tasks().values())
+    Checkpoint(files[2], tasks[2]).save({"task": tasks[2]})  # hand-made: no finished run
+    with pytest.raises(ValueError, match="lacks 'evaluations', 'front'"):
+        kept_runs(spec, tmp_path, resume=True)
 
 
 def test_pushes_that_read_alike_are_told_apart_in_the_report():
