@@ -12,6 +12,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from difflib import get_close_matches
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -303,8 +304,13 @@ class BalanceTask:
         return spaces.Box(-high, high, dtype=np.float32)
 
     def observation_space(self) -> spaces.Box:
-        low, high = observation_bounds(self.model, self.limits.max_velocity)
-        return spaces.Box(low, high, dtype=np.float64)
+        low, high = self._bounds
+        return spaces.Box(low.copy(), high.copy(), dtype=np.float64)
+
+    @cached_property
+    def _bounds(self) -> tuple[Array, Array]:
+        """:func:`observation_bounds` of this task, computed once (every step reads them)."""
+        return observation_bounds(self.model, self.limits.max_velocity)
 
     def observe(self, x: Array) -> Array:
         """The observation of states ``x``: a copy, clipped to :meth:`observation_space`.
@@ -313,7 +319,9 @@ class BalanceTask:
         its observation is the nearest point of the box (NaN reads as the box centre), so
         every observation is inside ``observation_space``; ``env.unwrapped.state`` keeps
         the state itself."""
-        low, high = observation_bounds(self.model, self.limits.max_velocity)
+        low, high = self._bounds
+        if (x >= low).all() and (x <= high).all():  # every step but an episode's last (NaN fails)
+            return x.copy()
         with np.errstate(invalid="ignore"):
             return np.clip(np.where(np.isnan(x), 0.5 * (low + high), x), low, high)
 

@@ -397,3 +397,18 @@ def test_settings_are_keywords_and_render_sizes_are_checked():
         FourLinkImpulseEnv(render_size="x")
     with pytest.raises(ValueError, match="did you mean 'push'"):
         FourLinkImpulseEnv(pushh={"force": 20.0})
+
+
+def test_an_observation_is_a_copy_of_the_state_not_a_view():
+    """The fast path of observe (a state inside the box) must still hand out a copy."""
+    env = gym.make("FourLinkImpulse-v0")
+    obs, _ = env.reset(seed=0)
+    obs[:] = 0.0
+    assert not np.allclose(env.unwrapped.state, 0.0)
+    obs, *_ = env.step(np.zeros(4, dtype=np.float32))
+    before = env.unwrapped.state.copy()
+    obs += 1.0
+    np.testing.assert_array_equal(env.unwrapped.state, before)
+    space = env.observation_space
+    space.low[:] = 0.0  # a caller mutating the space cannot move the env's bounds
+    assert env.unwrapped.task.observation_space().low.min() < 0
