@@ -59,6 +59,13 @@ class NativeVecEnv(VecEnv):
         return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        """Set an attribute of the native vector env: one object for all its robots, so
+        ``indices`` must name every robot (or be None)."""
+        if sorted(set(self._get_indices(indices))) != list(range(self.num_envs)):
+            raise ValueError(
+                f"{attr_name!r} belongs to the native vector env, shared by all {self.num_envs} robots: "
+                "set it for all of them (indices=None)"
+            )
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
@@ -164,8 +171,19 @@ class ScenarioVecEnv(VecEnv):
         return [getattr(self.parts[i // self._m].venv, attr_name) for i in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        for part in self.parts:
-            setattr(part.venv, attr_name, value)
+        """Set an attribute of the scenarios' vector envs holding the robots ``indices``; each
+        is shared by its scenario's robots, so ``indices`` must cover whole scenarios."""
+        chosen = set(self._get_indices(indices))
+        parts = sorted({i // self._m for i in chosen})
+        split = [p for p in parts if not set(range(p * self._m, (p + 1) * self._m)) <= chosen]
+        if split:
+            raise ValueError(
+                f"{attr_name!r} belongs to a scenario's vector env, shared by its {self._m} robots: "
+                f"indices cover only part of scenario {split[0]} (robots {split[0] * self._m}-"
+                f"{(split[0] + 1) * self._m - 1})"
+            )
+        for p in parts:
+            setattr(self.parts[p].venv, attr_name, value)
 
     def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
         raise NotImplementedError("the native vector envs have no per-robot sub-envs")
