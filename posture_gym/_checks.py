@@ -16,8 +16,9 @@ step count to a user), strings are not numbers, and NaN is not finite.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Iterable
+from collections.abc import Callable, Collection, Iterable
 from difflib import get_close_matches
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -123,6 +124,25 @@ def known(what: str, keys: Iterable[Any], allowed: Collection[str]) -> None:
             close = get_close_matches(key, list(allowed), 1) if isinstance(key, str) else []
             hint = f" (did you mean {close[0]!r}?)" if close else f"; known: {', '.join(sorted(allowed))}"
             raise ValueError(f"unknown {what} {key!r}{hint}")
+
+
+def distinct(values: Iterable[Any], key: Callable[[Any], Any] | None = None) -> tuple[Any, ...]:
+    """``values`` without repeats (equal ``key(value)``, by default equal values), in the
+    order first given: a list option given one entry twice means it once::
+
+        >>> distinct(["closed", "open", "closed"])
+        ('closed', 'open')
+    """
+    first: dict[Any, Any] = {}
+    for value in values:
+        first.setdefault(value if key is None else key(value), value)
+    return tuple(first.values())
+
+
+def same_file(path: Any) -> Any:
+    """A key under which two spellings of one file are equal (for :func:`distinct`); what
+    is not a path is its own key."""
+    return Path(path).resolve() if isinstance(path, (str, Path)) else path
 
 
 def real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:

@@ -9,6 +9,7 @@ import argparse
 import time
 from typing import Any
 
+from posture_gym._checks import distinct
 from posture_gym.cli.arguments import dpi_type, positive
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
@@ -19,8 +20,9 @@ from posture_gym.experiments.validate import (
 
 def cmd_validate(args: argparse.Namespace) -> int:
     started = time.perf_counter()
+    experiments = list(distinct(args.experiment)) if args.experiment else None  # each validated once
     result = validate_run(
-        args.run_json, args.out, args.experiment, args.envelope_iterations, args.dpi, not args.no_animations
+        args.run_json, args.out, experiments, args.envelope_iterations, args.dpi, not args.no_animations
     )
     print(result.table.read_text())
     print(f"validated in {time.perf_counter() - started:.1f} s:")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from posture_gym._checks import choice, integer
+from posture_gym._checks import choice, distinct, integer, same_file
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
 from posture_gym.experiments.figures import check_dpi, new_figure
@@ -173,15 +173,10 @@ def score_robustness(
     path = Path(record)
     if not path.is_file():
         raise ValueError(f"no run record at {path}: run posture-gym reproduce first")
-    loops, simulators, models = (
-        listed("loops", loops),
-        listed("simulators", simulators),
-        listed("models", models),
-    )
-    for loop in loops:
-        choice("loop", loop, LOOPS)
-    for simulator in simulators:
-        choice("simulator", simulator, SIMULATORS)
+    # a loop, simulator or agent file given twice is scored once (not two rows alike)
+    loops = distinct(choice("loop", loop, LOOPS) for loop in listed("loops", loops))
+    simulators = distinct(choice("simulator", s, SIMULATORS) for s in listed("simulators", simulators))
+    models = distinct(listed("models", models), key=same_file)
     check_dpi(dpi)
     scenario_set = trials_of(ScenarioSet.parse(scenarios), integer("trials", trials, minimum=1))
     if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenario_set.scenarios):

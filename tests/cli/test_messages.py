@@ -3,9 +3,13 @@ numbers in scientific notation read as values (their flag's own rule answers the
 failed scheduler preflight leaves no --out behind, repeated list flags give no repeated
 rows."""
 
+import json
+from pathlib import Path
+
 import pytest
 
 import posture_gym.cli as cli
+from posture_gym import _checks
 from posture_gym.cli.arguments import negative_numbers_as_values
 
 
@@ -58,3 +62,38 @@ def test_a_negative_number_gets_its_flags_own_message(
     assert code == 2 and err.count("\n") == 0 and message in err, err
     assert "expected one argument" not in err
     assert not (tmp_path / "out").exists()
+
+
+DOCS_RUN = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "run.json"
+
+
+def test_a_loop_or_simulator_given_twice_gives_its_rows_once(tmp_path, capsys):
+    out = tmp_path / "rob"
+    argv = ["robustness", str(DOCS_RUN), "--scenarios", "paper", "--out", str(out), "--dpi", "30"]
+    assert cli.main([*argv, "--loops", "closed", "closed", "--simulators", "model", "model"]) == 0
+    rows = json.loads((out / "robustness.json").read_text())["rows"]
+    keys = [(r["experiment"], r["controller"], r["loop"], r["simulator"]) for r in rows]
+    assert len(keys) == len(set(keys)) == 8  # the paper's and the feasible experiment's 4 picks
+
+
+def test_one_file_or_experiment_given_twice_is_taken_once(tmp_path, monkeypatch, capsys):
+    """The commands hand each agent file (however spelt) and experiment on once."""
+    import posture_gym.cli.compare_controllers as compare
+    import posture_gym.cli.validate as validate
+
+    seen = []
+
+    def stop(*args, **kwargs):
+        seen.append(args)
+        raise ValueError("stopped before any work")
+
+    monkeypatch.setattr(compare, "compare_controllers", stop)
+    monkeypatch.setattr(validate, "validate_run", stop)
+    agent = tmp_path / "ppo.zip"
+    twice = [str(agent), str(tmp_path / "." / "ppo.zip"), str(tmp_path / "sac.zip")]
+    assert cli.main(["compare-controllers", "--models", *twice, "--out", str(tmp_path / "c")]) == 2
+    assert seen[-1][0] == [str(agent), str(tmp_path / "sac.zip")]
+    argv = ["validate", str(DOCS_RUN), "--experiment", "paper", "--experiment", "feasible"]
+    assert cli.main([*argv, "--experiment", "paper", "--out", str(tmp_path / "v")]) == 2
+    assert seen[-1][2] == ["paper", "feasible"]
+    assert _checks.distinct(twice, key=_checks.same_file) == (twice[0], twice[2])
