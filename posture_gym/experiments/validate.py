@@ -12,6 +12,8 @@ foot), ``twin_cop_margin.png`` and a GIF per pick.
 
 from __future__ import annotations
 
+import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -194,15 +196,31 @@ def write_validation_figures(
         size = max(64, 3 * dpi)
         renderer = StickFigure(model, size, size)
         stride = 4
-        for label, (x, foot, _, _) in _rows(trials).items():
-            label = label.split(" (foot")[0].split(" (falls")[0].split(" (diverged")[0]
-            name = label.lower().replace(" ", "_").replace("(", "").replace(")", "").replace(":", "")
+        for name, (x, foot, _, _) in zip(gif_names(trials), _rows(trials).values(), strict=True):
             frames = [
                 renderer.rgb(x[i, : model.n], i * problem.dt, 0.0, None, foot=_follow(foot)[i])
                 for i in range(0, min(len(x), round(2.0 / problem.dt) + 1), stride)
             ]
-            written.append(save_gif(frames, out / f"twin_{name}.gif", fps=1.0 / (stride * problem.dt)))
+            written.append(save_gif(frames, out / name, fps=1.0 / (stride * problem.dt)))
     return written
+
+
+def gif_names(trials: dict[str, tuple[TwinTrial, list[str]]]) -> list[str]:
+    """The GIF file of every row of :func:`_rows`, in its order: ``twin_<experiment>_<controller>.gif``
+    in lower case, spaces as ``_``, brackets and colons dropped and anything else outside
+    ``[a-z0-9._-]`` (a ``/``, say) as ``_``; a name two rows would share, or one too long for
+    a file system, ends in a hash of its row instead, so every row has a file of its own."""
+    rows = [f"{exp}: {name}" for exp, (_, names) in trials.items() for name in names]
+    safe = [
+        re.sub(r"[^a-z0-9._-]", "_", row.lower().replace(" ", "_").translate(str.maketrans("", "", "():")))
+        for row in rows
+    ]
+    names = []
+    for row, name in zip(rows, safe, strict=True):
+        if safe.count(name) > 1 or len(name) > 100:
+            name = f"{name[:100]}-{hashlib.sha1(row.encode()).hexdigest()[:8]}"
+        names.append(f"twin_{name}.gif")
+    return names
 
 
 def _end(event_time: float, dt: float, length: int) -> int:

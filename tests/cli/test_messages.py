@@ -97,3 +97,30 @@ def test_one_file_or_experiment_given_twice_is_taken_once(tmp_path, monkeypatch,
     assert cli.main([*argv, "--experiment", "paper", "--out", str(tmp_path / "v")]) == 2
     assert seen[-1][2] == ["paper", "feasible"]
     assert _checks.distinct(twice, key=_checks.same_file) == (twice[0], twice[2])
+
+
+def test_controller_names_become_safe_and_distinct_gif_names(tmp_path, capsys):
+    record = json.loads(DOCS_RUN.read_text())
+    pick = record["selections"]["Case 1 (belief)"]
+    record["selections"] = {"a/b": pick, "A B": pick, "Case 1 (belief)": pick}
+    del record["experiments"], record["one_iteration_reading"]
+    path = tmp_path / "run.json"
+    path.write_text(json.dumps(record))
+    out = tmp_path / "v"
+    argv = ["validate", str(path), "--out", str(out), "--envelope-iterations", "0", "--dpi", "30"]
+    assert cli.main(argv) == 0, capsys.readouterr().err
+    gifs = sorted(p.name for p in out.glob("*.gif"))
+    assert len(gifs) == 3 and "twin_paper_case_1_belief.gif" in gifs  # a plain name as before
+    assert all(g.startswith("twin_paper_a_b-") for g in gifs if g != "twin_paper_case_1_belief.gif")
+    assert not list(out.glob("twin_paper_a/*"))
+
+
+def test_gif_names_are_files_of_their_own_in_the_output_folder():
+    from posture_gym.experiments.validate import gif_names
+
+    names = gif_names({"paper": (None, ["../up", "x" * 300, ".hidden", "é"]), "a:b": (None, ["c"])})
+    assert len(set(names)) == 5 and all(len(n) < 130 for n in names)
+    assert all(n.startswith("twin_") and n.endswith(".gif") and "/" not in n for n in names)
+    assert (
+        names[0] == "twin_paper_.._up.gif" and names[3] == "twin_paper__.gif" and names[4] == "twin_ab_c.gif"
+    )
