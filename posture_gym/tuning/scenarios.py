@@ -165,7 +165,10 @@ class Scenario:
         data["lengths"] = (np.asarray(data["lengths"]) * np.asarray(self.length_scale)).tolist()
         if self.push_link is not None:
             data["push_link"] = self.push_link
-        return PlanarChain.from_dict(data)
+        try:
+            return PlanarChain.from_dict(data)
+        except ValueError as exc:
+            raise ValueError(f"scenario {self.name!r} makes an unphysical robot: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         def plain(value: Any) -> Any:

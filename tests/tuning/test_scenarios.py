@@ -166,3 +166,14 @@ def test_the_papers_push_spelt_as_a_dict_goes_with_scenarios_and_another_push_do
     assert problem.scenarios is not None
     with pytest.raises(ValueError, match="pass push or scenarios, not both"):
         PostureProblem(scenarios="paper", push={"impulse": 5.0}, record_history=False)
+
+
+def test_a_factor_that_makes_an_unphysical_robot_is_refused_naming_the_scenario():
+    from posture_gym.model import FourLinkModel
+
+    with pytest.raises(
+        ValueError, match="scenario 'huge' makes an unphysical robot: masses must lie in"
+    ):
+        Scenario(mass_scale=1e6, name="huge").robot(FourLinkModel())
+    backward = Scenario({"force": -20.0, "duration": 0.5})  # a push backward is allowed
+    assert backward.push.magnitude == -20.0
