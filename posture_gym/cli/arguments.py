@@ -97,8 +97,11 @@ def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
 
 def execution_from_args(args: argparse.Namespace, out: str | None = None) -> Execution:
     """The :class:`~posture_gym.experiments.execution.Execution` of a command's flags (those
-    it has: ``--out``, ``--resume``, ``--force``, ``--quiet`` and the cluster flags)."""
-    return Execution(
+    it has: ``--out``, ``--resume``, ``--force``, ``--quiet`` and the cluster flags), once
+    its ``--scheduler`` (if any) answers and has a worker: a cluster that cannot be reached
+    is refused before the command makes ``--out`` or touches what is in it (a local
+    cluster is started by the command itself, if it needs one)."""
+    execution = Execution(
         out=Path(out if out is not None else args.out),
         resume=getattr(args, "resume", False),
         force=getattr(args, "force", False),
@@ -107,3 +110,7 @@ def execution_from_args(args: argparse.Namespace, out: str | None = None) -> Exe
         workers=getattr(args, "workers", None),
         dashboard=getattr(args, "dashboard", False),
     )
+    if execution.scheduler is not None:
+        with execution.client():  # the preflight: ConnectionError naming the address
+            pass
+    return execution

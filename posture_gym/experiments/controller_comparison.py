@@ -30,9 +30,11 @@ SKIPPED_EXPERIMENTS = ("one_iteration",)
 """Readings of the paper, not controllers anyone would deploy."""
 
 
-def load_agents(paths: list[str | Path]) -> dict[str, Any]:
+def load_agents(paths: list[str | Path], robot: PlanarChain | None = None) -> dict[str, Any]:
     """Saved agents by name (the file's stem, upper case); a missing file, a file that is
-    not a PPO or SAC agent, or two agents of one name are a ``ValueError``."""
+    not a loadable PPO or SAC agent, an agent for another robot than ``robot`` (its
+    observation or action shape), or two agents of one name are a ``ValueError`` naming
+    the file."""
     agents: dict[str, Any] = {}
     for path in map(Path, paths):
         if not path.is_file():
@@ -40,7 +42,7 @@ def load_agents(paths: list[str | Path]) -> dict[str, Any]:
         name = path.stem.upper()
         if name in agents:
             raise ValueError(f"two agents named {name} ({path} and another); rename one of the files")
-        agents[name] = rl_module().load_agent(path)
+        agents[name] = rl_module().load_agent(path, robot)
     return agents
 
 
@@ -169,9 +171,10 @@ def compare_controllers(
     ``controllers.json``."""
     choice("simulator", simulator, SIMULATORS)
     check_dpi(dpi)
-    controllers: dict[str, Any] = load_agents(list(listed("models", models)))
-    folder = output_dir(out)
+    models = list(listed("models", models))
     run = ilqr_controllers(Path(ilqr_run))
+    controllers: dict[str, Any] = load_agents(models, run.robot)  # checked against the run's robot
+    folder = output_dir(out)
     controllers.update(run.controllers)
     rows, paper_traj = [], {}
     for name, controller in controllers.items():

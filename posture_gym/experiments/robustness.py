@@ -181,8 +181,8 @@ def score_robustness(
     scenario_set = trials_of(ScenarioSet.parse(scenarios), integer("trials", trials, minimum=1))
     if "mujoco" in simulators and any(s.noisy or s.torque_delay for s in scenario_set.scenarios):
         raise ValueError(f"scenario set {scenarios!r} has noise or delays, which only the model simulates")
-    agents = load_agents(list(models))
     run = RunRecord.load(path)
+    agents = load_agents(list(models), run.problem("paper").model)  # checked against the run's robot
     rows = score_agents(agents, run, scenario_set, list(simulators)) + score_run(
         run, scenario_set, list(loops), list(simulators)
     )

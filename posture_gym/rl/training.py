@@ -18,12 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from posture_gym._checks import integer
+from posture_gym.envs.env import FourLinkImpulseEnv
 from posture_gym.envs.vector_env import FourLinkImpulseVectorEnv
+from posture_gym.model import PlanarChain
 from posture_gym.push import PushSpec
 from posture_gym.rl.vec_envs import NativeVecEnv, ScenarioVecEnv
 from posture_gym.tuning.scenarios import ScenarioSet
@@ -115,28 +118,73 @@ def train(
 
 
 def algorithm_of(path: Path) -> str:
-    """ "ppo" or "sac": read from the saved agent's own record (its policy class), not its
-    file name; anything else, or a file that is not an SB3 save, is a ``ValueError``."""
+    """ "ppo" or "sac": read from the saved agent's own record (its policy class, and for the
+    actor-critic policy PPO shares with A2C, PPO's own settings), not its file name; anything
+    else, or a file that is not an SB3 save, is a ``ValueError``."""
     path = Path(path)
     try:
         with zipfile.ZipFile(path) as archive:
-            module = json.loads(archive.read("data"))["policy_class"]["__module__"]
-    except (zipfile.BadZipFile, KeyError, TypeError, ValueError) as exc:
+            data = json.loads(archive.read("data"))
+        module = data["policy_class"]["__module__"]
+    except (zipfile.BadZipFile, KeyError, TypeError, ValueError, OSError) as exc:
         raise ValueError(f"{path} is not an agent saved by stable-baselines3 ({exc})") from None
     if module.startswith("stable_baselines3.sac"):
         return "sac"
-    if module == "stable_baselines3.common.policies":  # the actor-critic policy of PPO
-        return "ppo"
-    raise ValueError(f"{path.name} holds a {module} policy; posture-gym loads PPO and SAC agents")
+    if module == "stable_baselines3.common.policies":  # the actor-critic policy of PPO and A2C
+        if "clip_range" in data and "n_epochs" in data:
+            return "ppo"
+        raise ValueError(
+            f"{path} holds an actor-critic agent without PPO's clip_range and n_epochs (A2C?); "
+            "posture-gym loads PPO and SAC agents"
+        )
+    raise ValueError(f"{path} holds a {module} policy; posture-gym loads PPO and SAC agents")
 
 
-def load_agent(path: Path) -> BaseAlgorithm:
-    """Load a saved PPO or SAC agent (the algorithm is read from the file)."""
+def _reason(exc: BaseException) -> str:
+    """An exception in a few words on one line."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:120]}{'...' if len(text) > 120 else ''}"
+
+
+def load_agent(path: Path, model: PlanarChain | None = None) -> BaseAlgorithm:
+    """Load a saved PPO or SAC agent (the algorithm is read from the file).
+
+    Args:
+        path: the agent's ``.zip``.
+        model: the robot it will control; with one, an agent for another robot (its
+            observation or action shape) is refused (:func:`check_agent`).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: the file is not a loadable PPO or SAC agent (or not one for ``model``),
+            naming it.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
     cls = ALGORITHMS[algorithm_of(path)][0]
-    return cls.load(path, device="cpu")
+    try:
+        agent = cls.load(path, device="cpu")
+    except Exception as exc:  # a missing member, garbage weights, classes SB3 cannot rebuild
+        raise ValueError(f"{path} is not a loadable stable-baselines3 agent ({_reason(exc)})") from None
+    if model is not None:
+        check_agent(agent, path, model)
+    return agent
+
+
+def check_agent(agent: BaseAlgorithm, path: Path, model: PlanarChain) -> None:
+    """A ``ValueError`` naming ``path`` and both shapes unless ``agent`` observes and acts
+    like ``FourLinkImpulse-v0`` on ``model`` (a Box of ``2n`` observations, ``n`` torques)."""
+    env = FourLinkImpulseEnv(model=model)
+    wanted = (env.observation_space.shape, env.action_space.shape)
+    have = (agent.observation_space.shape, agent.action_space.shape)
+    boxes = isinstance(agent.observation_space, spaces.Box) and isinstance(agent.action_space, spaces.Box)
+    if not boxes or have != wanted:
+        raise ValueError(
+            f"{path} is an agent for observations of shape {have[0]} and actions of shape {have[1]}; "
+            f"the run's {model.n}-link robot has observations of shape {wanted[0]} and actions of "
+            f"shape {wanted[1]}"
+        )
 
 
 def learning_curve(monitor_file: Path) -> tuple[np.ndarray, np.ndarray]:

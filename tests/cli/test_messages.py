@@ -124,3 +124,36 @@ def test_gif_names_are_files_of_their_own_in_the_output_folder():
     assert (
         names[0] == "twin_paper_.._up.gif" and names[3] == "twin_paper__.gif" and names[4] == "twin_ab_c.gif"
     )
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["reproduce", "--generations", "0", "--pop-size", "10", "--no-readings"],
+        ["sweep", "GRID", "--budget", "20", "--pop-size", "10"],
+        [
+            "compare-optimizers",
+            "--algorithms",
+            "nsga2",
+            "--seeds",
+            "1",
+            "--budgets",
+            "20",
+            "--pop-size",
+            "10",
+        ],
+    ],
+    ids=lambda argv: argv[0],
+)
+def test_an_unreachable_scheduler_leaves_no_output_folder(tmp_path, capsys, argv):
+    grid = tmp_path / "grid.toml"
+    grid.write_text("seeds = [1]\n")
+    out = tmp_path / "new" / "out"
+    argv = [str(grid) if a == "GRID" else a for a in argv]
+    code, err = code_and_error(
+        [*argv, "--out", str(out), "--quiet", "--scheduler", "tcp://127.0.0.1:1"], capsys
+    )
+    assert (
+        code == 2 and err.count("\n") == 0 and "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in err
+    )
+    assert not (tmp_path / "new").exists()
