@@ -17,7 +17,7 @@ import numpy as np
 from posture_gym._checks import choice
 from posture_gym.control.policy import ILQRPolicy
 from posture_gym.experiments.figures import check_dpi, trajectories
-from posture_gym.experiments.outputs import atomic_write, listed, output_dir, write_json
+from posture_gym.experiments.outputs import listed, output_dir, save_figure, write_json, write_text
 from posture_gym.experiments.train_rl import rl_module
 from posture_gym.model import PlanarChain
 from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
@@ -180,7 +180,7 @@ def compare_controllers(
     for name, controller in controllers.items():
         row, paper_traj[name] = score_controller(name, controller, run, simulator)
         rows.append(row)
-    atomic_write(folder / "controllers.md", ("\n".join(table_lines(rows, run, simulator)) + "\n").encode())
+    write_text(folder / "controllers.md", "\n".join(table_lines(rows, run, simulator)) + "\n")
     write_json(folder / "controllers.json", rows)
     fig = trajectories(
         {k: t.x[0] for k, t in paper_traj.items()},
@@ -189,5 +189,5 @@ def compare_controllers(
         dpi=dpi,
         target_q=run.robot.upright_q,
     )
-    fig.savefig(folder / "controllers.png")
+    save_figure(fig, folder / "controllers.png")
     return [folder / "controllers.md", folder / "controllers.png", folder / "controllers.json"]

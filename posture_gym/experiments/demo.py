@@ -13,9 +13,9 @@ import numpy as np
 
 from posture_gym._checks import choice, positive
 from posture_gym.envs.env import FourLinkImpulseEnv
-from posture_gym.envs.render import StickFigure, save_gif, snapshot_strip
+from posture_gym.envs.render import StickFigure, snapshot_strip
 from posture_gym.experiments.figures import new_figure
-from posture_gym.experiments.outputs import output_dir
+from posture_gym.experiments.outputs import output_dir, save_figure, save_gif
 from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.push import PushSpec
 
@@ -109,5 +109,5 @@ def push_demo(
         gif = save_gif(frames, folder / f"demo_{mode}_torque.gif", fps)
         written.append(Response(label, gif, len(frames), float(t[-1] - duration)))
     fig.tight_layout()
-    fig.savefig(folder / "demo.png")
+    save_figure(fig, folder / "demo.png")
     return Demo(written, folder / "demo.png")

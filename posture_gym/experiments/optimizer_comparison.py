@@ -31,7 +31,7 @@ from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import COLORS, OBJECTIVE_LABELS, new_figure
-from posture_gym.experiments.outputs import atomic_write, listed, write_json
+from posture_gym.experiments.outputs import listed, save_figure, write_json, write_text
 from posture_gym.tuning.problem import PostureProblem
 
 
@@ -195,7 +195,7 @@ def compare_optimizers(config: ComparisonConfig, execution: Execution) -> list[P
     ideal, nadir, union = normalizer([archive_at(r["history"], last) for r in runs])
     scale = lambda F: (F - ideal) / (nadir - ideal)  # noqa: E731
     table = indicator_table(config, runs, scale, union)
-    atomic_write(out / "optimizers.md", ("\n".join(table_lines(config, table, ideal, nadir)) + "\n").encode())
+    write_text(out / "optimizers.md", "\n".join(table_lines(config, table, ideal, nadir)) + "\n")
     _curves(out, runs, scale, HV(ref_point=np.full(3, 1.1)))
     _fronts(out, runs, last)
     record = {
@@ -225,7 +225,7 @@ def _curves(out: Path, runs: list[dict[str, Any]], scale: Any, hv: HV) -> None:
     ax.set_ylabel("normalised hypervolume (median, min-max)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "hv_curves.png")
+    save_figure(fig, out / "hv_curves.png")
 
 
 def _fronts(out: Path, runs: list[dict[str, Any]], budget: int) -> None:
@@ -241,4 +241,4 @@ def _fronts(out: Path, runs: list[dict[str, Any]], budget: int) -> None:
         ax.tick_params(labelsize=7)
     fig.axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "fronts.png")
+    save_figure(fig, out / "fronts.png")

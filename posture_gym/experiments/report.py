@@ -7,16 +7,15 @@ from typing import Any
 
 import numpy as np
 
-from posture_gym.envs.render import StickFigure, save_gif
+from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import front_planes, snapshot_strips, trajectories
-from posture_gym.experiments.outputs import atomic_write
+from posture_gym.experiments.outputs import save_figure, save_gif, write_text
 from posture_gym.experiments.paper import PAPER_TABLE_III, PAPER_TABLE_IV
 from posture_gym.tuning.problem import PostureProblem
 
 
 def _write_text(path: Path, lines: list[str]) -> Path:
-    atomic_write(path, ("\n".join(lines) + "\n").encode())
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def _fmt(values: Any, digits: int = 2) -> str:
@@ -107,9 +106,9 @@ def write_figures(
     zmp = traj.zmp(problem.model)
     written = []
     fig = front_planes(front, picks, others=others, dpi=dpi)
-    fig.savefig(out / "fig2_front.png")
+    save_figure(fig, out / "fig2_front.png")
     fig = snapshot_strips(problem.model, states, problem.dt, every=0.2, until=3.0, dpi=dpi)
-    fig.savefig(out / "fig3_snapshots.png")
+    save_figure(fig, out / "fig3_snapshots.png")
     fig = trajectories(
         states,
         torques,
@@ -119,7 +118,7 @@ def write_figures(
         dpi=dpi,
         target_q=problem.model.upright_q,
     )
-    fig.savefig(out / "trajectories.png")
+    save_figure(fig, out / "trajectories.png")
     written += [out / "fig2_front.png", out / "fig3_snapshots.png", out / "trajectories.png"]
     if animations:
         size = max(64, 3 * dpi)

@@ -22,7 +22,7 @@ from posture_gym._checks import choice, distinct, integer, same_file
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
 from posture_gym.experiments.figures import check_dpi, new_figure
-from posture_gym.experiments.outputs import atomic_write, listed, output_dir, write_json
+from posture_gym.experiments.outputs import listed, output_dir, save_figure, write_json, write_text
 from posture_gym.tuning.problem import SIMULATORS
 from posture_gym.tuning.runs import RunRecord
 from posture_gym.tuning.scenarios import ScenarioSet
@@ -139,7 +139,7 @@ def write_report(
             f"{r['stood']}/{r['scenarios']} | {_cell(r['f1'], 3)} | {_cell(r['f2'], 1)} | "
             f"{_cell(r['f3'], 2)} |"
         )
-    atomic_write(out / "robustness.md", ("\n".join(lines) + "\n").encode())
+    write_text(out / "robustness.md", "\n".join(lines) + "\n")
     record = {"scenario_set": set_name, "scenarios": scenarios.to_dict(), "rows": rows}
     write_json(out / "robustness.json", record, sort_keys=False)
     fig = new_figure(8, 0.35 * len(rows) + 1.2, dpi=dpi)
@@ -153,7 +153,7 @@ def write_report(
     ax.set_xlim(0, 1)
     ax.set_xlabel(f"success rate on {set_name!r} (dark: closed loop, light: open loop)")
     fig.tight_layout()
-    fig.savefig(out / "robustness.png")
+    save_figure(fig, out / "robustness.png")
 
 
 def score_robustness(

@@ -42,7 +42,7 @@ from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.checkpoint import Checkpoint, UnfitCheckpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.optimize import reference_point, run_to_budget
-from posture_gym.experiments.outputs import atomic_write, write_json
+from posture_gym.experiments.outputs import write_json, write_text
 from posture_gym.experiments.paper import CASES, READINGS
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.tuning.problem import PostureProblem
@@ -359,7 +359,7 @@ def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> l
             f"| {reading} | {shown[push]} | {algorithm} "
             f"| {np.median(hv):.4f} [{min(hv):.4f}, {max(hv):.4f}] |"
         )
-    atomic_write(out / "sweep.md", ("\n".join(lines) + "\n").encode())
+    write_text(out / "sweep.md", "\n".join(lines) + "\n")
     write_json(out / "sweep.json", {"spec": spec.to_dict(), "runs": results})
     return [out / "sweep.md", out / "sweep.json"]
 

@@ -23,9 +23,9 @@ import numpy as np
 from posture_gym._checks import flag, integer
 from posture_gym.control.feasibility import Feasibility, contact_impulses
 from posture_gym.control.policy import Plan
-from posture_gym.envs.render import StickFigure, save_gif
+from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
-from posture_gym.experiments.outputs import atomic_write, listed, output_dir, write_json
+from posture_gym.experiments.outputs import listed, output_dir, save_figure, save_gif, write_json, write_text
 from posture_gym.tuning.envelope import capture_impulse, envelope_table
 from posture_gym.tuning.problem import PostureProblem
 from posture_gym.tuning.runs import RunRecord
@@ -172,8 +172,7 @@ def write_validation_table(out: Path, results: dict[str, dict[str, Any]], title:
             f"{capture:.1f} N s.",
         ]
     path = out / "validation.md"
-    atomic_write(path, ("\n".join(lines) + "\n").encode())
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def write_validation_figures(
@@ -188,9 +187,9 @@ def write_validation_figures(
     feet = {label: _follow(v[1])[: ends[label]] for label, v in rows.items()}
     fig = snapshot_strips(model, states, problem.dt, every=0.2, until=2.0, dpi=dpi, feet=feet)
     written = [out / "fig4_twin_snapshots.png"]
-    fig.savefig(written[0])
+    save_figure(fig, written[0])
     margins = {label: v[2] for label, v in _rows(trials).items()}
-    cop_margins(margins, problem.dt, dpi=dpi).savefig(out / "twin_cop_margin.png")
+    save_figure(cop_margins(margins, problem.dt, dpi=dpi), out / "twin_cop_margin.png")
     written.append(out / "twin_cop_margin.png")
     if animations:
         size = max(64, 3 * dpi)

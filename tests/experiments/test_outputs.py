@@ -1,0 +1,152 @@
+"""Output files are written atomically: a full disk leaves the earlier file, named in one line."""
+
+import errno
+import hashlib
+import os
+import shutil
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from PIL import Image
+
+from posture_gym.cli import main
+from posture_gym.experiments.outputs import (
+    OutputWriteError,
+    atomic_write,
+    save_figure,
+    save_gif,
+    write_json,
+    write_text,
+)
+
+FULL = OSError(errno.ENOSPC, "No space left on device")
+TINY = ["--generations", "0", "--pop-size", "10", "--no-readings", "--no-animations", "--dpi", "30"]
+TINY += ["--quiet", "--no-feasible", "--no-validate"]  # no cluster, no twin: a few seconds
+
+
+def disk_full(*args, **kwargs):
+    raise FULL
+
+
+def snapshot(folder):
+    """Every file under ``folder``: relative path -> (content digest, mtime)."""
+    return {
+        str(p.relative_to(folder)): (hashlib.sha256(p.read_bytes()).hexdigest(), p.stat().st_mtime_ns)
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def leftovers(folder):
+    """Temporary files left under ``folder``."""
+    return [p.name for p in folder.rglob("*") if p.name.endswith(".tmp") or ".tmp." in p.name]
+
+
+def a_figure():
+    fig = Figure(figsize=(2, 1), dpi=30)
+    fig.add_subplot().plot([0, 1], [1, 0])
+    return fig
+
+
+# ---------------------------------------------------------------- atomic files
+@pytest.mark.parametrize(
+    ("name", "write"),
+    [
+        ("checkpoint.pkl", lambda p: atomic_write(p, b"new")),
+        ("table3.md", lambda p: write_text(p, "new\n")),
+        ("run.json", lambda p: write_json(p, {"new": 1})),
+        ("fig2_front.png", lambda p: save_figure(a_figure(), p)),
+        ("anim_knee.gif", lambda p: save_gif([np.zeros((8, 8, 3), np.uint8)] * 2, p, fps=5)),
+    ],
+    ids=["bytes", "text", "json", "figure", "gif"],
+)
+def test_a_full_disk_keeps_the_earlier_file_and_says_so(tmp_path, monkeypatch, name, write):
+    path = tmp_path / name
+    path.write_bytes(b"the earlier, valid file")
+    monkeypatch.setattr(os, "fsync", disk_full)
+    with pytest.raises(OSError) as info:
+        write(path)
+    assert isinstance(info.value, OutputWriteError) and info.value.errno == errno.ENOSPC
+    assert str(info.value) == (
+        f"cannot write {path}: No space left on device; the earlier {path} is intact (nothing was replaced)"
+    )
+    assert path.read_bytes() == b"the earlier, valid file"
+    assert [p.name for p in tmp_path.iterdir()] == [name]  # no temporary file left
+
+
+def test_a_full_disk_on_a_new_file_says_no_file_was_written(tmp_path, monkeypatch):
+    monkeypatch.setattr(os, "replace", disk_full)
+    with pytest.raises(
+        OSError, match=r"cannot write .*table3\.md: No space left on device; no file was written$"
+    ):
+        write_text(tmp_path / "table3.md", "| a |\n")
+    assert not any(tmp_path.iterdir())
+
+
+def test_figures_and_gifs_are_written_in_their_extensions_format(tmp_path):
+    assert save_figure(a_figure(), tmp_path / "f.png") == tmp_path / "f.png"
+    save_figure(a_figure(), tmp_path / "f.pdf")
+    save_gif([np.full((8, 8, 3), v, np.uint8) for v in (0, 255)], tmp_path / "a.gif", fps=5)
+    with Image.open(tmp_path / "f.png") as png, Image.open(tmp_path / "a.gif") as gif:
+        assert png.format == "PNG" and gif.format == "GIF" and gif.n_frames == 2
+    assert (tmp_path / "f.pdf").read_bytes().startswith(b"%PDF")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "f.pdf", "f.png"]
+
+
+def test_a_full_disk_is_one_line_naming_the_file_from_the_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(os, "fsync", disk_full)
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--seconds", "0.3", "--fps", "10"]) == 2
+    err = capsys.readouterr().err.strip()
+    gif = out / "demo_zero_torque.gif"
+    assert err == f"posture-gym demo: error: cannot write {gif}: No space left on device; no file was written"
+    assert not leftovers(tmp_path)
+
+
+# ---------------------------------------------------------------- a reproduction's files
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A tiny reproduction, every file it made, and the files it wrote through os.replace
+    (the last step of every atomic write)."""
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    replaced, real = [], os.replace
+
+    def recording(src, dst, **kwargs):
+        replaced.append(os.path.relpath(dst, out))
+        return real(src, dst, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(os, "replace", recording)
+        assert main(["reproduce", "--out", str(out), *TINY]) == 0
+    return out, snapshot(out), replaced
+
+
+def test_every_file_of_a_reproduction_is_written_atomically(tiny_run):
+    out, files, replaced = tiny_run
+    assert {"run.json", "table3.md", "fig2_front.png", "trajectories.png", "checkpoint.pkl"} <= set(files)
+    assert set(files) <= set(replaced), sorted(set(files) - set(replaced))
+    assert not leftovers(out)
+
+
+def test_a_resume_onto_a_full_disk_keeps_the_earlier_record(tiny_run, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    shutil.copytree(tiny_run[0], out)
+    record = (out / "run.json").read_bytes()
+    real = os.replace
+
+    def full_for_the_record(src, dst, **kwargs):
+        if os.path.basename(dst) == "run.json":
+            raise FULL
+        return real(src, dst, **kwargs)
+
+    monkeypatch.setattr(os, "replace", full_for_the_record)
+    assert main(["reproduce", "--out", str(out), *TINY, "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    path = out / "run.json"
+    assert err == (
+        f"posture-gym reproduce: error: cannot write {path}: No space left on device; the earlier {path} "
+        "is intact (nothing was replaced)"
+    )
+    assert path.read_bytes() == record
+    assert not leftovers(out)
