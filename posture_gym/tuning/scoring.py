@@ -56,6 +56,12 @@ def run_episode(
     else:
         env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt)
     n = env.model.n
+    planned = getattr(controller, "dt", None)  # an ILQRPolicy plans at its dynamics' step
+    if isinstance(planned, float) and abs(planned - env.dt) > 1e-9 * env.dt:
+        raise ValueError(
+            f"the controller plans in steps of {planned:g} s but the env steps {env.dt:g} s: its plan "
+            f"would play {planned / env.dt:g} times too fast; build it with dt={env.dt:g}"
+        )
     steps = integer("steps", steps, minimum=1)
     seed = integer("seed", seed, minimum=0)
     if sensor_noise is not None:

@@ -67,3 +67,18 @@ def test_an_episode_takes_a_numpy_seed():
     a = run_episode(policy, PAPER_PUSH, steps=20, seed=np.int64(3))
     b = run_episode(policy, PAPER_PUSH, steps=20, seed=3)
     np.testing.assert_array_equal(a[0].x, b[0].x)
+
+
+def test_an_ilqr_policy_planned_at_another_time_step_is_refused():
+    from posture_gym.control.discretization import discretize
+    from posture_gym.control.ilqr import ILQR
+    from posture_gym.control.policy import ILQRPolicy
+    from posture_gym.model import FourLinkModel
+    from posture_gym.push import PAPER_PUSH
+    from posture_gym.tuning.scoring import run_episode
+
+    policy = ILQRPolicy(np.ones(12), ilqr=ILQR(discretize(FourLinkModel(), 0.02), horizon=50))
+    with pytest.raises(ValueError, match=r"plans in steps of 0\.02 s but the env steps 0\.01 s"):
+        run_episode(policy, PAPER_PUSH, steps=10)
+    traj, _, _ = run_episode(policy, PAPER_PUSH, steps=10, dt=0.02)  # the same step: fine
+    assert traj.x.shape[1] == 11
