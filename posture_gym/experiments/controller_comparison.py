@@ -46,6 +46,14 @@ def load_agents(paths: list[str | Path], robot: PlanarChain | None = None) -> di
     return agents
 
 
+def check_agents(paths: list[str | Path], agents: dict[str, Any], robot: PlanarChain) -> None:
+    """The agents :func:`load_agents` loaded from ``paths``, checked against the run's
+    ``robot``: an agent for another (its observation or action shape) is a ``ValueError``
+    naming the file and both shapes."""
+    for path in map(Path, paths):
+        rl_module().check_agent(agents[path.stem.upper()], path, robot)
+
+
 @dataclass
 class RecordedRun:
     """What a comparison needs of a run record: its selected ILQR controllers (of every
@@ -172,8 +180,9 @@ def compare_controllers(
     choice("simulator", simulator, SIMULATORS)
     check_dpi(dpi)
     models = list(listed("models", models))
+    controllers: dict[str, Any] = load_agents(models)  # a missing or broken file is named first
     run = ilqr_controllers(Path(ilqr_run))
-    controllers: dict[str, Any] = load_agents(models, run.robot)  # checked against the run's robot
+    check_agents(models, controllers, run.robot)
     folder = output_dir(out)
     controllers.update(run.controllers)
     rows, paper_traj = [], {}
