@@ -12,14 +12,19 @@ Subcommands:
 * ``robustness``: a run's selected controllers (and agents) on a scenario set;
 * ``demo``: push the robot and watch it respond without a controller.
 
-Bad input ends with a one-line message and exit status 2, never a traceback.
+Bad input ends with a one-line message and exit status 2, never a traceback. A command
+that writes into a folder holds its lock (:func:`~posture_gym.experiments.outputs.output_lock`)
+while it runs: a second one writing there is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import shlex
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import matplotlib
@@ -38,6 +43,7 @@ from posture_gym.cli import (
     train_rl,
     validate,
 )
+from posture_gym.experiments.outputs import output_lock
 
 
 class _Parser(argparse.ArgumentParser):
@@ -72,10 +78,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def output_folder(args: argparse.Namespace) -> Path | None:
+    """The folder the parsed command writes into: its ``--out``, or for ``validate``
+    without one, ``validation/`` beside the run record (``None``: a command without ``--out``)."""
+    if not hasattr(args, "out"):
+        return None
+    if args.command == "validate" and not args.out:
+        return Path(args.run_json).parent / "validation"
+    return None if args.out is None else Path(args.out)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
-        return args.run(args)
+        folder = output_folder(args)
+        if folder is None:
+            lock: contextlib.AbstractContextManager[Any] = contextlib.nullcontext()
+        else:
+            lock = output_lock(folder, shlex.join(["posture-gym", *argv]))
+        with lock:
+            return args.run(args)
     except (ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,9 +1,13 @@
-"""Output files are written atomically: a full disk leaves the earlier file, named in one line."""
+"""Output files: written atomically (a full disk leaves the earlier file, named in one line),
+and an output folder locked against a second posture-gym process writing into it."""
 
 import errno
 import hashlib
 import os
 import shutil
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,8 +16,10 @@ from PIL import Image
 
 from posture_gym.cli import main
 from posture_gym.experiments.outputs import (
+    LOCK_NAME,
     OutputWriteError,
     atomic_write,
+    output_lock,
     save_figure,
     save_gif,
     write_json,
@@ -23,6 +29,7 @@ from posture_gym.experiments.outputs import (
 FULL = OSError(errno.ENOSPC, "No space left on device")
 TINY = ["--generations", "0", "--pop-size", "10", "--no-readings", "--no-animations", "--dpi", "30"]
 TINY += ["--quiet", "--no-feasible", "--no-validate"]  # no cluster, no twin: a few seconds
+SWEEP = ["--seeds", "4", "--algorithms", "random", "--budget", "20", "--pop-size", "10", "--quiet"]
 
 
 def disk_full(*args, **kwargs):
@@ -39,8 +46,12 @@ def snapshot(folder):
 
 
 def leftovers(folder):
-    """Temporary files left under ``folder``."""
-    return [p.name for p in folder.rglob("*") if p.name.endswith(".tmp") or ".tmp." in p.name]
+    """Temporary files and lock files left under ``folder``."""
+    return [
+        p.name
+        for p in folder.rglob("*")
+        if p.name.endswith(".tmp") or ".tmp." in p.name or p.name == LOCK_NAME
+    ]
 
 
 def a_figure():
@@ -150,3 +161,61 @@ def test_a_resume_onto_a_full_disk_keeps_the_earlier_record(tiny_run, tmp_path, 
     )
     assert path.read_bytes() == record
     assert not leftovers(out)
+
+
+# ---------------------------------------------------------------- the output folder's lock
+def test_a_reproduction_into_a_folder_in_use_is_refused_and_changes_nothing(tiny_run, tmp_path, capsys):
+    out = tmp_path / "run"
+    shutil.copytree(tiny_run[0], out)
+    before = snapshot(out)
+    with output_lock(out, "posture-gym reproduce --out elsewhere"):
+        held = (out / LOCK_NAME).read_text()
+        assert main(["reproduce", "--out", str(out), *TINY, "--resume"]) == 2
+        assert (out / LOCK_NAME).read_text() == held  # the holder's file, untouched
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"posture-gym reproduce: error: {out} is in use by another posture-gym process (pid {os.getpid()}: "
+        "posture-gym reproduce --out elsewhere); wait for it or choose another --out"
+    )
+    assert snapshot(out) == before and not leftovers(out)  # released: the lock file is gone
+
+
+def test_a_sweep_into_a_folder_another_process_holds_is_refused_until_it_ends(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--out", str(out), *SWEEP, "--workers", "1"]) == 0
+    capsys.readouterr()
+    before = snapshot(out)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom posture_gym.experiments.outputs import output_lock\n"
+         "with output_lock(sys.argv[1], 'posture-gym sweep --out S'):\n"
+         "    print('locked', flush=True)\n    time.sleep(120)\n", str(out)],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline() == "locked\n"
+        assert main(["sweep", "--out", str(out), *SWEEP, "--resume"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err == (
+            f"posture-gym sweep: error: {out} is in use by another posture-gym process (pid {holder.pid}: "
+            "posture-gym sweep --out S); wait for it or choose another --out"
+        )
+        assert snapshot(out) == before | {LOCK_NAME: snapshot(out)[LOCK_NAME]}
+    finally:
+        os.kill(holder.pid, signal.SIGKILL)  # killed: its lock file stays, its lock does not
+        holder.wait()
+        holder.stdout.close()
+    assert (out / LOCK_NAME).exists()
+    assert main(["sweep", "--out", str(out), *SWEEP, "--resume"]) == 0  # every run kept: no cluster
+    assert "wrote" in capsys.readouterr().err
+    assert snapshot(out)["sweep.md"][1] > before["sweep.md"][1] and not leftovers(out)
+
+
+def test_a_folder_made_for_the_lock_goes_when_the_command_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "a" / "b"
+    assert main(["sweep", "--out", str(out), "--budget", "7", "--pop-size", "10"]) == 2
+    assert "budget" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists()
+    with output_lock(out) as folder:
+        assert folder == out and (out / LOCK_NAME).read_text().startswith(f"{os.getpid()}\n")
+        (out / "kept").write_text("x")
+    assert [p.name for p in out.iterdir()] == ["kept"]
