@@ -82,11 +82,17 @@ class MQEA(Algorithm):
     """Multi-objective quantum-inspired evolutionary algorithm.
 
     Args:
-        pop_size: size ``N_g`` of the global population (Table II: 50).
+        pop_size: size ``N_g`` of the global population (Table II: 50): the solutions that
+            survive each generation, as ``pop_size`` is in pymoo's ``NSGA2``. It is not
+            the number evaluated per generation: that is ``n_offsprings`` (``s * n * K``,
+            50 at Table II's settings whatever ``pop_size`` is), again as in pymoo, where
+            ``NSGA2(pop_size=100, n_offsprings=10)`` evaluates 10 per generation.
         n_subpops: number ``s`` of subpopulations (Table II: 5).
         subpop_size: Q-bit individuals ``n`` per subpopulation (Table II: 2).
         n_observations: observations ``K`` of each Q-bit individual per generation
-            (Table II: 5). Each generation evaluates ``s * n * K`` solutions.
+            (Table II: 5; default 5). Each generation evaluates ``s * n * K`` solutions.
+        n_offsprings: instead of ``n_observations``, the solutions evaluated per
+            generation (pymoo's name); a multiple of ``s * n``, which sets ``K``.
         dtheta: rotation angle (rad); default ``0.01 * pi``.
         n_bits: bits per real variable (default 16).
         gray: decode variables as Gray code.
@@ -129,7 +135,8 @@ class MQEA(Algorithm):
         pop_size: int = 50,
         n_subpops: int = 5,
         subpop_size: int = 2,
-        n_observations: int = 5,
+        n_observations: int | None = None,
+        n_offsprings: int | None = None,
         dtheta: float = 0.01 * math.pi,
         n_bits: int = 16,
         gray: bool = False,
@@ -146,7 +153,17 @@ class MQEA(Algorithm):
         self.pop_size = integer("pop_size", pop_size)
         self.n_subpops = integer("n_subpops", n_subpops)
         self.subpop_size = integer("subpop_size", subpop_size)
-        self.n_observations = integer("n_observations", n_observations)
+        if n_offsprings is not None:
+            if n_observations is not None:
+                raise ValueError("give n_observations or n_offsprings (= s * n * n_observations), not both")
+            per = self.n_subpops * self.subpop_size
+            if integer("n_offsprings", n_offsprings) % per:
+                raise ValueError(
+                    f"n_offsprings must be a multiple of n_subpops * subpop_size = {per} "
+                    f"(each of the {per} Q-bit individuals is observed equally often), got {n_offsprings}"
+                )
+            n_observations = n_offsprings // per
+        self.n_observations = integer("n_observations", 5 if n_observations is None else n_observations)
         self.n_bits = integer("n_bits", n_bits)
         if self.n_bits > 52:
             raise ValueError(f"n_bits must be at most 52 (float64 precision), got {n_bits}")

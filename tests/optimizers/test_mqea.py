@@ -234,3 +234,18 @@ def test_a_budget_of_nothing_is_refused_before_pymoo_divides_by_it(termination):
         ValueError, match=f"the termination \\('{termination[0]}', {termination[1]}\\) runs nothing"
     ):
         minimize(get_problem("zdt1"), MQEA(pop_size=10), termination, seed=1)
+
+
+def test_pop_size_is_the_surviving_population_and_n_offsprings_the_evaluated_one_as_in_pymoo():
+    from pymoo.optimize import minimize
+    from pymoo.problems import get_problem
+
+    res = minimize(get_problem("zdt1"), MQEA(pop_size=10), ("n_gen", 3), seed=1)
+    assert res.algorithm.evaluator.n_eval == 3 * 50  # Table II's s * n * K = 5 * 2 * 5 per generation
+    assert len(res.algorithm.pop) == 10
+    res = minimize(get_problem("zdt1"), MQEA(pop_size=10, n_offsprings=10), ("n_gen", 3), seed=1)
+    assert res.algorithm.evaluator.n_eval == 30 and res.algorithm.n_observations == 1
+    with pytest.raises(ValueError, match="n_offsprings must be a multiple of n_subpops \\* subpop_size = 10"):
+        MQEA(n_offsprings=15)
+    with pytest.raises(ValueError, match="give n_observations or n_offsprings"):
+        MQEA(n_observations=2, n_offsprings=20)
