@@ -157,7 +157,7 @@ def test_compare_controllers_rebuilds_the_robot_of_the_run_record(tmp_path):
         ('{"settings": {"model": "FourLinkModel(...)"}, "selections": {"a": {}}}', "older posture-gym"),
         ('{"settings": {"model": {"masses": [1.0]}}, "selections": {"a": {}}}', "cannot rebuild the robot"),
         ('{"settings": {"model": {"masses": [1.0]}}, "selections": {}}', "no selected controllers"),
-        ('{"settings": [1, 2], "selections": {}}', "needs 'settings' and 'selections' dicts"),
+        ('{"settings": [1, 2], "selections": {}}', "experiment 'paper': 'settings' must be a dict"),
         (
             '{"settings": {"model": {"masses": {"a": 1}, "lengths": [1]}}, "selections": {"a": {}}}',
             "cannot rebuild",
