@@ -6,10 +6,11 @@ See :mod:`posture_gym.experiments.train_rl`.
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from posture_gym.cli.arguments import dpi_type, positive
-from posture_gym.experiments.train_rl import DEFAULT_STEPS, train_agent
+from posture_gym.experiments.train_rl import CHECKPOINT_EVERY, CHECKPOINT_SECONDS, DEFAULT_STEPS, train_agent
 from posture_gym.tuning.scenarios import SCENARIO_SETS
 
 
@@ -23,14 +24,38 @@ def scenario_set_name(value: str) -> str:
 
 
 def cmd_train_rl(args: argparse.Namespace) -> int:
-    result = train_agent(
-        args.algorithm, args.steps, args.out, args.seed, args.n_envs, args.scenarios, args.dpi
-    )
+    try:
+        result = train_agent(
+            args.algorithm,
+            args.steps,
+            args.out,
+            args.seed,
+            args.n_envs,
+            args.scenarios,
+            args.dpi,
+            resume=args.resume,
+            force=args.force,
+            checkpoint_every=args.checkpoint_every,
+        )
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the agent so far is a checkpoint
+        checkpoint = getattr(exc, "checkpoint", None)
+        if checkpoint is None:  # before training began, or a second interrupt while saving
+            print(
+                f"posture-gym train-rl: interrupted; a checkpoint already in {args.out} is kept "
+                "(--resume continues it)",
+                file=sys.stderr,
+            )
+            return 130
+        steps = getattr(exc, "steps", "?")
+        print(
+            f"posture-gym train-rl: interrupted at {steps} steps; the agent so far is {checkpoint} "
+            "(--models loads it), --resume continues its training",
+            file=sys.stderr,
+        )
+        return 128 + int(getattr(exc, "signum", 2))
     name = args.algorithm.upper()
-    print(
-        f"trained {name}, {result.steps} steps: {result.episodes} episodes, "
-        f"final mean return {result.final_return:.1f}"
-    )
+    ran = f"{result.steps} steps" + (f" ({result.note})" if result.note else "")
+    print(f"trained {name}, {ran}: {result.episodes} episodes, final mean return {result.final_return:.1f}")
     print(f"wrote {result.agent}, {result.monitor}, {result.curve}")
     return 0
 
@@ -40,11 +65,12 @@ def add_parser(sub: Any) -> None:
     t.add_argument(
         "--algorithm", choices=tuple(DEFAULT_STEPS), default="ppo", help="the SB3 agent (default: ppo)"
     )
+    defaults = ", ".join(f"{steps} for {algo}" for algo, steps in DEFAULT_STEPS.items())
     t.add_argument(
         "--steps",
         type=positive(int, "--steps"),
         default=None,
-        help=f"environment steps (default: {DEFAULT_STEPS})",
+        help=f"environment steps in all (default: {defaults}; with --resume, the checkpoint's)",
     )
     t.add_argument("--out", default="out/rl")
     t.add_argument("--seed", type=positive(int, "--seed", allow_zero=True), default=0)
@@ -60,6 +86,20 @@ def add_parser(sub: Any) -> None:
         default=None,
         help=f"train on a named scenario set ({', '.join(SCENARIO_SETS)}) instead of randomised pushes: "
         "robots spread evenly over its scenarios, with their robots, noise and delays",
+    )
+    t.add_argument(
+        "--checkpoint-every",
+        type=positive(int, "--checkpoint-every"),
+        default=None,
+        metavar="STEPS",
+        help=f"save a checkpoint every STEPS environment steps (default: every {CHECKPOINT_EVERY} "
+        f"steps or {CHECKPOINT_SECONDS:g} s, whichever comes first)",
+    )
+    t.add_argument(
+        "--resume", action="store_true", help="continue the latest checkpoint in --out to --steps in all"
+    )
+    t.add_argument(
+        "--force", action="store_true", help="start afresh over an earlier agent and checkpoints in --out"
     )
     t.add_argument("--dpi", type=dpi_type(), default=110)
     t.set_defaults(run=cmd_train_rl)

@@ -4,24 +4,48 @@
 0.2-0.6 s) on the native vector env, or on a scenario set's robots, pushes, noise and
 delays; the agent, its monitor file and its learning curve are written to the output
 folder. Needs the ``rl`` extra.
+
+Training keeps checkpoints in the output folder: ``<algo>.checkpoint-<steps>.zip`` (an
+agent ``--models`` loads; for SAC with its replay buffer,
+``<algo>.checkpoint-<steps>.replay.pkl``), every :data:`CHECKPOINT_EVERY` steps or
+:data:`CHECKPOINT_SECONDS` seconds (or every ``checkpoint_every`` steps), at the end, and
+on Ctrl-C or SIGTERM. ``<algo>.checkpoint.json`` names the latest and records the
+settings it was trained with; it is written last, each file atomically, so a run killed
+at any moment leaves a checkpoint that loads. ``resume`` continues the latest checkpoint
+to the total ``steps`` (the monitor file continues too), refusing other settings; a fresh
+start refuses to overwrite an earlier agent or checkpoint without ``force``.
 """
 
 from __future__ import annotations
 
+import io
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
-from posture_gym._checks import choice, integer
+from posture_gym._checks import choice, flag, integer
+from posture_gym._version import __version__
+from posture_gym.experiments.checkpoint import refuse_fresh_start, remove
 from posture_gym.experiments.figures import check_dpi, new_figure
-from posture_gym.experiments.outputs import output_dir
+from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
 from posture_gym.tuning.scenarios import ScenarioSet
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 400_000}
 """Environment steps of each agent's training by default (the budgets at which each
 matched the other on the held-out pushes; see docs/baselines.md)."""
+
+CHECKPOINT_EVERY = 50_000
+"""Environment steps between checkpoints by default (or :data:`CHECKPOINT_SECONDS`, whichever
+comes first)."""
+CHECKPOINT_SECONDS = 120.0
+"""Seconds between checkpoints by default (or :data:`CHECKPOINT_EVERY` steps, whichever comes first)."""
+
+SETTINGS = {"algorithm": "--algorithm", "seed": "--seed", "n_envs": "--n-envs", "scenarios": "--scenarios"}
+"""The settings a checkpoint was trained with and a resumed run must repeat, and their flags."""
 
 
 def rl_module() -> ModuleType:
@@ -38,7 +62,12 @@ def rl_module() -> ModuleType:
 
 @dataclass
 class Training:
-    """What :func:`train_agent` wrote, and the learning curve's last tenth."""
+    """What :func:`train_agent` wrote, and the learning curve's last tenth.
+
+    ``steps`` is what the agent ran in all (``model.num_timesteps``), ``asked`` what was
+    asked for: SB3 rounds up to whole updates (``note`` says how), ``robots`` the robots
+    trained on and ``resumed_at`` the steps of the checkpoint resumed (0 for a fresh start).
+    """
 
     agent: Path
     monitor: Path
@@ -46,6 +75,188 @@ class Training:
     steps: int
     episodes: int
     final_return: float
+    asked: int = 0
+    robots: int = 0
+    resumed_at: int = 0
+    note: str = ""
+
+
+def record_path(folder: Path, algorithm: str) -> Path:
+    """The training record beside the checkpoints: ``<algo>.checkpoint.json``."""
+    return Path(folder) / f"{algorithm}.checkpoint.json"
+
+
+def earlier_run(folder: Path, algorithm: str) -> list[Path]:
+    """What a fresh start would overwrite: the agent, the training record, the checkpoints."""
+    folder = Path(folder)
+    found = [folder / f"{algorithm}.zip", record_path(folder, algorithm)]
+    return found + sorted(folder.glob(f"{algorithm}.checkpoint-*")) if folder.is_dir() else found
+
+
+def _flag_value(key: str, value: Any) -> str:
+    return f"no {SETTINGS[key]}" if value is None else f"{SETTINGS[key]} {value}"
+
+
+def resumable(folder: Path, algorithm: str, settings: dict[str, Any], steps: int | None) -> dict[str, Any]:
+    """The training record of the latest checkpoint in ``folder``, checked against this
+    run's ``settings`` and ``steps``; nothing to resume, or a mismatch, is a one-line
+    ``ValueError`` naming the file and the setting."""
+    path = record_path(folder, algorithm)
+    if not path.is_file():
+        other = [a for a in DEFAULT_STEPS if a != algorithm and record_path(folder, a).is_file()]
+        hint = f" (there is a {other[0]} one: --algorithm {other[0]})" if other else ""
+        raise ValueError(f"--resume: nothing to resume, no {path}{hint}; run without --resume")
+    try:
+        record = json.loads(path.read_text())
+        missing = [k for k in (*SETTINGS, "steps", "monitor_rows", "replay_buffer") if k not in record]
+        if missing:
+            raise ValueError(f"no {', '.join(missing)}")
+        checkpoint, done = Path(folder) / record["agent"], integer("num_timesteps", record["num_timesteps"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(
+            f"--resume: {path} is not a training record ({exc}); --force starts afresh"
+        ) from None
+    for key, value in settings.items():
+        if record[key] != value:
+            raise ValueError(
+                f"--resume: {checkpoint} was trained with {key} {record[key]!r}, not {value!r}: "
+                f"pass {_flag_value(key, record[key])} to resume it, or --force to start afresh"
+            )
+    if not checkpoint.is_file():
+        raise ValueError(f"--resume: {path} names {checkpoint}, which is missing; --force starts afresh")
+    if steps is not None and steps < done and steps != record["steps"]:
+        raise ValueError(f"--resume: {checkpoint} has run {done} steps already, more than --steps {steps}")
+    return record
+
+
+def save_checkpoint(folder: Path, model: Any, record: dict[str, Any], monitor_rows: int) -> Path:
+    """Write ``model`` as the latest checkpoint (with SAC's replay buffer), then the training
+    record naming it, each atomically; remove the checkpoints it replaces. Returns its path."""
+    algorithm, n = record["algorithm"], int(model.num_timesteps)
+    agent = folder / f"{algorithm}.checkpoint-{n}.zip"
+    atomic_write(agent, agent_bytes(model))
+    replay = None
+    if getattr(model, "replay_buffer", None) is not None:
+        replay = folder / f"{algorithm}.checkpoint-{n}.replay.pkl"
+        buffer = io.BytesIO()
+        model.save_replay_buffer(buffer)
+        atomic_write(replay, buffer.getvalue())
+    write_json(
+        record_path(folder, algorithm),
+        {
+            **record,
+            "num_timesteps": n,
+            "agent": agent.name,
+            "replay_buffer": None if replay is None else replay.name,
+            "monitor_rows": monitor_rows,
+            "posture-gym": __version__,
+        },
+    )
+    for stale in folder.glob(f"{algorithm}.checkpoint-*"):
+        if stale not in (agent, replay):
+            stale.unlink(missing_ok=True)
+    return agent
+
+
+def agent_bytes(model: Any) -> bytes:
+    """The SB3 save of ``model`` (a ``.zip``), for an atomic write."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return buffer.getvalue()
+
+
+def keep_monitor_rows(monitor: Path, rows: int) -> int:
+    """Cut the monitor file back to its header and first ``rows`` episodes (those of the
+    checkpoint resumed; the rest are run again); the rows kept."""
+    if not monitor.is_file():
+        return 0
+    lines = monitor.read_text().splitlines(keepends=True)
+    kept = lines[: 2 + rows]
+    atomic_write(monitor, "".join(kept).encode())
+    return max(0, len(kept) - 2)
+
+
+def _learn(
+    rl: ModuleType,
+    folder: Path,
+    settings: dict[str, Any],
+    steps: int,
+    resume: dict[str, Any] | None,
+    every: int | None,
+) -> Any:
+    """Train (or resume) the agent to ``steps``, checkpointing; write the agent. Returns it."""
+    algorithm = settings["algorithm"]
+    for stale in folder.glob(f".{algorithm}.*.tmp*"):  # left by a run killed mid-write
+        stale.unlink(missing_ok=True)
+    monitor = folder / f"{algorithm}.monitor.csv"
+    base_rows = 0 if resume is None else keep_monitor_rows(monitor, resume["monitor_rows"])
+    env = rl.make_training_env(
+        settings["n_envs"],
+        settings["seed"],
+        monitor,
+        scenarios=settings["scenarios"],
+        append=resume is not None,
+    )
+    record = {**settings, "steps": steps, "robots": env.num_envs}
+    latest: list[Path] = []
+
+    def save(model: Any, episodes: int) -> None:
+        latest.append(save_checkpoint(folder, model, record, base_rows + episodes))
+
+    try:
+        if resume is None:
+            model = rl.new_agent(algorithm, steps, env, settings["seed"])
+        else:
+            replay = resume["replay_buffer"]
+            model = rl.resume_agent(
+                folder / resume["agent"], env, settings["seed"], None if replay is None else folder / replay
+            )
+        period = (CHECKPOINT_EVERY, CHECKPOINT_SECONDS) if every is None else (every, None)
+        try:
+            rl.learn_to(model, steps, save, *period)
+        except rl.TrainingInterrupted as exc:
+            exc.checkpoint = latest[-1] if latest else None
+            raise
+        save(model, env.episode_count)
+        atomic_write(folder / f"{algorithm}.zip", agent_bytes(model))
+    finally:
+        env.close()
+    return model
+
+
+def _start_line(
+    algorithm: str,
+    robots: int,
+    n_envs: int,
+    scenarios: str | None,
+    steps: int,
+    folder: Path,
+    resume: dict[str, Any] | None,
+) -> str:
+    """What the run is about to do, saying when the robots are more than asked for."""
+    name = algorithm.upper()
+    asked = ""
+    if robots != n_envs:
+        count = len(ScenarioSet.parse(scenarios))
+        asked = f" ({n_envs} asked: a whole number for each of the {count} scenarios of {scenarios!r})"
+    if resume is not None:
+        return (
+            f"resuming {name} on {robots} robots{asked} at {resume['num_timesteps']} of {steps} steps "
+            f"from {folder / resume['agent']}"
+        )
+    return f"training {name} on {robots} robots{asked} for {steps} steps into {folder}"
+
+
+def rounding_note(rl: ModuleType, model: Any, asked: int) -> str:
+    """Why the agent ran more steps than asked for (SB3 runs whole updates), or ``""``."""
+    if model.num_timesteps <= asked:
+        return ""
+    update = rl.steps_per_update(model)
+    if model.__class__.__name__ == "PPO":
+        how = f"PPO runs whole rollouts of {update} steps, {model.n_steps} on each of {model.n_envs} robots"
+    else:
+        how = f"SAC steps all {model.n_envs} robots at once"
+    return f"{asked} asked: {how}"
 
 
 def train_agent(
@@ -56,21 +267,43 @@ def train_agent(
     n_envs: int | None = None,
     scenarios: str | None = None,
     dpi: int = 110,
+    resume: bool = False,
+    force: bool = False,
+    checkpoint_every: int | None = None,
 ) -> Training:
-    """Train ``algorithm`` for ``steps`` environment steps (default :data:`DEFAULT_STEPS`)
-    with ``n_envs`` robots (default: the agent's own), on randomised pushes or the named
-    ``scenarios`` set; write the agent, its monitor file and its learning curve."""
+    """Train ``algorithm`` for ``steps`` environment steps (default :data:`DEFAULT_STEPS`, or
+    the checkpoint's when resuming) with ``n_envs`` robots (default: the agent's own), on
+    randomised pushes or the named ``scenarios`` set; write the agent, its checkpoints
+    (every ``checkpoint_every`` steps; see the module docstring), its monitor file and its
+    learning curve. ``resume`` continues the latest checkpoint; ``force`` starts afresh
+    over an earlier run's agent and checkpoints."""
     choice("algorithm", algorithm, tuple(DEFAULT_STEPS))
-    steps = integer("steps", DEFAULT_STEPS[algorithm] if steps is None else steps, minimum=1)
+    if steps is not None:
+        steps = integer("steps", steps, minimum=1)
     seed = integer("seed", seed, minimum=0, maximum=2**32 - 1)
-    if n_envs is not None:
-        integer("n_envs", n_envs, minimum=1)
+    if flag("resume", resume) and flag("force", force):
+        raise ValueError("--resume continues a training and --force starts afresh: ask for one of them")
+    if checkpoint_every is not None:
+        checkpoint_every = integer("checkpoint_every", checkpoint_every, minimum=1)
     check_dpi(dpi)
     rl = rl_module()
+    n_envs = integer("n_envs", rl.ALGORITHMS[algorithm][2] if n_envs is None else n_envs, minimum=1)
     if scenarios is not None:
         ScenarioSet.parse(scenarios)  # an unknown set is refused before anything is written
-    folder = output_dir(out)
-    path = rl.train(algorithm, steps, folder, seed=seed, n_envs=n_envs, scenarios=scenarios)
+    settings = {"algorithm": algorithm, "seed": seed, "n_envs": n_envs, "scenarios": scenarios}
+    record = None
+    if resume:
+        record = resumable(Path(out), algorithm, settings, steps)
+        steps = record["steps"] if steps is None else steps
+        folder = Path(out)
+    else:
+        steps = DEFAULT_STEPS[algorithm] if steps is None else steps
+        earlier = refuse_fresh_start(earlier_run(Path(out), algorithm), force)
+        folder = output_dir(out)
+        remove(earlier)
+    robots = rl.training_robots(n_envs, scenarios)
+    print(_start_line(algorithm, robots, n_envs, scenarios, steps, folder, record), flush=True)
+    model = _learn(rl, folder, settings, steps, record, checkpoint_every)
     monitor = folder / f"{algorithm}.monitor.csv"
     x, returns = rl.learning_curve(monitor)
     where = "randomised pushes" if scenarios is None else f"scenario set {scenarios!r}"
@@ -82,7 +315,18 @@ def train_agent(
         dpi,
     )
     tail = returns[-max(1, len(returns) // 10) :].mean() if len(returns) else float("nan")
-    return Training(path, monitor, curve, steps, len(returns), float(tail))
+    return Training(
+        folder / f"{algorithm}.zip",
+        monitor,
+        curve,
+        int(model.num_timesteps),
+        len(returns),
+        float(tail),
+        asked=steps,
+        robots=robots,
+        resumed_at=0 if record is None else int(record["num_timesteps"]),
+        note=rounding_note(rl, model, steps),
+    )
 
 
 def learning_curve_figure(x: np.ndarray, returns: np.ndarray, title: str, path: Path, dpi: int = 110) -> Path:

@@ -3,12 +3,18 @@
 from posture_gym.rl.training import (
     ALGORITHMS,
     TRAINING_PUSH,
+    TrainingInterrupted,
     algorithm_of,
     check_agent,
+    learn_to,
     learning_curve,
     load_agent,
     make_training_env,
+    new_agent,
+    resume_agent,
+    steps_per_update,
     train,
+    training_robots,
 )
 from posture_gym.rl.vec_envs import NativeVecEnv, ScenarioVecEnv
 
@@ -17,10 +23,16 @@ __all__ = [
     "TRAINING_PUSH",
     "NativeVecEnv",
     "ScenarioVecEnv",
+    "TrainingInterrupted",
     "algorithm_of",
     "check_agent",
+    "learn_to",
     "learning_curve",
     "load_agent",
     "make_training_env",
+    "new_agent",
+    "resume_agent",
+    "steps_per_update",
     "train",
+    "training_robots",
 ]

@@ -6,6 +6,11 @@ Agents train on ``FourLinkImpulse-v0`` with randomised pushes (:data:`TRAINING_P
 steps every robot), and are then scored like the ILQR controllers with
 :func:`posture_gym.tuning.scoring.score`.
 
+:func:`learn_to` trains to a total number of steps, hands the agent to a ``save`` hook
+at whole rollouts (periodically, and on Ctrl-C or SIGTERM) and continues a loaded agent
+(:func:`resume_agent`) where it stopped; :func:`posture_gym.experiments.train_agent`
+(``posture-gym train-rl``) writes those checkpoints and resumes from them.
+
 Needs ``pip install torch==2.13.0`` then ``pip install "posture-gym[rl]"``.
 """
 
@@ -13,15 +18,23 @@ from __future__ import annotations
 
 import csv
 import json
+import signal
+import threading
+import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
 
 from posture_gym._checks import integer
 from posture_gym.envs.env import FourLinkImpulseEnv
@@ -57,6 +70,30 @@ ALGORITHMS: dict[str, tuple[type[BaseAlgorithm], dict[str, Any], int]] = {
     ),
 }
 
+SaveHook = Callable[[BaseAlgorithm, int], None]
+"""``save(agent, episodes)``: called with the agent at a whole rollout and the number of
+episodes the training env's monitor had logged by then."""
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Training stopped by Ctrl-C (SIGINT) or SIGTERM, after the ``save`` hook (if any) kept
+    the agent at ``steps``, its last whole rollout."""
+
+    def __init__(self, steps: int, signum: int) -> None:
+        super().__init__(f"interrupted by {signal.Signals(signum).name} at {steps} steps")
+        self.steps = steps
+        self.signum = signum
+        self.checkpoint: Path | None = None  # where the save hook kept the agent, if it says
+
+
+def training_robots(n_envs: int, scenarios: ScenarioSet | str | None = None) -> int:
+    """How many robots a training env of ``n_envs`` has: ``n_envs``, or with ``scenarios``
+    the whole number per scenario that gives at least ``n_envs``."""
+    if scenarios is None:
+        return n_envs
+    per_scenario = len(ScenarioSet.parse(scenarios))
+    return -(-n_envs // per_scenario) * per_scenario
+
 
 def make_training_env(
     n_envs: int,
@@ -64,10 +101,15 @@ def make_training_env(
     monitor_file: Path | None = None,
     push: PushSpec | dict[str, Any] | None = None,
     scenarios: ScenarioSet | str | None = None,
+    append: bool = False,
 ) -> VecMonitor:
     """The training env as an SB3 VecEnv with episode logging: the native vector env with
     randomised pushes (:data:`TRAINING_PUSH`, or ``push``), or with ``scenarios`` a
-    :class:`ScenarioVecEnv` of at least ``n_envs`` robots spread evenly over the set."""
+    :class:`ScenarioVecEnv` of at least ``n_envs`` robots spread evenly over the set.
+
+    With ``append``, the episodes are added to an existing ``monitor_file`` (a resumed
+    run), its time column continuing from its last row; otherwise the file is started afresh.
+    """
     if scenarios is not None:
         scenario_set = ScenarioSet.parse(scenarios)
         env: VecEnv = ScenarioVecEnv(scenario_set, -(-n_envs // len(scenario_set)))
@@ -77,29 +119,35 @@ def make_training_env(
         )
         env = NativeVecEnv(venv)
     env.seed(seed)
-    return VecMonitor(env, filename=None if monitor_file is None else str(monitor_file))
+    monitor = VecMonitor(env)  # SB3's VecMonitor always truncates its file: the writer is ours
+    if monitor_file is not None:
+        append = append and Path(monitor_file).is_file()
+        if append:
+            monitor.t_start -= _last_time(Path(monitor_file))
+        monitor.results_writer = ResultsWriter(
+            str(monitor_file),
+            header={"t_start": monitor.t_start, "env_id": "None"},
+            override_existing=not append,
+        )
+    return monitor
 
 
-def train(
-    algo: str,
-    steps: int,
-    out: Path,
-    seed: int = 0,
-    n_envs: int | None = None,
-    scenarios: ScenarioSet | str | None = None,
-) -> Path:
-    """Train ``algo`` ("ppo" or "sac") for ``steps`` env steps; save ``out/<algo>.zip``.
+def _last_time(monitor_file: Path) -> float:
+    """The time column (s since the start) of a monitor file's last episode, 0 if none."""
+    with open(monitor_file) as f:
+        rows = f.read().splitlines()[2:]
+    try:
+        return float(rows[-1].split(",")[2]) if rows else 0.0
+    except (IndexError, ValueError):
+        return 0.0
 
-    The training env is the native vector env with randomised pushes, or with
-    ``scenarios`` (a set or its name) a :class:`ScenarioVecEnv`. The learning curve
-    (episode returns against steps) is logged to ``out/<algo>.monitor.csv``.
-    """
+
+def new_agent(algo: str, steps: int, env: VecEnv, seed: int = 0) -> BaseAlgorithm:
+    """A fresh ``algo`` agent ("ppo" or "sac") on ``env`` with posture-gym's settings, its
+    rollouts and warm-up cut down to fit a budget of ``steps`` environment steps."""
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown RL algorithm {algo!r}; choose from {sorted(ALGORITHMS)}")
-    integer("steps", steps, minimum=1)
-    cls, kwargs, default_envs = ALGORITHMS[algo]
-    n_envs = integer("n_envs", default_envs if n_envs is None else n_envs, minimum=1)
-    env = make_training_env(n_envs, seed, out / f"{algo}.monitor.csv", scenarios=scenarios)
+    cls, kwargs, _ = ALGORITHMS[algo]
     if algo == "ppo":
         kwargs = {**kwargs, "n_steps": max(8, min(kwargs["n_steps"], steps // env.num_envs))}
         rollout = kwargs["n_steps"] * env.num_envs
@@ -109,11 +157,177 @@ def train(
         kwargs["batch_size"] = batch
     else:
         kwargs = {**kwargs, "learning_starts": min(kwargs["learning_starts"], steps // 2)}
-    model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
-    model.learn(total_timesteps=steps)
-    path = out / f"{algo}.zip"
-    model.save(path)
-    env.close()
+    return cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
+
+
+def resume_agent(path: Path, env: VecEnv, seed: int = 0, replay_buffer: Path | None = None) -> BaseAlgorithm:
+    """The agent saved at ``path`` (a checkpoint) on ``env``, with SAC's ``replay_buffer``,
+    ready for :func:`learn_to`; its random generators are seeded with ``seed`` plus the
+    steps already done, so the continuation is seeded too. A file that does not load is a
+    ``ValueError`` naming it."""
+    path = Path(path)
+    cls = ALGORITHMS[algorithm_of(path)][0]
+    try:
+        model = cls.load(path, env=env, device="cpu")
+        if replay_buffer is not None:
+            model.load_replay_buffer(replay_buffer)  # type: ignore[attr-defined]
+    except Exception as exc:
+        raise ValueError(f"{path} does not resume ({_reason(exc)}); --force starts afresh") from None
+    model.set_random_seed((seed + model.num_timesteps) % 2**32)
+    return model
+
+
+def steps_per_update(model: BaseAlgorithm) -> int:
+    """The environment steps SB3 runs at a time: PPO's whole rollouts (``n_steps`` on each
+    robot), SAC's one step of every robot; a budget is rounded up to a multiple of it."""
+    if isinstance(model, PPO):
+        return int(model.n_steps * model.n_envs)
+    return int(model.n_envs)
+
+
+class _Checkpoints(BaseCallback):
+    """Calls ``save`` at the start of a rollout (the agent has learnt from every step it
+    counts) once ``every`` steps or ``seconds`` have passed since the last save; remembers
+    that point so an interrupted agent can be put back to it."""
+
+    def __init__(self, save: SaveHook, every: int | None, seconds: float | None) -> None:
+        super().__init__()
+        self.save, self.every, self.seconds = save, every, seconds
+        self.boundary: tuple[int, int] | None = None  # (steps, episodes) at the last whole rollout
+        self.collecting = False
+        self.saved_steps, self.saved_time = 0, time.monotonic()
+
+    def _episodes(self) -> int:
+        env = self.model.get_env()
+        while not isinstance(env, VecMonitor) and isinstance(env, VecEnvWrapper):
+            env = env.venv
+        return env.episode_count if isinstance(env, VecMonitor) else 0
+
+    def _on_training_start(self) -> None:
+        self.saved_steps, self.saved_time = self.model.num_timesteps, time.monotonic()
+        self.boundary = (self.model.num_timesteps, self._episodes())
+
+    def _on_rollout_start(self) -> None:
+        self.boundary = (self.model.num_timesteps, self._episodes())
+        self.collecting = True
+        due_steps = self.every is not None and self.model.num_timesteps - self.saved_steps >= self.every
+        due_time = self.seconds is not None and time.monotonic() - self.saved_time >= self.seconds
+        if due_steps or due_time:
+            self.save(self.model, self.boundary[1])
+            self.saved_steps, self.saved_time = self.model.num_timesteps, time.monotonic()
+
+    def _on_rollout_end(self) -> None:
+        self.collecting = False
+
+    def _on_step(self) -> bool:
+        return True
+
+    def rollback(self) -> int:
+        """Put an interrupted agent back to its last whole rollout (a partly collected one is
+        lost anyway); the episodes logged by then."""
+        if self.boundary is None:
+            return 0
+        if self.collecting:
+            self.model.num_timesteps = self.boundary[0]
+            return self.boundary[1]
+        return self._episodes()  # interrupted while learning from a whole rollout: it counts
+
+
+class _TermAsInterrupt:
+    """Within the block, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C (main thread only)."""
+
+    def __init__(self) -> None:
+        self.signum = signal.SIGINT
+        self._previous: Any = None
+
+    def _raise(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> _TermAsInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._raise)
+        return self
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+            self._previous = None
+
+    def __exit__(self, *exc: Any) -> None:
+        self.restore()
+
+
+def learn_to(
+    model: BaseAlgorithm,
+    steps: int,
+    save: SaveHook | None = None,
+    every: int | None = None,
+    seconds: float | None = None,
+    callback: BaseCallback | None = None,
+) -> BaseAlgorithm:
+    """Train ``model`` until it has run ``steps`` environment steps in all (a resumed agent
+    runs the rest; SB3 rounds up to :func:`steps_per_update`).
+
+    Args:
+        model: a fresh (:func:`new_agent`) or resumed (:func:`resume_agent`) agent.
+        steps: the total budget of environment steps.
+        save: called with the agent at whole rollouts, every ``every`` steps or ``seconds``
+            seconds (whichever comes first), and on Ctrl-C or SIGTERM.
+        every, seconds: the checkpoint period; neither means only on an interrupt.
+        callback: further SB3 callbacks (a progress bar, a test's interruption).
+
+    Raises:
+        TrainingInterrupted: on Ctrl-C or SIGTERM, after ``save`` kept the agent.
+    """
+    steps = integer("steps", steps, minimum=1)
+    if model.num_timesteps >= steps:
+        return model
+    checkpoints = None if save is None else _Checkpoints(save, every, seconds)
+    callbacks = CallbackList([c for c in (checkpoints, callback) if c is not None])
+    with _TermAsInterrupt() as term:
+        try:
+            model.learn(
+                total_timesteps=steps - model.num_timesteps, callback=callbacks, reset_num_timesteps=False
+            )
+        except KeyboardInterrupt:
+            term.restore()  # a second SIGTERM while saving ends the process: the writes are atomic
+            if checkpoints is not None and save is not None:
+                save(model, checkpoints.rollback())
+            raise TrainingInterrupted(model.num_timesteps, term.signum) from None
+    return model
+
+
+def train(
+    algo: str,
+    steps: int,
+    out: Path,
+    seed: int = 0,
+    n_envs: int | None = None,
+    scenarios: ScenarioSet | str | None = None,
+    callback: BaseCallback | None = None,
+) -> Path:
+    """Train ``algo`` ("ppo" or "sac") for ``steps`` env steps; save ``out/<algo>.zip``.
+
+    The training env is the native vector env with randomised pushes, or with
+    ``scenarios`` (a set or its name) a :class:`ScenarioVecEnv`. The learning curve
+    (episode returns against steps) is logged to ``out/<algo>.monitor.csv``. This
+    overwrites an earlier agent and keeps no checkpoints: ``posture-gym train-rl``
+    (:func:`posture_gym.experiments.train_agent`) refuses to overwrite, checkpoints and resumes.
+    """
+    if algo not in ALGORITHMS:
+        raise ValueError(f"unknown RL algorithm {algo!r}; choose from {sorted(ALGORITHMS)}")
+    integer("steps", steps, minimum=1)
+    n_envs = integer("n_envs", ALGORITHMS[algo][2] if n_envs is None else n_envs, minimum=1)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_training_env(n_envs, seed, out / f"{algo}.monitor.csv", scenarios=scenarios)
+    try:
+        model = learn_to(new_agent(algo, steps, env, seed), steps, callback=callback)
+        path = out / f"{algo}.zip"
+        model.save(path)
+    finally:
+        env.close()
     return path
 
 
