@@ -16,6 +16,7 @@ step count to a user), strings are not numbers, and NaN is not finite.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Collection, Iterable
 from difflib import get_close_matches
 from pathlib import Path
@@ -38,8 +39,10 @@ def is_integer(value: Any) -> bool:
 
 
 def article(noun: str) -> str:
-    """``noun`` after its indefinite article, for a message: ``an integer``, ``a number``."""
-    return f"{'an' if noun[:1].lower() in 'aeiou' else 'a'} {noun}"
+    """``noun`` after its indefinite article, for a message: ``an integer``, ``a number``,
+    ``an 8-link robot``."""
+    spoken_vowel = noun[:1].lower() in "aeiou8" or re.match(r"1[18](\D|$)", noun) is not None  # an 11-link
+    return f"{'an' if spoken_vowel else 'a'} {noun}"
 
 
 def _bounds(minimum: float | None, maximum: float | None, strict: bool) -> str:

@@ -60,3 +60,17 @@ def test_vectors_broadcast_a_scalar_and_refuse_the_wrong_length():
         _checks.vector("m", [1.0, 0.0, 1.0], 3, positive=True)
     with pytest.raises(ValueError, match="m must be real numbers"):
         _checks.real_array("m", [True, False])
+
+
+def test_articles_follow_how_a_number_is_spoken():
+    from posture_gym._checks import article
+
+    assert [
+        article(w) for w in ("8-link robot", "11-link robot", "18-link robot", "4-link robot", "1-link")
+    ] == [
+        "an 8-link robot",
+        "an 11-link robot",
+        "an 18-link robot",
+        "a 4-link robot",
+        "a 1-link",
+    ]

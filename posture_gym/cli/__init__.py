@@ -29,7 +29,9 @@ from typing import Any
 
 import matplotlib
 
+from posture_gym._signals import TermAsInterrupt
 from posture_gym._version import __version__
+from posture_gym.cli.arguments import negative_numbers_as_values
 
 matplotlib.use("Agg")
 
@@ -75,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_parser(sub)
     robustness.add_parser(sub)
     demo.add_parser(sub)
-    return parser
+    return negative_numbers_as_values(parser)
 
 
 def output_folder(args: argparse.Namespace) -> Path | None:
@@ -97,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             lock: contextlib.AbstractContextManager[Any] = contextlib.nullcontext()
         else:
             lock = output_lock(folder, shlex.join(["posture-gym", *argv]))
-        with lock:
+        with lock, TermAsInterrupt():
             return args.run(args)
     except (ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
@@ -108,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (TermAsInterrupt): the cluster closed, checkpoints kept
         print(f"posture-gym {args.command}: interrupted", file=sys.stderr)
         return 130
 

@@ -31,7 +31,7 @@ from posture_gym._checks import choice, flag, integer
 from posture_gym._version import __version__
 from posture_gym.experiments.checkpoint import refuse_fresh_start, remove
 from posture_gym.experiments.figures import check_dpi, new_figure
-from posture_gym.experiments.outputs import atomic_write, output_dir, write_json
+from posture_gym.experiments.outputs import atomic_write, output_dir, save_figure, write_json
 from posture_gym.tuning.scenarios import ScenarioSet
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 400_000}
@@ -343,5 +343,5 @@ def learning_curve_figure(x: np.ndarray, returns: np.ndarray, title: str, path: 
     ax.set_ylabel("episode return")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     return path

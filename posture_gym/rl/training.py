@@ -19,12 +19,10 @@ from __future__ import annotations
 import csv
 import json
 import signal
-import threading
 import time
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -37,6 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
 
 from posture_gym._checks import integer
+from posture_gym._signals import TermAsInterrupt
 from posture_gym.envs.env import FourLinkImpulseEnv
 from posture_gym.envs.vector_env import FourLinkImpulseVectorEnv
 from posture_gym.model import PlanarChain
@@ -233,31 +232,6 @@ class _Checkpoints(BaseCallback):
         return self._episodes()  # interrupted while learning from a whole rollout: it counts
 
 
-class _TermAsInterrupt:
-    """Within the block, SIGTERM raises ``KeyboardInterrupt`` like Ctrl-C (main thread only)."""
-
-    def __init__(self) -> None:
-        self.signum = signal.SIGINT
-        self._previous: Any = None
-
-    def _raise(self, signum: int, frame: FrameType | None) -> None:
-        self.signum = signum
-        raise KeyboardInterrupt
-
-    def __enter__(self) -> _TermAsInterrupt:
-        if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGTERM, self._raise)
-        return self
-
-    def restore(self) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGTERM, self._previous)
-            self._previous = None
-
-    def __exit__(self, *exc: Any) -> None:
-        self.restore()
-
-
 def learn_to(
     model: BaseAlgorithm,
     steps: int,
@@ -285,7 +259,7 @@ def learn_to(
         return model
     checkpoints = None if save is None else _Checkpoints(save, every, seconds)
     callbacks = CallbackList([c for c in (checkpoints, callback) if c is not None])
-    with _TermAsInterrupt() as term:
+    with TermAsInterrupt() as term:
         try:
             model.learn(
                 total_timesteps=steps - model.num_timesteps, callback=callbacks, reset_num_timesteps=False
@@ -351,7 +325,7 @@ def algorithm_of(path: Path) -> str:
             f"{path} holds an actor-critic agent without PPO's clip_range and n_epochs (A2C?); "
             "posture-gym loads PPO and SAC agents"
         )
-    raise ValueError(f"{path} holds a {module} policy; posture-gym loads PPO and SAC agents")
+    raise ValueError(f"{path} holds a policy of {module}; posture-gym loads PPO and SAC agents")
 
 
 def _reason(exc: BaseException) -> str:

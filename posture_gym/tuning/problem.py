@@ -33,7 +33,7 @@ from gymnasium.utils.seeding import np_random
 from numpy.typing import ArrayLike, NDArray
 from pymoo.core.problem import Problem
 
-from posture_gym._checks import choice, flag, integer, is_integer, is_number, positive
+from posture_gym._checks import article, choice, flag, integer, is_integer, is_number, positive
 from posture_gym.cluster.client import n_workers
 from posture_gym.control.discretization import discretize
 from posture_gym.control.feasibility import (
@@ -75,7 +75,12 @@ def weight_bounds(
     values = np.asarray(upper, dtype=object)
     if values.dtype == object and not all(is_number(v) for v in values.ravel()):
         raise ValueError(f"weight_upper must be numbers, got {upper!r}")
-    up = values.astype(np.float64)
+    try:
+        up = values.astype(np.float64)
+    except OverflowError:  # an integer past float's range (10**400)
+        raise ValueError(
+            f"weight_upper must be finite numbers, got one past float's range in {upper!r:.80}"
+        ) from None
     if up.shape == (3,):
         up = np.repeat(up, n)
     if up.shape != (3 * n,):
@@ -123,7 +128,7 @@ def _check_setting_types(settings: Mapping[str, Any]) -> None:
     }
     for key, kind in _SETTING_TYPES.items():
         if key in settings and not checks[kind](settings[key]):
-            raise ValueError(f"setting {key!r} must be a {kind}, got {settings[key]!r}")
+            raise ValueError(f"setting {key!r} must be {article(kind)}, got {settings[key]!r}")
     if settings.get("simulator", "model") not in SIMULATORS:
         raise ValueError(f"setting 'simulator' must be one of {SIMULATORS}, got {settings['simulator']!r}")
 

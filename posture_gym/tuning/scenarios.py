@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym._checks import integer, is_number
+from posture_gym._checks import article, integer, is_number
 from posture_gym.model import PlanarChain
 from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH, PushSpec
 
@@ -155,11 +155,15 @@ class Scenario:
         """The scenario's robot: ``nominal`` with its masses and lengths scaled."""
         for label, value in (("mass_scale", self.mass_scale), ("length_scale", self.length_scale)):
             if not isinstance(value, float) and len(value) != nominal.n:
-                raise ValueError(f"scenario {label} has {len(value)} factors for a {nominal.n}-link robot")
+                raise ValueError(
+                    f"scenario {label} has {len(value)} factors for {article(f'{nominal.n}-link robot')}"
+                )
         if self.nominal_robot:
             return nominal
         if self.push_link is not None and self.push_link >= nominal.n:
-            raise ValueError(f"scenario push_link {self.push_link} is not a link of a {nominal.n}-link robot")
+            raise ValueError(
+                f"scenario push_link {self.push_link} is not a link of {article(f'{nominal.n}-link robot')}"
+            )
         data = nominal.to_dict()
         data["masses"] = (np.asarray(data["masses"]) * np.asarray(self.mass_scale)).tolist()
         data["lengths"] = (np.asarray(data["lengths"]) * np.asarray(self.length_scale)).tolist()

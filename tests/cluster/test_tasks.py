@@ -39,7 +39,8 @@ def cluster():
 def test_a_task_that_kills_its_worker_ends_the_run_in_one_line(cluster):
     _, client = cluster
     results = {}
-    with pytest.raises(ConnectionError, match=r"task (boom|ok) killed its Dask worker .* run again with --resume"):
+    killed = r"task (boom|ok) killed its Dask worker .* run again with --resume"
+    with pytest.raises(ConnectionError, match=killed):
         for key, value in run_tasks(client, {"ok": (_nap, 0.0), "boom": (_die,)}, quiet=True):
             results[key] = value
     assert results in ({}, {"ok": 0.0})  # what finished first was handed over, not lost

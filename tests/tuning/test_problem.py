@@ -98,3 +98,10 @@ def test_a_misspelt_keyword_is_refused_naming_the_close_match():
     with pytest.raises(ValueError, match="init must be one of"):
         PostureProblem(init="warm")
     assert PostureProblem(elementwise=False, record_history=False).n_var == 12  # pymoo's own keywords pass
+
+
+def test_a_weight_bound_past_floats_range_is_a_value_error_not_an_overflow():
+    from posture_gym.tuning.problem import weight_bounds
+
+    with pytest.raises(ValueError, match="weight_upper must be finite numbers, got one past float's range"):
+        weight_bounds(4, [10**400, 1, 1])

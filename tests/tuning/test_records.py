@@ -124,11 +124,6 @@ def test_the_article_of_a_noun_in_a_message():
     assert _checks.article("integer") == "an integer" and _checks.article("number") == "a number"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="posture_gym/tuning/problem.py _check_setting_types still writes 'must be a {kind}' "
-    "(to become 'must be {article(kind)}' with posture_gym._checks.article)",
-)
 def test_the_refusals_read_an_integer_not_a_integer(tmp_path, capsys, record):
     data = copy.deepcopy(record)
     data["settings"]["horizon"] = 1.5

@@ -171,9 +171,7 @@ def test_the_papers_push_spelt_as_a_dict_goes_with_scenarios_and_another_push_do
 def test_a_factor_that_makes_an_unphysical_robot_is_refused_naming_the_scenario():
     from posture_gym.model import FourLinkModel
 
-    with pytest.raises(
-        ValueError, match="scenario 'huge' makes an unphysical robot: masses must lie in"
-    ):
+    with pytest.raises(ValueError, match="scenario 'huge' makes an unphysical robot: masses must lie in"):
         Scenario(mass_scale=1e6, name="huge").robot(FourLinkModel())
     backward = Scenario({"force": -20.0, "duration": 0.5})  # a push backward is allowed
     assert backward.push.magnitude == -20.0

@@ -1,0 +1,35 @@
+"""SIGTERM ends a command as Ctrl-C does: its cluster closed, its checkpoints kept."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+
+def test_sigterm_of_a_sweep_is_an_interrupt_with_no_leaked_semaphores(tmp_path):
+    grid = tmp_path / "grid.toml"
+    grid.write_text('seeds = [1, 2, 3, 4]\nalgorithms = ["mqea", "nsga2"]\nbudget = 400\npop_size = 10\n')
+    out = tmp_path / "S"
+    argv = [sys.executable, "-m", "posture_gym", "sweep", str(grid), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None and not list((out / "tasks").glob("*.pkl")):
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()[1]
+    assert list((out / "tasks").glob("*.pkl")), "no run finished within 120 s"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "posture-gym sweep: interrupted"
+    assert "leaked semaphore" not in err and "Traceback" not in err
+    kept = len(list((out / "tasks").glob("*.pkl")))
+    assert kept >= 1
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    again = subprocess.run(
+        [*argv, "--resume"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=300
+    )
+    assert again.returncode == 0, again.stderr
+    assert len(list((out / "tasks").glob("*.pkl"))) == 8
