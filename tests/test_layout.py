@@ -24,6 +24,7 @@ LAYERS = (
         "posture_gym._checks",
         "posture_gym._version",
         "posture_gym._deprecation",
+        "posture_gym._signals",
         "posture_gym.cluster",
     ),
     ("posture_gym.model", "posture_gym.push"),

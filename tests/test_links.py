@@ -42,3 +42,19 @@ def test_relative_links_resolve(page):
         elif anchor and path.suffix == ".md" and anchor not in anchors(path):
             broken.append(link)
     assert not broken
+
+
+def test_every_test_the_reliability_page_cites_exists():
+    """docs/reliability.md lists guarantees with the tests that hold them: each must be real."""
+    text = (ROOT / "docs" / "reliability.md").read_text()
+    cited = re.findall(r"`(tests/[\w/]+\.py)((?:::\w+)?)`", text)
+    assert len(cited) >= 15
+    for path, name in cited:
+        source = (ROOT / path).read_text()
+        if name:
+            assert re.search(rf"^def {name[2:]}\(", source, flags=re.M), f"{path}{name} does not exist"
+    # the `::name` shorthand after a first citation refers to the same file
+    for name in re.findall(r"`::(\w+)`", text):
+        assert any(
+            re.search(rf"^def {name}\(", (ROOT / path).read_text(), flags=re.M) for path, _ in cited
+        ), f"::{name} is no test of the files cited"
