@@ -1,6 +1,7 @@
 """A run record that is malformed, too large for a float, newer than this posture-gym or
 spelt with an unknown setting is refused in one line naming the file and the experiment;
-the records written by 0.1 (docs/reproduction/run.json) and 0.2 still load."""
+the records written by 0.1 (data/run_0_1.json: docs/reproduction/run.json as 0.1 wrote it)
+and 0.2 still load."""
 
 import copy
 import json
@@ -14,7 +15,7 @@ from posture_gym.cli import main
 from posture_gym.tuning.problem import PostureProblem
 from posture_gym.tuning.runs import SETTING_KEYS, RunRecord
 
-DOCS_RUN = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "run.json"
+DOCS_RUN = Path(__file__).resolve().parent / "data" / "run_0_1.json"  # the default run, by 0.1
 PICK = "Case 1 (belief)"
 
 
