@@ -1,7 +1,7 @@
 """How much of an RL baseline's result is its seed: PPO and SAC, each trained from five
 seeds exactly as ``posture-gym train-rl`` does, scored at several budgets.
 
-    python benchmarks/rl_seeds.py [--seeds 5] [--workers 2] [--out benchmarks/rl_seeds.json]
+    python benchmarks/rl_seeds.py [--seeds 5] [--workers 2] [--out FILE.json] [--sac-max-steps N]
 
 One Dask task per (algorithm, seed): train at train-rl's defaults (the native vector env
 with randomised pushes) up to the largest budget and, on the way, score the agent at each
@@ -110,6 +110,13 @@ def main() -> None:
     parser.add_argument("--algorithms", nargs="+", choices=sorted(BUDGETS), default=sorted(BUDGETS))
     parser.add_argument("--out", type=Path, default=Path("benchmarks/rl_seeds.json"))
     parser.add_argument("--table-only", action="store_true", help="redraw the table from --out")
+    parser.add_argument(
+        "--sac-max-steps",
+        type=int,
+        default=None,
+        help="train the SAC agents not yet in --out only up to this budget (at 600k steps takes "
+        "about 40 min of one core here): the table then says how many seeds stand behind each row",
+    )
     args = parser.parse_args()
     if args.seeds < 1 or args.workers < 1:
         parser.error("--seeds and --workers must be >= 1")
@@ -122,7 +129,12 @@ def main() -> None:
     done: list[dict] = json.loads(args.out.read_text()) if args.out.is_file() else []
     finished = {(r["algorithm"], r["seed"]) for r in done}
     tasks = {
-        f"{algorithm}-{seed}": (train_and_score, algorithm, seed, BUDGETS[algorithm])
+        f"{algorithm}-{seed}": (
+            train_and_score,
+            algorithm,
+            seed,
+            tuple(b for b in BUDGETS[algorithm] if algorithm != "sac" or b <= (args.sac_max_steps or b)),
+        )
         for algorithm in args.algorithms
         for seed in range(args.seeds)
         if (algorithm, seed) not in finished
