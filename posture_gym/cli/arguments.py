@@ -17,6 +17,12 @@ NEGATIVE_NUMBER = re.compile(r"-(\d+\.?\d*|\.\d+)(e[+-]?\d+)?|-(inf|infinity|nan
 (``-5``, ``-0.5``) and scientific notation and the IEEE words too (``-1e3``, ``-inf``), so
 that a flag's own check answers them."""
 
+POP_SIZE_HELP = (
+    "solutions evaluated per generation, a multiple of 10 for MQEA (Table II: 50): for MQEA both "
+    "its global population N_g and its s*n*K observations (K = pop-size / 10: MQEA's pop_size and "
+    "n_offsprings in Python), for NSGA-II its pop_size"
+)
+
 
 def negative_numbers_as_values(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """``parser`` and its subcommands' parsers reading every argument that

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from posture_gym.cli.arguments import add_cluster_arguments, execution_from_args, positive
+from posture_gym.cli.arguments import POP_SIZE_HELP, add_cluster_arguments, execution_from_args, positive
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
 
@@ -35,7 +35,9 @@ def add_parser(sub: Any) -> None:
         help="evaluation budgets (default: the paper's 550 and 2500)",
     )
     p.add_argument("--seeds", type=positive(int, "--seeds"), default=DEFAULTS.seeds)
-    p.add_argument("--pop-size", type=positive(int, "--pop-size"), default=DEFAULTS.pop_size)
+    p.add_argument(
+        "--pop-size", type=positive(int, "--pop-size"), default=DEFAULTS.pop_size, help=POP_SIZE_HELP
+    )
     p.add_argument("--resume", action="store_true", help="reuse the finished runs kept in --out/runs")
     p.add_argument("--force", action="store_true", help="start afresh over the runs kept in --out/runs")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

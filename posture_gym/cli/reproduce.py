@@ -9,7 +9,13 @@ import argparse
 import sys
 from typing import Any
 
-from posture_gym.cli.arguments import add_cluster_arguments, execution_from_args, finite, positive
+from posture_gym.cli.arguments import (
+    POP_SIZE_HELP,
+    add_cluster_arguments,
+    execution_from_args,
+    finite,
+    positive,
+)
 from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS
@@ -90,7 +96,7 @@ def add_parser(sub: Any) -> None:
         "--pop-size",
         type=positive(int, "--pop-size"),
         default=DEFAULTS.pop_size,
-        help="solutions per generation (Table II: 50)",
+        help=POP_SIZE_HELP,
     )
     p.add_argument("--max-iter", type=positive(int, "--max-iter"), default=DEFAULTS.max_iter)
     p.add_argument("--loop", choices=LOOPS, default=DEFAULTS.loop)

@@ -9,7 +9,7 @@ import argparse
 import sys
 from typing import Any
 
-from posture_gym.cli.arguments import add_cluster_arguments, execution_from_args, positive
+from posture_gym.cli.arguments import POP_SIZE_HELP, add_cluster_arguments, execution_from_args, positive
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.sweeps import KEYS, READING_KWARGS, SweepSpec, read_sweep_file, sweep
 from posture_gym.push import PushSpec
@@ -54,7 +54,9 @@ def add_parser(sub: Any) -> None:
         help="a push of the grid, force=F,duration=D or impulse=P (repeat for more)",
     )
     p.add_argument("--budget", type=positive(int, "--budget"), default=None, help="evaluations per run")
-    p.add_argument("--pop-size", dest="pop_size", type=positive(int, "--pop-size"), default=None)
+    p.add_argument(
+        "--pop-size", dest="pop_size", type=positive(int, "--pop-size"), default=None, help=POP_SIZE_HELP
+    )
     p.add_argument("--resume", action="store_true", help="reuse the finished runs kept in --out/tasks")
     p.add_argument("--force", action="store_true", help="start afresh over the runs kept in --out/tasks")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
