@@ -131,6 +131,15 @@ class PSSA(DecisionMaking):
                 f"ideal must be below nadir in every objective, got ideal {lower.tolist()} "
                 f"and nadir {upper.tolist()}"
             )
+        low = F.min(axis=0) if lower is None else lower
+        high = F.max(axis=0) if upper is None else upper
+        with np.errstate(over="ignore"):
+            span = high - low
+        if not np.all(np.isfinite(span)):
+            raise ValueError(
+                f"the range of the objectives (nadir - ideal, or of F itself) overflows a float: "
+                f"{span.tolist()}; rescale the objectives"
+            )
         return super().do(F, *args, bounds=(lower, upper), **kwargs)
 
     def _do(

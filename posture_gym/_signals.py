@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
@@ -40,3 +42,30 @@ class TermAsInterrupt:
 
     def __exit__(self, *exc: Any) -> None:
         self.restore()
+
+
+@contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Within the block, Ctrl-C and SIGTERM wait: they are raised (``KeyboardInterrupt``) as
+    the block ends. For what an interrupt must not cut in half, such as a Dask cluster
+    starting up (cut there, its atexit hook and its workers print tracebacks as the
+    process exits). In the main thread only; elsewhere the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+
+    def hold(signum: int, frame: FrameType | None) -> None:
+        pending.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if pending:
+        handler = previous[signal.Signals(pending[0])]
+        if callable(handler):
+            handler(pending[0], None)  # TermAsInterrupt's, or Python's default for Ctrl-C
+        raise KeyboardInterrupt

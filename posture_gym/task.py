@@ -31,6 +31,10 @@ MAX_PUSH_STEPS = 10**7
 code: a long push at a tiny ``dt`` would otherwise run for minutes where Ctrl-C cannot
 reach)."""
 
+MAX_REWARD_WEIGHT = 1e6
+"""The largest reward weight: a posture error of a few rad^2 times it stays far inside a
+float (a weight of 1e308 made the first reward -inf)."""
+
 Array = NDArray[np.float64]
 
 
@@ -90,7 +94,12 @@ class RewardWeights:
         for f in fields(weights):
             if f.name == "form":
                 continue
-            positive(f"reward weight {f.name!r}", getattr(weights, f.name), allow_zero=True)
+            positive(
+                f"reward weight {f.name!r}",
+                getattr(weights, f.name),
+                allow_zero=True,
+                maximum=MAX_REWARD_WEIGHT,
+            )
         if weights.alive > 1:
             raise ValueError(f"reward weight 'alive' must lie in [0, 1], got {weights.alive}")
         if not weights.tolerance_deg > 0:

@@ -83,3 +83,14 @@ def test_caps_on_work_inside_compiled_code():
 def test_a_push_longer_than_a_hundred_seconds_is_refused():
     with pytest.raises(ValueError, match="duration must be at most 100"):
         gym.make("FourLinkImpulse-v0", push={"force": 20, "duration": 101})
+
+
+def test_reward_weights_are_bounded():
+    with pytest.raises(ValueError, match="reward weight 'angle' must be a finite number >= 0 and <= 1e\\+06"):
+        gym.make("FourLinkImpulse-v0", reward_weights={"angle": 1e308, "form": "linear"})
+
+
+def test_pymoo_keywords_that_would_change_how_the_problem_evaluates_are_refused():
+    for keyword in ("elementwise", "vtype", "elementwise_runner"):
+        with pytest.raises(TypeError, match=f"unexpected keyword argument\\(s\\) '{keyword}'"):
+            PostureProblem(**{keyword: None})

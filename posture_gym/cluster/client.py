@@ -32,6 +32,7 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from posture_gym._checks import integer
+from posture_gym._signals import interrupts_deferred
 
 CONNECT_TIMEOUT_S = 6.0
 """How long to wait for a scheduler before giving up (a command that cannot reach one
@@ -180,26 +181,31 @@ def _local_client(n: int, dashboard: bool) -> Iterator[Any]:
             else:
                 os.environ[k] = v
 
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=":8787" if dashboard else None,
-        # without a dashboard the scheduler still serves its health routes, by default
-        # on 8787: an ephemeral loopback port instead, so that two clusters never collide
-        scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
-        silence_logs=logging.ERROR,
-    )
-    restore()
-    client = Client(cluster, set_as_default=False)
+    cluster = client = None
     try:
-        client.register_plugin(OneKernelThread())  # also on every worker that replaces one
+        with interrupts_deferred():  # a Ctrl-C or SIGTERM now waits until the cluster is up
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=":8787" if dashboard else None,
+                # without a dashboard the scheduler still serves its health routes, by default
+                # on 8787: an ephemeral loopback port instead, so that two clusters never collide
+                scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
+                silence_logs=logging.ERROR,
+            )
+            restore()
+            client = Client(cluster, set_as_default=False)
+            client.register_plugin(OneKernelThread())  # also on every worker that replaces one
         yield client
     finally:
-        client.close()
-        cluster.close()
-        restore()
+        with interrupts_deferred():  # ... and until it is closed
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+            restore()
 
 
 def n_workers(client: Any) -> int:

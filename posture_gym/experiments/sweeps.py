@@ -53,6 +53,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 READING_KWARGS = {key: kwargs for key, _, kwargs in READINGS}
+MAX_SEED = 2**32 - 1
+"""The largest seed of a sweep (as numpy's legacy seeding and train-rl take; a seed names a
+run's file, and a 401-digit one made a file name the OS refuses)."""
 KEYS = ("seeds", "algorithms", "readings", "pushes", "budget", "pop_size")
 MAX_TASKS = 10_000
 MAX_BUDGET = 10_000_000
@@ -87,6 +90,10 @@ class SweepSpec:
             return int(value)
 
         seeds = tuple(dict.fromkeys(whole("seeds", s, 0) for s in items("seeds")))
+        if max(seeds) > MAX_SEED:
+            raise ValueError(
+                f"'seeds' must be at most {MAX_SEED} (2**32 - 1), got one of {len(str(max(seeds)))} digits"
+            )
         for key, choices in (("algorithms", ALGORITHMS), ("readings", tuple(READING_KWARGS))):
             for name in items(key):
                 if name not in choices:

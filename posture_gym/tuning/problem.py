@@ -136,7 +136,12 @@ def _check_setting_types(settings: Mapping[str, Any]) -> None:
 PYMOO_KEYWORDS = tuple(
     name
     for name in inspect.signature(Problem.__init__).parameters
-    if name not in ("self", "n_var", "n_obj", "n_ieq_constr", "n_eq_constr", "xl", "xu", "kwargs")
+    if name
+    not in (
+        *("self", "n_var", "n_obj", "n_ieq_constr", "n_eq_constr", "xl", "xu", "kwargs"),
+        # the problem evaluates a whole population in one batched call, of real weights
+        *("elementwise", "elementwise_func", "elementwise_runner", "vtype", "vars"),
+    )
 )
 """What :class:`PostureProblem` hands on to pymoo's ``Problem`` (its own arguments aside)."""
 

@@ -215,7 +215,12 @@ class RunRecord:
                 raise ValueError(f"{where}: {problem.n_var} weights expected, got {arr.size}")
             if not np.all(np.isfinite(arr)):
                 i = int(np.flatnonzero(~np.isfinite(arr))[0])
-                raise ValueError(f"{where}: weight {i} must be a finite number, got {w[i]!r:.40}")
+                shown = (
+                    f"a number too large for a float ({len(str(w[i]))} digits)"
+                    if is_integer(w[i])
+                    else repr(w[i])
+                )
+                raise ValueError(f"{where}: weight {i} must be a finite number, got {shown:.60}")
             bad = np.flatnonzero((arr < problem.xl) | (arr > problem.xu))
             if bad.size:
                 i = int(bad[0])

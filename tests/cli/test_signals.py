@@ -33,3 +33,18 @@ def test_sigterm_of_a_sweep_is_an_interrupt_with_no_leaked_semaphores(tmp_path):
     )
     assert again.returncode == 0, again.stderr
     assert len(list((out / "tasks").glob("*.pkl"))) == 8
+
+
+def test_an_interrupt_during_a_deferred_block_waits_for_its_end():
+    from posture_gym._signals import TermAsInterrupt, interrupts_deferred
+
+    reached = []
+    with TermAsInterrupt():
+        try:
+            with interrupts_deferred():
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)
+                reached.append("end of block")  # the cluster start this guards completes
+        except KeyboardInterrupt:
+            reached.append("interrupted")
+    assert reached == ["end of block", "interrupted"]

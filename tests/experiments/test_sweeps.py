@@ -172,6 +172,10 @@ def test_a_service_that_is_not_a_scheduler_is_refused_at_the_deadline(reply):
     [
         ("seed = [1]\n", "unknown key 'seed'"),
         ("seeds = []\n", "'seeds' is empty"),
+        (
+            "seeds = [" + "9" * 401 + "]\n",
+            "'seeds' must be at most 4294967295 (2**32 - 1), got one of 401 digits",
+        ),
         ("algorithms = ['pso']\n", "'algorithms' has 'pso'"),
         ("readings = ['nope']\n", "'readings' has 'nope'"),
         ("budget = 5\npop_size = 10\n", "'budget' must be an integer >= 10"),

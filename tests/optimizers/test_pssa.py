@@ -146,3 +146,12 @@ def test_bad_candidates():
         dm.do(np.array([[1.0, np.nan, 2.0]]))
     with pytest.raises(ValueError, match="2 objectives but 3 preferences"):
         dm.do(np.ones((4, 2)))
+
+
+def test_bounds_whose_range_overflows_a_float_are_refused():
+    F = np.random.default_rng(0).random((10, 3))
+    dm = PSSA(preferences=(1, 1, 1))
+    with pytest.raises(ValueError, match="overflows a float"):
+        dm.do(F, ideal=[-1e308] * 3, nadir=[1e308] * 3)
+    with pytest.raises(ValueError, match="overflows a float"):
+        dm.do(np.array([[1e308] * 3, [-1e308] * 3]))

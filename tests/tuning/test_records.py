@@ -60,7 +60,10 @@ def test_a_weight_past_floats_range_is_a_one_line_refusal(tmp_path, record):
         data["selections"][PICK]["weights"][3] = 10**400
 
     message = refusal(tmp_path, record, huge)
-    assert message.startswith(f"experiment 'paper', controller '{PICK}': weight 3 must be a finite number")
+    assert message == (
+        f"experiment 'paper', controller '{PICK}': weight 3 must be a finite number, "
+        "got a number too large for a float (401 digits)"
+    )
     message = refusal(tmp_path, record, lambda d: d["settings"].update(weight_upper=[-(10**400)] * 12))
     assert message.endswith("setting 'weight_upper' holds a number too large for a float (401 digits)")
 
