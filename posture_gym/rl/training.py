@@ -362,7 +362,8 @@ def load_agent(path: Path, model: PlanarChain | None = None) -> BaseAlgorithm:
 
 def check_agent(agent: BaseAlgorithm, path: Path, model: PlanarChain) -> None:
     """A ``ValueError`` naming ``path`` and both shapes unless ``agent`` observes and acts
-    like ``FourLinkImpulse-v0`` on ``model`` (a Box of ``2n`` observations, ``n`` torques)."""
+    like ``FourLinkImpulse-v0`` on ``model`` (a Box of ``2n`` observations, ``n`` torques as
+    fractions of the limits in [-1, 1])."""
     env = FourLinkImpulseEnv(model=model)
     wanted = (env.observation_space.shape, env.action_space.shape)
     have = (agent.observation_space.shape, agent.action_space.shape)
@@ -372,6 +373,13 @@ def check_agent(agent: BaseAlgorithm, path: Path, model: PlanarChain) -> None:
             f"{path} is an agent for observations of shape {have[0]} and actions of shape {have[1]}; "
             f"the run's {model.n}-link robot has observations of shape {wanted[0]} and actions of "
             f"shape {wanted[1]}"
+        )
+    low, high = agent.action_space.low, agent.action_space.high
+    if not (np.allclose(low, env.action_space.low) and np.allclose(high, env.action_space.high)):
+        raise ValueError(
+            f"{path} acts in [{low.min():g}, {high.max():g}]; the env's actions are fractions of the "
+            f"torque limits in [{env.action_space.low.min():g}, {env.action_space.high.max():g}] "
+            "(an agent trained with normalize_actions=False?)"
         )
 
 

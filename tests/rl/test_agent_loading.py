@@ -100,3 +100,17 @@ def test_compare_controllers_refuses_the_agent_in_one_line_naming_it(agents, nam
     err = capsys.readouterr().err
     assert err.startswith("posture-gym compare-controllers: error: ") and err.count("\n") == 1
     assert str(agents[name]) in err
+
+
+def test_an_agent_acting_in_newton_metres_is_refused(tmp_path):
+    from posture_gym.model import FourLinkModel
+    from posture_gym.rl.training import check_agent
+
+    unnormalised = gym.make("FourLinkImpulse-v0", normalize_actions=False)
+    path = tmp_path / "unnorm.zip"
+    PPO("MlpPolicy", unnormalised, n_steps=64, batch_size=64, seed=0, device="cpu").save(path)
+    agent = PPO.load(path, device="cpu")
+    with pytest.raises(
+        ValueError, match=r"unnorm.zip acts in \[-500, 500\]; the env's actions are fractions"
+    ):
+        check_agent(agent, path, FourLinkModel())
