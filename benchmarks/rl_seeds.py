@@ -135,7 +135,7 @@ def main() -> None:
             seed,
             tuple(b for b in BUDGETS[algorithm] if algorithm != "sac" or b <= (args.sac_max_steps or b)),
         )
-        for algorithm in args.algorithms
+        for algorithm in sorted(args.algorithms, key=lambda a: a != "sac")  # longest first
         for seed in range(args.seeds)
         if (algorithm, seed) not in finished
     }
