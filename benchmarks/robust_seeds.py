@@ -71,8 +71,7 @@ def collect(out: Path) -> list[dict]:
 
 def table(rows: list[dict]) -> str:
     lines = [
-        "| experiment | PSSA case | seeds | held-out stood, model: median [range] "
-        "| twin: median [range] |",
+        "| experiment | PSSA case | seeds | held-out stood, model: median [range] | twin: median [range] |",
         "|---|---|---|---|---|",
     ]
     keys = dict.fromkeys((r["label"], r["controller"]) for r in rows)
