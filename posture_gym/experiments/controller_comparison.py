@@ -17,7 +17,14 @@ import numpy as np
 from posture_gym._checks import choice
 from posture_gym.control.policy import ILQRPolicy
 from posture_gym.experiments.figures import check_dpi, trajectories
-from posture_gym.experiments.outputs import listed, output_dir, save_figure, write_json, write_text
+from posture_gym.experiments.outputs import (
+    listed,
+    output_dir,
+    output_set,
+    save_figure,
+    write_json,
+    write_text,
+)
 from posture_gym.experiments.train_rl import rl_module
 from posture_gym.model import PlanarChain
 from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
@@ -166,6 +173,7 @@ def table_lines(rows: list[dict[str, Any]], run: RecordedRun, simulator: str) ->
     return lines
 
 
+@output_set()
 def compare_controllers(
     models: list[str | Path],
     ilqr_run: str | Path = "out/run.json",

@@ -15,7 +15,7 @@ from posture_gym._checks import choice, positive
 from posture_gym.envs.env import FourLinkImpulseEnv
 from posture_gym.envs.render import StickFigure, snapshot_strip
 from posture_gym.experiments.figures import new_figure
-from posture_gym.experiments.outputs import output_dir, save_figure, save_gif
+from posture_gym.experiments.outputs import output_dir, output_set, save_figure, save_gif
 from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.push import PushSpec
 
@@ -70,6 +70,7 @@ class Demo:
     figure: Path
 
 
+@output_set()
 def push_demo(
     out: str | Path = "out",
     torque: str = "both",

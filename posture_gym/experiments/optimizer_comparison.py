@@ -31,7 +31,7 @@ from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import COLORS, OBJECTIVE_LABELS, new_figure
-from posture_gym.experiments.outputs import listed, save_figure, write_json, write_text
+from posture_gym.experiments.outputs import listed, output_set, save_figure, write_json, write_text
 from posture_gym.tuning.problem import PostureProblem
 
 
@@ -195,9 +195,6 @@ def compare_optimizers(config: ComparisonConfig, execution: Execution) -> list[P
     ideal, nadir, union = normalizer([archive_at(r["history"], last) for r in runs])
     scale = lambda F: (F - ideal) / (nadir - ideal)  # noqa: E731
     table = indicator_table(config, runs, scale, union)
-    write_text(out / "optimizers.md", "\n".join(table_lines(config, table, ideal, nadir)) + "\n")
-    _curves(out, runs, scale, HV(ref_point=np.full(3, 1.1)))
-    _fronts(out, runs, last)
     record = {
         "budgets": list(config.budgets),
         "seeds": config.seeds,
@@ -207,7 +204,11 @@ def compare_optimizers(config: ComparisonConfig, execution: Execution) -> list[P
         "table": {str(b): t for b, t in table.items()},
         "fronts": {f"{r['algorithm']}/{r['seed']}": archive_at(r["history"], last).tolist() for r in runs},
     }
-    write_json(out / "optimizers.json", record)
+    with output_set():  # the table, figures and record replace the earlier ones together
+        write_text(out / "optimizers.md", "\n".join(table_lines(config, table, ideal, nadir)) + "\n")
+        _curves(out, runs, scale, HV(ref_point=np.full(3, 1.1)))
+        _fronts(out, runs, last)
+        write_json(out / "optimizers.json", record)
     return [out / n for n in ("optimizers.md", "hv_curves.png", "fronts.png", "optimizers.json")]
 
 

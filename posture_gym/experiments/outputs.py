@@ -4,6 +4,7 @@ figures, GIFs), JSON-ready values, versions."""
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import fcntl
 import json
 import math
@@ -56,10 +57,17 @@ class OutputWriteError(OSError):
         return self.strerror if isinstance(self.strerror, str) else super().__str__()
 
 
-def _write_error(path: Path, exc: OSError, existed: bool) -> OutputWriteError:
+def _write_error(path: Path, exc: OSError, existed: bool, in_set: bool = False) -> OutputWriteError:
     """``exc`` (raised while writing ``path``) as a message that says what is intact."""
     reason = exc.strerror or str(exc)
-    kept = f"the earlier {path} is intact (nothing was replaced)" if existed else "no file was written"
+    if in_set and existed:
+        kept = f"the earlier outputs in {path.parent} are intact (none was replaced)"
+    elif in_set:
+        kept = "none of this run's outputs was written"
+    elif existed:
+        kept = f"the earlier {path} is intact (nothing was replaced)"
+    else:
+        kept = "no file was written"
     return OutputWriteError(exc.errno, f"cannot write {path}: {reason}; {kept}", str(path))
 
 
@@ -71,11 +79,64 @@ def _sync(path: Path) -> None:
         os.close(fd)
 
 
+_PENDING: contextvars.ContextVar[list[tuple[Path, Path]] | None] = contextvars.ContextVar(
+    "posture_gym_pending_outputs", default=None
+)
+"""The (temporary file, destination) pairs of the :func:`output_set` being written, if any."""
+
+
+def _discard(pending: list[tuple[Path, Path]]) -> None:
+    for tmp, _ in pending:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def output_set() -> Iterator[None]:
+    """Make the files written inside the block replace their earlier versions together.
+
+    Every :func:`replacing` write (so :func:`write_text`, :func:`write_json`,
+    :func:`save_figure`, :func:`save_gif`, :func:`atomic_write`) inside the block goes to
+    its temporary file and is synced; only when the block ends without an exception are
+    they renamed over their destinations, one after the other (renames need no disk space).
+    On an exception (a full disk, a figure that cannot be drawn, a Ctrl-C) none is renamed
+    and the temporary files go, so a run's earlier tables, figures and record stay as one
+    consistent set instead of new tables beside old figures. A nested block is part of the
+    outer one. A file read back inside the block is its earlier version.
+
+    Raises:
+        OutputWriteError: a rename that failed at the end (the files renamed before it are
+            the new ones; the message names the file).
+    """
+    if _PENDING.get() is not None:
+        yield
+        return
+    pending: list[tuple[Path, Path]] = []
+    token = _PENDING.set(pending)
+    try:
+        yield
+    except BaseException:
+        _discard(pending)
+        raise
+    finally:
+        _PENDING.reset(token)
+    for i, (tmp, path) in enumerate(pending):
+        try:
+            os.replace(tmp, path)
+        except OSError as exc:
+            _discard(pending[i:])
+            done = f"{i} of the {len(pending)} files were replaced before it" if i else "none was replaced"
+            raise OutputWriteError(
+                exc.errno, f"cannot write {path}: {exc.strerror or exc}; {done}", str(path)
+            ) from exc
+
+
 @contextmanager
 def replacing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same folder, same extension) to write into; when
     the block ends it is synced to disk and renamed over ``path``, so a kill or a full disk
-    at any moment leaves either the old file or the new one, never a part of one.
+    at any moment leaves either the old file or the new one, never a part of one. Inside an
+    :func:`output_set` the rename waits for the set's end.
 
     Args:
         path: the file to write.
@@ -85,23 +146,30 @@ def replacing(path: str | Path) -> Iterator[Path]:
 
     Raises:
         OutputWriteError: an ``OSError`` while writing, syncing or renaming, as a message
-            naming ``path`` and saying the earlier file is intact (or that none was
-            written); the temporary file is removed.
+            naming ``path`` and saying the earlier file (or, in a set, the earlier outputs)
+            is intact, or that none was written; the temporary file is removed.
     """
     path = Path(path)
     existed = path.exists()
+    pending = _PENDING.get()
     tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
+    kept = False
     try:
         yield tmp
         _sync(tmp)
-        os.replace(tmp, path)
+        if pending is None:
+            os.replace(tmp, path)
+        else:
+            pending.append((tmp, path))
+            kept = True
     except OutputWriteError:
         raise
     except OSError as exc:
-        raise _write_error(path, exc, existed) from exc
+        raise _write_error(path, exc, existed, pending is not None) from exc
     finally:
-        with contextlib.suppress(OSError):
-            tmp.unlink(missing_ok=True)
+        if not kept:
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
 
 
 def atomic_write(path: str | Path, payload: bytes) -> Path:

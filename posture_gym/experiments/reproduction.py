@@ -47,7 +47,7 @@ from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, r
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
 from posture_gym.experiments.optimize import optimize, run_to_budget
-from posture_gym.experiments.outputs import versions, write_json
+from posture_gym.experiments.outputs import output_set, versions, write_json
 from posture_gym.experiments.readings import readings_sweep
 from posture_gym.experiments.report import write_figures, write_readings, write_tables
 from posture_gym.experiments.validate import (
@@ -383,33 +383,34 @@ def reproduce(
     side_runs = {}
     for name, optimizer in optimized.side.items():
         side_runs[name], record_experiments[name] = side_record(optimizer)
-    validation, trials = {}, {}
-    if config.validate:
-        stage = time.perf_counter()
-        runs = {"paper": (problem, main_run["selections"])}
-        runs.update(
-            {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
-        )
-        validation, trials = validate_picks(out, runs, config.envelope_iterations)
-        seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
-    tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
-    if optimized.one_iteration:
-        record_experiments["one_iteration"] = {
-            "settings": {**problem.settings, "max_iter": 1},
-            "selections": optimized.one_iteration["selections"],
-        }
-    evaluated = evaluated_points(problem)
-    record = run_record(config, optimized, main_run, record_experiments, validation, evaluated, command)
-    write_json(out / "run.json", record)  # the record first: a figure that cannot be drawn loses nothing
-    all_F = evaluated.get("F", main_run["front"])
-    if "fell" in evaluated:
-        all_F = all_F[evaluated["fell"][:, 0] < 0.5]  # fallen points sit at the penalties
-    figures = write_figures(
-        out, problem, main_run["front"], all_F, main_run["picks"], main_run["traj"], config.dpi,
-        animations=config.animations,
-    )  # fmt: skip
-    if validation:
-        figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
+    with output_set():  # the run's files replace the earlier ones together, or none does
+        validation, trials = {}, {}
+        if config.validate:
+            stage = time.perf_counter()
+            runs = {"paper": (problem, main_run["selections"])}
+            runs.update(
+                {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
+            )
+            validation, trials = validate_picks(out, runs, config.envelope_iterations)
+            seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
+        tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
+        if optimized.one_iteration:
+            record_experiments["one_iteration"] = {
+                "settings": {**problem.settings, "max_iter": 1},
+                "selections": optimized.one_iteration["selections"],
+            }
+        evaluated = evaluated_points(problem)
+        record = run_record(config, optimized, main_run, record_experiments, validation, evaluated, command)
+        write_json(out / "run.json", record)
+        all_F = evaluated.get("F", main_run["front"])
+        if "fell" in evaluated:
+            all_F = all_F[evaluated["fell"][:, 0] < 0.5]  # fallen points sit at the penalties
+        figures = write_figures(
+            out, problem, main_run["front"], all_F, main_run["picks"], main_run["traj"], config.dpi,
+            animations=config.animations,
+        )  # fmt: skip
+        if validation:
+            figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
     seconds["all outputs"] = time.perf_counter() - started
     return Reproduction(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],

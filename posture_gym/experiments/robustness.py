@@ -22,7 +22,14 @@ from posture_gym._checks import choice, distinct, integer, same_file
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
 from posture_gym.experiments.figures import check_dpi, new_figure
-from posture_gym.experiments.outputs import listed, output_dir, save_figure, write_json, write_text
+from posture_gym.experiments.outputs import (
+    listed,
+    output_dir,
+    output_set,
+    save_figure,
+    write_json,
+    write_text,
+)
 from posture_gym.tuning.problem import SIMULATORS
 from posture_gym.tuning.runs import RunRecord
 from posture_gym.tuning.scenarios import ScenarioSet
@@ -121,6 +128,7 @@ def _cell(spread: list[float] | None, digits: int) -> str:
     return f"{med:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
+@output_set()
 def write_report(
     out: Path, rows: list[dict[str, Any]], set_name: str, scenarios: ScenarioSet, dpi: int
 ) -> None:

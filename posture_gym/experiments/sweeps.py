@@ -42,7 +42,7 @@ from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.checkpoint import Checkpoint, UnfitCheckpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.optimize import reference_point, run_to_budget
-from posture_gym.experiments.outputs import write_json, write_text
+from posture_gym.experiments.outputs import output_set, write_json, write_text
 from posture_gym.experiments.paper import CASES, READINGS
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.tuning.problem import PostureProblem
@@ -325,6 +325,7 @@ def run_sweep(
     return [results[key] for key in tasks]
 
 
+@output_set()
 def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> list[Path]:
     """``sweep.md`` (a row per run, the median over seeds per cell) and ``sweep.json``."""
     label = CASES[0][0]

@@ -25,7 +25,15 @@ from posture_gym.control.feasibility import Feasibility, contact_impulses
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
-from posture_gym.experiments.outputs import listed, output_dir, save_figure, save_gif, write_json, write_text
+from posture_gym.experiments.outputs import (
+    listed,
+    output_dir,
+    output_set,
+    save_figure,
+    save_gif,
+    write_json,
+    write_text,
+)
 from posture_gym.tuning.envelope import capture_impulse, envelope_table
 from posture_gym.tuning.problem import PostureProblem
 from posture_gym.tuning.runs import RunRecord
@@ -297,8 +305,9 @@ def validate_run(
         run.weights(name)  # an experiment the record lacks, or its picks malformed: refused now
     results, trials, problem = validate_record(run, experiments, envelope_iterations)
     folder = output_dir(out if out else Path(run_json).parent / "validation")
-    table = write_validation_table(folder, results)
     record = {exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()}
-    path = write_json(folder / "validation.json", record)
-    figures = write_validation_figures(folder, problem, trials, dpi, animations)
+    with output_set():  # the table, record and figures replace the earlier ones together
+        table = write_validation_table(folder, results)
+        path = write_json(folder / "validation.json", record)
+        figures = write_validation_figures(folder, problem, trials, dpi, animations)
     return Validation(table, path, figures)

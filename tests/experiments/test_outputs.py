@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,11 +16,13 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from posture_gym.cli import main
+from posture_gym.experiments import outputs
 from posture_gym.experiments.outputs import (
     LOCK_NAME,
     OutputWriteError,
     atomic_write,
     output_lock,
+    output_set,
     save_figure,
     save_gif,
     write_json,
@@ -111,7 +114,10 @@ def test_a_full_disk_is_one_line_naming_the_file_from_the_command(tmp_path, monk
     assert main(["demo", "--out", str(out), "--seconds", "0.3", "--fps", "10"]) == 2
     err = capsys.readouterr().err.strip()
     gif = out / "demo_zero_torque.gif"
-    assert err == f"posture-gym demo: error: cannot write {gif}: No space left on device; no file was written"
+    assert err == (
+        f"posture-gym demo: error: cannot write {gif}: No space left on device; "
+        "none of this run's outputs was written"
+    )
     assert not leftovers(tmp_path)
 
 
@@ -140,27 +146,49 @@ def test_every_file_of_a_reproduction_is_written_atomically(tiny_run):
     assert not leftovers(out)
 
 
-def test_a_resume_onto_a_full_disk_keeps_the_earlier_record(tiny_run, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("full_at", ["table3.md", "run.json", "trajectories.png"])
+def test_a_resume_onto_a_full_disk_keeps_every_earlier_output(
+    tiny_run, tmp_path, monkeypatch, capsys, full_at
+):
+    """The disk fills while the run writes its tables, its record or a figure: no file of
+    the earlier run is replaced (not new tables beside old figures), and the one line says so."""
     out = tmp_path / "run"
     shutil.copytree(tiny_run[0], out)
-    record = (out / "run.json").read_bytes()
-    real = os.replace
+    before = snapshot(out)
+    real = outputs._sync
 
-    def full_for_the_record(src, dst, **kwargs):
-        if os.path.basename(dst) == "run.json":
+    def full_for(path):
+        if Path(path).name.startswith(f".{full_at}."):
             raise FULL
-        return real(src, dst, **kwargs)
+        return real(path)
 
-    monkeypatch.setattr(os, "replace", full_for_the_record)
+    monkeypatch.setattr(outputs, "_sync", full_for)
     assert main(["reproduce", "--out", str(out), *TINY, "--resume"]) == 2
     err = capsys.readouterr().err.strip()
-    path = out / "run.json"
     assert err == (
-        f"posture-gym reproduce: error: cannot write {path}: No space left on device; the earlier {path} "
-        "is intact (nothing was replaced)"
+        f"posture-gym reproduce: error: cannot write {out / full_at}: No space left on device; "
+        f"the earlier outputs in {out} are intact (none was replaced)"
     )
-    assert path.read_bytes() == record
-    assert not leftovers(out)
+    assert snapshot(out) == before and not leftovers(out)
+
+
+def test_an_output_set_replaces_its_files_together_or_not_at_all(tmp_path):
+    for name in ("a.md", "b.json"):
+        (tmp_path / name).write_text("old")
+    with pytest.raises(RuntimeError, match="figure"), output_set():
+        write_text(tmp_path / "a.md", "new")
+        assert (tmp_path / "a.md").read_text() == "old"  # nothing replaced before the set ends
+        raise RuntimeError("a figure that cannot be drawn")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.json"]  # no temporary left
+    assert (tmp_path / "a.md").read_text() == "old"
+    with output_set():
+        write_text(tmp_path / "a.md", "new")
+        with output_set():  # nested: part of the outer set
+            write_json(tmp_path / "b.json", {"new": 1})
+        assert (tmp_path / "b.json").read_text() == "old"
+    assert (tmp_path / "a.md").read_text() == "new" and "new" in (tmp_path / "b.json").read_text()
+    write_text(tmp_path / "c.md", "outside a set")  # replaced at once again
+    assert (tmp_path / "c.md").read_text() == "outside a set"
 
 
 # ---------------------------------------------------------------- the output folder's lock
