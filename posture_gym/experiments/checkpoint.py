@@ -15,7 +15,7 @@ loading one runs code: resume only checkpoints you made.
 from __future__ import annotations
 
 import pickle
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -144,3 +144,39 @@ class Checkpoint:
         if wrong:
             raise UnfitCheckpoint(self.path, wrong)
         return state
+
+
+def resume_refusal(unfit: list[UnfitCheckpoint], finished: int) -> str:
+    """The way out of a resume with kept files that do not load or fit: deleting just them
+    and resuming again recomputes them and keeps the ``finished`` runs that do."""
+    first = unfit[0]
+    others = len(unfit) - 1
+    more = f" (and {others} more such file{'s' * (others > 1)} in {first.path.parent})" if others else ""
+    them = "them" if len(unfit) > 1 else "it"
+    kept = {0: "no other run had finished", 1: "the other finished run is kept"}.get(
+        finished, f"the other {finished} finished runs are kept"
+    )
+    return f"{first.path} {first.reason}{more}: delete {them} and run again with --resume; {kept}"
+
+
+def load_kept(
+    kept: Mapping[Any, Checkpoint], kind: type | None = None, check: Callable[[Any], str | None] | None = None
+) -> dict[Any, Any]:
+    """The runs of ``kept`` (key -> checkpoint) whose files exist, loaded (see
+    :meth:`Checkpoint.load`) for a resume.
+
+    Raises:
+        ValueError: some exist but do not load or fit; the message names the first, says
+            how many more, and offers the way out that keeps the good ones (delete just
+            those files and resume again) instead of a fresh start that deletes them all.
+    """
+    finished, unfit = {}, []
+    for key, checkpoint in kept.items():
+        try:
+            if checkpoint.path.exists():
+                finished[key] = checkpoint.load(kind=kind, check=check)
+        except UnfitCheckpoint as exc:
+            unfit.append(exc)
+    if unfit:
+        raise ValueError(resume_refusal(unfit, len(finished)))
+    return finished

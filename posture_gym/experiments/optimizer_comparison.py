@@ -28,7 +28,7 @@ from scipy.stats import ranksums
 from posture_gym._checks import choice, integer, is_integer
 from posture_gym.cluster.tasks import run_tasks
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
-from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
+from posture_gym.experiments.checkpoint import Checkpoint, load_kept, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import COLORS, OBJECTIVE_LABELS, new_figure
 from posture_gym.experiments.outputs import listed, output_set, save_figure, write_json, write_text
@@ -105,6 +105,14 @@ class ComparisonConfig:
         return [(name, seed) for name in self.algorithms for seed in range(self.seeds)]
 
 
+def unfinished_run(result: dict[str, Any]) -> str | None:
+    """What a kept run lacks of one :func:`run_job` returns, or None."""
+    history = result.get("history")
+    if not isinstance(history, list) or not history:
+        return "holds no finished run (its 'history' of archives is missing or empty)"
+    return None
+
+
 def kept_run(config: ComparisonConfig, out: Path, name: str, seed: int) -> Checkpoint:
     """Where the finished run of ``name`` from ``seed`` is kept."""
     budget = config.budgets[-1]
@@ -121,9 +129,8 @@ def gather_runs(config: ComparisonConfig, execution: Execution) -> list[dict[str
     runs: dict[tuple[str, int], dict[str, Any]] = {}
     stale: list[Path] = []
     if execution.resume:  # finished runs of an interrupted comparison are kept, not repeated
-        for job in config.jobs:
-            if kept_run(config, out, *job).path.exists():
-                runs[job] = kept_run(config, out, *job).load(kind=dict)
+        kept = {job: kept_run(config, out, *job) for job in config.jobs}
+        runs = load_kept(kept, kind=dict, check=unfinished_run)
     else:
         stale = refuse_fresh_start([kept_run(config, out, *job).path for job in config.jobs], execution.force)
     tasks = {

@@ -39,7 +39,7 @@ from posture_gym._checks import is_integer, is_number
 from posture_gym.cluster.tasks import run_tasks
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
-from posture_gym.experiments.checkpoint import Checkpoint, UnfitCheckpoint, refuse_fresh_start, remove
+from posture_gym.experiments.checkpoint import Checkpoint, load_kept, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.optimize import reference_point, run_to_budget
 from posture_gym.experiments.outputs import output_set, write_json, write_text
@@ -263,16 +263,7 @@ def kept_runs(
     folder.mkdir(parents=True, exist_ok=True)
     kept = {key: Checkpoint(folder / task_file(task), task) for key, task in spec.tasks().items()}
     if resume:
-        finished, unfit = {}, []
-        for key, c in kept.items():
-            try:
-                if c.path.exists():
-                    finished[key] = c.load(kind=dict, check=unfinished)
-            except UnfitCheckpoint as exc:
-                unfit.append(exc)
-        if unfit:
-            raise ValueError(resume_refusal(unfit, len(finished)))
-        return kept, finished
+        return kept, load_kept(kept, kind=dict, check=unfinished)
     refuse_fresh_start([c.path for c in kept.values()], force)
     return kept, {}
 
@@ -285,19 +276,6 @@ def unfinished(result: dict[str, Any]) -> str | None:
     """What a kept run lacks of a finished one (see :data:`RESULT_KEYS`), or None."""
     missing = [k for k in RESULT_KEYS if k not in result]
     return f"holds no finished run (it lacks {', '.join(map(repr, missing))})" if missing else None
-
-
-def resume_refusal(unfit: list[UnfitCheckpoint], finished: int) -> str:
-    """The way out of a resume with kept files that do not load or fit: deleting just them
-    and resuming again recomputes them and keeps the ``finished`` runs that do."""
-    first = unfit[0]
-    others = len(unfit) - 1
-    more = f" (and {others} more such file{'s' * (others > 1)} in {first.path.parent})" if others else ""
-    them = "them" if len(unfit) > 1 else "it"
-    kept = {0: "no other run had finished", 1: "the other finished run is kept"}.get(
-        finished, f"the other {finished} finished runs are kept"
-    )
-    return f"{first.path} {first.reason}{more}: delete {them} and run again with --resume; {kept}"
 
 
 def stale_runs(kept: dict[str, Checkpoint], results: dict[str, Any]) -> list[Path]:

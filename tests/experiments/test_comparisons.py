@@ -55,6 +55,13 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and kept[1].name in err and "does not load" in err
     assert len(kept[1].read_bytes()) == 100
+    # the way out keeps the five good runs (not --force, which would recompute all six)
+    assert err.endswith("delete it and run again with --resume; the other 5 finished runs are kept")
+    good = {p: p.stat().st_mtime_ns for p in kept if p != kept[1]}
+    kept[1].unlink()
+    assert main([*argv, "--resume"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in good} == good and kept[1].is_file()
+    assert (tmp_path / "optimizers.md").read_text() == table
 
 
 @pytest.mark.parametrize(
