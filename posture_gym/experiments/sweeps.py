@@ -74,7 +74,8 @@ class SweepSpec:
 
     def __post_init__(self) -> None:
         """Every value checked (``ValueError`` naming the first bad one); lists become tuples,
-        repeated seeds and pushes are dropped, pushes become :class:`PushSpec`."""
+        repeated seeds, algorithms, readings and pushes are dropped (the first kept), pushes
+        become :class:`PushSpec`."""
 
         def items(key: str) -> tuple[Any, ...]:
             value = getattr(self, key)
@@ -117,8 +118,8 @@ class SweepSpec:
                 raise ValueError(f"'pop_size' {pop_size} does not suit {name}: {exc}") from None
         for key, value in (
             ("seeds", seeds),
-            ("algorithms", items("algorithms")),
-            ("readings", items("readings")),
+            ("algorithms", tuple(dict.fromkeys(items("algorithms")))),
+            ("readings", tuple(dict.fromkeys(items("readings")))),
         ):
             object.__setattr__(self, key, value)
         object.__setattr__(self, "pushes", pushes)

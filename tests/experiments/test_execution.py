@@ -53,6 +53,12 @@ def test_one_name_is_a_list_of_one_not_of_its_characters():
     assert SweepSpec(pushes=({"force": 20},)).pushes == SweepSpec().pushes
 
 
+def test_a_grid_given_twice_runs_once_and_its_spec_says_so():
+    spec = SweepSpec(seeds=(1, 1), algorithms=("nsga2", "mqea", "nsga2"), readings=("feasible",) * 2)
+    assert (spec.seeds, spec.algorithms, spec.readings) == ((1,), ("nsga2", "mqea"), ("feasible",))
+    assert spec.to_dict()["algorithms"] == ["nsga2", "mqea"]
+
+
 def test_refusals_come_before_any_file_is_written(tmp_path):
     with pytest.raises(ValueError, match="dpi"):
         validate_run(RUN, tmp_path / "v", dpi=0)
