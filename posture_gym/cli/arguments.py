@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -120,3 +121,12 @@ def execution_from_args(args: argparse.Namespace, out: str | None = None) -> Exe
         with execution.client():  # the preflight: ConnectionError naming the address
             pass
     return execution
+
+
+def print_file(path: str | Path) -> None:
+    """Print a UTF-8 file the command wrote (a table) to stdout, whatever the locale's
+    encoding: a character the terminal cannot show becomes a ``?`` instead of a
+    ``UnicodeEncodeError`` after the run's work is done."""
+    text = Path(path).read_text(encoding="utf-8")
+    encoding = getattr(sys.stdout, "encoding", None) or "utf-8"
+    print(text.encode(encoding, "replace").decode(encoding))

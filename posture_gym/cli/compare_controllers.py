@@ -9,14 +9,14 @@ import argparse
 from typing import Any
 
 from posture_gym._checks import distinct, same_file
-from posture_gym.cli.arguments import dpi_type
+from posture_gym.cli.arguments import dpi_type, print_file
 from posture_gym.experiments.controller_comparison import SIMULATORS, compare_controllers
 
 
 def cmd_compare_controllers(args: argparse.Namespace) -> int:
     models = list(distinct(args.models, key=same_file))  # one file given twice is one agent
     written = compare_controllers(models, args.ilqr_run, args.out, args.simulator, args.dpi)
-    print(written[0].read_text())
+    print_file(written[0])
     print("wrote " + ", ".join(map(str, written)))
     return 0
 

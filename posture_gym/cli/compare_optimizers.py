@@ -8,7 +8,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from posture_gym.cli.arguments import POP_SIZE_HELP, add_cluster_arguments, execution_from_args, positive
+from posture_gym.cli.arguments import (
+    POP_SIZE_HELP,
+    add_cluster_arguments,
+    execution_from_args,
+    positive,
+    print_file,
+)
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
 
@@ -18,7 +24,7 @@ DEFAULTS = ComparisonConfig()
 def cmd_compare_optimizers(args: argparse.Namespace) -> int:
     config = ComparisonConfig(tuple(args.algorithms), tuple(args.budgets), args.seeds, args.pop_size)
     written = compare_optimizers(config, execution_from_args(args))
-    print(written[0].read_text())
+    print_file(written[0])
     print("wrote " + ", ".join(map(str, written)))
     return 0
 

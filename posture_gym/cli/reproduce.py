@@ -15,6 +15,7 @@ from posture_gym.cli.arguments import (
     execution_from_args,
     finite,
     positive,
+    print_file,
 )
 from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
@@ -57,7 +58,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def print_summary(result: Reproduction) -> None:
     """Table III, the rank correlations, the paper's qualitative checks and what was written."""
-    print((result.out / "table3.md").read_text())
+    print_file(result.out / "table3.md")
     print(
         "rank correlations over the front (Spearman):",
         ", ".join(f"{k} {'-' if v is None else f'{v:+.2f}'}" for k, v in result.correlations.items()),

@@ -9,7 +9,7 @@ import argparse
 import time
 from typing import Any
 
-from posture_gym.cli.arguments import dpi_type, positive
+from posture_gym.cli.arguments import dpi_type, positive, print_file
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.robustness import score_robustness
 from posture_gym.tuning.problem import SIMULATORS
@@ -22,7 +22,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         args.record, args.scenarios, tuple(args.loops), tuple(args.simulators), tuple(args.models),
         args.trials, args.out, args.dpi,
     )  # fmt: skip
-    print(written[0].read_text())
+    print_file(written[0])
     print(f"{len(rows)} rows in {time.perf_counter() - started:.1f} s; wrote " + ", ".join(map(str, written)))
     return 0
 

@@ -9,7 +9,13 @@ import argparse
 import sys
 from typing import Any
 
-from posture_gym.cli.arguments import POP_SIZE_HELP, add_cluster_arguments, execution_from_args, positive
+from posture_gym.cli.arguments import (
+    POP_SIZE_HELP,
+    add_cluster_arguments,
+    execution_from_args,
+    positive,
+    print_file,
+)
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.sweeps import KEYS, READING_KWARGS, SweepSpec, read_sweep_file, sweep
 from posture_gym.push import PushSpec
@@ -31,7 +37,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             data[key] = value
     spec = SweepSpec.from_mapping(data, f"sweep file {args.file}" if args.file else "sweep")
     _, written = sweep(spec, execution_from_args(args))
-    print(written[0].read_text())
+    print_file(written[0])
     print("wrote " + ", ".join(map(str, written)), file=sys.stderr)
     return 0
 

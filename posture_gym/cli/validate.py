@@ -10,7 +10,7 @@ import time
 from typing import Any
 
 from posture_gym._checks import distinct
-from posture_gym.cli.arguments import dpi_type, positive
+from posture_gym.cli.arguments import dpi_type, positive, print_file
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
     MAX_ENVELOPE_ITERATIONS,
@@ -24,7 +24,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     result = validate_run(
         args.run_json, args.out, experiments, args.envelope_iterations, args.dpi, not args.no_animations
     )
-    print(result.table.read_text())
+    print_file(result.table)
     print(f"validated in {time.perf_counter() - started:.1f} s:")
     for path in result.written:
         print(f"  {path}")

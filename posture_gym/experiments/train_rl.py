@@ -107,7 +107,7 @@ def resumable(folder: Path, algorithm: str, settings: dict[str, Any], steps: int
         hint = f" (there is a {other[0]} one: --algorithm {other[0]})" if other else ""
         raise ValueError(f"--resume: nothing to resume, no {path}{hint}; run without --resume")
     try:
-        record = json.loads(path.read_text())
+        record = json.loads(path.read_text(encoding="utf-8"))
         missing = [k for k in (*SETTINGS, "steps", "monitor_rows", "replay_buffer") if k not in record]
         if missing:
             raise ValueError(f"no {', '.join(missing)}")
@@ -170,7 +170,7 @@ def keep_monitor_rows(monitor: Path, rows: int) -> int:
     checkpoint resumed; the rest are run again); the rows kept."""
     if not monitor.is_file():
         return 0
-    lines = monitor.read_text().splitlines(keepends=True)
+    lines = monitor.read_text(encoding="utf-8").splitlines(keepends=True)
     kept = lines[: 2 + rows]
     atomic_write(monitor, "".join(kept).encode())
     return max(0, len(kept) - 2)

@@ -133,7 +133,7 @@ def make_training_env(
 
 def _last_time(monitor_file: Path) -> float:
     """The time column (s since the start) of a monitor file's last episode, 0 if none."""
-    with open(monitor_file) as f:
+    with open(monitor_file, encoding="utf-8") as f:
         rows = f.read().splitlines()[2:]
     try:
         return float(rows[-1].split(",")[2]) if rows else 0.0
@@ -386,7 +386,7 @@ def check_agent(agent: BaseAlgorithm, path: Path, model: PlanarChain) -> None:
 def learning_curve(monitor_file: Path) -> tuple[np.ndarray, np.ndarray]:
     """(cumulative env steps, episode return) from a VecMonitor CSV."""
     steps, returns = [], []
-    with open(monitor_file) as f:
+    with open(monitor_file, encoding="utf-8") as f:
         next(f)  # the JSON header line
         for row in csv.DictReader(f):
             steps.append(float(row["l"]))

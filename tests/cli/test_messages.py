@@ -157,3 +157,21 @@ def test_an_unreachable_scheduler_leaves_no_output_folder(tmp_path, capsys, argv
         code == 2 and err.count("\n") == 0 and "cannot reach the Dask scheduler at tcp://127.0.0.1:1" in err
     )
     assert not (tmp_path / "new").exists()
+
+
+def test_a_table_prints_on_a_terminal_that_cannot_show_its_characters(tmp_path, monkeypatch):
+    """A table is UTF-8 (degrees, lambda); a latin-1 or ASCII terminal gets '?' for what it
+    cannot show, not a UnicodeEncodeError after the run's work is done."""
+    import io
+    import sys
+
+    from posture_gym.cli.arguments import print_file
+
+    table = tmp_path / "table3.md"
+    table.write_text("| f1 (°) | λ = -0.5 |\n", encoding="utf-8")
+    for encoding, shown in (("ascii", "| f1 (?) | ? = -0.5 |"), ("latin-1", "| f1 (°) | ? = -0.5 |")):
+        raw = io.BytesIO()
+        monkeypatch.setattr("sys.stdout", io.TextIOWrapper(raw, encoding=encoding))
+        print_file(table)
+        sys.stdout.flush()
+        assert raw.getvalue().decode(encoding).rstrip("\n") == shown
