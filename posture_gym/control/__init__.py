@@ -4,7 +4,8 @@ Read in crocoddyl's order: :mod:`~posture_gym.control.discretization` (the chain
 ``x+ = f(x, u)`` with Jacobians), :mod:`~posture_gym.control.cost` (a sum of cost terms),
 :mod:`~posture_gym.control.feasibility` (what a real foot can execute, as a cost term and
 as constraints), :mod:`~posture_gym.control.ilqr` (the solver),
-:mod:`~posture_gym.control.policy` (a plan and the controller that follows it) and
+:mod:`~posture_gym.control.policy` (a plan and the controller that follows it),
+:mod:`~posture_gym.control.mpc` (a controller that replans every step) and
 :mod:`~posture_gym.control.replay` (plans replayed in the env's own dynamics).
 """
 
@@ -13,6 +14,7 @@ from posture_gym.control.cost import Cost, CostDerivatives, CostTerm, DiagonalQu
 from posture_gym.control.discretization import RK4, SemiImplicitEuler, discretize
 from posture_gym.control.feasibility import CONSTRAINTS, Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import ILQR, ILQRResult
+from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import ILQRPolicy, Plan
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "FeasibilityPenalty",
     "ILQRPolicy",
     "ILQRResult",
+    "MPCPolicy",
     "Plan",
     "SemiImplicitEuler",
     "discretize",

@@ -324,8 +324,24 @@ class ILQR:
                 Xn[:, k + 1] = x
         return Xn, Un
 
-    def _initial(self, X0: Array, U: Array, init: str, max_iter: int) -> tuple[Array, Array | None]:
+    def _initial(
+        self, X0: Array, U: Array, init: str, max_iter: int, x_init: ArrayLike | None = None
+    ) -> tuple[Array, Array | None]:
         """The nominal states of iteration 1 and their defects (None for a rollout)."""
+        if x_init is not None:
+            P, N, n = len(X0), self.horizon, self.n
+            X = np.asarray(x_init, dtype=np.float64)
+            if X.shape not in ((N + 1, n), (P, N + 1, n)):
+                raise ValueError(
+                    f"x_init must have shape ({N + 1}, {n}) or ({P}, {N + 1}, {n}), got {X.shape}"
+                )
+            if not np.all(np.isfinite(X)):
+                raise ValueError("x_init must be finite (got NaN or inf)")
+            if max_iter == 0:  # no iteration to close its gaps: the rollout, as for any init
+                return self.rollout(X0, U), None
+            X = np.broadcast_to(X, (P, N + 1, n)).copy()
+            X[:, 0] = X0
+            return X, self.gaps(X, U)
         if init == "rollout" or max_iter == 0:
             return self.rollout(X0, U), None
         start = X0 if init == "hold" else np.broadcast_to(self.target, X0.shape)
@@ -463,6 +479,7 @@ class ILQR:
         u_init: ArrayLike | None = None,
         init: str = "hold",
         cost: Cost | None = None,
+        x_init: ArrayLike | None = None,
     ) -> ILQRResult:
         """Solve one problem (``x0`` (n,), ``weights`` (n+m,)) or a batch ((P, n), (P, n+m)).
 
@@ -480,6 +497,11 @@ class ILQR:
         * ``"target"``: the target at every step after ``x0``, likewise;
         * ``"rollout"``: the open-loop rollout of ``u_init`` (classic ILQR; from zero
           torque the robot falls, and the linearisation follows the fall).
+
+        ``x_init`` ((N+1, n) or (P, N+1, n)) gives the nominal states instead of
+        ``init`` (its first state replaced by ``x0``): an infeasible start whose gaps
+        the iterations close, as crocoddyl's ``solve(xs, us)`` warm start, e.g. the last
+        solution of a receding-horizon controller shifted by a step.
         """
         integer("max_iter", max_iter, minimum=0, maximum=ITERATION_LIMIT)
         if tol is not None:
@@ -489,7 +511,7 @@ class ILQR:
             raise ValueError("init='target' needs dynamics.target")
         X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
-        X, gaps = self._initial(X0, U, init, max_iter)
+        X, gaps = self._initial(X0, U, init, max_iter, x_init)
         J = cost.value(X, U, np.arange(P))
         infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))
         s = _Solve(

@@ -1,0 +1,340 @@
+"""``MPCPolicy``: a receding-horizon ILQR that replans from the measured state.
+
+:class:`~posture_gym.control.policy.ILQRPolicy` plans once, from the post-push state, and
+then tracks that plan with fixed gains: on a robot that is not exactly the model (a real
+foot, other masses, sensor noise) the state drifts from the one planned for. ``MPCPolicy``
+solves a short-horizon ILQR from the measured state every ``period`` control steps,
+warm-started, as crocoddyl's MPC examples and MuJoCo MPC do, by shifting the last solution
+one step and repeating its last control; between replans it follows its plan with the
+plan's feedback gains. A batch of observations (a vector env, or a population of robots)
+replans in one batched solve.
+
+    >>> import gymnasium as gym, posture_gym
+    >>> from posture_gym.control import MPCPolicy
+    >>> env = gym.make("FourLinkImpulse-v0")
+    >>> policy = MPCPolicy()
+    >>> obs, _ = env.reset(seed=0)
+    >>> action, state = policy.predict(obs, episode_start=True)
+    >>> policy.timing()["starts"]
+    1
+
+The time of every replan is kept (:meth:`MPCPolicy.timing`), to be read beside the
+control period.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from posture_gym._checks import choice, flag, integer, positive
+from posture_gym.control.cost import CostTerm
+from posture_gym.control.discretization import SCHEMES, discretize
+from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
+from posture_gym.control.ilqr import BOX_RULES, ILQR, ITERATION_LIMIT
+from posture_gym.control.policy import LOOPS, Plan
+from posture_gym.model import FourLinkModel, PlanarChain
+
+DEFAULT_WEIGHTS = (2824.4, 2506.8, 1613.7, 2640.5, 2.75, 0.2, 0.79, 0.16, 3e-4, 1.6e-3, 1.6e-4, 7.3e-3)
+"""The four-link robot's default weights ``[q_angle (4), q_velocity (4), r_torque (4)]``: the
+feasible experiment's Case 1 (belief) pick of ``docs/reproduction/run.json``, rounded."""
+
+DEFAULT_FEASIBILITY = Feasibility()
+"""The contact constraints an MPC plans with by default: :class:`Feasibility`'s margins."""
+
+EPISODE_SECONDS = 5.0
+"""The env's episode (500 steps of 10 ms): the longest horizon an MPC may plan over."""
+
+
+class MPCPolicy:
+    """A receding-horizon ILQR controller, usable like an SB3 model.
+
+    Args:
+        weights: the ``3n`` weights of the paper's cost ``[q_angle (n), q_velocity (n),
+            r_torque (n)]`` (default :data:`DEFAULT_WEIGHTS` for the four-link robot).
+        model: the robot it plans with (default the paper's four-link robot).
+        dt: the control step (s), the env's.
+        horizon: the planning horizon (s), at least one step and at most the episode
+            (``episode_seconds``).
+        iterations: ILQR iterations of each warm-started replan.
+        start_iterations: ILQR iterations of the first plan of an episode (cold, from
+            ``init="hold"``).
+        tol: with it, a solve stops early once an accepted step lowers the cost by less
+            than ``tol`` relatively (see :meth:`ILQR.solve`).
+        period: control steps between replans (1: every step); ``None`` plans once per
+            episode, as :class:`~posture_gym.control.policy.ILQRPolicy` does.
+        warm_start: start each replan from the last solution shifted by the steps since
+            it (the last control repeated); without it every replan starts cold.
+        loop: ``"closed"`` (the plan's feedback gains between replans) or ``"open"``.
+        feasibility: the real foot's constraints (ZMP margin, friction cone, joint
+            ranges) as a penalty in the cost (:class:`FeasibilityPenalty`; default
+            :class:`Feasibility`'s margins); ``None`` for none (a pinned ankle).
+        cost_terms: further :class:`~posture_gym.control.cost.CostTerm` objects.
+        box: the torque box's rule in the backward pass: ``"qp"`` (box QP) or ``"clamp"``.
+        running_scale, terminal_scale: the paper's cost factors (1 and 2).
+        scheme: the discretisation the plan uses (``"euler"`` or ``"rk4"``).
+        normalize_actions: return actions as fractions of the torque limits, as the
+            env expects by default.
+        episode_seconds: the episode length the horizon must fit in.
+
+    Raises:
+        ValueError: a horizon of zero or longer than the episode, a period under one
+            step, weights of the wrong shape, negative or not finite, and so on.
+    """
+
+    def __init__(
+        self,
+        weights: ArrayLike | None = None,
+        model: PlanarChain | None = None,
+        dt: float = 0.01,
+        horizon: float = 0.5,
+        iterations: int = 2,
+        start_iterations: int = 3,
+        tol: float | None = None,
+        period: int | None = 1,
+        warm_start: bool = True,
+        loop: str = "closed",
+        feasibility: Feasibility | None = DEFAULT_FEASIBILITY,
+        cost_terms: Sequence[CostTerm] = (),
+        box: str = "qp",
+        running_scale: float = 1.0,
+        terminal_scale: float = 2.0,
+        scheme: str = "euler",
+        normalize_actions: bool = True,
+        episode_seconds: float = EPISODE_SECONDS,
+    ) -> None:
+        self.model = FourLinkModel() if model is None else model
+        if not isinstance(self.model, PlanarChain):
+            raise ValueError(f"model must be a posture_gym.model.PlanarChain, got {type(model).__name__}")
+        self.dt = positive("dt", dt)
+        positive("episode_seconds", episode_seconds)
+        positive("horizon", horizon)
+        steps = round(horizon / self.dt)
+        if steps < 1:
+            raise ValueError(f"horizon must be at least one control step ({self.dt:g} s), got {horizon:g} s")
+        if horizon > episode_seconds * (1 + 1e-9):
+            raise ValueError(
+                f"horizon must be at most the episode ({episode_seconds:g} s), got {horizon:g} s"
+            )
+        self.horizon_steps = steps
+        self.iterations = integer("iterations", iterations, minimum=1, maximum=ITERATION_LIMIT)
+        self.start_iterations = integer(
+            "start_iterations", start_iterations, minimum=1, maximum=ITERATION_LIMIT
+        )
+        self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
+        self.period = None if period is None else integer("period", period, minimum=1)
+        self.warm_start = flag("warm_start", warm_start)
+        self.loop = choice("loop", loop, LOOPS)
+        choice("box", box, sorted(BOX_RULES))
+        choice("scheme", scheme, sorted(SCHEMES))
+        if feasibility is not None and not isinstance(feasibility, Feasibility):
+            raise ValueError(f"feasibility must be a Feasibility or None, got {type(feasibility).__name__}")
+        self.feasibility = feasibility
+        terms = list(cost_terms)
+        if feasibility is not None:
+            terms.append(FeasibilityPenalty(self.model, feasibility))
+        self.ilqr = ILQR(
+            discretize(self.model, self.dt, scheme),
+            horizon=steps,
+            running_scale=running_scale,
+            terminal_scale=terminal_scale,
+            cost_terms=terms,
+            box=box,
+        )
+        n = self.ilqr.n + self.ilqr.m
+        if weights is None:
+            if n != len(DEFAULT_WEIGHTS):
+                raise ValueError(f"a {self.model.n}-link robot has no default weights: pass weights ({n},)")
+            weights = DEFAULT_WEIGHTS
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (n,):
+            raise ValueError(f"weights must have shape ({n},), got {w.shape}")
+        if not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
+        self.weights = w
+        lo, hi = self.ilqr.limits if self.ilqr.limits is not None else (None, None)
+        self.limits = (lo, hi)
+        self.action_scale = hi if normalize_actions else np.ones(self.ilqr.m)
+        self.plan: Plan | None = None
+        self._since = np.zeros(0, dtype=np.int64)  # steps each robot has followed its plan
+        self.replan_seconds: list[float] = []  # the wall time of every warm replan
+        self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
+
+    @classmethod
+    def from_run(cls, run: Any, name: str, experiment: str = "paper", **settings: Any) -> MPCPolicy:
+        """The selected controller ``name`` of ``experiment`` in a run record (a path to
+        ``run.json``, the loaded record or a :class:`~posture_gym.tuning.runs.RunRecord`)
+        as an MPC: its weights, robot, control step, discretisation, torque-box rule, cost
+        factors and contact constraints; ``settings`` (horizon, iterations, period, ...)
+        as for the constructor."""
+        from posture_gym.tuning.runs import RunRecord  # the tuning layer sits above control
+
+        record = RunRecord.load(run)
+        problem = record.problem(experiment)
+        weights = record.weights(experiment, problem)
+        if name not in weights:
+            raise ValueError(
+                f"{record.source}: experiment {experiment!r} has no controller {name!r}; "
+                f"it has {sorted(weights)}"
+            )
+        s = problem.settings
+        options: dict[str, Any] = {
+            "model": problem.model,
+            "dt": problem.dt,
+            "box": s["box"],
+            "scheme": s["scheme"],
+            "running_scale": s["running_scale"],
+            "terminal_scale": s["terminal_scale"],
+            "feasibility": problem.feasibility,
+            "loop": problem.loop,
+            "start_iterations": problem.max_iter,
+            "tol": problem.tol,
+            "episode_seconds": problem.horizon * problem.dt,
+        }
+        options.update(settings)
+        return cls(weights[name], **options)
+
+    # ---------------------------------------------------------------- planning
+    def _solve(self, obs: NDArray, warm: tuple[NDArray, NDArray] | None, iterations: int) -> Plan:
+        """One batched solve from ``obs``, cold or ``warm`` (shifted states and controls),
+        timed into :attr:`start_seconds` or :attr:`replan_seconds`."""
+        weights = np.broadcast_to(self.weights, (len(obs), len(self.weights)))
+        x_init, u_init = (None, None) if warm is None else warm
+        started = time.perf_counter()
+        res = self.ilqr.solve(
+            obs, weights, max_iter=iterations, tol=self.tol, u_init=u_init, init="hold", x_init=x_init
+        )
+        (self.start_seconds if warm is None else self.replan_seconds).append(time.perf_counter() - started)
+        return Plan.from_result(res, self.ilqr.limits, self.loop)
+
+    def _shifted(self, rows: NDArray[np.intp]) -> tuple[NDArray, NDArray]:
+        """The plans (states, controls) of ``rows`` shifted by the steps each has followed,
+        the last state and control repeated: the warm start of their replans (its first
+        state becomes the measured one, and the solve closes the gap)."""
+        x, u = self.plan.x[rows], self.plan.u[rows]
+        N = u.shape[1]
+        k = np.arange(N + 1)[None, :] + self._since[rows, None]
+        x = np.take_along_axis(x, np.minimum(k, N)[:, :, None], axis=1)
+        u = np.take_along_axis(u, np.minimum(k[:, :N], N - 1)[:, :, None], axis=1)
+        return x, u
+
+    def replan(self, obs: ArrayLike, rows: NDArray[np.intp] | None = None, cold: bool = False) -> None:
+        """Plan for the robots ``rows`` (default all) from their states ``obs`` (len(rows),
+        n) in one batched solve: cold (``init="hold"``, ``start_iterations``) for a new
+        batch, with ``cold`` (a new episode) or without ``warm_start``, else warm from the
+        shifted last plans. A solve that diverges is not a crash: a warm replan keeps the
+        robot on its last plan, a cold one gives it zero torque (it falls, and its
+        objectives say so)."""
+        obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
+        if self.plan is None or (rows is None and len(obs) != len(self.plan.x)):
+            self.plan = self._solve(obs, None, self.start_iterations)
+            self._since = np.zeros(len(obs), dtype=np.int64)
+            self._zero_where_diverged(np.arange(len(obs)), obs)
+            return
+        rows = np.arange(len(obs)) if rows is None else np.asarray(rows, dtype=np.intp)
+        cold = cold or not self.warm_start
+        new = self._solve(
+            obs, None if cold else self._shifted(rows), self.start_iterations if cold else self.iterations
+        )
+        ok = _finite(new)
+        kept = rows if cold else rows[ok]
+        take = slice(None) if cold else ok
+        self.plan.x[kept], self.plan.u[kept], self.plan.K[kept] = new.x[take], new.u[take], new.K[take]
+        self._since[kept] = 0
+        if cold:
+            self._zero_where_diverged(rows, obs)
+
+    def _zero_where_diverged(self, rows: NDArray[np.intp], obs: NDArray) -> None:
+        bad = ~_finite(Plan(self.plan.x[rows], self.plan.u[rows], self.plan.K[rows], self.limits, self.loop))
+        if bad.any():
+            r = rows[bad]
+            self.plan.x[r] = obs[bad][:, None]
+            self.plan.u[r], self.plan.K[r] = 0.0, 0.0
+
+    # ------------------------------------------------------------------ acting
+    def predict(
+        self,
+        observation: ArrayLike,
+        state: NDArray | None = None,
+        episode_start: ArrayLike | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+        """SB3-style: actions for ``observation`` (n,) or (n_envs, n) and the next state
+        (each env's step count in its episode).
+
+        ``episode_start`` (True for a fresh episode; default True for every env) makes a
+        cold plan from the observation; otherwise each env replans, warm, every
+        ``period`` steps, and follows its plan in between. ``deterministic`` is accepted
+        for compatibility: the controller is deterministic.
+
+        Raises:
+            ValueError: an observation of the wrong shape, or NaN or infinite.
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        obs = np.atleast_2d(obs)
+        n = self.ilqr.n
+        if obs.ndim != 2 or obs.shape[1] != n:
+            raise ValueError(
+                f"observation must have shape ({n},) or (n_envs, {n}), got {np.shape(observation)}"
+            )
+        if not np.all(np.isfinite(obs)):
+            bad = np.argwhere(~np.isfinite(obs))[0]
+            raise ValueError(f"observation must be finite: env {bad[0]}, entry {bad[1]} is {obs[tuple(bad)]}")
+        n_envs = len(obs)
+        steps = (
+            np.zeros(n_envs, dtype=np.int64)
+            if state is None
+            else np.array(state, dtype=np.int64).reshape(n_envs)
+        )
+        starts = (
+            np.ones(n_envs, dtype=bool)
+            if episode_start is None
+            else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n_envs,)).copy()
+        )
+        if self.plan is None or len(self.plan.x) != n_envs:
+            self.plan = None
+            self.replan(obs)
+            steps[:] = 0
+        else:
+            if starts.any():
+                rows = np.flatnonzero(starts)
+                self.replan(obs[rows], rows, cold=True)
+                steps[rows] = 0
+            due = (
+                ~starts & (self._since >= self.period) if self.period is not None else np.zeros(n_envs, bool)
+            )
+            if due.any():
+                rows = np.flatnonzero(due)
+                self.replan(obs[rows], rows)
+        torque = self.plan.torque(self._since, obs)
+        self._since += 1
+        action = (torque / self.action_scale).astype(np.float32)
+        return (action[0] if single else action), steps + 1
+
+    def timing(self) -> dict[str, Any]:
+        """The wall time of the warm replans so far, to read beside the control period:
+        ``replans`` (how many), ``median``, ``p99`` and ``worst`` (s; NaN before the
+        first), ``dt`` (s); and of the cold plans that start episodes: ``starts`` and
+        ``start_worst`` (s)."""
+        t = np.asarray(self.replan_seconds)
+        stats = (np.median(t), np.quantile(t, 0.99), t.max()) if t.size else (math.nan,) * 3
+        return {
+            "replans": int(t.size),
+            "median": float(stats[0]),
+            "p99": float(stats[1]),
+            "worst": float(stats[2]),
+            "dt": self.dt,
+            "starts": len(self.start_seconds),
+            "start_worst": max(self.start_seconds, default=math.nan),
+        }
+
+
+def _finite(plan: Plan) -> NDArray[np.bool_]:
+    """Which robots' plans hold only finite controls and gains."""
+    return np.all(np.isfinite(plan.u), axis=(1, 2)) & np.all(np.isfinite(plan.K), axis=(1, 2, 3))
