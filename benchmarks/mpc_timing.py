@@ -1,0 +1,100 @@
+"""MPCPolicy against its control period: the wall time of every replan, and what each
+horizon and iteration count costs in success on the paper's push and the held-out pushes.
+
+    python benchmarks/mpc_timing.py [--variants 0.5:2 0.5:1 ...] [--simulators model mujoco]
+
+For each ``horizon:iterations`` variant of ``MPCPolicy()`` (its other settings the
+defaults: contact constraints on, replanning every 10 ms step), one episode per push, in
+the chain model and in the MuJoCo twin (the paper's reading: joints unactuated during the
+push), scored as ``compare-controllers`` scores; and, for reference, the one-shot
+``ILQRPolicy`` of the same default weights. Prints per variant the replans' median, 99th
+percentile and worst wall time (ms) against the 10 ms period, the worst cold start, and
+the pushes stood. One process, one thread: what one core of this machine does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from posture_gym.control import MPCPolicy
+from posture_gym.control.mpc import DEFAULT_FEASIBILITY
+from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
+from posture_gym.tuning import load_policy, score
+
+
+def variant(text: str) -> tuple[float, int]:
+    horizon, iterations = text.split(":")
+    return float(horizon), int(iterations)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--variants", nargs="+", type=variant, default=[(0.5, 2), (0.5, 1), (0.5, 3), (0.3, 2)]
+    )
+    parser.add_argument("--simulators", nargs="+", choices=("model", "mujoco"), default=["model", "mujoco"])
+    args = parser.parse_args()
+    MPCPolicy(horizon=0.1).predict(np.array([np.pi / 2, 0, 0, np.pi, 0, 0, 0, 0]))  # compile first
+
+    lines = [
+        "| controller | horizon (s) | iterations | replans | median (ms) | p99 (ms) | worst (ms) "
+        "| worst cold start (ms) | "
+        + " | ".join(f"{s}: paper's push | {s}: held-out stood" for s in args.simulators)
+        + " |",
+        "|---|---|---|---|---|---|---|---|" + "---|---|" * len(args.simulators),
+    ]
+    for horizon, iterations in args.variants:
+        policy = MPCPolicy(horizon=horizon, iterations=iterations)
+        cells = []
+        started = time.perf_counter()
+        for simulator in args.simulators:
+            paper, _, _ = score(policy, [PAPER_PUSH], simulator=simulator)
+            held, _, _ = score(policy, HELD_OUT_PUSHES, simulator=simulator)
+            cells += [
+                "stands" if not paper.fell[0] else "falls",
+                f"{int((~held.fell).sum())}/{len(held.fell)}",
+            ]
+        t = policy.timing()
+        lines.append(
+            f"| MPCPolicy | {horizon:g} | {iterations} | {t['replans']} | {1e3 * t['median']:.2f} "
+            f"| {1e3 * t['p99']:.2f} | {1e3 * t['worst']:.2f} | {1e3 * t['start_worst']:.1f} | "
+            + " | ".join(cells)
+            + " |"
+        )
+        print(
+            f"horizon {horizon:g} s, {iterations} iterations: {time.perf_counter() - started:.0f} s",
+            flush=True,
+        )
+    # the one-shot plan of the same weights and constraints, for reference
+    one_shot = MPCPolicy(horizon=5.0, period=None, feasibility=DEFAULT_FEASIBILITY)
+    cells = []
+    for simulator in args.simulators:
+        paper, _, _ = score(one_shot, [PAPER_PUSH], simulator=simulator)
+        held, _, _ = score(one_shot, HELD_OUT_PUSHES, simulator=simulator)
+        cells += ["stands" if not paper.fell[0] else "falls", f"{int((~held.fell).sum())}/{len(held.fell)}"]
+    lines.append("| one-shot plan (no replanning) | 5 | 3 | 0 | - | - | - | - | " + " | ".join(cells) + " |")
+    try:  # the feasible pick of the docs' reproduction, one-shot, as the tables report it
+        pick = load_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible")
+        cells = []
+        for simulator in args.simulators:
+            paper, _, _ = score(pick, [PAPER_PUSH], simulator=simulator)
+            held, _, _ = score(pick, HELD_OUT_PUSHES, simulator=simulator)
+            cells += [
+                "stands" if not paper.fell[0] else "falls",
+                f"{int((~held.fell).sum())}/{len(held.fell)}",
+            ]
+        lines.append(
+            "| feasible Case 1 (belief), one-shot ILQRPolicy | 5 | 20 | 0 | - | - | - | - | "
+            + " | ".join(cells)
+            + " |"
+        )
+    except ValueError as exc:
+        print(f"(no reference pick: {exc})")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
