@@ -18,6 +18,9 @@ replans in one batched solve.
     >>> policy.timing()["starts"]
     1
 
+A tuned pick of a run record as an MPC is :func:`posture_gym.tuning.load_mpc_policy`
+(the tuning layer reads records; this module does not import it).
+
 The time of every replan is kept (:meth:`MPCPolicy.timing`), to be read beside the
 control period.
 """
@@ -164,40 +167,6 @@ class MPCPolicy:
         self._since = np.zeros(0, dtype=np.int64)  # steps each robot has followed its plan
         self.replan_seconds: list[float] = []  # the wall time of every warm replan
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
-
-    @classmethod
-    def from_run(cls, run: Any, name: str, experiment: str = "paper", **settings: Any) -> MPCPolicy:
-        """The selected controller ``name`` of ``experiment`` in a run record (a path to
-        ``run.json``, the loaded record or a :class:`~posture_gym.tuning.runs.RunRecord`)
-        as an MPC: its weights, robot, control step, discretisation, torque-box rule, cost
-        factors and contact constraints; ``settings`` (horizon, iterations, period, ...)
-        as for the constructor."""
-        from posture_gym.tuning.runs import RunRecord  # the tuning layer sits above control
-
-        record = RunRecord.load(run)
-        problem = record.problem(experiment)
-        weights = record.weights(experiment, problem)
-        if name not in weights:
-            raise ValueError(
-                f"{record.source}: experiment {experiment!r} has no controller {name!r}; "
-                f"it has {sorted(weights)}"
-            )
-        s = problem.settings
-        options: dict[str, Any] = {
-            "model": problem.model,
-            "dt": problem.dt,
-            "box": s["box"],
-            "scheme": s["scheme"],
-            "running_scale": s["running_scale"],
-            "terminal_scale": s["terminal_scale"],
-            "feasibility": problem.feasibility,
-            "loop": problem.loop,
-            "start_iterations": problem.max_iter,
-            "tol": problem.tol,
-            "episode_seconds": problem.horizon * problem.dt,
-        }
-        options.update(settings)
-        return cls(weights[name], **options)
 
     # ---------------------------------------------------------------- planning
     def _solve(self, obs: NDArray, warm: tuple[NDArray, NDArray] | None, iterations: int) -> Plan:

@@ -131,6 +131,25 @@ def output_set() -> Iterator[None]:
             ) from exc
 
 
+def staged(path: str | Path) -> Path:
+    """Where the newest content of ``path`` is: its temporary file while an
+    :func:`output_set` holds its write, else ``path`` itself (a page that shows a run's
+    files, written inside the set, reads them from here)."""
+    path = Path(path)
+    for tmp, dest in reversed(_PENDING.get() or []):
+        if dest == path:
+            return tmp
+    return path
+
+
+def staged_files(folder: str | Path) -> list[Path]:
+    """The files in ``folder`` (not its subfolders) as they will be when the current
+    :func:`output_set` ends: those on disk and those it is writing (by their final paths)."""
+    folder = Path(folder)
+    pending = {dest for _, dest in _PENDING.get() or [] if dest.parent == folder}
+    return sorted({p for p in folder.iterdir() if p.is_file()} | pending)
+
+
 @contextmanager
 def replacing(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` (same folder, same extension) to write into; when

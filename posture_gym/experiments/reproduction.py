@@ -46,6 +46,7 @@ from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
+from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
 from posture_gym.experiments.readings import readings_sweep
@@ -411,6 +412,7 @@ def reproduce(
         )  # fmt: skip
         if validation:
             figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
+        figures.append(write_index(out, "posture-gym reproduce", record["settings"], command))
     seconds["all outputs"] = time.perf_counter() - started
     return Reproduction(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],

@@ -22,6 +22,7 @@ from posture_gym._checks import choice, distinct, integer, same_file
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
 from posture_gym.experiments.figures import check_dpi, new_figure
+from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
     output_dir,
@@ -162,6 +163,7 @@ def write_report(
     ax.set_xlabel(f"success rate on {set_name!r} (dark: closed loop, light: open loop)")
     fig.tight_layout()
     save_figure(fig, out / "robustness.png")
+    write_index(out, f"posture-gym robustness: scenario set {set_name!r}", record["scenarios"])
 
 
 def score_robustness(

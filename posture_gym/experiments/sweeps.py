@@ -41,6 +41,7 @@ from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.checkpoint import Checkpoint, load_kept, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
+from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import reference_point, run_to_budget
 from posture_gym.experiments.outputs import output_set, write_json, write_text
 from posture_gym.experiments.paper import CASES, READINGS
@@ -348,7 +349,8 @@ def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> l
         )
     write_text(out / "sweep.md", "\n".join(lines) + "\n")
     write_json(out / "sweep.json", {"spec": spec.to_dict(), "runs": results})
-    return [out / "sweep.md", out / "sweep.json"]
+    write_index(out, "posture-gym sweep", spec.to_dict())
+    return [out / "sweep.md", out / "sweep.json", out / "index.html"]
 
 
 def read_sweep_file(path: str | Path) -> dict[str, Any]:

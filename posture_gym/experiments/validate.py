@@ -25,6 +25,7 @@ from posture_gym.control.feasibility import Feasibility, contact_impulses
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
+from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
     output_dir,
@@ -310,4 +311,5 @@ def validate_run(
         table = write_validation_table(folder, results)
         path = write_json(folder / "validation.json", record)
         figures = write_validation_figures(folder, problem, trials, dpi, animations)
+        write_index(folder, f"posture-gym validate: {run_json}", {"experiments": sorted(results)})
     return Validation(table, path, figures)

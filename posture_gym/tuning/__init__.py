@@ -8,7 +8,7 @@ from posture_gym.tuning.problem import (
     weight_bounds,
     weight_names,
 )
-from posture_gym.tuning.runs import RunRecord, load_policy
+from posture_gym.tuning.runs import RunRecord, load_mpc_policy, load_policy
 from posture_gym.tuning.scenarios import SCENARIO_SETS, Scenario, ScenarioSet
 from posture_gym.tuning.scoring import run_episode, score, score_scenarios
 
@@ -22,6 +22,7 @@ __all__ = [
     "ScenarioSet",
     "capture_impulse",
     "envelope_table",
+    "load_mpc_policy",
     "load_policy",
     "push_envelope",
     "run_episode",

@@ -29,6 +29,7 @@ import numpy as np
 
 from posture_gym._checks import is_integer, is_number, known, real
 from posture_gym._version import __version__
+from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import ILQRPolicy
 from posture_gym.tuning.problem import PostureProblem
 
@@ -250,6 +251,45 @@ class RunRecord:
             raise ValueError(f"{where}: {exc}") from None
         policy.model, policy.dt = problem.model, problem.dt
         return policy
+
+
+def load_mpc_policy(
+    run: str | Path | Mapping[str, Any] | RunRecord, name: str, experiment: str = PAPER, **settings: Any
+) -> MPCPolicy:
+    """Selected controller ``name`` of a run record's ``experiment`` as a receding-horizon
+    :class:`~posture_gym.control.mpc.MPCPolicy`: its weights, robot, control step,
+    discretisation, torque-box rule, cost factors, contact constraints, loop and first-plan
+    iterations; ``settings`` (``horizon``, ``iterations``, ``period``, ...) as for
+    ``MPCPolicy``::
+
+        >>> mpc = load_mpc_policy("out/run.json", "Case 1 (belief)", "feasible")  # doctest: +SKIP
+    """
+    record = RunRecord.load(run)
+    problem = record.problem(experiment)
+    weights = record.weights(experiment, problem)
+    if name not in weights:
+        raise ValueError(
+            f"{record.source}: experiment {experiment!r} has no controller {name!r}; it has {sorted(weights)}"
+        )
+    s = problem.settings
+    options: dict[str, Any] = {
+        "model": problem.model,
+        "dt": problem.dt,
+        "box": s["box"],
+        "scheme": s["scheme"],
+        "running_scale": s["running_scale"],
+        "terminal_scale": s["terminal_scale"],
+        "feasibility": problem.feasibility,
+        "loop": problem.loop,
+        "start_iterations": problem.max_iter,
+        "tol": problem.tol,
+        "episode_seconds": problem.horizon * problem.dt,
+    }
+    options.update(settings)
+    try:
+        return MPCPolicy(weights[name], **options)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{record.source}: experiment {experiment!r}, controller {name!r}: {exc}") from None
 
 
 def load_policy(

@@ -7,7 +7,7 @@ import pytest
 import posture_gym  # noqa: F401
 from posture_gym.control import ILQRPolicy, MPCPolicy
 from posture_gym.control.mpc import DEFAULT_WEIGHTS
-from posture_gym.tuning import load_policy
+from posture_gym.tuning import load_mpc_policy, load_policy
 
 WEIGHTS = [2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6]
 
@@ -145,9 +145,13 @@ def test_bad_observations_are_refused_by_name():
 
 
 def test_a_tuned_pick_is_rebuilt_from_its_run_record():
-    mpc = MPCPolicy.from_run("docs/reproduction/run.json", "Case 1 (belief)", "feasible", horizon=0.4)
+    mpc = load_mpc_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible", horizon=0.4)
     one_shot = load_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible")
     np.testing.assert_array_equal(mpc.weights, one_shot.weights)
     assert mpc.horizon_steps == 40 and mpc.feasibility is not None and mpc.tol == one_shot.tol
     with pytest.raises(ValueError, match="has no controller 'Case 9'"):
-        MPCPolicy.from_run("docs/reproduction/run.json", "Case 9", "feasible")
+        load_mpc_policy("docs/reproduction/run.json", "Case 9", "feasible")
+    with pytest.raises(
+        ValueError, match=r"run.json: experiment 'feasible', controller 'Case 1 \(belief\)': horizon"
+    ):
+        load_mpc_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible", horizon=9.0)
