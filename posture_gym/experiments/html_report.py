@@ -168,7 +168,7 @@ def render_index(
     if command:
         parts.append(f"<h2>Command</h2><pre>{html.escape(' '.join(map(str, command)))}</pre>")
     if settings:
-        text = html.escape(json.dumps(clean(dict(settings)), indent=1, sort_keys=True))
+        text = html.escape(json.dumps(clean(dict(settings)), indent=1, sort_keys=True), quote=False)
         parts.append(
             f"<h2>Settings</h2><details><summary>the run's settings</summary><pre>{text}</pre></details>"
         )
