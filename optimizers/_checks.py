@@ -5,6 +5,9 @@ Booleans are not numbers, and every refusal is a ``ValueError`` naming the argum
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Callable, Mapping
+from difflib import get_close_matches
 from typing import Any
 
 import numpy as np
@@ -42,3 +45,27 @@ def check_budget(termination: Any) -> None:
             raise ValueError(
                 f"the termination ({name!r}, {limit!r}) runs nothing: give ({name!r}, 1) or more"
             )
+
+
+def keywords(*functions: Callable[..., Any]) -> list[str]:
+    """The named parameters of ``functions`` (``self`` and ``**kwargs`` aside)."""
+    names = []
+    for function in functions:
+        for name, parameter in inspect.signature(function).parameters.items():
+            if name != "self" and parameter.kind not in (parameter.VAR_KEYWORD, parameter.VAR_POSITIONAL):
+                names.append(name)
+    return names
+
+
+def refuse_unknown(owner: str, kwargs: Mapping[str, Any], accepted: list[str], known: list[str]) -> None:
+    """A ``TypeError`` naming the keyword arguments of ``kwargs`` that are not in
+    ``accepted`` (what pymoo's base class takes), each with its closest match in ``known``
+    (every keyword of ``owner``): a misspelt ``measur=`` or ``pop_sise=`` would otherwise
+    vanish into pymoo's ``**kwargs`` and the defaults run instead."""
+    unknown = [k for k in kwargs if k not in accepted]
+    if unknown:
+        hints = [
+            f"{k!r}" + "".join(f" (did you mean {m!r}?)" for m in get_close_matches(k, known, 1))
+            for k in unknown
+        ]
+        raise TypeError(f"{owner} got unexpected keyword argument(s) {', '.join(hints)}")

@@ -62,10 +62,19 @@ def weights_from_pairwise(matrix: ArrayLike) -> NDArray[np.float64]:
     return a.sum(axis=1) / a.sum()
 
 
+XI_MIN = 1e-6
+"""The interaction degree's distance from 0 and 1 (lambda 1e12 and -1 + 4e-6 at its ends)."""
+
+
 def lambda_from_xi(xi: float) -> float:
     """``lambda = (1 - xi)^2 / xi^2 - 1``: 8 at xi = 0.25 (belief), 0 at 0.5, -8/9 at 0.75."""
     if not (isinstance(xi, (int, float, np.floating)) and 0.0 < xi < 1.0):
         raise ValueError(f"the interaction degree xi must lie in (0, 1), got {xi!r}")
+    if not XI_MIN <= xi <= 1.0 - XI_MIN:  # lambda overflows near 0 and rounds to -1 near 1
+        raise ValueError(
+            f"the interaction degree xi = {xi!r} is too close to {0 if xi < 0.5 else 1} for a usable "
+            f"lambda-measure; use xi in [{XI_MIN:g}, 1 - {XI_MIN:g}]"
+        )
     return (1.0 - xi) ** 2 / xi**2 - 1.0
 
 

@@ -30,7 +30,7 @@ from pymoo.operators.survival.rank_and_crowding import RankAndCrowding
 from pymoo.util.display.multi import MultiObjectiveOutput
 from pymoo.util.optimum import filter_optimum
 
-from optimizers._checks import check_budget, flag, integer, real
+from optimizers._checks import check_budget, flag, integer, keywords, real, refuse_unknown
 from optimizers.isolation import isolation_weights, personal_bests
 from optimizers.qbits import (
     decode,
@@ -149,6 +149,9 @@ class MQEA(Algorithm):
         output: Any = None,
         **kwargs: Any,
     ) -> None:
+        pymoo_keywords = keywords(Algorithm.__init__)
+        own = keywords(type(self).__init__, MQEA.__init__)
+        refuse_unknown(type(self).__name__, kwargs, pymoo_keywords, own + pymoo_keywords)
         super().__init__(output=output if output is not None else MultiObjectiveOutput(), **kwargs)
         self.pop_size = integer("pop_size", pop_size)
         self.n_subpops = integer("n_subpops", n_subpops)

@@ -17,7 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from pymoo.core.decision_making import DecisionMaking
+from pymoo.util.normalization import PreNormalization
 
+from optimizers._checks import keywords, refuse_unknown
 from optimizers.fuzzy import (
     Capacity,
     LambdaMeasure,
@@ -72,6 +74,9 @@ class PSSA(DecisionMaking):
         capacity: Capacity | None = None,
         **kwargs: Any,
     ) -> None:
+        pymoo_keywords = keywords(PreNormalization.__init__)
+        own = keywords(type(self).__init__, PSSA.__init__)
+        refuse_unknown(type(self).__name__, kwargs, pymoo_keywords, own + pymoo_keywords)
         super().__init__(**kwargs)
         given = sum(v is not None for v in (preferences, pairwise, capacity))
         if given != 1:

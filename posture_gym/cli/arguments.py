@@ -56,7 +56,8 @@ def positive(
                 f"{name} must be {'an integer ' if kind is int else ''}{bound}, got {text}"
             )
         if upper is not None and value > upper:
-            raise argparse.ArgumentTypeError(f"{name} must be at most {upper:g}, got {text}")
+            shown = f"{int(upper):,}" if kind is int else f"{upper:g}"
+            raise argparse.ArgumentTypeError(f"{name} must be at most {shown}, got {text}")
         if lower is not None and value < lower:
             raise argparse.ArgumentTypeError(f"{name} must be at least {lower:g}, got {text}")
         return value

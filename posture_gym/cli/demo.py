@@ -17,7 +17,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         args.out, args.torque, args.force, args.duration, args.seconds, args.dt, args.snapshot_every, args.fps
     )
     for r in written.responses:
-        print(f"wrote {r.gif} ({r.frames} frames; fell after {r.seconds:.2f} s of {r.label})")
+        print(f"wrote {r.gif} ({r.frames} frames; {r.summary(args.duration)})")
     print(f"wrote {written.figure}")
     return 0
 

@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 from posture_gym.cli.arguments import dpi_type, positive
+from posture_gym.envs.vector_env import MAX_ENVS
 from posture_gym.experiments.train_rl import CHECKPOINT_EVERY, CHECKPOINT_SECONDS, DEFAULT_STEPS, train_agent
 from posture_gym.tuning.scenarios import SCENARIO_SETS
 
@@ -76,7 +77,7 @@ def add_parser(sub: Any) -> None:
     t.add_argument("--seed", type=positive(int, "--seed", allow_zero=True), default=0)
     t.add_argument(
         "--n-envs",
-        type=positive(int, "--n-envs"),
+        type=positive(int, "--n-envs", upper=MAX_ENVS),
         default=None,
         help="robots in the native vector env (default: 16)",
     )

@@ -23,6 +23,10 @@ from posture_gym.envs.render import StickFigure
 from posture_gym.push import PushSpec
 from posture_gym.task import BalanceTask, check_options, initial_state, post_push
 
+MAX_ENVS = 1 << 20
+"""The most robots one vector env holds (1,048,576, about a gigabyte of state and buffers):
+beyond it a typo such as ``num_envs=10**9`` would exhaust memory instead of failing."""
+
 
 class FourLinkImpulseVectorEnv(VectorEnv):
     """``num_envs`` robots in one batch (see :class:`FourLinkImpulseEnv`).
@@ -58,7 +62,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
     ) -> None:
         """``kwargs``: the single env's task (``model``, ``push``, ``dt``, ``substeps``, ...; see
         :meth:`~posture_gym.task.BalanceTask.build`)."""
-        self.num_envs = integer("num_envs", num_envs, minimum=1)
+        self.num_envs = integer("num_envs", num_envs, minimum=1, maximum=MAX_ENVS)
         self.max_episode_steps = integer("max_episode_steps", max_episode_steps, minimum=1)
         self.push_batch = integer("push_batch", push_batch, minimum=1)
         check_render_mode(render_mode, self.metadata["render_modes"])

@@ -43,13 +43,17 @@ def load_agents(paths: list[str | Path], robot: PlanarChain | None = None) -> di
     observation or action shape), or two agents of one name are a ``ValueError`` naming
     the file."""
     agents: dict[str, Any] = {}
+    files: dict[str, Path] = {}
     for path in map(Path, paths):
         if not path.is_file():
             raise ValueError(f"no model file at {path}: train one with posture-gym train-rl")
         name = path.stem.upper()
         if name in agents:
-            raise ValueError(f"two agents named {name} ({path} and another); rename one of the files")
-        agents[name] = rl_module().load_agent(path, robot)
+            raise ValueError(
+                f"two agents named {name} ({files[name]} and {path}): the tables name an agent by "
+                "its file's name; rename one of the files"
+            )
+        agents[name], files[name] = rl_module().load_agent(path, robot), path
     return agents
 
 

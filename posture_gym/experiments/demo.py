@@ -18,6 +18,7 @@ from posture_gym.experiments.figures import new_figure
 from posture_gym.experiments.outputs import output_dir, output_set, save_figure, save_gif
 from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.push import PushSpec
+from posture_gym.task import standing
 
 TORQUES = ("zero", "gravity", "both")
 MAX_SECONDS = 60.0
@@ -29,15 +30,18 @@ MIN_DT = 1e-4
 def push_response(
     model: PlanarChain, force: float, duration: float, seconds: float, torque: str, dt: float = 0.01
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """States during the push and the response after it; returns (times, states, push force)."""
+    """States during the push and the response after it, each until the robot falls (the
+    env's fall test); returns (times, states, push force)."""
     x, n = model.upright_state, model.n
     times, states, forces = [0.0], [x], [force]
+    env = FourLinkImpulseEnv(model=model, dt=dt, push=PushSpec.force(force, duration))
     for k in range(round(duration / dt)):  # the frames of the push, one env step apart
         x = model.rk4_step(x, np.zeros(n), dt, external_force=(force, 0.0))
         times.append((k + 1) * dt)
         states.append(x)
         forces.append(force)
-    env = FourLinkImpulseEnv(model=model, dt=dt, push=PushSpec.force(force, duration))
+        if not standing(model, env.task.limits, x[None])[0]:  # fell during the push: no more to show
+            return np.array(times), np.array(states), np.array(forces)
     obs, _ = env.reset(seed=0)
     limit = model.torque_limits
     for k in range(round(seconds / dt)):
@@ -53,13 +57,23 @@ def push_response(
 
 @dataclass
 class Response:
-    """One torque's response: its GIF, the GIF's frames and the seconds shown after the push
-    (shorter than asked when the robot fell)."""
+    """One torque's response: its GIF, the GIF's frames, the seconds shown after the push
+    (shorter than asked when the robot fell; 0 if it fell during the push) and when it
+    fell (``fell_at``, s from the push's start; None if it stood)."""
 
     label: str
     gif: Path
     frames: int
     seconds: float
+    fell_at: float | None = None
+
+    def summary(self, duration: float) -> str:
+        """What happened, in words: stood, fell during the push, or fell under the torque."""
+        if self.fell_at is None:
+            return f"stood through {self.seconds:.2f} s of {self.label}"
+        if self.fell_at <= duration:
+            return f"fell during the push, {self.fell_at:.2f} s after it began"
+        return f"fell after {self.seconds:.2f} s of {self.label}"
 
 
 @dataclass
@@ -108,7 +122,9 @@ def push_demo(
         stride = max(1, round(1.0 / (fps * dt)))
         frames = [renderer.rgb(x[k, : model.n], t[k], f[k]) for k in range(0, len(t), stride)]
         gif = save_gif(frames, folder / f"demo_{mode}_torque.gif", fps)
-        written.append(Response(label, gif, len(frames), float(t[-1] - duration)))
+        fell = t[-1] < duration + seconds - 0.5 * dt  # the response stopped at a fall
+        shown = max(0.0, float(t[-1] - duration))
+        written.append(Response(label, gif, len(frames), shown, float(t[-1]) if fell else None))
     fig.tight_layout()
     save_figure(fig, folder / "demo.png")
     return Demo(written, folder / "demo.png")

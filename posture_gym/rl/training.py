@@ -148,7 +148,8 @@ def new_agent(algo: str, steps: int, env: VecEnv, seed: int = 0) -> BaseAlgorith
         raise ValueError(f"unknown RL algorithm {algo!r}; choose from {sorted(ALGORITHMS)}")
     cls, kwargs, _ = ALGORITHMS[algo]
     if algo == "ppo":
-        kwargs = {**kwargs, "n_steps": max(8, min(kwargs["n_steps"], steps // env.num_envs))}
+        # rounded up: a small budget is one rollout, not two (3000 steps on 16 robots: 188 each)
+        kwargs = {**kwargs, "n_steps": max(8, min(kwargs["n_steps"], -(-steps // env.num_envs)))}
         rollout = kwargs["n_steps"] * env.num_envs
         batch = min(kwargs["batch_size"], rollout)
         while rollout % batch:  # SB3 warns of a truncated last mini-batch

@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from posture_gym.envs.vector_env import FourLinkImpulseVectorEnv
+from posture_gym._checks import integer
+from posture_gym.envs.vector_env import MAX_ENVS, FourLinkImpulseVectorEnv
 from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.tuning.scenarios import ScenarioSet
 
@@ -92,9 +93,11 @@ class ScenarioVecEnv(VecEnv):
     ) -> None:
         nominal = FourLinkModel() if model is None else model
         self.scenarios = ScenarioSet.parse(scenarios)
-        m = int(robots_per_scenario)
-        if m < 1:
-            raise ValueError(f"robots_per_scenario must be >= 1, got {robots_per_scenario!r}")
+        m = integer("robots_per_scenario", robots_per_scenario, minimum=1)
+        if m * len(self.scenarios) > MAX_ENVS:
+            raise ValueError(
+                f"{m} robots on each of {len(self.scenarios)} scenarios is more than {MAX_ENVS:,} robots"
+            )
         self.parts = [
             NativeVecEnv(
                 FourLinkImpulseVectorEnv(

@@ -388,12 +388,25 @@ class PostureProblem(Problem):
             )
         return W
 
+    def _nearly_within(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``X`` if every weight is within the bounds up to a millionth of their span (a
+        rounding stray of an operator, clipped afterwards); a weight further out (a
+        negative one, 1e300) is a ``ValueError`` naming it, not silently clipped."""
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        if X.ndim == 2 and X.shape[-1] == self.n_var:
+            slack = 1e-6 * (self.xu - self.xl)
+            far = np.argwhere((X < self.xl - slack) | (X > self.xu + slack))
+            if len(far):
+                self._checked_weights(X)  # names the first, with its bounds
+        return X
+
     def simulate(self, weights: NDArray[np.float64]) -> tuple[Objectives, Any, Any]:
         """Solve, replay and score weight vectors (P, 3n): (objectives, ILQR result, trajectory).
 
         A weight outside the bounds or NaN is a ``ValueError`` naming it (pymoo's own
-        operators go through ``_evaluate``, which clips to the bounds, so one stray
-        individual cannot end a long run). With ``scenarios`` this is the first
+        operators go through ``_evaluate``, which clips a weight within a millionth of
+        the bounds' span to them, so a rounding stray cannot end a long run, and refuses
+        one further out). With ``scenarios`` this is the first
         scenario's push on the nominal robot (``push``, ``x0`` and ``fell_during_push``
         are that scenario's too); :meth:`simulate_scenarios` scores the whole set.
         """
@@ -436,6 +449,7 @@ class PostureProblem(Problem):
     def evaluate_batch(self, X: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         """``F``, ``G`` (with constraints), the extras and ``ilqr_diverged`` of a batch of
         weights, solved here as one batch (clipped to the bounds; nothing recorded)."""
+        X = self._nearly_within(X)
         if self.scenarios is not None:
             return self._evaluate_scenarios(np.clip(X, self.xl, self.xu))
         objectives, res, trajectory = self.simulate(np.clip(X, self.xl, self.xu))

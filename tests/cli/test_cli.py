@@ -17,6 +17,18 @@ def test_demo_writes_picture_and_animations(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+def test_a_push_that_topples_the_robot_ends_the_animation_at_the_fall(tmp_path, capsys):
+    # limp for a minute, the robot is down after 0.82 s: 21 frames at 25 fps, not 1501
+    assert main(["demo", "--out", str(tmp_path), "--duration", "60", "--dt", "1e-3"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("fell during the push, 0.8") == 2, printed
+    for mode in ("zero", "gravity"):
+        with Image.open(tmp_path / f"demo_{mode}_torque.gif") as gif:
+            assert gif.n_frames < 30
+    assert main(["demo", "--out", str(tmp_path), "--force", "5", "--duration", "0.2"]) == 0
+    assert "stood through 2.00 s of gravity-compensating torque" in capsys.readouterr().out
+
+
 def test_output_path_that_is_a_file_is_a_one_line_error(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")

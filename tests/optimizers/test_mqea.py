@@ -249,3 +249,15 @@ def test_pop_size_is_the_surviving_population_and_n_offsprings_the_evaluated_one
         MQEA(n_offsprings=15)
     with pytest.raises(ValueError, match="give n_observations or n_offsprings"):
         MQEA(n_observations=2, n_offsprings=20)
+
+
+@pytest.mark.parametrize(
+    ("keyword", "match"), [("n_observation", "n_observations"), ("pop_sise", "pop_size")]
+)
+def test_a_misspelt_keyword_is_refused_with_its_close_match(keyword, match):
+    with pytest.raises(
+        TypeError,
+        match=rf"MQEA got unexpected keyword argument\(s\) '{keyword}' \(did you mean '{match}'\?\)",
+    ):
+        MQEA(**{keyword: 10})
+    MQEA(seed=1, verbose=False, save_history=False)  # pymoo's own keywords still pass

@@ -155,3 +155,22 @@ def test_bounds_whose_range_overflows_a_float_are_refused():
         dm.do(F, ideal=[-1e308] * 3, nadir=[1e308] * 3)
     with pytest.raises(ValueError, match="overflows a float"):
         dm.do(np.array([[1e308] * 3, [-1e308] * 3]))
+
+
+def test_a_misspelt_keyword_is_refused_with_its_close_match_not_run_as_the_default():
+    with pytest.raises(
+        TypeError, match=r"PSSA got unexpected keyword argument\(s\) 'measur' \(did you mean 'measure'\?\)"
+    ):
+        PSSA(preferences=(10, 2, 1), measur="plausibility")
+    PSSA(preferences=(10, 2, 1), zero_to_one=False)  # pymoo's own keywords still pass
+
+
+@pytest.mark.parametrize(("xi", "end"), [(1e-300, 0), (1e-7, 0), (1 - 1e-16, 1), (1 - 1e-7, 1)])
+def test_an_interaction_degree_too_close_to_0_or_1_is_named(xi, end):
+    with pytest.raises(
+        ValueError, match=rf"xi = {xi!r} is too close to {end} .* use xi in \[1e-06, 1 - 1e-06\]"
+    ):
+        PSSA(preferences=(10, 2, 1), xi=xi)
+    F = np.array([[0.3, 0.423, 0.028], [0.124, 0.671, 0.647], [0.615, 0.384, 0.997]])
+    assert PSSA(preferences=(10, 2, 1), xi=1e-6).do(F) in (0, 1, 2)
+    assert PSSA(preferences=(10, 2, 1), xi=1 - 1e-6).do(F) in (0, 1, 2)

@@ -114,3 +114,14 @@ def test_an_agent_acting_in_newton_metres_is_refused(tmp_path):
         ValueError, match=r"unnorm.zip acts in \[-500, 500\]; the env's actions are fractions"
     ):
         check_agent(agent, path, FourLinkModel())
+
+
+def test_two_agents_of_one_name_are_refused_naming_both_files(agents, tmp_path):
+    from posture_gym.experiments.controller_comparison import load_agents
+
+    other = tmp_path / "elsewhere" / "ppo.zip"
+    other.parent.mkdir()
+    shutil.copy(agents["ppo"], other)
+    with pytest.raises(ValueError) as info:
+        load_agents([agents["ppo"], other])
+    assert str(info.value).startswith(f"two agents named PPO ({agents['ppo']} and {other})")

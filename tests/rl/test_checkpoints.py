@@ -247,6 +247,9 @@ def test_the_steps_that_ran_are_reported_and_why_sb3_rounded_up(tmp_path, capsys
     assert rl.load_agent(tmp_path / "a" / "ppo.zip").num_timesteps == 16
     assert train_rl(tmp_path / "b", "--algorithm", "sac", "--steps", "5", "--n-envs", "2") == 0
     assert "trained SAC, 6 steps (5 asked: SAC steps all 2 robots at once)" in capsys.readouterr().out
+    # a budget that is not a whole rollout is one rollout rounded up, not two (188 x 16, not 2 x 187 x 16)
+    assert train_rl(tmp_path / "c", "--steps", "3000") == 0
+    assert "trained PPO, 3008 steps (3000 asked" in capsys.readouterr().out
 
 
 def test_the_robots_trained_on_are_said_when_a_scenario_set_rounds_them_up(tmp_path, capsys):

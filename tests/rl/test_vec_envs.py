@@ -29,3 +29,15 @@ def test_native_vec_env_refuses_to_set_an_attribute_for_some_robots_only():
         env.set_attr("marker", 1, indices=[0])
     env.set_attr("marker", 2, indices=[0, 1, 2, 3])
     assert env.get_attr("marker", indices=[1]) == [2]
+
+
+def test_a_robot_count_past_memory_or_not_whole_is_refused_by_name():
+    for robots, message in (
+        (2.5, "an integer >= 1, got 2.5"),
+        ("a", "an integer >= 1, got 'a'"),
+        (10**9, "more than 1,048,576"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            ScenarioVecEnv("robust", robots)
+    with pytest.raises(ValueError, match="num_envs must be an integer"):
+        FourLinkImpulseVectorEnv(num_envs=10**9)

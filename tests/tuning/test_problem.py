@@ -63,7 +63,7 @@ def test_settings_are_recorded_and_bad_ones_rejected():
         PostureProblem(model_kwargs={"masses": -1.0})
 
 
-def test_simulate_refuses_weights_outside_the_bounds_and_evaluate_clips_them():
+def test_simulate_refuses_weights_outside_the_bounds_and_evaluate_clips_only_rounding_strays():
     p = PostureProblem(horizon=100)
     w = np.r_[np.full(4, 2000.0), np.full(4, 2.0), np.full(4, 2e-6)]
     inside, _, _ = p.simulate(w[None])
@@ -72,10 +72,16 @@ def test_simulate_refuses_weights_outside_the_bounds_and_evaluate_clips_them():
         p.simulate(np.stack([w, np.r_[w[:8], 1e-2, w[9:]]]))
     with pytest.raises(ValueError, match=r"weight q_angle\[0\] of individual 0 is nan"):
         p.simulate(np.full((1, 12), np.nan))
-    # pymoo's path clips (a stray individual never ends a run): r4 = -1 scores as r4 = 0
-    outside = p.evaluate((w + np.r_[np.zeros(11), -1.0])[None], return_values_of=["F"])
+    # pymoo's path clips a rounding stray (it never ends a run): r4 = -1e-12 scores as 0
+    stray = p.evaluate(np.r_[w[:11], -1e-12][None], return_values_of=["F"])
     clipped, _, _ = p.simulate(np.r_[w[:11], 0.0][None])
-    np.testing.assert_array_equal(outside, clipped.F)
+    np.testing.assert_array_equal(stray, clipped.F)
+    # and refuses a weight further out, negative or huge, instead of scoring it as the bound
+    for far, shown in ((-w, "-2000"), (1e300 * w, "2e[+]303")):
+        with pytest.raises(
+            ValueError, match=rf"weight q_angle\[0\] of individual 0 is {shown}, outside its bounds"
+        ):
+            p.evaluate(far[None])
 
 
 def test_a_five_link_chain_is_tuned_with_weights_sized_from_it():
@@ -97,7 +103,7 @@ def test_a_misspelt_keyword_is_refused_naming_the_close_match():
         PostureProblem(feasiblity=True)
     with pytest.raises(ValueError, match="init must be one of"):
         PostureProblem(init="warm")
-    assert PostureProblem(elementwise=False, record_history=False).n_var == 12  # pymoo's own keywords pass
+    assert PostureProblem(strict=True, record_history=False).n_var == 12  # pymoo's own keywords pass
 
 
 def test_a_weight_bound_past_floats_range_is_a_value_error_not_an_overflow():
