@@ -93,13 +93,14 @@ def output_folder(args: argparse.Namespace) -> Path | None:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    term = TermAsInterrupt()
     try:
         folder = output_folder(args)
         if folder is None:
             lock: contextlib.AbstractContextManager[Any] = contextlib.nullcontext()
         else:
             lock = output_lock(folder, shlex.join(["posture-gym", *argv]))
-        with lock, TermAsInterrupt():
+        with lock, term:
             return args.run(args)
     except (ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
@@ -112,7 +113,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (TermAsInterrupt): the cluster closed, checkpoints kept
         print(f"posture-gym {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + int(term.signum)  # the shell's convention: 130 for Ctrl-C, 143 for SIGTERM
 
 
 if __name__ == "__main__":

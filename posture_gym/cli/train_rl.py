@@ -46,7 +46,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
                 "(--resume continues it)",
                 file=sys.stderr,
             )
-            return 130
+            return 128 + int(getattr(exc, "signum", 2))
         steps = getattr(exc, "steps", "?")
         print(
             f"posture-gym train-rl: interrupted at {steps} steps; the agent so far is {checkpoint} "

@@ -22,7 +22,7 @@ def test_sigterm_of_a_sweep_is_an_interrupt_with_no_leaked_semaphores(tmp_path):
     assert list((out / "tasks").glob("*.pkl")), "no run finished within 120 s"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == 128 + signal.SIGTERM, err  # 143, the shell's convention
     assert err.strip().splitlines()[-1] == "posture-gym sweep: interrupted"
     assert "leaked semaphore" not in err and "Traceback" not in err
     kept = len(list((out / "tasks").glob("*.pkl")))
