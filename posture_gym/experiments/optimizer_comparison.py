@@ -97,6 +97,13 @@ class ComparisonConfig:
             raise ValueError(
                 f"a budget of {budgets[0]} evaluations is smaller than one population ({self.pop_size})"
             )
+        for b in budgets:  # the archives are taken after whole generations: 25 would be 20's row
+            if b % self.pop_size:
+                low = b - b % self.pop_size
+                raise ValueError(
+                    f"a budget of {b} evaluations is not a whole number of generations of {self.pop_size}: "
+                    f"use {low} or {low + self.pop_size}"
+                )
         for name in self.algorithms:
             make_algorithm(name, self.pop_size)  # bad combinations fail now, not in a worker
 

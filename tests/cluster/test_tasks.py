@@ -40,10 +40,12 @@ def test_a_task_that_kills_its_worker_ends_the_run_in_one_line(cluster):
     _, client = cluster
     results = {}
     killed = r"task (boom|ok) killed its Dask worker .* run again with --resume"
-    with pytest.raises(ConnectionError, match=killed):
+    with pytest.raises(ConnectionError, match=killed) as info:
         for key, value in run_tasks(client, {"ok": (_nap, 0.0), "boom": (_die,)}, quiet=True):
             results[key] = value
     assert results in ({}, {"ok": 0.0})  # what finished first was handed over, not lost
+    kept = "the 1 task finished before it is kept" if results else "no task had finished"
+    assert kept in str(info.value)
     # (a task queued on the dying worker dies with it: either key may be named)
 
 

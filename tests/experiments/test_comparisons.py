@@ -69,6 +69,10 @@ def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
     [
         (["compare-optimizers", "--algorithms", "cmaes"], "invalid choice"),
         (["compare-optimizers", "--budgets", "30", "--pop-size", "50"], "smaller than one population"),
+        (
+            ["compare-optimizers", "--budgets", "25", "--pop-size", "10"],
+            "a budget of 25 evaluations is not a whole number of generations of 10: use 20 or 30",
+        ),
         (["compare-controllers", "--models", "nowhere/ppo.zip"], "no model file"),
         (["compare-controllers", "--models", "--ilqr-run", "nowhere/run.json"], "no reproduction record"),
         (["train-rl", "--algorithm", "a2c"], "invalid choice"),
