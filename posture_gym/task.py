@@ -380,6 +380,11 @@ class BalanceTask:
             zmp,
             com,
         )
+        diverged = ~np.isfinite(reward) | ~np.isfinite(out).all(axis=1)
+        if diverged.any():  # the simulation blew up (a tiny robot under a huge push): a fall
+            rows = np.flatnonzero(diverged)
+            reward[rows] = self.reward(out[rows], tau[rows], np.zeros(len(rows), dtype=np.bool_))
+            terminated[rows] = True
         return out, reward, terminated, zmp, com
 
     def reward(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
@@ -395,9 +400,15 @@ class BalanceTask:
     def _per_step(
         self, kernel: Any, x: Array, tau: Array, standing: NDArray[np.bool_], shape: tuple[int, ...]
     ) -> Array:
-        """A per-step kernel of the task's constants, states, torques and standing flags."""
+        """A per-step kernel of the task's constants, states, torques and standing flags; a
+        state that is not finite (the simulation diverged) is scored as its observation, so
+        every reward is finite."""
         out = np.empty((len(x), *shape))
         x, tau = kernel_array(x, dtype=np.float64), kernel_array(tau, dtype=np.float64)
+        bad = ~np.isfinite(x).all(axis=1)
+        if bad.any():  # a diverged state is scored as its observation, the nearest point of the box
+            x = x.copy()
+            x[bad] = self.observe(x[bad])
         kernel(self.data, x, tau, kernel_array(standing, dtype=np.bool_), out)
         return out
 

@@ -94,3 +94,32 @@ def test_pymoo_keywords_that_would_change_how_the_problem_evaluates_are_refused(
     for keyword in ("elementwise", "vtype", "elementwise_runner"):
         with pytest.raises(TypeError, match=f"unexpected keyword argument\\(s\\) '{keyword}'"):
             PostureProblem(**{keyword: None})
+
+
+@pytest.mark.parametrize("env_id", ["FourLinkImpulse-v0", "mo-FourLinkImpulse-v0"])
+def test_every_reward_is_finite_at_the_corners_of_the_physical_ranges(env_id):
+    """A robot at the edges of PHYSICAL_RANGES under a huge push diverges: the step is a fall
+    whose reward is finite (scored at the observation, the nearest point of the box), and in
+    reward_space."""
+    import warnings
+
+    checked = 0
+    corners = itertools.product((1e-3, 1e6), (1e-3, 1e3), (1e-3, 1e3), (1e-6, 1e7), (1e-3, 10.0))
+    for (mass, length, g, limit, dt), push in itertools.product(
+        corners, ({"force": 20, "duration": 0.5}, {"force": 1e6, "duration": 0.5})
+    ):
+        env = gym.make(
+            env_id, masses=[mass] * 4, lengths=[length] * 4, gravity=g, torque_limits=limit, dt=dt, push=push
+        )
+        env.reset(seed=0)
+        for action in (np.ones(4, np.float32), np.zeros(4, np.float32)):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the passive checker's notes on the observation
+                _, reward, terminated, truncated, _ = env.step(action)
+            assert np.all(np.isfinite(reward)), (mass, length, g, limit, dt, push, reward)
+            if env_id.startswith("mo"):
+                assert env.unwrapped.reward_space.contains(np.asarray(reward))
+            checked += 1
+            if terminated or truncated:
+                break
+    assert checked >= 64
