@@ -84,6 +84,19 @@ _PENDING: contextvars.ContextVar[list[tuple[Path, Path]] | None] = contextvars.C
 )
 """The (temporary file, destination) pairs of the :func:`output_set` being written, if any."""
 
+_REPLACING: contextvars.ContextVar[tuple[Path, tuple[str, ...]] | None] = contextvars.ContextVar(
+    "posture_gym_replaced_outputs", default=None
+)
+"""The current output set's folder and the patterns of the earlier run's files it replaces."""
+
+
+def _replaced(folder: Path, written: set[Path]) -> set[Path]:
+    """The earlier run's files in ``folder`` that the current set replaces without writing."""
+    where = _REPLACING.get()
+    if where is None or where[0] != folder:
+        return set()
+    return {p for pattern in where[1] for p in folder.glob(pattern) if p not in written and p.is_file()}
+
 
 def _discard(pending: list[tuple[Path, Path]]) -> None:
     for tmp, _ in pending:
@@ -92,7 +105,7 @@ def _discard(pending: list[tuple[Path, Path]]) -> None:
 
 
 @contextmanager
-def output_set() -> Iterator[None]:
+def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -> Iterator[None]:
     """Make the files written inside the block replace their earlier versions together.
 
     Every :func:`replacing` write (so :func:`write_text`, :func:`write_json`,
@@ -104,6 +117,13 @@ def output_set() -> Iterator[None]:
     consistent set instead of new tables beside old figures. A nested block is part of the
     outer one. A file read back inside the block is its earlier version.
 
+    Args:
+        folder: the run's output folder, with ``replaces``.
+        replaces: glob patterns (in ``folder``) of the files a run of this kind writes:
+            once the set is in place, those the set did not write are an earlier run's
+            (a feasible table beside a run without the feasible experiment, the GIF of a
+            controller no longer picked) and are removed, so the folder holds one run.
+
     Raises:
         OutputWriteError: a rename that failed at the end (the files renamed before it are
             the new ones; the message names the file).
@@ -113,13 +133,16 @@ def output_set() -> Iterator[None]:
         return
     pending: list[tuple[Path, Path]] = []
     token = _PENDING.set(pending)
+    where = _REPLACING.set(None if folder is None else (Path(folder), tuple(replaces)))
     try:
         yield
+        stale = set() if folder is None else _replaced(Path(folder), {path for _, path in pending})
     except BaseException:
         _discard(pending)
         raise
     finally:
         _PENDING.reset(token)
+        _REPLACING.reset(where)
     for i, (tmp, path) in enumerate(pending):
         try:
             os.replace(tmp, path)
@@ -129,6 +152,9 @@ def output_set() -> Iterator[None]:
             raise OutputWriteError(
                 exc.errno, f"cannot write {path}: {exc.strerror or exc}; {done}", str(path)
             ) from exc
+    for path in stale:
+        with contextlib.suppress(OSError):
+            path.unlink()
 
 
 def staged(path: str | Path) -> Path:
@@ -144,10 +170,12 @@ def staged(path: str | Path) -> Path:
 
 def staged_files(folder: str | Path) -> list[Path]:
     """The files in ``folder`` (not its subfolders) as they will be when the current
-    :func:`output_set` ends: those on disk and those it is writing (by their final paths)."""
+    :func:`output_set` ends: those on disk and those it is writing (by their final paths),
+    without the earlier run's that it replaces."""
     folder = Path(folder)
     pending = {dest for _, dest in _PENDING.get() or [] if dest.parent == folder}
-    return sorted({p for p in folder.iterdir() if p.is_file()} | pending)
+    on_disk = {p for p in folder.iterdir() if p.is_file()} - _replaced(folder, pending)
+    return sorted(on_disk | pending)
 
 
 @contextmanager

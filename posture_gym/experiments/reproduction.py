@@ -360,6 +360,23 @@ class Reproduction:
         return [*self.tables, *self.figures, self.record]
 
 
+REPRODUCTION_OUTPUTS = (
+    *(
+        "run.json",
+        "index.html",
+        "table3*.md",
+        "table4*.md",
+        "readings.md",
+        "validation.md",
+        "validation.json",
+    ),
+    *("fig2_front.png", "fig3_snapshots.png", "fig4_twin_snapshots.png", "trajectories.png"),
+    *("twin_*.png", "anim_*.gif", "twin_*.gif"),
+)
+"""The files a reproduction writes into its folder (glob patterns): those of an earlier run
+that this one does not write are removed when its outputs are in place."""
+
+
 def reproduce(
     config: ReproduceConfig, execution: Execution, command: list[str] | None = None
 ) -> Reproduction:
@@ -384,7 +401,7 @@ def reproduce(
     side_runs = {}
     for name, optimizer in optimized.side.items():
         side_runs[name], record_experiments[name] = side_record(optimizer)
-    with output_set():  # the run's files replace the earlier ones together, or none does
+    with output_set(out, REPRODUCTION_OUTPUTS):  # they replace the earlier run's together, or none does
         validation, trials = {}, {}
         if config.validate:
             stage = time.perf_counter()

@@ -285,6 +285,18 @@ class Validation:
         return [self.table, self.record, *self.figures]
 
 
+VALIDATION_OUTPUTS = (
+    "validation.md",
+    "validation.json",
+    "index.html",
+    "fig4_twin_snapshots.png",
+    "twin_*.png",
+    "twin_*.gif",
+)
+"""The files a validation writes into its folder (glob patterns; see
+:data:`~posture_gym.experiments.reproduction.REPRODUCTION_OUTPUTS`)."""
+
+
 def validate_run(
     run_json: str | Path,
     out: str | Path | None = None,
@@ -307,7 +319,7 @@ def validate_run(
     results, trials, problem = validate_record(run, experiments, envelope_iterations)
     folder = output_dir(out if out else Path(run_json).parent / "validation")
     record = {exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()}
-    with output_set():  # the table, record and figures replace the earlier ones together
+    with output_set(folder, VALIDATION_OUTPUTS):  # they replace the earlier validation's together
         table = write_validation_table(folder, results)
         path = write_json(folder / "validation.json", record)
         figures = write_validation_figures(folder, problem, trials, dpi, animations)

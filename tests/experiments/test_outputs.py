@@ -191,6 +191,35 @@ def test_an_output_set_replaces_its_files_together_or_not_at_all(tmp_path):
     assert (tmp_path / "c.md").read_text() == "outside a set"
 
 
+def test_a_new_run_removes_the_earlier_runs_outputs_it_does_not_write(tiny_run, tmp_path, capsys):
+    """A run into a folder of an earlier one with more experiments: the folder holds one run
+    (not the earlier feasible tables beside the new record), and its page lists that run."""
+    out = tmp_path / "run"
+    shutil.copytree(tiny_run[0], out)
+    for name in ("table3_feasible.md", "table4_feasible.md", "anim_case_9.gif", "twin_paper_case_9.gif"):
+        (out / name).write_text("an earlier run's")
+    (out / "notes.md").write_text("mine")
+    assert main(["reproduce", "--out", str(out), *TINY, "--force"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert (
+        not {"table3_feasible.md", "table4_feasible.md", "anim_case_9.gif", "twin_paper_case_9.gif"} & names
+    )
+    assert {"notes.md", "table3.md", "run.json", "index.html"} <= names  # not a reproduction's: kept
+    page = (out / "index.html").read_text(encoding="utf-8")
+    assert "table3_feasible.md" not in page and "notes.md" in page
+
+
+def test_an_output_set_replacing_a_pattern_removes_only_what_it_did_not_write(tmp_path):
+    for name in ("a.md", "b.md", "c.txt"):
+        (tmp_path / name).write_text("old")
+    with output_set(tmp_path, ("*.md",)):
+        write_text(tmp_path / "a.md", "new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "c.txt"]
+    with pytest.raises(RuntimeError), output_set(tmp_path, ("*.txt",)):
+        raise RuntimeError("the run failed: nothing is removed")
+    assert (tmp_path / "c.txt").exists()
+
+
 # ---------------------------------------------------------------- the output folder's lock
 def test_a_reproduction_into_a_folder_in_use_is_refused_and_changes_nothing(tiny_run, tmp_path, capsys):
     out = tmp_path / "run"
