@@ -40,7 +40,13 @@ def add_parser(sub: Any) -> None:
         default=list(DEFAULTS.budgets),
         help="evaluation budgets (default: the paper's 550 and 2500)",
     )
-    p.add_argument("--seeds", type=positive(int, "--seeds"), default=DEFAULTS.seeds)
+    p.add_argument(
+        "--seeds",
+        type=positive(int, "--seeds"),
+        default=DEFAULTS.seeds,
+        help=f"how many runs of each algorithm, from seeds 0 to N-1 (default: {DEFAULTS.seeds}; sweep's "
+        "--seeds lists the seeds themselves)",
+    )
     p.add_argument(
         "--pop-size", type=positive(int, "--pop-size"), default=DEFAULTS.pop_size, help=POP_SIZE_HELP
     )

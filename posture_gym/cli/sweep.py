@@ -48,7 +48,13 @@ def add_parser(sub: Any) -> None:
     )
     p.add_argument("file", nargs="?", default=None, help="a TOML file of the grid (flags override it)")
     p.add_argument("--out", default="out/sweep")
-    p.add_argument("--seeds", nargs="+", type=positive(int, "--seeds", allow_zero=True), default=None)
+    p.add_argument(
+        "--seeds",
+        nargs="+",
+        type=positive(int, "--seeds", allow_zero=True),
+        default=None,
+        help="the seeds themselves, e.g. --seeds 1 2 3 (compare-optimizers' --seeds is a count)",
+    )
     p.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=None)
     p.add_argument("--readings", nargs="+", choices=list(READING_KWARGS), default=None)
     p.add_argument(

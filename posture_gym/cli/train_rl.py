@@ -79,7 +79,7 @@ def add_parser(sub: Any) -> None:
         "--n-envs",
         type=positive(int, "--n-envs", upper=MAX_ENVS),
         default=None,
-        help="robots in the native vector env (default: 16)",
+        help="robots in the native vector env (default: 16; with --resume, the checkpoint's)",
     )
     t.add_argument(
         "--scenarios",

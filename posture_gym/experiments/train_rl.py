@@ -287,13 +287,16 @@ def train_agent(
         checkpoint_every = integer("checkpoint_every", checkpoint_every, minimum=1)
     check_dpi(dpi)
     rl = rl_module()
+    asked_envs = n_envs
     n_envs = integer("n_envs", rl.ALGORITHMS[algorithm][2] if n_envs is None else n_envs, minimum=1)
     if scenarios is not None:
         ScenarioSet.parse(scenarios)  # an unknown set is refused before anything is written
     settings = {"algorithm": algorithm, "seed": seed, "n_envs": n_envs, "scenarios": scenarios}
     record = None
-    if resume:
-        record = resumable(Path(out), algorithm, settings, steps)
+    if resume:  # the robots, like the steps, are the checkpoint's unless given
+        check = {k: v for k, v in settings.items() if k != "n_envs" or asked_envs is not None}
+        record = resumable(Path(out), algorithm, check, steps)
+        n_envs = settings["n_envs"] = integer("n_envs", record["n_envs"], minimum=1)
         steps = record["steps"] if steps is None else steps
         folder = Path(out)
     else:

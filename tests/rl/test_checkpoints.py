@@ -225,7 +225,7 @@ def test_resume_refuses_nothing_to_resume_and_other_settings(tmp_path, capsys):
     capsys.readouterr()
     for flags, named in (
         (["--seed", "4", "--n-envs", "2"], "seed 3, not 4: pass --seed 3"),
-        (["--seed", "3"], "n_envs 2, not 16: pass --n-envs 2"),
+        (["--seed", "3", "--n-envs", "16"], "n_envs 2, not 16: pass --n-envs 2"),
         (["--seed", "3", "--n-envs", "2", "--scenarios", "robust"], "pass no --scenarios"),
         (["--seed", "3", "--n-envs", "2", "--steps", "16"], "32 steps already, more than --steps 16"),
         (["--seed", "3", "--n-envs", "2", "--algorithm", "sac"], "there is a ppo one: --algorithm ppo"),
@@ -235,6 +235,8 @@ def test_resume_refuses_nothing_to_resume_and_other_settings(tmp_path, capsys):
         assert err.count("\n") == 1 and named in err, err
     assert train_rl(out, "--resume", "--seed", "3", "--n-envs", "2") == 0  # done already: rewrites it
     assert rl.load_agent(out / "ppo.zip").num_timesteps == 32
+    assert train_rl(out, "--resume", "--seed", "3") == 0  # the robots, like the steps, the checkpoint's
+    assert "on 2 robots" in capsys.readouterr().out
 
 
 def test_the_steps_that_ran_are_reported_and_why_sb3_rounded_up(tmp_path, capsys):
