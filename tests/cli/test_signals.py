@@ -15,13 +15,18 @@ def test_sigterm_of_a_sweep_is_an_interrupt_with_no_leaked_semaphores(tmp_path):
     out = tmp_path / "S"
     argv = [sys.executable, "-m", "posture_gym", "sweep", str(grid), "--out", str(out), "--workers", "2"]
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None and not list((out / "tasks").glob("*.pkl")):
-        time.sleep(0.2)
-    assert proc.poll() is None, proc.communicate()[1]
-    assert list((out / "tasks").glob("*.pkl")), "no run finished within 120 s"
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 300  # a cold numba cache compiles in every worker first
+        while time.monotonic() < deadline and proc.poll() is None and not list((out / "tasks").glob("*.pkl")):
+            time.sleep(0.2)
+        assert proc.poll() is None, proc.communicate()[1]
+        assert list((out / "tasks").glob("*.pkl")), "no run finished within 300 s"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+    finally:  # a failed assertion must not leave the sweep and its workers running
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 128 + signal.SIGTERM, err  # 143, the shell's convention
     assert err.strip().splitlines()[-1] == "posture-gym sweep: interrupted"
     assert "leaked semaphore" not in err and "Traceback" not in err
