@@ -25,6 +25,17 @@ from posture_gym.push import HELD_OUT_PUSHES, PAPER_PUSH
 from posture_gym.tuning import load_policy, score
 
 
+def stood(policy: object, simulators: list[str]) -> list[str]:
+    """One controller's cells: the paper's push stood or not, and the held-out pushes stood,
+    in each simulator."""
+    cells = []
+    for simulator in simulators:
+        paper, _, _ = score(policy, [PAPER_PUSH], simulator=simulator)
+        held, _, _ = score(policy, HELD_OUT_PUSHES, simulator=simulator)
+        cells += ["stands" if not paper.fell[0] else "falls", f"{int((~held.fell).sum())}/{len(held.fell)}"]
+    return cells
+
+
 def variant(text: str) -> tuple[float, int]:
     horizon, iterations = text.split(":")
     return float(horizon), int(iterations)
@@ -48,15 +59,8 @@ def main() -> None:
     ]
     for horizon, iterations in args.variants:
         policy = MPCPolicy(horizon=horizon, iterations=iterations)
-        cells = []
         started = time.perf_counter()
-        for simulator in args.simulators:
-            paper, _, _ = score(policy, [PAPER_PUSH], simulator=simulator)
-            held, _, _ = score(policy, HELD_OUT_PUSHES, simulator=simulator)
-            cells += [
-                "stands" if not paper.fell[0] else "falls",
-                f"{int((~held.fell).sum())}/{len(held.fell)}",
-            ]
+        cells = stood(policy, args.simulators)
         t = policy.timing()
         lines.append(
             f"| MPCPolicy | {horizon:g} | {iterations} | {t['replans']} | {1e3 * t['median']:.2f} "
@@ -70,22 +74,11 @@ def main() -> None:
         )
     # the one-shot plan of the same weights and constraints, for reference
     one_shot = MPCPolicy(horizon=5.0, period=None, feasibility=DEFAULT_FEASIBILITY)
-    cells = []
-    for simulator in args.simulators:
-        paper, _, _ = score(one_shot, [PAPER_PUSH], simulator=simulator)
-        held, _, _ = score(one_shot, HELD_OUT_PUSHES, simulator=simulator)
-        cells += ["stands" if not paper.fell[0] else "falls", f"{int((~held.fell).sum())}/{len(held.fell)}"]
+    cells = stood(one_shot, args.simulators)
     lines.append("| one-shot plan (no replanning) | 5 | 3 | 0 | - | - | - | - | " + " | ".join(cells) + " |")
     try:  # the feasible pick of the docs' reproduction, one-shot, as the tables report it
         pick = load_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible")
-        cells = []
-        for simulator in args.simulators:
-            paper, _, _ = score(pick, [PAPER_PUSH], simulator=simulator)
-            held, _, _ = score(pick, HELD_OUT_PUSHES, simulator=simulator)
-            cells += [
-                "stands" if not paper.fell[0] else "falls",
-                f"{int((~held.fell).sum())}/{len(held.fell)}",
-            ]
+        cells = stood(pick, args.simulators)
         lines.append(
             "| feasible Case 1 (belief), one-shot ILQRPolicy | 5 | 20 | 0 | - | - | - | - | "
             + " | ".join(cells)

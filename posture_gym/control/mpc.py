@@ -40,7 +40,7 @@ from posture_gym.control.cost import CostTerm
 from posture_gym.control.discretization import SCHEMES, discretize
 from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import BOX_RULES, ILQR, ITERATION_LIMIT
-from posture_gym.control.policy import LOOPS, Plan
+from posture_gym.control.policy import LOOPS, Plan, predict_inputs
 from posture_gym.model import FourLinkModel, PlanarChain
 
 DEFAULT_WEIGHTS = (2824.4, 2506.8, 1613.7, 2640.5, 2.75, 0.2, 0.79, 0.16, 3e-4, 1.6e-3, 1.6e-4, 7.3e-3)
@@ -244,28 +244,8 @@ class MPCPolicy:
         Raises:
             ValueError: an observation of the wrong shape, or NaN or infinite.
         """
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
-        n = self.ilqr.n
-        if obs.ndim != 2 or obs.shape[1] != n:
-            raise ValueError(
-                f"observation must have shape ({n},) or (n_envs, {n}), got {np.shape(observation)}"
-            )
-        if not np.all(np.isfinite(obs)):
-            bad = np.argwhere(~np.isfinite(obs))[0]
-            raise ValueError(f"observation must be finite: env {bad[0]}, entry {bad[1]} is {obs[tuple(bad)]}")
+        obs, single, steps, starts = predict_inputs(observation, state, episode_start, self.ilqr.n)
         n_envs = len(obs)
-        steps = (
-            np.zeros(n_envs, dtype=np.int64)
-            if state is None
-            else np.array(state, dtype=np.int64).reshape(n_envs)
-        )
-        starts = (
-            np.ones(n_envs, dtype=bool)
-            if episode_start is None
-            else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n_envs,)).copy()
-        )
         if self.plan is None or len(self.plan.x) != n_envs:
             self.plan = None
             self.replan(obs)

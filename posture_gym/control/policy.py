@@ -29,6 +29,33 @@ from posture_gym.model import FourLinkModel
 LOOPS = ("closed", "open")
 
 
+def predict_inputs(
+    observation: ArrayLike, state: ArrayLike | None, episode_start: ArrayLike | None, n: int
+) -> tuple[NDArray[np.float64], bool, NDArray[np.int64], NDArray[np.bool_]]:
+    """SB3's ``predict`` arguments as arrays: observations (n_envs, n), whether one was given
+    alone, each env's step count (``state``; zeros if None) and which envs start an episode
+    (``episode_start``; all if None). An observation of the wrong shape, NaN or infinite is
+    a ``ValueError`` naming it."""
+    obs = np.asarray(observation, dtype=np.float64)
+    single = obs.ndim == 1
+    obs = np.atleast_2d(obs)
+    if obs.ndim != 2 or obs.shape[1] != n:
+        raise ValueError(f"observation must have shape ({n},) or (n_envs, {n}), got {np.shape(observation)}")
+    if not np.all(np.isfinite(obs)):
+        bad = np.argwhere(~np.isfinite(obs))[0]
+        raise ValueError(f"observation must be finite: env {bad[0]}, entry {bad[1]} is {obs[tuple(bad)]}")
+    n_envs = len(obs)
+    steps = (
+        np.zeros(n_envs, dtype=np.int64) if state is None else np.array(state, dtype=np.int64).reshape(n_envs)
+    )
+    starts = (
+        np.ones(n_envs, dtype=bool)
+        if episode_start is None
+        else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n_envs,)).copy()
+    )
+    return obs, single, steps, starts
+
+
 class Plan:
     """Planned trajectories and gains for a batch of robots: what a controller follows.
 
@@ -134,20 +161,8 @@ class ILQRPolicy:
         post-push observation) triggers a new plan. ``deterministic`` is accepted for
         compatibility: the controller is deterministic.
         """
-        obs = np.asarray(observation, dtype=np.float64)
-        single = obs.ndim == 1
-        obs = np.atleast_2d(obs)
+        obs, single, steps, starts = predict_inputs(observation, state, episode_start, self.ilqr.n)
         n_envs = len(obs)
-        steps = (
-            np.zeros(n_envs, dtype=np.int64)
-            if state is None
-            else np.array(state, dtype=np.int64).reshape(n_envs)
-        )
-        starts = (
-            np.ones(n_envs, dtype=bool)
-            if episode_start is None
-            else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n_envs,)).copy()
-        )
         if self.plan is None or len(self.plan.x) != n_envs:
             self.replan(obs)
             steps[:] = 0
