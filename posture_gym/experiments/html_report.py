@@ -18,9 +18,10 @@ import re
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from posture_gym._version import __version__
-from posture_gym.experiments.outputs import clean, staged, staged_files, write_text
+from posture_gym.experiments.outputs import clean, staged, staged_files, write_text, written_files
 
 INDEX = "index.html"
 
@@ -74,7 +75,7 @@ def markdown_to_html(text: str) -> str:
         if not line.strip():
             i += 1
         elif line.startswith("#"):
-            level = min(len(line) - len(line.lstrip("#")) + 1, 6)  # the page's own h1 is above
+            level = min(len(line) - len(line.lstrip("#")) + 2, 6)  # below the page's h1 and its h2 sections
             blocks.append(f"<h{level}>{_inline(line.lstrip('#').strip())}</h{level}>")
             i += 1
         elif line.lstrip().startswith("|"):
@@ -115,9 +116,12 @@ def _order(path: Path) -> tuple[int, str]:
 
 
 def _files(folder: Path, written: Iterable[Path] | None) -> list[Path]:
-    """The run's files: ``written`` if given (relative to ``folder`` or absolute), else every
-    file in ``folder`` (a subfolder is another command's, with its own page) but hidden and
-    temporary ones and the page itself."""
+    """The run's files: ``written`` if given (relative to ``folder`` or absolute); inside an
+    output set, the files the set writes in ``folder``; else every file in ``folder`` (a
+    subfolder is another command's, with its own page); never hidden or temporary ones or
+    the page itself."""
+    if written is None:  # inside a run's output set: the files it writes, not others beside them
+        written = written_files(folder)
     if written is not None:
         paths = [Path(p) if Path(p).is_absolute() else folder / p for p in written]
     else:
@@ -144,7 +148,7 @@ def render_index(
     folder = Path(folder)
     files = _files(folder, written)
     rel = lambda p: p.relative_to(folder).as_posix()  # noqa: E731
-    link = lambda p: f'<a href="{html.escape(rel(p))}">{html.escape(rel(p))}</a>'  # noqa: E731
+    link = lambda p: f'<a href="{html.escape(quote(rel(p)))}">{html.escape(rel(p))}</a>'  # noqa: E731
     tables = sorted((p for p in files if p.suffix == ".md"), key=_order)
     figures = [p for p in files if p.suffix in (".png", ".jpg", ".svg")]
     animations = [p for p in files if p.suffix == ".gif"]
@@ -174,7 +178,7 @@ def render_index(
         )
     parts.append('<h2 id="tables">Tables</h2>')
     for p in tables:
-        body = markdown_to_html(staged(p).read_text(encoding="utf-8"))
+        body = markdown_to_html(staged(p).read_text(encoding="utf-8", errors="replace"))
         parts.append(f"<section><p>{link(p)}</p>{body}</section>")
     parts.append('<h2 id="figures">Figures</h2>')
     parts += [figure(p) for p in figures]

@@ -84,18 +84,27 @@ _PENDING: contextvars.ContextVar[list[tuple[Path, Path]] | None] = contextvars.C
 )
 """The (temporary file, destination) pairs of the :func:`output_set` being written, if any."""
 
-_REPLACING: contextvars.ContextVar[tuple[Path, tuple[str, ...]] | None] = contextvars.ContextVar(
+_REPLACING: contextvars.ContextVar[list[tuple[Path, tuple[str, ...]]] | None] = contextvars.ContextVar(
     "posture_gym_replaced_outputs", default=None
 )
-"""The current output set's folder and the patterns of the earlier run's files it replaces."""
+"""The folders (resolved) of the current output set, each with the patterns of the earlier
+run's files it replaces (a nested set adds its own)."""
 
 
 def _replaced(folder: Path, written: set[Path]) -> set[Path]:
-    """The earlier run's files in ``folder`` that the current set replaces without writing."""
-    where = _REPLACING.get()
-    if where is None or where[0] != folder:
-        return set()
-    return {p for pattern in where[1] for p in folder.glob(pattern) if p not in written and p.is_file()}
+    """The earlier run's files directly in ``folder`` that the current set replaces without
+    writing them (``written``: resolved destinations)."""
+    folder = folder.resolve()
+    stale: set[Path] = set()
+    for where, patterns in _REPLACING.get() or []:
+        if where != folder:
+            continue
+        for pattern in patterns:
+            for path in folder.glob(pattern):
+                path = path.resolve()
+                if path.parent == folder and path.is_file() and path not in written:  # not ../ or **/
+                    stale.add(path)
+    return stale
 
 
 def _discard(pending: list[tuple[Path, Path]]) -> None:
@@ -115,11 +124,13 @@ def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -
     On an exception (a full disk, a figure that cannot be drawn, a Ctrl-C) none is renamed
     and the temporary files go, so a run's earlier tables, figures and record stay as one
     consistent set instead of new tables beside old figures. A nested block is part of the
-    outer one. A file read back inside the block is its earlier version.
+    outer one (its folder and patterns too). A file read back inside the block is its
+    earlier version.
 
     Args:
         folder: the run's output folder, with ``replaces``.
-        replaces: glob patterns (in ``folder``) of the files a run of this kind writes:
+        replaces: glob patterns of the files a run of this kind writes directly in
+            ``folder`` (a pattern reaching elsewhere, ``../x`` or ``**/x``, removes nothing there):
             once the set is in place, those the set did not write are an earlier run's
             (a feasible table beside a run without the feasible experiment, the GIF of a
             controller no longer picked) and are removed, so the folder holds one run.
@@ -128,15 +139,19 @@ def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -
         OutputWriteError: a rename that failed at the end (the files renamed before it are
             the new ones; the message names the file).
     """
-    if _PENDING.get() is not None:
+    entry = None if folder is None else (Path(folder).resolve(), tuple(replaces))
+    if _PENDING.get() is not None:  # nested: part of the outer set, its folder registered with it
+        if entry is not None:
+            _REPLACING.get().append(entry)
         yield
         return
     pending: list[tuple[Path, Path]] = []
     token = _PENDING.set(pending)
-    where = _REPLACING.set(None if folder is None else (Path(folder), tuple(replaces)))
+    where = _REPLACING.set([] if entry is None else [entry])
     try:
         yield
-        stale = set() if folder is None else _replaced(Path(folder), {path for _, path in pending})
+        written = {path.resolve() for _, path in pending}
+        stale = {p for folder_, _ in _REPLACING.get() for p in _replaced(folder_, written)}
     except BaseException:
         _discard(pending)
         raise
@@ -163,7 +178,7 @@ def staged(path: str | Path) -> Path:
     files, written inside the set, reads them from here)."""
     path = Path(path)
     for tmp, dest in reversed(_PENDING.get() or []):
-        if dest == path:
+        if dest == path or dest.resolve() == path.resolve():
             return tmp
     return path
 
@@ -173,9 +188,20 @@ def staged_files(folder: str | Path) -> list[Path]:
     :func:`output_set` ends: those on disk and those it is writing (by their final paths),
     without the earlier run's that it replaces."""
     folder = Path(folder)
-    pending = {dest for _, dest in _PENDING.get() or [] if dest.parent == folder}
-    on_disk = {p for p in folder.iterdir() if p.is_file()} - _replaced(folder, pending)
+    pending = {dest for _, dest in _PENDING.get() or [] if dest.resolve().parent == folder.resolve()}
+    gone = _replaced(folder, {p.resolve() for p in pending})
+    on_disk = {p for p in folder.iterdir() if p.is_file() and p.resolve() not in gone}
     return sorted(on_disk | pending)
+
+
+def written_files(folder: str | Path) -> list[Path] | None:
+    """The files the current :func:`output_set` writes directly in ``folder`` (by their
+    final paths), or None outside a set: what a page of this run's outputs shows."""
+    pending = _PENDING.get()
+    if pending is None:
+        return None
+    folder = Path(folder).resolve()
+    return sorted({dest for _, dest in pending if dest.resolve().parent == folder})
 
 
 @contextmanager

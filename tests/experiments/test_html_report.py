@@ -97,7 +97,7 @@ def test_a_page_written_inside_an_output_set_shows_the_new_files_not_the_old(tmp
 def test_markdown_tables_headings_lists_and_code_become_escaped_html():
     text = "# Title\n\nSome `code` and **bold** <b>.\n\n| a | b |\n|---|:-:|\n| 1 < 2 | x |\n\n- one\n- two\n"
     out = markdown_to_html(text)
-    assert "<h2>Title</h2>" in out
+    assert "<h3>Title</h3>" in out  # below the page's own h2 sections
     assert "<p>Some <code>code</code> and <strong>bold</strong> &lt;b&gt;.</p>" in out
     assert (
         "<thead><tr><th>a</th><th>b</th></tr></thead><tbody><tr><td>1 &lt; 2</td><td>x</td></tr></tbody>"
@@ -114,3 +114,17 @@ def test_other_commands_write_their_page_too(tmp_path):
     page.feed((sweep / "index.html").read_text(encoding="utf-8"))
     assert page.title == "posture-gym sweep" and "sweep.md" in page.links and "sweep.json" in page.links
     assert Path(sweep / "sweep.md").is_file()
+
+
+def test_a_runs_page_shows_its_own_files_not_others_beside_them(tmp_path):
+    (tmp_path / "latin.md").write_bytes(b"\xff\xfe not UTF-8")  # someone else's, undecodable
+    (tmp_path / "keep.md").write_text("| mine |\n|---|\n| x |\n")
+    with output_set(tmp_path, ("table*.md",)):
+        write_text(tmp_path / "table3.md", "| a |\n|---|\n| new |\n")
+        write_text(tmp_path / "x#y 100%.md", "| b |\n|---|\n| odd name |\n")
+        write_index(tmp_path, "run")
+    page = Page()
+    page.feed((tmp_path / "index.html").read_text(encoding="utf-8"))
+    assert "new" in page.cells and "mine" not in page.cells  # keep.md is not this run's
+    assert "x%23y%20100%25.md" in page.links  # a name with # and % still links to its file
+    assert (tmp_path / "latin.md").exists() and (tmp_path / "keep.md").exists()

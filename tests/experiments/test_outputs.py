@@ -206,7 +206,7 @@ def test_a_new_run_removes_the_earlier_runs_outputs_it_does_not_write(tiny_run, 
     )
     assert {"notes.md", "table3.md", "run.json", "index.html"} <= names  # not a reproduction's: kept
     page = (out / "index.html").read_text(encoding="utf-8")
-    assert "table3_feasible.md" not in page and "notes.md" in page
+    assert "table3_feasible.md" not in page and "notes.md" not in page  # only this run's files
 
 
 def test_an_output_set_replacing_a_pattern_removes_only_what_it_did_not_write(tmp_path):
@@ -276,3 +276,24 @@ def test_a_folder_made_for_the_lock_goes_when_the_command_writes_nothing(tmp_pat
         assert folder == out and (out / LOCK_NAME).read_text().startswith(f"{os.getpid()}\n")
         (out / "kept").write_text("x")
     assert [p.name for p in out.iterdir()] == ["kept"]
+
+
+def test_an_output_set_keeps_what_it_wrote_however_the_paths_are_spelt(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "b.md").write_text("an earlier run's")
+    (tmp_path.parent / "outside.md").write_text("not in the folder")
+    (tmp_path / "deep").mkdir()
+    (tmp_path / "deep" / "z.md").write_text("in a subfolder")
+    with output_set(".", ("*.md", "../outside.md", "**/*.md")):  # relative folder, absolute file
+        write_text(tmp_path / "a.md", "new")
+    assert (tmp_path / "a.md").read_text() == "new" and not (tmp_path / "b.md").exists()
+    assert (tmp_path.parent / "outside.md").exists() and (tmp_path / "deep" / "z.md").exists()
+
+
+def test_a_nested_output_set_replaces_in_its_own_folder_too(tmp_path):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "y.md").write_text("an earlier run's")
+    with output_set(tmp_path, ("*.md",)), output_set(sub, ("*.md",)):
+        write_text(sub / "x.md", "new")
+    assert sorted(p.name for p in sub.iterdir()) == ["x.md"]
