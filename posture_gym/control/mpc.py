@@ -62,8 +62,9 @@ class MPCPolicy:
             r_torque (n)]`` (default :data:`DEFAULT_WEIGHTS` for the four-link robot).
         model: the robot it plans with (default the paper's four-link robot).
         dt: the control step (s), the env's.
-        horizon: the planning horizon (s), at least one step and at most the episode
-            (``episode_seconds``).
+        horizon: the planning horizon (s), a whole number of steps, at most the episode
+            (``episode_seconds``). Under about 0.5 s it plans too short to recover from the
+            paper's push: measured, 0.2 s falls sooner than zero torque does.
         iterations: ILQR iterations of each warm-started replan.
         start_iterations: ILQR iterations of the first plan of an episode (cold, from
             ``init="hold"``).
@@ -118,6 +119,10 @@ class MPCPolicy:
         positive("episode_seconds", episode_seconds)
         positive("horizon", horizon)
         steps = round(horizon / self.dt)
+        if steps >= 1 and abs(steps * self.dt - horizon) > 1e-9 * max(horizon, self.dt):
+            raise ValueError(
+                f"horizon must be a whole number of control steps of {self.dt:g} s, got {horizon:g} s"
+            )
         if steps < 1:
             raise ValueError(f"horizon must be at least one control step ({self.dt:g} s), got {horizon:g} s")
         if horizon > episode_seconds * (1 + 1e-9):
@@ -132,6 +137,11 @@ class MPCPolicy:
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
         self.period = None if period is None else integer("period", period, minimum=1)
         self.warm_start = flag("warm_start", warm_start)
+        flag("normalize_actions", normalize_actions)
+        if isinstance(cost_terms, (str, bytes)) or not hasattr(cost_terms, "__iter__"):
+            raise ValueError(f"cost_terms must be a sequence of CostTerm, got {cost_terms!r:.60}")
+        if not all(isinstance(c, CostTerm) for c in cost_terms):
+            raise ValueError("cost_terms must hold posture_gym.control.cost.CostTerm objects")
         self.loop = choice("loop", loop, LOOPS)
         choice("box", box, sorted(BOX_RULES))
         choice("scheme", scheme, sorted(SCHEMES))
@@ -154,7 +164,13 @@ class MPCPolicy:
             if n != len(DEFAULT_WEIGHTS):
                 raise ValueError(f"a {self.model.n}-link robot has no default weights: pass weights ({n},)")
             weights = DEFAULT_WEIGHTS
-        w = np.asarray(weights, dtype=np.float64)
+        try:
+            w = np.asarray(weights)
+            if w.dtype.kind not in "iuf":
+                raise TypeError
+            w = w.astype(np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"weights must be {n} real numbers, got {weights!r:.60}") from None
         if w.shape != (n,):
             raise ValueError(f"weights must have shape ({n},), got {w.shape}")
         if not np.all(np.isfinite(w)) or np.any(w < 0):

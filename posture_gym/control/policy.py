@@ -45,15 +45,35 @@ def predict_inputs(
         bad = np.argwhere(~np.isfinite(obs))[0]
         raise ValueError(f"observation must be finite: env {bad[0]}, entry {bad[1]} is {obs[tuple(bad)]}")
     n_envs = len(obs)
-    steps = (
-        np.zeros(n_envs, dtype=np.int64) if state is None else np.array(state, dtype=np.int64).reshape(n_envs)
-    )
-    starts = (
-        np.ones(n_envs, dtype=bool)
-        if episode_start is None
-        else np.broadcast_to(np.asarray(episode_start, dtype=bool), (n_envs,)).copy()
-    )
-    return obs, single, steps, starts
+    if n_envs == 0:
+        raise ValueError(f"observation holds no env: shape {np.shape(observation)}")
+    return obs, single, _step_counts(state, n_envs), _starts(episode_start, n_envs)
+
+
+def _step_counts(state: ArrayLike | None, n_envs: int) -> NDArray[np.int64]:
+    """``state`` of ``predict``: one whole step count >= 0 per env (zeros if None)."""
+    if state is None:
+        return np.zeros(n_envs, dtype=np.int64)
+    given = np.asarray(state)
+    if given.size != n_envs or given.dtype.kind not in "iuf" or not np.all(np.isfinite(given)):
+        raise ValueError(f"state must be one whole step count per env ({n_envs}), got {state!r:.80}")
+    if not np.all(given == np.round(given)) or np.any(given < 0):
+        raise ValueError(f"state must be whole step counts >= 0, got {state!r:.80}")
+    return given.astype(np.int64).reshape(n_envs)
+
+
+def _starts(episode_start: ArrayLike | None, n_envs: int) -> NDArray[np.bool_]:
+    """``episode_start`` of ``predict``: one bool (or 0/1), or one per env (all if None)."""
+    if episode_start is None:
+        return np.ones(n_envs, dtype=bool)
+    given = np.asarray(episode_start)
+    if given.size not in (1, n_envs) or not (
+        given.dtype.kind == "b" or (given.dtype.kind in "iu" and np.all((given == 0) | (given == 1)))
+    ):
+        raise ValueError(
+            f"episode_start must be one bool, or one per env ({n_envs}), got {episode_start!r:.80}"
+        )
+    return np.broadcast_to(given.astype(bool).reshape(-1), (n_envs,)).copy()
 
 
 class Plan:

@@ -265,6 +265,8 @@ def load_mpc_policy(
         >>> mpc = load_mpc_policy("out/run.json", "Case 1 (belief)", "feasible")  # doctest: +SKIP
     """
     record = RunRecord.load(run)
+    if not isinstance(name, str):
+        raise ValueError(f"the controller's name must be a string such as 'Case 1 (belief)', got {name!r}")
     problem = record.problem(experiment)
     weights = record.weights(experiment, problem)
     if name not in weights:

@@ -134,6 +134,39 @@ def test_bad_settings_are_refused_by_name(kwargs, message):
         MPCPolicy(**kwargs)
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"state": np.zeros(3), "episode_start": False}, r"state must be one whole step count per env \(2\)"),
+        ({"state": [np.nan, 1]}, "state must be one whole step count"),
+        ({"state": [0.7, 1.9]}, "whole step counts >= 0"),
+        ({"episode_start": np.zeros(3, bool)}, r"episode_start must be one bool, or one per env \(2\)"),
+        ({"episode_start": "no"}, "episode_start must be one bool"),
+        ({"episode_start": [2, 0]}, "episode_start must be one bool"),
+    ],
+)
+def test_bad_predict_arguments_are_refused_by_name(kwargs, message):
+    upright = np.array([np.pi / 2, 0, 0, np.pi, 0, 0, 0, 0])
+    for policy in (MPCPolicy(horizon=0.1), ILQRPolicy(WEIGHTS)):  # one check for both
+        with pytest.raises(ValueError, match=message):
+            policy.predict(np.tile(upright, (2, 1)), **kwargs)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"normalize_actions": "no"}, "normalize_actions must be True or False"),
+        ({"weights": np.ones(12) * (1 + 1j)}, "weights must be 12 real numbers"),
+        ({"weights": "abc"}, "weights must be 12 real numbers"),
+        ({"cost_terms": 5}, "cost_terms must be a sequence of CostTerm"),
+        ({"horizon": 0.016}, "a whole number of control steps of 0.01 s"),
+    ],
+)
+def test_more_bad_settings_are_refused_by_name(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        MPCPolicy(**kwargs)
+
+
 def test_bad_observations_are_refused_by_name():
     mpc = MPCPolicy(horizon=0.1)
     with pytest.raises(ValueError, match=r"observation must have shape \(8,\)"):
@@ -142,6 +175,8 @@ def test_bad_observations_are_refused_by_name():
     obs[3] = np.nan
     with pytest.raises(ValueError, match="env 0, entry 3 is nan"):
         mpc.predict(obs)
+    with pytest.raises(ValueError, match=r"observation holds no env: shape \(0, 8\)"):
+        mpc.predict(np.zeros((0, 8)))
 
 
 def test_a_tuned_pick_is_rebuilt_from_its_run_record():
@@ -149,6 +184,8 @@ def test_a_tuned_pick_is_rebuilt_from_its_run_record():
     one_shot = load_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible")
     np.testing.assert_array_equal(mpc.weights, one_shot.weights)
     assert mpc.horizon_steps == 40 and mpc.feasibility is not None and mpc.tol == one_shot.tol
+    with pytest.raises(ValueError, match="name must be a string"):
+        load_mpc_policy("docs/reproduction/run.json", ["Case 1 (belief)"], "feasible")
     with pytest.raises(ValueError, match="has no controller 'Case 9'"):
         load_mpc_policy("docs/reproduction/run.json", "Case 9", "feasible")
     with pytest.raises(
