@@ -138,10 +138,7 @@ class MPCPolicy:
         self.period = None if period is None else integer("period", period, minimum=1)
         self.warm_start = flag("warm_start", warm_start)
         flag("normalize_actions", normalize_actions)
-        if isinstance(cost_terms, (str, bytes)) or not hasattr(cost_terms, "__iter__"):
-            raise ValueError(f"cost_terms must be a sequence of CostTerm, got {cost_terms!r:.60}")
-        if not all(isinstance(c, CostTerm) for c in cost_terms):
-            raise ValueError("cost_terms must hold posture_gym.control.cost.CostTerm objects")
+        _check_cost_terms(cost_terms)
         self.loop = choice("loop", loop, LOOPS)
         choice("box", box, sorted(BOX_RULES))
         choice("scheme", scheme, sorted(SCHEMES))
@@ -160,22 +157,7 @@ class MPCPolicy:
             box=box,
         )
         n = self.ilqr.n + self.ilqr.m
-        if weights is None:
-            if n != len(DEFAULT_WEIGHTS):
-                raise ValueError(f"a {self.model.n}-link robot has no default weights: pass weights ({n},)")
-            weights = DEFAULT_WEIGHTS
-        try:
-            w = np.asarray(weights)
-            if w.dtype.kind not in "iuf":
-                raise TypeError
-            w = w.astype(np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"weights must be {n} real numbers, got {weights!r:.60}") from None
-        if w.shape != (n,):
-            raise ValueError(f"weights must have shape ({n},), got {w.shape}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
-        self.weights = w
+        self.weights = _weights(weights, n, self.model.n)
         lo, hi = self.ilqr.limits if self.ilqr.limits is not None else (None, None)
         self.limits = (lo, hi)
         self.action_scale = hi if normalize_actions else np.ones(self.ilqr.m)
@@ -298,6 +280,35 @@ class MPCPolicy:
             "starts": len(self.start_seconds),
             "start_worst": max(self.start_seconds, default=math.nan),
         }
+
+
+def _weights(weights: ArrayLike | None, n: int, links: int) -> NDArray[np.float64]:
+    """The ``n`` cost weights as floats (:data:`DEFAULT_WEIGHTS` if None, for four links),
+    or a ``ValueError`` naming what is wrong."""
+    if weights is None:
+        if n != len(DEFAULT_WEIGHTS):
+            raise ValueError(f"a {links}-link robot has no default weights: pass weights ({n},)")
+        weights = DEFAULT_WEIGHTS
+    try:
+        w = np.asarray(weights)
+        if w.dtype.kind not in "iuf":
+            raise TypeError
+        w = w.astype(np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"weights must be {n} real numbers, got {weights!r:.60}") from None
+    if w.shape != (n,):
+        raise ValueError(f"weights must have shape ({n},), got {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
+    return w
+
+
+def _check_cost_terms(cost_terms: Any) -> None:
+    """A sequence of :class:`~posture_gym.control.cost.CostTerm`, or a ``ValueError``."""
+    if isinstance(cost_terms, (str, bytes)) or not hasattr(cost_terms, "__iter__"):
+        raise ValueError(f"cost_terms must be a sequence of CostTerm, got {cost_terms!r:.60}")
+    if not all(isinstance(c, CostTerm) for c in cost_terms):
+        raise ValueError("cost_terms must hold posture_gym.control.cost.CostTerm objects")
 
 
 def _finite(plan: Plan) -> NDArray[np.bool_]:
