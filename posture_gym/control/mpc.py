@@ -40,7 +40,7 @@ from posture_gym.control.cost import CostTerm
 from posture_gym.control.discretization import SCHEMES, discretize
 from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import BOX_RULES, ILQR, ITERATION_LIMIT
-from posture_gym.control.policy import LOOPS, Plan, predict_inputs
+from posture_gym.control.policy import LOOPS, Plan, cost_weights, predict_inputs
 from posture_gym.model import FourLinkModel, PlanarChain
 
 DEFAULT_WEIGHTS = (2824.4, 2506.8, 1613.7, 2640.5, 2.75, 0.2, 0.79, 0.16, 3e-4, 1.6e-3, 1.6e-4, 7.3e-3)
@@ -208,7 +208,7 @@ class MPCPolicy:
         new = self._solve(
             obs, None if cold else self._shifted(rows), self.start_iterations if cold else self.iterations
         )
-        ok = _finite(new)
+        ok = _finite(new.u, new.K)
         kept = rows if cold else rows[ok]
         take = slice(None) if cold else ok
         self.plan.x[kept], self.plan.u[kept], self.plan.K[kept] = new.x[take], new.u[take], new.K[take]
@@ -217,7 +217,7 @@ class MPCPolicy:
             self._zero_where_diverged(rows, obs)
 
     def _zero_where_diverged(self, rows: NDArray[np.intp], obs: NDArray) -> None:
-        bad = ~_finite(Plan(self.plan.x[rows], self.plan.u[rows], self.plan.K[rows], self.limits, self.loop))
+        bad = ~_finite(self.plan.u[rows], self.plan.K[rows])
         if bad.any():
             r = rows[bad]
             self.plan.x[r] = obs[bad][:, None]
@@ -245,8 +245,7 @@ class MPCPolicy:
         obs, single, steps, starts = predict_inputs(observation, state, episode_start, self.ilqr.n)
         n_envs = len(obs)
         if self.plan is None or len(self.plan.x) != n_envs:
-            self.plan = None
-            self.replan(obs)
+            self.replan(obs)  # a new batch: every robot planned cold
             steps[:] = 0
         else:
             if starts.any():
@@ -283,24 +282,13 @@ class MPCPolicy:
 
 
 def _weights(weights: ArrayLike | None, n: int, links: int) -> NDArray[np.float64]:
-    """The ``n`` cost weights as floats (:data:`DEFAULT_WEIGHTS` if None, for four links),
-    or a ``ValueError`` naming what is wrong."""
+    """The ``n`` cost weights (:data:`DEFAULT_WEIGHTS` if None, for four links), checked
+    as :func:`~posture_gym.control.policy.cost_weights` checks them."""
     if weights is None:
         if n != len(DEFAULT_WEIGHTS):
             raise ValueError(f"a {links}-link robot has no default weights: pass weights ({n},)")
         weights = DEFAULT_WEIGHTS
-    try:
-        w = np.asarray(weights)
-        if w.dtype.kind not in "iuf":
-            raise TypeError
-        w = w.astype(np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"weights must be {n} real numbers, got {weights!r:.60}") from None
-    if w.shape != (n,):
-        raise ValueError(f"weights must have shape ({n},), got {w.shape}")
-    if not np.all(np.isfinite(w)) or np.any(w < 0):
-        raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
-    return w
+    return cost_weights(weights, n)
 
 
 def _check_cost_terms(cost_terms: Any) -> None:
@@ -311,6 +299,6 @@ def _check_cost_terms(cost_terms: Any) -> None:
         raise ValueError("cost_terms must hold posture_gym.control.cost.CostTerm objects")
 
 
-def _finite(plan: Plan) -> NDArray[np.bool_]:
-    """Which robots' plans hold only finite controls and gains."""
-    return np.all(np.isfinite(plan.u), axis=(1, 2)) & np.all(np.isfinite(plan.K), axis=(1, 2, 3))
+def _finite(u: NDArray, K: NDArray) -> NDArray[np.bool_]:
+    """Which robots' plans (controls ``u`` (P, N, m), gains ``K`` (P, N, m, n)) are finite."""
+    return np.all(np.isfinite(u), axis=(1, 2)) & np.all(np.isfinite(K), axis=(1, 2, 3))

@@ -29,6 +29,23 @@ from posture_gym.model import FourLinkModel
 LOOPS = ("closed", "open")
 
 
+def cost_weights(weights: ArrayLike, n: int) -> NDArray[np.float64]:
+    """A controller's ``n`` cost weights as floats: real numbers, finite and >= 0, of shape
+    ``(n,)``; anything else is a ``ValueError`` naming what is wrong."""
+    try:
+        w = np.asarray(weights)
+        if w.dtype.kind not in "iuf":
+            raise TypeError
+        w = w.astype(np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"weights must be {n} real numbers, got {weights!r:.60}") from None
+    if w.shape != (n,):
+        raise ValueError(f"weights must have shape ({n},), got {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
+    return w
+
+
 def predict_inputs(
     observation: ArrayLike, state: ArrayLike | None, episode_start: ArrayLike | None, n: int
 ) -> tuple[NDArray[np.float64], bool, NDArray[np.int64], NDArray[np.bool_]]:
@@ -139,11 +156,7 @@ class ILQRPolicy:
         choice("loop", loop, LOOPS)
         self.ilqr = ilqr if ilqr is not None else ILQR(discretize(FourLinkModel(), 0.01), horizon=500)
         n = self.ilqr.n + self.ilqr.m
-        w = np.asarray(weights, dtype=np.float64)
-        if w.shape != (n,):
-            raise ValueError(f"weights must have shape ({n},), got {w.shape}")
-        if not np.all(np.isfinite(w)) or np.any(w < 0):
-            raise ValueError(f"weights must be finite and >= 0, got {w.tolist()}")
+        w = cost_weights(weights, n)
         self.weights, self.max_iter, self.tol, self.loop, self.init = w, max_iter, tol, loop, init
         limits = self.ilqr.limits
         self.limits = (
