@@ -380,9 +380,9 @@ class BalanceTask:
             zmp,
             com,
         )
-        diverged = ~np.isfinite(reward) | ~np.isfinite(out).all(axis=1)
-        if diverged.any():  # the simulation blew up (a tiny robot under a huge push): a fall
-            rows = np.flatnonzero(diverged)
+        if not math.isfinite(out.sum() + reward.sum()):  # one test per step; rows only if it fails
+            # the simulation blew up (a tiny robot under a huge push): a fall
+            rows = np.flatnonzero(~np.isfinite(reward) | ~np.isfinite(out).all(axis=1))
             reward[rows] = self.reward(out[rows], tau[rows], np.zeros(len(rows), dtype=np.bool_))
             terminated[rows] = True
         return out, reward, terminated, zmp, com
