@@ -43,6 +43,20 @@ MAX_MAGNITUDE = 1e6
 ones overflow the integrator)."""
 Number = float | tuple[float, float]
 
+PUSH_MODES = ("unactuated", "actuated")
+"""Two readings of a force push. ``"unactuated"`` (the paper's, the default): the joints
+are limp while the force acts and the episode starts when it ends, from the post-push
+state. ``"actuated"``: the episode starts before the push and the controller's torques
+act while the force is on (a real robot does not go limp when pushed). An impulse is
+instantaneous, so it reads the same both ways."""
+
+
+def check_push_mode(push_mode: Any) -> str:
+    """``push_mode`` if it is one of :data:`PUSH_MODES`, else a ``ValueError``."""
+    if push_mode not in PUSH_MODES:
+        raise ValueError(f"push_mode must be one of {list(PUSH_MODES)}, got {push_mode!r}")
+    return push_mode
+
 
 def _number(name: str, value: Any, *, nonnegative: bool = False, maximum: float = MAX_MAGNITUDE) -> Number:
     """A finite number or a ``(low, high)`` pair of them (a range), checked: within

@@ -24,7 +24,7 @@ from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
 from posture_gym.model import FourLinkModel, PlanarChain, check_step
-from posture_gym.push import MAX_DURATION, MAX_MAGNITUDE, PAPER_PUSH, PushSpec
+from posture_gym.push import MAX_DURATION, MAX_MAGNITUDE, PAPER_PUSH, PushSpec, check_push_mode
 
 MAX_PUSH_STEPS = 10**7
 """The most RK4 steps a force push may be integrated in (about ten seconds of compiled
@@ -251,6 +251,7 @@ class BalanceTask:
     normalize_actions: bool
     terminate_on_zmp: bool
     data: kt.TaskData
+    push_mode: str = "unactuated"
 
     @classmethod
     def build(
@@ -264,6 +265,7 @@ class BalanceTask:
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
         max_velocity: float = 25.0,
         terminate_on_zmp: bool = False,
+        push_mode: str = "unactuated",
         **model_kwargs: Any,
     ) -> BalanceTask:
         """The task of an env, from the env's keyword arguments (their one definition):
@@ -279,6 +281,10 @@ class BalanceTask:
             reward_weights: the reward (:class:`RewardWeights` or a dict of its fields).
             max_velocity: a joint faster than this (rad/s) has fallen.
             terminate_on_zmp: also end the episode when the zero-moment point leaves the foot.
+            push_mode: ``"unactuated"`` (the paper's: limp joints during a force push, the
+                episode starting when it ends) or ``"actuated"`` (the episode starts before
+                the push and the controller acts while the force is on); see
+                :data:`~posture_gym.push.PUSH_MODES`.
 
         Every argument is checked (``ValueError`` naming the first bad one)."""
         model = build_model(model, model_kwargs)
@@ -299,6 +305,7 @@ class BalanceTask:
             normalize_actions,
             terminate_on_zmp,
             task_data(model, limits, weights, terminate_on_zmp),
+            check_push_mode(push_mode),
         )
 
     # ---------------------------------------------------------------- spaces
@@ -352,10 +359,23 @@ class BalanceTask:
         return arr * self.model.torque_limits if self.normalize_actions else arr.copy()
 
     # --------------------------------------------------------------- dynamics
+    @property
+    def acts_during_push(self) -> bool:
+        """Whether an episode starts before a force push and the controller acts during it
+        (``push_mode="actuated"``, with a force push)."""
+        return self.push_mode == "actuated" and self.push.kind == "force"
+
     def step(
-        self, x: Array, tau: Array, fell_before: NDArray[np.bool_]
+        self,
+        x: Array,
+        tau: Array,
+        fell_before: NDArray[np.bool_],
+        force: Array | None = None,
+        force_time: Array | None = None,
     ) -> tuple[Array, Array, NDArray[np.bool_], Array, Array]:
-        """One env step of robots ``x`` (B, 2n) under torques ``tau`` (B, n).
+        """One env step of robots ``x`` (B, 2n) under torques ``tau`` (B, n), with a push
+        force ``force`` (B,) (N) at the push point for the step's first ``force_time`` (B,)
+        seconds (a push the controller acts in; none if left out).
 
         Returns the new states, rewards, terminations (a fall; one already during the
         push in ``fell_before``; with ``terminate_on_zmp`` the ZMP off the foot), the
@@ -363,6 +383,9 @@ class BalanceTask:
         """
         B = len(x)
         x, tau, fell_before = kernel_array(x), kernel_array(tau), kernel_array(fell_before, np.bool_)
+        if force is None or force_time is None:
+            force = force_time = np.zeros(B)
+        force, force_time = kernel_array(force), kernel_array(force_time)
         out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
         terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
         kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else kt.env_step_serial
@@ -371,6 +394,8 @@ class BalanceTask:
             self.data,
             x,
             tau,
+            force,
+            force_time,
             fell_before,
             self.dt / self.substeps,
             self.substeps,

@@ -77,6 +77,10 @@ class FourLinkImpulseEnv(BalanceEnv):
     then the push under zero torque: by default the paper's 20 N at the shoulder
     for 0.5 s, integrated exactly; or an instantaneous impulse
     ``dq+ = dq- + M^-1 J_s^T p``. The first observation is the post-push state.
+    With ``push_mode="actuated"`` a force push is not over at reset: the first
+    observation is the state before it, and the force acts during the first steps (for
+    exactly its duration, a step partly under it split in two) while the controller's
+    torques act too; ``info["time"]`` then counts from the push's start.
     Push dicts (env kwarg ``push``, replaced per reset by ``options["push"]``):
     ``{"force": 20.0, "duration": 0.5}``, ``{"impulse": 10.0}`` or ``None``; any
     number may be a ``(low, high)`` range drawn with ``np_random``.
@@ -127,7 +131,8 @@ class FourLinkImpulseEnv(BalanceEnv):
     :class:`FourLinkModel`) or its keyword arguments (``masses``, ``lengths``,
     ``com_fractions``, ``gravity``, ``torque_limits``, ``joint_ranges``, ``foot_heel``,
     ``foot_toe``, ``push_link``, ``upright_q``); ``push``; ``dt``; ``substeps``;
-    ``normalize_actions``; ``reward_weights``; ``max_velocity``; ``terminate_on_zmp``.
+    ``normalize_actions``; ``reward_weights``; ``max_velocity``; ``terminate_on_zmp``;
+    ``push_mode`` (``"unactuated"``, the paper's, or ``"actuated"``).
     """
 
     def __init__(
@@ -144,13 +149,21 @@ class FourLinkImpulseEnv(BalanceEnv):
         self._push_force = 0.0
         self._terminated = False
         self._fell_during_push = np.zeros(1, dtype=np.bool_)
+        # push_mode="actuated": the force (N) and the seconds of it still to come
+        self._force, self._force_left = np.zeros(1), np.zeros(1)
 
     # ---------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         options, push = self._start(seed, options)
-        x, fell = self._after_push(initial_state(options, self.model), push)
+        x0 = initial_state(options, self.model)
+        if self.task.push_mode == "actuated" and push.kind == "force":  # pushed while acting
+            x, fell = x0, False
+            self._force[0], self._force_left[0] = push.magnitude, push.duration
+        else:
+            x, fell = self._after_push(x0, push)
+            self._force[0] = self._force_left[0] = 0.0
         self._x = x[None].copy()
         self._fell_during_push[0] = fell
         self._time, self._steps, self._zmp, self._terminated = 0.0, 0, 0.0, False
@@ -188,8 +201,18 @@ class FourLinkImpulseEnv(BalanceEnv):
             n = self.model.n
             info = self._info(tau[0], self.model.com(self._x[0, :n]))
             return self.task.observe(self._x[0]), 0.0, True, False, info
-        x, reward, terminated, zmp, com = self.task.step(self._x, tau, self._fell_during_push)
-        self._x, self._zmp, self._push_force = x, float(zmp[0]), 0.0
+        pushed = self._force_left[0] > 0.0
+        if pushed:  # push_mode="actuated": the force acts during this step
+            force_time = np.minimum(self._force_left, self.dt)
+            x, reward, terminated, zmp, com = self.task.step(
+                self._x, tau, self._fell_during_push, self._force, force_time
+            )
+            self._force_left -= force_time
+            self._fell_during_push[0] = bool(terminated[0])
+        else:
+            x, reward, terminated, zmp, com = self.task.step(self._x, tau, self._fell_during_push)
+        self._push_force = float(self._force[0]) if self._force_left[0] > 0.0 else 0.0
+        self._x, self._zmp = x, float(zmp[0])
         self._steps += 1
         self._time = self._steps * self.task.dt  # as the vector env counts it
         self._terminated = fell = bool(terminated[0])

@@ -50,6 +50,9 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     the shoulder under zero torque (``xfrc_applied``); an impulse is a force pulse of
     ``IMPULSE_PULSE_S``; a push shorter than MuJoCo's time step acts over one step with
     the force scaled to the same impulse. The first observation is the post-push state.
+    With ``push_mode="actuated"`` a force push acts during the first steps instead, while
+    the controller's torques act (the first observation is the state before it; see
+    ``FourLinkImpulse-v0``).
 
     ## Episode End
 
@@ -70,7 +73,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
 
     ## Arguments
 
-    As ``FourLinkImpulse-v0`` (``model`` or its keyword arguments, ``push``, ``dt``,
+    As ``FourLinkImpulse-v0`` (``model`` or its keyword arguments, ``push``, ``push_mode``, ``dt``,
     ``normalize_actions``, ``reward_weights``, ``max_velocity``, ``render_mode``,
     ``render_size``), plus ``twin`` (:class:`~posture_gym.twin.simulator.TwinSettings`:
     foot mass, floor friction, MuJoCo's time step; ``dt`` must be a whole number of
@@ -113,6 +116,9 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         check_control_step(self.dt, self.twin.timestep)
         self._steps, self._terminated, self._fell_during_push = 0, False, False
         self._start_x = 0.0
+        self._per_control = round(self.dt / self.twin.timestep)
+        # push_mode="actuated": the push force (N) and the MuJoCo steps of it still to come
+        self._force, self._force_steps = 0.0, 0
 
     def _standing(self, x: NDArray[np.float64]) -> tuple[bool, bool, bool]:
         """(standing, tipped, slipped): standing is the chain's fall test passed, no link on
@@ -139,7 +145,14 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         options, push = self._start(seed, options)
         self.twin.reset(initial_state(options, self.model))
         self._start_x = float(self.twin.foot_pose()[0, 0])
-        self._fell_during_push = self._push(push)
+        self._force, self._force_steps = 0.0, 0
+        if self.task.push_mode == "actuated" and push.kind == "force":  # pushed while acting
+            # whole MuJoCo steps, at least one, the force scaled so that force x time is exact
+            self._force_steps = max(1, round(push.duration / self.twin.timestep))
+            self._force = push.magnitude * push.duration / (self._force_steps * self.twin.timestep)
+            self._fell_during_push = False
+        else:
+            self._fell_during_push = self._push(push)
         if self.twin.unstable:  # MuJoCo reset its state: what it shows now is not the push's
             self._x = None
             raise ValueError(
@@ -160,7 +173,17 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         tau = self._torques(action)
         if self._terminated:
             return self.task.observe(self._x), 0.0, True, False, self._info(tau[0])
-        self.twin.step(tau[0], self.dt)
+        pushed = self._force_steps > 0
+        if pushed:  # push_mode="actuated": the force acts during (the first part of) this step
+            chunk = min(self._per_control, self._force_steps)
+            self.twin.push_force[:] = self._force
+            self.twin.step(tau[0], chunk * self.twin.timestep)
+            self.twin.push_force[:] = 0.0
+            self._force_steps -= chunk
+            if chunk < self._per_control:
+                self.twin.step(tau[0], (self._per_control - chunk) * self.twin.timestep)
+        else:
+            self.twin.step(tau[0], self.dt)
         if self.twin.unstable:  # blown up: MuJoCo reset it, so the state shown is not reached
             self._terminated = True
             self._steps += 1
@@ -168,6 +191,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         x = self.twin.chain_state()[0]
         upright, _, _ = self._standing(x)
         fell = self._fell_during_push or not upright
+        self._fell_during_push |= pushed and fell
         reward = float(self.task.reward(x[None], tau, np.array([not fell]))[0])
         self._x, self._terminated = x, fell
         self._steps += 1

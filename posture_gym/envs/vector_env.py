@@ -86,41 +86,51 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         self._prev_done = np.zeros(n, dtype=bool)
         self._fell_during_push = np.zeros(n, dtype=bool)
         self._zmp = np.zeros(n)
+        # push_mode="actuated": each robot's push force (N) and the seconds of it to come
+        self._force, self._force_left = np.zeros(n), np.zeros(n)
         self._reset_called = False
-        self._pool: tuple[NDArray, NDArray] | None = None  # (states (K, 2n), fell (K,))
+        self._pool: tuple[NDArray, NDArray, NDArray] | None = None  # _simulate's, K of each
         self._pool_pos = 0
 
     # ----------------------------------------------------------- push states
-    def _simulate(self, spec: PushSpec, x0: NDArray, size: int) -> tuple[NDArray, NDArray]:
+    def _simulate(self, spec: PushSpec, x0: NDArray, size: int) -> tuple[NDArray, NDArray, NDArray]:
+        """``size`` start states of pushes drawn from ``spec`` from ``x0``, whether each fell
+        during its push, and each push's force and duration still to act: ``(size, 2)``,
+        zeros unless the controller acts during it (``push_mode="actuated"``)."""
         magnitude, duration = spec.sample(self.np_random, size)
-        x0 = np.broadcast_to(x0.reshape(-1, self.model.state_dim), (size, self.model.state_dim))
+        d = self.model.state_dim
+        x0 = np.broadcast_to(x0.reshape(-1, d), (size, d))
         task = self.task
-        return post_push(
+        pending = np.zeros((size, 2))
+        if task.push_mode == "actuated" and spec.kind == "force":  # the push is yet to come
+            pending[:, 0], pending[:, 1] = magnitude, duration
+            return x0.copy(), np.zeros(size, dtype=bool), pending
+        x, fell = post_push(
             task.model, spec, task.dt, task.substeps, x0,
             magnitudes=magnitude, durations=duration, limits=task.limits,
         )  # fmt: skip
+        return x, fell, pending
 
-    def _draw_starts(self, size: int) -> tuple[NDArray, NDArray]:
-        """``size`` post-push start states for autoresets under the env's own push."""
+    def _draw_starts(self, size: int) -> tuple[NDArray, NDArray, NDArray]:
+        """``size`` start states for autoresets under the env's own push (as :meth:`_simulate`)."""
         push = self.task.push
         start = initial_state({}, self.model)
         if push.is_fixed:
             if self._pool is None:
                 self._pool = self._simulate(push, start, 1)
-            state, fell = self._pool
-            return np.repeat(state, size, axis=0), np.repeat(fell, size)
-        out_x, out_f = [], []
+            return tuple(np.repeat(part, size, axis=0) for part in self._pool)
+        out: list[list[NDArray]] = [[], [], []]
         while size > 0:
             if self._pool is None or self._pool_pos >= len(self._pool[0]):
                 self._pool = self._simulate(push, start, max(self.push_batch, size))
                 self._pool_pos = 0
             take = min(size, len(self._pool[0]) - self._pool_pos)
             sl = slice(self._pool_pos, self._pool_pos + take)
-            out_x.append(self._pool[0][sl])
-            out_f.append(self._pool[1][sl])
+            for part, drawn in zip(out, self._pool, strict=True):
+                part.append(drawn[sl])
             self._pool_pos += take
             size -= take
-        return np.concatenate(out_x), np.concatenate(out_f)
+        return tuple(np.concatenate(part) for part in out)
 
     # --------------------------------------------------------------- gym API
     def reset(
@@ -139,9 +149,10 @@ class FourLinkImpulseVectorEnv(VectorEnv):
                     f"initial_state must be ({d},) or ({n}, {d}) finite numbers, got shape {x0.shape}"
                 )
             spec = PushSpec.parse(options["push"]) if "push" in options else self.task.push
-            self._x, self._fell_during_push = self._simulate(spec, x0, n)
+            self._x, self._fell_during_push, pending = self._simulate(spec, x0, n)
         else:
-            self._x, self._fell_during_push = self._draw_starts(n)
+            self._x, self._fell_during_push, pending = self._draw_starts(n)
+        self._force, self._force_left = pending[:, 0].copy(), pending[:, 1].copy()
         self._steps[:] = 0
         self._prev_done[:] = False
         self._zmp[:] = 0.0
@@ -158,7 +169,16 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         task = self.task
         tau = task.torques(actions, self.num_envs)
-        self._x, reward, terminated, self._zmp, com = task.step(self._x, tau, self._fell_during_push)
+        if self._force_left.any():  # push_mode="actuated": pushes acting during this step
+            force_time = np.minimum(self._force_left, self.dt)
+            pushed = force_time > 0.0
+            self._x, reward, terminated, self._zmp, com = task.step(
+                self._x, tau, self._fell_during_push, self._force, force_time
+            )
+            self._force_left -= force_time
+            self._fell_during_push |= pushed & terminated
+        else:
+            self._x, reward, terminated, self._zmp, com = task.step(self._x, tau, self._fell_during_push)
         self._steps += 1
         truncated = self._steps >= self.max_episode_steps
 
@@ -166,7 +186,8 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         done = (terminated | truncated) if same_step else self._prev_done
         final_obs = task.observe(self._x[done])
         if done.any():
-            self._x[done], self._fell_during_push[done] = self._draw_starts(int(done.sum()))
+            self._x[done], self._fell_during_push[done], pending = self._draw_starts(int(done.sum()))
+            self._force[done], self._force_left[done] = pending[:, 0], pending[:, 1]
             self._steps[done] = 0
             self._zmp[done] = 0.0
             com[done] = self.model.com(self._x[done, : self.model.n])

@@ -42,6 +42,7 @@ def run_episode(
     simulator: str = "model",
     sensor_noise: NDArray[np.float64] | None = None,
     torque_delay: int = 0,
+    push_mode: str = "unactuated",
 ) -> tuple[Trajectory, float, bool]:
     """One episode; returns the trajectory (1, steps+1, 2n), the return and whether it fell.
 
@@ -49,12 +50,14 @@ def run_episode(
     step (the trajectory records the true state); with ``torque_delay`` k the action
     chosen at step t acts at step t + k (zero torque before). After a fall the last
     state is held with zero torque, so every trajectory has the full length and the fall
-    shows in the objectives' ``fell`` flag.
+    shows in the objectives' ``fell`` flag. With ``push_mode="actuated"`` the episode
+    starts before a force push and the controller acts during it (the objectives then
+    count from the push's start).
     """
     if choice("simulator", simulator, SIMULATORS) == "model":
-        env: Any = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps)
+        env: Any = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps, push_mode=push_mode)
     else:
-        env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt)
+        env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt, push_mode=push_mode)
     n = env.model.n
     planned = getattr(controller, "dt", None)  # an ILQRPolicy plans at its dynamics' step
     if isinstance(planned, float) and abs(planned - env.dt) > 1e-9 * env.dt:
@@ -105,6 +108,7 @@ def _score_episodes(
     dt: float,
     substeps: int,
     simulator: str,
+    push_mode: str = "unactuated",
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
     """One episode per ``(push, robot, sensor noise, torque delay)``: the objectives (E,),
     each against its own robot, the trajectories and the returns (E,)."""
@@ -122,6 +126,7 @@ def _score_episodes(
             simulator=simulator,
             sensor_noise=noise,
             torque_delay=delay,
+            push_mode=push_mode,
         )
         objectives = evaluate(traj, robot, tolerance_deg=tolerance_deg)
         objectives.fell |= fell
@@ -145,15 +150,17 @@ def score(
     dt: float = 0.01,
     substeps: int = 1,
     simulator: str = "model",
+    push_mode: str = "unactuated",
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
     """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
     experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``, in the chain
-    model or (``simulator="mujoco"``) in the MuJoCo twin."""
+    model or (``simulator="mujoco"``) in the MuJoCo twin, the joints unactuated during a
+    force push or (``push_mode="actuated"``) the controller acting in it."""
     if isinstance(pushes, (PushSpec, Mapping)) or not isinstance(pushes, Sequence):
         raise ValueError(f"pushes must be a list of pushes (for one, [push]), got {pushes!r:.60}")
     robot = model if model is not None else FourLinkModel()
     episodes = [(PushSpec.parse(push), robot, None, 0) for push in pushes]
-    return _score_episodes(controller, episodes, steps, tolerance_deg, dt, substeps, simulator)
+    return _score_episodes(controller, episodes, steps, tolerance_deg, dt, substeps, simulator, push_mode)
 
 
 def score_scenarios(
@@ -165,6 +172,7 @@ def score_scenarios(
     dt: float = 0.01,
     substeps: int = 1,
     simulator: str = "model",
+    push_mode: str = "unactuated",
 ) -> tuple[Objectives, np.ndarray]:
     """Objectives (S,) of ``controller`` on each scenario of a set (a
     :class:`~posture_gym.tuning.scenarios.ScenarioSet` or its name) and the returns (S,): each
@@ -174,7 +182,8 @@ def score_scenarios(
     The controller sees only noisy observations, the first one too: an
     :class:`~posture_gym.control.policy.ILQRPolicy` plans from a noisy post-push state here, while
     ``PostureProblem.simulate_scenarios`` plans from the true one and puts the noise in
-    the feedback only. Without noise the two agree (a test, to 1e-6).
+    the feedback only. Without noise the two agree (a test, to 1e-6). ``push_mode``: as
+    :func:`score`'s.
     """
     nominal = model if model is not None else FourLinkModel()
     episodes = []
@@ -182,6 +191,6 @@ def score_scenarios(
         robot = sc.robot(nominal)
         episodes.append((sc.push, robot, sc.noise(steps, robot.n), sc.torque_delay))
     objectives, _, returns = _score_episodes(
-        controller, episodes, steps, tolerance_deg, dt, substeps, simulator
+        controller, episodes, steps, tolerance_deg, dt, substeps, simulator, push_mode
     )
     return objectives, returns
