@@ -11,8 +11,8 @@ contact constraints), each followed by ``posture-gym robustness RUN.json --loops
 animations of ``reproduce`` are skipped (``robustness`` replays every pick in the twin).
 Prints, per experiment and PSSA case, the median and range over seeds of the held-out
 pushes stood in the chain model and in the twin. A seed whose ``robustness.json`` exists
-is not run again, so the command resumes where it was stopped; ``--table-only`` redraws
-the table.
+is not run again, nor a finished experiment (its ``run.json``), so the command resumes
+where it was stopped; ``--table-only`` redraws the table.
 """
 
 from __future__ import annotations
@@ -42,12 +42,13 @@ def run_seed(folder: Path, variant: str, seed: int, workers: int) -> float:
     """Run one seed of one variant into ``folder``; return its wall time in seconds."""
     started = time.perf_counter()
     cli = [sys.executable, "-m", "posture_gym"]
-    subprocess.run(
-        [*cli, "reproduce", *VARIANTS[variant], "--no-readings", "--no-validate",
-         "--envelope-iterations", "0", "--no-animations", "--quiet", "--seed", str(seed),
-         "--workers", str(workers), "--out", str(folder), "--force"],
-        check=True,
-    )  # fmt: skip
+    if not (folder / "run.json").is_file():  # written last, atomically: the run finished
+        subprocess.run(
+            [*cli, "reproduce", *VARIANTS[variant], "--no-readings", "--no-validate",
+             "--envelope-iterations", "0", "--no-animations", "--quiet", "--seed", str(seed),
+             "--workers", str(workers), "--out", str(folder), "--force"],
+            check=True,
+        )  # fmt: skip
     subprocess.run(
         [*cli, "robustness", str(folder / "run.json"), "--loops", "closed",
          "--simulators", "model", "mujoco", "--out", str(folder / "robustness")],

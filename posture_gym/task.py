@@ -324,6 +324,11 @@ class BalanceTask:
         return spaces.Box(low.copy(), high.copy(), dtype=np.float64)
 
     @cached_property
+    def _no_force(self) -> Array:
+        """No push force on a single robot (the single env's every step outside a push)."""
+        return np.zeros(1)
+
+    @cached_property
     def _bounds(self) -> tuple[Array, Array]:
         """:func:`observation_bounds` of this task, computed once (every step reads them)."""
         return observation_bounds(self.model, self.limits.max_velocity)
@@ -384,7 +389,7 @@ class BalanceTask:
         B = len(x)
         x, tau, fell_before = kernel_array(x), kernel_array(tau), kernel_array(fell_before, np.bool_)
         if force is None or force_time is None:
-            force = force_time = np.zeros(B)
+            force = force_time = self._no_force if B == 1 else np.zeros(B)
         force, force_time = kernel_array(force), kernel_array(force_time)
         out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
         terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
@@ -526,6 +531,14 @@ def _per_robot(values: ArrayLike | None, default: Any, name: str, maximum: float
     if np.abs(arr).max(initial=0.0) > maximum:
         raise ValueError(f"{name} must be at most {maximum:g} in size, got {np.abs(arr).max():g}")
     return arr
+
+
+def push_force_time(duration: ArrayLike, dt: float, step: ArrayLike) -> Array:
+    """The seconds of control step ``step`` (0 the first) that a force push of ``duration``
+    seconds, starting with step 0, acts in (0 after it; a fraction of ``dt`` in the step
+    it ends in): the one schedule of a push the controller acts in (``push_mode=
+    "actuated"``), for the envs and the replays alike."""
+    return np.clip(np.asarray(duration, dtype=np.float64) - np.asarray(step) * dt, 0.0, dt)
 
 
 def check_options(options: Mapping[str, Any] | None) -> Mapping[str, Any]:

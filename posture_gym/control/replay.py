@@ -11,13 +11,15 @@ measured state, clipped). A test checks it against stepping ``FourLinkImpulseEnv
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from posture_gym._checks import integer
 from posture_gym.control.policy import Plan
 from posture_gym.kernels import integrators as ki
 from posture_gym.kernels import kernel_array
 from posture_gym.model import PlanarChain
+from posture_gym.push import PushSpec
+from posture_gym.task import push_force_time
 from posture_gym.trajectory import Trajectory
 
 
@@ -30,13 +32,17 @@ def replay(
     substeps: int = 1,
     sensor_noise: NDArray[np.float64] | None = None,
     torque_delay: int = 0,
+    push: PushSpec | None = None,
+    magnitudes: ArrayLike | None = None,
 ) -> Trajectory:
     """Simulate ``steps`` env steps of every robot under ``plan`` from states ``x0`` (P, 2n).
 
     ``sensor_noise`` (steps, 2n): an error added to the state every robot's feedback
     measures at each step (the same sequence for all, so that they are compared on the
     same noise); ``torque_delay``: the torque computed at step ``k`` acts at step
-    ``k + torque_delay`` (zero torque before the first arrives).
+    ``k + torque_delay`` (zero torque before the first arrives). ``push``: a force push
+    the controller acts in (``push_mode="actuated"``), on from step 0 for its duration
+    (:func:`~posture_gym.task.push_force_time`), of its own size or ``magnitudes`` (P,).
     """
     d = model.state_dim
     noise = np.zeros((0, d)) if sensor_noise is None else np.asarray(sensor_noise, dtype=np.float64)
@@ -47,6 +53,7 @@ def replay(
     if x0.shape != (len(plan.x), d):
         raise ValueError(f"x0 must have shape ({len(plan.x)}, {d}) to match the plan, got {x0.shape}")
     P = len(x0)
+    force, force_time = _push_schedule(push, magnitudes, P, steps, dt)
     X, U = np.empty((P, steps + 1, d)), np.empty((P, steps, model.n))
     # every robot is hundreds of steps of work: threads pay from two robots on
     kernel = ki.tracking_rollout_parallel if P > 1 else ki.tracking_rollout_serial
@@ -63,7 +70,23 @@ def replay(
         int(substeps),
         kernel_array(noise),
         int(torque_delay),
+        force,
+        force_time,
         X,
         U,
     )
     return Trajectory(X, U, dt)
+
+
+def _push_schedule(
+    push: PushSpec | None, magnitudes: ArrayLike | None, P: int, steps: int, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The replay kernel's push: each robot's force (P,) and the seconds of each step the
+    force acts in (as many steps as it lasts; none without a force push)."""
+    if push is None or push.kind != "force":
+        if magnitudes is not None:
+            raise ValueError("magnitudes need a force push")
+        return np.zeros(P), np.zeros(0)
+    force = np.broadcast_to(np.asarray(push.magnitude if magnitudes is None else magnitudes, float), (P,))
+    pushed = min(steps, int(np.ceil(push.duration / dt - 1e-9)))
+    return kernel_array(force), kernel_array(push_force_time(push.duration, dt, np.arange(pushed)))

@@ -9,7 +9,7 @@ from numpy.typing import NDArray
 
 from posture_gym.envs.base import BalanceEnv
 from posture_gym.push import PushSpec
-from posture_gym.task import BalanceTask, initial_state, post_push
+from posture_gym.task import BalanceTask, initial_state, post_push, push_force_time
 
 
 class FourLinkImpulseEnv(BalanceEnv):
@@ -149,8 +149,8 @@ class FourLinkImpulseEnv(BalanceEnv):
         self._push_force = 0.0
         self._terminated = False
         self._fell_during_push = np.zeros(1, dtype=np.bool_)
-        # push_mode="actuated": the force (N) and the seconds of it still to come
-        self._force, self._force_left = np.zeros(1), np.zeros(1)
+        # push_mode="actuated": the push's force (N) and duration (s), from the episode's start
+        self._force, self._force_duration = np.zeros(1), np.zeros(1)
 
     # ---------------------------------------------------------------- gym API
     def reset(
@@ -160,10 +160,10 @@ class FourLinkImpulseEnv(BalanceEnv):
         x0 = initial_state(options, self.model)
         if self.task.push_mode == "actuated" and push.kind == "force":  # pushed while acting
             x, fell = x0, False
-            self._force[0], self._force_left[0] = push.magnitude, push.duration
+            self._force[0], self._force_duration[0] = push.magnitude, push.duration
         else:
             x, fell = self._after_push(x0, push)
-            self._force[0] = self._force_left[0] = 0.0
+            self._force[0] = self._force_duration[0] = 0.0
         self._x = x[None].copy()
         self._fell_during_push[0] = fell
         self._time, self._steps, self._zmp, self._terminated = 0.0, 0, 0.0, False
@@ -201,17 +201,17 @@ class FourLinkImpulseEnv(BalanceEnv):
             n = self.model.n
             info = self._info(tau[0], self.model.com(self._x[0, :n]))
             return self.task.observe(self._x[0]), 0.0, True, False, info
-        pushed = self._force_left[0] > 0.0
-        if pushed:  # push_mode="actuated": the force acts during this step
-            force_time = np.minimum(self._force_left, self.dt)
+        if self._force_duration[0] > self._steps * self.dt:  # push_mode="actuated": pushed now
+            force_time = push_force_time(self._force_duration, self.dt, self._steps)
             x, reward, terminated, zmp, com = self.task.step(
                 self._x, tau, self._fell_during_push, self._force, force_time
             )
-            self._force_left -= force_time
             self._fell_during_push[0] = bool(terminated[0])
+            on = self._force_duration[0] > (self._steps + 1) * self.dt + 1e-12  # after this step
+            self._push_force = float(self._force[0]) if on else 0.0
         else:
             x, reward, terminated, zmp, com = self.task.step(self._x, tau, self._fell_during_push)
-        self._push_force = float(self._force[0]) if self._force_left[0] > 0.0 else 0.0
+            self._push_force = 0.0
         self._x, self._zmp = x, float(zmp[0])
         self._steps += 1
         self._time = self._steps * self.task.dt  # as the vector env counts it

@@ -116,9 +116,6 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         check_control_step(self.dt, self.twin.timestep)
         self._steps, self._terminated, self._fell_during_push = 0, False, False
         self._start_x = 0.0
-        self._per_control = round(self.dt / self.twin.timestep)
-        # push_mode="actuated": the push force (N) and the MuJoCo steps of it still to come
-        self._force, self._force_steps = 0.0, 0
 
     def _standing(self, x: NDArray[np.float64]) -> tuple[bool, bool, bool]:
         """(standing, tipped, slipped): standing is the chain's fall test passed, no link on
@@ -145,11 +142,8 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         options, push = self._start(seed, options)
         self.twin.reset(initial_state(options, self.model))
         self._start_x = float(self.twin.foot_pose()[0, 0])
-        self._force, self._force_steps = 0.0, 0
         if self.task.push_mode == "actuated" and push.kind == "force":  # pushed while acting
-            # whole MuJoCo steps, at least one, the force scaled so that force x time is exact
-            self._force_steps = max(1, round(push.duration / self.twin.timestep))
-            self._force = push.magnitude * push.duration / (self._force_steps * self.twin.timestep)
+            self.twin.schedule_push(push.magnitude, push.duration)
             self._fell_during_push = False
         else:
             self._fell_during_push = self._push(push)
@@ -173,17 +167,8 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         tau = self._torques(action)
         if self._terminated:
             return self.task.observe(self._x), 0.0, True, False, self._info(tau[0])
-        pushed = self._force_steps > 0
-        if pushed:  # push_mode="actuated": the force acts during (the first part of) this step
-            chunk = min(self._per_control, self._force_steps)
-            self.twin.push_force[:] = self._force
-            self.twin.step(tau[0], chunk * self.twin.timestep)
-            self.twin.push_force[:] = 0.0
-            self._force_steps -= chunk
-            if chunk < self._per_control:
-                self.twin.step(tau[0], (self._per_control - chunk) * self.twin.timestep)
-        else:
-            self.twin.step(tau[0], self.dt)
+        pushed = self.twin.pushing  # push_mode="actuated": the push acts in this step
+        self.twin.step(tau[0], self.dt)
         if self.twin.unstable:  # blown up: MuJoCo reset it, so the state shown is not reached
             self._terminated = True
             self._steps += 1

@@ -21,7 +21,7 @@ from posture_gym._checks import integer
 from posture_gym.envs.base import check_render_mode, check_render_size
 from posture_gym.envs.render import StickFigure
 from posture_gym.push import PushSpec
-from posture_gym.task import BalanceTask, check_options, initial_state, post_push
+from posture_gym.task import BalanceTask, check_options, initial_state, post_push, push_force_time
 
 MAX_ENVS = 1 << 20
 """The most robots one vector env holds (1,048,576, about a gigabyte of state and buffers):
@@ -86,8 +86,8 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         self._prev_done = np.zeros(n, dtype=bool)
         self._fell_during_push = np.zeros(n, dtype=bool)
         self._zmp = np.zeros(n)
-        # push_mode="actuated": each robot's push force (N) and the seconds of it to come
-        self._force, self._force_left = np.zeros(n), np.zeros(n)
+        # push_mode="actuated": each robot's push force (N) and duration (s) from its start
+        self._force, self._force_duration = np.zeros(n), np.zeros(n)
         self._reset_called = False
         self._pool: tuple[NDArray, NDArray, NDArray] | None = None  # _simulate's, K of each
         self._pool_pos = 0
@@ -152,7 +152,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             self._x, self._fell_during_push, pending = self._simulate(spec, x0, n)
         else:
             self._x, self._fell_during_push, pending = self._draw_starts(n)
-        self._force, self._force_left = pending[:, 0].copy(), pending[:, 1].copy()
+        self._force, self._force_duration = pending[:, 0].copy(), pending[:, 1].copy()
         self._steps[:] = 0
         self._prev_done[:] = False
         self._zmp[:] = 0.0
@@ -169,14 +169,12 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         task = self.task
         tau = task.torques(actions, self.num_envs)
-        if self._force_left.any():  # push_mode="actuated": pushes acting during this step
-            force_time = np.minimum(self._force_left, self.dt)
-            pushed = force_time > 0.0
+        if self._force_duration.any():  # push_mode="actuated": pushes acting in this step?
+            force_time = push_force_time(self._force_duration, self.dt, self._steps)
             self._x, reward, terminated, self._zmp, com = task.step(
                 self._x, tau, self._fell_during_push, self._force, force_time
             )
-            self._force_left -= force_time
-            self._fell_during_push |= pushed & terminated
+            self._fell_during_push |= (force_time > 0.0) & terminated
         else:
             self._x, reward, terminated, self._zmp, com = task.step(self._x, tau, self._fell_during_push)
         self._steps += 1
@@ -187,7 +185,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         final_obs = task.observe(self._x[done])
         if done.any():
             self._x[done], self._fell_during_push[done], pending = self._draw_starts(int(done.sum()))
-            self._force[done], self._force_left[done] = pending[:, 0], pending[:, 1]
+            self._force[done], self._force_duration[done] = pending[:, 0], pending[:, 1]
             self._steps[done] = 0
             self._zmp[done] = 0.0
             com[done] = self.model.com(self._x[done, : self.model.n])

@@ -85,6 +85,26 @@ def rk4_substeps_one(ch, x, u, fx, fy, h, substeps, out, stage, v, mats):
 
 
 @njit(**JIT)
+def pushed_step_one(ch, x, tau, fx, force_time, h, substeps, out, stage, v, mats):
+    """One control step of ``substeps`` RK4 steps of ``h`` under torques ``tau``, with the
+    horizontal push force ``fx`` at the push point for its first ``force_time`` seconds
+    (0: no force; a step partly under the force is split into a pushed and a free part,
+    so that a push of any duration acts exactly as long). Returns the vertical ground
+    reaction at the step's start state."""
+    dt = h * substeps
+    if not force_time > 1e-12:
+        return rk4_substeps_one(ch, x, tau, 0.0, 0.0, h, substeps, out, stage, v, mats)
+    if force_time >= dt - 1e-12:
+        return rk4_substeps_one(ch, x, tau, fx, 0.0, h, substeps, out, stage, v, mats)
+    pushed = max(1, int(np.ceil(force_time / h - 1e-9)))
+    ry = rk4_substeps_one(ch, x, tau, fx, 0.0, force_time / pushed, pushed, out, stage, v, mats)
+    rest = dt - force_time
+    free = max(1, int(np.ceil(rest / h - 1e-9)))
+    rk4_substeps_one(ch, out, tau, 0.0, 0.0, rest / free, free, out, stage, v, mats)
+    return ry
+
+
+@njit(**JIT)
 def euler_one(ch, x, u, fx, fy, dt, out, acc, v, mats):
     """One semi-implicit Euler step into ``out`` (may be ``x``); ``acc`` is (n,) work."""
     n = u.shape[0]
@@ -264,7 +284,7 @@ def rk4_jacobians_parallel(ch, X, U, F, h, A, Bm):
 
 # -------------------------------------------------------------- tracking rollout
 @njit(**JIT)
-def _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U, lo, hi):
+def _tracking_range(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U, lo, hi):
     n = UP.shape[2]
     horizon = UP.shape[1]
     T = U.shape[1]
@@ -283,34 +303,41 @@ def _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise
                     for j in range(2 * n):
                         x_meas = X[p, k, j] + noise[k, j] if noisy else X[p, k, j]
                         u += K[p, kk, i, j] * (x_meas - XP[p, kk, j])
-                if u > u_high[i]:
-                    u = u_high[i]
-                elif u < u_low[i]:
-                    u = u_low[i]
+                if u > u_hi[i]:
+                    u = u_hi[i]
+                elif u < u_lo[i]:
+                    u = u_lo[i]
                 cmd[k, i] = u
                 U[p, k, i] = cmd[k - delay, i] if k >= delay else 0.0
-            rk4_substeps_one(ch, X[p, k], U[p, k], 0.0, 0.0, h, substeps, X[p, k + 1], stage, v, mats)
+            if k < FT.shape[0]:  # a push the controller acts in
+                pushed_step_one(ch, X[p, k], U[p, k], FX[p], FT[k], h, substeps, X[p, k + 1], stage, v, mats)
+            else:
+                rk4_substeps_one(ch, X[p, k], U[p, k], 0.0, 0.0, h, substeps, X[p, k + 1], stage, v, mats)
 
 
 @njit(**JIT)
-def tracking_rollout_serial(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U):
+def tracking_rollout_serial(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U):
     """Simulate robots X0 (P, 2n) for ``U.shape[1]`` steps of ``substeps * h`` (RK4) under
     the command ``c_k = clip(UP_k + K_k (x_k + noise_k - XP_k))`` (``closed``) or
     ``clip(UP_k)``, the plan's last step held past its horizon; the torque applied at step
     ``k`` is ``c_{k - delay}`` (zero for the first ``delay`` steps). ``noise`` (T, 2n) is
-    the sensor error added to every robot's measured state (length 0: none). Writes the
-    states X (P, T+1, 2n) and applied torques U (P, T, n)."""
-    _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U, 0, X.shape[0])
+    the sensor error added to every robot's measured state (length 0: none). A push the
+    controller acts in: the force FX (P,) (N) at the push point during the first FT[k]
+    seconds of each step k < len(FT) (length 0: none). Writes the states X (P, T+1, 2n)
+    and applied torques U (P, T, n)."""
+    args = (X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U)
+    _tracking_range(ch, *args, 0, X.shape[0])
 
 
 @njit(parallel=True, **JIT)
-def tracking_rollout_parallel(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U):
+def tracking_rollout_parallel(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U):
     """:func:`tracking_rollout_serial` split over threads (robots are independent)."""
     P = X.shape[0]
     chunks = min(P, PARALLEL_CHUNKS)
     for c in prange(chunks):
         lo, hi = c * P // chunks, (c + 1) * P // chunks
-        _tracking_range(ch, X0, XP, UP, K, u_low, u_high, closed, h, substeps, noise, delay, X, U, lo, hi)
+        args = (X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U)
+        _tracking_range(ch, *args, lo, hi)
 
 
 # ------------------------------------------------------------ ILQR forward rollout

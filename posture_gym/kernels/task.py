@@ -25,7 +25,7 @@ from posture_gym.kernels.dynamics import (
     com_one,
     impulse_one,
 )
-from posture_gym.kernels.integrators import PARALLEL_CHUNKS, rk4_one, rk4_substeps_one
+from posture_gym.kernels.integrators import PARALLEL_CHUNKS, pushed_step_one, rk4_one
 
 TaskData = namedtuple(
     "TaskData",
@@ -122,33 +122,13 @@ def reward_batch(td, X, TAU, standing, out):
 
 
 @njit(**JIT)
-def _advance(ch, x, tau, fx, force_time, h, substeps, out, stage, v, mats):
-    """One control step of ``substeps`` RK4 steps of ``h`` under torques ``tau``, with the
-    horizontal push force ``fx`` at the push point for its first ``force_time`` seconds
-    (0: no force; a step partly under the force is split into a pushed and a free part,
-    so that a push of any duration acts exactly as long). Returns the vertical ground
-    reaction at the step's start state."""
-    dt = h * substeps
-    if not force_time > 1e-12:
-        return rk4_substeps_one(ch, x, tau, 0.0, 0.0, h, substeps, out, stage, v, mats)
-    if force_time >= dt - 1e-12:
-        return rk4_substeps_one(ch, x, tau, fx, 0.0, h, substeps, out, stage, v, mats)
-    pushed = max(1, int(np.ceil(force_time / h - 1e-9)))
-    ry = rk4_substeps_one(ch, x, tau, fx, 0.0, force_time / pushed, pushed, out, stage, v, mats)
-    rest = dt - force_time
-    free = max(1, int(np.ceil(rest / h - 1e-9)))
-    rk4_substeps_one(ch, out, tau, 0.0, 0.0, rest / free, free, out, stage, v, mats)
-    return ry
-
-
-@njit(**JIT)
 def _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com, lo, hi):
     n = TAU.shape[1]
     stage = np.empty((5, 2 * n))
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
     for i in range(lo, hi):
-        ry = _advance(ch, X[i], TAU[i], FX[i], FT[i], h, substeps, out[i], stage, v, mats)
+        ry = pushed_step_one(ch, X[i], TAU[i], FX[i], FT[i], h, substeps, out[i], stage, v, mats)
         z = TAU[i, 0] / ry
         zmp[i] = z
         standing = standing_one(ch, td, out[i], v)  # leaves the new state's angles in v

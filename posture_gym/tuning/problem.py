@@ -48,7 +48,7 @@ from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay
 from posture_gym.model import PlanarChain, check_step
 from posture_gym.objectives import Objectives, evaluate
-from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.push import PAPER_PUSH, PushSpec, check_push_mode
 from posture_gym.task import build_model, post_push
 from posture_gym.tuning.scenarios import ScenarioSet
 from posture_gym.twin.foot import SLIP_M, TIP_DEG
@@ -108,7 +108,7 @@ _SETTING_TYPES = {
     "horizon": "integer", "max_iter": "integer", "substeps": "integer",
     "dt": "number", "running_scale": "number", "terminal_scale": "number", "tolerance_deg": "number",
     "tol": "number or null", "scheme": "string", "init": "string", "box": "string", "loop": "string",
-    "simulator": "string", "push": "dict", "weight_upper": "list of numbers",
+    "simulator": "string", "push": "dict", "weight_upper": "list of numbers", "push_mode": "string",
     "feasibility": "dict, true or null", "scenarios": "dict or null",
 }  # fmt: skip
 
@@ -209,6 +209,12 @@ class PostureProblem(Problem):
             ``peak_torque``, ``zmp_excursion`` and ``range_excursion_deg`` their worst,
             ``fall_time`` the earliest fall. A set of the paper's push alone gives
             exactly the problem without scenarios.
+        push_mode: ``"unactuated"`` (the paper's: control starts from the post-push state)
+            or ``"actuated"``: control starts upright at rest before a force push, the
+            ILQR plans from there without knowing the push, and its plan's feedback acts
+            while the force is on (in the model and in the twin); the objectives count
+            from the push's start, as ``FourLinkImpulse-v0(push_mode="actuated")``'s
+            episode does.
     """
 
     def __init__(
@@ -235,9 +241,11 @@ class PostureProblem(Problem):
         executor: Any = None,
         chunks: int | None = None,
         scenarios: Any = None,
+        push_mode: str = "unactuated",
         **kwargs: Any,
     ) -> None:
         choice("loop", loop, LOOPS)
+        self.push_mode = check_push_mode(push_mode)
         choice("simulator", simulator, SIMULATORS)
         self.model = build_model(model, model_kwargs or {})
         self.horizon = integer("horizon", horizon, minimum=1, maximum=MAX_HORIZON)
@@ -270,7 +278,7 @@ class PostureProblem(Problem):
             push = self.scenarios.scenarios[0].push
         # a push with ranges is drawn once, as an env's reset(seed=0) draws it
         self.push = PushSpec.parse(push).drawn(np_random(0)[0])
-        x0, fell = post_push(self.model, self.push, self.dt, self.substeps)
+        x0, fell = self._start(self.model, self.push)
         if not np.all(np.isfinite(x0)):
             raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
         self.x0, self.fell_during_push = x0[0], bool(fell[0])
@@ -295,10 +303,7 @@ class PostureProblem(Problem):
         cannot be simulated, and a warning for scenarios that topple the robot."""
         scenarios = self.scenarios.scenarios
         self.scenario_models = [sc.robot(self.model) for sc in scenarios]
-        starts = [
-            post_push(m, sc.push, self.dt, self.substeps)
-            for sc, m in zip(scenarios, self.scenario_models, strict=True)
-        ]
+        starts = [self._start(m, sc.push) for sc, m in zip(scenarios, self.scenario_models, strict=True)]
         self.scenario_x0 = np.concatenate([x for x, _ in starts])
         self.scenario_fell_during_push = np.concatenate([f for _, f in starts])
         self.scenarios.check_delays(self.horizon, "horizon")
@@ -314,6 +319,17 @@ class PostureProblem(Problem):
             raise ValueError(
                 "sensor noise and torque delay are simulated in the chain model only, not in the twin"
             )
+
+    def _acting(self, push: PushSpec) -> PushSpec | None:
+        """``push`` if the controller acts in it (``push_mode="actuated"``, a force push)."""
+        return push if self.push_mode == "actuated" and push.kind == "force" else None
+
+    def _start(self, model: PlanarChain, push: PushSpec) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Where control starts on ``push`` and whether the push toppled the robot: the
+        post-push state, or upright at rest when the controller acts in the push."""
+        if self._acting(push) is not None:
+            return model.upright_state[None].copy(), np.zeros(1, dtype=bool)
+        return post_push(model, push, self.dt, self.substeps)
 
     def _settings(self, scheme: str, running_scale: float, terminal_scale: float, box: str) -> dict[str, Any]:
         """What :meth:`from_settings` rebuilds the problem from (JSON-ready)."""
@@ -336,6 +352,7 @@ class PostureProblem(Problem):
             "feasibility": None if self.feasibility is None else self.feasibility.to_dict(),
             "simulator": self.simulator,
             "scenarios": None if self.scenarios is None else self.scenarios.to_dict(),
+            "push_mode": self.push_mode,
         }
 
     @classmethod
@@ -358,7 +375,8 @@ class PostureProblem(Problem):
             raise ValueError(f"settings lack {', '.join(missing)}")
         _check_setting_types(settings)
         kwargs = {k: settings[k] for k in required}
-        for key in ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator"):
+        optional = ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator")
+        for key in (*optional, "push_mode"):
             if settings.get(key) is not None:
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
@@ -415,11 +433,14 @@ class PostureProblem(Problem):
         res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
         if self.simulator == "mujoco":
-            trial = replay_in_twin(self.model, plan, self.push, self.horizon, self.dt)
+            trial = replay_in_twin(
+                self.model, plan, self.push, self.horizon, self.dt, push_mode=self.push_mode
+            )
             objectives = trial.objectives(self.model, self.tolerance_deg)
             objectives.diverged |= res.diverged
             return objectives, res, trial
-        traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps)
+        acting = self._acting(self.push)
+        traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps, push=acting)
         objectives = evaluate(traj, self.model, tolerance_deg=self.tolerance_deg)
         objectives.diverged |= res.diverged
         return objectives, res, traj
@@ -481,7 +502,9 @@ class PostureProblem(Problem):
             rows = slice(s * P, (s + 1) * P)
             part = Plan(plan.x[rows], plan.u[rows], plan.K[rows], plan.limits, plan.loop)
             if self.simulator == "mujoco":
-                trajectory: Any = replay_in_twin(model, part, scenario.push, self.horizon, self.dt)
+                trajectory: Any = replay_in_twin(
+                    model, part, scenario.push, self.horizon, self.dt, push_mode=self.push_mode
+                )
                 obj = trajectory.objectives(model, self.tolerance_deg)
             else:
                 trajectory = replay(
@@ -493,6 +516,7 @@ class PostureProblem(Problem):
                     self.substeps,
                     sensor_noise=self.scenario_noise[s],
                     torque_delay=scenario.torque_delay,
+                    push=self._acting(scenario.push),
                 )
                 obj = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
             obj.diverged |= res.diverged[rows]

@@ -34,7 +34,7 @@ from posture_gym._checks import integer, positive
 from posture_gym.control.policy import Plan
 from posture_gym.model import PlanarChain
 from posture_gym.objectives import Objectives, evaluate
-from posture_gym.push import PushSpec
+from posture_gym.push import PushSpec, check_push_mode
 from posture_gym.task import FallLimits, standing
 from posture_gym.trajectory import Trajectory
 from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin
@@ -115,14 +115,19 @@ def replay_in_twin(
     tip_deg: float = TIP_DEG,
     slip_m: float = SLIP_M,
     max_velocity: float = 25.0,
+    push_mode: str = "unactuated",
 ) -> TwinTrial:
     """Push and then run every robot of ``plan`` for ``steps`` control steps in the twin.
 
     ``act_during_push``: the controller acts from the push's start (``plan`` then starts
     there, planned from the state before the push) instead of the joints being
-    unactuated until the push ends. ``magnitudes`` (P,): a push of the same kind and
-    duration but its own size per robot (for envelopes). The time series start when
-    the push ends, as the objectives do.
+    unactuated until the push ends; the time series start when the push ends, as the
+    unactuated reading's objectives do (``posture-gym validate``'s second reading).
+    ``push_mode="actuated"``: the episode of ``FourLinkImpulseMuJoCo-v0(push_mode=
+    "actuated")``, the ``steps`` control steps starting with a force push's start, the
+    controller acting during it (so the series and the objectives count from there).
+    ``magnitudes`` (P,): a push of the same kind and duration but its own size per robot
+    (for envelopes).
     """
     if not isinstance(plan, Plan):
         raise ValueError(f"plan must be a posture_gym.control.Plan, got {type(plan).__name__}")
@@ -139,6 +144,10 @@ def replay_in_twin(
         raise ValueError("push magnitudes must be finite")
     twin = MuJoCoTwin(chain, settings, copies=P)
     check_control_step(dt, twin.timestep)
+    if check_push_mode(push_mode) == "actuated" and spec.kind == "force":
+        twin.schedule_push(mags, spec.duration)
+        series = _run(twin, plan, 0, T, dt)
+        return _classify(chain, series, dt, tip_deg, slip_m, max_velocity, spec.kind)
     steps_taken, _ = push_in_twin(twin, spec, dt, mags, plan if act_during_push else None)
     series = _run(twin, plan, steps_taken if act_during_push else 0, T, dt)
     return _classify(chain, series, dt, tip_deg, slip_m, max_velocity, spec.kind)

@@ -98,6 +98,8 @@ class MuJoCoTwin:
             self._root_qpos, self._root_qvel = self.model.jnt_qposadr[rid], self.model.jnt_dofadr[rid]
         self._offset = np.r_[math.pi / 2, np.zeros(n - 1)]
         self.push_force = np.zeros(P)  # horizontal push at the shoulder (N) while it is set
+        self._scheduled = np.zeros(P)  # schedule_push's force (N) ...
+        self._scheduled_steps = 0  # ... and the MuJoCo steps of it still to come
         # the resting foot pose, shared by twins of the same robot (a settle costs ~20 ms)
         self._rest = None if settle else np.zeros(2)
         if settle:
@@ -123,6 +125,7 @@ class MuJoCoTwin:
         first instant; no push and no torque."""
         mujoco.mj_resetData(self.model, self.data)
         self.push_force[:] = 0.0
+        self._scheduled_steps = 0
         if self._root_qpos is not None:
             self.data.qpos[self._root_qpos[:, 1:]] = self._resting_foot()
         self.set_chain_state(self.chain.upright_state if x is None else x)
@@ -257,10 +260,39 @@ class MuJoCoTwin:
         d.xfrc_applied[body, :3] = force
         d.xfrc_applied[body, 3:] = np.cross(arm, force)
 
+    def schedule_push(self, magnitudes: ArrayLike, duration: float) -> None:
+        """Push every robot from the next :meth:`step` on, with the controller acting: a
+        horizontal force ``magnitudes`` ((P,) or one, N) at the push point for ``duration``
+        seconds, in whole MuJoCo steps (at least one, the force scaled so that force x time
+        is exact), however the steps that follow divide it."""
+        steps = max(1, round(float(duration) / self.timestep))
+        scale = float(duration) / (steps * self.timestep)
+        self._scheduled = np.broadcast_to(np.asarray(magnitudes, dtype=np.float64), (self.copies,)) * scale
+        self._scheduled_steps = steps
+
+    @property
+    def pushing(self) -> bool:
+        """Whether a scheduled push (:meth:`schedule_push`) still has steps to act."""
+        return self._scheduled_steps > 0
+
     def step(self, tau: ArrayLike, duration: float) -> None:
         """Hold torques ``tau`` ((n,) or (P, n), N*m; clipped at the limits by MuJoCo;
-        non-finite ones act as 0) for ``duration`` seconds (rounded to whole time steps)."""
+        non-finite ones act as 0) for ``duration`` seconds (rounded to whole time steps),
+        under the scheduled push while it lasts."""
         steps = max(1, round(duration / self.timestep))
+        if self._scheduled_steps > 0:  # the first MuJoCo steps under the push, then the rest
+            pushed = min(steps, self._scheduled_steps)
+            self.push_force[:] = self._scheduled
+            self._scheduled_steps -= pushed
+            self._mj_steps(tau, pushed)
+            self.push_force[:] = 0.0
+            if steps > pushed:
+                self._mj_steps(tau, steps - pushed)
+            return
+        self._mj_steps(tau, steps)
+
+    def _mj_steps(self, tau: ArrayLike, steps: int) -> None:
+        """``steps`` MuJoCo steps under torques ``tau`` and the push force, if one is set."""
         ctrl = np.broadcast_to(np.asarray(tau, dtype=np.float64), self._ctrl.shape)
         self.data.ctrl[self._ctrl] = np.where(np.isfinite(ctrl), ctrl, 0.0)
         if self.push_force.any():

@@ -86,7 +86,7 @@ def test_the_vector_env_equals_single_envs_in_the_actuated_reading():
     push = {"force": (10.0, 30.0), "duration": (0.2, 0.555)}
     venv = FourLinkImpulseVectorEnv(num_envs=3, push=push, push_mode="actuated")
     obs, _ = venv.reset(seed=1)
-    pending = zip(venv._force, venv._force_left, strict=True)
+    pending = zip(venv._force, venv._force_duration, strict=True)
     drawn = [{"force": float(f), "duration": float(d)} for f, d in pending]
     assert len({p["force"] for p in drawn}) == 3  # three different pushes
     singles = [gym.make("FourLinkImpulse-v0", push_mode="actuated") for _ in range(3)]
@@ -116,7 +116,7 @@ def test_the_vector_envs_autoreset_starts_the_next_actuated_push_before_it():
     assert term.all() and info["fell_during_push"].all()
     obs, *_ = venv.step(np.zeros((2, 4), dtype=np.float32))  # NEXT_STEP: this step resets them
     np.testing.assert_array_equal(obs, np.tile(FourLinkModel().upright_state, (2, 1)))
-    np.testing.assert_array_equal(venv._force_left, [2.0, 2.0])
+    np.testing.assert_array_equal(venv._force_duration, [2.0, 2.0])
 
 
 def test_the_mujoco_env_pushes_during_the_episode_in_the_actuated_reading():

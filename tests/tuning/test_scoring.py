@@ -5,8 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from posture_gym.control.policy import ILQRPolicy
+from posture_gym.push import PAPER_PUSH
+from posture_gym.tuning.problem import PostureProblem
 from posture_gym.tuning.runs import RunRecord
 from posture_gym.tuning.scenarios import ScenarioSet
+from posture_gym.tuning.scoring import run_episode
 
 RUN = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "run.json"
 
@@ -82,3 +86,22 @@ def test_an_ilqr_policy_planned_at_another_time_step_is_refused():
         run_episode(policy, PAPER_PUSH, steps=10)
     traj, _, _ = run_episode(policy, PAPER_PUSH, steps=10, dt=0.02)  # the same step: fine
     assert traj.x.shape[1] == 11
+
+
+def test_the_actuated_problem_measures_what_an_ilqr_policy_does_in_the_actuated_env():
+    problem = PostureProblem(push_mode="actuated")
+    rng = np.random.default_rng(0)
+    W = problem.xl + (problem.xu - problem.xl) * rng.random((2, problem.n_var))
+    objectives, _, traj = problem.simulate(W)
+    np.testing.assert_array_equal(traj.x[:, 0], np.tile(problem.model.upright_state, (2, 1)))
+    for i, w in enumerate(W):
+        policy = ILQRPolicy(w, max_iter=problem.max_iter, init=problem.init)
+        episode, _, fell = run_episode(policy, PAPER_PUSH, push_mode="actuated")
+        assert fell == objectives.fell[i]
+        np.testing.assert_allclose(episode.x[0], traj.x[i], atol=1e-6)  # float32 actions
+    unactuated, _, _ = PostureProblem().simulate(W)
+    assert not np.allclose(unactuated.F, objectives.F)
+    rebuilt = PostureProblem.from_settings(problem.settings)
+    assert rebuilt.push_mode == "actuated" and problem.settings["push_mode"] == "actuated"
+    with pytest.raises(ValueError, match="push_mode must be one of"):
+        PostureProblem(push_mode="during")

@@ -28,3 +28,21 @@ def test_non_finite_torques_and_bad_control_steps():
         replay_in_twin(chain, plan, None, 2.5)
     with pytest.raises(ValueError, match="timestep"):
         TwinSettings(timestep=1.0)
+
+
+def test_the_actuated_twin_replay_is_the_actuated_mujoco_envs_episode():
+    from posture_gym.control.policy import ILQRPolicy
+    from posture_gym.push import PAPER_PUSH
+    from posture_gym.tuning.problem import PostureProblem
+    from posture_gym.tuning.scoring import run_episode
+
+    problem = PostureProblem(simulator="mujoco", push_mode="actuated", horizon=120)
+    w = problem.xl + 0.5 * (problem.xu - problem.xl)
+    objectives, _, trial = problem.simulate(w[None])
+    policy = ILQRPolicy(w, max_iter=problem.max_iter, init=problem.init)
+    episode, _, fell = run_episode(policy, PAPER_PUSH, steps=120, simulator="mujoco", push_mode="actuated")
+    assert fell == objectives.fell[0] == (trial.outcome[0] != "stands")
+    # the same physics, the twin's state at every step, though one is a copy among P
+    np.testing.assert_allclose(episode.x[0], trial.x[0], atol=1e-4)
+    limp, _, _ = PostureProblem(simulator="mujoco", horizon=120).simulate(w[None])
+    assert not np.allclose(limp.F, objectives.F)
