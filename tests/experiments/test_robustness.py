@@ -80,3 +80,26 @@ def test_bad_robustness_input_is_one_line_and_exit_2(tmp_path, capsys, argv, mes
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert message in err and err.count("\n") == 0
+
+
+def test_both_push_readings_and_mpc_controllers_are_scored_side_by_side():
+    from posture_gym.control.mpc import MPCPolicy
+    from posture_gym.experiments.robustness import mpc_controllers, score_agents, score_run
+
+    run = RunRecord.load(RUN)
+    one = ScenarioSet.parse([{"push": {"force": 30.0, "duration": 0.5}}])
+    rows = score_run(run, one, ["closed"], ["model"], ["unactuated", "actuated"])
+    by = {(r["experiment"], r["controller"], r["push_mode"]): r for r in rows}
+    limp, acting = (
+        by[("feasible", "Case 1 (belief)", "unactuated")],
+        by[("feasible", "Case 1 (belief)", "actuated")],
+    )
+    assert limp["f2"] != acting["f2"]  # two readings, two episodes
+    controllers = mpc_controllers(run, ["default", "feasible"])
+    assert isinstance(controllers[("mpc", "MPCPolicy()")], MPCPolicy)
+    assert {exp for exp, _ in controllers} == {"mpc", "feasible (MPC)"} and len(controllers) == 5
+    default = {("mpc", "MPCPolicy()"): controllers[("mpc", "MPCPolicy()")]}
+    mpc_rows = score_agents(default, run, one, ["model"], ["actuated"])
+    assert [(r["experiment"], r["push_mode"], r["stood"]) for r in mpc_rows] == [("mpc", "actuated", 1)]
+    with pytest.raises(ValueError, match="no experiment 'robustest' to replan with"):
+        mpc_controllers(run, ["robustest"])
