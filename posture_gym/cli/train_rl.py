@@ -12,6 +12,7 @@ from typing import Any
 from posture_gym.cli.arguments import dpi_type, positive
 from posture_gym.envs.vector_env import MAX_ENVS
 from posture_gym.experiments.train_rl import CHECKPOINT_EVERY, CHECKPOINT_SECONDS, DEFAULT_STEPS, train_agent
+from posture_gym.push import PUSH_MODES
 from posture_gym.tuning.scenarios import SCENARIO_SETS
 
 
@@ -37,6 +38,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
             resume=args.resume,
             force=args.force,
             checkpoint_every=args.checkpoint_every,
+            push_mode=args.push_mode,
         )
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the agent so far is a checkpoint
         checkpoint = getattr(exc, "checkpoint", None)
@@ -87,6 +89,13 @@ def add_parser(sub: Any) -> None:
         default=None,
         help=f"train on a named scenario set ({', '.join(SCENARIO_SETS)}) instead of randomised pushes: "
         "robots spread evenly over its scenarios, with their robots, noise and delays",
+    )
+    t.add_argument(
+        "--push-mode",
+        choices=PUSH_MODES,
+        default="unactuated",
+        help="the push reading trained in: joints limp during a force push (the paper's, default) "
+        "or the agent acting in it",
     )
     t.add_argument(
         "--checkpoint-every",

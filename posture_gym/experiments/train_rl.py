@@ -32,6 +32,7 @@ from posture_gym._version import __version__
 from posture_gym.experiments.checkpoint import refuse_fresh_start, remove
 from posture_gym.experiments.figures import check_dpi, new_figure
 from posture_gym.experiments.outputs import atomic_write, output_dir, save_figure, write_json
+from posture_gym.push import check_push_mode
 from posture_gym.tuning.scenarios import ScenarioSet
 
 DEFAULT_STEPS = {"ppo": 1_000_000, "sac": 400_000}
@@ -44,7 +45,13 @@ comes first)."""
 CHECKPOINT_SECONDS = 120.0
 """Seconds between checkpoints by default (or :data:`CHECKPOINT_EVERY` steps, whichever comes first)."""
 
-SETTINGS = {"algorithm": "--algorithm", "seed": "--seed", "n_envs": "--n-envs", "scenarios": "--scenarios"}
+SETTINGS = {
+    "algorithm": "--algorithm",
+    "seed": "--seed",
+    "n_envs": "--n-envs",
+    "scenarios": "--scenarios",
+    "push_mode": "--push-mode",
+}
 """The settings a checkpoint was trained with and a resumed run must repeat, and their flags."""
 
 
@@ -108,6 +115,8 @@ def resumable(folder: Path, algorithm: str, settings: dict[str, Any], steps: int
         raise ValueError(f"--resume: nothing to resume, no {path}{hint}; run without --resume")
     try:
         record = json.loads(path.read_text(encoding="utf-8"))
+        if isinstance(record, dict):  # a record from before the switch trained unactuated
+            record.setdefault("push_mode", "unactuated")
         missing = [k for k in (*SETTINGS, "steps", "monitor_rows", "replay_buffer") if k not in record]
         if missing:
             raise ValueError(f"no {', '.join(missing)}")
@@ -196,6 +205,7 @@ def _learn(
         monitor,
         scenarios=settings["scenarios"],
         append=resume is not None,
+        push_mode=settings["push_mode"],
     )
     record = {**settings, "steps": steps, "robots": env.num_envs}
     latest: list[Path] = []
@@ -232,6 +242,7 @@ def _start_line(
     steps: int,
     folder: Path,
     resume: dict[str, Any] | None,
+    push_mode: str = "unactuated",
 ) -> str:
     """What the run is about to do, saying when the robots are more than asked for."""
     name = algorithm.upper()
@@ -239,6 +250,8 @@ def _start_line(
     if robots != n_envs:
         count = len(ScenarioSet.parse(scenarios))
         asked = f" ({n_envs} asked: a whole number for each of the {count} scenarios of {scenarios!r})"
+    if push_mode == "actuated":
+        asked += ", acting during the push"
     if resume is not None:
         return (
             f"resuming {name} on {robots} robots{asked} at {resume['num_timesteps']} of {steps} steps "
@@ -270,13 +283,15 @@ def train_agent(
     resume: bool = False,
     force: bool = False,
     checkpoint_every: int | None = None,
+    push_mode: str = "unactuated",
 ) -> Training:
     """Train ``algorithm`` for ``steps`` environment steps (default :data:`DEFAULT_STEPS`, or
     the checkpoint's when resuming) with ``n_envs`` robots (default: the agent's own), on
     randomised pushes or the named ``scenarios`` set; write the agent, its checkpoints
     (every ``checkpoint_every`` steps; see the module docstring), its monitor file and its
     learning curve. ``resume`` continues the latest checkpoint; ``force`` starts afresh
-    over an earlier run's agent and checkpoints."""
+    over an earlier run's agent and checkpoints. ``push_mode``: the push reading trained in
+    (``"actuated"``: the agent acts during the push; see ``FourLinkImpulse-v0``)."""
     choice("algorithm", algorithm, tuple(DEFAULT_STEPS))
     if steps is not None:
         steps = integer("steps", steps, minimum=1)
@@ -291,7 +306,13 @@ def train_agent(
     n_envs = integer("n_envs", rl.ALGORITHMS[algorithm][2] if n_envs is None else n_envs, minimum=1)
     if scenarios is not None:
         ScenarioSet.parse(scenarios)  # an unknown set is refused before anything is written
-    settings = {"algorithm": algorithm, "seed": seed, "n_envs": n_envs, "scenarios": scenarios}
+    settings = {
+        "algorithm": algorithm,
+        "seed": seed,
+        "n_envs": n_envs,
+        "scenarios": scenarios,
+        "push_mode": check_push_mode(push_mode),
+    }
     record = None
     if resume:  # the robots, like the steps, are the checkpoint's unless given
         check = {k: v for k, v in settings.items() if k != "n_envs" or asked_envs is not None}
@@ -305,11 +326,13 @@ def train_agent(
         folder = output_dir(out)
         remove(earlier)
     robots = rl.training_robots(n_envs, scenarios)
-    print(_start_line(algorithm, robots, n_envs, scenarios, steps, folder, record), flush=True)
+    line = _start_line(algorithm, robots, n_envs, scenarios, steps, folder, record, settings["push_mode"])
+    print(line, flush=True)
     model = _learn(rl, folder, settings, steps, record, checkpoint_every)
     monitor = folder / f"{algorithm}.monitor.csv"
     x, returns = rl.learning_curve(monitor)
     where = "randomised pushes" if scenarios is None else f"scenario set {scenarios!r}"
+    where += ", acting during the push" if push_mode == "actuated" else ""
     curve = learning_curve_figure(
         x,
         returns,

@@ -101,6 +101,7 @@ def make_training_env(
     push: PushSpec | dict[str, Any] | None = None,
     scenarios: ScenarioSet | str | None = None,
     append: bool = False,
+    push_mode: str = "unactuated",
 ) -> VecMonitor:
     """The training env as an SB3 VecEnv with episode logging: the native vector env with
     randomised pushes (:data:`TRAINING_PUSH`, or ``push``), or with ``scenarios`` a
@@ -108,13 +109,14 @@ def make_training_env(
 
     With ``append``, the episodes are added to an existing ``monitor_file`` (a resumed
     run), its time column continuing from its last row; otherwise the file is started afresh.
+    ``push_mode``: the envs' push reading (``"actuated"``: the agent acts during the push).
     """
     if scenarios is not None:
         scenario_set = ScenarioSet.parse(scenarios)
-        env: VecEnv = ScenarioVecEnv(scenario_set, -(-n_envs // len(scenario_set)))
+        env: VecEnv = ScenarioVecEnv(scenario_set, -(-n_envs // len(scenario_set)), push_mode=push_mode)
     else:
         venv = FourLinkImpulseVectorEnv(
-            num_envs=n_envs, push=push or TRAINING_PUSH, autoreset_mode="same_step"
+            num_envs=n_envs, push=push or TRAINING_PUSH, autoreset_mode="same_step", push_mode=push_mode
         )
         env = NativeVecEnv(venv)
     env.seed(seed)
@@ -281,6 +283,7 @@ def train(
     n_envs: int | None = None,
     scenarios: ScenarioSet | str | None = None,
     callback: BaseCallback | None = None,
+    push_mode: str = "unactuated",
 ) -> Path:
     """Train ``algo`` ("ppo" or "sac") for ``steps`` env steps; save ``out/<algo>.zip``.
 
@@ -289,6 +292,7 @@ def train(
     (episode returns against steps) is logged to ``out/<algo>.monitor.csv``. This
     overwrites an earlier agent and keeps no checkpoints: ``posture-gym train-rl``
     (:func:`posture_gym.experiments.train_agent`) refuses to overwrite, checkpoints and resumes.
+    ``push_mode``: the push reading trained in (see ``FourLinkImpulse-v0``).
     """
     if algo not in ALGORITHMS:
         raise ValueError(f"unknown RL algorithm {algo!r}; choose from {sorted(ALGORITHMS)}")
@@ -296,7 +300,8 @@ def train(
     n_envs = integer("n_envs", ALGORITHMS[algo][2] if n_envs is None else n_envs, minimum=1)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    env = make_training_env(n_envs, seed, out / f"{algo}.monitor.csv", scenarios=scenarios)
+    monitor = out / f"{algo}.monitor.csv"
+    env = make_training_env(n_envs, seed, monitor, scenarios=scenarios, push_mode=push_mode)
     try:
         model = learn_to(new_agent(algo, steps, env, seed), steps, callback=callback)
         path = out / f"{algo}.zip"

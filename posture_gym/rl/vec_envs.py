@@ -85,11 +85,15 @@ class ScenarioVecEnv(VecEnv):
     added to the observations the agent sees (fresh Gaussian noise every step, from the
     env's seeded generator; falls are judged on the true state) and its torque delay of
     ``k`` steps holds each robot's actions in a queue, empty (zero torque) at the start of
-    every episode.
+    every episode. ``push_mode``: the robots' push reading (see ``FourLinkImpulse-v0``).
     """
 
     def __init__(
-        self, scenarios: ScenarioSet, robots_per_scenario: int, model: PlanarChain | None = None
+        self,
+        scenarios: ScenarioSet,
+        robots_per_scenario: int,
+        model: PlanarChain | None = None,
+        push_mode: str = "unactuated",
     ) -> None:
         nominal = FourLinkModel() if model is None else model
         self.scenarios = ScenarioSet.parse(scenarios)
@@ -101,7 +105,11 @@ class ScenarioVecEnv(VecEnv):
         self.parts = [
             NativeVecEnv(
                 FourLinkImpulseVectorEnv(
-                    num_envs=m, model=s.robot(nominal), push=s.push, autoreset_mode="same_step"
+                    num_envs=m,
+                    model=s.robot(nominal),
+                    push=s.push,
+                    autoreset_mode="same_step",
+                    push_mode=push_mode,
                 )
             )
             for s in self.scenarios.scenarios

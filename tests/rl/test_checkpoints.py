@@ -20,6 +20,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from posture_gym import rl
 from posture_gym.cli import main
+from posture_gym.experiments.train_rl import record_path
+from posture_gym.model import FourLinkModel
 
 FAST = ["--dpi", "30"]
 
@@ -227,6 +229,7 @@ def test_resume_refuses_nothing_to_resume_and_other_settings(tmp_path, capsys):
         (["--seed", "4", "--n-envs", "2"], "seed 3, not 4: pass --seed 3"),
         (["--seed", "3", "--n-envs", "16"], "n_envs 2, not 16: pass --n-envs 2"),
         (["--seed", "3", "--n-envs", "2", "--scenarios", "robust"], "pass no --scenarios"),
+        (["--seed", "3", "--n-envs", "2", "--push-mode", "actuated"], "pass --push-mode unactuated"),
         (["--seed", "3", "--n-envs", "2", "--steps", "16"], "32 steps already, more than --steps 16"),
         (["--seed", "3", "--n-envs", "2", "--algorithm", "sac"], "there is a ppo one: --algorithm ppo"),
     ):
@@ -270,3 +273,14 @@ def test_the_steps_help_reads_as_words_not_a_dict(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "default: 1000000 for ppo, 400000 for sac" in text and "{'ppo'" not in text
     assert "--checkpoint-every STEPS" in text and "--resume" in text and "--force" in text
+
+
+def test_an_agent_trains_in_the_actuated_reading_and_its_record_says_so(tmp_path, capsys):
+    out = tmp_path / "acting"
+    assert train_rl(out, "--steps", "32", "--n-envs", "2", "--push-mode", "actuated") == 0
+    assert json.loads(record_path(out, "ppo").read_text())["push_mode"] == "actuated"
+    assert "on 2 robots, acting during the push" in capsys.readouterr().out
+    env = rl.make_training_env(2, 0, push_mode="actuated")
+    obs = env.reset()
+    np.testing.assert_array_equal(obs, np.tile(FourLinkModel().upright_state, (2, 1)))  # before the push
+    env.close()
