@@ -5,7 +5,9 @@ For controllers (weight vectors) of a :class:`~posture_gym.tuning.problem.Postur
 the problem's duration (0.5 s in the paper) or over an instantaneous impulse: at each
 step every robot gets its own push, the ILQR plans from its own post-push state (one
 batched solve), and the plans are replayed closed loop in the chain model (survives:
-does not fall) or in the MuJoCo twin (survives: stands, foot flat and in place).
+does not fall) or in the MuJoCo twin (survives: stands, foot flat and in place). With
+the problem's ``push_mode="actuated"`` a force push acts while the controller does (it
+plans from upright, before the push), as in ``FourLinkImpulse-v0(push_mode="actuated")``.
 
 :func:`capture_impulse` is the linear-inverted-pendulum bound of an ankle strategy on
 the foot: the centre of mass at height ``z`` can be stopped over the toe only while its
@@ -54,8 +56,17 @@ def unit_push(problem: PostureProblem, kind: str) -> PushSpec:
     return PushSpec.force(1.0, force_duration(problem)) if kind == "force" else PushSpec.impulse(1.0)
 
 
+def _acting(problem: PostureProblem, kind: str) -> bool:
+    """Whether the controller acts during the envelope's push of ``kind`` (the problem's
+    ``push_mode="actuated"``, a force)."""
+    return problem.push_mode == "actuated" and kind == "force"
+
+
 def _post_push(problem: PostureProblem, kind: str, mags: NDArray[np.float64]) -> tuple[Any, Any]:
-    """Post-push states of pushes ``mags`` of ``kind`` from upright, and whether each fell."""
+    """Where control starts on pushes ``mags`` of ``kind`` from upright (after the push, or
+    before it when the controller acts in it), and whether each push toppled the robot."""
+    if _acting(problem, kind):
+        return np.tile(problem.model.upright_state, (len(mags), 1)), np.zeros(len(mags), dtype=bool)
     return post_push(problem.model, unit_push(problem, kind), problem.dt, problem.substeps, magnitudes=mags)
 
 
@@ -80,28 +91,28 @@ def survives_all(
     plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
     starts = np.concatenate([[0], np.cumsum(sizes)])
     ok = np.zeros(len(W_all), dtype=bool)
-    model_rows = np.concatenate(
-        [np.arange(starts[i], starts[i + 1]) for i, t in enumerate(trials) if t[3] == "model"] + [[]]
-    ).astype(np.intp)
-    if model_rows.size:
-        sub = Plan(plan.x[model_rows], plan.u[model_rows], plan.K[model_rows], plan.limits, plan.loop)
-        traj = replay(problem.model, sub, x0[model_rows], problem.horizon, problem.dt, problem.substeps)
-        ok[model_rows] = ~evaluate(traj, problem.model, tolerance_deg=problem.tolerance_deg).fell
     for kind in KINDS:
-        rows = [
-            np.arange(starts[i], starts[i + 1])
-            for i, t in enumerate(trials)
-            if t[3] == "mujoco" and t[1] == kind
-        ]
-        if not rows:
-            continue
-        r = np.concatenate(rows)
-        mags = np.concatenate(
-            [trials[i][2] for i, t in enumerate(trials) if t[3] == "mujoco" and t[1] == kind]
-        )
-        sub = Plan(plan.x[r], plan.u[r], plan.K[r], plan.limits, plan.loop)
-        push = unit_push(problem, kind)
-        ok[r] = replay_in_twin(problem.model, sub, push, problem.horizon, problem.dt, magnitudes=mags).stands
+        for simulator in SIMULATORS:
+            chosen = [i for i, t in enumerate(trials) if t[1] == kind and t[3] == simulator]
+            if not chosen:
+                continue
+            r = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in chosen])
+            mags = np.concatenate([trials[i][2] for i in chosen])
+            sub = Plan(plan.x[r], plan.u[r], plan.K[r], plan.limits, plan.loop)
+            push = unit_push(problem, kind)
+            if simulator == "mujoco":
+                trial = replay_in_twin(
+                    problem.model, sub, push, problem.horizon, problem.dt,
+                    magnitudes=mags, push_mode=problem.push_mode,
+                )  # fmt: skip
+                ok[r] = trial.stands
+                continue
+            acting = _acting(problem, kind)
+            traj = replay(
+                problem.model, sub, x0[r], problem.horizon, problem.dt, problem.substeps,
+                push=push if acting else None, magnitudes=mags if acting else None,
+            )  # fmt: skip
+            ok[r] = ~evaluate(traj, problem.model, tolerance_deg=problem.tolerance_deg).fell
     ok &= ~np.concatenate(fell_all) & ~res.diverged
     return [ok[starts[i] : starts[i + 1]] for i in range(len(trials))]
 

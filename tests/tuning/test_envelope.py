@@ -20,3 +20,20 @@ def test_the_envelope_is_the_largest_push_survived():
     )
     with pytest.raises(ValueError, match="kind"):
         push_envelope(problem, W, "kick")
+
+
+def test_the_actuated_envelope_is_what_the_actuated_env_survives():
+    from posture_gym.control.policy import ILQRPolicy
+    from posture_gym.tuning.scoring import run_episode
+
+    limp = PostureProblem(record_history=False)
+    acting = PostureProblem(record_history=False, push_mode="actuated")
+    w = np.array([2000] * 4 + [2] * 4 + [2e-6] * 4, dtype=float)
+    a = push_envelope(acting, w[None], "force", "model", high=240.0, iterations=3)[0]
+    u = push_envelope(limp, w[None], "force", "model", high=240.0, iterations=3)[0]
+    assert a > u  # acting during the push, it survives a larger one
+    policy = ILQRPolicy(w, max_iter=acting.max_iter, init=acting.init)
+    for force, stands in ((a, True), (a + 30.0, False)):
+        push = {"force": float(force), "duration": 0.5}
+        _, _, fell = run_episode(policy, push, push_mode="actuated")
+        assert fell != stands and survives(acting, w, "force", [force], "model")[0] == stands
