@@ -59,7 +59,9 @@ class MPCPolicy:
 
     Args:
         weights: the ``3n`` weights of the paper's cost ``[q_angle (n), q_velocity (n),
-            r_torque (n)]`` (default :data:`DEFAULT_WEIGHTS` for the four-link robot).
+            r_torque (n)]`` (default :data:`DEFAULT_WEIGHTS` for the four-link robot); or
+            ``(P, 3n)``, one row per robot of a batch of ``P`` (a population of controllers
+            replanning together: every observation batch must then hold ``P`` robots).
         model: the robot it plans with (default the paper's four-link robot).
         dt: the control step (s), the env's.
         horizon: the planning horizon (s), a whole number of steps, at most the episode
@@ -163,14 +165,33 @@ class MPCPolicy:
         self.action_scale = hi if normalize_actions else np.ones(self.ilqr.m)
         self.plan: Plan | None = None
         self._since = np.zeros(0, dtype=np.int64)  # steps each robot has followed its plan
+        self.diverged = np.zeros(0, dtype=bool)  # whose cold plan diverged (zero torque since)
         self.replan_seconds: list[float] = []  # the wall time of every warm replan
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
 
     # ---------------------------------------------------------------- planning
-    def _solve(self, obs: NDArray, warm: tuple[NDArray, NDArray] | None, iterations: int) -> Plan:
-        """One batched solve from ``obs``, cold or ``warm`` (shifted states and controls),
-        timed into :attr:`start_seconds` or :attr:`replan_seconds`."""
-        weights = np.broadcast_to(self.weights, (len(obs), len(self.weights)))
+    def _weights_of(self, rows: NDArray[np.intp] | None, count: int) -> NDArray[np.float64]:
+        """The weights of robots ``rows`` of the batch (all ``count`` if None)."""
+        if self.weights.ndim == 1:
+            return np.broadcast_to(self.weights, (count, len(self.weights)))
+        if rows is None and count != len(self.weights):
+            raise ValueError(
+                f"this MPCPolicy holds {len(self.weights)} controllers (weights of shape "
+                f"{self.weights.shape}); it got a batch of {count} observations"
+            )
+        return self.weights if rows is None else self.weights[rows]
+
+    def _solve(
+        self,
+        obs: NDArray,
+        warm: tuple[NDArray, NDArray] | None,
+        iterations: int,
+        rows: NDArray[np.intp] | None = None,
+    ) -> Plan:
+        """One batched solve from ``obs`` (of the batch's ``rows``, all if None), cold or
+        ``warm`` (shifted states and controls), timed into :attr:`start_seconds` or
+        :attr:`replan_seconds`."""
+        weights = self._weights_of(rows, len(obs))
         x_init, u_init = (None, None) if warm is None else warm
         started = time.perf_counter()
         res = self.ilqr.solve(
@@ -199,15 +220,15 @@ class MPCPolicy:
         objectives say so)."""
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         if self.plan is None or (rows is None and len(obs) != len(self.plan.x)):
-            self.plan = self._solve(obs, None, self.start_iterations)
+            self.plan = self._solve(obs, None, self.start_iterations, None)
             self._since = np.zeros(len(obs), dtype=np.int64)
+            self.diverged = np.zeros(len(obs), dtype=bool)
             self._zero_where_diverged(np.arange(len(obs)), obs)
             return
         rows = np.arange(len(obs)) if rows is None else np.asarray(rows, dtype=np.intp)
         cold = cold or not self.warm_start
-        new = self._solve(
-            obs, None if cold else self._shifted(rows), self.start_iterations if cold else self.iterations
-        )
+        iterations = self.start_iterations if cold else self.iterations
+        new = self._solve(obs, None if cold else self._shifted(rows), iterations, rows)
         ok = _finite(new.u, new.K)
         kept = rows if cold else rows[ok]
         take = slice(None) if cold else ok
@@ -217,9 +238,11 @@ class MPCPolicy:
             self._zero_where_diverged(rows, obs)
 
     def _zero_where_diverged(self, rows: NDArray[np.intp], obs: NDArray) -> None:
+        """Zero torque for the robots whose cold plan diverged, flagged in :attr:`diverged`."""
         bad = ~_finite(self.plan.u[rows], self.plan.K[rows])
         if bad.any():
             r = rows[bad]
+            self.diverged[r] = True
             self.plan.x[r] = obs[bad][:, None]
             self.plan.u[r], self.plan.K[r] = 0.0, 0.0
 
@@ -263,6 +286,21 @@ class MPCPolicy:
         action = (torque / self.action_scale).astype(np.float32)
         return (action[0] if single else action), steps + 1
 
+    @property
+    def batch_size(self) -> int | None:
+        """How many robots its weights are for (``(P, 3n)`` weights), or None (any batch)."""
+        return len(self.weights) if self.weights.ndim == 2 else None
+
+    def torque(self, k: int, x: ArrayLike) -> NDArray[np.float64]:
+        """The torques (P, n), N*m, for the states ``x`` (P, 2n) of a batch at step ``k`` of
+        its episode (``k == 0`` starts it: a cold plan): a
+        :class:`~posture_gym.control.policy.Plan`'s face, so that the replays that run a
+        plan (in the MuJoCo twin, say) run a replanning controller too."""
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        start = np.full(len(x), k == 0)
+        action, _ = self.predict(x, episode_start=start)
+        return np.asarray(action, dtype=np.float64) * self.action_scale
+
     def timing(self) -> dict[str, Any]:
         """The wall time of the warm replans so far, to read beside the control period:
         ``replans`` (how many), ``median``, ``p99`` and ``worst`` (s; NaN before the
@@ -282,12 +320,15 @@ class MPCPolicy:
 
 
 def _weights(weights: ArrayLike | None, n: int, links: int) -> NDArray[np.float64]:
-    """The ``n`` cost weights (:data:`DEFAULT_WEIGHTS` if None, for four links), checked
-    as :func:`~posture_gym.control.policy.cost_weights` checks them."""
+    """The ``n`` cost weights (:data:`DEFAULT_WEIGHTS` if None, for four links), or a
+    ``(P, n)`` population of them, checked as
+    :func:`~posture_gym.control.policy.cost_weights` checks them."""
     if weights is None:
         if n != len(DEFAULT_WEIGHTS):
             raise ValueError(f"a {links}-link robot has no default weights: pass weights ({n},)")
         weights = DEFAULT_WEIGHTS
+    if np.ndim(weights) == 2 and len(weights) >= 1:
+        return np.stack([cost_weights(w, n) for w in np.asarray(weights)])
     return cost_weights(weights, n)
 
 

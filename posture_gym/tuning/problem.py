@@ -44,12 +44,14 @@ from posture_gym.control.feasibility import (
     range_constraints,
 )
 from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT
+from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay
 from posture_gym.model import PlanarChain, check_step
 from posture_gym.objectives import Objectives, evaluate
 from posture_gym.push import PAPER_PUSH, PushSpec, check_push_mode
 from posture_gym.task import build_model, post_push
+from posture_gym.tuning.closed_loop import mpc_settings, run_closed_loop
 from posture_gym.tuning.scenarios import ScenarioSet
 from posture_gym.twin.foot import SLIP_M, TIP_DEG
 from posture_gym.twin.replay import TwinTrial, replay_in_twin
@@ -98,6 +100,9 @@ def weight_names(n: int) -> list[str]:
 LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
 SIMULATORS = ("model", "mujoco")
+CONTROLLERS = ("ilqr", "mpc")
+"""What an individual's weights set: a one-shot ILQR plan tracked by its gains, or a
+receding-horizon ILQR (:class:`~posture_gym.control.mpc.MPCPolicy`) replanning every step."""
 MAX_HORIZON = 100_000
 MIN_DT = 1e-4
 """Sanity limits: a horizon of 100,000 steps is 1,000 s at the paper's 10 ms, and a step
@@ -110,6 +115,7 @@ _SETTING_TYPES = {
     "tol": "number or null", "scheme": "string", "init": "string", "box": "string", "loop": "string",
     "simulator": "string", "push": "dict", "weight_upper": "list of numbers", "push_mode": "string",
     "feasibility": "dict, true or null", "scenarios": "dict or null",
+    "controller": "string", "mpc": "dict or null",
 }  # fmt: skip
 
 
@@ -215,6 +221,13 @@ class PostureProblem(Problem):
             while the force is on (in the model and in the twin); the objectives count
             from the push's start, as ``FourLinkImpulse-v0(push_mode="actuated")``'s
             episode does.
+        controller: ``"ilqr"`` (one plan from the start state, tracked by its gains) or
+            ``"mpc"``: each individual is a receding-horizon ILQR
+            (:class:`~posture_gym.control.mpc.MPCPolicy`, :meth:`mpc_policy`) replanning
+            from the measured state every ``period`` steps; the population replans together
+            (one batched solve per control step), closed loop in the model or the twin.
+        mpc: with ``controller="mpc"``, its ``horizon`` (s, default 0.5), ``iterations``
+            per replan (2), ``period`` (1) and ``start_iterations`` (default ``max_iter``).
     """
 
     def __init__(
@@ -242,10 +255,18 @@ class PostureProblem(Problem):
         chunks: int | None = None,
         scenarios: Any = None,
         push_mode: str = "unactuated",
+        controller: str = "ilqr",
+        mpc: Mapping[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
         choice("loop", loop, LOOPS)
         self.push_mode = check_push_mode(push_mode)
+        self.controller = choice("controller", controller, CONTROLLERS)
+        if mpc is not None and controller != "mpc":
+            raise ValueError("mpc settings are for controller='mpc'")
+        self.mpc = (
+            mpc_settings(dict(mpc) if isinstance(mpc, Mapping) else mpc) if controller == "mpc" else None
+        )
         choice("simulator", simulator, SIMULATORS)
         self.model = build_model(model, model_kwargs or {})
         self.horizon = integer("horizon", horizon, minimum=1, maximum=MAX_HORIZON)
@@ -353,6 +374,8 @@ class PostureProblem(Problem):
             "simulator": self.simulator,
             "scenarios": None if self.scenarios is None else self.scenarios.to_dict(),
             "push_mode": self.push_mode,
+            "controller": self.controller,
+            "mpc": self.mpc,
         }
 
     @classmethod
@@ -376,7 +399,7 @@ class PostureProblem(Problem):
         _check_setting_types(settings)
         kwargs = {k: settings[k] for k in required}
         optional = ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator")
-        for key in (*optional, "push_mode"):
+        for key in (*optional, "push_mode", "controller", "mpc"):
             if settings.get(key) is not None:
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
@@ -430,6 +453,8 @@ class PostureProblem(Problem):
         """
         W = self._checked_weights(weights)
         x0 = np.tile(self.x0, (len(W), 1))
+        if self.controller == "mpc":
+            return self._simulate_mpc(W, self.model, self.push, x0)
         res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
         if self.simulator == "mujoco":
@@ -444,6 +469,58 @@ class PostureProblem(Problem):
         objectives = evaluate(traj, self.model, tolerance_deg=self.tolerance_deg)
         objectives.diverged |= res.diverged
         return objectives, res, traj
+
+    def mpc_policy(self, weights: ArrayLike) -> MPCPolicy:
+        """The receding-horizon controllers of weights (P, 3n) (or one (3n,)) as this problem
+        runs them (``controller="mpc"``): its robot, step, solver and contact terms, with its
+        ``mpc`` settings; the first plan of an episode takes ``max_iter`` iterations."""
+        if self.mpc is None:
+            raise ValueError("this problem tunes one-shot ILQR plans (controller='ilqr'), not an MPC")
+        s, mpc = self.settings, self.mpc
+        return MPCPolicy(
+            weights,
+            self.model,
+            self.dt,
+            horizon=mpc["horizon"],
+            iterations=mpc["iterations"],
+            start_iterations=mpc["start_iterations"] or self.max_iter,
+            tol=self.tol,
+            period=mpc["period"],
+            loop=self.loop,
+            feasibility=self.feasibility,
+            box=s["box"],
+            running_scale=s["running_scale"],
+            terminal_scale=s["terminal_scale"],
+            scheme=s["scheme"],
+            episode_seconds=self.horizon * self.dt,
+        )
+
+    def _simulate_mpc(
+        self,
+        W: NDArray[np.float64],
+        model: PlanarChain,
+        push: PushSpec,
+        x0: NDArray[np.float64],
+        noise: NDArray[np.float64] | None = None,
+        delay: int = 0,
+    ) -> tuple[Objectives, Any, Any]:
+        """:meth:`simulate` for ``controller="mpc"``: the population replanning together, on
+        ``model`` (the nominal one plans) under ``push`` from ``x0``; the ``res`` returned
+        carries ``diverged`` (a cold plan that diverged) and the policy itself."""
+        policy = self.mpc_policy(W)
+        if self.simulator == "mujoco":
+            trajectory: Any = replay_in_twin(
+                model, policy, push, self.horizon, self.dt, push_mode=self.push_mode
+            )
+            objectives = trajectory.objectives(model, self.tolerance_deg)
+        else:
+            trajectory = run_closed_loop(
+                model, policy, x0, self.horizon, self.dt, self.substeps,
+                push=self._acting(push), sensor_noise=noise, torque_delay=delay,
+            )  # fmt: skip
+            objectives = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
+        objectives.diverged |= policy.diverged
+        return objectives, MPCRun(policy.diverged.copy(), policy), trajectory
 
     def constraints(self, trajectory: Any) -> NDArray[np.float64]:
         """``G`` (P, 3) of what :meth:`simulate` returned as its trajectory (model or twin)."""
@@ -493,6 +570,8 @@ class PostureProblem(Problem):
         W = self._checked_weights(weights)
         P, S = len(W), len(self.scenarios)
         x0 = np.repeat(self.scenario_x0, P, axis=0)  # scenario-major: row s * P + p
+        if self.controller == "mpc":
+            return self._mpc_scenarios(W, x0)
         res = self.ilqr.solve(x0, np.tile(W, (S, 1)), max_iter=self.max_iter, tol=self.tol, init=self.init)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
         objectives, constraints = [], [] if self.feasibility is not None else None
@@ -524,6 +603,30 @@ class PostureProblem(Problem):
             if constraints is not None:
                 constraints.append(self._constraints_on(model, trajectory))
         return objectives, constraints, np.asarray(res.diverged).reshape(S, P).T
+
+    def _mpc_scenarios(
+        self, W: NDArray[np.float64], x0: NDArray[np.float64]
+    ) -> tuple[list[Objectives], list[NDArray[np.float64]] | None, NDArray[np.bool_]]:
+        """:meth:`simulate_scenarios` for ``controller="mpc"``: each scenario one closed-loop
+        run of the whole population."""
+        P = len(W)
+        objectives, constraints, diverged = [], [] if self.feasibility is not None else None, []
+        for s, (scenario, model) in enumerate(
+            zip(self.scenarios.scenarios, self.scenario_models, strict=True)
+        ):
+            obj, run, trajectory = self._simulate_mpc(
+                W,
+                model,
+                scenario.push,
+                x0[s * P : (s + 1) * P],
+                self.scenario_noise[s],
+                scenario.torque_delay,
+            )
+            objectives.append(obj)
+            diverged.append(run.diverged)
+            if constraints is not None:
+                constraints.append(self._constraints_on(model, trajectory))
+        return objectives, constraints, np.stack(diverged, axis=1)
 
     def _evaluate_scenarios(self, W: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
         objectives, constraints, diverged = self.simulate_scenarios(W)
@@ -566,6 +669,15 @@ class PostureProblem(Problem):
         if self.record_history:
             extra = {"G": out["G"]} if self.feasibility is not None else {}
             self.history.append({"X": X.copy(), "F": out["F"], **extra, **{k: out[k] for k in EXTRAS}})
+
+
+class MPCRun:
+    """What :meth:`PostureProblem.simulate` returns in place of an ILQR result for
+    ``controller="mpc"``: ``diverged`` (P,) (a cold plan that diverged: zero torque, a
+    fall) and the ``policy`` that ran (its :meth:`~MPCPolicy.timing`)."""
+
+    def __init__(self, diverged: NDArray[np.bool_], policy: MPCPolicy) -> None:
+        self.diverged, self.policy = diverged, policy
 
 
 def _evaluate_chunk(problem: PostureProblem, X: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:

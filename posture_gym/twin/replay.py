@@ -105,7 +105,7 @@ class TwinTrial:
 
 def replay_in_twin(
     chain: PlanarChain,
-    plan: Plan,
+    plan: Plan | Any,
     push: PushSpec | dict[str, Any] | None,
     steps: int,
     dt: float = 0.01,
@@ -119,6 +119,10 @@ def replay_in_twin(
 ) -> TwinTrial:
     """Push and then run every robot of ``plan`` for ``steps`` control steps in the twin.
 
+    ``plan``: a :class:`~posture_gym.control.policy.Plan` (P robots), or a controller with
+    the plan's ``torque(k, x)`` face and a ``batch_size`` (an
+    :class:`~posture_gym.control.mpc.MPCPolicy`: it replans from the twin's states).
+
     ``act_during_push``: the controller acts from the push's start (``plan`` then starts
     there, planned from the state before the push) instead of the joints being
     unactuated until the push ends; the time series start when the push ends, as the
@@ -129,14 +133,18 @@ def replay_in_twin(
     ``magnitudes`` (P,): a push of the same kind and duration but its own size per robot
     (for envelopes).
     """
-    if not isinstance(plan, Plan):
-        raise ValueError(f"plan must be a posture_gym.control.Plan, got {type(plan).__name__}")
+    replanning = not isinstance(plan, Plan)
+    if replanning and not callable(getattr(plan, "torque", None)):
+        raise ValueError(
+            f"plan must be a posture_gym.control.Plan or a controller with torque(k, x) "
+            f"(an MPCPolicy), got {type(plan).__name__}"
+        )
     if not isinstance(chain, PlanarChain):
         raise ValueError(f"chain must be a PlanarChain, got {type(chain).__name__}")
     T = integer("steps", steps, minimum=1)
     tip_deg, slip_m = positive("tip_deg", tip_deg), positive("slip_m", slip_m)
     spec = PushSpec.parse(push).fixed("replay_in_twin")
-    P = len(plan.x)
+    P = (plan.batch_size or 1) if replanning else len(plan.x)
     mags = np.broadcast_to(
         np.asarray(spec.magnitude if magnitudes is None else magnitudes, dtype=np.float64), (P,)
     )
@@ -153,7 +161,7 @@ def replay_in_twin(
     return _classify(chain, series, dt, tip_deg, slip_m, max_velocity, spec.kind)
 
 
-def _run(twin: MuJoCoTwin, plan: Plan, offset: int, T: int, dt: float) -> dict[str, NDArray]:
+def _run(twin: MuJoCoTwin, plan: Plan | Any, offset: int, T: int, dt: float) -> dict[str, NDArray]:
     """``T`` control steps of ``plan`` (from its step ``offset``) in ``twin``, recording the
     chain state, torque, foot pose, ground reaction and which robots have a link on the
     floor or went unstable at every step."""
@@ -176,10 +184,14 @@ def _run(twin: MuJoCoTwin, plan: Plan, offset: int, T: int, dt: float) -> dict[s
         s["diverged"][:, k] |= twin.unstable
 
     record(0)
+    last = np.where(np.isfinite(s["x"][:, 0]), s["x"][:, 0], 0.0)
     with np.errstate(all="ignore"):
         for k in range(T):
             state = s["x"][:, k]
-            safe = np.where(np.isfinite(state), state, plan.x[:, min(k + offset, plan.horizon)])
+            # a blown-up robot's controller sees its plan's state (a replanning one its last)
+            fallback = plan.x[:, min(k + offset, plan.horizon)] if isinstance(plan, Plan) else last
+            safe = np.where(np.isfinite(state), state, fallback)
+            last = safe
             tau = plan.torque(k + offset, safe)
             s["diverged"][:, k + 1] = ~np.all(np.isfinite(tau), axis=1)
             s["u"][:, k] = tau
