@@ -42,6 +42,7 @@ def config_from_args(args: argparse.Namespace) -> ReproduceConfig:
         feasible=args.feasible,
         robust=args.robust,
         robust_unconstrained=args.robust_unconstrained,
+        mpc=args.mpc,
         validate=args.validate,
         envelope_iterations=args.envelope_iterations,
         animations=not args.no_animations,
@@ -157,6 +158,12 @@ def add_experiment_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="tune the robust experiment without the contact and joint-range constraints (the "
         "paper's problem on the scenario set: picks a pinned foot can execute, a real foot may not)",
+    )
+    p.add_argument(
+        "--mpc",
+        action="store_true",
+        help="also run the MPC experiment: the feasible one with every controller replanning each "
+        "control step (a receding-horizon ILQR); opt-in, it costs minutes (see README)",
     )
     p.add_argument(
         "--no-validate",

@@ -91,6 +91,8 @@ class ReproduceConfig:
         feasible: also run the feasible experiment (contact constraints, same seed and budget).
         robust: also run the robust experiment on this scenario set (a name or ``None``).
         robust_unconstrained: tune the robust experiment without the contact constraints.
+        mpc: also run the MPC experiment: the feasible one with every individual a
+            receding-horizon ILQR replanning each control step (``controller="mpc"``).
         validate: replay the picks in the MuJoCo twin, with push envelopes of
             ``envelope_iterations`` bisection steps.
         animations: write a GIF per pick.
@@ -111,6 +113,7 @@ class ReproduceConfig:
     feasible: bool = True
     robust: str | None = None
     robust_unconstrained: bool = False
+    mpc: bool = False
     validate: bool = True
     envelope_iterations: int = DEFAULT_ENVELOPE_ITERATIONS
     animations: bool = True
@@ -128,7 +131,7 @@ class ReproduceConfig:
         finite("push_force", self.push_force)
         positive("push_duration", self.push_duration, allow_zero=True)
         positive("com_fraction", self.com_fraction, maximum=1.0)
-        for name in ("readings", "feasible", "robust_unconstrained", "validate", "animations"):
+        for name in ("readings", "feasible", "robust_unconstrained", "mpc", "validate", "animations"):
             flag(name, getattr(self, name))
         check_dpi(self.dpi)
         if self.robust is not None and not (isinstance(self.robust, str) and self.robust.strip()):
@@ -146,7 +149,7 @@ class ReproduceConfig:
                 ScenarioSet.parse(self.robust)
             except ValueError as exc:
                 raise ValueError(f"robust (--robust): {exc}") from None
-        constrained = self.feasible or (self.robust is not None and not self.robust_unconstrained)
+        constrained = self.feasible or self.mpc or (self.robust is not None and not self.robust_unconstrained)
         if self.algorithm == "moead" and constrained:
             raise ValueError(
                 "pymoo's MOEA/D handles no constraints, and the feasible and robust experiments have "
@@ -187,6 +190,14 @@ class ReproduceConfig:
             **FEASIBLE_SOLVER,
         )
 
+    def mpc_problem(self) -> PostureProblem:
+        """The MPC experiment: the feasible one (contact constraints, its weight bounds and
+        converged first plans), each individual replanning every control step over
+        :class:`~posture_gym.control.mpc.MPCPolicy`'s default horizon and iterations."""
+        return self.problem(
+            feasibility=Feasibility(), weight_upper=FEASIBLE_WEIGHT_UPPER, controller="mpc", **FEASIBLE_SOLVER
+        )
+
     def signature(self, experiment: str = "paper") -> dict[str, Any]:
         """What a checkpoint of ``experiment`` must have been made with to resume."""
         signature: dict[str, Any] = {k: getattr(self, k) for k in SHAPING}
@@ -195,6 +206,8 @@ class ReproduceConfig:
         if experiment == "robust":  # the set itself: a named set that changes invalidates it
             signature["scenarios"] = ScenarioSet.parse(self.robust).to_dict()
             signature["unconstrained"] = self.robust_unconstrained
+        if experiment == "mpc":  # the receding horizon's settings shape it too
+            signature["mpc"] = self.mpc_problem().mpc
         return signature
 
 
@@ -238,6 +251,14 @@ def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
             experiments.side["robust"] = config.robust_problem()
         except ValueError as exc:
             raise ValueError(f"--robust: {exc}") from None
+    mpc_checkpoint = out / "checkpoint_mpc.pkl"
+    if execution.resume and not config.mpc and mpc_checkpoint.is_file():
+        raise ValueError(
+            f"--resume: {mpc_checkpoint} holds an MPC experiment; pass --mpc to resume it, or remove "
+            "the file to drop it"
+        )
+    if config.mpc:
+        experiments.side["mpc"] = config.mpc_problem()
     folder = execution.folder()
     if not execution.resume:  # every experiment's checkpoint, also one this run does not ask for
         mine = [checkpoint_of(config, folder, e).path for e in experiments.names]
@@ -498,6 +519,9 @@ def _write_tables(
             f"its first scenario, {first})"
         )
         tables += write_tables(out, side_runs["robust"]["selections"], "_robust", note, outcomes("robust"))
+    if "mpc" in side_runs:
+        note = " - MPC experiment (the feasible one, every controller replanning each step)"
+        tables += write_tables(out, side_runs["mpc"]["selections"], "_mpc", note, outcomes("mpc"))
     if validation:
         tables.append(out / "validation.md")
     if optimized.one_iteration:

@@ -70,12 +70,25 @@ def validate_experiment(
     W = np.array([weights[k] for k in names])
     model = problem.model
     obj, res, traj = problem.simulate(W)
-    plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
-    trial = replay_in_twin(model, plan, problem.push, problem.horizon, problem.dt)
-    upright = np.tile(model.upright_state, (len(W), 1))
-    res_up = problem.ilqr.solve(upright, W, max_iter=problem.max_iter, tol=problem.tol, init=problem.init)
-    plan_up = Plan.from_result(res_up, problem.ilqr.limits, problem.loop)
-    during = replay_in_twin(model, plan_up, problem.push, problem.horizon, problem.dt, act_during_push=True)
+    if problem.controller == "mpc":  # replanning: the twin's episodes in both push readings
+        trial, during = (
+            replay_in_twin(
+                model, problem.mpc_policy(W), problem.push, problem.horizon, problem.dt, push_mode=mode
+            )
+            for mode in (problem.push_mode, "actuated")
+        )
+    else:
+        plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
+        trial = replay_in_twin(
+            model, plan, problem.push, problem.horizon, problem.dt, push_mode=problem.push_mode
+        )
+        upright = np.tile(model.upright_state, (len(W), 1))
+        solver = {"max_iter": problem.max_iter, "tol": problem.tol, "init": problem.init}
+        res_up = problem.ilqr.solve(upright, W, **solver)
+        plan_up = Plan.from_result(res_up, problem.ilqr.limits, problem.loop)
+        during = replay_in_twin(
+            model, plan_up, problem.push, problem.horizon, problem.dt, act_during_push=True
+        )
     twin_obj = trial.objectives(model, problem.tolerance_deg)
     feasibility = problem.feasibility or Feasibility()
     tip, slide = contact_impulses(

@@ -33,13 +33,15 @@ def run_closed_loop(
     push: PushSpec | None = None,
     sensor_noise: NDArray[np.float64] | None = None,
     torque_delay: int = 0,
+    magnitudes: NDArray[np.float64] | None = None,
 ) -> Trajectory:
     """``steps`` env steps of the robots ``x0`` (P, 2n) under ``policy`` (its batch of P).
 
     Each step the policy sees every robot's state (plus ``sensor_noise[k]``, (steps, 2n),
     the same for all), its torques act ``torque_delay`` steps later (zero before), and the
     env's step kernel integrates them (RK4, ``substeps`` per ``dt``) with ``push``'s force
-    for its first steps when the controller acts in it (``push_mode="actuated"``). A robot
+    for its first steps when the controller acts in it (``push_mode="actuated"``; each
+    robot's own force ``magnitudes`` (P,) if given, for envelopes). A robot
     that falls (the env's fall test) is held where it fell with zero torque, as an episode
     ends there; the trajectory (P, steps + 1, 2n) is scored by
     :func:`~posture_gym.objectives.evaluate` as a replay's is.
@@ -51,7 +53,11 @@ def run_closed_loop(
     X[:, 0] = x
     down = np.zeros(P, dtype=bool)
     queue: list[NDArray[np.float64]] = [np.zeros((P, n))] * int(torque_delay)
-    force = np.zeros(P) if push is None else np.full(P, float(push.magnitude))
+    if push is None:
+        force = np.zeros(P)
+    else:
+        size = push.magnitude if magnitudes is None else magnitudes
+        force = np.broadcast_to(np.asarray(size, dtype=np.float64), (P,)).copy()
     for k in range(steps):
         seen = x if sensor_noise is None else x + sensor_noise[k]
         queue.append(policy.torque(k, seen))

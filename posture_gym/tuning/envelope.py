@@ -28,6 +28,7 @@ from posture_gym.control.replay import replay
 from posture_gym.objectives import evaluate
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.task import post_push
+from posture_gym.tuning.closed_loop import run_closed_loop
 from posture_gym.tuning.problem import SIMULATORS, PostureProblem
 from posture_gym.twin.replay import replay_in_twin
 
@@ -79,6 +80,8 @@ def survives_all(
     for _, kind, _, simulator in trials:
         choice("kind", kind, KINDS)
         choice("simulator", simulator, SIMULATORS)
+    if problem.controller == "mpc":
+        return [_survives_mpc(problem, *trial) for trial in trials]
     sizes = [len(W) for W, _, _, _ in trials]
     W_all = np.concatenate([W for W, _, _, _ in trials])
     x0_all, fell_all = [], []
@@ -115,6 +118,29 @@ def survives_all(
             ok[r] = ~evaluate(traj, problem.model, tolerance_deg=problem.tolerance_deg).fell
     ok &= ~np.concatenate(fell_all) & ~res.diverged
     return [ok[starts[i] : starts[i + 1]] for i in range(len(trials))]
+
+
+def _survives_mpc(
+    problem: PostureProblem, W: NDArray[np.float64], kind: str, mags: NDArray[np.float64], simulator: str
+) -> NDArray[np.bool_]:
+    """:func:`survives_all`'s trial for replanning controllers (``controller="mpc"``): the
+    population closed loop, each robot under its own push."""
+    policy = problem.mpc_policy(W)
+    push = unit_push(problem, kind)
+    if simulator == "mujoco":
+        trial = replay_in_twin(
+            problem.model, policy, push, problem.horizon, problem.dt,
+            magnitudes=mags, push_mode=problem.push_mode,
+        )  # fmt: skip
+        return trial.stands & ~policy.diverged
+    x0, fell = _post_push(problem, kind, mags)
+    acting = _acting(problem, kind)
+    traj = run_closed_loop(
+        problem.model, policy, x0, problem.horizon, problem.dt, problem.substeps,
+        push=push if acting else None, magnitudes=mags if acting else None,
+    )  # fmt: skip
+    stood = ~evaluate(traj, problem.model, tolerance_deg=problem.tolerance_deg).fell
+    return stood & ~fell & ~policy.diverged
 
 
 def survives(

@@ -295,3 +295,23 @@ def test_the_robust_experiment_tunes_on_its_scenario_set_and_is_recorded(tmp_pat
     assert "name its scenario set (--robust SET)" in capsys.readouterr().err
     assert main([*argv, "--resume"]) == 2  # would drop the finished robust experiment
     assert "checkpoint_robust.pkl holds a robust experiment" in capsys.readouterr().err
+
+
+def test_the_mpc_experiment_is_opt_in_recorded_and_refused_on_a_resume_without_it(tmp_path, capsys):
+    from posture_gym.tuning.runs import RunRecord, load_mpc_policy
+
+    out = tmp_path / "mpc"
+    argv = ["reproduce", "--out", str(out), "--generations", "0", "--pop-size", "4", "--algorithm", "nsga2"]
+    argv += ["--no-readings"]
+    argv += ["--dpi", "30", "--quiet", "--no-feasible", "--no-validate", "--no-animations"]
+    assert main([*argv, "--mpc"]) == 0
+    record = RunRecord.load(out / "run.json")
+    problem = record.problem("mpc")
+    assert problem.controller == "mpc" and problem.feasibility is not None
+    assert problem.mpc == {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None}
+    assert "MPC experiment" in (out / "table3_mpc.md").read_text()
+    pick = next(iter(record.weights("mpc")))
+    assert load_mpc_policy(out / "run.json", pick, "mpc").horizon_steps == 50
+    capsys.readouterr()
+    assert main([*argv, "--resume"]) == 2  # would drop the finished MPC experiment
+    assert "checkpoint_mpc.pkl holds an MPC experiment; pass --mpc" in capsys.readouterr().err

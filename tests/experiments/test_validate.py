@@ -131,3 +131,21 @@ def test_validate_refuses_settings_it_cannot_run_before_working(
     assert main([*argv, "--experiment", "paper"]) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def test_mpc_picks_are_validated_in_the_twin_in_both_push_readings():
+    from posture_gym.control.mpc import DEFAULT_WEIGHTS
+    from posture_gym.experiments.validate import validate_experiment
+    from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
+
+    problem = PostureProblem(
+        controller="mpc",
+        feasibility=True,
+        weight_upper=FEASIBLE_WEIGHT_UPPER,
+        horizon=80,
+        record_history=False,
+    )
+    result = validate_experiment(problem, {"default": np.array(DEFAULT_WEIGHTS)})
+    row = result["rows"]["default"]
+    assert row["twin"]["outcome"] == "stands" and row["twin_controller_in_push"]["outcome"] == "stands"
+    assert result["trial"].x.shape == (1, 81, 8)

@@ -77,7 +77,7 @@ def test_a_record_of_a_newer_posture_gym_is_refused(tmp_path, record):
 
 @pytest.mark.parametrize(
     ("where", "key", "hint"),
-    [("paper", "horizn", " (did you mean 'horizon'?)"), ("feasible", "zzz", "; known: box, dt")],
+    [("paper", "horizn", " (did you mean 'horizon'?)"), ("feasible", "zzz", "; known: box, controller, dt")],
 )
 def test_an_unknown_setting_is_named_with_its_close_match(tmp_path, record, where, key, hint):
     def add(data):
