@@ -27,6 +27,7 @@ from posture_gym.objectives import Objectives, evaluate
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.trajectory import Trajectory
 from posture_gym.tuning.scenarios import ScenarioSet
+from posture_gym.twin.mjcf import TwinSettings
 
 SIMULATORS = ("model", "mujoco")
 
@@ -43,6 +44,8 @@ def run_episode(
     sensor_noise: NDArray[np.float64] | None = None,
     torque_delay: int = 0,
     push_mode: str = "unactuated",
+    twin: TwinSettings | None = None,
+    start: NDArray[np.float64] | None = None,
 ) -> tuple[Trajectory, float, bool]:
     """One episode; returns the trajectory (1, steps+1, 2n), the return and whether it fell.
 
@@ -52,12 +55,14 @@ def run_episode(
     state is held with zero torque, so every trajectory has the full length and the fall
     shows in the objectives' ``fell`` flag. With ``push_mode="actuated"`` the episode
     starts before a force push and the controller acts during it (the objectives then
-    count from the push's start).
+    count from the push's start). ``twin``: the MuJoCo twin's foot, floor and contact
+    (:class:`~posture_gym.twin.mjcf.TwinSettings`) with ``simulator="mujoco"``. ``start``:
+    the state before the push (default upright at rest), as ``reset``'s ``initial_state``.
     """
     if choice("simulator", simulator, SIMULATORS) == "model":
         env: Any = FourLinkImpulseEnv(model=model, push=push, dt=dt, substeps=substeps, push_mode=push_mode)
     else:
-        env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt, push_mode=push_mode)
+        env = FourLinkImpulseMuJoCoEnv(model=model, push=push, dt=dt, push_mode=push_mode, twin=twin)
     n = env.model.n
     planned = getattr(controller, "dt", None)  # an ILQRPolicy plans at its dynamics' step
     if isinstance(planned, float) and abs(planned - env.dt) > 1e-9 * env.dt:
@@ -75,7 +80,7 @@ def run_episode(
     if sensor_noise is not None and np.shape(sensor_noise) != (steps, 2 * n):
         raise ValueError(f"sensor_noise must have shape {(steps, 2 * n)}, got {np.shape(sensor_noise)}")
     integer("torque_delay", torque_delay, minimum=0, maximum=steps - 1)
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options=None if start is None else {"initial_state": start})
     xs = np.empty((steps + 1, 2 * n))
     us = np.zeros((steps, n))
     xs[0] = obs
@@ -109,6 +114,7 @@ def _score_episodes(
     substeps: int,
     simulator: str,
     push_mode: str = "unactuated",
+    twin: TwinSettings | None = None,
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
     """One episode per ``(push, robot, sensor noise, torque delay)``: the objectives (E,),
     each against its own robot, the trajectories and the returns (E,)."""
@@ -127,6 +133,7 @@ def _score_episodes(
             sensor_noise=noise,
             torque_delay=delay,
             push_mode=push_mode,
+            twin=twin,
         )
         objectives = evaluate(traj, robot, tolerance_deg=tolerance_deg)
         objectives.fell |= fell
@@ -151,16 +158,20 @@ def score(
     substeps: int = 1,
     simulator: str = "model",
     push_mode: str = "unactuated",
+    twin: TwinSettings | None = None,
 ) -> tuple[Objectives, Trajectory, np.ndarray]:
     """Objectives of ``controller`` on each push (P,), their trajectories and returns, in the
     experiment given by ``model``, ``dt``, ``substeps`` and ``tolerance_deg``, in the chain
     model or (``simulator="mujoco"``) in the MuJoCo twin, the joints unactuated during a
-    force push or (``push_mode="actuated"``) the controller acting in it."""
+    force push or (``push_mode="actuated"``) the controller acting in it; ``twin``: the
+    twin's foot, floor and contact settings."""
     if isinstance(pushes, (PushSpec, Mapping)) or not isinstance(pushes, Sequence):
         raise ValueError(f"pushes must be a list of pushes (for one, [push]), got {pushes!r:.60}")
     robot = model if model is not None else FourLinkModel()
     episodes = [(PushSpec.parse(push), robot, None, 0) for push in pushes]
-    return _score_episodes(controller, episodes, steps, tolerance_deg, dt, substeps, simulator, push_mode)
+    return _score_episodes(
+        controller, episodes, steps, tolerance_deg, dt, substeps, simulator, push_mode, twin
+    )
 
 
 def score_scenarios(
@@ -173,6 +184,7 @@ def score_scenarios(
     substeps: int = 1,
     simulator: str = "model",
     push_mode: str = "unactuated",
+    twin: TwinSettings | None = None,
 ) -> tuple[Objectives, np.ndarray]:
     """Objectives (S,) of ``controller`` on each scenario of a set (a
     :class:`~posture_gym.tuning.scenarios.ScenarioSet` or its name) and the returns (S,): each
@@ -182,8 +194,8 @@ def score_scenarios(
     The controller sees only noisy observations, the first one too: an
     :class:`~posture_gym.control.policy.ILQRPolicy` plans from a noisy post-push state here, while
     ``PostureProblem.simulate_scenarios`` plans from the true one and puts the noise in
-    the feedback only. Without noise the two agree (a test, to 1e-6). ``push_mode``: as
-    :func:`score`'s.
+    the feedback only. Without noise the two agree (a test, to 1e-6). ``push_mode`` and
+    ``twin``: as :func:`score`'s.
     """
     nominal = model if model is not None else FourLinkModel()
     episodes = []
@@ -191,6 +203,6 @@ def score_scenarios(
         robot = sc.robot(nominal)
         episodes.append((sc.push, robot, sc.noise(steps, robot.n), sc.torque_delay))
     objectives, _, returns = _score_episodes(
-        controller, episodes, steps, tolerance_deg, dt, substeps, simulator, push_mode
+        controller, episodes, steps, tolerance_deg, dt, substeps, simulator, push_mode, twin
     )
     return objectives, returns

@@ -37,9 +37,10 @@ FOOT_HEIGHT = 0.02
 FOOT_WIDTH = 0.1
 ROBOT_SPACING = 1.0
 """Distance (m, along y) between the copies of a multi-robot model."""
-CONTACT_SOLREF = "0.005 1"
-"""Contact stiffness (time constant 5 ms, critically damped): a stiffer floor than
-MuJoCo's default 20 ms, which lets a 70 kg robot sink 1.6 mm and tilt its foot 0.2 degrees."""
+CONTACT_DAMPING = 1.0
+"""The contacts' damping ratio in MuJoCo's ``solref`` (critical). The time constant is
+:attr:`TwinSettings.contact_time`, 5 ms by default: a stiffer floor than MuJoCo's default
+20 ms, which lets a 70 kg robot sink 1.6 mm and tilt its foot 0.2 degrees."""
 MAX_TIMESTEP = 0.0025
 """MuJoCo needs a time step at most half the contact's time constant (5 ms)."""
 LINK_RADIUS = 0.02
@@ -54,18 +55,22 @@ class TwinSettings:
     """What the twin adds to the chain: the foot, the floor and the simulation step.
 
     ``foot_mass`` (kg) spread over the box foot; ``friction`` the floor's sliding
-    friction coefficient; ``timestep`` MuJoCo's step (s); ``weld_foot`` fixes the foot
-    to the world (no root joints: the chain alone, for checks against the model).
+    friction coefficient; ``contact_time`` the contacts' stiffness as MuJoCo's ``solref``
+    time constant (s; critically damped): 5 ms by default, larger is softer (a rubber
+    sole, a mat); ``timestep`` MuJoCo's step (s); ``weld_foot`` fixes the foot to the
+    world (no root joints: the chain alone, for checks against the model).
     """
 
     foot_mass: float = 1.0
     friction: float = 0.8
     timestep: float = 0.001
     weld_foot: bool = False
+    contact_time: float = 0.005
 
     def __post_init__(self) -> None:
         positive("foot_mass", self.foot_mass)
         positive("friction", self.friction)
+        positive("contact_time", self.contact_time, maximum=1.0)
         positive("timestep", self.timestep, maximum=MAX_TIMESTEP)
         flag("weld_foot", self.weld_foot)
 
@@ -121,7 +126,7 @@ def twin_mjcf(chain: PlanarChain, settings: TwinSettings | None = None, copies: 
     bodies, motors = zip(*(_robot_xml(chain, settings, i) for i in range(copies)), strict=True)
     return (
         '<mujoco model="posture_gym_twin"><compiler angle="radian" autolimits="true"/>'
-        f'<default><geom solref="{CONTACT_SOLREF}"/></default>'
+        f'<default><geom solref="{settings.contact_time!r} {CONTACT_DAMPING!r}"/></default>'
         f'<option timestep="{settings.timestep!r}" gravity="0 0 {-float(chain.gravity)!r}" '
         'cone="elliptic"/>'
         '<worldbody><geom name="floor" type="plane" size="0 0 1" contype="0" conaffinity="1" '
