@@ -85,8 +85,10 @@ def output_folder(args: argparse.Namespace) -> Path | None:
     without one, ``validation/`` beside the run record (``None``: a command without ``--out``)."""
     if not hasattr(args, "out"):
         return None
-    if args.command == "validate" and not args.out:
+    if args.command == "validate" and args.out is None:
         return Path(args.run_json).parent / "validation"
+    if args.out is not None and not str(args.out).strip():
+        raise ValueError("--out is empty: name the output folder (e.g. --out out)")
     return None if args.out is None else Path(args.out)
 
 

@@ -66,6 +66,10 @@ FEASIBLE_SOLVER = {"max_iter": 20, "tol": 1e-6}
 """The feasible experiment's ILQR: converged (to a relative cost decrease of 1e-6, at most 20
 iterations; 3 iterations leave the contact penalty unsatisfied)."""
 
+MAX_GENERATIONS = MAX_POP_SIZE = 100_000
+"""Caps on a reproduction's size: 10^5 generations of 10^5 solutions is far past any run
+this machine finishes (a typo such as ``--generations 99999999999`` is refused)."""
+
 SHAPING = (
     "seed", "algorithm", "generations", "pop_size", "max_iter", "loop", "tolerance", "push_force",
     "push_duration", "com_fraction",
@@ -122,8 +126,8 @@ class ReproduceConfig:
     def __post_init__(self) -> None:
         integer("seed", self.seed, minimum=0)
         choice("algorithm", self.algorithm, ALGORITHMS)
-        integer("generations", self.generations, minimum=0)
-        integer("pop_size", self.pop_size, minimum=1)
+        integer("generations", self.generations, minimum=0, maximum=MAX_GENERATIONS)
+        integer("pop_size", self.pop_size, minimum=1, maximum=MAX_POP_SIZE)
         integer("envelope_iterations", self.envelope_iterations, minimum=0, maximum=MAX_ENVELOPE_ITERATIONS)
         integer("max_iter", self.max_iter, minimum=1, maximum=ITERATION_LIMIT)
         choice("loop", self.loop, LOOPS)

@@ -45,6 +45,12 @@ comes first)."""
 CHECKPOINT_SECONDS = 120.0
 """Seconds between checkpoints by default (or :data:`CHECKPOINT_EVERY` steps, whichever comes first)."""
 
+MAX_OVERSHOOT = 100
+"""A training refused up front when SB3's whole updates would run this many times the steps
+asked (and 100,000 more): ``--n-envs 100000 --steps 64`` would run 800,000 steps."""
+MAX_STEPS = 10**10
+"""The longest training (ten billion steps, years on this machine)."""
+
 SETTINGS = {
     "algorithm": "--algorithm",
     "seed": "--seed",
@@ -243,6 +249,7 @@ def _start_line(
     folder: Path,
     resume: dict[str, Any] | None,
     push_mode: str = "unactuated",
+    planned: int | None = None,
 ) -> str:
     """What the run is about to do, saying when the robots are more than asked for."""
     name = algorithm.upper()
@@ -252,12 +259,16 @@ def _start_line(
         asked = f" ({n_envs} asked: a whole number for each of the {count} scenarios of {scenarios!r})"
     if push_mode == "actuated":
         asked += ", acting during the push"
+    if planned is not None and planned > steps:
+        steps_text = f"{steps} steps ({planned} will run: whole updates)"
+    else:
+        steps_text = f"{steps} steps"
     if resume is not None:
         return (
             f"resuming {name} on {robots} robots{asked} at {resume['num_timesteps']} of {steps} steps "
             f"from {folder / resume['agent']}"
         )
-    return f"training {name} on {robots} robots{asked} for {steps} steps into {folder}"
+    return f"training {name} on {robots} robots{asked} for {steps_text} into {folder}"
 
 
 def rounding_note(rl: ModuleType, model: Any, asked: int) -> str:
@@ -294,7 +305,7 @@ def train_agent(
     (``"actuated"``: the agent acts during the push; see ``FourLinkImpulse-v0``)."""
     choice("algorithm", algorithm, tuple(DEFAULT_STEPS))
     if steps is not None:
-        steps = integer("steps", steps, minimum=1)
+        steps = integer("steps", steps, minimum=1, maximum=MAX_STEPS)
     seed = integer("seed", seed, minimum=0, maximum=2**32 - 1)
     if flag("resume", resume) and flag("force", force):
         raise ValueError("--resume continues a training and --force starts afresh: ask for one of them")
@@ -326,7 +337,15 @@ def train_agent(
         folder = output_dir(out)
         remove(earlier)
     robots = rl.training_robots(n_envs, scenarios)
-    line = _start_line(algorithm, robots, n_envs, scenarios, steps, folder, record, settings["push_mode"])
+    planned = rl.planned_steps(algorithm, steps, robots)
+    if planned > MAX_OVERSHOOT * steps and planned - steps > 100_000:
+        raise ValueError(
+            f"{robots} robots run at least {planned} steps for --steps {steps} ({algorithm.upper()} "
+            f"runs whole updates of every robot): lower --n-envs or raise --steps"
+        )
+    line = _start_line(
+        algorithm, robots, n_envs, scenarios, steps, folder, record, settings["push_mode"], planned
+    )
     print(line, flush=True)
     model = _learn(rl, folder, settings, steps, record, checkpoint_every)
     monitor = folder / f"{algorithm}.monitor.csv"

@@ -143,6 +143,21 @@ def _last_time(monitor_file: Path) -> float:
         return 0.0
 
 
+def ppo_rollout(steps: int, robots: int) -> int:
+    """PPO's rollout on each robot for a budget of ``steps``: its default, or for a small
+    budget one rollout rounded up (3000 steps on 16 robots: 188 each, not two of 94), at
+    least 8 steps."""
+    return max(8, min(ALGORITHMS["ppo"][1]["n_steps"], -(-steps // robots)))
+
+
+def planned_steps(algo: str, steps: int, robots: int) -> int:
+    """The environment steps a training of ``steps`` on ``robots`` robots runs: SB3 runs
+    whole updates (PPO's rollouts of :func:`ppo_rollout` on every robot, SAC's one step of
+    every robot), so a budget is rounded up to a multiple of one."""
+    update = ppo_rollout(steps, robots) * robots if algo == "ppo" else robots
+    return -(-steps // update) * update
+
+
 def new_agent(algo: str, steps: int, env: VecEnv, seed: int = 0) -> BaseAlgorithm:
     """A fresh ``algo`` agent ("ppo" or "sac") on ``env`` with posture-gym's settings, its
     rollouts and warm-up cut down to fit a budget of ``steps`` environment steps."""
@@ -150,8 +165,7 @@ def new_agent(algo: str, steps: int, env: VecEnv, seed: int = 0) -> BaseAlgorith
         raise ValueError(f"unknown RL algorithm {algo!r}; choose from {sorted(ALGORITHMS)}")
     cls, kwargs, _ = ALGORITHMS[algo]
     if algo == "ppo":
-        # rounded up: a small budget is one rollout, not two (3000 steps on 16 robots: 188 each)
-        kwargs = {**kwargs, "n_steps": max(8, min(kwargs["n_steps"], -(-steps // env.num_envs)))}
+        kwargs = {**kwargs, "n_steps": ppo_rollout(steps, env.num_envs)}
         rollout = kwargs["n_steps"] * env.num_envs
         batch = min(kwargs["batch_size"], rollout)
         while rollout % batch:  # SB3 warns of a truncated last mini-batch

@@ -318,6 +318,8 @@ class PostureProblem(Problem):
         self.record_history = flag("record_history", record_history)
         self.history: list[dict[str, NDArray]] = []
         self.settings = self._settings(scheme, running_scale, terminal_scale, box)
+        if self.mpc is not None:  # its horizon, period and iterations checked now, not mid-run
+            self.mpc_policy(self.xl)
 
     def _set_up_scenarios(self, simulator: str) -> None:
         """Each scenario's robot, post-push start, sensor noise; the set refused where it

@@ -162,6 +162,7 @@ def test_a_checkpoint_of_other_settings_is_refused_naming_them(tmp_path, capsys)
         (["--seed", "x"], "--seed must be an integer"),
         (["--push-force", "nan"], "--push-force must be finite"),
         (["--scheduler", "8786"], "scheduler (--scheduler) must look like tcp://HOST:PORT"),
+        (["--generations", "99999999999"], "generations must be an integer >= 0 and <= 100000"),
     ],
 )
 def test_bad_command_lines_exit_2_with_one_line(tmp_path, capsys, argv, message):
@@ -171,6 +172,11 @@ def test_bad_command_lines_exit_2_with_one_line(tmp_path, capsys, argv, message)
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and message in err and "Traceback" not in err
+
+
+def test_an_empty_output_path_is_refused(capsys):
+    assert main(["reproduce", "--out", " ", "--quiet"]) == 2
+    assert "--out is empty: name the output folder" in capsys.readouterr().err
 
 
 def test_output_path_that_is_a_file(tmp_path, capsys):

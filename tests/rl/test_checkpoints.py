@@ -284,3 +284,22 @@ def test_an_agent_trains_in_the_actuated_reading_and_its_record_says_so(tmp_path
     obs = env.reset()
     np.testing.assert_array_equal(obs, np.tile(FourLinkModel().upright_state, (2, 1)))  # before the push
     env.close()
+
+
+def test_the_steps_that_will_run_are_said_up_front_and_an_absurd_overshoot_is_refused(tmp_path, capsys):
+    assert [
+        rl.planned_steps("ppo", 1, 2),
+        rl.planned_steps("sac", 5, 2),
+        rl.planned_steps("ppo", 3000, 16),
+    ] == [
+        16,
+        6,
+        3008,
+    ]  # what test_the_steps_that_ran_are_reported... sees SB3 run
+    out = tmp_path / "many"
+    assert train_rl(out, "--steps", "64", "--n-envs", "100000") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "100000 robots run at least 800000 steps for --steps 64" in err
+    assert not (out / "ppo.zip").exists()
+    assert train_rl(out, "--steps", str(10**11)) == 2
+    assert "steps must be an integer >= 1 and <= 1e+10" in capsys.readouterr().err

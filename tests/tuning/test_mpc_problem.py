@@ -72,3 +72,13 @@ def test_a_horizon_longer_than_the_episode_or_a_problem_without_mpc_is_refused()
         mpc_problem(horizon=30, mpc={"horizon": 0.5}).mpc_policy(W[0])
     with pytest.raises(ValueError, match="controller='ilqr'"):
         PostureProblem().mpc_policy(W[0])
+
+
+@pytest.mark.parametrize(
+    "mpc", [{"horizon": float("nan")}, {"period": 0}, {"iterations": 2.5}, {"horizon": 0.505}]
+)
+def test_mpc_settings_are_checked_when_the_problem_is_built_not_at_its_first_evaluation(mpc):
+    with pytest.raises(ValueError, match=r"horizon|period|iterations"):
+        PostureProblem(controller="mpc", mpc=mpc)
+    with pytest.raises(ValueError, match="horizon must be at most the episode"):
+        PostureProblem(controller="mpc", horizon=20)

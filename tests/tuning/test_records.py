@@ -136,3 +136,11 @@ def test_the_refusals_read_an_integer_not_a_integer(tmp_path, capsys, record):
     assert main(["validate", str(path), "--out", str(tmp_path / "v")]) == 2
     err = capsys.readouterr().err
     assert f"{path}: experiment 'paper': setting 'horizon' must be" in err and " a integer" not in err
+
+
+def test_a_bad_recorded_mpc_horizon_is_a_record_error(tmp_path, record):
+    def mpc(data):
+        data["settings"].update(controller="mpc", mpc={"horizon": float("nan")})
+
+    message = refusal(tmp_path, record, mpc)
+    assert message == "experiment 'paper': horizon must be a finite number > 0, got nan"
