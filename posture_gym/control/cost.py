@@ -155,6 +155,40 @@ class DiagonalQuadratic(CostTerm):
         )  # fmt: skip
 
 
+class TerminalQuadratic(CostTerm):
+    """``1/2 (x_N - x_ref)' P (x_N - x_ref)`` on the last state: a cost-to-go beyond the
+    horizon, such as the infinite-horizon LQR value of a receding-horizon controller.
+
+    Args:
+        P: the symmetric matrix (n, n), or one per problem (B, n, n).
+        x_ref: the state it is about (n,).
+    """
+
+    def __init__(self, P: ArrayLike, x_ref: ArrayLike) -> None:
+        self.x_ref = np.asarray(x_ref, dtype=np.float64)
+        self.P = np.asarray(P, dtype=np.float64)
+        n = self.x_ref.shape[-1]
+        if self.P.shape[-2:] != (n, n) or self.P.ndim not in (2, 3) or not np.all(np.isfinite(self.P)):
+            raise ValueError(f"P must be finite, of shape ({n}, {n}) or (B, {n}, {n}); got {self.P.shape}")
+
+    def problems(self) -> int | None:
+        return None if self.P.ndim == 2 else len(self.P)
+
+    def _matrices(self, rows: NDArray[np.intp], count: int) -> Array:
+        """The matrices of trajectories of problems ``rows``: (count, n, n)."""
+        P = self.P[None] if self.P.ndim == 2 else self.P[rows]
+        return np.broadcast_to(P, (count, *self.P.shape[-2:]))
+
+    def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
+        dx = X[:, -1] - self.x_ref
+        return 0.5 * np.einsum("bi,bij,bj->b", dx, self._matrices(rows, len(dx)), dx)
+
+    def add_derivatives(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
+        P = self._matrices(rows, len(X))
+        d.lx[:, -1] += np.einsum("bij,bj->bi", P, X[:, -1] - self.x_ref)
+        d.lxx[:, -1] += P
+
+
 class Cost:
     """A sum of cost terms."""
 

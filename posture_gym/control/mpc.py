@@ -34,9 +34,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_discrete_are
 
 from posture_gym._checks import choice, flag, integer, positive
-from posture_gym.control.cost import CostTerm
+from posture_gym.control.cost import CostTerm, TerminalQuadratic
 from posture_gym.control.discretization import SCHEMES, discretize
 from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import BOX_RULES, ILQR, ITERATION_LIMIT
@@ -49,6 +50,9 @@ feasible experiment's Case 1 (belief) pick of ``docs/reproduction/run.json``, ro
 
 DEFAULT_FEASIBILITY = Feasibility()
 """The contact constraints an MPC plans with by default: :class:`Feasibility`'s margins."""
+
+TERMINALS = ("lqr", "weights")
+"""The costs an MPC puts beyond its horizon (see :class:`MPCPolicy`'s ``terminal``)."""
 
 EPISODE_SECONDS = 5.0
 """The env's episode (500 steps of 10 ms): the longest horizon an MPC may plan over."""
@@ -87,6 +91,14 @@ class MPCPolicy:
         normalize_actions: return actions as fractions of the torque limits, as the
             env expects by default.
         episode_seconds: the episode length the horizon must fit in.
+        terminal: the cost beyond the horizon: ``"lqr"`` (default) adds to the paper's
+            ``Qf`` the infinite-horizon LQR value about upright of the same weights (the
+            discrete Riccati solution of the plan's linearised dynamics), so that a short
+            horizon sees where a slow drift ends; ``"weights"``: the paper's ``Qf`` alone.
+            Measured (``docs/mpc.md``): with ``"weights"`` the robust experiment's
+            Case 1 (belief) weights, replanning over 0.5 s, fall on all ten held-out pushes
+            in the twin (their one-shot plan stands on seven), with ``"lqr"`` they stand
+            on seven.
 
     Raises:
         ValueError: a horizon of zero or longer than the episode, a period under one
@@ -113,6 +125,7 @@ class MPCPolicy:
         scheme: str = "euler",
         normalize_actions: bool = True,
         episode_seconds: float = EPISODE_SECONDS,
+        terminal: str = "lqr",
     ) -> None:
         self.model = FourLinkModel() if model is None else model
         if not isinstance(self.model, PlanarChain):
@@ -150,6 +163,11 @@ class MPCPolicy:
         terms = list(cost_terms)
         if feasibility is not None:
             terms.append(FeasibilityPenalty(self.model, feasibility))
+        self.terminal = choice("terminal", terminal, TERMINALS)
+        d = 2 * self.model.n
+        self._terminal = TerminalQuadratic(np.zeros((d, d)), self.model.upright_state)
+        if terminal == "lqr":
+            terms.append(self._terminal)
         self.ilqr = ILQR(
             discretize(self.model, self.dt, scheme),
             horizon=steps,
@@ -160,6 +178,7 @@ class MPCPolicy:
         )
         n = self.ilqr.n + self.ilqr.m
         self.weights = _weights(weights, n, self.model.n)
+        self._values = self._lqr_values(running_scale) if terminal == "lqr" else None
         lo, hi = self.ilqr.limits if self.ilqr.limits is not None else (None, None)
         self.limits = (lo, hi)
         self.action_scale = hi if normalize_actions else np.ones(self.ilqr.m)
@@ -170,6 +189,27 @@ class MPCPolicy:
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
 
     # ---------------------------------------------------------------- planning
+    def _lqr_values(self, running_scale: float) -> NDArray[np.float64]:
+        """The infinite-horizon LQR value matrices about upright of each weight row (or of
+        the one row): ``P`` of the discrete Riccati equation of the plan's own linearised
+        dynamics and running cost, ``(d, d)`` or ``(P, d, d)``. A row whose Riccati
+        equation has no solution (weights of zero) gets the zero matrix: its terminal cost
+        is then the paper's ``Qf`` alone."""
+        d, m = 2 * self.model.n, self.model.n
+        A, B = self.ilqr.dynamics.linearize(self.model.upright_state[None], np.zeros((1, m)))
+        rows = np.atleast_2d(self.weights)
+        values = np.zeros((len(rows), d, d))
+        for i, w in enumerate(rows):
+            Q = running_scale * np.diag(w[:d])
+            R = running_scale * np.diag(np.maximum(w[d:], 1e-12))
+            try:
+                values[i] = solve_discrete_are(A[0], B[0], Q, R)
+            except (np.linalg.LinAlgError, ValueError):
+                values[i] = 0.0
+        values = 0.5 * (values + values.transpose(0, 2, 1))
+        values[~np.isfinite(values).all(axis=(1, 2))] = 0.0
+        return values[0] if self.weights.ndim == 1 else values
+
     def _weights_of(self, rows: NDArray[np.intp] | None, count: int) -> NDArray[np.float64]:
         """The weights of robots ``rows`` of the batch (all ``count`` if None)."""
         if self.weights.ndim == 1:
@@ -192,6 +232,12 @@ class MPCPolicy:
         ``warm`` (shifted states and controls), timed into :attr:`start_seconds` or
         :attr:`replan_seconds`."""
         weights = self._weights_of(rows, len(obs))
+        if self._values is not None:  # each robot's LQR value beyond the horizon
+            self._terminal.P = (
+                self._values
+                if self._values.ndim == 2
+                else self._values[np.arange(len(obs)) if rows is None else rows]
+            )
         x_init, u_init = (None, None) if warm is None else warm
         started = time.perf_counter()
         res = self.ilqr.solve(

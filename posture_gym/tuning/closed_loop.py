@@ -72,9 +72,9 @@ def run_closed_loop(
 
 def mpc_settings(settings: Any) -> dict[str, Any]:
     """The receding-horizon settings of an MPC experiment, checked (``horizon`` s,
-    ``iterations``, ``period``, ``start_iterations``), with :class:`MPCPolicy`'s defaults
+    ``iterations``, ``period``, ``start_iterations``, ``terminal``), with :class:`MPCPolicy`'s defaults
     for what is left out; unknown keys are a ``ValueError``."""
-    known = {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None}
+    known = {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None, "terminal": "lqr"}
     if settings is None:
         settings = {}
     if not isinstance(settings, dict):

@@ -227,7 +227,8 @@ class PostureProblem(Problem):
             from the measured state every ``period`` steps; the population replans together
             (one batched solve per control step), closed loop in the model or the twin.
         mpc: with ``controller="mpc"``, its ``horizon`` (s, default 0.5), ``iterations``
-            per replan (2), ``period`` (1) and ``start_iterations`` (default ``max_iter``).
+            per replan (2), ``period`` (1), ``start_iterations`` (default ``max_iter``) and
+            ``terminal`` (``"lqr"``, see :class:`~posture_gym.control.mpc.MPCPolicy`).
     """
 
     def __init__(
@@ -488,6 +489,7 @@ class PostureProblem(Problem):
             start_iterations=mpc["start_iterations"] or self.max_iter,
             tol=self.tol,
             period=mpc["period"],
+            terminal=mpc["terminal"],
             loop=self.loop,
             feasibility=self.feasibility,
             box=s["box"],

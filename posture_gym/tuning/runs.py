@@ -287,6 +287,10 @@ def load_mpc_policy(
         "tol": problem.tol,
         "episode_seconds": problem.horizon * problem.dt,
     }
+    if problem.mpc is not None:  # an MPC experiment: its picks as they were tuned
+        mpc = problem.mpc
+        options.update(horizon=mpc["horizon"], iterations=mpc["iterations"], period=mpc["period"])
+        options.update(terminal=mpc["terminal"], start_iterations=mpc["start_iterations"] or problem.max_iter)
     options.update(settings)
     try:
         return MPCPolicy(weights[name], **options)

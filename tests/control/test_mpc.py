@@ -30,7 +30,15 @@ def episode(env, policy, steps, seed=0):
 def test_over_the_whole_episode_without_replanning_it_is_the_one_shot_ilqr_policy():
     env = gym.make("FourLinkImpulse-v0")
     one_shot = episode(env, ILQRPolicy(WEIGHTS), 120)[0]
-    mpc = MPCPolicy(WEIGHTS, horizon=5.0, period=None, feasibility=None, box="clamp", start_iterations=3)
+    mpc = MPCPolicy(
+        WEIGHTS,
+        horizon=5.0,
+        period=None,
+        feasibility=None,
+        box="clamp",
+        start_iterations=3,
+        terminal="weights",
+    )  # the paper's terminal cost: the LQR value beyond the horizon is another controller
     assert mpc.horizon_steps == 500
     np.testing.assert_allclose(episode(env, mpc, 120)[0], one_shot, rtol=0, atol=1e-12)
     assert mpc.timing()["replans"] == 0 and mpc.timing()["starts"] == 1
@@ -192,3 +200,17 @@ def test_a_tuned_pick_is_rebuilt_from_its_run_record():
         ValueError, match=r"run.json: experiment 'feasible', controller 'Case 1 \(belief\)': horizon"
     ):
         load_mpc_policy("docs/reproduction/run.json", "Case 1 (belief)", "feasible", horizon=9.0)
+
+
+def test_the_lqr_value_beyond_the_horizon_is_the_riccati_solution_of_each_robots_weights():
+    from scipy.linalg import solve_discrete_are
+
+    W = np.array([WEIGHTS, 0.5 * np.asarray(WEIGHTS)])
+    mpc = MPCPolicy(W)
+    A, B = mpc.ilqr.dynamics.linearize(mpc.model.upright_state[None], np.zeros((1, 4)))
+    for i, w in enumerate(W):
+        P = solve_discrete_are(A[0], B[0], np.diag(w[:8]), np.diag(w[8:]))
+        np.testing.assert_allclose(mpc._values[i], P, rtol=1e-8)
+    assert MPCPolicy(WEIGHTS, terminal="weights")._values is None
+    with pytest.raises(ValueError, match="terminal must be one of"):
+        MPCPolicy(terminal="infinite")

@@ -314,7 +314,8 @@ def test_the_mpc_experiment_is_opt_in_recorded_and_refused_on_a_resume_without_i
     record = RunRecord.load(out / "run.json")
     problem = record.problem("mpc")
     assert problem.controller == "mpc" and problem.feasibility is not None
-    assert problem.mpc == {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None}
+    expected = {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None, "terminal": "lqr"}
+    assert problem.mpc == expected
     assert "MPC experiment" in (out / "table3_mpc.md").read_text()
     pick = next(iter(record.weights("mpc")))
     assert load_mpc_policy(out / "run.json", pick, "mpc").horizon_steps == 50

@@ -46,7 +46,8 @@ def test_the_mpc_problem_in_the_twin_is_the_mujoco_envs_episode():
 def test_an_mpc_problem_is_recorded_rebuilt_and_optimised_by_any_pymoo_algorithm():
     problem = mpc_problem(horizon=40, mpc={"horizon": 0.2, "period": 2})
     assert problem.settings["controller"] == "mpc"
-    assert problem.settings["mpc"] == {"horizon": 0.2, "iterations": 2, "period": 2, "start_iterations": None}
+    expected = {"horizon": 0.2, "iterations": 2, "period": 2, "start_iterations": None, "terminal": "lqr"}
+    assert problem.settings["mpc"] == expected
     rebuilt = PostureProblem.from_settings(problem.settings)
     assert rebuilt.mpc == problem.mpc and rebuilt.mpc_policy(W[0]).horizon_steps == 20
     res = minimize(problem, NSGA2(pop_size=4), ("n_gen", 1), seed=1)
