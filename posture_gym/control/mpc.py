@@ -160,14 +160,8 @@ class MPCPolicy:
         if feasibility is not None and not isinstance(feasibility, Feasibility):
             raise ValueError(f"feasibility must be a Feasibility or None, got {type(feasibility).__name__}")
         self.feasibility = feasibility
-        terms = list(cost_terms)
-        if feasibility is not None:
-            terms.append(FeasibilityPenalty(self.model, feasibility))
         self.terminal = choice("terminal", terminal, TERMINALS)
-        d = 2 * self.model.n
-        self._terminal = TerminalQuadratic(np.zeros((d, d)), self.model.upright_state)
-        if terminal == "lqr":
-            terms.append(self._terminal)
+        terms = self._cost_terms(cost_terms)
         self.ilqr = ILQR(
             discretize(self.model, self.dt, scheme),
             horizon=steps,
@@ -189,6 +183,19 @@ class MPCPolicy:
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
 
     # ---------------------------------------------------------------- planning
+    def _cost_terms(self, cost_terms: Sequence[CostTerm]) -> list[CostTerm]:
+        """The terms beside the paper's quadratic: the given ones, the contact penalty of
+        ``self.feasibility`` and, with ``terminal="lqr"``, the value beyond the horizon
+        (its matrices set per solve)."""
+        terms = list(cost_terms)
+        if self.feasibility is not None:
+            terms.append(FeasibilityPenalty(self.model, self.feasibility))
+        d = 2 * self.model.n
+        self._terminal = TerminalQuadratic(np.zeros((d, d)), self.model.upright_state)
+        if self.terminal == "lqr":
+            terms.append(self._terminal)
+        return terms
+
     def _lqr_values(self, running_scale: float) -> NDArray[np.float64]:
         """The infinite-horizon LQR value matrices about upright of each weight row (or of
         the one row): ``P`` of the discrete Riccati equation of the plan's own linearised

@@ -283,6 +283,27 @@ def rounding_note(rl: ModuleType, model: Any, asked: int) -> str:
     return f"{asked} asked: {how}"
 
 
+def _fresh_folder(out: Path, algorithm: str, force: bool) -> Path:
+    """The output folder of a fresh start, an earlier run's agent and checkpoints removed
+    (only with ``force``, and only once everything else is checked)."""
+    earlier = refuse_fresh_start(earlier_run(out, algorithm), force)
+    folder = output_dir(out)
+    remove(earlier)
+    return folder
+
+
+def _planned_steps(rl: ModuleType, algorithm: str, steps: int, robots: int) -> int:
+    """The steps SB3 will run for ``steps`` on ``robots``; a ``ValueError`` if that is absurdly
+    more (over :data:`MAX_OVERSHOOT` times and 100,000 more)."""
+    planned = rl.planned_steps(algorithm, steps, robots)
+    if planned > MAX_OVERSHOOT * steps and planned - steps > 100_000:
+        raise ValueError(
+            f"{robots} robots run at least {planned} steps for --steps {steps} ({algorithm.upper()} "
+            f"runs whole updates of every robot): lower --n-envs or raise --steps"
+        )
+    return planned
+
+
 def train_agent(
     algorithm: str = "ppo",
     steps: int | None = None,
@@ -317,32 +338,19 @@ def train_agent(
     n_envs = integer("n_envs", rl.ALGORITHMS[algorithm][2] if n_envs is None else n_envs, minimum=1)
     if scenarios is not None:
         ScenarioSet.parse(scenarios)  # an unknown set is refused before anything is written
-    settings = {
-        "algorithm": algorithm,
-        "seed": seed,
-        "n_envs": n_envs,
-        "scenarios": scenarios,
-        "push_mode": check_push_mode(push_mode),
-    }
+    settings = {"algorithm": algorithm, "seed": seed, "n_envs": n_envs, "scenarios": scenarios}
+    settings["push_mode"] = check_push_mode(push_mode)
     record = None
     if resume:  # the robots, like the steps, are the checkpoint's unless given
         check = {k: v for k, v in settings.items() if k != "n_envs" or asked_envs is not None}
         record = resumable(Path(out), algorithm, check, steps)
         n_envs = settings["n_envs"] = integer("n_envs", record["n_envs"], minimum=1)
         steps = record["steps"] if steps is None else steps
-        folder = Path(out)
     else:
         steps = DEFAULT_STEPS[algorithm] if steps is None else steps
-        earlier = refuse_fresh_start(earlier_run(Path(out), algorithm), force)
-        folder = output_dir(out)
-        remove(earlier)
     robots = rl.training_robots(n_envs, scenarios)
-    planned = rl.planned_steps(algorithm, steps, robots)
-    if planned > MAX_OVERSHOOT * steps and planned - steps > 100_000:
-        raise ValueError(
-            f"{robots} robots run at least {planned} steps for --steps {steps} ({algorithm.upper()} "
-            f"runs whole updates of every robot): lower --n-envs or raise --steps"
-        )
+    planned = _planned_steps(rl, algorithm, steps, robots)
+    folder = Path(out) if resume else _fresh_folder(Path(out), algorithm, force)
     line = _start_line(
         algorithm, robots, n_envs, scenarios, steps, folder, record, settings["push_mode"], planned
     )
@@ -350,8 +358,9 @@ def train_agent(
     model = _learn(rl, folder, settings, steps, record, checkpoint_every)
     monitor = folder / f"{algorithm}.monitor.csv"
     x, returns = rl.learning_curve(monitor)
-    where = "randomised pushes" if scenarios is None else f"scenario set {scenarios!r}"
-    where += ", acting during the push" if push_mode == "actuated" else ""
+    where = ("randomised pushes" if scenarios is None else f"scenario set {scenarios!r}") + (
+        ", acting during the push" if push_mode == "actuated" else ""
+    )
     curve = learning_curve_figure(
         x,
         returns,

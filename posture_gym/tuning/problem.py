@@ -262,12 +262,7 @@ class PostureProblem(Problem):
     ) -> None:
         choice("loop", loop, LOOPS)
         self.push_mode = check_push_mode(push_mode)
-        self.controller = choice("controller", controller, CONTROLLERS)
-        if mpc is not None and controller != "mpc":
-            raise ValueError("mpc settings are for controller='mpc'")
-        self.mpc = (
-            mpc_settings(dict(mpc) if isinstance(mpc, Mapping) else mpc) if controller == "mpc" else None
-        )
+        self.controller, self.mpc = _controller(controller, mpc)
         choice("simulator", simulator, SIMULATORS)
         self.model = build_model(model, model_kwargs or {})
         self.horizon = integer("horizon", horizon, minimum=1, maximum=MAX_HORIZON)
@@ -304,14 +299,7 @@ class PostureProblem(Problem):
         if not np.all(np.isfinite(x0)):
             raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
         self.x0, self.fell_during_push = x0[0], bool(fell[0])
-        self.ilqr = ILQR(
-            discretize(self.model, self.dt, scheme),
-            horizon=self.horizon,
-            running_scale=running_scale,
-            terminal_scale=terminal_scale,
-            box=box,
-            cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
-        )
+        self.ilqr = self._solver(scheme, running_scale, terminal_scale, box)
         self.max_iter = integer("max_iter", max_iter, minimum=1, maximum=ITERATION_LIMIT)
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
         self.init, self.loop = choice("init", init, INITS), loop
@@ -343,6 +331,17 @@ class PostureProblem(Problem):
             raise ValueError(
                 "sensor noise and torque delay are simulated in the chain model only, not in the twin"
             )
+
+    def _solver(self, scheme: str, running_scale: float, terminal_scale: float, box: str) -> ILQR:
+        """The batched ILQR of the problem's robot and step, with the contact penalty if any."""
+        return ILQR(
+            discretize(self.model, self.dt, scheme),
+            horizon=self.horizon,
+            running_scale=running_scale,
+            terminal_scale=terminal_scale,
+            box=box,
+            cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
+        )
 
     def _acting(self, push: PushSpec) -> PushSpec | None:
         """``push`` if the controller acts in it (``push_mode="actuated"``, a force push)."""
@@ -673,6 +672,17 @@ class PostureProblem(Problem):
         if self.record_history:
             extra = {"G": out["G"]} if self.feasibility is not None else {}
             self.history.append({"X": X.copy(), "F": out["F"], **extra, **{k: out[k] for k in EXTRAS}})
+
+
+def _controller(controller: str, mpc: Mapping[str, Any] | None) -> tuple[str, dict[str, Any] | None]:
+    """The checked ``controller`` and its ``mpc`` settings (with the defaults; None for a
+    one-shot ILQR, which takes none)."""
+    choice("controller", controller, CONTROLLERS)
+    if mpc is not None and controller != "mpc":
+        raise ValueError("mpc settings are for controller='mpc'")
+    if controller != "mpc":
+        return controller, None
+    return controller, mpc_settings(dict(mpc) if isinstance(mpc, Mapping) else mpc)
 
 
 class MPCRun:
