@@ -1,12 +1,14 @@
 """One-shot plans, replanning controllers and RL agents off the design point, in both push readings.
 
     python benchmarks/mpc_robustness.py [--run docs/reproduction/run.json] [--robust-run RUN.json]
-        [--models ppo.zip sac.zip] [--workers 2] [--out benchmarks/mpc_robustness.json]
+        [--mpc-run RUN.json] [--models ppo.zip sac.zip] [--workers 2] [--only NAME ...]
+        [--out benchmarks/mpc_robustness.json]
 
 Controllers: ``MPCPolicy()`` as it comes; the feasible experiment's four PSSA picks of
 ``--run`` as one-shot ``ILQRPolicy`` plans and the same weights replanning
 (``load_mpc_policy``); a robust run's picks (``--robust-run``, e.g. a run of
-``benchmarks/robust_seeds.py``); any SB3 agents (``--models``, scored in the reading
+``benchmarks/robust_seeds.py``); the MPC experiment's picks replanning as tuned
+(``--mpc-run``, a run of ``reproduce --mpc``); any SB3 agents (``--models``, scored in the reading
 each was trained in if its file name holds ``actuated``, else in both). Conditions, each
 scored in the chain model and the MuJoCo twin, in both push readings (the joints
 unactuated during a force push, the paper's; or the controller acting in it):
@@ -142,6 +144,9 @@ def specs(args: argparse.Namespace) -> dict[str, tuple[str, str, str]]:
     if args.robust_run is not None:
         for pick in PICKS:
             out[f"robust {pick}, one-shot"] = ("ilqr", str(args.robust_run), f"robust|{pick}")
+    if args.mpc_run is not None:  # the MPC experiment's picks, replanning as they were tuned
+        for pick in PICKS:
+            out[f"MPC experiment {pick}"] = ("mpc", str(args.mpc_run), f"mpc|{pick}")
     for path in args.models:
         out[Path(path).stem] = ("agent", str(path), "")
     return out
@@ -174,6 +179,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--run", type=Path, default=Path("docs/reproduction/run.json"))
     parser.add_argument("--robust-run", type=Path, default=None)
+    parser.add_argument("--mpc-run", type=Path, default=None, help="a run of reproduce --mpc")
     parser.add_argument("--models", nargs="*", default=[])
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--only", nargs="*", default=None, help="controller names to score (default all)")

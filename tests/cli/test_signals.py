@@ -8,7 +8,10 @@ import subprocess
 import sys
 import time
 
+import pytest
 
+
+@pytest.mark.slow  # a sweep of two workers on a cold cache: one to three minutes
 def test_sigterm_of_a_sweep_is_an_interrupt_with_no_leaked_semaphores(tmp_path):
     grid = tmp_path / "grid.toml"
     grid.write_text('seeds = [1, 2, 3, 4]\nalgorithms = ["mqea", "nsga2"]\nbudget = 400\npop_size = 10\n')

@@ -89,6 +89,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
     assert err.count("\n") == 0 and message in err
 
 
+@pytest.mark.slow  # a PPO training and every controller in the twin: one to two minutes
 def test_train_rl_then_compare_controllers(tmp_path):
     pytest.importorskip("stable_baselines3")
     rl_dir, cmp_dir, run_dir = tmp_path / "rl", tmp_path / "cmp", tmp_path / "run"
