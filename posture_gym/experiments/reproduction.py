@@ -244,23 +244,14 @@ def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
     experiments = Experiments(config.problem())
     if config.feasible:
         experiments.side["feasible"] = config.feasible_problem()
-    robust_checkpoint = out / "checkpoint_robust.pkl"
-    if execution.resume and not config.robust and robust_checkpoint.is_file():
-        raise ValueError(
-            f"--resume: {robust_checkpoint} holds a robust experiment; pass the --robust SET it was "
-            "started with (and --robust-unconstrained if it was), or remove the file to drop it"
-        )
+    robust_hint = "the --robust SET it was started with (and --robust-unconstrained if it was)"
+    _refuse_dropping(execution, "robust", bool(config.robust), robust_hint)
+    _refuse_dropping(execution, "mpc", config.mpc, "--mpc")
     if config.robust:
         try:
             experiments.side["robust"] = config.robust_problem()
         except ValueError as exc:
             raise ValueError(f"--robust: {exc}") from None
-    mpc_checkpoint = out / "checkpoint_mpc.pkl"
-    if execution.resume and not config.mpc and mpc_checkpoint.is_file():
-        raise ValueError(
-            f"--resume: {mpc_checkpoint} holds an MPC experiment; pass --mpc to resume it, or remove "
-            "the file to drop it"
-        )
     if config.mpc:
         experiments.side["mpc"] = config.mpc_problem()
     folder = execution.folder()
@@ -269,6 +260,17 @@ def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
         others = [p for p in sorted(folder.glob("checkpoint_*.pkl")) if p not in mine]
         experiments.stale = refuse_fresh_start([*mine, *others], execution.force)
     return experiments
+
+
+def _refuse_dropping(execution: Execution, experiment: str, asked: bool, flag_hint: str) -> None:
+    """A resume without a side experiment whose checkpoint is there would drop it: refused."""
+    checkpoint = execution.out / f"checkpoint_{experiment}.pkl"
+    if execution.resume and not asked and checkpoint.is_file():
+        what = "an MPC experiment" if experiment == "mpc" else f"a {experiment} experiment"
+        raise ValueError(
+            f"--resume: {checkpoint} holds {what}; pass {flag_hint} to resume it, or remove the "
+            "file to drop it"
+        )
 
 
 def one_iteration_reading(config: ReproduceConfig) -> dict[str, Any]:

@@ -104,11 +104,7 @@ def survives_all(
             sub = Plan(plan.x[r], plan.u[r], plan.K[r], plan.limits, plan.loop)
             push = unit_push(problem, kind)
             if simulator == "mujoco":
-                trial = replay_in_twin(
-                    problem.model, sub, push, problem.horizon, problem.dt,
-                    magnitudes=mags, push_mode=problem.push_mode,
-                )  # fmt: skip
-                ok[r] = trial.stands
+                ok[r] = _stands_in_twin(problem, sub, push, mags)
                 continue
             acting = _acting(problem, kind)
             traj = replay(
@@ -120,6 +116,16 @@ def survives_all(
     return [ok[starts[i] : starts[i + 1]] for i in range(len(trials))]
 
 
+def _stands_in_twin(problem: PostureProblem, controller: Any, push: PushSpec, mags: NDArray) -> NDArray:
+    """Whether each robot of ``controller`` (a plan or a replanning controller) stands in the
+    twin under its own push of ``push``'s kind and size ``mags``, in the problem's reading."""
+    trial = replay_in_twin(
+        problem.model, controller, push, problem.horizon, problem.dt,
+        magnitudes=mags, push_mode=problem.push_mode,
+    )  # fmt: skip
+    return trial.stands
+
+
 def _survives_mpc(
     problem: PostureProblem, W: NDArray[np.float64], kind: str, mags: NDArray[np.float64], simulator: str
 ) -> NDArray[np.bool_]:
@@ -128,11 +134,7 @@ def _survives_mpc(
     policy = problem.mpc_policy(W)
     push = unit_push(problem, kind)
     if simulator == "mujoco":
-        trial = replay_in_twin(
-            problem.model, policy, push, problem.horizon, problem.dt,
-            magnitudes=mags, push_mode=problem.push_mode,
-        )  # fmt: skip
-        return trial.stands & ~policy.diverged
+        return _stands_in_twin(problem, policy, push, mags) & ~policy.diverged
     x0, fell = _post_push(problem, kind, mags)
     acting = _acting(problem, kind)
     traj = run_closed_loop(
