@@ -85,9 +85,10 @@ def test_a_batch_replans_together_as_its_robots_would_alone():
     assert batched.timing()["starts"] == 2 and batched.timing()["replans"] == 6
 
 
-def test_the_default_stands_on_the_papers_push_in_the_chain_and_on_a_real_foot():
+@pytest.mark.parametrize("push_mode", ["unactuated", "actuated"])
+def test_the_default_stands_on_the_papers_push_in_the_chain_and_on_a_real_foot(push_mode):
     for env_id in ("FourLinkImpulse-v0", "FourLinkImpulseMuJoCo-v0"):
-        actions, observations, fell = episode(gym.make(env_id), MPCPolicy(), 500)
+        actions, observations, fell = episode(gym.make(env_id, push_mode=push_mode), MPCPolicy(), 500)
         assert not fell and len(actions) == 500, env_id
         assert np.abs(observations[-1][:4] - [np.pi / 2, 0, 0, np.pi]).max() < 0.01
     assert np.allclose(MPCPolicy().weights, DEFAULT_WEIGHTS)
