@@ -155,7 +155,9 @@ def test_the_box_qp_kernel_solves_random_box_qps():
         assert 0.5 * x @ H @ x + q @ x <= ref.fun + 1e-10
 
 
-@pytest.mark.parametrize(("max_iter", "tol"), [(3, None), (200, 1e-13)])
+@pytest.mark.parametrize(
+    ("max_iter", "tol"), [(3, None), pytest.param(200, 1e-13, marks=pytest.mark.slow)]
+)  # converged: 20 s of the numpy solver
 def test_the_compiled_solver_equals_the_numpy_solver_it_replaced(pushed_state, max_iter, tol):
     """Same algorithm, same decisions: the same iterations and statuses, costs to 1e-9 and,
     after 3 iterations, trajectories to 1e-9. Two things rounding may change: a controller

@@ -10,6 +10,7 @@ from posture_gym.cli import main
 from tests.conftest import SMALL
 
 
+@pytest.mark.slow  # a minute or more on these cores: the default run stays under its budget
 def test_compare_optimizers_writes_table_curves_and_fronts(tmp_path, capsys):
     argv = [
         "compare-optimizers",

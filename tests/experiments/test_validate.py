@@ -20,6 +20,7 @@ def test_on_the_papers_robot_feasible_picks_stand_in_the_twin_and_paper_faithful
     assert table.count("| stands |") == 4
 
 
+@pytest.mark.slow  # a minute or more on these cores: the default run stays under its budget
 def test_resuming_a_finished_run_changes_nothing(default_run, tmp_path):
     """A kill after an optimisation finished leaves a complete checkpoint; resuming must not
     run another generation (it did: a fresh termination criterion starts at 0 %)."""
@@ -70,6 +71,7 @@ def test_validate_rebuilds_the_runs_robot_not_the_default(mid_link_run, tmp_path
             )
 
 
+@pytest.mark.slow  # a minute or more on these cores: the default run stays under its budget
 def test_compare_controllers_in_the_twin(default_run, tmp_path, monkeypatch):
     """The paper-faithful picks fall in full physics on the paper's push, the feasible ones
     stand; ``both`` puts the twin's falls beside the model's columns."""
@@ -142,6 +144,7 @@ def test_mpc_picks_are_validated_in_the_twin_in_both_push_readings():
         controller="mpc",
         feasibility=True,
         weight_upper=FEASIBLE_WEIGHT_UPPER,
+        box="qp",  # as MPCPolicy() has it
         horizon=80,
         record_history=False,
     )
