@@ -51,6 +51,12 @@ act while the force is on (a real robot does not go limp when pushed). An impuls
 instantaneous, so it reads the same both ways."""
 
 
+def acts_during(push_mode: str, push: PushSpec) -> bool:
+    """Whether the controller acts during ``push`` in the reading ``push_mode``: a force
+    push in the ``"actuated"`` reading (an impulse is instantaneous, so never)."""
+    return push_mode == "actuated" and push.kind == "force"
+
+
 def check_push_mode(push_mode: Any) -> str:
     """``push_mode`` if it is one of :data:`PUSH_MODES`, else a ``ValueError``."""
     if push_mode not in PUSH_MODES:

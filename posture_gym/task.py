@@ -364,12 +364,6 @@ class BalanceTask:
         return arr * self.model.torque_limits if self.normalize_actions else arr.copy()
 
     # --------------------------------------------------------------- dynamics
-    @property
-    def acts_during_push(self) -> bool:
-        """Whether an episode starts before a force push and the controller acts during it
-        (``push_mode="actuated"``, with a force push)."""
-        return self.push_mode == "actuated" and self.push.kind == "force"
-
     def step(
         self,
         x: Array,

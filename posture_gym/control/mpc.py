@@ -380,8 +380,11 @@ def _weights(weights: ArrayLike | None, n: int, links: int) -> NDArray[np.float6
         if n != len(DEFAULT_WEIGHTS):
             raise ValueError(f"a {links}-link robot has no default weights: pass weights ({n},)")
         weights = DEFAULT_WEIGHTS
-    if np.ndim(weights) == 2 and len(weights) >= 1:
-        return np.stack([cost_weights(w, n) for w in np.asarray(weights)])
+    if np.ndim(weights) == 2 and len(weights) >= 1:  # a population: checked as one vector
+        rows = np.shape(weights)[0]
+        if np.shape(weights)[1] != n:
+            raise ValueError(f"weights must have shape ({n},) or (P, {n}), got {np.shape(weights)}")
+        return cost_weights(np.reshape(weights, -1), rows * n).reshape(rows, n)
     return cost_weights(weights, n)
 
 

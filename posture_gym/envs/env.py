@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.envs.base import BalanceEnv
-from posture_gym.push import PushSpec
+from posture_gym.push import PushSpec, acts_during
 from posture_gym.task import BalanceTask, initial_state, post_push, push_force_time
 
 
@@ -158,7 +158,7 @@ class FourLinkImpulseEnv(BalanceEnv):
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         options, push = self._start(seed, options)
         x0 = initial_state(options, self.model)
-        if self.task.push_mode == "actuated" and push.kind == "force":  # pushed while acting
+        if acts_during(self.task.push_mode, push):  # the push is yet to come
             x, fell = x0, False
             self._force[0], self._force_duration[0] = push.magnitude, push.duration
         else:

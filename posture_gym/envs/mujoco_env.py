@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.envs.base import BalanceEnv
-from posture_gym.push import PushSpec
+from posture_gym.push import PushSpec, acts_during
 from posture_gym.task import BalanceTask, initial_state, standing
 from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin
 from posture_gym.twin.mjcf import TwinSettings
@@ -142,7 +142,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
         options, push = self._start(seed, options)
         self.twin.reset(initial_state(options, self.model))
         self._start_x = float(self.twin.foot_pose()[0, 0])
-        if self.task.push_mode == "actuated" and push.kind == "force":  # pushed while acting
+        if acts_during(self.task.push_mode, push):  # the push is yet to come
             self.twin.schedule_push(push.magnitude, push.duration)
             self._fell_during_push = False
         else:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from posture_gym._checks import integer
 from posture_gym.envs.base import check_render_mode, check_render_size
 from posture_gym.envs.render import StickFigure
-from posture_gym.push import PushSpec
+from posture_gym.push import PushSpec, acts_during
 from posture_gym.task import BalanceTask, check_options, initial_state, post_push, push_force_time
 
 MAX_ENVS = 1 << 20
@@ -102,7 +102,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         x0 = np.broadcast_to(x0.reshape(-1, d), (size, d))
         task = self.task
         pending = np.zeros((size, 2))
-        if task.push_mode == "actuated" and spec.kind == "force":  # the push is yet to come
+        if acts_during(task.push_mode, spec):  # the push is yet to come
             pending[:, 0], pending[:, 1] = magnitude, duration
             return x0.copy(), np.zeros(size, dtype=bool), pending
         x, fell = post_push(

@@ -26,7 +26,7 @@ from posture_gym._checks import choice, integer, positive
 from posture_gym.control.policy import Plan
 from posture_gym.control.replay import replay
 from posture_gym.objectives import evaluate
-from posture_gym.push import PAPER_PUSH, PushSpec
+from posture_gym.push import PAPER_PUSH, PushSpec, acts_during
 from posture_gym.task import post_push
 from posture_gym.tuning.closed_loop import run_closed_loop
 from posture_gym.tuning.problem import SIMULATORS, PostureProblem
@@ -60,7 +60,7 @@ def unit_push(problem: PostureProblem, kind: str) -> PushSpec:
 def _acting(problem: PostureProblem, kind: str) -> bool:
     """Whether the controller acts during the envelope's push of ``kind`` (the problem's
     ``push_mode="actuated"``, a force)."""
-    return problem.push_mode == "actuated" and kind == "force"
+    return acts_during(problem.push_mode, unit_push(problem, kind))
 
 
 def _post_push(problem: PostureProblem, kind: str, mags: NDArray[np.float64]) -> tuple[Any, Any]:

@@ -49,7 +49,7 @@ from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay
 from posture_gym.model import PlanarChain, check_step
 from posture_gym.objectives import Objectives, evaluate
-from posture_gym.push import PAPER_PUSH, PushSpec, check_push_mode
+from posture_gym.push import PAPER_PUSH, PushSpec, acts_during, check_push_mode
 from posture_gym.task import build_model, post_push
 from posture_gym.tuning.closed_loop import mpc_settings, run_closed_loop
 from posture_gym.tuning.scenarios import ScenarioSet
@@ -345,7 +345,7 @@ class PostureProblem(Problem):
 
     def _acting(self, push: PushSpec) -> PushSpec | None:
         """``push`` if the controller acts in it (``push_mode="actuated"``, a force push)."""
-        return push if self.push_mode == "actuated" and push.kind == "force" else None
+        return push if acts_during(self.push_mode, push) else None
 
     def _start(self, model: PlanarChain, push: PushSpec) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Where control starts on ``push`` and whether the push toppled the robot: the

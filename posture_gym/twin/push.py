@@ -47,21 +47,14 @@ def push_in_twin(
     size = push.magnitude if magnitudes is None else magnitudes
     mags = np.broadcast_to(np.asarray(size, dtype=np.float64), (P,))
     duration = IMPULSE_PULSE_S if pulse else float(push.duration)
-    # whole MuJoCo steps, at least one, with the force scaled so that the impulse (force x
-    # time) is exactly the push's: a push shorter than a MuJoCo step is not lost
-    mj_steps = max(1, round(duration / twin.timestep))
-    twin.push_force[:] = (
-        mags * (duration / (mj_steps * twin.timestep)) * (1 / IMPULSE_PULSE_S if pulse else 1)
-    )
+    twin.schedule_push(mags, duration, 1 / IMPULSE_PULSE_S if pulse else 1)
     per_control = max(1, round(dt / twin.timestep))
     steps = 0
-    while mj_steps > 0 and not fell.all():
+    while twin.pushing and not fell.all():
         tau = np.zeros((P, n)) if plan is None else plan.torque(steps, twin.chain_state())
-        chunk = min(per_control, mj_steps)
-        twin.step(tau, chunk * twin.timestep)
-        mj_steps -= chunk
+        twin.step(tau, min(per_control, twin.push_steps) * twin.timestep)  # the push's steps only
         steps += 1
         if fallen is not None:
             fell |= fallen()
-    twin.push_force[:] = 0.0
+    twin.cancel_push()  # a push stopped where every robot fell
     return steps, fell

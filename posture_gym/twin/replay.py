@@ -34,7 +34,7 @@ from posture_gym._checks import integer, positive
 from posture_gym.control.policy import Plan
 from posture_gym.model import PlanarChain
 from posture_gym.objectives import Objectives, evaluate
-from posture_gym.push import PushSpec, check_push_mode
+from posture_gym.push import PushSpec, acts_during, check_push_mode
 from posture_gym.task import FallLimits, standing
 from posture_gym.trajectory import Trajectory
 from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin
@@ -152,7 +152,7 @@ def replay_in_twin(
         raise ValueError("push magnitudes must be finite")
     twin = MuJoCoTwin(chain, settings, copies=P)
     check_control_step(dt, twin.timestep)
-    if check_push_mode(push_mode) == "actuated" and spec.kind == "force":
+    if acts_during(check_push_mode(push_mode), spec):
         twin.schedule_push(mags, spec.duration)
         series = _run(twin, plan, 0, T, dt)
         return _classify(chain, series, dt, tip_deg, slip_m, max_velocity, spec.kind)

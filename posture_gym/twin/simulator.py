@@ -260,20 +260,30 @@ class MuJoCoTwin:
         d.xfrc_applied[body, :3] = force
         d.xfrc_applied[body, 3:] = np.cross(arm, force)
 
-    def schedule_push(self, magnitudes: ArrayLike, duration: float) -> None:
-        """Push every robot from the next :meth:`step` on, with the controller acting: a
-        horizontal force ``magnitudes`` ((P,) or one, N) at the push point for ``duration``
-        seconds, in whole MuJoCo steps (at least one, the force scaled so that force x time
-        is exact), however the steps that follow divide it."""
+    def schedule_push(self, magnitudes: ArrayLike, duration: float, gain: float = 1.0) -> None:
+        """Push every robot from the next :meth:`step` on: a horizontal force ``magnitudes``
+        x ``gain`` ((P,) or one, N) at the push point for ``duration`` seconds, in whole
+        MuJoCo steps (at least one, the force scaled so that force x time is exact: a push
+        shorter than a MuJoCo step is not lost), however the steps that follow divide it.
+        ``gain`` turns other units into N (``1 / duration`` for an impulse in N s)."""
         steps = max(1, round(float(duration) / self.timestep))
-        scale = float(duration) / (steps * self.timestep)
-        self._scheduled = np.broadcast_to(np.asarray(magnitudes, dtype=np.float64), (self.copies,)) * scale
+        mags = np.broadcast_to(np.asarray(magnitudes, dtype=np.float64), (self.copies,))
+        self._scheduled = mags * (float(duration) / (steps * self.timestep)) * gain
         self._scheduled_steps = steps
 
     @property
+    def push_steps(self) -> int:
+        """The MuJoCo steps a scheduled push (:meth:`schedule_push`) still has to act."""
+        return self._scheduled_steps
+
+    @property
     def pushing(self) -> bool:
-        """Whether a scheduled push (:meth:`schedule_push`) still has steps to act."""
+        """Whether a scheduled push still has steps to act."""
         return self._scheduled_steps > 0
+
+    def cancel_push(self) -> None:
+        """Drop what is left of a scheduled push."""
+        self._scheduled_steps = 0
 
     def step(self, tau: ArrayLike, duration: float) -> None:
         """Hold torques ``tau`` ((n,) or (P, n), N*m; clipped at the limits by MuJoCo;
