@@ -10,6 +10,11 @@ For trajectories of P robots of an ``n``-link chain (states (P, T+1, 2n), torque
 * ``f3``: recovery time, s: the first time after which every joint angle stays
   within ``tolerance_deg`` of the target until the end; ``T * dt`` if never.
 
+Other readings of the paper's f1-f3 (its text leaves them open) are an
+:class:`ObjectiveDefinition`: f1 of the absolute link angles, or the RMSE over the last
+``f1_window`` seconds; f2 the mean over joints or the RMS; f3 also asking the joint speeds
+to settle. The default definition is the one above.
+
 Extras: ``peak_torque`` (N*m), ``zmp_excursion`` (m the zero-moment point strays
 outside the foot, 0 if never), ``range_excursion_deg`` (how far a joint went past its
 range, 0 if never), ``fell`` (the env's fall: a joint more than 10 degrees past its
@@ -36,6 +41,69 @@ from posture_gym.task import FallLimits, standing
 from posture_gym.trajectory import Trajectory
 
 FALL_F1_DEG = 180.0
+F1_ANGLES = ("joint", "absolute")
+"""f1 of the joint angles (relative, as the state holds them) or of the links' absolute angles."""
+F2_KINDS = ("sum", "mean", "rms")
+"""f2: the time mean of the sum over joints of ``|tau|``, of their mean, or the RMS
+``sqrt(mean_t sum_i tau_i^2)``."""
+
+
+@dataclass(frozen=True)
+class ObjectiveDefinition:
+    """How f1-f3 are read off a trajectory (the defaults are the module docstring's).
+
+    Args:
+        f1_angles: ``"joint"`` (the state's relative angles) or ``"absolute"`` (each
+            link's angle from the horizontal, the running sum of the joint angles).
+        f1_window: seconds before the end over which f1's RMSE runs, over time and
+            joints (0: the final sample alone).
+        f2: ``"sum"``, ``"mean"`` or ``"rms"`` (see :data:`F2_KINDS`).
+        f3_velocity: with a number (deg/s), f3 also waits for every joint speed to stay
+            under it; ``None``: angles only.
+    """
+
+    f1_angles: str = "joint"
+    f1_window: float = 0.0
+    f2: str = "sum"
+    f3_velocity: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, value, kinds in (("f1_angles", self.f1_angles, F1_ANGLES), ("f2", self.f2, F2_KINDS)):
+            if value not in kinds:
+                raise ValueError(f"{name} must be one of {', '.join(kinds)}, got {value!r}")
+        if isinstance(self.f1_window, bool) or not isinstance(self.f1_window, (int, float)):
+            raise ValueError(f"f1_window must be a number of seconds, got {self.f1_window!r}")
+        if not (np.isfinite(self.f1_window) and self.f1_window >= 0):
+            raise ValueError(f"f1_window must be finite and >= 0 s, got {self.f1_window!r}")
+        v = self.f3_velocity
+        if v is not None and (
+            isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0)
+        ):
+            raise ValueError(f"f3_velocity must be a positive number of deg/s or None, got {v!r}")
+        object.__setattr__(self, "f1_window", float(self.f1_window))
+        object.__setattr__(self, "f3_velocity", None if v is None else float(v))
+
+    @classmethod
+    def parse(cls, value: ObjectiveDefinition | dict[str, Any] | None) -> ObjectiveDefinition:
+        """A definition from itself, a dict of its fields (as :meth:`to_dict` gives) or None
+        (the default); an unknown field is a ``ValueError`` naming it."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if not isinstance(value, dict):
+            raise ValueError(f"objectives must be a dict of {', '.join(cls.fields())}, got {value!r}")
+        unknown = sorted(set(value) - set(cls.fields()))
+        if unknown:
+            raise ValueError(f"unknown objectives field {unknown[0]!r} (expected {', '.join(cls.fields())})")
+        return cls(**value)
+
+    @staticmethod
+    def fields() -> tuple[str, ...]:
+        return tuple(f.name for f in fields(ObjectiveDefinition))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.fields()}
 
 
 @dataclass
@@ -62,13 +130,40 @@ class Objectives:
         return {f.name: getattr(self, f.name)[i].item() for f in fields(self)}
 
 
+def _readings(
+    err: NDArray[np.float64],
+    x: NDArray[np.float64],
+    u: NDArray[np.float64],
+    dt: float,
+    tolerance_deg: float,
+    d: ObjectiveDefinition,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """f1, f2 and where f3's tolerance holds, (P, T+1), under definition ``d``."""
+    n = err.shape[-1]
+    angles = np.cumsum(err, axis=-1) if d.f1_angles == "absolute" else err
+    last = int(round(d.f1_window / dt)) + 1
+    f1 = np.sqrt(np.mean(angles[:, -last:] ** 2, axis=(-1, -2)))
+    if d.f2 == "sum":
+        f2 = np.abs(u).sum(axis=-1).mean(axis=-1)
+    elif d.f2 == "mean":
+        f2 = np.abs(u).mean(axis=-1).mean(axis=-1)
+    else:
+        f2 = np.sqrt((u**2).sum(axis=-1).mean(axis=-1))
+    within = np.all(np.abs(err) <= tolerance_deg, axis=-1)  # (P, T+1)
+    if d.f3_velocity is not None:
+        within &= np.all(np.abs(np.rad2deg(x[..., n:])) <= d.f3_velocity, axis=-1)
+    return f1, f2, within
+
+
 def evaluate(
     trajectory: Trajectory,
     model: PlanarChain,
     tolerance_deg: float = 5.0,
     max_velocity: float = 25.0,
+    definition: ObjectiveDefinition | None = None,
 ) -> Objectives:
-    """Objectives of each robot's trajectory (see module docstring for definitions)."""
+    """Objectives of each robot's trajectory (see module docstring for definitions;
+    ``definition`` another reading of them, default the paper's text)."""
     if not (np.isfinite(tolerance_deg) and tolerance_deg > 0):
         raise ValueError(f"tolerance_deg must be positive, got {tolerance_deg}")
     x, u, dt = np.asarray(trajectory.x), np.asarray(trajectory.u), trajectory.dt
@@ -83,9 +178,7 @@ def evaluate(
     horizon = steps * dt
     with np.errstate(all="ignore"):
         err = np.rad2deg(x[..., :n] - model.upright_q)
-        f1 = np.sqrt(np.mean(err[:, -1] ** 2, axis=-1))
-        f2 = np.abs(u).sum(axis=-1).mean(axis=-1)
-        within = np.all(np.abs(err) <= tolerance_deg, axis=-1)  # (P, T+1)
+        f1, f2, within = _readings(err, x, u, dt, tolerance_deg, definition or ObjectiveDefinition())
         stays = np.flip(np.logical_and.accumulate(np.flip(within, -1), axis=-1), -1)
         f3 = np.where(stays.any(-1), np.argmax(stays, axis=-1) * dt, horizon)
         peak = np.abs(u).max(axis=(-1, -2))

@@ -34,13 +34,13 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import solve_discrete_are
 
 from posture_gym._checks import choice, flag, integer, positive
 from posture_gym.control.cost import CostTerm, TerminalQuadratic
 from posture_gym.control.discretization import SCHEMES, discretize
 from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import BOX_RULES, ILQR, ITERATION_LIMIT
+from posture_gym.control.lqr import lqr_about_upright
 from posture_gym.control.policy import LOOPS, Plan, cost_weights, predict_inputs
 from posture_gym.model import FourLinkModel, PlanarChain
 
@@ -199,22 +199,11 @@ class MPCPolicy:
     def _lqr_values(self, running_scale: float) -> NDArray[np.float64]:
         """The infinite-horizon LQR value matrices about upright of each weight row (or of
         the one row): ``P`` of the discrete Riccati equation of the plan's own linearised
-        dynamics and running cost, ``(d, d)`` or ``(P, d, d)``. A row whose Riccati
+        dynamics and running cost, ``(d, d)`` or ``(P, d, d)``
+        (:func:`~posture_gym.control.lqr.lqr_about_upright`). A row whose Riccati
         equation has no solution (weights of zero) gets the zero matrix: its terminal cost
         is then the paper's ``Qf`` alone."""
-        d, m = 2 * self.model.n, self.model.n
-        A, B = self.ilqr.dynamics.linearize(self.model.upright_state[None], np.zeros((1, m)))
-        rows = np.atleast_2d(self.weights)
-        values = np.zeros((len(rows), d, d))
-        for i, w in enumerate(rows):
-            Q = running_scale * np.diag(w[:d])
-            R = running_scale * np.diag(np.maximum(w[d:], 1e-12))
-            try:
-                values[i] = solve_discrete_are(A[0], B[0], Q, R)
-            except (np.linalg.LinAlgError, ValueError):
-                values[i] = 0.0
-        values = 0.5 * (values + values.transpose(0, 2, 1))
-        values[~np.isfinite(values).all(axis=(1, 2))] = 0.0
+        values = lqr_about_upright(self.ilqr.dynamics, self.weights, running_scale)[0]
         return values[0] if self.weights.ndim == 1 else values
 
     def _weights_of(self, rows: NDArray[np.intp] | None, count: int) -> NDArray[np.float64]:

@@ -43,12 +43,13 @@ from posture_gym.control.feasibility import (
     constraint_values,
     range_constraints,
 )
-from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT
+from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT, ILQRResult
+from posture_gym.control.lqr import GUESSES, initial_guess
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay
 from posture_gym.model import PlanarChain, check_step
-from posture_gym.objectives import Objectives, evaluate
+from posture_gym.objectives import ObjectiveDefinition, Objectives, evaluate
 from posture_gym.push import PAPER_PUSH, PushSpec, acts_during, check_push_mode
 from posture_gym.task import build_model, post_push
 from posture_gym.tuning.closed_loop import mpc_settings, run_closed_loop
@@ -100,6 +101,8 @@ def weight_names(n: int) -> list[str]:
 LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
 SIMULATORS = ("model", "mujoco")
+PROBLEM_INITS = (*INITS, *GUESSES)
+"""The ILQR starts a problem takes: the solver's own and the guesses built for it."""
 CONTROLLERS = ("ilqr", "mpc")
 """What an individual's weights set: a one-shot ILQR plan tracked by its gains, or a
 receding-horizon ILQR (:class:`~posture_gym.control.mpc.MPCPolicy`) replanning every step."""
@@ -115,7 +118,7 @@ _SETTING_TYPES = {
     "tol": "number or null", "scheme": "string", "init": "string", "box": "string", "loop": "string",
     "simulator": "string", "push": "dict", "weight_upper": "list of numbers", "push_mode": "string",
     "feasibility": "dict, true or null", "scenarios": "dict or null",
-    "controller": "string", "mpc": "dict or null",
+    "controller": "string", "mpc": "dict or null", "line_search": "bool", "objectives": "dict or null",
 }  # fmt: skip
 
 
@@ -131,6 +134,7 @@ def _check_setting_types(settings: Mapping[str, Any]) -> None:
         "list of numbers": lambda v: isinstance(v, (list, tuple)) and all(is_number(x) for x in v),
         "dict, true or null": lambda v: v is None or v is True or v is False or isinstance(v, Mapping),
         "dict or null": lambda v: v is None or isinstance(v, Mapping),
+        "bool": lambda v: isinstance(v, bool),
     }
     for key, kind in _SETTING_TYPES.items():
         if key in settings and not checks[kind](settings[key]):
@@ -179,7 +183,10 @@ class PostureProblem(Problem):
         tol: stop each solve when its relative cost decrease is below this.
         scheme: the ILQR's discretisation (``"euler"``, as crocoddyl; or ``"rk4"``).
         running_scale, terminal_scale: the cost convention (paper eq. 8: 1 and 2).
-        init: the ILQR start (``"hold"``, ``"target"`` or ``"rollout"``).
+        init: the ILQR start: ``"hold"``, ``"target"`` or ``"rollout"`` (of zero torque), as
+            :class:`ILQR` takes them, or ``"gravity"`` (the start posture's gravity torque
+            held) or ``"lqr"`` (each individual's own LQR about upright, closed loop), see
+            :func:`~posture_gym.control.lqr.initial_guess`.
         box: the ILQR's torque-box rule (``"clamp"`` or ``"qp"``, see :class:`ILQR`).
         loop: ``"closed"`` (planned torque plus feedback) or ``"open"`` replay.
         tolerance_deg: the recovery-time tolerance of f3.
@@ -229,6 +236,10 @@ class PostureProblem(Problem):
         mpc: with ``controller="mpc"``, its ``horizon`` (s, default 0.5), ``iterations``
             per replan (2), ``period`` (1), ``start_iterations`` (default ``max_iter``) and
             ``terminal`` (``"lqr"``, see :class:`~posture_gym.control.mpc.MPCPolicy`).
+        line_search: the ILQR's backtracking line search (off: every step taken whole).
+        objectives: another reading of f1-f3
+            (:class:`~posture_gym.objectives.ObjectiveDefinition` or a dict of its fields;
+            default the paper's text).
     """
 
     def __init__(
@@ -258,6 +269,8 @@ class PostureProblem(Problem):
         push_mode: str = "unactuated",
         controller: str = "ilqr",
         mpc: Mapping[str, Any] | None = None,
+        line_search: bool = True,
+        objectives: ObjectiveDefinition | Mapping[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
         choice("loop", loop, LOOPS)
@@ -299,11 +312,14 @@ class PostureProblem(Problem):
         if not np.all(np.isfinite(x0)):
             raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
         self.x0, self.fell_during_push = x0[0], bool(fell[0])
-        self.ilqr = self._solver(scheme, running_scale, terminal_scale, box)
+        if self.controller == "mpc" and not flag("line_search", line_search):
+            raise ValueError("line_search=False is a reading of one-shot plans; an MPC keeps its line search")
+        self.ilqr = self._solver(scheme, running_scale, terminal_scale, box, flag("line_search", line_search))
         self.max_iter = integer("max_iter", max_iter, minimum=1, maximum=ITERATION_LIMIT)
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
-        self.init, self.loop = choice("init", init, INITS), loop
+        self.init, self.loop = choice("init", init, PROBLEM_INITS), loop
         self.tolerance_deg = positive("tolerance_deg", tolerance_deg)
+        self.definition = ObjectiveDefinition.parse(dict(objectives) if isinstance(objectives, Mapping) else objectives)
         self.record_history = flag("record_history", record_history)
         self.history: list[dict[str, NDArray]] = []
         self.settings = self._settings(scheme, running_scale, terminal_scale, box)
@@ -332,7 +348,9 @@ class PostureProblem(Problem):
                 "sensor noise and torque delay are simulated in the chain model only, not in the twin"
             )
 
-    def _solver(self, scheme: str, running_scale: float, terminal_scale: float, box: str) -> ILQR:
+    def _solver(
+        self, scheme: str, running_scale: float, terminal_scale: float, box: str, line_search: bool
+    ) -> ILQR:
         """The batched ILQR of the problem's robot and step, with the contact penalty if any."""
         return ILQR(
             discretize(self.model, self.dt, scheme),
@@ -340,6 +358,7 @@ class PostureProblem(Problem):
             running_scale=running_scale,
             terminal_scale=terminal_scale,
             box=box,
+            line_search=line_search,
             cost_terms=[] if self.feasibility is None else [FeasibilityPenalty(self.model, self.feasibility)],
         )
 
@@ -378,6 +397,8 @@ class PostureProblem(Problem):
             "push_mode": self.push_mode,
             "controller": self.controller,
             "mpc": self.mpc,
+            "line_search": self.ilqr.line_search,
+            "objectives": None if self.definition == ObjectiveDefinition() else self.definition.to_dict(),
         }
 
     @classmethod
@@ -401,7 +422,7 @@ class PostureProblem(Problem):
         _check_setting_types(settings)
         kwargs = {k: settings[k] for k in required}
         optional = ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator")
-        for key in (*optional, "push_mode", "controller", "mpc"):
+        for key in (*optional, "push_mode", "controller", "mpc", "line_search", "objectives"):
             if settings.get(key) is not None:
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
@@ -457,20 +478,37 @@ class PostureProblem(Problem):
         x0 = np.tile(self.x0, (len(W), 1))
         if self.controller == "mpc":
             return self._simulate_mpc(W, self.model, self.push, x0)
-        res = self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
+        res = self._solve(x0, W)
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
         if self.simulator == "mujoco":
             trial = replay_in_twin(
                 self.model, plan, self.push, self.horizon, self.dt, push_mode=self.push_mode
             )
-            objectives = trial.objectives(self.model, self.tolerance_deg)
+            objectives = self.measure(trial)
             objectives.diverged |= res.diverged
             return objectives, res, trial
         acting = self._acting(self.push)
         traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps, push=acting)
-        objectives = evaluate(traj, self.model, tolerance_deg=self.tolerance_deg)
+        objectives = self.measure(traj)
         objectives.diverged |= res.diverged
         return objectives, res, traj
+
+    def _solve(self, x0: NDArray[np.float64], W: NDArray[np.float64]) -> ILQRResult:
+        """The batched ILQR solve of weights ``W`` from states ``x0`` (a row each), started
+        as ``init`` says (an ILQR start of its own, or a guess of :data:`GUESSES`)."""
+        if self.init in GUESSES:
+            s = self.settings
+            X, U = initial_guess(self.init, self.ilqr.dynamics, x0, W, self.horizon, s["running_scale"])
+            return self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, u_init=U, x_init=X)
+        return self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
+
+    def measure(self, trajectory: Any, model: PlanarChain | None = None) -> Objectives:
+        """f1-f3 and the extras of a trajectory of ``model`` (default the problem's robot),
+        by the problem's tolerance and objective definition, in the model or the twin."""
+        model = self.model if model is None else model
+        if isinstance(trajectory, TwinTrial):
+            return trajectory.objectives(model, self.tolerance_deg, self.definition)
+        return evaluate(trajectory, model, tolerance_deg=self.tolerance_deg, definition=self.definition)
 
     def mpc_policy(self, weights: ArrayLike) -> MPCPolicy:
         """The receding-horizon controllers of weights (P, 3n) (or one (3n,)) as this problem
@@ -515,13 +553,13 @@ class PostureProblem(Problem):
             trajectory: Any = replay_in_twin(
                 model, policy, push, self.horizon, self.dt, push_mode=self.push_mode
             )
-            objectives = trajectory.objectives(model, self.tolerance_deg)
+            objectives = self.measure(trajectory, model)
         else:
             trajectory = run_closed_loop(
                 model, policy, x0, self.horizon, self.dt, self.substeps,
                 push=self._acting(push), sensor_noise=noise, torque_delay=delay,
             )  # fmt: skip
-            objectives = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
+            objectives = self.measure(trajectory, model)
         objectives.diverged |= policy.diverged
         return objectives, MPCRun(policy.diverged.copy(), policy), trajectory
 
@@ -575,7 +613,7 @@ class PostureProblem(Problem):
         x0 = np.repeat(self.scenario_x0, P, axis=0)  # scenario-major: row s * P + p
         if self.controller == "mpc":
             return self._mpc_scenarios(W, x0)
-        res = self.ilqr.solve(x0, np.tile(W, (S, 1)), max_iter=self.max_iter, tol=self.tol, init=self.init)
+        res = self._solve(x0, np.tile(W, (S, 1)))
         plan = Plan.from_result(res, self.ilqr.limits, self.loop)
         objectives, constraints = [], [] if self.feasibility is not None else None
         for s, (scenario, model) in enumerate(
@@ -587,7 +625,7 @@ class PostureProblem(Problem):
                 trajectory: Any = replay_in_twin(
                     model, part, scenario.push, self.horizon, self.dt, push_mode=self.push_mode
                 )
-                obj = trajectory.objectives(model, self.tolerance_deg)
+                obj = self.measure(trajectory, model)
             else:
                 trajectory = replay(
                     model,
@@ -600,7 +638,7 @@ class PostureProblem(Problem):
                     torque_delay=scenario.torque_delay,
                     push=self._acting(scenario.push),
                 )
-                obj = evaluate(trajectory, model, tolerance_deg=self.tolerance_deg)
+                obj = self.measure(trajectory, model)
             obj.diverged |= res.diverged[rows]
             objectives.append(obj)
             if constraints is not None:

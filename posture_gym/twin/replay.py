@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from posture_gym._checks import integer, positive
 from posture_gym.control.policy import Plan
 from posture_gym.model import PlanarChain
-from posture_gym.objectives import Objectives, evaluate
+from posture_gym.objectives import ObjectiveDefinition, Objectives, evaluate
 from posture_gym.push import PushSpec, acts_during, check_push_mode
 from posture_gym.task import FallLimits, standing
 from posture_gym.trajectory import Trajectory
@@ -89,9 +89,12 @@ class TwinTrial:
         """Smallest centre-of-pressure margin over the trial (m; -inf once airborne)."""
         return np.nanmin(np.where(np.isnan(self.margin), -np.inf, self.margin), axis=-1)
 
-    def objectives(self, chain: PlanarChain, tolerance_deg: float = 5.0) -> Objectives:
+    def objectives(
+        self, chain: PlanarChain, tolerance_deg: float = 5.0, definition: ObjectiveDefinition | None = None
+    ) -> Objectives:
         """f1-f3 and the extras of the chain's motion in the twin (as the model's are)."""
-        return evaluate(Trajectory(self.x, self.u, self.dt), chain, tolerance_deg=tolerance_deg)
+        trajectory = Trajectory(self.x, self.u, self.dt)
+        return evaluate(trajectory, chain, tolerance_deg=tolerance_deg, definition=definition)
 
     def row(self, i: int) -> dict[str, Any]:
         return {
