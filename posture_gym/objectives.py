@@ -141,7 +141,7 @@ def _readings(
     """f1, f2 and where f3's tolerance holds, (P, T+1), under definition ``d``."""
     n = err.shape[-1]
     angles = np.cumsum(err, axis=-1) if d.f1_angles == "absolute" else err
-    last = int(round(d.f1_window / dt)) + 1
+    last = round(d.f1_window / dt) + 1
     f1 = np.sqrt(np.mean(angles[:, -last:] ** 2, axis=(-1, -2)))
     if d.f2 == "sum":
         f2 = np.abs(u).sum(axis=-1).mean(axis=-1)

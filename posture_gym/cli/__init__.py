@@ -6,6 +6,7 @@ Subcommands:
   four preference settings) with its tables and figures, and more;
 * ``compare-optimizers``: MQEA against NSGA-II, NSGA-III, MOEA/D and random search;
 * ``sweep``: a grid of seeds x algorithms x pushes x readings, one Dask task per run;
+* ``readings``: a search of the paper's open choices for the reading that gives its Table III;
 * ``train-rl``, ``compare-controllers``: stable-baselines3 agents beside the ILQR
   controllers (the ``rl`` extra);
 * ``validate``: a run's selected controllers replayed in the MuJoCo twin, on a real foot;
@@ -39,6 +40,7 @@ from posture_gym.cli import (
     compare_controllers,
     compare_optimizers,
     demo,
+    readings,
     reproduce,
     robustness,
     sweep,
@@ -72,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_parser(sub)
     compare_optimizers.add_parser(sub)
     sweep.add_parser(sub)
+    readings.add_parser(sub)
     train_rl.add_parser(sub)
     compare_controllers.add_parser(sub)
     validate.add_parser(sub)

@@ -20,6 +20,7 @@ from posture_gym.cli.arguments import (
 from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS
+from posture_gym.experiments.reading import BUILT_IN
 from posture_gym.experiments.reproduction import ReproduceConfig, Reproduction, reproduce
 
 DEFAULTS = ReproduceConfig()
@@ -38,6 +39,7 @@ def config_from_args(args: argparse.Namespace) -> ReproduceConfig:
         push_force=args.push_force,
         push_duration=args.push_duration,
         com_fraction=args.com_fraction,
+        reading=args.reading,
         readings=args.readings,
         feasible=args.feasible,
         robust=args.robust,
@@ -121,6 +123,14 @@ def add_parser(sub: Any) -> None:
         type=positive(float, "--com-fraction"),
         default=DEFAULTS.com_fraction,
         help="where the point masses sit along the links (1 = distal ends)",
+    )
+    p.add_argument(
+        "--reading",
+        default=None,
+        metavar="NAME_OR_FILE",
+        help="another reading of the paper's open choices: a built-in one ("
+        + ", ".join(BUILT_IN)
+        + ") or a TOML file of its choices (sets what the five flags above set)",
     )
     add_experiment_arguments(p)
     add_output_arguments(p)

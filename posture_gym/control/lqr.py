@@ -23,7 +23,9 @@ of the start posture's gravity torque held, or the closed-loop rollout of the LQ
 upright."""
 
 
-def lqr_about_upright(dynamics: ModelDynamics, weights: Array, running_scale: float = 1.0) -> tuple[Array, Array]:
+def lqr_about_upright(
+    dynamics: ModelDynamics, weights: Array, running_scale: float = 1.0
+) -> tuple[Array, Array]:
     """The value matrices ``P`` (W, d, d) and gains ``K`` (W, m, d) of the discrete
     Riccati equation of ``dynamics`` linearised at upright (zero torque) and the running
     cost of each weight row (W, d + m), ``u = -K (x - x*)``. A row whose Riccati equation

@@ -1,4 +1,7 @@
-"""The paper's data: its preference cases, Tables III and IV, and the readings of its open details."""
+"""The paper's data: its preference cases and Tables III and IV.
+
+Its readings are in :mod:`~posture_gym.experiments.reading`.
+"""
 
 from __future__ import annotations
 
@@ -33,22 +36,3 @@ _R_DIAGONALS_E6 = {
 }
 PAPER_TABLE_IV = {case: (q, _R_DIAGONALS_E6[case]) for case, q in _Q_DIAGONALS.items()}
 """Table IV: each case's ``(Q = Qf diagonal, R diagonal x 1e6)``."""
-
-
-READINGS = (
-    ("paper", "the text: distal masses, 20 N x 0.5 s, 3 ILQR iterations, closed loop (default)", {}),
-    ("one-iteration", "1 ILQR iteration", {"max_iter": 1}),
-    ("converged", "converged ILQR", {"max_iter": 30, "tol": 1e-6}),
-    ("open-loop", "open-loop replay of the planned torques", {"loop": "open"}),
-    (
-        "mid-link-short-push",
-        "mid-link masses, 20 N x 0.1 s",
-        {"model_kwargs": {"com_fractions": 0.5}, "push": {"force": 20.0, "duration": 0.1}},
-    ),
-    ("mid-link", "mid-link masses, 20 N x 0.5 s", {"model_kwargs": {"com_fractions": 0.5}}),
-    (
-        "feasible",
-        "feasible: contact constraints, torque weights to 1e-2, converged ILQR",
-        {"feasibility": True, "weight_upper": (3000.0, 5.0, 1e-2), "max_iter": 20, "tol": 1e-6},
-    ),
-)

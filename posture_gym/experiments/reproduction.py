@@ -49,6 +49,7 @@ from posture_gym.experiments.figures import check_dpi
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
+from posture_gym.experiments.reading import BUILT_IN, Reading
 from posture_gym.experiments.readings import readings_sweep
 from posture_gym.experiments.report import write_figures, write_readings, write_tables
 from posture_gym.experiments.validate import (
@@ -75,6 +76,8 @@ SHAPING = (
     "push_duration", "com_fraction",
 )  # fmt: skip
 """The settings that shape an optimization: a checkpoint made with others does not resume."""
+READING_SETS = ("max_iter", "loop", "tolerance", "push_force", "push_duration", "com_fraction")
+"""The settings a :class:`Reading` sets in their place (left at their defaults beside one)."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +94,11 @@ class ReproduceConfig:
         tolerance: recovery-time tolerance of f3 (degrees).
         push_force, push_duration: the push at the shoulder (N, s).
         com_fraction: where the point masses sit along the links (1 = distal ends).
+        reading: another reading of the paper's open choices for the paper experiment (a
+            :class:`~posture_gym.experiments.reading.Reading`, a built-in reading's name or
+            a TOML file; ``None``: the text's, as the fields above set it). It sets the
+            ILQR, the push, the masses, the replay and f1-f3, so those fields stay at their
+            defaults beside it; the side experiments add their own settings to it.
         readings: also score other readings of the paper and rerun with 1 ILQR iteration.
         feasible: also run the feasible experiment (contact constraints, same seed and budget).
         robust: also run the robust experiment on this scenario set (a name or ``None``).
@@ -113,6 +121,7 @@ class ReproduceConfig:
     push_force: float = 20.0
     push_duration: float = 0.5
     com_fraction: float = 1.0
+    reading: Reading | str | None = None
     readings: bool = True
     feasible: bool = True
     robust: str | None = None
@@ -138,6 +147,7 @@ class ReproduceConfig:
         for name in ("readings", "feasible", "robust_unconstrained", "mpc", "validate", "animations"):
             flag(name, getattr(self, name))
         check_dpi(self.dpi)
+        self._check_reading()
         if self.robust is not None and not (isinstance(self.robust, str) and self.robust.strip()):
             raise ValueError(
                 f"robust (--robust) needs a scenario set name such as 'robust', got {self.robust!r}"
@@ -160,6 +170,25 @@ class ReproduceConfig:
                 "them: run moead with --no-feasible (and --robust-unconstrained)"
             )
 
+    def _check_reading(self) -> None:
+        """A reading loaded (by name or file) and alone in setting what it sets."""
+        if self.reading is None:
+            return
+        if isinstance(self.reading, (str, Path)):
+            object.__setattr__(self, "reading", Reading.load(self.reading))
+        if not isinstance(self.reading, Reading):
+            raise ValueError(
+                f"reading must be a Reading, a built-in name or a TOML file, got {self.reading!r:.60}"
+            )
+        clashing = [k for k in READING_SETS if getattr(self, k) != getattr(DEFAULT_CONFIG_VALUES, k)]
+        if clashing:
+            flags = ", ".join("--" + k.replace("_", "-") for k in clashing)
+            raise ValueError(
+                f"--reading {self.reading.name!r} sets what {flags} "
+                f"set{'s' * (len(clashing) == 1)}: drop them"
+            )
+        self.reading.problem_kwargs()  # a horizon that is no whole number of steps, now
+
     @property
     def budget(self) -> int:
         """Evaluations of each experiment: a population per generation, the first included."""
@@ -167,6 +196,8 @@ class ReproduceConfig:
 
     def problem(self, **overrides: Any) -> PostureProblem:
         """The paper experiment's problem (``overrides`` change its keyword arguments)."""
+        if isinstance(self.reading, Reading):
+            return self.reading.problem(**overrides)
         kwargs: dict[str, Any] = {
             "push": {"force": self.push_force, "duration": self.push_duration},
             "max_iter": self.max_iter,
@@ -205,6 +236,8 @@ class ReproduceConfig:
     def signature(self, experiment: str = "paper") -> dict[str, Any]:
         """What a checkpoint of ``experiment`` must have been made with to resume."""
         signature: dict[str, Any] = {k: getattr(self, k) for k in SHAPING}
+        if isinstance(self.reading, Reading):
+            signature["reading"] = {k: v for k, v in self.reading.to_dict().items() if k != "description"}
         if experiment != "paper":
             signature["experiment"] = experiment
         if experiment == "robust":  # the set itself: a named set that changes invalidates it
@@ -487,6 +520,7 @@ def run_record(
         "selections": main_run["selections"],
         "rank_correlations": main_run["correlations"],
         "qualitative_checks": main_run["checks"],
+        "reading": (config.reading if isinstance(config.reading, Reading) else BUILT_IN["paper"]).to_dict(),
         "readings": optimized.readings,
         "one_iteration_reading": optimized.one_iteration,
         "experiments": experiments,
@@ -537,3 +571,6 @@ def _write_tables(
     if optimized.readings:
         tables.append(write_readings(out, optimized.readings))
     return tables
+
+
+DEFAULT_CONFIG_VALUES = ReproduceConfig()

@@ -6,7 +6,7 @@ The grid is seeds x algorithms x pushes x readings, from a TOML file, flags, or 
     # sweep.toml
     seeds = [1, 2, 3, 4]
     algorithms = ["mqea", "nsga2"]
-    readings = ["paper", "feasible"]      # keys of posture_gym.experiments.paper.READINGS
+    readings = ["paper", "feasible"]      # names of posture_gym.experiments.reading.BUILT_IN
     budget = 550                          # evaluations per run
     pop_size = 50
     [[pushes]]                            # each a push of FourLinkImpulse-v0
@@ -44,7 +44,8 @@ from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import reference_point, run_to_budget
 from posture_gym.experiments.outputs import output_set, write_json, write_text
-from posture_gym.experiments.paper import CASES, READINGS
+from posture_gym.experiments.paper import CASES
+from posture_gym.experiments.reading import BUILT_IN
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.tuning.problem import PostureProblem
 
@@ -53,7 +54,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-READING_KWARGS = {key: kwargs for key, _, kwargs in READINGS}
+READING_KWARGS = {name: reading.problem_kwargs() for name, reading in BUILT_IN.items()}
 MAX_SEED = 2**32 - 1
 """The largest seed of a sweep (as numpy's legacy seeding and train-rl take; a seed names a
 run's file, and a 401-digit one made a file name the OS refuses)."""

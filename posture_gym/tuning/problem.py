@@ -319,7 +319,9 @@ class PostureProblem(Problem):
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
         self.init, self.loop = choice("init", init, PROBLEM_INITS), loop
         self.tolerance_deg = positive("tolerance_deg", tolerance_deg)
-        self.definition = ObjectiveDefinition.parse(dict(objectives) if isinstance(objectives, Mapping) else objectives)
+        self.definition = ObjectiveDefinition.parse(
+            dict(objectives) if isinstance(objectives, Mapping) else objectives
+        )
         self.record_history = flag("record_history", record_history)
         self.history: list[dict[str, NDArray]] = []
         self.settings = self._settings(scheme, running_scale, terminal_scale, box)

@@ -1,0 +1,323 @@
+"""A reading of the paper: one named set of the choices its text leaves open.
+
+The paper fixes the robot, the push and the optimizer, but not how its ILQR starts, how
+many iterations it takes, its cost convention, where the masses sit, how the plan is
+replayed, or how exactly f1-f3 are measured. A :class:`Reading` is one answer to each,
+as data: it builds the paper experiment's :class:`~posture_gym.tuning.problem.PostureProblem`
+(:meth:`Reading.problem`), is recorded in ``run.json``, and reads from and writes to a TOML
+file of its fields::
+
+    # my-reading.toml
+    name = "short push, mid-link"
+    com_fraction = 0.5
+    push_duration = 0.1
+
+``posture-gym reproduce --reading NAME_OR_FILE`` runs one end to end; the built-in set is
+:data:`BUILT_IN` and :data:`SPACE` lists the values each choice may take in a search
+(``posture-gym readings``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from posture_gym._checks import is_integer, is_number
+from posture_gym.control.policy import LOOPS
+from posture_gym.objectives import F1_ANGLES, F2_KINDS
+from posture_gym.push import PUSH_MODES
+from posture_gym.tuning.problem import (
+    FEASIBLE_WEIGHT_UPPER,
+    PAPER_WEIGHT_UPPER,
+    PROBLEM_INITS,
+    PostureProblem,
+)
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+COSTS = ("eq8", "dt-scaled")
+"""The cost convention: eq. (8) as printed (``0.5 (sum x'Qx + u'Ru) + x_N' Qf x_N``), or
+crocoddyl's (the running cost times ``dt``, the terminal one once: ``0.5 x_N' Qf x_N``)."""
+SCHEMES = ("euler", "rk4")
+CONVERGED_ITERATIONS, CONVERGED_TOL = 30, 1e-6
+MAX_ITERATIONS = 100
+
+
+@dataclass(frozen=True)
+class Reading:
+    """The paper's open choices, one value each (the defaults are the text's reading).
+
+    Args:
+        name, description: what the reading is called and says (free text).
+        init: the ILQR start (``"hold"``, ``"target"``, ``"rollout"`` of zero torque,
+            ``"gravity"``, ``"lqr"``; :class:`~posture_gym.tuning.problem.PostureProblem`).
+        iterations: ILQR iterations per solve (the text: 3); converged: iterate to a
+            relative cost decrease of 1e-6 instead (at most ``iterations``).
+        line_search: the ILQR's backtracking line search.
+        cost: the cost convention, one of :data:`COSTS`.
+        weight_upper: the upper bounds of the angle, velocity and torque weights.
+        com_fraction: where each point mass sits along its link (1: the distal end).
+        push_force, push_duration, push_link: the push (N, s) and the link whose distal
+            end it acts on (2: the shoulder, the top of the torso; 3: the hand).
+        push_mode: ``"unactuated"`` (control starts after the push) or ``"actuated"``.
+        loop: the replay, ``"closed"`` (plan plus feedback) or ``"open"``.
+        scheme: the ILQR's discretisation (``"euler"`` or ``"rk4"``); substeps: RK4 steps
+            per control step in the replay; dt: the control step (s).
+        horizon: the episode and the plan (s).
+        f1_angles, f1_window, f2, f3_velocity: how f1-f3 are read
+            (:class:`~posture_gym.objectives.ObjectiveDefinition`); f3_tolerance: the
+            recovery band of f3 (degrees).
+        feasibility: the contact constraints of a real foot (the feasible experiment).
+    """
+
+    name: str = "paper"
+    description: str = "the text: distal masses, 20 N x 0.5 s, 3 ILQR iterations, closed loop"
+    init: str = "hold"
+    iterations: int = 3
+    converged: bool = False
+    line_search: bool = True
+    cost: str = "eq8"
+    weight_upper: tuple[float, float, float] = PAPER_WEIGHT_UPPER
+    com_fraction: float = 1.0
+    push_force: float = 20.0
+    push_duration: float = 0.5
+    push_link: int = 2
+    push_mode: str = "unactuated"
+    loop: str = "closed"
+    scheme: str = "euler"
+    substeps: int = 1
+    dt: float = 0.01
+    horizon: float = 5.0
+    f1_angles: str = "joint"
+    f1_window: float = 0.0
+    f2: str = "sum"
+    f3_tolerance: float = 5.0
+    f3_velocity: float | None = None
+    feasibility: bool = False
+
+    def __post_init__(self) -> None:
+        """Each field checked; a ``ValueError`` names the first bad one."""
+        for key in ("name", "description"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"reading {key} must be a string, got {getattr(self, key)!r}")
+        for key, kinds in CHOICES.items():
+            if getattr(self, key) not in kinds:
+                raise ValueError(
+                    f"reading {key} must be one of {', '.join(kinds)}, got {getattr(self, key)!r}"
+                )
+        for key in ("converged", "line_search", "feasibility"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"reading {key} must be true or false, got {getattr(self, key)!r}")
+        for key, low in (("iterations", 1), ("substeps", 1), ("push_link", 0)):
+            value = getattr(self, key)
+            if not is_integer(value) or not low <= value <= MAX_ITERATIONS:
+                raise ValueError(
+                    f"reading {key} must be an integer in [{low}, {MAX_ITERATIONS}], got {value!r}"
+                )
+        for key in (
+            "com_fraction",
+            "push_force",
+            "push_duration",
+            "dt",
+            "horizon",
+            "f1_window",
+            "f3_tolerance",
+        ):
+            value = getattr(self, key)
+            if not is_number(value) or not math.isfinite(value):
+                raise ValueError(f"reading {key} must be a finite number, got {value!r}")
+            object.__setattr__(self, key, float(value))
+        upper = self.weight_upper
+        if not isinstance(upper, (list, tuple)) or len(upper) != 3 or not all(is_number(v) for v in upper):
+            raise ValueError(
+                f"reading weight_upper must be three numbers (angle, velocity, torque), got {upper!r}"
+            )
+        object.__setattr__(self, "weight_upper", tuple(float(v) for v in upper))
+        if self.f3_velocity is not None:
+            if not is_number(self.f3_velocity):
+                raise ValueError(f"reading f3_velocity must be a number of deg/s, got {self.f3_velocity!r}")
+            object.__setattr__(self, "f3_velocity", float(self.f3_velocity))
+
+    # ------------------------------------------------------------ what it builds
+    def problem_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :class:`PostureProblem` this reading gives."""
+        steps = round(self.horizon / self.dt)
+        if steps < 1 or not math.isclose(steps * self.dt, self.horizon, rel_tol=1e-9):
+            raise ValueError(
+                f"reading horizon {self.horizon:g} s is not a whole number of dt = {self.dt:g} s"
+            )
+        running, terminal = (1.0, 2.0) if self.cost == "eq8" else (self.dt, 1.0)
+        kwargs: dict[str, Any] = {
+            "model_kwargs": {"com_fractions": self.com_fraction, "push_link": self.push_link},
+            "push": {"force": self.push_force, "duration": self.push_duration},
+            "push_mode": self.push_mode,
+            "horizon": steps,
+            "dt": self.dt,
+            "substeps": self.substeps,
+            "max_iter": self.iterations,
+            "tol": CONVERGED_TOL if self.converged else None,
+            "scheme": self.scheme,
+            "running_scale": running,
+            "terminal_scale": terminal,
+            "init": self.init,
+            "loop": self.loop,
+            "line_search": self.line_search,
+            "tolerance_deg": self.f3_tolerance,
+            "weight_upper": self.weight_upper,
+            "objectives": {
+                "f1_angles": self.f1_angles,
+                "f1_window": self.f1_window,
+                "f2": self.f2,
+                "f3_velocity": self.f3_velocity,
+            },
+        }
+        if self.feasibility:
+            kwargs["feasibility"] = True
+        return kwargs
+
+    def problem(self, **overrides: Any) -> PostureProblem:
+        """The paper experiment's problem under this reading (``overrides`` win)."""
+        try:
+            return PostureProblem(**{**self.problem_kwargs(), **overrides})
+        except ValueError as exc:
+            raise ValueError(f"reading {self.name!r}: {exc}") from None
+
+    # ------------------------------------------------------------ as data
+    def to_dict(self) -> dict[str, Any]:
+        """Every field (JSON-ready; ``weight_upper`` a list)."""
+        data = asdict(self)
+        data["weight_upper"] = list(self.weight_upper)
+        return data
+
+    def choices(self) -> dict[str, Any]:
+        """The fields that differ from the text's reading (what makes this one itself)."""
+        default, mine = Reading().to_dict(), self.to_dict()
+        return {k: v for k, v in mine.items() if k not in ("name", "description") and v != default[k]}
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "reading") -> Reading:
+        """A reading from a dict of its fields (missing ones take the text's values); an
+        unknown field or a bad value is a ``ValueError`` naming ``source`` and it."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: a reading is a table of its choices, got {data!r:.60}")
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ValueError(f"{source}: unknown choice {unknown[0]!r} (the choices: {', '.join(names[2:])})")
+        try:
+            return cls(**data)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+    def to_toml(self) -> str:
+        """The reading as a TOML file (``f3_velocity = None`` is left out: the default)."""
+        lines = []
+        for key, value in self.to_dict().items():
+            if value is None:
+                continue
+            lines.append(f"{key} = {_toml_value(value)}")
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_toml(cls, text: str, source: str = "reading") -> Reading:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{source} is not valid TOML: {exc}") from None
+        return cls.from_dict(data, source)
+
+    @classmethod
+    def load(cls, name_or_file: str | Path) -> Reading:
+        """A built-in reading by name (:data:`BUILT_IN`), or one read from a TOML file."""
+        key = str(name_or_file)
+        if key in BUILT_IN:
+            return BUILT_IN[key]
+        path = Path(key)
+        if not path.is_file():
+            raise ValueError(
+                f"no built-in reading or TOML file {key!r}; the built-in ones: {', '.join(BUILT_IN)}"
+            )
+        try:
+            text = path.read_text(encoding="utf-8-sig")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"cannot read the reading file {key}: {exc}") from None
+        reading = cls.from_toml(text, f"reading file {key}")
+        return reading if "name" in tomllib.loads(text) else replace(reading, name=path.stem)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+CHOICES: dict[str, tuple[Any, ...]] = {
+    "init": PROBLEM_INITS,
+    "cost": COSTS,
+    "push_mode": PUSH_MODES,
+    "loop": LOOPS,
+    "scheme": SCHEMES,
+    "f1_angles": F1_ANGLES,
+    "f2": F2_KINDS,
+}
+"""The choices that take one of a fixed set of words."""
+
+
+SPACE: dict[str, tuple[Any, ...]] = {
+    "init": ("hold", "rollout", "gravity", "lqr"),
+    "iterations": (1, 2, 3),
+    "line_search": (True, False),
+    "cost": COSTS,
+    "weight_upper": (PAPER_WEIGHT_UPPER, FEASIBLE_WEIGHT_UPPER),
+    "com_fraction": (1.0, 0.5),
+    "push_duration": (0.5, 0.1),
+    "push_link": (2, 3),
+    "push_mode": PUSH_MODES,
+    "loop": LOOPS,
+    "scheme": SCHEMES,
+    "substeps": (1, 4),
+    "dt": (0.01, 0.02),
+    "horizon": (5.0, 3.0),
+    "f1_angles": F1_ANGLES,
+    "f1_window": (0.0, 1.0),
+    "f2": F2_KINDS,
+    "f3_tolerance": (5.0, 2.0),
+    "f3_velocity": (None, 5.0),
+}
+"""The values a search gives each open choice: those the text allows (the first is the
+text's own reading). 2 x 3 x 2^15 x 3^2 x 4 ~ 7 million readings: a search samples them."""
+
+
+def _built_in() -> dict[str, Reading]:
+    """The readings tried by hand, and the closest one a search found."""
+    readings = [
+        Reading(),
+        Reading("one-iteration", "1 ILQR iteration", iterations=1),
+        Reading("converged", "converged ILQR", iterations=CONVERGED_ITERATIONS, converged=True),
+        Reading("open-loop", "open-loop replay of the planned torques", loop="open"),
+        Reading("mid-link-short-push", "mid-link masses, 20 N x 0.1 s", com_fraction=0.5, push_duration=0.1),
+        Reading("mid-link", "mid-link masses, 20 N x 0.5 s", com_fraction=0.5),
+        Reading(
+            "feasible",
+            "feasible: contact constraints, torque weights to 1e-2, converged ILQR",
+            feasibility=True,
+            weight_upper=FEASIBLE_WEIGHT_UPPER,
+            iterations=20,
+            converged=True,
+        ),
+    ]
+    return {r.name: r for r in readings}
+
+
+BUILT_IN: dict[str, Reading] = _built_in()
+"""The built-in readings by name (``posture-gym reproduce --reading NAME``)."""
