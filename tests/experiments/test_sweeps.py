@@ -295,3 +295,13 @@ def test_pushes_that_read_alike_are_told_apart_in_the_report():
     close = [PushSpec.impulse(1.0000001), PushSpec.impulse(1.0000002), PushSpec.impulse(8.0)]
     labels = push_labels(close)
     assert len(set(labels.values())) == 3 and labels[close[2]] == "impulse 8 N s"
+
+
+def test_a_readings_search_on_the_cluster_equals_the_serial_one(client, tmp_path):
+    from posture_gym.experiments.execution import Execution
+    from posture_gym.experiments.reading_search import SearchSpec, search
+
+    spec = SearchSpec(readings=3, samples=4, finalists=1, budget=10, pop_size=10, built_in=False)
+    serial = search(spec, Execution(out=tmp_path / "serial", quiet=True), client=None)
+    on_cluster = search(spec, Execution(out=tmp_path / "cluster", quiet=True), client=client)
+    assert on_cluster.to_dict() == serial.to_dict()
