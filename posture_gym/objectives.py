@@ -43,9 +43,9 @@ from posture_gym.trajectory import Trajectory
 FALL_F1_DEG = 180.0
 F1_ANGLES = ("joint", "absolute")
 """f1 of the joint angles (relative, as the state holds them) or of the links' absolute angles."""
-F2_KINDS = ("sum", "mean", "rms")
-"""f2: the time mean of the sum over joints of ``|tau|``, of their mean, or the RMS
-``sqrt(mean_t sum_i tau_i^2)``."""
+F2_KINDS = ("sum", "mean", "rms", "integral")
+"""f2: the time mean of the sum over joints of ``|tau|``, of their mean, the RMS
+``sqrt(mean_t sum_i tau_i^2)``, or the integral ``sum_t sum_i |tau_i| dt`` (N m s)."""
 
 
 @dataclass(frozen=True)
@@ -57,15 +57,18 @@ class ObjectiveDefinition:
             link's angle from the horizontal, the running sum of the joint angles).
         f1_window: seconds before the end over which f1's RMSE runs, over time and
             joints (0: the final sample alone).
-        f2: ``"sum"``, ``"mean"`` or ``"rms"`` (see :data:`F2_KINDS`).
+        f2: ``"sum"``, ``"mean"``, ``"rms"`` or ``"integral"`` (see :data:`F2_KINDS`).
         f3_velocity: with a number (deg/s), f3 also waits for every joint speed to stay
             under it; ``None``: angles only.
+        f3_offset: seconds added to f3 (the time before the trajectory starts that a
+            reading counts, e.g. the push's duration when f3 counts from the push's start).
     """
 
     f1_angles: str = "joint"
     f1_window: float = 0.0
     f2: str = "sum"
     f3_velocity: float | None = None
+    f3_offset: float = 0.0
 
     def __post_init__(self) -> None:
         for name, value, kinds in (("f1_angles", self.f1_angles, F1_ANGLES), ("f2", self.f2, F2_KINDS)):
@@ -81,6 +84,14 @@ class ObjectiveDefinition:
         ):
             raise ValueError(f"f3_velocity must be a positive number of deg/s or None, got {v!r}")
         object.__setattr__(self, "f1_window", float(self.f1_window))
+        offset = self.f3_offset
+        if (
+            isinstance(offset, bool)
+            or not isinstance(offset, (int, float))
+            or not (np.isfinite(offset) and offset >= 0)
+        ):
+            raise ValueError(f"f3_offset must be finite and >= 0 s, got {offset!r}")
+        object.__setattr__(self, "f3_offset", float(offset))
         object.__setattr__(self, "f3_velocity", None if v is None else float(v))
 
     @classmethod
@@ -147,12 +158,20 @@ def _readings(
         f2 = np.abs(u).sum(axis=-1).mean(axis=-1)
     elif d.f2 == "mean":
         f2 = np.abs(u).mean(axis=-1).mean(axis=-1)
-    else:
+    elif d.f2 == "rms":
         f2 = np.sqrt((u**2).sum(axis=-1).mean(axis=-1))
+    else:
+        f2 = np.abs(u).sum(axis=(-1, -2)) * dt
     within = np.all(np.abs(err) <= tolerance_deg, axis=-1)  # (P, T+1)
     if d.f3_velocity is not None:
         within &= np.all(np.abs(np.rad2deg(x[..., n:])) <= d.f3_velocity, axis=-1)
     return f1, f2, within
+
+
+def _worst_f2(limits: NDArray[np.float64], d: ObjectiveDefinition, horizon: float) -> float:
+    """The largest f2 of definition ``d`` (every torque at its limit): a fall's f2."""
+    worst = {"sum": limits.sum(), "mean": limits.mean(), "rms": np.sqrt((limits**2).sum())}
+    return float(worst.get(d.f2, limits.sum() * horizon))
 
 
 def evaluate(
@@ -178,9 +197,10 @@ def evaluate(
     horizon = steps * dt
     with np.errstate(all="ignore"):
         err = np.rad2deg(x[..., :n] - model.upright_q)
-        f1, f2, within = _readings(err, x, u, dt, tolerance_deg, definition or ObjectiveDefinition())
+        d = definition or ObjectiveDefinition()
+        f1, f2, within = _readings(err, x, u, dt, tolerance_deg, d)
         stays = np.flip(np.logical_and.accumulate(np.flip(within, -1), axis=-1), -1)
-        f3 = np.where(stays.any(-1), np.argmax(stays, axis=-1) * dt, horizon)
+        f3 = np.where(stays.any(-1), np.argmax(stays, axis=-1) * dt, horizon) + d.f3_offset
         peak = np.abs(u).max(axis=(-1, -2))
         zmp = trajectory.zmp(model) if x.shape[0] else np.zeros((0, steps))
         outside = np.maximum(np.maximum(-model.foot_heel - zmp, zmp - model.foot_toe), 0.0)
@@ -194,7 +214,7 @@ def evaluate(
     fall_time = np.where(fell, np.argmin(upright, axis=-1) * dt, np.nan)
     bad = fell | diverged | ~np.isfinite(f1) | ~np.isfinite(f2)
     f1 = np.where(bad, FALL_F1_DEG, f1)
-    f2 = np.where(bad, float(model.torque_limits.sum()), f2)
+    f2 = np.where(bad, _worst_f2(model.torque_limits, d, horizon), f2)
     f3 = np.where(bad, horizon + (horizon - np.nan_to_num(fall_time, nan=0.0)), f3)
     peak = np.where(np.isfinite(peak), peak, float(model.torque_limits.max()))
     excursion = np.where(np.isfinite(excursion), excursion, 1e3)

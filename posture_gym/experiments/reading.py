@@ -45,6 +45,7 @@ COSTS = ("eq8", "dt-scaled")
 """The cost convention: eq. (8) as printed (``0.5 (sum x'Qx + u'Ru) + x_N' Qf x_N``), or
 crocoddyl's (the running cost times ``dt``, the terminal one once: ``0.5 x_N' Qf x_N``)."""
 SCHEMES = ("euler", "rk4")
+F3_ORIGINS = ("control", "push")
 CONVERGED_ITERATIONS, CONVERGED_TOL = 30, 1e-6
 MAX_ITERATIONS = 100
 
@@ -71,8 +72,11 @@ class Reading:
             per control step in the replay; dt: the control step (s).
         horizon: the episode and the plan (s).
         f1_angles, f1_window, f2, f3_velocity: how f1-f3 are read
-            (:class:`~posture_gym.objectives.ObjectiveDefinition`); f3_tolerance: the
-            recovery band of f3 (degrees).
+            (:class:`~posture_gym.objectives.ObjectiveDefinition`; ``f1_window`` equal to
+            ``horizon`` is the RMSE over the whole episode); f3_tolerance: the recovery
+            band of f3 (degrees); f3_from: ``"control"`` (f3 counts from when control
+            starts) or ``"push"`` (from the push's start: an unactuated push's duration
+            added).
         feasibility: the contact constraints of a real foot (the feasible experiment).
     """
 
@@ -99,6 +103,7 @@ class Reading:
     f2: str = "sum"
     f3_tolerance: float = 5.0
     f3_velocity: float | None = None
+    f3_from: str = "control"
     feasibility: bool = False
 
     def __post_init__(self) -> None:
@@ -175,6 +180,9 @@ class Reading:
                 "f1_window": self.f1_window,
                 "f2": self.f2,
                 "f3_velocity": self.f3_velocity,
+                "f3_offset": self.push_duration
+                if self.f3_from == "push" and self.push_mode == "unactuated"
+                else 0.0,
             },
         }
         if self.feasibility:
@@ -269,6 +277,7 @@ CHOICES: dict[str, tuple[Any, ...]] = {
     "scheme": SCHEMES,
     "f1_angles": F1_ANGLES,
     "f2": F2_KINDS,
+    "f3_from": F3_ORIGINS,
 }
 """The choices that take one of a fixed set of words."""
 
@@ -289,13 +298,15 @@ SPACE: dict[str, tuple[Any, ...]] = {
     "dt": (0.01, 0.02),
     "horizon": (5.0, 3.0),
     "f1_angles": F1_ANGLES,
-    "f1_window": (0.0, 1.0),
+    "f1_window": (0.0, 1.0, 5.0),
     "f2": F2_KINDS,
     "f3_tolerance": (5.0, 2.0),
     "f3_velocity": (None, 5.0),
+    "f3_from": F3_ORIGINS,
 }
 """The values a search gives each open choice: those the text allows (the first is the
-text's own reading). 2 x 3 x 2^15 x 3^2 x 4 ~ 7 million readings: a search samples them."""
+text's own reading). A ``f1_window`` of 5 s (the default horizon) is the RMSE over the whole
+episode. 4 x 4 x 3^2 x 2^16 ~ 9 million readings: a search samples them."""
 
 
 def _built_in() -> dict[str, Reading]:

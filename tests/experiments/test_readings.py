@@ -39,6 +39,12 @@ def test_the_text_reading_builds_the_default_problem():
     assert BUILT_IN["paper"].problem().settings == PostureProblem().settings
 
 
+def test_f3_from_the_push_adds_an_unactuated_push_s_duration_only():
+    late = Reading(f3_from="push").problem_kwargs()["objectives"]["f3_offset"]
+    actuated = Reading(f3_from="push", push_mode="actuated").problem_kwargs()["objectives"]["f3_offset"]
+    assert late == 0.5 and actuated == 0.0
+
+
 def test_a_reading_file_loads_by_path_and_takes_the_file_name(tmp_path):
     path = tmp_path / "short.toml"
     path.write_text("push_duration = 0.1\ncom_fraction = 0.5\n")

@@ -42,6 +42,19 @@ def test_the_other_readings_of_f1_f2_f3(trajectory):
     np.testing.assert_allclose(mean.f2, np.abs(traj.u).mean(-1).mean(-1))
     rms = evaluate(traj, model, definition=ObjectiveDefinition(f2="rms"))
     np.testing.assert_allclose(rms.f2, np.sqrt((traj.u**2).sum(-1).mean(-1)))
+    integral = evaluate(traj, model, definition=ObjectiveDefinition(f2="integral"))
+    np.testing.assert_allclose(integral.f2, np.abs(traj.u).sum(axis=(1, 2)) * 0.01)
+    later = evaluate(traj, model, definition=ObjectiveDefinition(f3_offset=0.5))
+    np.testing.assert_allclose(later.f3, evaluate(traj, model).f3 + 0.5)
+
+
+@pytest.mark.parametrize("f2", ["sum", "mean", "rms", "integral"])
+def test_a_fall_gets_the_worst_f2_of_each_definition(trajectory, f2):
+    model, traj = trajectory
+    fallen = Trajectory(np.where(np.arange(101)[None, :, None] > 50, np.nan, traj.x), traj.u, traj.dt)
+    d = ObjectiveDefinition(f2=f2)
+    worst, standing = evaluate(fallen, model, definition=d), evaluate(traj, model, definition=d)
+    assert worst.fell.all() and np.all(worst.f2 > standing.f2)
 
 
 def test_f3_with_a_speed_band_waits_for_the_joints_to_settle():
