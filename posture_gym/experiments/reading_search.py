@@ -16,6 +16,7 @@ the choices it names::
     # readings.toml
     readings = 128             # sampled readings (beside the built-in ones)
     method = "lhs"             # "lhs", "random" or "grid"
+    rest = "sampled"           # the choices [space] leaves out: SPACE's values, or "fixed"
     [space]
     iterations = [1, 3]
     f2 = ["sum", "rms"]
@@ -52,6 +53,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 METHODS = ("lhs", "random", "grid")
+RESTS = ("sampled", "fixed")
 MAX_READINGS = 100_000
 MAX_GRID = 100_000
 GOAL_DISTANCE, GOAL_STANDING, GOAL_CHECKS = 0.3, 0.8, 6
@@ -75,6 +77,8 @@ class SearchSpec:
         seed: the seed of the sample, of the weight draws and of the optimizer.
         budget, pop_size: stage 2's evaluations and population (Table II: 550, 50).
         built_in: also score the built-in readings.
+        rest: in a search file, the choices its ``[space]`` table leaves out: ``"sampled"``
+            (they take :data:`SPACE`'s values) or ``"fixed"`` (the text's value).
     """
 
     readings: int = 64
@@ -87,6 +91,7 @@ class SearchSpec:
     budget: int = 550
     pop_size: int = 50
     built_in: bool = True
+    rest: str = "sampled"
 
     def __post_init__(self) -> None:
         for key, low, high in (
@@ -104,6 +109,8 @@ class SearchSpec:
             raise ValueError(f"'method' must be one of {', '.join(METHODS)}, got {self.method!r}")
         if not is_number(self.min_standing) or not 0 <= self.min_standing <= 1:
             raise ValueError(f"'min_standing' must be a share in [0, 1], got {self.min_standing!r}")
+        if self.rest not in RESTS:
+            raise ValueError(f"'rest' must be one of {', '.join(RESTS)}, got {self.rest!r}")
         if not isinstance(self.built_in, bool):
             raise ValueError(f"'built_in' must be true or false, got {self.built_in!r}")
         object.__setattr__(self, "space", check_space(self.space))
@@ -126,7 +133,7 @@ class SearchSpec:
         if "space" in data:
             if not isinstance(data["space"], Mapping):
                 raise ValueError(f"{source}: 'space' must be a table of choice = [values]")
-            data["space"] = {**SPACE, **data["space"]}
+            data["space"] = dict(data["space"]) if data.get("rest") == "fixed" else {**SPACE, **data["space"]}
         try:
             return cls(**data)
         except ValueError as exc:

@@ -192,3 +192,16 @@ def test_a_search_reports_each_choice_and_the_finalists(tmp_path):
     best = data["stage2"][0]
     assert set(best["selections"]) == set(_table()) and len(best["checks"]) == 7
     assert best["distance"] == picks_distance(best["selections"])["distance"]
+
+
+def test_a_search_file_either_samples_or_fixes_the_choices_it_leaves_out():
+    grid = {"method": "grid", "rest": "fixed", "built_in": False, "space": {"iterations": [1, 2]}}
+    fixed = SearchSpec.from_mapping(grid)
+    assert [r.choices() for r in fixed.candidates()] == [
+        {"iterations": 1},
+        {"iterations": 2},
+    ]
+    sampled = SearchSpec.from_mapping({"readings": 5, "space": {"iterations": [1, 2]}})
+    assert set(sampled.space) == set(SPACE) and sampled.space["iterations"] == (1, 2)
+    with pytest.raises(ValueError, match="rest"):
+        SearchSpec.from_mapping({"rest": "frozen"})
