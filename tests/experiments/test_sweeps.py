@@ -305,3 +305,29 @@ def test_a_readings_search_on_the_cluster_equals_the_serial_one(client, tmp_path
     serial = search(spec, Execution(out=tmp_path / "serial", quiet=True), client=None)
     on_cluster = search(spec, Execution(out=tmp_path / "cluster", quiet=True), client=client)
     assert on_cluster.to_dict() == serial.to_dict()
+
+
+def test_posture_gym_readings_runs_against_an_existing_scheduler(client, tmp_path):
+    import json
+
+    from posture_gym.experiments.execution import Execution
+    from posture_gym.experiments.reading_search import SearchSpec, search
+
+    search_file = tmp_path / "search.toml"
+    search_file.write_text(
+        "readings = 2\nsamples = 4\nfinalists = 1\nbudget = 10\npop_size = 10\nbuilt_in = false\n"
+    )
+    out = tmp_path / "out"
+    argv = [
+        "readings",
+        str(search_file),
+        "--out",
+        str(out),
+        "--scheduler",
+        client.scheduler.address,
+        "--quiet",
+    ]
+    assert main(argv) == 0
+    spec = SearchSpec(readings=2, samples=4, finalists=1, budget=10, pop_size=10, built_in=False)
+    serial = search(spec, Execution(out=tmp_path / "serial", quiet=True), client=None)
+    assert json.loads((out / "readings.json").read_text()) == json.loads(json.dumps(serial.to_dict()))
