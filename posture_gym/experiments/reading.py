@@ -326,6 +326,21 @@ def _built_in() -> dict[str, Reading]:
             iterations=20,
             converged=True,
         ),
+        Reading(
+            "closest",
+            "the closest to Table III a search found (docs/readings.md): f1 the RMSE of the absolute "
+            "link angles over the episode, f2 the torque's integral (N m s), f3 from the push's start "
+            "to within 2 degrees and 5 deg/s; torque weights to 1e-2, crocoddyl's dt-scaled cost, 20 ms",
+            cost="dt-scaled",
+            weight_upper=FEASIBLE_WEIGHT_UPPER,
+            dt=0.02,
+            f1_angles="absolute",
+            f1_window=5.0,
+            f2="integral",
+            f3_tolerance=2.0,
+            f3_velocity=5.0,
+            f3_from="push",
+        ),
     ]
     return {r.name: r for r in readings}
 
