@@ -328,9 +328,7 @@ def _built_in() -> dict[str, Reading]:
         ),
         Reading(
             "closest",
-            "the closest to Table III a search found (docs/readings.md): f1 the RMSE of the absolute "
-            "link angles over the episode, f2 the torque's integral (N m s), f3 from the push's start "
-            "to within 2 degrees and 5 deg/s; torque weights to 1e-2, crocoddyl's dt-scaled cost, 20 ms",
+            "closest (a search's): f1 over the episode, f2 the torque's integral, f3 from the push",
             cost="dt-scaled",
             weight_upper=FEASIBLE_WEIGHT_UPPER,
             dt=0.02,
