@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym._checks import integer
+from posture_gym.control.discretization import ModelDynamics
 from posture_gym.control.policy import Plan
 from posture_gym.kernels import integrators as ki
 from posture_gym.kernels import kernel_array
@@ -90,3 +91,25 @@ def _push_schedule(
     force = np.broadcast_to(np.asarray(push.magnitude if magnitudes is None else magnitudes, float), (P,))
     pushed = min(steps, int(np.ceil(push.duration / dt - 1e-9)))
     return kernel_array(force), kernel_array(push_force_time(push.duration, dt, np.arange(pushed)))
+
+
+def replay_in_plan_model(
+    dynamics: ModelDynamics, plan: Plan, x0: NDArray[np.float64], steps: int
+) -> Trajectory:
+    """Every robot under ``plan`` in the discrete model the ILQR planned with
+    (``dynamics.step``: semi-implicit Euler or RK4 at one step of ``dt``), not in the env's
+    RK4: the replay a reading of the paper takes when its simulation was its planning model.
+    A robot whose state stops being finite stays NaN from there (a diverged replay)."""
+    x0 = np.atleast_2d(np.asarray(x0, dtype=np.float64))
+    P, d, m = len(x0), dynamics.state_dim, dynamics.control_dim
+    X, U = np.full((P, steps + 1, d), np.nan), np.full((P, steps, m), np.nan)
+    X[:, 0] = x0
+    for k in range(steps):
+        live = np.all(np.isfinite(X[:, k]), axis=-1)
+        if not live.any():
+            break
+        rows = np.flatnonzero(live)
+        U[rows, k] = plan.torque(k, X[rows, k], rows)
+        with np.errstate(all="ignore"):
+            X[rows, k + 1] = dynamics.step(X[rows, k], U[rows, k])
+    return Trajectory(X, U, dynamics.dt)

@@ -33,6 +33,7 @@ from posture_gym.tuning.problem import (
     FEASIBLE_WEIGHT_UPPER,
     PAPER_WEIGHT_UPPER,
     PROBLEM_INITS,
+    REPLAYS,
     PostureProblem,
 )
 
@@ -68,6 +69,9 @@ class Reading:
             end it acts on (2: the shoulder, the top of the torso; 3: the hand).
         push_mode: ``"unactuated"`` (control starts after the push) or ``"actuated"``.
         loop: the replay, ``"closed"`` (plan plus feedback) or ``"open"``.
+        replay: where the plan is replayed and measured: ``"env"`` (the env's RK4) or
+            ``"plan"`` (the ILQR's own model, ``scheme`` at one ``dt``: with ``"euler"``,
+            an Euler replay); not with an actuated push.
         scheme: the ILQR's discretisation (``"euler"`` or ``"rk4"``); substeps: RK4 steps
             per control step in the replay; dt: the control step (s).
         horizon: the episode and the plan (s).
@@ -94,6 +98,7 @@ class Reading:
     push_link: int = 2
     push_mode: str = "unactuated"
     loop: str = "closed"
+    replay: str = "env"
     scheme: str = "euler"
     substeps: int = 1
     dt: float = 0.01
@@ -144,6 +149,8 @@ class Reading:
                 f"reading weight_upper must be three numbers (angle, velocity, torque), got {upper!r}"
             )
         object.__setattr__(self, "weight_upper", tuple(float(v) for v in upper))
+        if self.replay == "plan" and self.push_mode == "actuated":
+            raise ValueError("reading replay 'plan' replays after the push; it takes push_mode 'unactuated'")
         if self.f3_velocity is not None:
             if not is_number(self.f3_velocity):
                 raise ValueError(f"reading f3_velocity must be a number of deg/s, got {self.f3_velocity!r}")
@@ -172,6 +179,7 @@ class Reading:
             "terminal_scale": terminal,
             "init": self.init,
             "loop": self.loop,
+            "replay": self.replay,
             "line_search": self.line_search,
             "tolerance_deg": self.f3_tolerance,
             "weight_upper": self.weight_upper,
@@ -274,6 +282,7 @@ CHOICES: dict[str, tuple[Any, ...]] = {
     "cost": COSTS,
     "push_mode": PUSH_MODES,
     "loop": LOOPS,
+    "replay": REPLAYS,
     "scheme": SCHEMES,
     "f1_angles": F1_ANGLES,
     "f2": F2_KINDS,
@@ -293,6 +302,7 @@ SPACE: dict[str, tuple[Any, ...]] = {
     "push_link": (2, 3),
     "push_mode": PUSH_MODES,
     "loop": LOOPS,
+    "replay": REPLAYS,
     "scheme": SCHEMES,
     "substeps": (1, 4),
     "dt": (0.01, 0.02),
@@ -306,7 +316,7 @@ SPACE: dict[str, tuple[Any, ...]] = {
 }
 """The values a search gives each open choice: those the text allows (the first is the
 text's own reading). A ``f1_window`` of 5 s (the default horizon) is the RMSE over the whole
-episode. 4 x 4 x 3^2 x 2^16 ~ 9 million readings: a search samples them."""
+episode. 4 x 4 x 3^2 x 2^17 ~ 19 million readings: a search samples them."""
 
 
 def _built_in() -> dict[str, Reading]:

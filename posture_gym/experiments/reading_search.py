@@ -170,7 +170,10 @@ class SearchSpec:
         readings = []
         for k, row in enumerate(rows):
             choice = {name: values[i][j] for i, (name, j) in enumerate(zip(names, row, strict=True))}
-            readings.append(Reading(name=f"r{k:05d}", description="sampled", **choice))
+            try:
+                readings.append(Reading(name=f"r{k:05d}", description="sampled", **choice))
+            except ValueError:  # a combination no reading takes (an Euler replay of an actuated push)
+                continue
         return readings
 
 

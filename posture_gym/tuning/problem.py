@@ -47,7 +47,7 @@ from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT, ILQRResult
 from posture_gym.control.lqr import GUESSES, initial_guess
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS, Plan
-from posture_gym.control.replay import replay
+from posture_gym.control.replay import replay, replay_in_plan_model
 from posture_gym.model import PlanarChain, check_step
 from posture_gym.objectives import ObjectiveDefinition, Objectives, evaluate
 from posture_gym.push import PAPER_PUSH, PushSpec, acts_during, check_push_mode
@@ -101,6 +101,9 @@ def weight_names(n: int) -> list[str]:
 LOWER, UPPER = weight_bounds(4)
 EXTRAS = ("fell", "peak_torque", "zmp_excursion", "range_excursion_deg", "fall_time")
 SIMULATORS = ("model", "mujoco")
+REPLAYS = ("env", "plan")
+"""Where a plan is replayed and measured: the env's RK4 (``substeps`` per step), or the
+discrete model the ILQR planned with (``scheme`` at one step of ``dt``)."""
 PROBLEM_INITS = (*INITS, *GUESSES)
 """The ILQR starts a problem takes: the solver's own and the guesses built for it."""
 CONTROLLERS = ("ilqr", "mpc")
@@ -119,6 +122,7 @@ _SETTING_TYPES = {
     "simulator": "string", "push": "dict", "weight_upper": "list of numbers", "push_mode": "string",
     "feasibility": "dict, true or null", "scenarios": "dict or null",
     "controller": "string", "mpc": "dict or null", "line_search": "bool", "objectives": "dict or null",
+    "replay": "string",
 }  # fmt: skip
 
 
@@ -237,6 +241,8 @@ class PostureProblem(Problem):
             per replan (2), ``period`` (1), ``start_iterations`` (default ``max_iter``) and
             ``terminal`` (``"lqr"``, see :class:`~posture_gym.control.mpc.MPCPolicy`).
         line_search: the ILQR's backtracking line search (off: every step taken whole).
+        replay: ``"env"`` (the env's RK4) or ``"plan"`` (the ILQR's own discrete model,
+            e.g. semi-implicit Euler at ``dt``; one push in the chain, after the push).
         objectives: another reading of f1-f3
             (:class:`~posture_gym.objectives.ObjectiveDefinition` or a dict of its fields;
             default the paper's text).
@@ -271,6 +277,7 @@ class PostureProblem(Problem):
         mpc: Mapping[str, Any] | None = None,
         line_search: bool = True,
         objectives: ObjectiveDefinition | Mapping[str, Any] | None = None,
+        replay: str = "env",
         **kwargs: Any,
     ) -> None:
         choice("loop", loop, LOOPS)
@@ -319,6 +326,7 @@ class PostureProblem(Problem):
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
         self.init, self.loop = choice("init", init, PROBLEM_INITS), loop
         self.tolerance_deg = positive("tolerance_deg", tolerance_deg)
+        self.replay = self._check_replay(replay)
         self.definition = ObjectiveDefinition.parse(
             dict(objectives) if isinstance(objectives, Mapping) else objectives
         )
@@ -327,6 +335,24 @@ class PostureProblem(Problem):
         self.settings = self._settings(scheme, running_scale, terminal_scale, box)
         if self.mpc is not None:  # its horizon, period and iterations checked now, not mid-run
             self.mpc_policy(self.xl)
+
+    def _check_replay(self, replay: str) -> str:
+        """``replay`` checked: ``"plan"`` (the ILQR's own model) is for one push in the
+        chain, the controller acting after it."""
+        choice("replay", replay, REPLAYS)
+        if replay == "plan":
+            clash = {
+                "simulator='mujoco'": self.simulator == "mujoco",
+                "scenarios": self.scenarios is not None,
+                "controller='mpc'": self.controller == "mpc",
+                "push_mode='actuated'": self._acting(self.push) is not None,
+            }
+            named = [k for k, v in clash.items() if v]
+            if named:
+                raise ValueError(
+                    f"replay='plan' replays one plan after the push in the chain, not with {named[0]}"
+                )
+        return replay
 
     def _set_up_scenarios(self, simulator: str) -> None:
         """Each scenario's robot, post-push start, sensor noise; the set refused where it
@@ -401,6 +427,7 @@ class PostureProblem(Problem):
             "mpc": self.mpc,
             "line_search": self.ilqr.line_search,
             "objectives": None if self.definition == ObjectiveDefinition() else self.definition.to_dict(),
+            "replay": self.replay,
         }
 
     @classmethod
@@ -424,7 +451,7 @@ class PostureProblem(Problem):
         _check_setting_types(settings)
         kwargs = {k: settings[k] for k in required}
         optional = ("substeps", "tol", "init", "box", "loop", "tolerance_deg", "weight_upper", "simulator")
-        for key in (*optional, "push_mode", "controller", "mpc", "line_search", "objectives"):
+        for key in (*optional, "push_mode", "controller", "mpc", "line_search", "objectives", "replay"):
             if settings.get(key) is not None:
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
@@ -490,7 +517,10 @@ class PostureProblem(Problem):
             objectives.diverged |= res.diverged
             return objectives, res, trial
         acting = self._acting(self.push)
-        traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps, push=acting)
+        if self.replay == "plan":
+            traj = replay_in_plan_model(self.ilqr.dynamics, plan, x0, self.horizon)
+        else:
+            traj = replay(self.model, plan, x0, self.horizon, self.dt, self.substeps, push=acting)
         objectives = self.measure(traj)
         objectives.diverged |= res.diverged
         return objectives, res, traj

@@ -37,7 +37,7 @@ PAPER = "paper"
 SETTING_KEYS = (
     "model", "push", "horizon", "dt", "substeps", "max_iter", "tol", "scheme", "running_scale",
     "terminal_scale", "init", "box", "loop", "tolerance_deg", "weight_upper", "feasibility",
-    "simulator", "scenarios", "push_mode", "controller", "mpc", "line_search", "objectives",
+    "simulator", "scenarios", "push_mode", "controller", "mpc", "line_search", "objectives", "replay",
 )  # fmt: skip
 """The settings of an experiment: what :attr:`PostureProblem.settings` records and
 :meth:`PostureProblem.from_settings` reads."""

@@ -30,8 +30,11 @@ def test_every_built_in_reading_round_trips_through_toml_and_its_dict(name):
 def test_a_sampled_reading_with_every_choice_changed_round_trips():
     text = Reading()
     changed = {key: next(v for v in values if v != getattr(text, key)) for key, values in SPACE.items()}
+    del changed["push_mode"]  # an Euler replay (replay='plan') is of the unactuated push only
     reading = Reading(name="all changed", **changed)
-    assert set(reading.choices()) == set(SPACE)  # each differs from the text's value
+    assert set(reading.choices()) == set(SPACE) - {"push_mode"}  # each differs from the text's value
+    with pytest.raises(ValueError, match="unactuated"):
+        Reading(replay="plan", push_mode="actuated")
     assert Reading.from_toml(reading.to_toml()) == reading
 
 

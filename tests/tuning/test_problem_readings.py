@@ -125,3 +125,28 @@ def test_a_problem_with_the_lqr_start_solves_from_it():
     W = hold.xl + RNG.random((4, 12)) * (hold.xu - hold.xl)
     a, b = hold.simulate(W)[0], lqr.simulate(W)[0]
     assert np.isfinite(b.F).all() and not np.array_equal(a.F, b.F)
+
+
+def test_a_plan_replayed_in_its_own_model_follows_it():
+    """With replay='plan' the measured trajectory is the ILQR's own (its model, its step):
+    the closed-loop replay of a plan that its forward pass made consistent is that plan."""
+    problem = PostureProblem(horizon=120, replay="plan")
+    W = problem.xl + RNG.random((3, 12)) * (problem.xu - problem.xl)
+    _, res, traj = problem.simulate(W)
+    np.testing.assert_allclose(traj.x, res.x, atol=1e-9)
+    assert PostureProblem.from_settings(problem.settings).replay == "plan"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"simulator": "mujoco"}, "mujoco"),
+        ({"push_mode": "actuated"}, "actuated"),
+        ({"controller": "mpc"}, "mpc"),
+        ({"scenarios": "robust"}, "scenarios"),
+        ({"replay": "euler"}, "replay"),
+    ],
+)
+def test_a_replay_in_the_plan_model_is_refused_where_it_cannot_run(kwargs, named):
+    with pytest.raises(ValueError, match=named):
+        PostureProblem(horizon=100, **{"replay": "plan", **kwargs})
