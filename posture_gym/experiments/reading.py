@@ -339,8 +339,10 @@ def _built_in() -> dict[str, Reading]:
         Reading(
             "closest",
             "closest (a search's): f1 over the episode, f2 the torque's integral, f3 from the push",
-            cost="dt-scaled",
+            init="lqr",
+            iterations=2,
             weight_upper=FEASIBLE_WEIGHT_UPPER,
+            scheme="rk4",
             dt=0.02,
             f1_angles="absolute",
             f1_window=5.0,
