@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from scipy.linalg import solve_discrete_are
 
 from posture_gym.control.discretization import ModelDynamics
+from posture_gym.control.ilqr import ILQR, INITS, ILQRResult
 
 Array = NDArray[np.float64]
 
@@ -21,6 +22,20 @@ GUESSES = ("gravity", "lqr")
 """Starts of an ILQR beyond its own (:data:`~posture_gym.control.ilqr.INITS`): the rollout
 of the start posture's gravity torque held, or the closed-loop rollout of the LQR about
 upright."""
+STARTS = (*INITS, *GUESSES)
+"""Every start :func:`solve_started` takes."""
+
+
+def solve_started(
+    ilqr: ILQR, x0: Array, weights: Array, init: str, max_iter: int, tol: float | None
+) -> ILQRResult:
+    """The batched ILQR solve of ``weights`` from states ``x0`` (a row each), started as
+    ``init`` says: one of the solver's own starts, or a guess of :data:`GUESSES` built here
+    (in the solver's dynamics, with its running-cost factor)."""
+    if init in GUESSES:
+        X, U = initial_guess(init, ilqr.dynamics, x0, weights, ilqr.horizon, ilqr.running_scale)
+        return ilqr.solve(x0, weights, max_iter=max_iter, tol=tol, u_init=U, x_init=X)
+    return ilqr.solve(x0, weights, max_iter=max_iter, tol=tol, init=init)
 
 
 def lqr_about_upright(

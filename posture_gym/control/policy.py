@@ -24,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from posture_gym._checks import choice
 from posture_gym.control.discretization import discretize
 from posture_gym.control.ilqr import ILQR, ILQRResult
+from posture_gym.control.lqr import STARTS, solve_started
 from posture_gym.model import FourLinkModel
 
 LOOPS = ("closed", "open")
@@ -140,7 +141,9 @@ class ILQRPolicy:
         loop: ``"closed"`` (default, feedback gains) or ``"open"`` (planned torques).
         normalize_actions: return actions as fractions of the torque limit, as the
             env expects by default.
-        init: the ILQR start (see :meth:`ILQR.solve`).
+        init: the ILQR start: one of :meth:`ILQR.solve`'s, or a guess of
+            :data:`~posture_gym.control.lqr.GUESSES` (the start posture's gravity torque, the LQR
+            about upright; :func:`~posture_gym.control.lqr.solve_started`).
     """
 
     def __init__(
@@ -154,6 +157,7 @@ class ILQRPolicy:
         init: str = "hold",
     ) -> None:
         choice("loop", loop, LOOPS)
+        choice("init", init, STARTS)
         self.ilqr = ilqr if ilqr is not None else ILQR(discretize(FourLinkModel(), 0.01), horizon=500)
         n = self.ilqr.n + self.ilqr.m
         w = cost_weights(weights, n)
@@ -174,7 +178,7 @@ class ILQRPolicy:
         only those robots' plans (the others keep theirs)."""
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         weights = np.tile(self.weights, (len(obs), 1))
-        res = self.ilqr.solve(obs, weights, max_iter=self.max_iter, tol=self.tol, init=self.init)
+        res = solve_started(self.ilqr, obs, weights, self.init, self.max_iter, self.tol)
         new = Plan.from_result(res, self.limits, self.loop)
         if rows is None or self.plan is None:
             self.plan = new

@@ -89,7 +89,7 @@ def validate_experiment(
         during = replay_in_twin(
             model, plan_up, problem.push, problem.horizon, problem.dt, act_during_push=True
         )
-    twin_obj = trial.objectives(model, problem.tolerance_deg)
+    twin_obj = problem.measure(trial, model)
     feasibility = problem.feasibility or Feasibility()
     tip, slide = contact_impulses(
         model, traj.x, traj.u, problem.dt, feasibility.zmp_margin, feasibility.friction

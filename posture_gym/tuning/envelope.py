@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym._checks import choice, integer, positive
+from posture_gym.control.lqr import solve_started
 from posture_gym.control.policy import Plan
 from posture_gym.control.replay import replay
 from posture_gym.objectives import evaluate
@@ -90,7 +91,7 @@ def survives_all(
         x0_all.append(x0)
         fell_all.append(fell)
     x0 = np.concatenate(x0_all)
-    res = problem.ilqr.solve(x0, W_all, max_iter=problem.max_iter, tol=problem.tol, init=problem.init)
+    res = solve_started(problem.ilqr, x0, W_all, problem.init, problem.max_iter, problem.tol)
     plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
     starts = np.concatenate([[0], np.cumsum(sizes)])
     ok = np.zeros(len(W_all), dtype=bool)

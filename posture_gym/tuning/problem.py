@@ -43,8 +43,8 @@ from posture_gym.control.feasibility import (
     constraint_values,
     range_constraints,
 )
-from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT, ILQRResult
-from posture_gym.control.lqr import GUESSES, initial_guess
+from posture_gym.control.ilqr import ILQR, ITERATION_LIMIT, ILQRResult
+from posture_gym.control.lqr import STARTS, solve_started
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay, replay_in_plan_model
@@ -104,7 +104,7 @@ SIMULATORS = ("model", "mujoco")
 REPLAYS = ("env", "plan")
 """Where a plan is replayed and measured: the env's RK4 (``substeps`` per step), or the
 discrete model the ILQR planned with (``scheme`` at one step of ``dt``)."""
-PROBLEM_INITS = (*INITS, *GUESSES)
+PROBLEM_INITS = STARTS
 """The ILQR starts a problem takes: the solver's own and the guesses built for it."""
 CONTROLLERS = ("ilqr", "mpc")
 """What an individual's weights set: a one-shot ILQR plan tracked by its gains, or a
@@ -528,11 +528,7 @@ class PostureProblem(Problem):
     def _solve(self, x0: NDArray[np.float64], W: NDArray[np.float64]) -> ILQRResult:
         """The batched ILQR solve of weights ``W`` from states ``x0`` (a row each), started
         as ``init`` says (an ILQR start of its own, or a guess of :data:`GUESSES`)."""
-        if self.init in GUESSES:
-            s = self.settings
-            X, U = initial_guess(self.init, self.ilqr.dynamics, x0, W, self.horizon, s["running_scale"])
-            return self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, u_init=U, x_init=X)
-        return self.ilqr.solve(x0, W, max_iter=self.max_iter, tol=self.tol, init=self.init)
+        return solve_started(self.ilqr, x0, W, self.init, self.max_iter, self.tol)
 
     def measure(self, trajectory: Any, model: PlanarChain | None = None) -> Objectives:
         """f1-f3 and the extras of a trajectory of ``model`` (default the problem's robot),

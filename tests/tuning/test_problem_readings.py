@@ -150,3 +150,16 @@ def test_a_plan_replayed_in_its_own_model_follows_it():
 def test_a_replay_in_the_plan_model_is_refused_where_it_cannot_run(kwargs, named):
     with pytest.raises(ValueError, match=named):
         PostureProblem(horizon=100, **{"replay": "plan", **kwargs})
+
+
+def test_a_policy_of_a_problem_with_the_lqr_start_plans_as_the_problem_does():
+    from posture_gym.control.policy import ILQRPolicy
+
+    problem = PostureProblem(horizon=120, init="lqr")
+    W = problem.xl + RNG.random((1, 12)) * (problem.xu - problem.xl)
+    _, res, _ = problem.simulate(W)
+    policy = ILQRPolicy(W[0], problem.ilqr, max_iter=problem.max_iter, init="lqr")
+    policy.replan(problem.x0[None])
+    np.testing.assert_array_equal(policy.plan.u, res.u)
+    with pytest.raises(ValueError, match="init"):
+        ILQRPolicy(W[0], problem.ilqr, init="warm")
