@@ -22,6 +22,7 @@ import numpy as np
 
 from posture_gym._checks import flag, integer
 from posture_gym.control.feasibility import Feasibility, contact_impulses
+from posture_gym.control.lqr import solve_started
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
@@ -83,8 +84,7 @@ def validate_experiment(
             model, plan, problem.push, problem.horizon, problem.dt, push_mode=problem.push_mode
         )
         upright = np.tile(model.upright_state, (len(W), 1))
-        solver = {"max_iter": problem.max_iter, "tol": problem.tol, "init": problem.init}
-        res_up = problem.ilqr.solve(upright, W, **solver)
+        res_up = solve_started(problem.ilqr, upright, W, problem.init, problem.max_iter, problem.tol)
         plan_up = Plan.from_result(res_up, problem.ilqr.limits, problem.loop)
         during = replay_in_twin(
             model, plan_up, problem.push, problem.horizon, problem.dt, act_during_push=True

@@ -208,3 +208,16 @@ def test_a_search_file_either_samples_or_fixes_the_choices_it_leaves_out():
     assert set(sampled.space) == set(SPACE) and sampled.space["iterations"] == (1, 2)
     with pytest.raises(ValueError, match="rest"):
         SearchSpec.from_mapping({"rest": "frozen"})
+
+
+def test_reproduce_under_the_closest_reading_validates_its_picks_in_the_twin(tmp_path):
+    """The closest reading (its LQR start, RK4 ILQR, 20 ms step) through every stage of a
+    reproduction: the feasible experiment, the twin's validation and its envelopes."""
+    out = tmp_path / "closest"
+    assert (
+        main(["reproduce", "--out", str(out), "--reading", "closest", "--envelope-iterations", "1", *SMALL])
+        == 0
+    )
+    record = json.loads((out / "run.json").read_text())
+    assert record["reading"]["name"] == "closest" and record["settings"]["init"] == "lqr"
+    assert set(record["validation"]) == {"paper", "feasible"}
