@@ -74,25 +74,15 @@ class ObjectiveDefinition:
         for name, value, kinds in (("f1_angles", self.f1_angles, F1_ANGLES), ("f2", self.f2, F2_KINDS)):
             if value not in kinds:
                 raise ValueError(f"{name} must be one of {', '.join(kinds)}, got {value!r}")
-        if isinstance(self.f1_window, bool) or not isinstance(self.f1_window, (int, float)):
-            raise ValueError(f"f1_window must be a number of seconds, got {self.f1_window!r}")
-        if not (np.isfinite(self.f1_window) and self.f1_window >= 0):
-            raise ValueError(f"f1_window must be finite and >= 0 s, got {self.f1_window!r}")
-        v = self.f3_velocity
-        if v is not None and (
-            isinstance(v, bool) or not isinstance(v, (int, float)) or not (np.isfinite(v) and v > 0)
-        ):
-            raise ValueError(f"f3_velocity must be a positive number of deg/s or None, got {v!r}")
-        object.__setattr__(self, "f1_window", float(self.f1_window))
-        offset = self.f3_offset
-        if (
-            isinstance(offset, bool)
-            or not isinstance(offset, (int, float))
-            or not (np.isfinite(offset) and offset >= 0)
-        ):
-            raise ValueError(f"f3_offset must be finite and >= 0 s, got {offset!r}")
-        object.__setattr__(self, "f3_offset", float(offset))
-        object.__setattr__(self, "f3_velocity", None if v is None else float(v))
+        object.__setattr__(self, "f1_window", _seconds("f1_window", self.f1_window, "finite and >= 0 s"))
+        object.__setattr__(self, "f3_offset", _seconds("f3_offset", self.f3_offset, "finite and >= 0 s"))
+        if self.f3_velocity is not None:
+            v = _seconds("f3_velocity", self.f3_velocity, "a positive number of deg/s or None")
+            if v == 0:
+                raise ValueError(
+                    f"f3_velocity must be a positive number of deg/s or None, got {self.f3_velocity!r}"
+                )
+            object.__setattr__(self, "f3_velocity", v)
 
     @classmethod
     def parse(cls, value: ObjectiveDefinition | dict[str, Any] | None) -> ObjectiveDefinition:
@@ -139,6 +129,17 @@ class Objectives:
     def row(self, i: int) -> dict[str, Any]:
         """Robot ``i``'s values as plain Python numbers (for reports and JSON)."""
         return {f.name: getattr(self, f.name)[i].item() for f in fields(self)}
+
+
+def _seconds(name: str, value: Any, what: str) -> float:
+    """A non-negative finite number (numpy scalars too) as a float, or a ``ValueError``."""
+    try:
+        number = float(value) if isinstance(value, (int, float, np.integer, np.floating)) else np.nan
+    except OverflowError:
+        number = np.nan
+    if isinstance(value, (bool, np.bool_)) or not (np.isfinite(number) and number >= 0):
+        raise ValueError(f"{name} must be {what}, got {repr(value)[:40]}")
+    return number
 
 
 def _readings(

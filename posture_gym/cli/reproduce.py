@@ -21,13 +21,24 @@ from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.reading import BUILT_IN
-from posture_gym.experiments.reproduction import ReproduceConfig, Reproduction, reproduce
+from posture_gym.experiments.reproduction import READING_SETS, ReproduceConfig, Reproduction, reproduce
 
 DEFAULTS = ReproduceConfig()
 
 
 def config_from_args(args: argparse.Namespace) -> ReproduceConfig:
-    """The reproduction the flags describe."""
+    """The reproduction the flags describe (a flag a reading replaces, given beside
+    ``--reading``, is refused even at its default value)."""
+    given = [key for key in READING_SETS if getattr(args, key) is not None]
+    if args.reading is not None and given:
+        flags = ", ".join("--" + k.replace("_", "-") for k in given)
+        raise ValueError(
+            f"--reading sets what {flags} set{'s' * (len(given) == 1)}: "
+            f"drop {'it' if len(given) == 1 else 'them'}"
+        )
+    for key in READING_SETS:
+        if getattr(args, key) is None:
+            setattr(args, key, getattr(DEFAULTS, key))
     return ReproduceConfig(
         seed=args.seed,
         algorithm=args.algorithm,
@@ -102,26 +113,24 @@ def add_parser(sub: Any) -> None:
         default=DEFAULTS.pop_size,
         help=POP_SIZE_HELP,
     )
-    p.add_argument("--max-iter", type=positive(int, "--max-iter"), default=DEFAULTS.max_iter)
-    p.add_argument("--loop", choices=LOOPS, default=DEFAULTS.loop)
+    p.add_argument("--max-iter", type=positive(int, "--max-iter"), default=None)
+    p.add_argument("--loop", choices=LOOPS, default=None)
     p.add_argument(
         "--tolerance",
         type=positive(float, "--tolerance"),
-        default=DEFAULTS.tolerance,
+        default=None,
         help="recovery-time tolerance of f3, degrees",
     )
-    p.add_argument(
-        "--push-force", type=finite("--push-force"), default=DEFAULTS.push_force, help="N at the shoulder"
-    )
+    p.add_argument("--push-force", type=finite("--push-force"), default=None, help="N at the shoulder")
     p.add_argument(
         "--push-duration",
         type=positive(float, "--push-duration", allow_zero=True),
-        default=DEFAULTS.push_duration,
+        default=None,
     )
     p.add_argument(
         "--com-fraction",
         type=positive(float, "--com-fraction"),
-        default=DEFAULTS.com_fraction,
+        default=None,
         help="where the point masses sit along the links (1 = distal ends)",
     )
     p.add_argument(
@@ -130,7 +139,7 @@ def add_parser(sub: Any) -> None:
         metavar="NAME_OR_FILE",
         help="another reading of the paper's open choices: a built-in one ("
         + ", ".join(BUILT_IN)
-        + ") or a TOML file of its choices (sets what the five flags above set)",
+        + ") or a TOML file of its choices (sets what the six flags above set)",
     )
     add_experiment_arguments(p)
     add_output_arguments(p)

@@ -70,7 +70,10 @@ def initial_guess(
     """States (P, N+1, d) and torques (P, N, m) of an ILQR start ``kind`` (:data:`GUESSES`)
     from the states ``x0`` (P, d), torques within the box: ``"gravity"`` holds each start
     posture's gravity torque; ``"lqr"`` runs each weight row's LQR about upright closed loop
-    in the ILQR's own dynamics. Both are dynamically consistent (no gaps to close)."""
+    in the ILQR's own dynamics. Both are dynamically consistent (no gaps to close). A row
+    whose guess stops being finite (an LQR that cannot hold the start) gets the held start
+    instead (``x0`` at every step, zero torque), so that one controller does not end the
+    solve of its population."""
     if kind not in GUESSES:
         raise ValueError(f"an initial guess is one of {', '.join(GUESSES)}, got {kind!r}")
     model = dynamics.model
@@ -86,6 +89,11 @@ def initial_guess(
     for k in range(horizon):
         if kind == "lqr":
             error = X[:, k] - model.upright_state
-            U[:, k] = np.clip(-np.einsum("pij,pj->pi", gains, error), lo, hi)
-        X[:, k + 1] = dynamics.step(X[:, k], U[:, k])
+            U[:, k] = np.clip(-np.einsum("pij,pj->pi", gains, np.nan_to_num(error, nan=0.0)), lo, hi)
+        live = np.all(np.isfinite(X[:, k]), axis=-1)
+        with np.errstate(all="ignore"):
+            X[live, k + 1] = dynamics.step(X[live, k], U[live, k]) if live.any() else X[live, k]
+        X[~live, k + 1] = np.nan
+    lost = ~(np.isfinite(X).all(axis=(1, 2)) & np.isfinite(U).all(axis=(1, 2)))
+    X[lost], U[lost] = x0[lost, None], 0.0  # a guess that diverged: the held start instead
     return X, U

@@ -19,6 +19,7 @@ file of its fields::
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from dataclasses import asdict, dataclass, fields, replace
@@ -124,46 +125,34 @@ class Reading:
         for key in ("converged", "line_search", "feasibility"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"reading {key} must be true or false, got {getattr(self, key)!r}")
-        for key, low in (("iterations", 1), ("substeps", 1), ("push_link", 0)):
+        for key, (low, high) in INTEGER_RANGES.items():
             value = getattr(self, key)
-            if not is_integer(value) or not low <= value <= MAX_ITERATIONS:
-                raise ValueError(
-                    f"reading {key} must be an integer in [{low}, {MAX_ITERATIONS}], got {value!r}"
-                )
-        for key in (
-            "com_fraction",
-            "push_force",
-            "push_duration",
-            "dt",
-            "horizon",
-            "f1_window",
-            "f3_tolerance",
-        ):
-            value = getattr(self, key)
-            if not is_number(value) or not math.isfinite(value):
-                raise ValueError(f"reading {key} must be a finite number, got {value!r}")
-            object.__setattr__(self, key, float(value))
+            if not is_integer(value) or not low <= value <= high:
+                raise ValueError(f"reading {key} must be an integer in [{low}, {high}], got {_short(value)}")
+            object.__setattr__(self, key, int(value))
+        for key, (low, high, open_low) in NUMBER_RANGES.items():
+            object.__setattr__(self, key, _number(key, getattr(self, key), low, high, open_low))
         upper = self.weight_upper
-        if not isinstance(upper, (list, tuple)) or len(upper) != 3 or not all(is_number(v) for v in upper):
+        if not isinstance(upper, (list, tuple)) or len(upper) != 3:
             raise ValueError(
-                f"reading weight_upper must be three numbers (angle, velocity, torque), got {upper!r}"
+                f"reading weight_upper must be three numbers (angle, velocity, torque), got {upper!r:.80}"
             )
-        object.__setattr__(self, "weight_upper", tuple(float(v) for v in upper))
+        bounds = tuple(_number("weight_upper", v, 0.0, 1e12, True) for v in upper)
+        object.__setattr__(self, "weight_upper", bounds)
         if self.replay == "plan" and self.push_mode == "actuated":
             raise ValueError("reading replay 'plan' replays after the push; it takes push_mode 'unactuated'")
         if self.f3_velocity is not None:
-            if not is_number(self.f3_velocity):
-                raise ValueError(f"reading f3_velocity must be a number of deg/s, got {self.f3_velocity!r}")
-            object.__setattr__(self, "f3_velocity", float(self.f3_velocity))
+            object.__setattr__(self, "f3_velocity", _number("f3_velocity", self.f3_velocity, 0.0, 1e6, True))
+        steps = self.horizon / self.dt
+        if round(steps) < 1 or not math.isclose(round(steps) * self.dt, self.horizon, rel_tol=1e-9):
+            raise ValueError(
+                f"reading horizon {self.horizon:g} s is not a whole number of dt = {self.dt:g} s"
+            )
 
     # ------------------------------------------------------------ what it builds
     def problem_kwargs(self) -> dict[str, Any]:
         """The keyword arguments of :class:`PostureProblem` this reading gives."""
         steps = round(self.horizon / self.dt)
-        if steps < 1 or not math.isclose(steps * self.dt, self.horizon, rel_tol=1e-9):
-            raise ValueError(
-                f"reading horizon {self.horizon:g} s is not a whole number of dt = {self.dt:g} s"
-            )
         running, terminal = (1.0, 2.0) if self.cost == "eq8" else (self.dt, 1.0)
         kwargs: dict[str, Any] = {
             "model_kwargs": {"com_fractions": self.com_fraction, "push_link": self.push_link},
@@ -267,14 +256,48 @@ class Reading:
         return reading if "name" in tomllib.loads(text) else replace(reading, name=path.stem)
 
 
+INTEGER_RANGES = {"iterations": (1, MAX_ITERATIONS), "substeps": (1, 100), "push_link": (0, 3)}
+"""The integer choices and their ranges (``push_link``: a link of the four-link robot)."""
+NUMBER_RANGES = {
+    "com_fraction": (0.0, 1.0, True),
+    "push_force": (-1e4, 1e4, False),
+    "push_duration": (0.0, 60.0, False),
+    "dt": (1e-4, 1.0, False),
+    "horizon": (0.0, 1000.0, True),
+    "f1_window": (0.0, 1000.0, False),
+    "f3_tolerance": (0.0, 180.0, True),
+}
+"""The number choices: ``(low, high, low excluded)``."""
+
+
+def _short(value: Any) -> str:
+    """A value for a message, cut to 40 characters (a 400-digit integer is not a message)."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _number(key: str, value: Any, low: float, high: float, open_low: bool) -> float:
+    """``value`` as a float within ``[low, high]`` (``(low, high]`` with ``open_low``), or a
+    ``ValueError`` naming ``key`` (also for a bool, a string, NaN or an integer too large
+    for a float)."""
+    bound = f"{'(' if open_low else '['}{low:g}, {high:g}]"
+    try:
+        number = float(value) if is_number(value) else math.nan
+    except OverflowError:
+        number = math.nan
+    if not math.isfinite(number) or number < low or number > high or (open_low and number == low):
+        raise ValueError(f"reading {key} must be a number in {bound}, got {_short(value)}")
+    return number
+
+
 def _toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, str):  # a JSON string is a TOML basic string (control characters escaped)
+        return json.dumps(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(value)
+    return repr(float(value)) if isinstance(value, float) else repr(int(value))
 
 
 CHOICES: dict[str, tuple[Any, ...]] = {

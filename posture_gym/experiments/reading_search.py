@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 from posture_gym._checks import is_integer, is_number
 from posture_gym.cluster.tasks import run_tasks
+from posture_gym.experiments.algorithms import make_algorithm
 from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.checkpoint import Checkpoint, load_kept, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
@@ -113,13 +114,21 @@ class SearchSpec:
             raise ValueError(f"'rest' must be one of {', '.join(RESTS)}, got {self.rest!r}")
         if not isinstance(self.built_in, bool):
             raise ValueError(f"'built_in' must be true or false, got {self.built_in!r}")
-        object.__setattr__(self, "space", check_space(self.space))
+        space = check_space(self.space)
+        object.__setattr__(self, "space", {**SPACE, **space} if self.rest == "sampled" else space)
         if self.method == "grid" and grid_size(self.space) > MAX_GRID:
             raise ValueError(
                 f"the grid has {grid_size(self.space)} readings, more than {MAX_GRID}: sample it"
             )
         if self.budget < self.pop_size:
             raise ValueError(f"'budget' {self.budget} is less than one population ({self.pop_size})")
+        if self.finalists:
+            try:
+                make_algorithm("mqea", self.pop_size)  # MQEA's population rule, now and not after stage 1
+            except ValueError as exc:
+                raise ValueError(f"'pop_size' {self.pop_size} does not suit stage 2's MQEA: {exc}") from None
+        if not self.built_in and (self.readings == 0 and self.method != "grid"):
+            raise ValueError("no readings to score: ask for 'readings' > 0 or the built-in ones")
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "search") -> SearchSpec:
@@ -133,7 +142,7 @@ class SearchSpec:
         if "space" in data:
             if not isinstance(data["space"], Mapping):
                 raise ValueError(f"{source}: 'space' must be a table of choice = [values]")
-            data["space"] = dict(data["space"]) if data.get("rest") == "fixed" else {**SPACE, **data["space"]}
+            data["space"] = dict(data["space"])
         try:
             return cls(**data)
         except ValueError as exc:
@@ -320,9 +329,13 @@ def search(spec: SearchSpec, execution: Execution, client: Any = "cluster") -> S
     folder = execution.folder() / "tasks"
     folder.mkdir(parents=True, exist_ok=True)
     readings = spec.candidates()
+    if not readings:
+        raise ValueError("no readings to score: every combination of the space is one no reading takes")
     first = _checkpoints(folder, "stage1", spec, readings)
     by_key = {reading_key(r): r for r in readings}
     if execution.resume:
+        if not any(folder.glob("stage*.pkl")):
+            raise ValueError(f"--resume: no kept readings in {folder}; run without --resume")
         done1 = load_kept(first, kind=dict)
         done2 = load_kept(_checkpoints(folder, "stage2", spec, readings), kind=dict)
     else:

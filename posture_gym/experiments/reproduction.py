@@ -185,7 +185,7 @@ class ReproduceConfig:
             flags = ", ".join("--" + k.replace("_", "-") for k in clashing)
             raise ValueError(
                 f"--reading {self.reading.name!r} sets what {flags} "
-                f"set{'s' * (len(clashing) == 1)}: drop them"
+                f"set{'s' * (len(clashing) == 1)}: drop {'it' if len(clashing) == 1 else 'them'}"
             )
         self.reading.problem_kwargs()  # a horizon that is no whole number of steps, now
 

@@ -44,7 +44,7 @@ from posture_gym.control.feasibility import (
     range_constraints,
 )
 from posture_gym.control.ilqr import ILQR, ITERATION_LIMIT, ILQRResult
-from posture_gym.control.lqr import STARTS, solve_started
+from posture_gym.control.lqr import GUESSES, STARTS, solve_started
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS, Plan
 from posture_gym.control.replay import replay, replay_in_plan_model
@@ -319,6 +319,8 @@ class PostureProblem(Problem):
         if not np.all(np.isfinite(x0)):
             raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
         self.x0, self.fell_during_push = x0[0], bool(fell[0])
+        if self.controller == "mpc" and init in GUESSES:
+            raise ValueError(f"init={init!r} is a start of one-shot plans; an MPC starts each episode held")
         if self.controller == "mpc" and not flag("line_search", line_search):
             raise ValueError("line_search=False is a reading of one-shot plans; an MPC keeps its line search")
         self.ilqr = self._solver(scheme, running_scale, terminal_scale, box, flag("line_search", line_search))

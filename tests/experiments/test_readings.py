@@ -144,7 +144,9 @@ def test_the_candidates_are_fixed_by_the_seed_and_each_reading_is_scored_once():
     assert [r.to_dict() for r in spec.candidates()] == [r.to_dict() for r in again]
     keys = [reading_search.reading_key(r) for r in spec.candidates()]
     assert len(keys) == len(set(keys))
-    grid = SearchSpec(method="grid", space={"iterations": [1, 3], "f2": ["sum", "rms"]}, built_in=False)
+    grid = SearchSpec(
+        method="grid", space={"iterations": [1, 3], "f2": ["sum", "rms"]}, built_in=False, rest="fixed"
+    )
     assert len(grid.candidates()) == 4
 
 
@@ -221,3 +223,63 @@ def test_reproduce_under_the_closest_reading_validates_its_picks_in_the_twin(tmp
     record = json.loads((out / "run.json").read_text())
     assert record["reading"]["name"] == "closest" and record["settings"]["init"] == "lqr"
     assert set(record["validation"]) == {"paper", "feasible"}
+
+
+@pytest.mark.parametrize(
+    ("fields", "named"),
+    [
+        ({"push_force": 10**400}, "push_force"),
+        ({"dt": -0.01}, "dt"),
+        ({"dt": 0.03}, "whole number"),
+        ({"com_fraction": 2}, "com_fraction"),
+        ({"f3_tolerance": 0}, "f3_tolerance"),
+        ({"push_link": 5}, "push_link"),
+        ({"horizon": 1e300}, "horizon"),
+        ({"f3_velocity": -5}, "f3_velocity"),
+    ],
+)
+def test_a_reading_no_problem_can_be_built_from_is_refused_at_once(fields, named):
+    with pytest.raises(ValueError, match=named) as info:
+        Reading(**fields)
+    assert len(str(info.value)) < 120  # a 400-digit number is not repeated
+
+
+def test_strings_and_numpy_numbers_round_trip_through_toml_and_json():
+    reading = Reading(
+        description='two\nlines, a "quote" and a bell \x07', iterations=np.int64(2), dt=np.float64(0.02)
+    )
+    assert Reading.from_toml(reading.to_toml()) == reading
+    assert type(reading.iterations) is int
+    json.dumps(reading.to_dict())  # plain Python numbers
+
+
+def test_a_search_refuses_up_front_what_it_would_fail_on_later():
+    with pytest.raises(ValueError, match="multiple of 10"):
+        SearchSpec(pop_size=15, budget=30)
+    with pytest.raises(ValueError, match="no readings"):
+        SearchSpec(readings=0, built_in=False)
+    partial = SearchSpec(space={"f2": ("sum", "integral")})  # in Python as in a file: the rest sampled
+    assert set(partial.space) == set(SPACE)
+    assert SearchSpec.from_mapping(partial.to_dict()).candidates() == partial.candidates()
+
+
+def test_resume_without_kept_readings_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="no kept readings"):
+        search(SearchSpec(**TINY), Execution(out=tmp_path, resume=True, quiet=True), client=None)
+
+
+def test_a_reading_flag_beside_reading_is_refused_even_at_its_default(tmp_path, capsys):
+    argv = ["reproduce", "--out", str(tmp_path), "--reading", "one-iteration", "--max-iter", "3", *SMALL]
+    assert main(argv) == 2
+    assert "--max-iter" in capsys.readouterr().err
+
+
+def test_a_diverging_lqr_start_is_one_controller_not_the_whole_population():
+    reading = Reading(init="lqr", com_fraction=0.5, push_duration=0.1)
+    problem = reading.problem(record_history=False)
+    from posture_gym.experiments.readings import weight_draws
+
+    draws = weight_draws(1, 40)  # draw 23's LQR cannot hold this robot's start
+    W = problem.xl + draws[:, :12] * (problem.xu - problem.xl)
+    obj, _, _ = problem.simulate(W)
+    assert np.isfinite(obj.F).all() and (~obj.fell).sum() >= 30
