@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 from posture_gym._checks import is_integer, is_number
 from posture_gym.control.policy import LOOPS
+from posture_gym.experiments.toml_files import loads, read_toml
 from posture_gym.objectives import F1_ANGLES, F2_KINDS
 from posture_gym.push import PUSH_MODES
 from posture_gym.tuning.problem import (
@@ -37,11 +37,6 @@ from posture_gym.tuning.problem import (
     REPLAYS,
     PostureProblem,
 )
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 COSTS = ("eq8", "dt-scaled")
 """The cost convention: eq. (8) as printed (``0.5 (sum x'Qx + u'Ru) + x_N' Qf x_N``), or
@@ -231,11 +226,7 @@ class Reading:
 
     @classmethod
     def from_toml(cls, text: str, source: str = "reading") -> Reading:
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{source} is not valid TOML: {exc}") from None
-        return cls.from_dict(data, source)
+        return cls.from_dict(loads(text, source), source)
 
     @classmethod
     def load(cls, name_or_file: str | Path) -> Reading:
@@ -248,12 +239,9 @@ class Reading:
             raise ValueError(
                 f"no built-in reading or TOML file {key!r}; the built-in ones: {', '.join(BUILT_IN)}"
             )
-        try:
-            text = path.read_text(encoding="utf-8-sig")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ValueError(f"cannot read the reading file {key}: {exc}") from None
-        reading = cls.from_toml(text, f"reading file {key}")
-        return reading if "name" in tomllib.loads(text) else replace(reading, name=path.stem)
+        data = read_toml(path, "reading")
+        reading = cls.from_dict(data, f"reading file {key}")
+        return reading if "name" in data else replace(reading, name=path.stem)
 
 
 INTEGER_RANGES = {"iterations": (1, MAX_ITERATIONS), "substeps": (1, 100), "push_link": (0, 3)}

@@ -47,11 +47,7 @@ from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.optimize import run_to_budget
 from posture_gym.experiments.reading import BUILT_IN, SPACE, Reading
 from posture_gym.experiments.readings import picks_distance, score_reading, weight_draws
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from posture_gym.experiments.toml_files import read_toml
 
 METHODS = ("lhs", "random", "grid")
 RESTS = ("sampled", "fixed")
@@ -375,13 +371,7 @@ def _stages(
 
 def read_search_file(path: str | Path) -> dict[str, Any]:
     """The search of a TOML file (see the module docstring), not yet checked."""
-    file = Path(path)
-    if not file.is_file():
-        raise ValueError(f"no search file at {path}")
-    try:
-        return tomllib.loads(file.read_text(encoding="utf-8-sig"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path} is not valid TOML: {exc}") from None
+    return read_toml(path, "search")
 
 
 def with_name(reading: Reading, name: str, description: str) -> Reading:

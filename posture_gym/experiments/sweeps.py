@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import hashlib
 import re
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,13 +45,9 @@ from posture_gym.experiments.optimize import reference_point, run_to_budget
 from posture_gym.experiments.outputs import output_set, write_json, write_text
 from posture_gym.experiments.paper import CASES
 from posture_gym.experiments.reading import BUILT_IN
+from posture_gym.experiments.toml_files import read_toml
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.tuning.problem import PostureProblem
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 READING_KWARGS = {name: reading.problem_kwargs() for name, reading in BUILT_IN.items()}
 MAX_SEED = 2**32 - 1
@@ -356,13 +351,7 @@ def write_report(out: Path, spec: SweepSpec, results: list[dict[str, Any]]) -> l
 
 def read_sweep_file(path: str | Path) -> dict[str, Any]:
     """The grid of a TOML file (see the module docstring), not yet checked."""
-    file = Path(path)
-    if not file.is_file():
-        raise ValueError(f"no sweep file at {path}")
-    try:
-        return tomllib.loads(file.read_text(encoding="utf-8-sig"))  # a BOM is no error
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path} is not valid TOML: {exc}") from None
+    return read_toml(path, "sweep")
 
 
 def sweep(spec: SweepSpec, execution: Execution) -> tuple[list[dict[str, Any]], list[Path]]:
