@@ -43,7 +43,7 @@ from posture_gym.control.feasibility import (
     constraint_values,
     range_constraints,
 )
-from posture_gym.control.ilqr import ILQR, ITERATION_LIMIT, ILQRResult
+from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT, ILQRResult  # noqa: F401 (INITS: posture_gym.problem)
 from posture_gym.control.lqr import GUESSES, STARTS, solve_started
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS, Plan
@@ -299,30 +299,13 @@ class PostureProblem(Problem):
         _refuse_unknown(kwargs)
         super().__init__(n_var=3 * self.model.n, n_obj=3, n_ieq_constr=n_constr, xl=lower, xu=upper, **kwargs)
         self.simulator = simulator
-        if chunks is not None:
-            integer("chunks", chunks, minimum=1)
-        if executor is not None and not callable(getattr(executor, "submit", None)):
+        self.executor, self.chunks = _checked_executor(executor, chunks)
+        self._set_up_push(push, scenarios)
+        if self.controller == "mpc" and (init in GUESSES or not flag("line_search", line_search)):
             raise ValueError(
-                f"executor must have a submit() method (a Dask Client or an Executor), "
-                f"got {type(executor).__name__}"
+                "an MPC starts each episode held and keeps its line search: init='gravity' or 'lqr' and "
+                "line_search=False are readings of one-shot plans"
             )
-        self.executor, self.chunks = executor, chunks
-        self.scenarios = None if scenarios is None else ScenarioSet.parse(scenarios)
-        if self.scenarios is not None:
-            if PushSpec.parse(push) != PAPER_PUSH:  # the default, however it is spelt
-                raise ValueError("pass push or scenarios, not both (a scenario set carries its pushes)")
-            self._set_up_scenarios(simulator)
-            push = self.scenarios.scenarios[0].push
-        # a push with ranges is drawn once, as an env's reset(seed=0) draws it
-        self.push = PushSpec.parse(push).drawn(np_random(0)[0])
-        x0, fell = self._start(self.model, self.push)
-        if not np.all(np.isfinite(x0)):
-            raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
-        self.x0, self.fell_during_push = x0[0], bool(fell[0])
-        if self.controller == "mpc" and init in GUESSES:
-            raise ValueError(f"init={init!r} is a start of one-shot plans; an MPC starts each episode held")
-        if self.controller == "mpc" and not flag("line_search", line_search):
-            raise ValueError("line_search=False is a reading of one-shot plans; an MPC keeps its line search")
         self.ilqr = self._solver(scheme, running_scale, terminal_scale, box, flag("line_search", line_search))
         self.max_iter = integer("max_iter", max_iter, minimum=1, maximum=ITERATION_LIMIT)
         self.tol = None if tol is None else positive("tol", tol, allow_zero=True)
@@ -337,6 +320,21 @@ class PostureProblem(Problem):
         self.settings = self._settings(scheme, running_scale, terminal_scale, box)
         if self.mpc is not None:  # its horizon, period and iterations checked now, not mid-run
             self.mpc_policy(self.xl)
+
+    def _set_up_push(self, push: Any, scenarios: Any) -> None:
+        """The push (or the scenario set and its first push) and where control starts."""
+        self.scenarios = None if scenarios is None else ScenarioSet.parse(scenarios)
+        if self.scenarios is not None:
+            if PushSpec.parse(push) != PAPER_PUSH:  # the default, however it is spelt
+                raise ValueError("pass push or scenarios, not both (a scenario set carries its pushes)")
+            self._set_up_scenarios(self.simulator)
+            push = self.scenarios.scenarios[0].push
+        # a push with ranges is drawn once, as an env's reset(seed=0) draws it
+        self.push = PushSpec.parse(push).drawn(np_random(0)[0])
+        x0, fell = self._start(self.model, self.push)
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"the push {self.push.label()} leaves the robot in a non-finite state")
+        self.x0, self.fell_during_push = x0[0], bool(fell[0])
 
     def _check_replay(self, replay: str) -> str:
         """``replay`` checked: ``"plan"`` (the ILQR's own model) is for one push in the
@@ -740,6 +738,18 @@ class PostureProblem(Problem):
         if self.record_history:
             extra = {"G": out["G"]} if self.feasibility is not None else {}
             self.history.append({"X": X.copy(), "F": out["F"], **extra, **{k: out[k] for k in EXTRAS}})
+
+
+def _checked_executor(executor: Any, chunks: int | None) -> tuple[Any, int | None]:
+    """An executor with a ``submit`` method (or None) and a positive chunk count (or None)."""
+    if chunks is not None:
+        integer("chunks", chunks, minimum=1)
+    if executor is not None and not callable(getattr(executor, "submit", None)):
+        raise ValueError(
+            "executor must have a submit() method (a Dask Client or an Executor), "
+            f"got {type(executor).__name__}"
+        )
+    return executor, chunks
 
 
 def _controller(controller: str, mpc: Mapping[str, Any] | None) -> tuple[str, dict[str, Any] | None]:
