@@ -492,8 +492,6 @@ def post_push(
     mag, dur = kernel_array(np.broadcast_to(mag, (B,))), kernel_array(np.broadcast_to(dur, (B,)))
     data = task_data(model, FallLimits.of(model, 25.0) if limits is None else limits)
     out, fell = np.empty((B, model.state_dim)), np.empty(B, dtype=np.bool_)
-    kinds = {"none": kt.PUSH_NONE, "force": kt.PUSH_FORCE, "impulse": kt.PUSH_IMPULSE}
-    kernel = kt.push_parallel if B >= 64 else kt.push_serial  # a force push: 50 RK4 steps each
     dt, substeps = check_step(dt, substeps)
     steps = float(dur.max(initial=0.0)) / dt * substeps
     if spec.kind == "force" and steps > MAX_PUSH_STEPS:
@@ -501,8 +499,17 @@ def post_push(
             f"a push of {dur.max():g} s in RK4 steps of {dt / substeps:g} s is {steps:.3g} steps, "
             f"more than the {MAX_PUSH_STEPS:.0e} a push may take: lengthen dt or shorten the push"
         )
-    h = dt / substeps
-    kernel(model.data, data, kernel_array(x0), kinds[spec.kind], mag, dur, h, True, out, fell)
+    x0 = kernel_array(x0)
+    if spec.kind == "force":
+        kernel = kt.push_parallel if B >= 64 else kt.push_serial  # 50 RK4 steps each
+        kernel(model.data, data, x0, mag, dur, dt / substeps, True, out, fell)
+        return out, fell
+    out[:] = x0
+    if spec.kind == "impulse":
+        n = model.n
+        out[:, n:] = model.apply_impulse(x0[:, :n], x0[:, n:], np.stack([mag, np.zeros(B)], axis=1))
+    kt.standing_batch(model.data, data, out, fell)
+    np.logical_not(fell, out=fell)  # standing_batch says which stand
     return out, fell
 
 

@@ -11,7 +11,8 @@ Subcommands:
   controllers (the ``rl`` extra);
 * ``validate``: a run's selected controllers replayed in the MuJoCo twin, on a real foot;
 * ``robustness``: a run's selected controllers (and agents) on a scenario set;
-* ``demo``: push the robot and watch it respond without a controller.
+* ``demo``: push the robot and watch it respond without a controller;
+* ``compile``: compile every kernel ahead of use.
 
 Bad input ends with a one-line message and exit status 2, never a traceback. A command
 that writes into a folder holds its lock (:func:`~posture_gym.experiments.outputs.output_lock`)
@@ -39,6 +40,7 @@ matplotlib.use("Agg")
 from posture_gym.cli import (
     compare_controllers,
     compare_optimizers,
+    compile,
     demo,
     readings,
     reproduce,
@@ -80,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     validate.add_parser(sub)
     robustness.add_parser(sub)
     demo.add_parser(sub)
+    compile.add_parser(sub)
     return negative_numbers_as_values(parser)
 
 

@@ -29,16 +29,14 @@ by the integrators and the task kernels.
 from __future__ import annotations
 
 from collections import namedtuple
-from math import cos, sin, sqrt
+from math import sqrt
 
 import numpy as np
 from numba import njit, prange
 
 from posture_gym.kernels import kernel_array
-
-JIT = {"cache": True, "error_model": "numpy", "nogil": True}
-"""Options of every kernel: cached on disk, IEEE semantics (x / 0 is inf, not an
-exception), and the GIL released so threads can share the work."""
+from posture_gym.kernels.elementary import sincos
+from posture_gym.kernels.options import JIT
 
 ChainData = namedtuple(
     "ChainData",
@@ -90,8 +88,7 @@ def angles(q, dq, v):
         w += dq[j]
         v[PHI, j] = a
         v[DPHI, j] = w
-        v[COS, j] = cos(a)
-        v[SIN, j] = sin(a)
+        v[SIN, j], v[COS, j] = sincos(a)
         v[W2, j] = w * w
 
 

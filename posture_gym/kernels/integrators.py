@@ -58,17 +58,19 @@ def rk4_one(ch, x, u, fx, fy, h, out, stage, v, mats):
     Returns the vertical ground reaction at the start of the step (for the ZMP).
     """
     n2 = x.shape[0]
-    k1, k2, k3, k4, xs = stage[0], stage[1], stage[2], stage[3], stage[4]
-    ry = state_derivative_one(ch, x, u, fx, fy, k1, v, mats)
-    for i in range(n2):
-        xs[i] = x[i] + 0.5 * h * k1[i]
-    state_derivative_one(ch, xs, u, fx, fy, k2, v, mats)
-    for i in range(n2):
-        xs[i] = x[i] + 0.5 * h * k2[i]
-    state_derivative_one(ch, xs, u, fx, fy, k3, v, mats)
-    for i in range(n2):
-        xs[i] = x[i] + h * k3[i]
-    state_derivative_one(ch, xs, u, fx, fy, k4, v, mats)
+    xs = stage[4]
+    ry = 0.0
+    for s in range(4):
+        src = x if s == 0 else xs
+        r = state_derivative_one(ch, src, u, fx, fy, stage[s], v, mats)
+        if s == 0:
+            ry = r
+        if s < 3:
+            a = h if s == 2 else 0.5 * h
+            k = stage[s]
+            for i in range(n2):
+                xs[i] = x[i] + a * k[i]
+    k1, k2, k3, k4 = stage[0], stage[1], stage[2], stage[3]
     h6 = h / 6.0
     for i in range(n2):
         out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])

@@ -17,15 +17,14 @@ from math import exp
 import numpy as np
 from numba import njit, prange
 
+from posture_gym.kernels.blocks import LANES, block_work, rk4_block
 from posture_gym.kernels.dynamics import (
     JIT,
-    MAT_COUNT,
     VEC_ROWS,
     angles,
     com_one,
-    impulse_one,
 )
-from posture_gym.kernels.integrators import PARALLEL_CHUNKS, pushed_step_one, rk4_one
+from posture_gym.kernels.integrators import PARALLEL_CHUNKS
 
 TaskData = namedtuple(
     "TaskData",
@@ -47,9 +46,6 @@ TaskData = namedtuple(
         "terminate_on_zmp",
     ],
 )
-
-PUSH_NONE, PUSH_FORCE, PUSH_IMPULSE = 0, 1, 2
-"""Push kinds as the kernels take them."""
 
 
 @njit(**JIT)
@@ -122,22 +118,61 @@ def reward_batch(td, X, TAU, standing, out):
 
 
 @njit(**JIT)
+def _schedule(ft, fx, h, substeps, lane, n1, n_all, h1, h2, f1):
+    """A lane's RK4 substeps for one control step (:func:`~posture_gym.kernels.integrators.
+    pushed_step_one`'s split): ``n1`` steps of ``h1`` under the force ``f1``, then free
+    steps of ``h2`` up to ``n_all``."""
+    dt = h * substeps
+    n1[lane], n_all[lane], h1[lane], h2[lane], f1[lane] = substeps, substeps, h, 0.0, 0.0
+    if not ft > 1e-12:
+        return
+    f1[lane] = fx
+    if ft >= dt - 1e-12:
+        return
+    pushed = max(1, int(np.ceil(ft / h - 1e-9)))
+    rest = dt - ft
+    free = max(1, int(np.ceil(rest / h - 1e-9)))
+    n1[lane], n_all[lane], h1[lane], h2[lane] = pushed, pushed + free, ft / pushed, rest / free
+
+
+@njit(**JIT)
 def _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com, lo, hi):
     n = TAU.shape[1]
-    stage = np.empty((5, 2 * n))
-    v = np.empty((VEC_ROWS, n))
-    mats = np.empty((MAT_COUNT, n, n))
-    for i in range(lo, hi):
-        ry = pushed_step_one(ch, X[i], TAU[i], FX[i], FT[i], h, substeps, out[i], stage, v, mats)
-        z = TAU[i, 0] / ry
-        zmp[i] = z
-        standing = standing_one(ch, td, out[i], v)  # leaves the new state's angles in v
-        com[i, 0], com[i, 1] = com_one(ch, v)
-        fell = fell_before[i] or not standing
-        if td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe):
-            fell = True
-        terminated[i] = fell
-        reward[i] = reward_one(td, out[i], TAU[i], not fell)
+    width = max(1, min(LANES, hi - lo))  # a single env's batch of one is a block of one
+    v, chol, acc, stage = block_work(n, width)
+    xb, taub = np.empty((2 * n, width)), np.empty((n, width))
+    hb, fxb, fyb = np.empty(width), np.empty(width), np.zeros(width)
+    ryb, ry0 = np.empty(width), np.empty(width)
+    n1, n_all = np.empty(width, np.int64), np.empty(width, np.int64)
+    h1, h2, f1 = np.empty(width), np.empty(width), np.empty(width)
+    row = np.empty((VEC_ROWS, n))
+    for start in range(lo, hi, width):
+        count = min(width, hi - start)
+        for l in range(width):  # lanes past the batch's end repeat the block's first robot
+            i = start + l if l < count else start
+            for j in range(2 * n):
+                xb[j, l] = X[i, j]
+            for j in range(n):
+                taub[j, l] = TAU[i, j]
+            _schedule(FT[i], FX[i], h, substeps, l, n1, n_all, h1, h2, f1)
+        for k in range(n_all.max()):
+            for l in range(width):
+                hb[l] = h1[l] if k < n1[l] else (h2[l] if k < n_all[l] else 0.0)
+                fxb[l] = f1[l] if k < n1[l] else 0.0
+            rk4_block(ch, xb, taub, fxb, fyb, hb, xb, ry0 if k == 0 else ryb, v, chol, acc, stage)
+        for l in range(count):
+            i = start + l
+            for j in range(2 * n):
+                out[i, j] = xb[j, l]
+            z = TAU[i, 0] / ry0[l]
+            zmp[i] = z
+            standing = standing_one(ch, td, out[i], row)  # leaves the new state's angles in row
+            com[i, 0], com[i, 1] = com_one(ch, row)
+            fell = fell_before[i] or not standing
+            if td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe):
+                fell = True
+            terminated[i] = fell
+            reward[i] = reward_one(td, out[i], TAU[i], not fell)
 
 
 @njit(**JIT)
@@ -158,59 +193,75 @@ def env_step_serial(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, rewar
 def env_step_parallel(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com):
     """:func:`env_step_serial` split over threads."""
     B = X.shape[0]
-    chunks = min(B, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        lo, hi = c * B // chunks, (c + 1) * B // chunks
+    blocks = (B + LANES - 1) // LANES
+    chunks = min(blocks, PARALLEL_CHUNKS)
+    for c in prange(chunks):  # whole blocks of lanes per chunk
+        lo, hi = c * blocks // chunks * LANES, min(B, (c + 1) * blocks // chunks * LANES)
         args = (X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com)
         _step_range(ch, td, *args, lo, hi)
 
 
 @njit(**JIT)
-def _push_range(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell, lo, hi):
+def _push_range(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell, lo, hi):
     n = X0.shape[1] // 2
-    zero = np.zeros(n)
-    stage = np.empty((5, 2 * n))
-    v = np.empty((VEC_ROWS, n))
-    mats = np.empty((MAT_COUNT, n, n))
-    for i in range(lo, hi):
-        x = out[i]
-        x[:] = X0[i]
-        if kind == PUSH_IMPULSE:
-            impulse_one(ch, x[:n], X0[i, n:], magnitude[i], 0.0, x[n:], v, mats)
-        elif kind == PUSH_FORCE:
-            full = int(np.floor(duration[i] / h + 1e-9))
-            rest = duration[i] - full * h
-            for k in range(full + 1):
-                step = h if k < full else rest
-                if step <= 1e-12:
-                    break
-                rk4_one(ch, x, zero, magnitude[i], 0.0, step, x, stage, v, mats)
-                if stop_at_fall and not standing_one(ch, td, x, v):
-                    break
-        fell[i] = not standing_one(ch, td, x, v)
+    width = max(1, min(LANES, hi - lo))
+    v, chol, acc, stage = block_work(n, width)
+    xb, zero = np.empty((2 * n, width)), np.zeros((n, width))
+    hb, fxb, fyb, ryb = np.empty(width), np.empty(width), np.zeros(width), np.empty(width)
+    full, rest, active = np.empty(width, np.int64), np.empty(width), np.empty(width, np.bool_)
+    x, row = np.empty(2 * n), np.empty((VEC_ROWS, n))
+    for start in range(lo, hi, width):
+        count = min(width, hi - start)
+        for l in range(width):  # lanes past the batch's end repeat the block's first robot
+            i = start + l if l < count else start
+            for j in range(2 * n):
+                xb[j, l] = X0[i, j]
+            full[l] = int(np.floor(duration[i] / h + 1e-9))
+            rest[l] = duration[i] - full[l] * h
+            fxb[l] = magnitude[i]
+            active[l] = l < count
+        for k in range(full.max() + 1):  # full steps of h, then one of the rest
+            for l in range(width):
+                step = h if k < full[l] else rest[l]
+                if k > full[l] or step <= 1e-12:
+                    active[l] = False
+                hb[l] = step if active[l] else 0.0
+            if not active.any():
+                break
+            rk4_block(ch, xb, zero, fxb, fyb, hb, xb, ryb, v, chol, acc, stage)
+            if stop_at_fall:
+                for l in range(count):
+                    if active[l]:
+                        for j in range(2 * n):
+                            x[j] = xb[j, l]
+                        active[l] = standing_one(ch, td, x, row)
+        for l in range(count):
+            for j in range(2 * n):
+                out[start + l, j] = xb[j, l]
+            fell[start + l] = not standing_one(ch, td, out[start + l], row)
 
 
 @njit(**JIT)
-def push_serial(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell):
+def push_serial(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell):
     """The state after each robot's push (B, 2n) into ``out`` and whether it fell (B,).
 
-    ``kind`` 1 (a force): a horizontal force ``magnitude`` (B,) at the push point held
-    for ``duration`` (B,) s under zero torque, integrated with RK4 in steps of ``h``
-    and one shorter last step, so that any duration is exact; with ``stop_at_fall``
-    a robot that falls stops at its first fallen state. ``kind`` 2 (an impulse):
-    ``dq+ = dq- + M^-1 J' p`` with ``p = (magnitude, 0)``. ``kind`` 0: no push.
+    A horizontal force ``magnitude`` (B,) at the push point held for ``duration`` (B,) s
+    under zero torque, integrated with RK4 in steps of ``h`` and one shorter last step, so
+    that any duration is exact; with ``stop_at_fall`` a robot that falls stops at its
+    first fallen state. (An impulse is :func:`~posture_gym.kernels.dynamics.impulse_batch`.)
     """
-    _push_range(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell, 0, X0.shape[0])
+    _push_range(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell, 0, X0.shape[0])
 
 
 @njit(parallel=True, **JIT)
-def push_parallel(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell):
+def push_parallel(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell):
     """:func:`push_serial` split over threads (the vector env simulates pushes in pools)."""
     B = X0.shape[0]
-    chunks = min(B, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        lo, hi = c * B // chunks, (c + 1) * B // chunks
-        _push_range(ch, td, X0, kind, magnitude, duration, h, stop_at_fall, out, fell, lo, hi)
+    blocks = (B + LANES - 1) // LANES
+    chunks = min(blocks, PARALLEL_CHUNKS)
+    for c in prange(chunks):  # whole blocks of lanes per chunk
+        lo, hi = c * blocks // chunks * LANES, min(B, (c + 1) * blocks // chunks * LANES)
+        _push_range(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell, lo, hi)
 
 
 @njit(**JIT)

@@ -1,0 +1,45 @@
+"""``posture-gym compile``: compile every kernel ahead of use, with a progress bar.
+
+See :mod:`posture_gym.experiments.compilation`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from posture_gym.experiments.compilation import PATHS, compile_paths
+
+
+def cmd_compile(args: argparse.Namespace) -> int:
+    if args.list:
+        for path in PATHS.values():
+            print(f"{path.name:12s} {path.description}")
+        return 0
+    done = compile_paths(args.paths or None, progress=not args.quiet)
+    total = sum(p.seconds for p in done)
+    for p in done:
+        kernels = len(p.compiled)
+        what = f"{kernels} kernel{'s' if kernels != 1 else ''} compiled" if kernels else "cached already"
+        print(f"{p.path:12s} {p.seconds:6.1f} s  {what}")
+        if args.verbose:
+            for c in sorted(p.compiled, key=lambda c: -c.seconds):
+                print(f"    {c.seconds:6.2f} s  {c.kernel}")
+    print(f"{'total':12s} {total:6.1f} s")
+    return 0
+
+
+def add_parser(sub: Any) -> None:
+    parser = sub.add_parser(
+        "compile",
+        help="compile every kernel ahead of use (once per install; later runs load them from disk)",
+        description="Run each path of the package once on a small input, so that its compiled "
+        "kernels are on disk before their first real use.",
+    )
+    parser.add_argument(
+        "paths", nargs="*", metavar="PATH", help=f"paths to compile (default: all): {', '.join(PATHS)}"
+    )
+    parser.add_argument("--list", action="store_true", help="list the paths and exit")
+    parser.add_argument("--verbose", action="store_true", help="also list each kernel compiled and its time")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=cmd_compile)

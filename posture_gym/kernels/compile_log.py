@@ -1,0 +1,92 @@
+"""What the kernels compile, and one line that says so the first time a process compiles.
+
+numba compiles a kernel the first time it is called with new argument types, and keeps
+the machine code on disk (``cache=True``), so a fresh install pays each compilation
+once. :class:`CompileLog` listens to numba's ``numba:compile`` event (numba's Event API,
+which fires for real compilations only, not for loads from the disk cache) and records
+each top-level compilation: the kernel called from Python, with the time of everything
+it compiled beneath it.
+
+The first compilation of a process prints one line to ``stderr``, that it compiles and
+how long it took, so that a first ``gym.make(...).reset()`` that takes seconds says
+why; ``posture-gym compile`` compiles every kernel ahead of use instead. Set
+``POSTURE_GYM_COMPILE_NOTICE=0`` to silence the line.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import TextIO
+
+from numba.core import event
+
+NOTICE_VARIABLE = "POSTURE_GYM_COMPILE_NOTICE"
+OURS = ("posture_gym.",)
+"""Modules whose kernels are recorded (a user's own numba functions are not)."""
+
+
+@dataclass(frozen=True)
+class Compilation:
+    """One top-level compilation: the kernel's qualified name and its wall time (s),
+    including the helpers it compiled."""
+
+    kernel: str
+    seconds: float
+
+
+class CompileLog(event.Listener):
+    """Records top-level numba compilations and prints the process's first one.
+
+    Compilation holds numba's global compiler lock, so the nesting depth is one counter;
+    the lock makes the start and end of one compilation come from one thread.
+    """
+
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.records: list[Compilation] = []
+        self._stream = stream
+        self._depth = 0
+        self._start = 0.0
+        self._told = False
+        self._lock = threading.Lock()
+
+    def on_start(self, ev: event.Event) -> None:
+        if self._depth == 0:
+            self._start = time.perf_counter()
+        self._depth += 1
+
+    def on_end(self, ev: event.Event) -> None:
+        self._depth -= 1
+        if self._depth:
+            return
+        func = ev.data["dispatcher"].py_func
+        if not func.__module__.startswith(OURS):
+            return
+        record = Compilation(f"{func.__module__}.{func.__qualname__}", time.perf_counter() - self._start)
+        with self._lock:
+            self.records.append(record)
+            tell = not self._told and os.environ.get(NOTICE_VARIABLE, "1") != "0"
+            self._told = True
+        if tell:
+            stream = self._stream or sys.stderr
+            print(
+                f"posture-gym: compiled {func.__qualname__} for its first use in {record.seconds:.1f} s "
+                "(once per install: cached on disk; other kernels compile at their first use, "
+                "`posture-gym compile` compiles them all ahead)",
+                file=stream,
+                flush=True,
+            )
+
+    def since(self, mark: int) -> list[Compilation]:
+        """The compilations recorded after the first ``mark`` (``mark = len(log.records)``)."""
+        with self._lock:
+            return self.records[mark:]
+
+
+LOG = CompileLog()
+"""The process's log, listening from the first import of :mod:`posture_gym.kernels`."""
+
+event.register("numba:compile", LOG)
