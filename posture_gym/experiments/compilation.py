@@ -19,7 +19,9 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-import posture_gym  # noqa: F401 (registers the envs)
+import posture_gym.envs  # noqa: F401 (registers the envs)
+from posture_gym.control.mpc import MPCPolicy
+from posture_gym.experiments.reproduction import ReproduceConfig
 from posture_gym.kernels.compile_log import LOG, Compilation
 
 
@@ -40,8 +42,6 @@ def _vector_env() -> None:
 
 def _population(problem_name: str) -> Callable[[], None]:
     def run() -> None:
-        from posture_gym.experiments.reproduction import ReproduceConfig
-
         config = ReproduceConfig()
         problem = config.problem() if problem_name == "paper" else config.feasible_problem()
         weights = np.random.default_rng(0).uniform(problem.xl, problem.xu, (config.pop_size, problem.n_var))
@@ -51,8 +51,6 @@ def _population(problem_name: str) -> Callable[[], None]:
 
 
 def _mpc() -> None:
-    from posture_gym.control.mpc import MPCPolicy
-
     env = gym.make("FourLinkImpulse-v0")
     obs, _ = env.reset(seed=0)
     policy = MPCPolicy()

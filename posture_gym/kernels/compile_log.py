@@ -7,10 +7,11 @@ which fires for real compilations only, not for loads from the disk cache) and r
 each top-level compilation: the kernel called from Python, with the time of everything
 it compiled beneath it.
 
-The first compilation of a process prints one line to ``stderr``, that it compiles and
-how long it took, so that a first ``gym.make(...).reset()`` that takes seconds says
-why; ``posture-gym compile`` compiles every kernel ahead of use instead. Set
-``POSTURE_GYM_COMPILE_NOTICE=0`` to silence the line.
+The first compilation of a process writes one line to ``stderr`` as it starts, that it
+compiles and why, and ends it with the time it took; a later one of a second or more
+writes a line with its time. So a first ``gym.make(...).reset()`` that takes seconds
+says why; ``posture-gym compile`` compiles every kernel ahead of use instead. Set
+``POSTURE_GYM_COMPILE_NOTICE=0`` to silence the lines.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from typing import TextIO
 from numba.core import event
 
 NOTICE_VARIABLE = "POSTURE_GYM_COMPILE_NOTICE"
+SLOW_SECONDS = 1.0
+"""A later compilation at least this long says so too."""
 OURS = ("posture_gym.",)
 """Modules whose kernels are recorded (a user's own numba functions are not)."""
 
@@ -50,12 +53,20 @@ class CompileLog(event.Listener):
         self._stream = stream
         self._depth = 0
         self._start = 0.0
-        self._told = False
+        self._told = False  # the process's first compilation has been announced
+        self._open = False  # its line waits for its time
         self._lock = threading.Lock()
 
     def on_start(self, ev: event.Event) -> None:
         if self._depth == 0:
             self._start = time.perf_counter()
+            func = ev.data["dispatcher"].py_func
+            if not self._told and func.__module__.startswith(OURS) and self._notice_on():
+                self._told = self._open = True
+                self._write(
+                    f"posture-gym: compiling {func.__qualname__} for its first use (once per install, "
+                    "then cached on disk; `posture-gym compile` compiles every kernel ahead) ... "
+                )
         self._depth += 1
 
     def on_end(self, ev: event.Event) -> None:
@@ -68,17 +79,21 @@ class CompileLog(event.Listener):
         record = Compilation(f"{func.__module__}.{func.__qualname__}", time.perf_counter() - self._start)
         with self._lock:
             self.records.append(record)
-            tell = not self._told and os.environ.get(NOTICE_VARIABLE, "1") != "0"
-            self._told = True
-        if tell:
-            stream = self._stream or sys.stderr
-            print(
-                f"posture-gym: compiled {func.__qualname__} for its first use in {record.seconds:.1f} s "
-                "(once per install: cached on disk; other kernels compile at their first use, "
-                "`posture-gym compile` compiles them all ahead)",
-                file=stream,
-                flush=True,
-            )
+        if self._open:
+            self._open = False
+            self._write(f"{record.seconds:.1f} s\n")
+        elif record.seconds >= SLOW_SECONDS and self._notice_on():
+            seconds = record.seconds
+            self._write(f"posture-gym: compiled {func.__qualname__} for its first use in {seconds:.1f} s\n")
+
+    @staticmethod
+    def _notice_on() -> bool:
+        return os.environ.get(NOTICE_VARIABLE, "1") != "0"
+
+    def _write(self, text: str) -> None:
+        stream = self._stream or sys.stderr
+        stream.write(text)
+        stream.flush()
 
     def since(self, mark: int) -> list[Compilation]:
         """The compilations recorded after the first ``mark`` (``mark = len(log.records)``)."""
