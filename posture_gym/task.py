@@ -398,6 +398,7 @@ class BalanceTask:
             fell_before,
             self.dt / self.substeps,
             self.substeps,
+            False,
             out,
             reward,
             terminated,
@@ -500,9 +501,27 @@ def post_push(
             f"more than the {MAX_PUSH_STEPS:.0e} a push may take: lengthen dt or shorten the push"
         )
     x0 = kernel_array(x0)
-    if spec.kind == "force":
-        kernel = kt.push_parallel if B >= 64 else kt.push_serial  # 50 RK4 steps each
-        kernel(model.data, data, x0, mag, dur, dt / substeps, True, out, fell)
+    if spec.kind == "force":  # the env step's kernel in its push mode
+        kernel = kt.env_step_parallel if B >= 64 else kt.env_step_serial  # 50 RK4 steps each
+        no = np.zeros(B, dtype=np.bool_)
+        reward, zmp, com = np.empty(B), np.empty(B), np.empty((B, 2))
+        kernel(
+            model.data,
+            data,
+            x0,
+            np.zeros((B, model.n)),
+            mag,
+            dur,
+            no,
+            dt / substeps,
+            1,
+            True,
+            out,
+            reward,
+            fell,
+            zmp,
+            com,
+        )
         return out, fell
     out[:] = x0
     if spec.kind == "impulse":

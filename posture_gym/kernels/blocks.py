@@ -44,7 +44,7 @@ def block_work(n, lanes):
     return v, chol, acc, stage
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def angles_block(x, n, v):
     """Absolute angles and rates of the block's states ``x`` (2n, LANES), their cosines,
     sines and squared rates into ``v``."""
@@ -62,7 +62,7 @@ def angles_block(x, n, v):
             sn[l], cs[l] = sincos(phi[l])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def mass_and_rhs_block(ch, v, tau, fx, fy, m_abs, rhs, acc):
     """The lower triangle of ``M_abs`` and ``rhs = T' tau + Q - h_abs`` of every lane
     (:func:`~posture_gym.kernels.dynamics.mass_and_rhs_abs`); ``rhs`` is (n, LANES)."""
@@ -91,7 +91,7 @@ def mass_and_rhs_block(ch, v, tau, fx, fy, m_abs, rhs, acc):
             rhs[j, l] = t - h[l] - gb * cj + lever * (-sj * fx[l] + cj * fy[l])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def cholesky_block(a, inv_diag, t):
     """In-place Cholesky factors (lower triangles) of the lanes' matrices ``a`` (n, n, LANES);
     the reciprocals of their diagonals into ``inv_diag`` (n, LANES); ``t`` (LANES,) work."""
@@ -117,7 +117,7 @@ def cholesky_block(a, inv_diag, t):
                 a[i, j, l] = t[l] * inv_diag[j, l]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def cholesky_solve_block(chol, inv_diag, b, t):
     """Solve ``L L' x = b`` in place for every lane, ``b`` (n, LANES); ``t`` (LANES,) work."""
     L = b.shape[1]

@@ -118,12 +118,23 @@ def reward_batch(td, X, TAU, standing, out):
 
 
 @njit(**JIT)
-def _schedule(ft, fx, h, substeps, lane, n1, n_all, h1, h2, f1):
-    """A lane's RK4 substeps for one control step (:func:`~posture_gym.kernels.integrators.
-    pushed_step_one`'s split): ``n1`` steps of ``h1`` under the force ``f1``, then free
-    steps of ``h2`` up to ``n_all``."""
+def _schedule(ft, fx, h, substeps, push, lane, n1, n_all, h1, h2, f1, f2):
+    """A lane's RK4 substeps: ``n1`` of ``h1`` under the force ``f1``, then up to ``n_all``
+    of ``h2`` under ``f2``.
+
+    A control step (``push`` False; :func:`~posture_gym.kernels.integrators.pushed_step_one`'s
+    split): ``substeps`` of ``h``, the first ``ft`` seconds under ``fx``, a step partly
+    under it split into a pushed and a free part. A push (``push`` True): ``ft`` seconds
+    under ``fx`` in steps of ``h`` and one shorter last step, so that any duration is exact.
+    """
+    if push:
+        full = int(np.floor(ft / h + 1e-9))
+        rest = ft - full * h
+        n1[lane], h1[lane], h2[lane], f1[lane], f2[lane] = full, h, rest, fx, fx
+        n_all[lane] = full + 1 if rest > 1e-12 else full
+        return
     dt = h * substeps
-    n1[lane], n_all[lane], h1[lane], h2[lane], f1[lane] = substeps, substeps, h, 0.0, 0.0
+    n1[lane], n_all[lane], h1[lane], h2[lane], f1[lane], f2[lane] = substeps, substeps, h, 0.0, 0.0, 0.0
     if not ft > 1e-12:
         return
     f1[lane] = fx
@@ -136,16 +147,49 @@ def _schedule(ft, fx, h, substeps, lane, n1, n_all, h1, h2, f1):
 
 
 @njit(**JIT)
-def _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com, lo, hi):
+def _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0):
+    """Every lane of a block through its schedule (:func:`_schedule`); with ``push`` a lane
+    that falls stops at its first fallen state."""
+    n1, n_all, h1, h2, f1, f2 = schedule
+    v, chol, acc, stage, hb, fxb, fyb, ryb, x, row = work
+    for k in range(n_all.max()):
+        for l in range(xb.shape[1]):
+            hb[l] = 0.0 if k >= n_all[l] else (h1[l] if k < n1[l] else h2[l])  # 0: done, or fallen
+            fxb[l] = f1[l] if k < n1[l] else f2[l]
+        rk4_block(ch, xb, taub, fxb, fyb, hb, xb, ry0 if k == 0 else ryb, v, chol, acc, stage)
+        if push:
+            for l in range(count):
+                if k < n_all[l]:
+                    for j in range(x.shape[0]):
+                        x[j] = xb[j, l]
+                    if not standing_one(ch, td, x, row):
+                        n_all[l] = k + 1
+
+
+@njit(**JIT)
+def _step_range(
+    ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com, lo, hi
+):
     n = TAU.shape[1]
     width = max(1, min(LANES, hi - lo))  # a single env's batch of one is a block of one
     v, chol, acc, stage = block_work(n, width)
     xb, taub = np.empty((2 * n, width)), np.empty((n, width))
-    hb, fxb, fyb = np.empty(width), np.empty(width), np.zeros(width)
-    ryb, ry0 = np.empty(width), np.empty(width)
-    n1, n_all = np.empty(width, np.int64), np.empty(width, np.int64)
-    h1, h2, f1 = np.empty(width), np.empty(width), np.empty(width)
     row = np.empty((VEC_ROWS, n))
+    work = (
+        v,
+        chol,
+        acc,
+        stage,
+        np.empty(width),
+        np.empty(width),
+        np.zeros(width),
+        np.empty(width),
+        np.empty(2 * n),
+        row,
+    )
+    n1, n_all = np.empty(width, np.int64), np.empty(width, np.int64)
+    schedule = (n1, n_all, np.empty(width), np.empty(width), np.empty(width), np.empty(width))
+    ry0 = np.empty(width)
     for start in range(lo, hi, width):
         count = min(width, hi - start)
         for l in range(width):  # lanes past the batch's end repeat the block's first robot
@@ -154,12 +198,8 @@ def _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, t
                 xb[j, l] = X[i, j]
             for j in range(n):
                 taub[j, l] = TAU[i, j]
-            _schedule(FT[i], FX[i], h, substeps, l, n1, n_all, h1, h2, f1)
-        for k in range(n_all.max()):
-            for l in range(width):
-                hb[l] = h1[l] if k < n1[l] else (h2[l] if k < n_all[l] else 0.0)
-                fxb[l] = f1[l] if k < n1[l] else 0.0
-            rk4_block(ch, xb, taub, fxb, fyb, hb, xb, ry0 if k == 0 else ryb, v, chol, acc, stage)
+            _schedule(FT[i], FX[i], h, substeps, push, l, *schedule)
+        _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0)
         for l in range(count):
             i = start + l
             for j in range(2 * n):
@@ -168,7 +208,7 @@ def _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, t
             zmp[i] = z
             standing = standing_one(ch, td, out[i], row)  # leaves the new state's angles in row
             com[i, 0], com[i, 1] = com_one(ch, row)
-            fell = fell_before[i] or not standing
+            fell = (fell_before[i] and not push) or not standing
             if td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe):
                 fell = True
             terminated[i] = fell
@@ -176,7 +216,9 @@ def _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, t
 
 
 @njit(**JIT)
-def env_step_serial(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com):
+def env_step_serial(
+    ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com
+):
     """One env step of every robot: ``substeps`` RK4 steps of ``h`` under torques TAU (B, n),
     with a push force FX (B,) (N) at the push point for the step's first FT (B,) seconds
     (0 outside a push the controller acts in).
@@ -184,84 +226,29 @@ def env_step_serial(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, rewar
     Writes the new states ``out`` (B, 2n), ``reward`` (B,), ``terminated`` (B,) (a fall,
     a fall during the push in ``fell_before``, or with ``terminate_on_zmp`` the ZMP off
     the foot), ``zmp`` (B,) of the step's torque at its start state and ``com`` (B, 2).
+
+    With ``push`` True it simulates each robot's push instead (the same kernel, so a reset
+    compiles nothing a step does not): the force FX held for FT seconds, in RK4 steps of
+    ``h`` and one shorter last step, a robot that falls stopping at its first fallen state
+    (``terminated``: fell; ``substeps`` and ``fell_before`` unused).
     """
     B = X.shape[0]
-    _step_range(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com, 0, B)
+    args = (X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com)
+    _step_range(ch, td, *args, 0, B)
 
 
 @njit(parallel=True, **JIT)
-def env_step_parallel(ch, td, X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com):
+def env_step_parallel(
+    ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com
+):
     """:func:`env_step_serial` split over threads."""
     B = X.shape[0]
     blocks = (B + LANES - 1) // LANES
     chunks = min(blocks, PARALLEL_CHUNKS)
     for c in prange(chunks):  # whole blocks of lanes per chunk
         lo, hi = c * blocks // chunks * LANES, min(B, (c + 1) * blocks // chunks * LANES)
-        args = (X, TAU, FX, FT, fell_before, h, substeps, out, reward, terminated, zmp, com)
+        args = (X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com)
         _step_range(ch, td, *args, lo, hi)
-
-
-@njit(**JIT)
-def _push_range(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell, lo, hi):
-    n = X0.shape[1] // 2
-    width = max(1, min(LANES, hi - lo))
-    v, chol, acc, stage = block_work(n, width)
-    xb, zero = np.empty((2 * n, width)), np.zeros((n, width))
-    hb, fxb, fyb, ryb = np.empty(width), np.empty(width), np.zeros(width), np.empty(width)
-    full, rest, active = np.empty(width, np.int64), np.empty(width), np.empty(width, np.bool_)
-    x, row = np.empty(2 * n), np.empty((VEC_ROWS, n))
-    for start in range(lo, hi, width):
-        count = min(width, hi - start)
-        for l in range(width):  # lanes past the batch's end repeat the block's first robot
-            i = start + l if l < count else start
-            for j in range(2 * n):
-                xb[j, l] = X0[i, j]
-            full[l] = int(np.floor(duration[i] / h + 1e-9))
-            rest[l] = duration[i] - full[l] * h
-            fxb[l] = magnitude[i]
-            active[l] = l < count
-        for k in range(full.max() + 1):  # full steps of h, then one of the rest
-            for l in range(width):
-                step = h if k < full[l] else rest[l]
-                if k > full[l] or step <= 1e-12:
-                    active[l] = False
-                hb[l] = step if active[l] else 0.0
-            if not active.any():
-                break
-            rk4_block(ch, xb, zero, fxb, fyb, hb, xb, ryb, v, chol, acc, stage)
-            if stop_at_fall:
-                for l in range(count):
-                    if active[l]:
-                        for j in range(2 * n):
-                            x[j] = xb[j, l]
-                        active[l] = standing_one(ch, td, x, row)
-        for l in range(count):
-            for j in range(2 * n):
-                out[start + l, j] = xb[j, l]
-            fell[start + l] = not standing_one(ch, td, out[start + l], row)
-
-
-@njit(**JIT)
-def push_serial(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell):
-    """The state after each robot's push (B, 2n) into ``out`` and whether it fell (B,).
-
-    A horizontal force ``magnitude`` (B,) at the push point held for ``duration`` (B,) s
-    under zero torque, integrated with RK4 in steps of ``h`` and one shorter last step, so
-    that any duration is exact; with ``stop_at_fall`` a robot that falls stops at its
-    first fallen state. (An impulse is :func:`~posture_gym.kernels.dynamics.impulse_batch`.)
-    """
-    _push_range(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell, 0, X0.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def push_parallel(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell):
-    """:func:`push_serial` split over threads (the vector env simulates pushes in pools)."""
-    B = X0.shape[0]
-    blocks = (B + LANES - 1) // LANES
-    chunks = min(blocks, PARALLEL_CHUNKS)
-    for c in prange(chunks):  # whole blocks of lanes per chunk
-        lo, hi = c * blocks // chunks * LANES, min(B, (c + 1) * blocks // chunks * LANES)
-        _push_range(ch, td, X0, magnitude, duration, h, stop_at_fall, out, fell, lo, hi)
 
 
 @njit(**JIT)

@@ -1,0 +1,107 @@
+"""The batch-major kernels compute what the per-robot ones compute, for any batch, bit for bit.
+
+The env step and the push run on blocks of robots laid out robot-last
+(:mod:`posture_gym.kernels.blocks`); the ILQR's rollouts keep the per-robot bodies of
+:mod:`posture_gym.kernels.integrators`. Both take the same operations in the same order,
+so they agree exactly; and a robot's step cannot depend on the others in its batch, nor
+on where the batch's blocks and threads split it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from posture_gym.kernels import task as kt
+from posture_gym.kernels.blocks import LANES
+from posture_gym.kernels.dynamics import MAT_COUNT, VEC_ROWS
+from posture_gym.kernels.elementary import sincos
+from posture_gym.kernels.integrators import pushed_step_one, rk4_one
+from posture_gym.task import FallLimits, build_model, post_push, task_data
+
+MODEL = build_model(None, {})
+N = MODEL.n
+DATA = task_data(MODEL, FallLimits.of(MODEL, 25.0))
+
+
+def _states(count, seed=0):
+    rng = np.random.default_rng(seed)
+    x = np.tile(MODEL.upright_state, (count, 1))
+    x[:, :N] += rng.normal(0.0, 0.05, (count, N))
+    x[:, N:] += rng.normal(0.0, 0.3, (count, N))
+    return x
+
+
+def _step(x, tau, fx, ft, h, substeps, parallel=False, push=False):
+    B = len(x)
+    out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
+    terminated, com = np.empty(B, np.bool_), np.empty((B, 2))
+    kernel = kt.env_step_parallel if parallel else kt.env_step_serial
+    args = (x, tau, fx, ft, np.zeros(B, np.bool_), h, substeps, push, out, reward, terminated, zmp, com)
+    kernel(MODEL.data, DATA, *args)
+    return out, reward, terminated, zmp, com
+
+
+def test_sincos_is_within_two_ulp_of_numpy_and_nan_past_its_range():
+    a = np.concatenate([np.linspace(-20.0, 20.0, 20001), np.random.default_rng(1).uniform(-1e4, 1e4, 20000)])
+    got = np.array([sincos(v) for v in a])
+    np.testing.assert_allclose(got[:, 0], np.sin(a), rtol=0, atol=2.3e-16)
+    np.testing.assert_allclose(got[:, 1], np.cos(a), rtol=0, atol=2.3e-16)
+    for bad in (np.inf, -np.inf, np.nan, 1e9):
+        assert all(np.isnan(sincos(bad)))
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_the_block_step_is_the_per_robot_step_bit_for_bit(substeps):
+    B = 2 * LANES + 5  # two full blocks and a partial one
+    rng = np.random.default_rng(2)
+    x, tau = _states(B), rng.uniform(-20.0, 20.0, (B, N))
+    h = 0.01 / substeps
+    # no force, the force for the whole step, and steps the force leaves partway
+    fx = rng.uniform(-40.0, 40.0, B)
+    ft = rng.choice([0.0, 0.01, 0.0037, 0.0081, 0.0004], B)
+    out, *_ = _step(x, tau, fx, ft, h, substeps)
+    stage, v, mats = np.empty((5, 2 * N)), np.empty((VEC_ROWS, N)), np.empty((MAT_COUNT, N, N))
+    for i in range(B):
+        ref = np.empty(2 * N)
+        pushed_step_one(MODEL.data, x[i], tau[i], fx[i], ft[i], h, substeps, ref, stage, v, mats)
+        np.testing.assert_array_equal(out[i], ref)
+
+
+@pytest.mark.parametrize("batch", [1, 7, LANES, LANES + 1, 300, 1000])
+def test_a_robots_step_does_not_depend_on_its_batch(batch):
+    rng = np.random.default_rng(batch)
+    x, tau = _states(batch, seed=batch), rng.uniform(-30.0, 30.0, (batch, N))
+    fx, ft = rng.uniform(-30.0, 30.0, batch), rng.choice([0.0, 0.004, 0.01], batch)
+    together = _step(x, tau, fx, ft, 0.01, 1, parallel=batch >= 300)
+    for i in rng.choice(batch, size=min(batch, 12), replace=False):
+        alone = _step(
+            x[i : i + 1].copy(), tau[i : i + 1].copy(), fx[i : i + 1].copy(), ft[i : i + 1].copy(), 0.01, 1
+        )
+        for a, b in zip(together, alone, strict=True):
+            np.testing.assert_array_equal(a[i], b[0])
+
+
+def test_the_push_is_the_per_robot_push_bit_for_bit_and_stops_at_the_first_fall():
+    durations = np.array([0.5, 0.3333, 0.0, 0.7, 0.5 + 1e-13, 0.25])
+    forces = np.array([20.0, -35.0, 50.0, 60.0, 20.0, 150.0])  # 60 N x 0.7 s topples within the push
+    out, fell = post_push(
+        MODEL, {"force": 1.0, "duration": 0.1}, 0.01, 1, magnitudes=forces, durations=durations
+    )
+    h, zero = 0.01, np.zeros(N)
+    stage, v, mats = np.empty((5, 2 * N)), np.empty((VEC_ROWS, N)), np.empty((MAT_COUNT, N, N))
+    standing = np.empty(1, np.bool_)
+    for i in range(len(forces)):
+        x = MODEL.upright_state.astype(np.float64).copy()
+        full = int(np.floor(durations[i] / h + 1e-9))
+        for k in range(full + 1):
+            step = h if k < full else durations[i] - full * h
+            if step <= 1e-12:
+                break
+            rk4_one(MODEL.data, x, zero, forces[i], 0.0, step, x, stage, v, mats)
+            kt.standing_batch(MODEL.data, DATA, x[None], standing)
+            if not standing[0]:
+                break
+        np.testing.assert_array_equal(out[i], x)
+        assert fell[i] == (not standing[0])
+    assert fell[3] and not fell[0]
