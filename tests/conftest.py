@@ -1,6 +1,10 @@
+import os
+
 import matplotlib
 
 matplotlib.use("Agg")  # headless: tests never open a window
+# a kernel's first compilation writes a line to stderr; tests that read stderr see only their own
+os.environ.setdefault("POSTURE_GYM_COMPILE_NOTICE", "0")
 
 import pytest
 

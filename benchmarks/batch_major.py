@@ -1,0 +1,135 @@
+"""The batch-major env kernels against the per-robot ones they replaced, side by side in one run.
+
+The reference is an earlier commit of this repository (default: the last one with the
+per-robot env step), checked out into a git worktree beside this one; each measurement
+runs in a fresh process with that tree or this one on ``PYTHONPATH`` and its own numba
+cache (warmed before the timing), in interleaved rounds so that the shared machine's
+noise hits both alike; the median of the rounds counts. Measured: the native vector
+env's env-steps/s at several batch sizes, the single env's steps/s and Gymnasium's
+Acrobot-v1 beside it. GFLOP/s counts :func:`env_step_flops` per env-step.
+
+    python benchmarks/batch_major.py [--reference 5bf9289] [--rounds 5] [--seconds 1.0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZES = (64, 1024, 4096, 16384)
+
+
+def env_step_flops(n: int = 4) -> int:
+    """Floating-point operations of one env step of an ``n``-link chain, counted from the
+    kernels' loops (an add, a multiply, a divide or a square root each one; the sincos
+    polynomial 27 per angle):
+
+    * per RK4 stage: angles 3n, sincos 27n, ``M_abs`` 2n(n-1), the right-hand side
+      6n^2 + 8n, Cholesky n^3/3 + 2n, the two triangular solves 2n^2, accelerations and
+      reaction 5n, the stage update 4n;
+    * four stages, the RK4 sum 12n, and the step's tail (fall test 30n, centre of mass
+      4n, reward 5n).
+    """
+    angles, matrix, rhs = 3 * n + 27 * n, 2 * n * (n - 1), 6 * n * n + 8 * n
+    stage = angles + matrix + rhs + n**3 // 3 + 2 * n + 2 * n * n + 5 * n + 4 * n
+    return 4 * stage + 12 * n + 30 * n + 4 * n + 5 * n
+
+
+def _child(kind: str, size: int, seconds: float) -> None:
+    """Print the rate of one measurement (run in a fresh process)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import posture_gym  # noqa: F401
+
+    if kind == "vector":
+        envs = gym.make_vec("FourLinkImpulse-v0", num_envs=size, vectorization_mode="vector_entry_point")
+        actions = np.random.default_rng(0).uniform(-0.2, 0.2, (16, size, 4)).astype(np.float32)
+        envs.reset(seed=0)
+        envs.step(actions[0])  # compiled or loaded before the timing
+        steps, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            envs.step(actions[steps % 16])
+            steps += 1
+        print(json.dumps(steps * size / (time.perf_counter() - start)))
+        return
+    env = gym.make("FourLinkImpulse-v0" if kind == "single" else "Acrobot-v1")
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(256)]
+    env.reset(seed=0)
+    env.step(actions[0])
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        steps += len(actions)
+    print(json.dumps(steps / (time.perf_counter() - start)))
+
+
+def reference_tree(commit: str) -> Path:
+    """A worktree of ``commit`` beside the repository's (made once, then reused)."""
+    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{commit}"
+    if not (tree / "posture_gym").is_dir():
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit], check=True)
+    return tree
+
+
+def measure(tree: Path, kind: str, size: int, seconds: float) -> float:
+    env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(tree / ".numba-cache")}
+    env["POSTURE_GYM_COMPILE_NOTICE"] = "0"
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", kind, str(size), str(seconds)]
+    out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reference", default="5bf9289", help="the commit to compare against")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        _child(args.child[0], int(args.child[1]), float(args.child[2]))
+        return
+    trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
+    cases = [("vector", s) for s in SIZES] + [("single", 1)]
+    for tree in trees.values():  # compile (or load) every kernel before any timing
+        for kind, size in cases:
+            measure(tree, kind, size, 0.05)
+    rates: dict[tuple[str, str, int], list[float]] = {}
+    for _ in range(args.rounds):
+        for kind, size in cases:
+            for name, tree in trees.items():
+                rates.setdefault((name, kind, size), []).append(measure(tree, kind, size, args.seconds))
+        rates.setdefault(("acrobot", "acrobot", 1), []).append(measure(ROOT, "acrobot", 1, args.seconds))
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    flops = env_step_flops()
+    print(f"reference: {args.reference}; median of {args.rounds} rounds, interleaved; {flops} FLOP/env-step")
+    print()
+    print("| native vector env, robots | ours, env-steps/s | GFLOP/s | reference | ours / reference |")
+    print("|---|---|---|---|---|")
+    for size in SIZES:
+        ours, ref = med[("ours", "vector", size)], med[("reference", "vector", size)]
+        print(f"| {size} | {ours:,.0f} | {ours * flops / 1e9:.1f} | {ref:,.0f} | {ours / ref:.2f} |")
+    single, ref_single = med[("ours", "single", 1)], med[("reference", "single", 1)]
+    acro = med[("acrobot", "acrobot", 1)]
+    print("\n| single env (gym.make, random actions) | steps/s | vs Acrobot-v1 |")
+    print("|---|---|---|")
+    print(f"| FourLinkImpulse-v0, ours | {single:,.0f} | {single / acro:.2f} |")
+    print(f"| FourLinkImpulse-v0, reference | {ref_single:,.0f} | {ref_single / acro:.2f} |")
+    print(f"| Acrobot-v1 | {acro:,.0f} | 1.00 |")
+
+
+if __name__ == "__main__":
+    main()

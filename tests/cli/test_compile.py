@@ -1,0 +1,69 @@
+"""``posture-gym compile`` and the line a first compilation writes."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from numba import njit
+from numba.core import event
+
+import posture_gym.cli as cli
+from posture_gym.experiments.compilation import PATHS, compile_paths
+from posture_gym.kernels.compile_log import NOTICE_VARIABLE, CompileLog
+
+
+def _kernel(module):
+    """A fresh numba function that looks defined in ``module`` (never compiled yet)."""
+    namespace = {"__name__": module}
+    exec("def fake(x):\n    return x + 1\n", namespace)
+    return njit(cache=False)(namespace["fake"])
+
+
+@pytest.fixture
+def log():
+    listening = CompileLog(stream=io.StringIO())
+    event.register("numba:compile", listening)
+    yield listening
+    event.unregister("numba:compile", listening)
+
+
+def test_the_first_compilation_says_so_in_one_line_with_its_time_and_quick_later_ones_not(log, monkeypatch):
+    monkeypatch.delenv(NOTICE_VARIABLE, raising=False)  # the test session silences it
+    fake = _kernel("posture_gym._fake")
+    assert fake(1) == 2 and fake(2) == 3  # one compilation: int
+    assert fake(1.5) == 2.5  # a second (float), well under a second
+    lines = log._stream.getvalue().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("posture-gym: compiling fake for its first use") and lines[0].endswith(" s")
+    assert "posture-gym compile" in lines[0]
+    assert [r.kernel for r in log.records] == ["posture_gym._fake.fake"] * 2
+    assert all(r.seconds > 0 for r in log.records)
+
+
+def test_the_notice_can_be_silenced_and_other_packages_kernels_are_not_ours(log, monkeypatch):
+    monkeypatch.setenv(NOTICE_VARIABLE, "0")
+    _kernel("posture_gym._fake")(1)
+    _kernel("someone_else")(1)
+    assert log._stream.getvalue() == ""
+    assert [r.kernel for r in log.records] == ["posture_gym._fake.fake"]
+
+
+def test_compile_lists_its_paths_and_refuses_an_unknown_one_in_one_line(capsys):
+    assert cli.main(["compile", "--list"]) == 0
+    listed = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in listed] == list(PATHS)
+    assert cli.main(["compile", "env", "nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "unknown compile path 'nope'" in err and "vector-env" in err
+    with pytest.raises(ValueError, match="unknown compile path"):
+        compile_paths(["nope"], progress=False)
+
+
+def test_compile_runs_a_path_and_reports_it(capsys):
+    assert cli.main(["compile", "env", "--quiet", "--verbose"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split()[0] == "env" and out[-1].split()[0] == "total"
+    done = compile_paths(["env"], progress=False)  # now cached: nothing compiles again
+    assert done[0].path == "env" and done[0].compiled == () and np.isfinite(done[0].seconds)
