@@ -491,8 +491,6 @@ def post_push(
         raise ValueError(f"{len(x0)} start states for {B} pushes")
     x0 = np.broadcast_to(x0, (B, model.state_dim))
     mag, dur = kernel_array(np.broadcast_to(mag, (B,))), kernel_array(np.broadcast_to(dur, (B,)))
-    data = task_data(model, FallLimits.of(model, 25.0) if limits is None else limits)
-    out, fell = np.empty((B, model.state_dim)), np.empty(B, dtype=np.bool_)
     dt, substeps = check_step(dt, substeps)
     steps = float(dur.max(initial=0.0)) / dt * substeps
     if spec.kind == "force" and steps > MAX_PUSH_STEPS:
@@ -500,31 +498,25 @@ def post_push(
             f"a push of {dur.max():g} s in RK4 steps of {dt / substeps:g} s is {steps:.3g} steps, "
             f"more than the {MAX_PUSH_STEPS:.0e} a push may take: lengthen dt or shorten the push"
         )
-    x0 = kernel_array(x0)
-    if spec.kind == "force":  # the env step's kernel in its push mode
+    data = task_data(model, FallLimits.of(model, 25.0) if limits is None else limits)
+    return _simulate_push(model, data, spec.kind, kernel_array(x0), mag, dur, dt / substeps)
+
+
+def _simulate_push(
+    model: PlanarChain, data: kt.TaskData, kind: str, x0: Array, mag: Array, dur: Array, h: float
+) -> tuple[Array, NDArray[np.bool_]]:
+    """:func:`post_push`'s simulation of checked pushes: a force in the env step's kernel
+    (its push mode: RK4 steps of ``h``), an impulse by the impulse map."""
+    B = len(x0)
+    out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
+    if kind == "force":
         kernel = kt.env_step_parallel if B >= 64 else kt.env_step_serial  # 50 RK4 steps each
-        no = np.zeros(B, dtype=np.bool_)
-        reward, zmp, com = np.empty(B), np.empty(B), np.empty((B, 2))
-        kernel(
-            model.data,
-            data,
-            x0,
-            np.zeros((B, model.n)),
-            mag,
-            dur,
-            no,
-            dt / substeps,
-            1,
-            True,
-            out,
-            reward,
-            fell,
-            zmp,
-            com,
-        )
+        no, reward, zmp, com = np.zeros(B, dtype=np.bool_), np.empty(B), np.empty(B), np.empty((B, 2))
+        zero = np.zeros((B, model.n))
+        kernel(model.data, data, x0, zero, mag, dur, no, h, 1, True, out, reward, fell, zmp, com)
         return out, fell
     out[:] = x0
-    if spec.kind == "impulse":
+    if kind == "impulse":
         n = model.n
         out[:, n:] = model.apply_impulse(x0[:, :n], x0[:, n:], np.stack([mag, np.zeros(B)], axis=1))
     kt.standing_batch(model.data, data, out, fell)
