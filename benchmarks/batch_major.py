@@ -6,7 +6,9 @@ runs in a fresh process with that tree or this one on ``PYTHONPATH`` and its own
 cache (warmed before the timing), in interleaved rounds so that the shared machine's
 noise hits both alike; the median of the rounds counts. Measured: the native vector
 env's env-steps/s at several batch sizes, the single env's steps/s and Gymnasium's
-Acrobot-v1 beside it. GFLOP/s counts :func:`env_step_flops` per env-step.
+Acrobot-v1 beside it, and one batched ILQR solve of 50, 500 and 5000 problems (3
+iterations; ``benchmarks/ilqr_speed.py``'s (a), best of the round's repeats). GFLOP/s
+counts :func:`env_step_flops` per env-step and 4 MFLOP per ILQR iteration of a problem.
 
     python benchmarks/batch_major.py [--reference 5bf9289] [--rounds 5] [--seconds 1.0]
 """
@@ -25,6 +27,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (64, 1024, 4096, 16384)
+POPULATIONS = (50, 500, 5000)
+ILQR_FLOP = 3 * 4e6
+"""FLOP of one problem's 3-iteration solve (``benchmarks/ilqr_speed.py``: 4 MFLOP an iteration)."""
 
 
 def env_step_flops(n: int = 4) -> int:
@@ -50,6 +55,27 @@ def _child(kind: str, size: int, seconds: float) -> None:
 
     import posture_gym  # noqa: F401
 
+    if kind == "ilqr":  # ilqr_speed.py's (a): one batched solve of ``size`` problems, 3 iterations
+        from posture_gym.model import FourLinkModel
+        from posture_gym.control.discretization import discretize
+        from posture_gym.control.ilqr import ILQR
+
+        x0, _ = gym.make("FourLinkImpulse-v0").reset(seed=0)
+        rng = np.random.default_rng(0)
+        weights = np.column_stack(
+            [rng.uniform(0, 3000, (size, 4)), rng.uniform(0, 5, (size, 4)), rng.uniform(0, 1e-5, (size, 4))]
+        )
+        solver = ILQR(discretize(FourLinkModel(), 0.01), horizon=500, running_scale=0.01, terminal_scale=1.0)
+        X0 = np.tile(x0, (size, 1))
+        solver.solve(X0[:2], weights[:2], max_iter=3)
+        solver.solve(X0, weights, max_iter=3)  # compiled or loaded before the timing
+        best, start = np.inf, time.perf_counter()
+        while time.perf_counter() - start < seconds or best == np.inf:
+            t = time.perf_counter()
+            solver.solve(X0, weights, max_iter=3)
+            best = min(best, time.perf_counter() - t)
+        print(json.dumps(size / best))  # problems solved per second
+        return
     if kind == "vector":
         envs = gym.make_vec("FourLinkImpulse-v0", num_envs=size, vectorization_mode="vector_entry_point")
         actions = np.random.default_rng(0).uniform(-0.2, 0.2, (16, size, 4)).astype(np.float32)
@@ -103,7 +129,7 @@ def main() -> None:
         _child(args.child[0], int(args.child[1]), float(args.child[2]))
         return
     trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
-    cases = [("vector", s) for s in SIZES] + [("single", 1)]
+    cases = [("vector", s) for s in SIZES] + [("single", 1)] + [("ilqr", p) for p in POPULATIONS]
     for tree in trees.values():  # compile (or load) every kernel before any timing
         for kind, size in cases:
             measure(tree, kind, size, 0.05)
@@ -129,6 +155,11 @@ def main() -> None:
     print(f"| FourLinkImpulse-v0, ours | {single:,.0f} | {single / acro:.2f} |")
     print(f"| FourLinkImpulse-v0, reference | {ref_single:,.0f} | {ref_single / acro:.2f} |")
     print(f"| Acrobot-v1 | {acro:,.0f} | 1.00 |")
+    print("\n| ILQR population, 3 iterations | ours, s | GFLOP/s | reference, s | ours / reference |")
+    print("|---|---|---|---|---|")
+    for size in POPULATIONS:
+        ours, ref = size / med[("ours", "ilqr", size)], size / med[("reference", "ilqr", size)]
+        print(f"| {size} | {ours:.4f} | {size * ILQR_FLOP / ours / 1e9:.2f} | {ref:.4f} | {ours / ref:.2f} |")
 
 
 if __name__ == "__main__":
