@@ -1,9 +1,8 @@
 """The batch-major kernels compute what the per-robot ones compute, for any batch, bit for bit.
 
 The env step and the push run on blocks of robots laid out robot-last
-(:mod:`posture_gym.kernels.blocks`), and so do a population's Riccati sweeps
-(:mod:`posture_gym.kernels.riccati`); the ILQR's rollouts and a single problem's sweep
-keep the per-robot bodies. Both take the same operations in the same order,
+(:mod:`posture_gym.kernels.blocks`); the ILQR's rollouts keep the per-robot bodies of
+:mod:`posture_gym.kernels.integrators`. Both take the same operations in the same order,
 so they agree exactly; and a robot's step cannot depend on the others in its batch, nor
 on where the batch's blocks and threads split it.
 """
@@ -13,8 +12,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from posture_gym.experiments.reproduction import ReproduceConfig
-from posture_gym.kernels import riccati
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.blocks import LANES
 from posture_gym.kernels.dynamics import MAT_COUNT, VEC_ROWS
@@ -108,29 +105,3 @@ def test_the_push_is_the_per_robot_push_bit_for_bit_and_stops_at_the_first_fall(
         np.testing.assert_array_equal(out[i], x)
         assert fell[i] == (not standing[0])
     assert fell[3] and not fell[0]
-
-
-@pytest.mark.parametrize("experiment", ["paper", "feasible"])
-def test_the_block_riccati_sweep_is_the_per_problem_sweep_bit_for_bit(experiment, monkeypatch):
-    """Every backward pass of a population's solves (the feasible one mixes the clamping
-    rule and the box QP), swept in lanes and problem by problem."""
-    checked, blocks = [], riccati.backward_parallel
-
-    def both(*args):
-        inputs, outputs = args[:14], args[14:]
-        before = [o.copy() for o in outputs]
-        blocks(*args)
-        swept = [o.copy() for o in outputs]
-        for o, b in zip(outputs, before, strict=True):
-            o[...] = b
-        riccati.backward_serial(*inputs, *outputs)
-        for o, s in zip(outputs, swept, strict=True):
-            np.testing.assert_array_equal(o, s)
-        checked.append(len(args[1]))
-
-    monkeypatch.setattr(riccati, "backward_parallel", both)
-    config = ReproduceConfig()
-    problem = config.problem() if experiment == "paper" else config.feasible_problem()
-    weights = np.random.default_rng(3).uniform(problem.xl, problem.xu, (2 * riccati.BLOCK_PROBLEMS + 3, 12))
-    problem.evaluate(weights)
-    assert checked and max(checked) == len(weights)

@@ -31,12 +31,10 @@ import numpy as np
 from numba import njit, prange
 
 from posture_gym.kernels.dynamics import JIT, cholesky, cholesky_solve
+from posture_gym.kernels.integrators import PARALLEL_CHUNKS
 
 CLAMP, BOX_QP = 0, 1
 """Box rules of the backward pass."""
-
-BLOCK_PROBLEMS = 32
-"""Problems a parallel sweep takes at once, one per SIMD lane of its loops."""
 
 BOX_QP_MAX_ITER = 50
 BOX_QP_TOL = 1e-10
@@ -117,67 +115,6 @@ def _box_qp(H, q, lower, upper, reg, x, free, chol, inv_diag, g, dx, xc, scratch
 
 
 @njit(**JIT)
-def _feedback_work(m):
-    """The work arrays of :func:`_feedback` for ``m`` controls."""
-    free = np.ones(m, dtype=np.bool_)
-    return (
-        np.empty((m, m)),
-        np.empty(m),
-        free,
-        np.empty(m),
-        np.empty(m),
-        np.empty(m),
-        np.empty(m),
-        np.empty(m),
-        np.empty(m),
-        np.empty(m),
-        np.empty(m),
-    )
-
-
-@njit(**JIT)
-def _feedback(p, k, Quu, Qu, Qux, U, lb, ub, limited, reg, mode, K, kff, work):
-    """Problem ``p``'s feedback at step ``k``: its step ``kff[p, k]`` and gains ``K[p, k]``
-    from ``Q_uu``, ``Q_u`` and ``Q_ux`` by its box rule; returns whether the box QP took it
-    (whose value function is the exact form)."""
-    n, m = Qux.shape[1], Qu.shape[0]
-    chol, inv_diag, free, rhs, lower, upper, x_qp, g, dx, xc, scratch = work
-    box_qp = mode[p] == BOX_QP and limited
-    if box_qp:
-        for i in range(m):
-            lower[i] = lb[i] - U[p, k, i]
-            upper[i] = ub[i] - U[p, k, i]
-            x_qp[i] = kff[p, k, i]  # warm start: the last iteration's step
-        _box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
-        for i in range(m):
-            kff[p, k, i] = x_qp[i]
-    else:
-        for i in range(m):
-            held = False
-            if limited:  # at a finite bound (within 1e-9 of the box's span), pushed outward
-                span = ub[i] - lb[i]
-                if not span < np.inf:
-                    span = max(1.0, abs(ub[i]) if ub[i] < np.inf else abs(lb[i]))
-                at_ub = ub[i] < np.inf and U[p, k, i] >= ub[i] - 1e-9 * span
-                at_lb = lb[i] > -np.inf and U[p, k, i] <= lb[i] + 1e-9 * span
-                held = (at_ub and Qu[i] < 0.0) or (at_lb and Qu[i] > 0.0)
-            free[i] = not held
-        _factor_free(Quu, free, reg, chol, inv_diag)
-        for i in range(m):
-            rhs[i] = -Qu[i] if free[i] else 0.0
-        cholesky_solve(chol, inv_diag, rhs)
-        for i in range(m):
-            kff[p, k, i] = rhs[i]
-    for j in range(n):  # the gains on the free channels; held channels get none
-        for i in range(m):
-            rhs[i] = -Qux[i, j] if free[i] else 0.0
-        cholesky_solve(chol, inv_diag, rhs)
-        for i in range(m):
-            K[p, k, i, j] = rhs[i] if free[i] else 0.0
-    return box_qp
-
-
-@njit(**JIT)
 def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     N, n, m = U.shape[1], B.shape[2], B.shape[3]
     V = lxx[p, N].copy()
@@ -185,7 +122,11 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
     VA, VB = np.empty((n, n)), np.empty((n, m))
     Qxx, Qux, Quu = np.empty((n, n)), np.empty((m, n)), np.empty((m, m))
     Qx, Qu, vn = np.empty(n), np.empty(m), np.empty(n)
-    work = _feedback_work(m)
+    chol, inv_diag = np.empty((m, m)), np.empty(m)
+    free = np.ones(m, dtype=np.bool_)
+    rhs = np.empty(m)
+    lower, upper, x_qp, g, xc = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    dx, scratch = np.empty(m), np.empty(m)
     reg = 0.0
     dd1, dd2 = 0.0, 0.0
     steps = A.shape[1]  # 1: a held start, linearised once
@@ -242,7 +183,38 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
             scale = abs(scale / m)
             reg = mu[p] * (scale if scale > 0.0 else 1.0)  # a cost with no curvature in u: absolute
         # ------------------------------------------------ the step's feedback
-        box_qp = _feedback(p, k, Quu, Qu, Qux, U, lb, ub, limited, reg, mode, K, kff, work)
+        box_qp = mode[p] == BOX_QP and limited
+        if box_qp:
+            for i in range(m):
+                lower[i] = lb[i] - U[p, k, i]
+                upper[i] = ub[i] - U[p, k, i]
+                x_qp[i] = kff[p, k, i]  # warm start: the last iteration's step
+            _box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
+            for i in range(m):
+                kff[p, k, i] = x_qp[i]
+        else:
+            for i in range(m):
+                held = False
+                if limited:  # at a finite bound (within 1e-9 of the box's span), pushed outward
+                    span = ub[i] - lb[i]
+                    if not span < np.inf:
+                        span = max(1.0, abs(ub[i]) if ub[i] < np.inf else abs(lb[i]))
+                    at_ub = ub[i] < np.inf and U[p, k, i] >= ub[i] - 1e-9 * span
+                    at_lb = lb[i] > -np.inf and U[p, k, i] <= lb[i] + 1e-9 * span
+                    held = (at_ub and Qu[i] < 0.0) or (at_lb and Qu[i] > 0.0)
+                free[i] = not held
+            _factor_free(Quu, free, reg, chol, inv_diag)
+            for i in range(m):
+                rhs[i] = -Qu[i] if free[i] else 0.0
+            cholesky_solve(chol, inv_diag, rhs)
+            for i in range(m):
+                kff[p, k, i] = rhs[i]
+        for j in range(n):  # the gains on the free channels; held channels get none
+            for i in range(m):
+                rhs[i] = -Qux[i, j] if free[i] else 0.0
+            cholesky_solve(chol, inv_diag, rhs)
+            for i in range(m):
+                K[p, k, i, j] = rhs[i] if free[i] else 0.0
         # ------------------------------------------------ the value function
         Kk, kk = K[p, k], kff[p, k]
         exact = box_qp
@@ -276,182 +248,6 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
 
 
 @njit(**JIT)
-def _gather_step(p0, L, k, A, B, lx, lu, lxx, luu, lux, gaps, a, b, g, Qx, Qu, Qxx, Quu, Qux):
-    """Step ``k``'s dynamics, defects and cost derivatives of problems ``p0 .. p0+L-1`` into
-    the block's robot-last arrays (the A and B of a held start once, at ``k`` = -1)."""
-    n, m = B.shape[2], B.shape[3]
-    for l in range(L):
-        p = p0 + l
-        if k < 0 or A.shape[1] > 1:
-            kk = max(k, 0) if A.shape[1] > 1 else 0
-            for i in range(n):
-                for j in range(n):
-                    a[i, j, l] = A[p, kk, i, j]
-                for j in range(m):
-                    b[i, j, l] = B[p, kk, i, j]
-        if k < 0:
-            continue
-        for i in range(n):
-            g[i, l] = gaps[p, k, i]
-            Qx[i, l] = lx[p, k, i]
-            for j in range(n):
-                Qxx[i, j, l] = lxx[p, k, i, j]
-        for i in range(m):
-            Qu[i, l] = lu[p, k, i]
-            for j in range(m):
-                Quu[i, j, l] = luu[p, k, i, j]
-            for j in range(n):
-                Qux[i, j, l] = lux[p, k, i, j]
-
-
-@njit(**JIT)
-def _q_block(V, v, a, b, g, Qx, Qu, Qxx, Quu, Qux, VA, VB, vn):
-    """The quadratic model of every lane: ``v+ = v + V f``, ``Q_x += A' v+``,
-    ``Q_u += B' v+``, ``Q_xx += A' V A``, ``Q_uu += B' V B``, ``Q_ux += B' V A``, in
-    :func:`_sweep`'s order of operations."""
-    n, m, L = a.shape[0], b.shape[1], a.shape[2]
-    for i in range(n):
-        for l in range(L):
-            vn[i, l] = v[i, l]
-        for j in range(n):
-            for l in range(L):
-                vn[i, l] += V[i, j, l] * g[j, l]
-    for i in range(n):
-        for j in range(n):
-            for l in range(L):
-                VA[i, j, l] = 0.0
-        for j in range(m):
-            for l in range(L):
-                VB[i, j, l] = 0.0
-        for t in range(n):
-            for j in range(n):
-                for l in range(L):
-                    VA[i, j, l] += V[i, t, l] * a[t, j, l]
-            for j in range(m):
-                for l in range(L):
-                    VB[i, j, l] += V[i, t, l] * b[t, j, l]
-    for t in range(n):
-        for i in range(n):
-            for l in range(L):
-                Qx[i, l] += a[t, i, l] * vn[t, l]
-            for j in range(n):
-                for l in range(L):
-                    Qxx[i, j, l] += a[t, i, l] * VA[t, j, l]
-        for i in range(m):
-            for l in range(L):
-                Qu[i, l] += b[t, i, l] * vn[t, l]
-            for j in range(m):
-                for l in range(L):
-                    Quu[i, j, l] += b[t, i, l] * VB[t, j, l]
-            for j in range(n):
-                for l in range(L):
-                    Qux[i, j, l] += b[t, i, l] * VA[t, j, l]
-
-
-@njit(**JIT)
-def _value_block(Qx, Qu, Qxx, Quu, Qux, Kk, kk, exact, V, v, acc, dd1, dd2):
-    """Every lane's value function after its feedback (``exact``: the box QP's form), and its
-    predicted cost change terms, in :func:`_sweep`'s order of operations (an exact term a
-    lane does not take adds 0)."""
-    n, m, L = Qxx.shape[0], Quu.shape[0], Qxx.shape[2]
-    any_exact = exact.any()
-    for i in range(n):
-        for j in range(i, n):
-            for l in range(L):
-                acc[l] = Qxx[i, j, l]
-            for t in range(m):
-                for l in range(L):
-                    acc[l] += 0.5 * (Qux[t, i, l] * Kk[t, j, l] + Kk[t, i, l] * Qux[t, j, l])
-            if any_exact:
-                for t in range(m):
-                    for l in range(L):
-                        e = 0.5 * (Kk[t, i, l] * Qux[t, j, l] + Qux[t, i, l] * Kk[t, j, l])
-                        acc[l] += e if exact[l] else 0.0
-                    for s_ in range(m):
-                        for l in range(L):
-                            e = Kk[t, i, l] * Quu[t, s_, l] * Kk[s_, j, l]
-                            acc[l] += e if exact[l] else 0.0
-            for l in range(L):
-                V[i, j, l] = acc[l]
-                V[j, i, l] = acc[l]
-        for l in range(L):
-            acc[l] = Qx[i, l]
-        for t in range(m):
-            for l in range(L):
-                acc[l] += 0.5 * (Qux[t, i, l] * kk[t, l] + Kk[t, i, l] * Qu[t, l])
-        if any_exact:
-            for t in range(m):
-                for l in range(L):
-                    e = 0.5 * (Kk[t, i, l] * Qu[t, l] + Qux[t, i, l] * kk[t, l])
-                    acc[l] += e if exact[l] else 0.0
-                for s_ in range(m):
-                    for l in range(L):
-                        e = Kk[t, i, l] * Quu[t, s_, l] * kk[s_, l]
-                        acc[l] += e if exact[l] else 0.0
-        for l in range(L):
-            v[i, l] = acc[l]
-    for i in range(m):
-        for l in range(L):
-            dd1[l] += kk[i, l] * Qu[i, l]
-        for j in range(m):
-            for l in range(L):
-                dd2[l] += kk[i, l] * Quu[i, j, l] * kk[j, l]
-
-
-@njit(**JIT)
-def _sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
-    """:func:`_sweep` of problems ``p0 .. p0+L-1`` at once, robot-last: the quadratic model
-    and the value function in SIMD lanes, each lane's feedback by :func:`_feedback`."""
-    N, n, m = U.shape[1], B.shape[2], B.shape[3]
-    V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
-    VB, b, Quu, Qux = np.empty((n, m, L)), np.empty((n, m, L)), np.empty((m, m, L)), np.empty((m, n, L))
-    v, vn, g, Qx, Qu = (
-        np.empty((n, L)),
-        np.empty((n, L)),
-        np.empty((n, L)),
-        np.empty((n, L)),
-        np.empty((m, L)),
-    )
-    Kk, kk = np.empty((m, n, L)), np.empty((m, L))
-    acc, reg, dd1, dd2 = np.empty(L), np.empty(L), np.zeros(L), np.zeros(L)
-    exact = np.empty(L, dtype=np.bool_)
-    quu1, qu1, qux1 = np.empty((m, m)), np.empty(m), np.empty((m, n))
-    work = _feedback_work(m)
-    for l in range(L):
-        for i in range(n):
-            v[i, l] = lx[p0 + l, N, i]
-            for j in range(n):
-                V[i, j, l] = lxx[p0 + l, N, i, j]
-    _gather_step(p0, L, -1, A, B, lx, lu, lxx, luu, lux, gaps, a, b, g, Qx, Qu, Qxx, Quu, Qux)
-    for k in range(N - 1, -1, -1):
-        _gather_step(p0, L, k, A, B, lx, lu, lxx, luu, lux, gaps, a, b, g, Qx, Qu, Qxx, Quu, Qux)
-        _q_block(V, v, a, b, g, Qx, Qu, Qxx, Quu, Qux, VA, VB, vn)
-        for l in range(L):
-            p = p0 + l
-            for i in range(m):
-                qu[p, k, i] = qu1[i] = Qu[i, l]
-                for j in range(m):
-                    quu1[i, j] = Quu[i, j, l]
-                for j in range(n):
-                    qux1[i, j] = Qux[i, j, l]
-            if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
-                scale = 0.0
-                for i in range(m):
-                    scale += quu1[i, i]
-                scale = abs(scale / m)
-                reg[l] = mu[p] * (scale if scale > 0.0 else 1.0)
-            exact[l] = _feedback(p, k, quu1, qu1, qux1, U, lb, ub, limited, reg[l], mode, K, kff, work)
-            for i in range(m):
-                kk[i, l] = kff[p, k, i]
-                for j in range(n):
-                    Kk[i, j, l] = K[p, k, i, j]
-        _value_block(Qx, Qu, Qxx, Quu, Qux, Kk, kk, exact, V, v, acc, dd1, dd2)
-    for l in range(L):
-        d1[p0 + l] = dd1[l]
-        d2[p0 + l] = dd2[l]
-
-
-@njit(**JIT)
 def backward_serial(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     """The backward pass of every problem (see the module docstring).
 
@@ -470,12 +266,9 @@ def backward_serial(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, m
 
 @njit(parallel=True, **JIT)
 def backward_parallel(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
-    """:func:`backward_serial` with the problems spread over threads in blocks of up to
-    :data:`BLOCK_PROBLEMS`, each block swept at once in SIMD lanes (:func:`_sweep_block`)."""
+    """:func:`backward_serial` with the problems spread over threads."""
     P = B.shape[0]
-    chunks = min(P, max(2, (P + BLOCK_PROBLEMS - 1) // BLOCK_PROBLEMS))  # a block per thread at least
+    chunks = min(P, PARALLEL_CHUNKS)
     for c in prange(chunks):
-        lo, hi = c * P // chunks, (c + 1) * P // chunks
-        _sweep_block(
-            lo, hi - lo, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2
-        )
+        for p in range(c * P // chunks, (c + 1) * P // chunks):
+            _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
