@@ -56,9 +56,9 @@ def _child(kind: str, size: int, seconds: float) -> None:
     import posture_gym  # noqa: F401
 
     if kind == "ilqr":  # ilqr_speed.py's (a): one batched solve of ``size`` problems, 3 iterations
-        from posture_gym.model import FourLinkModel
         from posture_gym.control.discretization import discretize
         from posture_gym.control.ilqr import ILQR
+        from posture_gym.model import FourLinkModel
 
         x0, _ = gym.make("FourLinkImpulse-v0").reset(seed=0)
         rng = np.random.default_rng(0)
