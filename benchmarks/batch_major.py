@@ -103,10 +103,20 @@ def _child(kind: str, size: int, seconds: float) -> None:
 
 
 def reference_tree(commit: str) -> Path:
-    """A worktree of ``commit`` beside the repository's (made once, then reused)."""
-    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{commit}"
+    """A worktree of ``commit`` beside the repository's (made once, then reused while it is
+    at that commit; moved to it otherwise)."""
+    git = ["git", "-C", str(ROOT)]
+    verify = [*git, "rev-parse", "--verify", f"{commit}^{{commit}}"]
+    sha = subprocess.run(verify, capture_output=True, text=True)
+    if sha.returncode:
+        raise SystemExit(f"--reference {commit!r}: not a commit of this repository")
+    sha = sha.stdout.strip()
+    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{sha[:12]}"
     if not (tree / "posture_gym").is_dir():
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit], check=True)
+        subprocess.run([*git, "worktree", "add", "--detach", str(tree), sha], check=True)
+    head = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.stdout.strip() != sha:
+        subprocess.run(["git", "-C", str(tree), "checkout", "--quiet", "--detach", sha], check=True)
     return tree
 
 
@@ -125,6 +135,8 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     if args.child:
         _child(args.child[0], int(args.child[1]), float(args.child[2]))
         return

@@ -26,10 +26,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def reference_tree(commit: str) -> Path:
-    """A worktree of ``commit`` beside the repository's (made once, then reused)."""
-    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{commit}"
+    """A worktree of ``commit`` beside the repository's (made once, then reused while it is
+    at that commit; moved to it otherwise)."""
+    git = ["git", "-C", str(ROOT)]
+    verify = [*git, "rev-parse", "--verify", f"{commit}^{{commit}}"]
+    sha = subprocess.run(verify, capture_output=True, text=True)
+    if sha.returncode:
+        raise SystemExit(f"--reference {commit!r}: not a commit of this repository")
+    sha = sha.stdout.strip()
+    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{sha[:12]}"
     if not (tree / "posture_gym").is_dir():
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), commit], check=True)
+        subprocess.run([*git, "worktree", "add", "--detach", str(tree), sha], check=True)
+    head = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.stdout.strip() != sha:
+        subprocess.run(["git", "-C", str(tree), "checkout", "--quiet", "--detach", sha], check=True)
     return tree
 
 
@@ -90,6 +100,8 @@ def main() -> None:
     parser.add_argument("--reproduce", action="store_true", help="also time a first reproduce (minutes)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     if args.child:
         _first_env()
         return

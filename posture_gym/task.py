@@ -231,10 +231,13 @@ def observation_bounds(model: PlanarChain, max_velocity: float) -> tuple[Array, 
 
 
 def _raise_bad(arr: NDArray, bound: float) -> None:
-    if np.any(np.isnan(arr)):
-        raise ValueError(f"action contains NaN: {arr.tolist()}")
-    if np.any(np.isinf(arr)):
-        raise ValueError(f"action contains inf: {arr.tolist()}")
+    for kind, bad in (("NaN", np.isnan(arr)), ("inf", np.isinf(arr))):
+        if np.any(bad):
+            where = np.argwhere(bad)
+            at = "" if arr.ndim == 0 else f" at index {tuple(int(i) for i in where[0])}"
+            more = f" (and {len(where) - 1} more)" if len(where) > 1 else ""
+            shown = f": {arr.tolist()}" if arr.size <= 16 else ""  # a whole batch would be a page
+            raise ValueError(f"action contains {kind}{at}{more}{shown}")
     raise ValueError(f"action out of range [-{bound:g}, {bound:g}]: max |a| = {np.abs(arr).max():g}")
 
 
@@ -510,7 +513,7 @@ def _simulate_push(
     B = len(x0)
     out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
     if kind == "force":
-        kernel = kt.env_step_parallel if B >= 64 else kt.env_step_serial  # 50 RK4 steps each
+        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else kt.env_step_serial
         no, reward, zmp, com = np.zeros(B, dtype=np.bool_), np.empty(B), np.empty(B), np.empty((B, 2))
         zero = np.zeros((B, model.n))
         kernel(model.data, data, x0, zero, mag, dur, no, h, 1, True, out, reward, fell, zmp, com)

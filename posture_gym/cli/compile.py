@@ -8,11 +8,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+import numba
+
 from posture_gym.experiments.compilation import PATHS, compile_paths
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
     if args.list:
+        if args.paths:
+            raise ValueError("--list lists every path: leave out the path names")
         for path in PATHS.values():
             print(f"{path.name:12s} {path.description}")
         return 0
@@ -20,12 +24,14 @@ def cmd_compile(args: argparse.Namespace) -> int:
     total = sum(p.seconds for p in done)
     for p in done:
         kernels = len(p.compiled)
-        what = f"{kernels} kernel{'s' if kernels != 1 else ''} compiled" if kernels else "cached already"
+        what = f"{kernels} kernel{'s' if kernels != 1 else ''} compiled" if kernels else "nothing to compile"
         print(f"{p.path:12s} {p.seconds:6.1f} s  {what}")
         if args.verbose:
             for c in sorted(p.compiled, key=lambda c: -c.seconds):
                 print(f"    {c.seconds:6.2f} s  {c.kernel}")
     print(f"{'total':12s} {total:6.1f} s")
+    if numba.config.DISABLE_JIT:
+        print("NUMBA_DISABLE_JIT is set: the kernels run as Python and nothing compiles")
     return 0
 
 

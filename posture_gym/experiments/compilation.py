@@ -29,6 +29,11 @@ def _env() -> None:
     env = gym.make("FourLinkImpulse-v0")
     env.reset(seed=0)
     env.step(env.action_space.sample())
+    env.reset(seed=0, options={"push": {"impulse": 8.0}})  # the impulse map
+    task = env.unwrapped.task
+    x, tau, standing = task.model.upright_state[None], np.zeros((1, task.model.n)), np.ones(1, bool)
+    task.reward(x, tau, standing)  # a diverged step's reward, and the MO env's terms
+    task.reward_terms(x, tau, standing)
     env.close()
 
 
@@ -106,9 +111,10 @@ def compile_paths(names: Iterable[str] | None = None, progress: bool = True) -> 
         raise ValueError(f"unknown compile path {unknown[0]!r}; the paths are {', '.join(PATHS)}")
     done = []
     bar = tqdm(names, desc="compiling", unit="path", disable=not progress)
-    for name in bar:
-        bar.set_postfix_str(name)
-        mark, start = len(LOG.records), time.perf_counter()
-        PATHS[name].run()
-        done.append(PathCompiled(name, time.perf_counter() - start, tuple(LOG.since(mark))))
+    with LOG.muted():  # this reports what compiled; no notice inside the bar
+        for name in bar:
+            bar.set_postfix_str(name)
+            mark, start = len(LOG.records), time.perf_counter()
+            PATHS[name].run()
+            done.append(PathCompiled(name, time.perf_counter() - start, tuple(LOG.since(mark))))
     return done

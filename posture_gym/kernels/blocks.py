@@ -30,7 +30,9 @@ from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, JIT, PHI, SIN, 
 from posture_gym.kernels.elementary import sincos
 
 LANES = 128
-"""Robots per block: eight doubles fill one AVX-512 register (two AVX2 registers)."""
+"""Robots per block at most (a batch splits into equal blocks): long enough that each
+loop's vector body runs many times against its set-up (measured: 64 robots 133 ns, 128
+robots 102 ns a robot's RK4 step), short enough that a block's work arrays stay in L2."""
 
 
 @njit(**JIT)

@@ -7,19 +7,22 @@ which fires for real compilations only, not for loads from the disk cache) and r
 each top-level compilation: the kernel called from Python, with the time of everything
 it compiled beneath it.
 
-The first compilation of a process writes one line to ``stderr`` as it starts, that it
-compiles and why, and ends it with the time it took; a later one of a second or more
-writes a line with its time. So a first ``gym.make(...).reset()`` that takes seconds
-says why; ``posture-gym compile`` compiles every kernel ahead of use instead. Set
-``POSTURE_GYM_COMPILE_NOTICE=0`` to silence the lines.
+The first compilation of a process writes one line to ``stderr`` as it starts: that
+kernels compile for their first use, once, and how to do it ahead; every compilation of
+a second or more then writes one line with its time. So a first
+``gym.make(...).reset()`` that takes seconds says why, as it starts; ``posture-gym
+compile`` compiles every kernel ahead of use instead. Set ``POSTURE_GYM_COMPILE_NOTICE=0``
+to silence the lines.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import TextIO
 
@@ -54,45 +57,53 @@ class CompileLog(event.Listener):
         self._depth = 0
         self._start = 0.0
         self._told = False  # the process's first compilation has been announced
-        self._open = False  # its line waits for its time
+        self._muted = 0
         self._lock = threading.Lock()
 
     def on_start(self, ev: event.Event) -> None:
         if self._depth == 0:
             self._start = time.perf_counter()
-            func = ev.data["dispatcher"].py_func
-            if not self._told and func.__module__.startswith(OURS) and self._notice_on():
-                self._told = self._open = True
+            if not self._told and self._ours(ev) and self._notice_on():
+                self._told = True
                 self._write(
-                    f"posture-gym: compiling {func.__qualname__} for its first use (once per install, "
-                    "then cached on disk; `posture-gym compile` compiles every kernel ahead) ... "
+                    "posture-gym: compiling kernels for their first use (once per install, then "
+                    "cached on disk; `posture-gym compile` compiles them all ahead)\n"
                 )
         self._depth += 1
 
     def on_end(self, ev: event.Event) -> None:
         self._depth -= 1
-        if self._depth:
+        if self._depth or not self._ours(ev):
             return
         func = ev.data["dispatcher"].py_func
-        if not func.__module__.startswith(OURS):
-            return
         record = Compilation(f"{func.__module__}.{func.__qualname__}", time.perf_counter() - self._start)
         with self._lock:
             self.records.append(record)
-        if self._open:
-            self._open = False
-            self._write(f"{record.seconds:.1f} s\n")
-        elif record.seconds >= SLOW_SECONDS and self._notice_on():
-            seconds = record.seconds
-            self._write(f"posture-gym: compiled {func.__qualname__} for its first use in {seconds:.1f} s\n")
+        if record.seconds >= SLOW_SECONDS and self._notice_on():
+            self._write(f"posture-gym: compiled {func.__qualname__} in {record.seconds:.1f} s\n")
+
+    @contextlib.contextmanager
+    def muted(self) -> Iterator[None]:
+        """No lines while inside (compilations are still recorded): for a command that
+        reports its compilations itself."""
+        self._muted += 1
+        try:
+            yield
+        finally:
+            self._muted -= 1
 
     @staticmethod
-    def _notice_on() -> bool:
-        return os.environ.get(NOTICE_VARIABLE, "1") != "0"
+    def _ours(ev: event.Event) -> bool:
+        return ev.data["dispatcher"].py_func.__module__.startswith(OURS)
 
-    def _write(self, text: str) -> None:
+    def _notice_on(self) -> bool:
+        return not self._muted and os.environ.get(NOTICE_VARIABLE, "1") != "0"
+
+    def _write(self, line: str) -> None:
+        """One whole line in one write, so that other output (a progress bar, a second
+        process on the same terminal) cannot land inside it."""
         stream = self._stream or sys.stderr
-        stream.write(text)
+        stream.write(line)
         stream.flush()
 
     def since(self, mark: int) -> list[Compilation]:

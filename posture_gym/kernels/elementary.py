@@ -6,9 +6,12 @@ sine and cosine of every link's angle at every RK4 stage: with libm they were tw
 thirds of a vectorised step. This is Cephes' ``sin``/``cos`` (S. L. Moshier, Cephes
 Math Library, ``sin.c``): the angle reduced by the nearest multiple of pi/2 in three
 parts (exact for ``|a| < 2**26 pi/2``), then its minimax polynomials on [-pi/4, pi/4]
-and the quadrant's signs as selects. Measured against numpy: at most 2 ulp
-(2.2e-16 absolute) over ``|a| <= 1e4`` (``tests/kernels/test_elementary.py``), and
-0.7 ns a pair in a vectorised loop against 18 ns for libm's two calls.
+and the quadrant's signs as selects. Measured against numpy: within 2.2e-16 absolute
+up to 1e8 rad (``tests/test_batch_major.py``); near a zero of the sine or cosine far from
+0 (``k pi/2``) the error relative to the tiny result is larger (up to about 1e5 ulp at
+``k`` = 1000), which a chain's dynamics, taking the products with O(1) lever arms,
+never sees; ``sincos(-0.0)`` is ``(+0.0, 1.0)``. 0.7 ns a pair in a vectorised loop
+against 18 ns for libm's two calls.
 An angle past 1e8 rad (a simulation that diverged) gives NaN, as do inf and NaN.
 """
 
@@ -32,7 +35,7 @@ _LIMIT = 1.0e8
 
 @njit(inline="always", **JIT)
 def sincos(a):
-    """``(sin(a), cos(a))`` to 2 ulp, as selects and arithmetic only (see the module)."""
+    """``(sin(a), cos(a))`` to 2.2e-16, as selects and arithmetic only (see the module)."""
     k = np.floor(a * _TWO_OVER_PI + 0.5)
     r = ((a - k * _P1) - k * _P2) - k * _P3
     z = r * r

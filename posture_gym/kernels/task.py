@@ -171,7 +171,8 @@ def _step_range(
     ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com, lo, hi
 ):
     n = TAU.shape[1]
-    width = max(1, min(LANES, hi - lo))  # a single env's batch of one is a block of one
+    blocks = max(1, (hi - lo + LANES - 1) // LANES)
+    width = max(1, (hi - lo + blocks - 1) // blocks)  # equal blocks: a batch of one is a block of one
     v, chol, acc, stage = block_work(n, width)
     xb, taub = np.empty((2 * n, width)), np.empty((n, width))
     row = np.empty((VEC_ROWS, n))

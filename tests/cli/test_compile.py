@@ -35,11 +35,23 @@ def test_the_first_compilation_says_so_in_one_line_with_its_time_and_quick_later
     assert fake(1) == 2 and fake(2) == 3  # one compilation: int
     assert fake(1.5) == 2.5  # a second (float), well under a second
     lines = log._stream.getvalue().splitlines()
-    assert len(lines) == 1
-    assert lines[0].startswith("posture-gym: compiling fake for its first use") and lines[0].endswith(" s")
+    assert len(lines) == 1  # said as the first one starts; neither took a second
+    assert lines[0].startswith("posture-gym: compiling kernels for their first use")
     assert "posture-gym compile" in lines[0]
     assert [r.kernel for r in log.records] == ["posture_gym._fake.fake"] * 2
     assert all(r.seconds > 0 for r in log.records)
+
+
+def test_a_slow_compilation_reports_its_time_in_a_line_of_its_own(log, monkeypatch):
+    monkeypatch.delenv(NOTICE_VARIABLE, raising=False)
+    monkeypatch.setattr("posture_gym.kernels.compile_log.SLOW_SECONDS", 0.0)
+    _kernel("posture_gym._fake")(1)
+    first, timed = log._stream.getvalue().splitlines()
+    assert first.startswith("posture-gym: compiling kernels")
+    assert timed.startswith("posture-gym: compiled fake in ") and timed.endswith(" s")
+    with log.muted():
+        _kernel("posture_gym._fake")(1)
+    assert len(log._stream.getvalue().splitlines()) == 2 and len(log.records) == 2
 
 
 def test_the_notice_can_be_silenced_and_other_packages_kernels_are_not_ours(log, monkeypatch):
@@ -54,6 +66,8 @@ def test_compile_lists_its_paths_and_refuses_an_unknown_one_in_one_line(capsys):
     assert cli.main(["compile", "--list"]) == 0
     listed = capsys.readouterr().out.splitlines()
     assert [line.split()[0] for line in listed] == list(PATHS)
+    assert cli.main(["compile", "--list", "env"]) == 2
+    assert "leave out the path names" in capsys.readouterr().err
     assert cli.main(["compile", "env", "nope"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "unknown compile path 'nope'" in err and "vector-env" in err
