@@ -10,7 +10,7 @@ Acrobot-v1 beside it, and one batched ILQR solve of 50, 500 and 5000 problems (3
 iterations; ``benchmarks/ilqr_speed.py``'s (a), best of the round's repeats). GFLOP/s
 counts :func:`env_step_flops` per env-step and 4 MFLOP per ILQR iteration of a problem.
 
-    python benchmarks/batch_major.py [--reference 5bf9289] [--rounds 5] [--seconds 1.0]
+    python benchmarks/batch_major.py [--reference 5bf9289] [--rounds 5] [--seconds 1.0] [--no-ilqr]
 """
 
 from __future__ import annotations
@@ -133,6 +133,7 @@ def main() -> None:
     parser.add_argument("--reference", default="5bf9289", help="the commit to compare against")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    parser.add_argument("--no-ilqr", action="store_true", help="the envs only (the ILQR takes most time)")
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.rounds < 1:
@@ -141,7 +142,9 @@ def main() -> None:
         _child(args.child[0], int(args.child[1]), float(args.child[2]))
         return
     trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
-    cases = [("vector", s) for s in SIZES] + [("single", 1)] + [("ilqr", p) for p in POPULATIONS]
+    cases = [("vector", s) for s in SIZES] + [("single", 1)]
+    if not args.no_ilqr:
+        cases += [("ilqr", p) for p in POPULATIONS]
     for tree in trees.values():  # compile (or load) every kernel before any timing
         for kind, size in cases:
             measure(tree, kind, size, 0.05)
@@ -167,7 +170,9 @@ def main() -> None:
     print(f"| FourLinkImpulse-v0, ours | {single:,.0f} | {single / acro:.2f} |")
     print(f"| FourLinkImpulse-v0, reference | {ref_single:,.0f} | {ref_single / acro:.2f} |")
     print(f"| Acrobot-v1 | {acro:,.0f} | 1.00 |")
-    print("\n| ILQR population, 3 iterations | ours, s | GFLOP/s | reference, s | ours / reference |")
+    if args.no_ilqr:
+        return
+    print("\n| ILQR population, 3 iterations | ours, s | GFLOP/s | reference, s | ours / reference (time) |")
     print("|---|---|---|---|---|")
     for size in POPULATIONS:
         ours, ref = size / med[("ours", "ilqr", size)], size / med[("reference", "ilqr", size)]

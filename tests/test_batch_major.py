@@ -17,7 +17,7 @@ from posture_gym.kernels.blocks import LANES
 from posture_gym.kernels.dynamics import MAT_COUNT, VEC_ROWS
 from posture_gym.kernels.elementary import sincos
 from posture_gym.kernels.integrators import pushed_step_one, rk4_one
-from posture_gym.task import FallLimits, build_model, post_push, task_data
+from posture_gym.task import FallLimits, RewardWeights, build_model, post_push, task_data
 
 MODEL = build_model(None, {})
 N = MODEL.n
@@ -105,3 +105,31 @@ def test_the_push_is_the_per_robot_push_bit_for_bit_and_stops_at_the_first_fall(
         np.testing.assert_array_equal(out[i], x)
         assert fell[i] == (not standing[0])
     assert fell[3] and not fell[0]
+
+
+@pytest.mark.parametrize("form, on_zmp", [("exp", False), ("linear", True)])
+def test_the_block_outcome_is_the_per_robot_outcome_bit_for_bit(form, on_zmp):
+    """Rewards (either form), falls (a fall during the push kept; the ZMP test), the ZMP and
+    the centre of mass of a step in lanes, against the per-robot functions."""
+    data = task_data(MODEL, FallLimits.of(MODEL, 25.0), RewardWeights(form=form), terminate_on_zmp=on_zmp)
+    B = LANES + 9
+    rng = np.random.default_rng(5)
+    x, tau = _states(B, seed=5), rng.uniform(-60.0, 60.0, (B, N))
+    x[:4, N:] *= 40.0  # some fall: too fast
+    fell_before = rng.random(B) < 0.2
+    out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
+    terminated, com = np.empty(B, np.bool_), np.empty((B, 2))
+    none = np.zeros(B)
+    args = (x, tau, none, none, fell_before, 0.01, 1, False, out, reward, terminated, zmp, com)
+    kt.env_step_serial(MODEL.data, data, *args)
+    stage, v, mats = np.empty((5, 2 * N)), np.empty((VEC_ROWS, N)), np.empty((MAT_COUNT, N, N))
+    for i in range(B):
+        ref = np.empty(2 * N)
+        ry = pushed_step_one(MODEL.data, x[i], tau[i], 0.0, 0.0, 0.01, 1, ref, stage, v, mats)
+        standing = kt.standing_one(MODEL.data, data, ref, v)
+        assert (com[i, 0], com[i, 1]) == kt.com_one(MODEL.data, v)
+        z = tau[i, 0] / ry
+        fell = fell_before[i] or not standing or (on_zmp and not (-data.heel <= z <= data.toe))
+        assert zmp[i] == z and terminated[i] == fell
+        assert reward[i] == kt.reward_one(data, ref, tau[i], not fell)
+    assert terminated.any() and not terminated.all()

@@ -17,13 +17,8 @@ from math import exp
 import numpy as np
 from numba import njit, prange
 
-from posture_gym.kernels.blocks import LANES, block_work, rk4_block
-from posture_gym.kernels.dynamics import (
-    JIT,
-    VEC_ROWS,
-    angles,
-    com_one,
-)
+from posture_gym.kernels.blocks import LANES, angles_block, block_work, rk4_block
+from posture_gym.kernels.dynamics import COS, JIT, SIN, VEC_ROWS, angles, com_one
 from posture_gym.kernels.integrators import PARALLEL_CHUNKS
 
 TaskData = namedtuple(
@@ -167,6 +162,61 @@ def _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0):
 
 
 @njit(**JIT)
+def _outcome_block(ch, td, xb, taub, ry0, fell, v, acc, com, reward, zmp):
+    """The block's outcome after its step, in lanes: the ZMP of the step's torque, the new
+    states' centres of mass, falls (``fell`` holds each lane's earlier fall and receives
+    its fall; :func:`standing_one`, ``terminate_on_zmp``) and rewards (:func:`reward_one`),
+    operation for operation as the per-robot functions take them."""
+    n, L = taub.shape[0], xb.shape[1]
+    angles_block(xb, n, v)
+    cx, cy = com[0], com[1]
+    for l in range(L):
+        zmp[l] = taub[0, l] / ry0[l]
+        cx[l] = 0.0
+        cy[l] = 0.0
+    for j in range(n):
+        b = ch.moments[j]
+        for l in range(L):
+            cx[l] += b * v[COS, j, l]
+            cy[l] += b * v[SIN, j, l]
+    for l in range(L):
+        cx[l] = cx[l] / ch.total_mass
+        cy[l] = cy[l] / ch.total_mass
+        standing = cx[l] >= -td.heel and cx[l] <= td.toe
+        for j in range(n):
+            q, w = xb[j, l], xb[n + j, l]
+            standing = standing and q >= td.low[j] and q <= td.high[j]
+            standing = standing and w >= -td.max_velocity and w <= td.max_velocity
+        z = zmp[l]
+        off_foot = td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe)
+        fell[l] = fell[l] or not standing or off_foot
+    angle, second, third = acc[0], acc[1], acc[2]
+    for l in range(L):
+        angle[l] = 0.0
+        second[l] = 0.0
+        third[l] = 1.0 if not fell[l] else 0.0  # linear: recovered so far; exp: unused
+    for j in range(n):
+        target, limit = td.target_q[j], td.torque_limits[j]
+        for l in range(L):
+            e = xb[j, l] - target
+            angle[l] += e * e
+            if td.linear:
+                if not abs(e) <= td.tolerance:
+                    third[l] = 0.0
+                second[l] += abs(taub[j, l] / limit)
+            else:
+                f = taub[j, l] / limit
+                second[l] += xb[n + j, l] * xb[n + j, l]  # speed
+                acc[3, l] = (acc[3, l] if j > 0 else 0.0) + f * f  # effort
+    for l in range(L):
+        if td.linear:
+            reward[l] = td.w_angle * -angle[l] + td.w_torque * -second[l] + td.w_recovery * third[l]
+        else:
+            shaping = exp(-(td.w_angle * angle[l] + td.w_velocity * second[l] + td.w_torque * acc[3, l]))
+            reward[l] = td.w_alive * (0.0 if fell[l] else 1.0) + (1.0 - td.w_alive) * shaping
+
+
+@njit(**JIT)
 def _step_range(
     ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com, lo, hi
 ):
@@ -191,6 +241,8 @@ def _step_range(
     n1, n_all = np.empty(width, np.int64), np.empty(width, np.int64)
     schedule = (n1, n_all, np.empty(width), np.empty(width), np.empty(width), np.empty(width))
     ry0 = np.empty(width)
+    fb, acc4, comb = np.empty(width, np.bool_), np.empty((4, width)), np.empty((2, width))
+    rb, zb = np.empty(width), np.empty(width)
     for start in range(lo, hi, width):
         count = min(width, hi - start)
         for l in range(width):  # lanes past the batch's end repeat the block's first robot
@@ -201,19 +253,15 @@ def _step_range(
                 taub[j, l] = TAU[i, j]
             _schedule(FT[i], FX[i], h, substeps, push, l, *schedule)
         _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0)
+        for l in range(width):
+            fb[l] = fell_before[start + l] and not push if l < count else False
+        _outcome_block(ch, td, xb, taub, ry0, fb, v, acc4, comb, rb, zb)
         for l in range(count):
             i = start + l
             for j in range(2 * n):
                 out[i, j] = xb[j, l]
-            z = TAU[i, 0] / ry0[l]
-            zmp[i] = z
-            standing = standing_one(ch, td, out[i], row)  # leaves the new state's angles in row
-            com[i, 0], com[i, 1] = com_one(ch, row)
-            fell = (fell_before[i] and not push) or not standing
-            if td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe):
-                fell = True
-            terminated[i] = fell
-            reward[i] = reward_one(td, out[i], TAU[i], not fell)
+            zmp[i], com[i, 0], com[i, 1] = zb[l], comb[0, l], comb[1, l]
+            terminated[i], reward[i] = fb[l], rb[l]
 
 
 @njit(**JIT)
