@@ -27,7 +27,7 @@ from typing import Any
 
 from posture_gym._checks import is_integer, is_number
 from posture_gym.control.policy import LOOPS
-from posture_gym.experiments.toml_files import loads, read_toml
+from posture_gym.experiments.toml_files import from_table, loads, read_toml
 from posture_gym.objectives import F1_ANGLES, F2_KINDS
 from posture_gym.push import PUSH_MODES
 from posture_gym.tuning.problem import (
@@ -204,16 +204,9 @@ class Reading:
     def from_dict(cls, data: Any, source: str = "reading") -> Reading:
         """A reading from a dict of its fields (missing ones take the text's values); an
         unknown field or a bad value is a ``ValueError`` naming ``source`` and it."""
-        if not isinstance(data, dict):
-            raise ValueError(f"{source}: a reading is a table of its choices, got {data!r:.60}")
         names = [f.name for f in fields(cls)]
-        unknown = sorted(set(data) - set(names))
-        if unknown:
-            raise ValueError(f"{source}: unknown choice {unknown[0]!r} (the choices: {', '.join(names[2:])})")
-        try:
-            return cls(**data)
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+        listing = f"the choices: {', '.join(names[2:])}"
+        return from_table(cls, data, names, source, "a reading is a table of its choices", "choice", listing)
 
     def to_toml(self) -> str:
         """The reading as a TOML file (``f3_velocity = None`` is left out: the default)."""

@@ -47,7 +47,7 @@ from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.optimize import run_to_budget
 from posture_gym.experiments.reading import BUILT_IN, SPACE, Reading
 from posture_gym.experiments.readings import picks_distance, score_reading, weight_draws
-from posture_gym.experiments.toml_files import read_toml
+from posture_gym.experiments.toml_files import from_table, read_toml
 
 METHODS = ("lhs", "random", "grid")
 RESTS = ("sampled", "fixed")
@@ -129,20 +129,11 @@ class SearchSpec:
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], source: str = "search") -> SearchSpec:
         """A search from a TOML table or the flags (a ``ValueError`` names ``source``)."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f"{source}: a search is a table of {', '.join(KEYS)}, got {data!r:.60}")
-        unknown = sorted(set(data) - set(KEYS))
-        if unknown:
-            raise ValueError(f"{source}: unknown key {unknown[0]!r} (expected {', '.join(KEYS)})")
-        data = dict(data)
-        if "space" in data:
+        if isinstance(data, Mapping) and "space" in data:
             if not isinstance(data["space"], Mapping):
                 raise ValueError(f"{source}: 'space' must be a table of choice = [values]")
-            data["space"] = dict(data["space"])
-        try:
-            return cls(**data)
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+            data = {**data, "space": dict(data["space"])}
+        return from_table(cls, data, KEYS, source, f"a search is a table of {', '.join(KEYS)}")
 
     def to_dict(self) -> dict[str, Any]:
         data = {f.name: getattr(self, f.name) for f in fields(self)}

@@ -45,7 +45,7 @@ from posture_gym.experiments.optimize import reference_point, run_to_budget
 from posture_gym.experiments.outputs import output_set, write_json, write_text
 from posture_gym.experiments.paper import CASES
 from posture_gym.experiments.reading import BUILT_IN
-from posture_gym.experiments.toml_files import read_toml
+from posture_gym.experiments.toml_files import from_table, read_toml
 from posture_gym.push import PAPER_PUSH, PushSpec
 from posture_gym.tuning.problem import PostureProblem
 
@@ -130,15 +130,7 @@ class SweepSpec:
     def from_mapping(cls, data: Mapping[str, Any], source: str = "sweep") -> SweepSpec:
         """The grid of a TOML table or the flags (the defaults where a key is missing); a
         ``ValueError`` names the source and the first bad key or value."""
-        if not isinstance(data, Mapping):
-            raise ValueError(f"{source}: a sweep is a table of {', '.join(KEYS)}, got {data!r}")
-        unknown = sorted(set(data) - set(KEYS))
-        if unknown:
-            raise ValueError(f"{source}: unknown key {unknown[0]!r} (expected {', '.join(KEYS)})")
-        try:
-            return cls(**data)
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+        return from_table(cls, data, KEYS, source, f"a sweep is a table of {', '.join(KEYS)}")
 
     def to_dict(self) -> dict[str, Any]:
         """The grid as the TOML file spells it (JSON-ready)."""
