@@ -190,11 +190,12 @@ def _outcome_block(ch, td, xb, taub, ry0, fell, v, acc, com, reward, zmp):
         z = zmp[l]
         off_foot = td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe)
         fell[l] = fell[l] or not standing or off_foot
-    angle, second, third = acc[0], acc[1], acc[2]
+    angle, second, third, effort = acc[0], acc[1], acc[2], acc[3]
     for l in range(L):
         angle[l] = 0.0
-        second[l] = 0.0
+        second[l] = 0.0  # linear: the torque term; exp: the speed term
         third[l] = 1.0 if not fell[l] else 0.0  # linear: recovered so far; exp: unused
+        effort[l] = 0.0  # exp: the squared torque term
     for j in range(n):
         target, limit = td.target_q[j], td.torque_limits[j]
         for l in range(L):
@@ -206,13 +207,13 @@ def _outcome_block(ch, td, xb, taub, ry0, fell, v, acc, com, reward, zmp):
                 second[l] += abs(taub[j, l] / limit)
             else:
                 f = taub[j, l] / limit
-                second[l] += xb[n + j, l] * xb[n + j, l]  # speed
-                acc[3, l] = (acc[3, l] if j > 0 else 0.0) + f * f  # effort
+                second[l] += xb[n + j, l] * xb[n + j, l]
+                effort[l] += f * f
     for l in range(L):
         if td.linear:
             reward[l] = td.w_angle * -angle[l] + td.w_torque * -second[l] + td.w_recovery * third[l]
         else:
-            shaping = exp(-(td.w_angle * angle[l] + td.w_velocity * second[l] + td.w_torque * acc[3, l]))
+            shaping = exp(-(td.w_angle * angle[l] + td.w_velocity * second[l] + td.w_torque * effort[l]))
             reward[l] = td.w_alive * (0.0 if fell[l] else 1.0) + (1.0 - td.w_alive) * shaping
 
 
