@@ -314,7 +314,7 @@ class BalanceTask:
     # ---------------------------------------------------------------- spaces
     @property
     def action_bound(self) -> float:
-        """Largest admissible |action|: 1 when normalised, else the torque limit."""
+        """Largest admissible ``abs(action)``: 1 when normalised, else the torque limit."""
         return 1.0 if self.normalize_actions else float(self.model.torque_limits.max())
 
     def action_space(self) -> spaces.Box:

@@ -4,4 +4,5 @@ import sys
 
 from posture_gym.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # importing it (Sphinx, pkgutil) runs nothing
+    sys.exit(main())

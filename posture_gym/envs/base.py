@@ -88,6 +88,7 @@ class BalanceEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         raise NotImplementedError
 
     def render(self) -> NDArray[np.uint8] | None:
+        """The current pose as an RGB array (``rgb_array``) or in a window (``human``)."""
         if self.render_mode is None:
             gym.logger.warn(
                 "render() called without a render_mode; pass render_mode='rgb_array' or 'human' "
@@ -111,6 +112,7 @@ class BalanceEnv(gym.Env[NDArray[np.float64], NDArray[np.float32]]):
         return frame
 
     def close(self) -> None:
+        """Close the renderer's window, if any."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -133,6 +133,12 @@ class FourLinkImpulseEnv(BalanceEnv):
     ``foot_toe``, ``push_link``, ``upright_q``); ``push``; ``dt``; ``substeps``;
     ``normalize_actions``; ``reward_weights``; ``max_velocity``; ``terminate_on_zmp``;
     ``push_mode`` (``"unactuated"``, the paper's, or ``"actuated"``).
+
+    ## Version History
+
+    * v0 (posture-gym 0.2): ``push_mode="actuated"``, a push the controller acts in; the
+      step kernel is batch-major (the same numbers to the last bit as before).
+    * v0 (posture-gym 0.1): initial version, the paper's robot and push.
     """
 
     def __init__(
@@ -156,6 +162,8 @@ class FourLinkImpulseEnv(BalanceEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Stand the robot upright, push it and return the post-push observation and info
+        (``options``: ``initial_state``, ``push``; see the class docstring)."""
         options, push = self._start(seed, options)
         x0 = initial_state(options, self.model)
         if acts_during(self.task.push_mode, push):  # the push is yet to come
@@ -196,6 +204,7 @@ class FourLinkImpulseEnv(BalanceEnv):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` for ``dt`` (RK4); return ``(obs, reward, terminated, truncated, info)``."""
         tau = self._torques(action)
         if self._terminated:
             n = self.model.n

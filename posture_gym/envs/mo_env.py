@@ -69,6 +69,10 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
 
     Those of :class:`~posture_gym.envs.env.FourLinkImpulseEnv`; ``reward_weights`` sets the
     linear form's ``angle``, ``torque``, ``recovery`` and ``tolerance_deg``.
+
+    ## Version History
+
+    * v0 (posture-gym 0.1): initial version.
     """
 
     def __init__(self, *args: Any, reward_weights: Any = None, **kwargs: Any) -> None:
@@ -100,6 +104,7 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], bool, bool, dict[str, Any]]:
+        """As :meth:`FourLinkImpulseEnv.step`, with the reward a vector ``[posture, torque, recovered]``."""
         done_before = self._terminated
         obs, scalar, terminated, truncated, info = super().step(action)
         if done_before:

@@ -87,6 +87,12 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     ((8,), ['com', 'contact_force', 'cop'])
 
     ```
+
+    ## Version History
+
+    * v0 (posture-gym 0.2): ``push_mode="actuated"``; the push scheduled by
+      :meth:`~posture_gym.twin.simulator.MuJoCoTwin.schedule_push`, shared with the twin.
+    * v0 (posture-gym 0.1): initial version.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -139,6 +145,8 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Stand the robot on its foot, push it in MuJoCo and return the post-push observation
+        and info (``options`` as :meth:`FourLinkImpulseEnv.reset`'s)."""
         options, push = self._start(seed, options)
         self.twin.reset(initial_state(options, self.model))
         self._start_x = float(self.twin.foot_pose()[0, 0])
@@ -164,6 +172,7 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float64], float, bool, bool, dict[str, Any]]:
+        """Hold ``action`` for ``dt`` in MuJoCo; return ``(obs, reward, terminated, truncated, info)``."""
         tau = self._torques(action)
         if self._terminated:
             return self.task.observe(self._x), 0.0, True, False, self._info(tau[0])

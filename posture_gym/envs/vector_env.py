@@ -29,22 +29,76 @@ beyond it a typo such as ``num_envs=10**9`` would exhaust memory instead of fail
 
 
 class FourLinkImpulseVectorEnv(VectorEnv):
-    """``num_envs`` robots in one batch (see :class:`FourLinkImpulseEnv`).
+    """
+    ## Description
 
-    Autoreset follows Gymnasium's default ``NEXT_STEP`` mode: the step after an
-    episode ends resets that robot (its action is ignored, reward 0, not done).
-    With ``autoreset_mode="same_step"`` a robot whose episode ends is reset within
-    that step: the returned observation is its new start and ``info["final_obs"]``
-    (masked by ``info["_final_obs"]``) holds the last one, as SB3's vec envs expect.
-    Post-push start states for randomised pushes are simulated in batches of
-    ``push_batch`` and drawn in order, so an autoreset costs no extra simulation
-    on most steps while every start state stays an exact simulation of its
-    sampled push. ``reset(options=...)`` takes the single env's options; an
-    ``initial_state`` may be ``(2n,)`` or ``(num_envs, 2n)``.
+    ``num_envs`` robots of :class:`~posture_gym.envs.env.FourLinkImpulseEnv` in one batch,
+    stepped by one call of the same compiled task kernel (blocks of up to 128 robots in
+    SIMD lanes, spread over the cores): the same physics, spaces, reward, push and
+    episode end, bit-identical to ``num_envs`` single envs with the same actions.
+    ``gym.make_vec("FourLinkImpulse-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+    builds it.
 
-    Infos are arrays over the batch: ``time``, ``com`` ``(N, 2)``, ``zmp``,
-    ``torque`` ``(N, n)`` and ``fell_during_push`` (of each robot's current
-    episode), each with its ``_key`` mask.
+    ## Action Space
+
+    ``Box(-1, 1, (N, n), float32)``: the single env's action for each robot.
+
+    ## Observation Space
+
+    ``Box((N, 2n), float64)``: the single env's observation for each robot.
+
+    ## Rewards
+
+    The single env's, one per robot, shape ``(N,)``.
+
+    ## Starting State
+
+    The single env's, for each robot. Post-push start states for randomised pushes are
+    simulated in batches of ``push_batch`` and drawn in order, so an autoreset costs no
+    extra simulation on most steps while every start state stays an exact simulation of
+    its sampled push. ``reset(options=...)`` takes the single env's options; an
+    ``initial_state`` may be ``(2n,)`` or ``(N, 2n)``.
+
+    ## Episode End
+
+    The single env's, for each robot. Autoreset follows Gymnasium's default
+    ``NEXT_STEP`` mode: the step after an episode ends resets that robot (its action is
+    ignored, reward 0, not done). With ``autoreset_mode="same_step"`` a robot whose
+    episode ends is reset within that step: the returned observation is its new start
+    and ``info["final_obs"]`` (masked by ``info["_final_obs"]``) holds the last one, as
+    SB3's vec envs expect.
+
+    ## Info
+
+    Arrays over the batch: ``time``, ``com`` ``(N, 2)``, ``zmp``, ``torque`` ``(N, n)``
+    and ``fell_during_push`` (of each robot's current episode), each with its ``_key``
+    mask.
+
+    ## Arguments
+
+    ``num_envs`` (at most ``MAX_ENVS``), ``max_episode_steps`` (500), ``render_mode``
+    (``"rgb_array"``: one frame per robot), ``render_size``, ``push_batch``,
+    ``autoreset_mode`` and the single env's task arguments (``model``, ``push``,
+    ``push_mode``, ``dt``, ``substeps``, ...; see
+    :meth:`~posture_gym.task.BalanceTask.build`).
+
+    ```python
+    >>> import gymnasium as gym, numpy as np, posture_gym
+    >>> envs = gym.make_vec("FourLinkImpulse-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    >>> obs, info = envs.reset(seed=0)
+    >>> obs.shape
+    (4, 8)
+    >>> obs, reward, terminated, truncated, info = envs.step(np.zeros((4, 4), np.float32))
+    >>> reward.shape, info["com"].shape
+    ((4,), (4, 2))
+
+    ```
+
+    ## Version History
+
+    * v0 (posture-gym 0.2): batch-major step kernel (3.5x the steps per second at 4096
+      robots, the same numbers), ``push_mode="actuated"``.
+    * v0 (posture-gym 0.1): initial version.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -136,6 +190,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """Reset every robot (the single env's ``options``); return observations and infos."""
         super().reset(seed=seed)
         options = check_options(options)
         n, d = self.num_envs, self.model.state_dim
@@ -165,6 +220,8 @@ class FourLinkImpulseVectorEnv(VectorEnv):
     ) -> tuple[
         NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
     ]:
+        """Step every robot by one compiled call; return batched ``(obs, rewards, terminated,
+        truncated, infos)``."""
         if not self._reset_called:
             raise gym.error.ResetNeeded("call reset() before step()")
         task = self.task

@@ -40,7 +40,7 @@ from posture_gym.tuning.scoring import score_scenarios
 
 
 def trials_of(scenarios: ScenarioSet, trials: int) -> ScenarioSet:
-    """Each noisy scenario repeated with seeds ``seed .. seed + trials - 1``."""
+    """Each noisy scenario repeated with seeds ``seed`` to ``seed + trials - 1``."""
     out = []
     for sc in scenarios.scenarios:
         if sc.noisy and trials > 1:

@@ -2,7 +2,7 @@
 
 For K points (states ``X`` (K, 2n), torques ``U`` (K, n)) one forward-dynamics pass each
 gives the ground reaction ``(R_x, R_y)`` and the three constraint values (``<= 0`` when
-feasible), over the robot's weight ``m g``:
+feasible), over the robot's weight ``m g``::
 
     toe:      (tau_1 - toe_arm  R_y) / (m g)
     heel:     (-tau_1 - heel_arm R_y) / (m g)

@@ -46,7 +46,7 @@ from posture_gym.control.feasibility import (
 from posture_gym.control.ilqr import ILQR, INITS, ITERATION_LIMIT, ILQRResult  # noqa: F401 (INITS: posture_gym.problem)
 from posture_gym.control.lqr import GUESSES, STARTS, solve_started
 from posture_gym.control.mpc import MPCPolicy
-from posture_gym.control.policy import LOOPS, Plan
+from posture_gym.control.policy import LOOPS, ILQRPolicy, Plan
 from posture_gym.control.replay import replay, replay_in_plan_model
 from posture_gym.model import PlanarChain, check_step
 from posture_gym.objectives import ObjectiveDefinition, Objectives, evaluate
@@ -537,6 +537,21 @@ class PostureProblem(Problem):
         if isinstance(trajectory, TwinTrial):
             return trajectory.objectives(model, self.tolerance_deg, self.definition)
         return evaluate(trajectory, model, tolerance_deg=self.tolerance_deg, definition=self.definition)
+
+    def policy(self, weights: ArrayLike) -> ILQRPolicy:
+        """The one-shot controller of ``weights`` (3n,) as this problem runs it: its robot's
+        solver (step, scheme, cost terms, torque box), iterations, start and loop, for the
+        env of the same robot (``gym.make("FourLinkImpulse-v0", model=problem.model)``)::
+
+            >>> problem = PostureProblem(horizon=50)
+            >>> problem.policy(np.full(12, 1.0)).ilqr is problem.ilqr
+            True
+        """
+        policy = ILQRPolicy(
+            weights, ilqr=self.ilqr, max_iter=self.max_iter, tol=self.tol, loop=self.loop, init=self.init
+        )
+        policy.model, policy.dt = self.model, self.dt
+        return policy
 
     def mpc_policy(self, weights: ArrayLike) -> MPCPolicy:
         """The receding-horizon controllers of weights (P, 3n) (or one (3n,)) as this problem

@@ -242,15 +242,10 @@ class RunRecord:
                 f"it has {sorted(weights)}"
             )
         try:
-            policy = ILQRPolicy(
-                weights[name], ilqr=problem.ilqr, max_iter=problem.max_iter, tol=problem.tol,
-                loop=problem.loop, init=problem.init,
-            )  # fmt: skip
+            return problem.policy(weights[name])
         except ValueError as exc:
             where = f"{self.source}: experiment {experiment!r}, controller {name!r}"
             raise ValueError(f"{where}: {exc}") from None
-        policy.model, policy.dt = problem.model, problem.dt
-        return policy
 
 
 def load_mpc_policy(
