@@ -24,7 +24,13 @@ ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))  # `optimizers` and `posture_gym` from this checkout
 os.environ.setdefault("POSTURE_GYM_COMPILE_NOTICE", "0")  # no compile notices in pages
 
+from sphinx.errors import ConfigError  # noqa: E402
+
 from posture_gym._version import __version__  # noqa: E402
+from posture_gym.experiments.docs_site import missing_requirements, requirements_message  # noqa: E402
+
+if missing_requirements():  # one line that names the extra, not an import traceback
+    raise ConfigError(requirements_message(missing_requirements()))
 
 project = "posture-gym"
 author = "the posture-gym developers"
@@ -74,7 +80,7 @@ DEPRECATED_MODULES = sorted(
     if "warn_moved(__name__" in path.read_text(encoding="utf-8")
 )
 autosummary_context = {"deprecated_modules": DEPRECATED_MODULES}
-autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_default_options = {"members": True, "undoc-members": True, "show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_typehints_format = "short"
@@ -86,6 +92,7 @@ napoleon_use_rtype = False
 html_theme = "furo"
 html_title = f"posture-gym {release}"
 html_last_updated_fmt = None
+html_favicon = "_static/favicon.svg"
 html_copy_source = False
 html_show_sourcelink = False
 

@@ -44,8 +44,9 @@ FALL_F1_DEG = 180.0
 F1_ANGLES = ("joint", "absolute")
 """f1 of the joint angles (relative, as the state holds them) or of the links' absolute angles."""
 F2_KINDS = ("sum", "mean", "rms", "integral")
-"""f2: the time mean of the sum over joints of ``|tau|``, of their mean, the RMS
-``sqrt(mean_t sum_i tau_i^2)``, or the integral ``sum_t sum_i |tau_i| dt`` (N m s)."""
+"""The kinds of f2, in order, the time mean of the sum over joints of ``|tau|``, of their
+mean, the RMS ``sqrt(mean_t sum_i tau_i^2)``, or the integral ``sum_t sum_i |tau_i| dt``
+(N m s)."""
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,7 @@ DEFERRED = (
     "dask",
     "distributed",
     "mo_gymnasium",
+    "sphinx",  # the docs extra (posture-gym docs)
     "crocoddyl",
     "pinocchio",
     "posture_gym.rl",

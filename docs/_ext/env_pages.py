@@ -129,9 +129,18 @@ def _spaces(page: EnvPage) -> tuple[str, str]:
         env = gym.make_vec("FourLinkImpulse-v0", num_envs=1024, vectorization_mode="vector_entry_point")
     else:
         env = gym.make("FourLinkImpulseMuJoCo-v0" if page.slug == "mujoco" else "FourLinkImpulse-v0")
-    spaces = (str(env.action_space), str(env.observation_space))
+    spaces = (_space_text(env.action_space), _space_text(env.observation_space))
     env.close()
     return spaces
+
+
+def _space_text(space: gym.spaces.Space) -> str:
+    """A space on one line: Gymnasium's own text when its bounds are one number each,
+    else its shape and dtype (the bounds per entry are in the page's table below)."""
+    box = isinstance(space, gym.spaces.Box)
+    if box and not (np.all(space.low == space.low.flat[0]) and np.all(space.high == space.high.flat[0])):
+        return f"Box({space.shape}, {space.dtype}), bounds per entry below"
+    return " ".join(str(space).split())
 
 
 def _animation(page: EnvPage, media: Path, source: str) -> str:

@@ -12,7 +12,8 @@ Subcommands:
 * ``validate``: a run's selected controllers replayed in the MuJoCo twin, on a real foot;
 * ``robustness``: a run's selected controllers (and agents) on a scenario set;
 * ``demo``: push the robot and watch it respond without a controller;
-* ``compile``: compile every kernel ahead of use.
+* ``compile``: compile every kernel ahead of use;
+* ``docs``: build the documentation site of a checkout (the ``docs`` extra).
 
 Bad input ends with a one-line message and exit status 2, never a traceback. A command
 that writes into a folder holds its lock (:func:`~posture_gym.experiments.outputs.output_lock`)
@@ -42,6 +43,7 @@ from posture_gym.cli import (
     compare_optimizers,
     compile,
     demo,
+    docs,
     readings,
     reproduce,
     robustness,
@@ -83,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     robustness.add_parser(sub)
     demo.add_parser(sub)
     compile.add_parser(sub)
+    docs.add_parser(sub)
     return negative_numbers_as_values(parser)
 
 

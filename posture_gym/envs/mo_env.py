@@ -33,6 +33,15 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
         env = mo_gym.make("mo-FourLinkImpulse-v0")
         scalar = mo_gym.wrappers.LinearReward(env, weight=np.array([1.0, 0.5, 1.0]))
 
+    ## Action Space
+
+    As ``FourLinkImpulse-v0``: ``Box(-1, 1, (n,), float32)``, joint torques as fractions of
+    the torque limits.
+
+    ## Observation Space
+
+    As ``FourLinkImpulse-v0``: the full state ``[q1..qn, dq1..dqn]``.
+
     ## Rewards
 
     ``reward_space``: ``Box(low=[-inf, -n, 0], high=[0, 0, 1], (3,), float64)``:
@@ -59,6 +68,15 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
     ``alive + (1 - alive) exp(-(...))``) is a non-linear function of these terms (and of
     the joint speeds), so no weights recover it; ``info["scalar_reward"]`` carries the
     linear form's value.
+
+    ## Starting State
+
+    As ``FourLinkImpulse-v0``: upright at rest, then the push; the first observation is the
+    post-push state.
+
+    ## Episode End
+
+    As ``FourLinkImpulse-v0``: a fall terminates, 500 steps truncate.
 
     ## Vector envs
 

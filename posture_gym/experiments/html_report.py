@@ -121,9 +121,13 @@ def _files(folder: Path, written: Iterable[Path] | None) -> list[Path]:
     subfolder is another command's, with its own page); never hidden or temporary ones or
     the page itself."""
     if written is None:  # inside a run's output set: the files it writes, not others beside them
-        written = written_files(folder)
+        inside = written_files(folder)  # directly in folder, by their final paths
+        written = None if inside is None else [p.name for p in inside]
     if written is not None:
-        paths = [Path(p) if Path(p).is_absolute() else folder / p for p in written]
+        root = folder.resolve()
+        paths = [
+            folder / (Path(p).resolve().relative_to(root) if Path(p).is_absolute() else p) for p in written
+        ]
     else:
         paths = staged_files(folder)
     return sorted(
@@ -162,6 +166,7 @@ def render_index(
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        '<link rel="icon" href="data:,">',  # no favicon request: the page needs nothing but itself
         f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         f"<p>Written by posture-gym {html.escape(__version__)} into <code>{where}</code>. Every table, "

@@ -94,6 +94,19 @@ def test_a_page_written_inside_an_output_set_shows_the_new_files_not_the_old(tmp
     assert staged(tmp_path / "table3.md") == tmp_path / "table3.md"
 
 
+def test_a_page_of_a_relative_folder_shows_its_files(tmp_path, monkeypatch):
+    """``--out out`` (a relative folder) once gave a page with no table, figure or file."""
+    monkeypatch.chdir(tmp_path)
+    Path("out").mkdir()
+    with output_set():
+        write_text(Path("out") / "table3.md", "| a |\n|---|\n| new |\n")
+        write_index("out", "run")
+    page = Page()
+    page.feed((tmp_path / "out" / "index.html").read_text(encoding="utf-8"))
+    assert "new" in page.cells
+    assert 'href="table3.md"' in (tmp_path / "out" / "index.html").read_text(encoding="utf-8")
+
+
 def test_markdown_tables_headings_lists_and_code_become_escaped_html():
     text = "# Title\n\nSome `code` and **bold** <b>.\n\n| a | b |\n|---|:-:|\n| 1 < 2 | x |\n\n- one\n- two\n"
     out = markdown_to_html(text)
