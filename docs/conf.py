@@ -15,6 +15,7 @@ files.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -107,5 +108,13 @@ def _copy_run_folders(app, exception) -> None:
             shutil.copytree(source, Path(app.outdir) / name, dirs_exist_ok=True)
 
 
+def _site_links(app, relative_path, parent_docname, content) -> None:
+    """README links the built pages (``docs/_build/html/X.html``); where the site includes
+    README, those links are to its own pages (``X.md``)."""
+    if Path(relative_path).name == "README.md":
+        content[0] = re.sub(r"\]\(docs/_build/html/([^)#\s]+)\.html", r"](docs/\1.md", content[0])
+
+
 def setup(app):
     app.connect("build-finished", _copy_run_folders)
+    app.connect("include-read", _site_links)

@@ -9,6 +9,7 @@ and no function outside the compiled kernels is longer than 80 lines.
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -227,3 +228,13 @@ def test_the_deprecated_modules_only_re_export_and_warn():
         defined = [n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))]
         assert defined in ([], ["_from_run"]), old  # the policy gives ILQRPolicy back from_run
         assert "warn_moved(__name__" in ast.unparse(tree), old
+
+
+def test_ci_runs_the_readmes_test_command():
+    """``.ci/run`` runs README's second set-up command (after its own fresh venv)."""
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    commands = re.search(r"```bash\n(.*?)```", readme, re.S).group(1).strip().splitlines()
+    assert len(commands) == 2 and commands[1].endswith("python -m pytest")
+    test_part = commands[1].split("&& ", 2)[2]  # after "python3 -m venv .venv && . .venv/bin/activate"
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()
+    assert ci[-1] == test_part

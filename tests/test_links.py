@@ -8,14 +8,23 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+BUILT = ("docs/_build/", "docs/environments/", "docs/api/generated/")
+"""What ``posture-gym docs`` writes (the site, the pages it generates): links into the
+built site are checked once it is built (``tests/site``), not here."""
+PAGES = [
+    ROOT / "README.md",
+    *sorted(p for p in (ROOT / "docs").rglob("*.md") if not str(p.relative_to(ROOT)).startswith(BUILT)),
+]
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
 
 
 def anchors(page: Path) -> set[str]:
-    """GitHub's anchors of a page's headings."""
+    """GitHub's anchors of a page's headings (with a MyST ``{include}``, the included page's)."""
     out = set()
-    for line in page.read_text().splitlines():
+    text = page.read_text()
+    for included in re.findall(r"^```\{include\} (\S+)", text, flags=re.MULTILINE):
+        out |= anchors((page.parent / included).resolve())
+    for line in text.splitlines():
         if line.startswith("#"):
             title = line.lstrip("#").strip().lower()
             out.add(re.sub(r"[^\w\- ]", "", title).replace(" ", "-"))
@@ -24,7 +33,9 @@ def anchors(page: Path) -> set[str]:
 
 def relative_links(page: Path) -> list[str]:
     text = re.sub(r"```.*?```", "", page.read_text(), flags=re.DOTALL)  # code blocks hold no links
-    return [m for m in LINK.findall(text) if not re.match(r"[a-z]+:", m)]
+    links = [m for m in LINK.findall(text) if not re.match(r"[a-z]+:", m)]
+    built = tuple(str(ROOT / folder) for folder in BUILT)
+    return [m for m in links if not str((page.parent / m.partition("#")[0]).resolve()).startswith(built)]
 
 
 def test_the_pages_have_links_to_check():

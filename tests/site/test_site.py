@@ -183,3 +183,11 @@ def test_without_the_docs_extra_the_build_says_which_extra_in_one_line(tmp_path)
         assert len(lines) == 1 and 'pip install -e ".[docs]"' in lines[0] and "myst-nb" in lines[0], (
             run.stderr
         )
+
+
+def test_readmes_links_into_the_built_site_resolve(site):
+    readme = (DOCS.parent / "README.md").read_text(encoding="utf-8")
+    links = re.findall(r"\]\((docs/_build/html/[^)#\s]+)", readme)
+    assert len(links) >= 4
+    missing = [link for link in links if not (DOCS.parent / link).is_file()]
+    assert not missing
