@@ -238,3 +238,24 @@ def test_ci_runs_the_readmes_test_command():
     test_part = commands[1].split("&& ", 2)[2]  # after "python3 -m venv .venv && . .venv/bin/activate"
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()
     assert ci[-1] == test_part
+
+
+NON_GOOGLE = re.compile(
+    r"^\s*(?:Parameters|Returns|Raises|Yields|Attributes|Examples|Notes)\n\s*-{3,}\s*$"  # NumPy
+    r"|^\s*:(?:param|type|returns?|rtype|raises?)\b",  # Sphinx field lists
+    re.MULTILINE,
+)
+
+
+def test_every_docstring_is_in_one_style_google():
+    """The API reference reads Google-style sections (napoleon); no NumPy or Sphinx fields."""
+    other = []
+    for name, tree in modules().items():
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+                doc = ast.get_docstring(node, clean=True)
+                if doc and NON_GOOGLE.search(doc):
+                    other.append(f"{name}.{getattr(node, 'name', '')}")
+    assert not other
+    assert NON_GOOGLE.search("Returns\n-------\nx") and NON_GOOGLE.search(":param x: y")
+    assert not NON_GOOGLE.search("Returns:\n    x")

@@ -51,6 +51,18 @@ def check_requirements() -> None:
         raise ValueError(requirements_message(missing))
 
 
+def _check_out(out: Path, source: Path) -> None:
+    """Refuse an HTML folder that would write over the sources: ``source`` itself, a folder
+    above it, or one inside it other than ``_build``."""
+    out, source = out.resolve(), source.resolve()
+    inside = out.is_relative_to(source) and not out.is_relative_to(source / "_build")
+    if out == source or source.is_relative_to(out) or inside:
+        raise ValueError(
+            f"--out {out} would write the site over its sources in {source}: "
+            f"choose a folder outside it or under {source / '_build'}"
+        )
+
+
 def build_site(
     out: str | Path = DOCS / "_build" / "html",
     source: str | Path = DOCS,
@@ -78,6 +90,7 @@ def build_site(
             f"{source} has no conf.py: the docs are built from a checkout of the repository "
             "(git clone, then pip install -e '.[docs]')"
         )
+    _check_out(Path(out), source)
     from sphinx.cmd.build import build_main  # the docs extra, checked above
 
     args = ["-b", "html", str(source), str(out)]

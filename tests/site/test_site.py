@@ -18,7 +18,7 @@ from PIL import Image
 
 import optimizers
 import posture_gym
-from posture_gym.experiments.docs_site import DOCS
+from posture_gym.experiments.docs_site import DOCS, build_site
 from tests.site.conftest import Page
 
 EXTERNAL = ("http:", "https:", "mailto:", "data:", "javascript:")
@@ -191,3 +191,16 @@ def test_readmes_links_into_the_built_site_resolve(site):
     assert len(links) >= 4
     missing = [link for link in links if not (DOCS.parent / link).is_file()]
     assert not missing
+
+
+@pytest.mark.parametrize("out", ["docs", ".", "docs/tutorials"])
+def test_a_site_folder_over_the_sources_is_refused(out):
+    pytest.importorskip("myst_nb")
+    with pytest.raises(ValueError, match="over its sources"):
+        build_site(DOCS.parent / out)
+
+
+def test_a_folder_without_conf_py_is_refused_as_a_docs_source(tmp_path):
+    pytest.importorskip("myst_nb")
+    with pytest.raises(ValueError, match="no conf.py"):
+        build_site(tmp_path / "html", source=tmp_path)
