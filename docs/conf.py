@@ -25,13 +25,12 @@ ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))  # `optimizers` and `posture_gym` from this checkout
 os.environ.setdefault("POSTURE_GYM_COMPILE_NOTICE", "0")  # no compile notices in pages
 
-from sphinx.errors import ConfigError  # noqa: E402
-
 from posture_gym._version import __version__  # noqa: E402
 from posture_gym.experiments.docs_site import missing_requirements, requirements_message  # noqa: E402
 
-if missing_requirements():  # one line that names the extra, not an import traceback
-    raise ConfigError(requirements_message(missing_requirements()))
+if missing_requirements():  # one line that names the extra, not Sphinx's crash report
+    print(requirements_message(missing_requirements()), file=sys.stderr, flush=True)
+    os._exit(2)  # Sphinx turns any exception or SystemExit of conf.py into a page of report
 
 project = "posture-gym"
 author = "the posture-gym developers"
@@ -46,6 +45,30 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.napoleon",
     "env_pages",  # environments/*.md from the env classes' docstrings (Gymnasium's format)
+    "api_reference",  # public import paths resolve; tutorials re-run when the sources change
+]
+
+# every cross-reference must resolve (-W makes a dangling one an error), except to the
+# libraries posture-gym builds on, whose documentation is not part of this site
+nitpicky = True
+nitpick_ignore_regex = [
+    (r"py:.*", r"(numpy|np|gymnasium|gym|pymoo|scipy|matplotlib|mujoco|dask|distributed|numba|torch)(\..*)?"),
+    (r"py:.*", r"(stable_baselines3|mo_gymnasium|crocoddyl|tqdm|PIL|sphinx)(\..*)?"),
+    (
+        r"py:.*",
+        r"(typing|collections|pathlib|contextlib|argparse|concurrent|types|enum|dataclasses|abc)(\..*)?",
+    ),
+    (
+        r"py:.*",
+        r"'?(NDArray|ArrayLike|DTypeLike|Array|Path|Any|Callable|Iterator|Iterable|Mapping|Sequence|Literal)'?",
+    ),
+    # the libraries' types as the annotations name them, imported by their short names
+    (r"py:class", r"(Population|Figure|Axes|Client|Future|Problem|Algorithm|Survival|Result|BaseAlgorithm)"),
+    (
+        r"py:class",
+        r"(VecEnv|VecMonitor|BaseCallback|Space|Box|Env|VectorEnv|AutoresetMode|TypeAliasForwardRef)",
+    ),
+    (r"py:class", r"(.*\.)?T"),  # a TypeVar
 ]
 
 # the run folders: Markdown tables become pages, every file is copied as it is
@@ -88,6 +111,8 @@ autodoc_typehints_format = "short"
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 napoleon_use_rtype = False
+# signatures show the aliases as written, not numpy's expansion of ArrayLike
+autodoc_type_aliases = {name: name for name in ("ArrayLike", "NDArray", "DTypeLike", "Array")}
 
 # -- HTML --------------------------------------------------------------------------------
 html_theme = "furo"

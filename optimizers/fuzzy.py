@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
 Capacity = Mapping[frozenset, float] | Callable[[frozenset], float]
+"""A fuzzy measure: its value on each subset of criteria, as a table or a function."""
 
 _BELIEF_XI, _PLAUSIBILITY_XI = 0.25, 0.75
 

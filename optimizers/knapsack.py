@@ -10,7 +10,7 @@ their exact instances, are not reproduced). pymoo minimises, so ``F = -profit``.
 :class:`KnapsackRepair` (their greedy repair) removes selected items, lowest maximum
 profit/weight ratio ``max_i p[i, j] / w[i, j]`` first, until every knapsack fits. Pass it
 as an algorithm's ``repair=`` (NSGA-II, SPEA2, MQEA) and no infeasible solution is ever
-evaluated. :meth:`Knapsack._evaluate` repairs too, so that an unrepaired input still
+evaluated. ``Knapsack._evaluate`` repairs too, so that an unrepaired input still
 scores as the solution it becomes; its ``G`` is the load minus the capacity of what it
 was given (``<= 0``, so a violation ``CV`` of 0, once repaired).
 

@@ -23,6 +23,7 @@ import numpy as np
 
 import posture_gym  # noqa: F401  (registers the envs)
 from posture_gym.control import MPCPolicy
+from posture_gym.envs.mo_env import MOFourLinkImpulseEnv
 from posture_gym.envs.render import save_gif
 from posture_gym.tuning.runs import load_policy
 
@@ -173,6 +174,11 @@ def page_text(page: EnvPage, media: Path) -> str:
             "|---|---|",
             f"| Action Space | `{action}` |",
             f"| Observation Space | `{observation}` |",
+            *(
+                [f"| Reward Space | `{_space_text(MOFourLinkImpulseEnv().reward_space)}` |"]
+                if page.slug == "mo"
+                else []
+            ),
             f"| Make | `{page.make}` |",
             f"| Class | {{class}}`{module}.{name}` |",
             "",

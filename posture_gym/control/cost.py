@@ -60,7 +60,8 @@ class CostDerivatives:
 
 
 class CostTerm:
-    """Base of a cost term; subclasses implement :meth:`value` and :meth:`add_derivatives`."""
+    """Base of a cost term; subclasses implement :meth:`CostTerm.value` and
+    :meth:`CostTerm.add_derivatives`."""
 
     def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
         raise NotImplementedError

@@ -18,13 +18,13 @@ crocoddyl's convention), plus any ``cost_terms`` given to the solver.
 
 Each iteration of every still-active problem, in one batch:
 
-1. :meth:`ILQR._linearize`: ``A_k, B_k`` along the nominal trajectories and the cost
+1. ``ILQR._linearize``: ``A_k, B_k`` along the nominal trajectories and the cost
    derivatives;
 2. the backward pass (:mod:`posture_gym.kernels.riccati`, compiled, parallel over
    problems) with the box rule ``box="clamp"`` (an active set taken at the nominal
    control, no inner iterations) or ``box="qp"`` (Tassa, Mansard & Todorov 2014's
    projected-Newton box QP);
-3. :meth:`ILQR._line_search`: closed-loop rollouts (compiled, parallel over
+3. ``ILQR._line_search``: closed-loop rollouts (compiled, parallel over
    candidates) of the full step, then the half step, then every shorter step at once,
    for the problems still unsatisfied;
 4. Levenberg-Marquardt regularisation ``Q_uu + mu s I`` (``s`` the mean diagonal of
@@ -57,6 +57,7 @@ from posture_gym.kernels import kernel_array, riccati
 Array = NDArray[np.float64]
 
 INITS = ("hold", "target", "rollout")
+"""The starts :meth:`ILQR.solve` takes (``init=``)."""
 BOX_RULES = {"clamp": riccati.CLAMP, "qp": riccati.BOX_QP}
 
 ITERATION_LIMIT = 1000

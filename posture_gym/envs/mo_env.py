@@ -25,13 +25,16 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
     state and episode end) whose ``step`` returns a reward vector of the per-step terms
     behind the paper's three objectives, in the MO-Gymnasium manner (every component
     is to be maximised). Registered when ``mo-gymnasium`` is installed (the ``mo``
-    extra)::
+    extra):
 
-        import mo_gymnasium as mo_gym
-        import posture_gym  # noqa: F401
+    ```python
+    import mo_gymnasium as mo_gym
+    import numpy as np
+    import posture_gym  # noqa: F401
 
-        env = mo_gym.make("mo-FourLinkImpulse-v0")
-        scalar = mo_gym.wrappers.LinearReward(env, weight=np.array([1.0, 0.5, 1.0]))
+    env = mo_gym.make("mo-FourLinkImpulse-v0")
+    scalar = mo_gym.wrappers.LinearReward(env, weight=np.array([1.0, 0.5, 1.0]))
+    ```
 
     ## Action Space
 
@@ -46,12 +49,11 @@ class MOFourLinkImpulseEnv(FourLinkImpulseEnv):
 
     ``reward_space``: ``Box(low=[-inf, -n, 0], high=[0, 0, 1], (3,), float64)``:
 
-    | Num | Term        | Per step                                              | Behind |
-    |-----|-------------|-------------------------------------------------------|--------|
-    | 0   | `posture`   | ``-sum_j (q_j - q*_j)^2`` (rad^2)                     | f1     |
-    | 1   | `torque`    | ``-sum_j abs(tau_j / tau_max_j)`` (fractions)         | f2     |
-    | 2   | `recovered` | 1 standing with all joints within ``tolerance_deg``   | f3     |
-    |     |             | (5 degrees) of ``q*``, else 0                         |        |
+    | Num | Term        | Per step                                                  | Behind |
+    |-----|-------------|-----------------------------------------------------------|--------|
+    | 0   | `posture`   | ``-sum_j (q_j - q*_j)^2`` (rad^2)                         | f1     |
+    | 1   | `torque`    | ``-sum_j abs(tau_j / tau_max_j)`` (fractions)             | f2     |
+    | 2   | `recovered` | 1 standing, joints within ``tolerance_deg`` of ``q*``; 0  | f3     |
 
     ``q*`` is the chain's ``upright_q``. The torque term is f2's L1 norm: over an
     episode its mean times the torque limit (500 N*m) is minus f2. The recovered term

@@ -15,6 +15,7 @@ from pymoo.util.ref_dirs import get_reference_directions
 from optimizers import MQEA, RandomSearch
 
 ALGORITHMS = ("mqea", "mqea-isolation", "nsga2", "nsga3", "moead", "random")
+"""The optimisers a reproduction, a sweep or a comparison can run, by name."""
 
 
 def make_algorithm(name: str, pop_size: int) -> Algorithm:

@@ -8,7 +8,13 @@ extra; without it the build stops at once with one line saying what to install.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import os
+import re
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 DOCS_EXTRA = 'pip install torch==2.13.0 && pip install -e ".[docs]"'
@@ -23,6 +29,11 @@ REQUIREMENTS = {
 }
 """Module to import: the distribution that provides it (the tutorials execute, and one of
 them trains PPO)."""
+
+CHATTER = re.compile(
+    r"\[IPKernelApp\] WARNING \| Kernel is running over TCP|INFO traitlets .*Executing notebook"
+)
+"""What the tutorials' kernels print on every start, shown only without ``quiet``."""
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 """``docs/`` of the checkout this package runs from (absent from a wheel install)."""
@@ -91,14 +102,38 @@ def build_site(
             "(git clone, then pip install -e '.[docs]')"
         )
     _check_out(Path(out), source)
-    from sphinx.cmd.build import build_main  # the docs extra, checked above
-
     args = ["-b", "html", str(source), str(out)]
     if warnings_as_errors:
         args = ["-W", "--keep-going", *args]
     if quiet:
         args = ["-q", *args]
-    status = build_main(args)
+    status = _run_sphinx(args, quiet)
     if status != 0:
         raise ValueError(f"the docs build failed (Sphinx exit status {status}); its messages are above")
     return Path(out) / "index.html"
+
+
+def _run_sphinx(args: list[str], quiet: bool) -> int:
+    """Sphinx in a process of its own session, its messages passed on (with ``quiet``,
+    without the notebook kernels' chatter); Ctrl-C or SIGTERM here stops it and everything
+    it started (the tutorials' kernels) at once, and ends as ``KeyboardInterrupt``."""
+    env = {**os.environ, "POSTURE_GYM_COMPILE_NOTICE": os.environ.get("POSTURE_GYM_COMPILE_NOTICE", "0")}
+    child = subprocess.Popen(
+        [sys.executable, "-m", "sphinx", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+        start_new_session=True,  # the terminal's Ctrl-C reaches this process only
+    )
+    try:
+        for line in child.stdout:  # type: ignore[union-attr]
+            if not (quiet and CHATTER.search(line)):
+                sys.stdout.write(line)
+                sys.stdout.flush()
+        return child.wait()
+    except KeyboardInterrupt:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(child.pid, signal.SIGKILL)  # no half-written page is kept as done: a
+        child.wait()  # rebuild redoes what this one had not finished
+        raise

@@ -24,6 +24,7 @@ from posture_gym._version import __version__
 from posture_gym.experiments.outputs import clean, staged, staged_files, write_text, written_files
 
 INDEX = "index.html"
+SUMMARY_LINK = '<a href="#summary">Summary</a>'
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; margin: 2rem auto; max-width: 75rem; padding: 0 1rem;
@@ -141,12 +142,27 @@ def _files(folder: Path, written: Iterable[Path] | None) -> list[Path]:
     )
 
 
+def _summary_table(name: str, values: Mapping[str, Any]) -> str:
+    """One verdict table: each name with its value (True: holds, False: fails)."""
+
+    def shown(v: Any) -> str:
+        if isinstance(v, bool):
+            return "holds" if v else "fails"
+        return "n/a" if v is None else f"{v:.3f}" if isinstance(v, float) else str(v)
+
+    rows = "".join(
+        f"<tr><td>{html.escape(k)}</td><td>{html.escape(shown(v))}</td></tr>" for k, v in values.items()
+    )
+    return f"<section><h3>{html.escape(name)}</h3><table><tbody>{rows}</tbody></table></section>"
+
+
 def render_index(
     folder: str | Path,
     title: str,
     settings: Mapping[str, Any] | None = None,
     command: list[str] | None = None,
     written: Iterable[Path] | None = None,
+    summary: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """The page :func:`write_index` writes, as a string."""
     folder = Path(folder)
@@ -171,7 +187,7 @@ def render_index(
         f"<h1>{html.escape(title)}</h1>",
         f"<p>Written by posture-gym {html.escape(__version__)} into <code>{where}</code>. Every table, "
         "figure and animation of the folder is on this page; the raw files are linked at the end.</p>",
-        '<nav><a href="#tables">Tables</a><a href="#figures">Figures</a>'
+        f'<nav>{SUMMARY_LINK if summary else ""}<a href="#tables">Tables</a><a href="#figures">Figures</a>'
         '<a href="#animations">Animations</a><a href="#files">Files</a></nav>',
     ]
     if command:
@@ -181,6 +197,9 @@ def render_index(
         parts.append(
             f"<h2>Settings</h2><details><summary>the run's settings</summary><pre>{text}</pre></details>"
         )
+    if summary:
+        parts.append('<h2 id="summary">Summary</h2>')
+        parts += [_summary_table(name, values) for name, values in summary.items()]
     parts.append('<h2 id="tables">Tables</h2>')
     for p in tables:
         body = markdown_to_html(staged(p).read_text(encoding="utf-8", errors="replace"))
@@ -201,9 +220,10 @@ def write_index(
     settings: Mapping[str, Any] | None = None,
     command: list[str] | None = None,
     written: Iterable[Path] | None = None,
+    summary: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write ``FOLDER/index.html``: a self-contained page of the run's settings, command,
-    tables, figures and animations, with links to the raw files.
+    verdicts, tables, figures and animations, with links to the raw files.
 
     Args:
         folder: the run's output folder.
@@ -214,9 +234,11 @@ def write_index(
             subfolders, as it will be
             when the current :func:`~posture_gym.experiments.outputs.output_set` ends:
             files it is writing are read from their temporaries).
+        summary: the run's verdicts, shown first: tables by title of name to value
+            (True reads "holds", False "fails").
 
     Returns:
         The page's path.
     """
     folder = Path(folder)
-    return write_text(folder / INDEX, render_index(folder, title, settings, command, written))
+    return write_text(folder / INDEX, render_index(folder, title, settings, command, written, summary))

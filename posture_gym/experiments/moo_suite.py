@@ -33,6 +33,7 @@ REAL = ("ZDT1", "ZDT2", "ZDT3", "DTLZ2")
 KNAPSACKS = {f"KP-{m}x{n}": (m, n) for m in (2, 3, 4) for n in (250, 500, 750)}
 POSTURE = "Posture"
 ALGORITHM_NAMES = ("MQEA", "MQEA/isolation", "NSGA-II", "SPEA2")
+"""The algorithms the quality benchmark compares."""
 
 
 def make_problem(name: str) -> Any:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -437,6 +438,15 @@ REPRODUCTION_OUTPUTS = (
 that this one does not write are removed when its outputs are in place."""
 
 
+def run_summary(record: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """A run record's verdicts for its report: the paper's qualitative checks and the rank
+    correlations of the objectives on the front."""
+    return {
+        "The paper's qualitative checks": dict(record.get("qualitative_checks") or {}),
+        "Spearman rank correlations on the front": dict(record.get("rank_correlations") or {}),
+    }
+
+
 def reproduce(
     config: ReproduceConfig, execution: Execution, command: list[str] | None = None
 ) -> Reproduction:
@@ -489,7 +499,11 @@ def reproduce(
         )  # fmt: skip
         if validation:
             figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
-        figures.append(write_index(out, "posture-gym reproduce", record["settings"], command))
+        figures.append(
+            write_index(
+                out, "posture-gym reproduce", record["settings"], command, summary=run_summary(record)
+            )
+        )
     seconds["all outputs"] = time.perf_counter() - started
     return Reproduction(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],

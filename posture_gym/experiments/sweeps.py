@@ -60,7 +60,7 @@ MAX_BUDGET = 10_000_000
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A validated grid; :meth:`tasks` lists its runs in a fixed order."""
+    """A validated grid; :meth:`SweepSpec.tasks` lists its runs in a fixed order."""
 
     seeds: tuple[int, ...] = (1, 2, 3, 4)
     algorithms: tuple[str, ...] = ("mqea",)

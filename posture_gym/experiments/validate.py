@@ -227,7 +227,7 @@ def write_validation_figures(
 
 
 def gif_names(trials: dict[str, tuple[TwinTrial, list[str]]]) -> list[str]:
-    """The GIF file of every row of :func:`_rows`, in its order: ``twin_<experiment>_<controller>.gif``
+    """The GIF file of every row of ``_rows``, in its order: ``twin_<experiment>_<controller>.gif``
     in lower case, spaces as ``_``, brackets and colons dropped and anything else outside
     ``[a-z0-9._-]`` (a ``/``, say) as ``_``; a name two rows would share, or one too long for
     a file system, ends in a hash of its row instead, so every row has a file of its own."""

@@ -39,7 +39,7 @@ SETTING_KEYS = (
     "terminal_scale", "init", "box", "loop", "tolerance_deg", "weight_upper", "feasibility",
     "simulator", "scenarios", "push_mode", "controller", "mpc", "line_search", "objectives", "replay",
 )  # fmt: skip
-"""The settings of an experiment: what :attr:`PostureProblem.settings` records and
+"""The settings of an experiment: what ``PostureProblem.settings`` records and
 :meth:`PostureProblem.from_settings` reads."""
 OLDER_SETTING_KEYS = ("ilqr_iterations",)
 """Settings of records older than 0.1 (``max_iter`` once was ``ilqr_iterations``): not

@@ -45,6 +45,7 @@ from posture_gym.twin.simulator import MuJoCoTwin, check_control_step
 Array = NDArray[np.float64]
 
 OUTCOMES = ("stands", "foot tips", "foot slips", "falls", "diverged")
+"""What a trial in the twin can end in."""
 EVENTS = ("diverged", "foot tips", "foot slips", "falls")
 """The outcomes other than standing, in the order a tie between them is resolved."""
 

@@ -67,8 +67,11 @@ def test_a_reproduction_writes_one_page_of_every_table_figure_and_animation(run)
     assert {"run.json", "table3.md", "fig2_front.png"} <= set(page.links)
     text = (out / "index.html").read_text(encoding="utf-8")
     assert "http://" not in text and "https://" not in text
-    settings = json.loads((out / "run.json").read_text())["settings"]
-    assert f'"horizon": {settings["horizon"]}' in text  # the run's settings are on the page
+    record = json.loads((out / "run.json").read_text())
+    assert f'"horizon": {record["settings"]["horizon"]}' in text  # the run's settings are on the page
+    for check, held in record["qualitative_checks"].items():  # the verdicts too, first
+        assert check in page.cells and ("holds" if held else "fails") in page.cells
+    assert text.index('id="summary"') < text.index('id="tables"')
 
 
 def test_the_page_is_rewritten_with_the_run_and_lists_only_the_folders_own_files(run, tmp_path):

@@ -8,8 +8,10 @@ import importlib
 import inspect
 import pkgutil
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
@@ -124,7 +126,8 @@ def test_environment_pages_follow_gymnasiums_format(pages, site, slug):
         for row in re.findall(r"<tr[^>]*>(.*?)</tr>", first_table, re.S)
     ]
     filled = [row for row in rows if row]
-    assert [row.split(" ")[0] for row in filled] == ["Action", "Observation", "Make", "Class"], rows
+    spaces = ["Action", "Observation", *(["Reward"] if slug == "mo" else [])]
+    assert [row.split(" ")[0] for row in filled] == [*spaces, "Make", "Class"], rows
     assert "Box(" in filled[0] and "Box(" in filled[1]
     gifs = [ref for ref in page.images if ref.endswith(".gif")]
     assert gifs, f"{slug} has no animation"
@@ -202,5 +205,60 @@ def test_a_site_folder_over_the_sources_is_refused(out):
 
 def test_a_folder_without_conf_py_is_refused_as_a_docs_source(tmp_path):
     pytest.importorskip("myst_nb")
-    with pytest.raises(ValueError, match="no conf.py"):
+    with pytest.raises(ValueError, match=r"no conf\.py"):
         build_site(tmp_path / "html", source=tmp_path)
+
+
+def test_the_deprecated_modules_of_0_1_get_no_page(site, pages):
+    """No page links one (a page of an earlier build may linger in the folder)."""
+    deprecated = {
+        f"api/generated/posture_gym.{path.stem}.html"
+        for path in (DOCS.parent / "posture_gym").glob("*.py")
+        if "warn_moved(__name__" in path.read_text(encoding="utf-8")
+    }
+    assert "api/generated/posture_gym.env.html" in deprecated
+    targets = {
+        str(_target(page.path, site, link)[0].relative_to(site))
+        for name, page in pages.items()
+        if name not in deprecated  # a page of an earlier build
+        for link in page.links
+        if not link.startswith(EXTERNAL)
+    }
+    assert "api/generated/posture_gym.envs.env.html" in targets
+    assert not targets & deprecated
+
+
+def test_a_terminated_build_stops_sphinx_at_once_and_says_interrupted(tmp_path):
+    """SIGTERM (or Ctrl-C) ends ``posture-gym docs`` as every command ends: one line, status
+    143, and nothing it started left running."""
+    pytest.importorskip("myst_nb")
+    source = tmp_path / "src"
+    source.mkdir()
+    marker = tmp_path / "sphinx-started"
+    (source / "conf.py").write_text(
+        f"import pathlib, time\npathlib.Path({str(marker)!r}).touch()\ntime.sleep(60)\n"
+    )
+    build = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "posture_gym",
+            "docs",
+            "--source",
+            str(source),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while not marker.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert marker.exists()
+    build.send_signal(signal.SIGTERM)
+    out, err = build.communicate(timeout=30)
+    assert build.returncode == 143 and err.strip().splitlines() == ["posture-gym docs: interrupted"], err
+    left = subprocess.run(["pgrep", "-f", str(source)], capture_output=True, text=True)
+    assert left.stdout.strip() == ""
