@@ -296,13 +296,19 @@ class MPCPolicy:
         episode_start: ArrayLike | None = None,
         deterministic: bool = True,
     ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
-        """SB3-style: actions for ``observation`` (n,) or (n_envs, n) and the next state
-        (each env's step count in its episode).
+        """SB3-style: the actions for ``observation`` and the next state.
 
-        ``episode_start`` (True for a fresh episode; default True for every env) makes a
-        cold plan from the observation; otherwise each env replans, warm, every
-        ``period`` steps, and follows its plan in between. ``deterministic`` is accepted
-        for compatibility: the controller is deterministic.
+        Args:
+            observation: one state ``(2n,)`` or a batch ``(n_envs, 2n)``.
+            state: each env's step count in its episode, as the previous call returned it
+                (``None`` on the first call).
+            episode_start: True for an env starting an episode (default True for every
+                env): a cold plan from its observation; otherwise each env replans, warm,
+                every ``period`` steps and follows its plan in between.
+            deterministic: accepted for compatibility; the controller is deterministic.
+
+        Returns:
+            The actions ``(n,)`` or ``(n_envs, n)`` and the next state, to pass back.
 
         Raises:
             ValueError: an observation of the wrong shape, or NaN or infinite.

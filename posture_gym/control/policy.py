@@ -192,11 +192,22 @@ class ILQRPolicy:
         episode_start: ArrayLike | None = None,
         deterministic: bool = True,
     ) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
-        """SB3-style: actions for ``observation`` (n,) or (n_envs, n) and the next state.
+        """SB3-style: the actions for ``observation`` and the next state.
 
-        ``state`` holds each env's step count; ``episode_start`` (True for a fresh
-        post-push observation) triggers a new plan. ``deterministic`` is accepted for
-        compatibility: the controller is deterministic.
+        Args:
+            observation: one state ``(2n,)`` or a batch ``(n_envs, 2n)``.
+            state: each env's step in its plan, as the previous call returned it (``None``
+                on the first call).
+            episode_start: True for an env whose observation starts an episode (a fresh
+                post-push state): it is planned anew; default False.
+            deterministic: accepted for compatibility; the controller is deterministic.
+
+        Returns:
+            The actions ``(n,)`` or ``(n_envs, n)`` (fractions of the torque limits with
+            ``normalize_actions``, else N m) and the next state, to pass back.
+
+        Raises:
+            ValueError: an observation of the wrong shape, or NaN or infinite.
         """
         obs, single, steps, starts = predict_inputs(observation, state, episode_start, self.ilqr.n)
         n_envs = len(obs)

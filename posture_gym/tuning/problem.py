@@ -539,9 +539,15 @@ class PostureProblem(Problem):
         return evaluate(trajectory, model, tolerance_deg=self.tolerance_deg, definition=self.definition)
 
     def policy(self, weights: ArrayLike) -> ILQRPolicy:
-        """The one-shot controller of ``weights`` (3n,) as this problem runs it: its robot's
+        """The one-shot controller of ``weights`` as this problem runs it: its robot's
         solver (step, scheme, cost terms, torque box), iterations, start and loop, for the
-        env of the same robot (``gym.make("FourLinkImpulse-v0", model=problem.model)``)::
+        env of the same robot (``gym.make("FourLinkImpulse-v0", model=problem.model)``).
+
+        Args:
+            weights: the ``3n`` weights of one individual (a row of ``res.X``).
+
+        Returns:
+            An :class:`~posture_gym.control.ILQRPolicy` with ``model`` and ``dt`` set::
 
             >>> problem = PostureProblem(horizon=50)
             >>> problem.policy(np.full(12, 1.0)).ilqr is problem.ilqr
