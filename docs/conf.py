@@ -69,6 +69,7 @@ nitpick_ignore_regex = [
         r"(VecEnv|VecMonitor|BaseCallback|Space|Box|Env|VectorEnv|AutoresetMode|TypeAliasForwardRef)",
     ),
     (r"py:class", r"(.*\.)?T"),  # a TypeVar
+    (r"py:class", r"Bits"),  # optimizers.qbits.Bits, NDArray[bool]: autodoc takes it for numpy's and skips it
 ]
 
 # the run folders: Markdown tables become pages, every file is copied as it is

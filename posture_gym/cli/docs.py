@@ -13,7 +13,8 @@ from posture_gym.experiments.docs_site import DOCS, build_site
 
 
 def cmd_docs(args: argparse.Namespace) -> int:
-    index = build_site(args.out, args.source, warnings_as_errors=not args.allow_warnings, quiet=args.quiet)
+    strict = not args.allow_warnings
+    index = build_site(args.out, args.source, warnings_as_errors=strict, quiet=args.quiet, fresh=args.fresh)
     print(f"the site is built: {index}")
     return 0
 
@@ -36,4 +37,9 @@ def add_parser(sub: Any) -> None:
     )
     parser.add_argument("--allow-warnings", action="store_true", help="report warnings without failing")
     parser.add_argument("--quiet", action="store_true", help="only warnings and errors")
+    parser.add_argument(
+        "--fresh",
+        action="store_true",
+        help="read every page again, as in a fresh clone (tutorials stay cached)",
+    )
     parser.set_defaults(run=cmd_docs)

@@ -79,6 +79,7 @@ def build_site(
     source: str | Path = DOCS,
     warnings_as_errors: bool = True,
     quiet: bool = False,
+    fresh: bool = False,
 ) -> Path:
     """Build the site from ``source`` into ``out`` and return ``out/index.html``.
 
@@ -89,6 +90,8 @@ def build_site(
         warnings_as_errors: Sphinx's ``-W --keep-going``: every warning is reported and
             fails the build.
         quiet: only warnings and errors on the console.
+        fresh: read every page again (Sphinx's ``-E``), as a build in a fresh clone does;
+            the tutorials' results stay cached.
 
     Raises:
         ValueError: the ``docs`` extra is missing, ``source`` is not a docs folder, or
@@ -107,6 +110,8 @@ def build_site(
         args = ["-W", "--keep-going", *args]
     if quiet:
         args = ["-q", *args]
+    if fresh:
+        args = ["-E", *args]
     status = _run_sphinx(args, quiet)
     if status != 0:
         raise ValueError(f"the docs build failed (Sphinx exit status {status}); its messages are above")

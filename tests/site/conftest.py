@@ -60,7 +60,7 @@ def _build() -> tuple[int, str]:
     """Build the site once per session (a failed build is not retried by every test)."""
     env = {**os.environ, "POSTURE_GYM_COMPILE_NOTICE": "0", "PYTHONWARNINGS": "ignore"}
     build = subprocess.run(
-        [sys.executable, "-m", "posture_gym", "docs", "--quiet", "--out", str(SITE)],
+        [sys.executable, "-m", "posture_gym", "docs", "--quiet", "--fresh", "--out", str(SITE)],
         capture_output=True,
         text=True,
         env=env,
