@@ -332,18 +332,25 @@ class BalanceTask:
         return np.zeros(1)
 
     @cached_property
+    def _torque_scale(self) -> Array:
+        """The torque limits as a row ``(1, n)``: an action ``(n,)`` times it is ``(1, n)``."""
+        return self.model.torque_limits.reshape(1, -1)
+
+    @cached_property
     def _bounds(self) -> tuple[Array, Array]:
         """:func:`observation_bounds` of this task, computed once (every step reads them)."""
         return observation_bounds(self.model, self.limits.max_velocity)
 
-    def observe(self, x: Array) -> Array:
+    def observe(self, x: Array, finite: bool = False) -> Array:
         """The observation of states ``x``: a copy, clipped to :meth:`observation_space`.
 
         Only a terminal state can lie beyond the bounds (see :func:`observation_bounds`);
         its observation is the nearest point of the box (NaN reads as the box centre), so
         every observation is inside ``observation_space``; ``env.unwrapped.state`` keeps
-        the state itself."""
+        the state itself. ``finite``: the caller knows ``x`` holds no NaN (a faster path)."""
         low, high = self._bounds
+        if finite:  # max then min: a state inside the box comes back exactly, as a copy
+            return np.minimum(np.maximum(x, low), high)
         if (x >= low).all() and (x <= high).all():  # every step but an episode's last (NaN fails)
             return x.copy()
         with np.errstate(invalid="ignore"):
@@ -361,10 +368,13 @@ class BalanceTask:
         if arr.shape != expected:
             what = "action" if batch is None else "actions"
             raise ValueError(f"{what} must have shape {expected}, got {arr.shape}")
-        if not np.abs(arr).max() <= bound * (1.0 + 1e-6):  # False for NaN too
+        limit = bound * (1.0 + 1e-6)
+        if batch is None:  # one action: a check of n floats in Python beats numpy's reductions
+            if not all(-limit <= v <= limit for v in arr.tolist()):  # False for NaN too
+                _raise_bad(arr, bound)
+        elif not np.abs(arr).max() <= limit:
             _raise_bad(arr, bound)
-        arr = arr.reshape(-1, n)
-        return arr * self.model.torque_limits if self.normalize_actions else arr.copy()
+        return arr * self._torque_scale if self.normalize_actions else arr.reshape(-1, n).copy()
 
     # --------------------------------------------------------------- dynamics
     def step(
@@ -414,6 +424,28 @@ class BalanceTask:
             reward[rows] = self.reward(out[rows], tau[rows], np.zeros(len(rows), dtype=np.bool_))
             terminated[rows] = True
         return out, reward, terminated, zmp, com
+
+    def step_one(
+        self, x: Array, tau: Array, fell_before: NDArray[np.bool_], force: Array, force_time: Array
+    ) -> tuple[Array, float, bool, float, Array, bool]:
+        """:meth:`step` of one robot for the single env, whose arrays are already the
+        kernel's (``x`` (1, 2n), ``tau`` (1, n) float64, ``fell_before`` (1,) bool, ``force``
+        and ``force_time`` (1,)): the same kernel call, without the batch's conversions.
+
+        Returns the new state (1, 2n), the reward, terminated, the ZMP, the centre of mass
+        (1, 2) and whether the state and reward are finite (if not, :meth:`step`'s repair
+        is applied: a blown-up simulation is a fall).
+        """
+        out, reward, zmp = np.empty_like(x), np.empty(1), np.empty(1)
+        terminated, com = np.empty(1, dtype=np.bool_), np.empty((1, 2))
+        h, substeps = self.dt / self.substeps, self.substeps
+        args = (x, tau, force, force_time, fell_before, h, substeps, False, out, reward, terminated, zmp, com)
+        kt.env_step_serial(self.model.data, self.data, *args)
+        finite = math.isfinite(sum(out[0].tolist()) + reward[0])
+        if not finite:
+            reward[0] = self.reward(out, tau, np.zeros(1, dtype=np.bool_))[0]
+            terminated[0] = True
+        return out, float(reward[0]), bool(terminated[0]), float(zmp[0]), com, finite
 
     def reward(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
         """The env's reward (B,) for states ``x`` (B, 2n) reached under torques ``tau`` (B, n),

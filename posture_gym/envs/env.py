@@ -157,6 +157,7 @@ class FourLinkImpulseEnv(BalanceEnv):
         self._fell_during_push = np.zeros(1, dtype=np.bool_)
         # push_mode="actuated": the push's force (N) and duration (s), from the episode's start
         self._force, self._force_duration = np.zeros(1), np.zeros(1)
+        self._no_push = np.zeros(1)  # no push force (read only by the kernel)
 
     # ---------------------------------------------------------------- gym API
     def reset(
@@ -212,22 +213,24 @@ class FourLinkImpulseEnv(BalanceEnv):
             return self.task.observe(self._x[0]), 0.0, True, False, info
         if self._force_duration[0] > self._steps * self.dt:  # push_mode="actuated": pushed now
             force_time = push_force_time(self._force_duration, self.dt, self._steps)
-            x, reward, terminated, zmp, com = self.task.step(
+            x, reward, fell, zmp, com, finite = self.task.step_one(
                 self._x, tau, self._fell_during_push, self._force, force_time
             )
-            self._fell_during_push[0] = bool(terminated[0])
+            self._fell_during_push[0] = fell
             on = self._force_duration[0] > (self._steps + 1) * self.dt + 1e-12  # after this step
             self._push_force = float(self._force[0]) if on else 0.0
         else:
-            x, reward, terminated, zmp, com = self.task.step(self._x, tau, self._fell_during_push)
+            x, reward, fell, zmp, com, finite = self.task.step_one(
+                self._x, tau, self._fell_during_push, self._no_push, self._no_push
+            )
             self._push_force = 0.0
-        self._x, self._zmp = x, float(zmp[0])
+        self._x, self._zmp = x, zmp
         self._steps += 1
         self._time = self._steps * self.task.dt  # as the vector env counts it
-        self._terminated = fell = bool(terminated[0])
+        self._terminated = fell
         if self.render_mode == "human":
             self.render()
-        return self.task.observe(x[0]), float(reward[0]), fell, False, self._info(tau[0], com[0])
+        return self.task.observe(x[0], finite=finite), reward, fell, False, self._info(tau[0], com[0])
 
     def _info(self, tau: NDArray, com: NDArray) -> dict[str, Any]:
         return {
