@@ -137,7 +137,8 @@ class FourLinkImpulseEnv(BalanceEnv):
     ## Version History
 
     * v0 (posture-gym 0.2): ``push_mode="actuated"``, a push the controller acts in; the
-      step kernel is batch-major (the same numbers to the last bit as before).
+      step kernel is batch-major. The defaults give the same numbers to the last bit as
+      before, so the version stays v0.
     * v0 (posture-gym 0.1): initial version, the paper's robot and push.
     """
 
