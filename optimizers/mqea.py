@@ -120,6 +120,13 @@ class MQEA(Algorithm):
         repair: a pymoo ``Repair`` applied to every observation before it is evaluated
             (e.g. :class:`optimizers.knapsack.KnapsackRepair`); on a binary problem the
             repaired bits are what the rotation compares with the reference.
+        output: pymoo's progress display (default ``MultiObjectiveOutput``).
+        **kwargs: passed to pymoo's ``Algorithm`` (``termination``, ``save_history``, ...).
+
+    Raises:
+        ValueError: a setting out of its range or inconsistent with the others (say,
+            ``n_offsprings`` not a multiple of ``n_subpops * subpop_size``), or an
+            unknown keyword.
 
     On a binary problem (``problem.vtype`` is ``bool``, as pymoo's binary problems and
     :class:`optimizers.knapsack.Knapsack`) every variable is one Q-bit and an

@@ -211,7 +211,16 @@ class Scenario:
 
 @dataclass(frozen=True)
 class ScenarioSet:
-    """Scenarios scored together, and how each objective is aggregated over them."""
+    """Scenarios scored together, and how each objective is aggregated over them.
+
+    Args:
+        scenarios: the :class:`Scenario` s (at least one, at most ``MAX_SCENARIOS``).
+        aggregate: ``"mean"``, ``"worst"`` (the largest, every objective being
+            minimised) or a quantile in (0, 1].
+
+    Raises:
+        ValueError: no scenario, too many, or an unknown aggregate.
+    """
 
     scenarios: tuple[Scenario, ...]
     aggregate: str | float = "mean"
