@@ -28,8 +28,8 @@ os.environ.setdefault("POSTURE_GYM_COMPILE_NOTICE", "0")  # no compile notices i
 from posture_gym._version import __version__  # noqa: E402
 from posture_gym.experiments.docs_site import missing_requirements, requirements_message  # noqa: E402
 
-if missing_requirements():  # one line that names the extra, not Sphinx's crash report
-    print(requirements_message(missing_requirements()), file=sys.stderr, flush=True)
+if missing := missing_requirements():  # one line that names the extra, not Sphinx's crash report
+    print(requirements_message(missing), file=sys.stderr, flush=True)
     os._exit(2)  # Sphinx turns any exception or SystemExit of conf.py into a page of report
 
 project = "posture-gym"

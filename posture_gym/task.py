@@ -421,9 +421,16 @@ class BalanceTask:
         if not math.isfinite(out.sum() + reward.sum()):  # one test per step; rows only if it fails
             # the simulation blew up (a tiny robot under a huge push): a fall
             rows = np.flatnonzero(~np.isfinite(reward) | ~np.isfinite(out).all(axis=1))
-            reward[rows] = self.reward(out[rows], tau[rows], np.zeros(len(rows), dtype=np.bool_))
-            terminated[rows] = True
+            self._fall_where_blown_up(out, tau, reward, terminated, rows)
         return out, reward, terminated, zmp, com
+
+    def _fall_where_blown_up(
+        self, out: Array, tau: Array, reward: Array, terminated: NDArray[np.bool_], rows: NDArray[np.intp]
+    ) -> None:
+        """Robots ``rows`` whose simulation blew up (a tiny robot under a huge push) fell:
+        their reward is a fallen robot's, their episode over."""
+        reward[rows] = self.reward(out[rows], tau[rows], np.zeros(len(rows), dtype=np.bool_))
+        terminated[rows] = True
 
     def step_one(
         self, x: Array, tau: Array, fell_before: NDArray[np.bool_], force: Array, force_time: Array
@@ -443,8 +450,7 @@ class BalanceTask:
         kt.env_step_serial(self.model.data, self.data, *args)
         finite = math.isfinite(sum(out[0].tolist()) + reward[0])
         if not finite:
-            reward[0] = self.reward(out, tau, np.zeros(1, dtype=np.bool_))[0]
-            terminated[0] = True
+            self._fall_where_blown_up(out, tau, reward, terminated, np.zeros(1, dtype=np.intp))
         return out, float(reward[0]), bool(terminated[0]), float(zmp[0]), com, finite
 
     def reward(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
