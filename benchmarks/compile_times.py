@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -75,7 +77,31 @@ def _first_env() -> None:
     env.step(env.action_space.sample())
     t4 = time.perf_counter()
     times = {"import": t1 - t0, "make": t2 - t1, "reset": t3 - t2, "step": t4 - t3}
+    episode(env, 1000)
+    times["1000 more steps"] = time.perf_counter() - t4
+    times["compiled kernel in use"] = until_compiled(env) - t0
     print(json.dumps({"times": times, "compiled": compiled}))
+
+
+def episode(env, steps: int) -> None:
+    """``steps`` steps of no torque, a new episode whenever one ends."""
+    action = np.zeros(env.action_space.shape, env.action_space.dtype)
+    for _ in range(steps):
+        *_, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+
+
+def until_compiled(env) -> float:
+    """Step until the env's step runs compiled (this tree's first use runs it interpreted
+    while it compiles in the background: ``posture_gym.kernels.first_use``); the time then.
+    The reference compiles in the first call, so it is compiled after the first step."""
+    import posture_gym.task as task
+
+    step = getattr(task, "ENV_STEP", None)
+    while step is not None and not step.compiled:
+        episode(env, 100)
+    return time.perf_counter()
 
 
 def run_fresh(tree: Path, what: str) -> dict:
@@ -122,8 +148,9 @@ def main() -> None:
             ref = statistics.median(r["times"][key] for r in results[("reference", what)])
             print(f"| {key} | {ours:.2f} | {ref:.2f} | {ours / ref:.2f} |")
         if what == "env":
-            ours = statistics.median(sum(r["times"].values()) for r in results[("ours", what)])
-            ref = statistics.median(sum(r["times"].values()) for r in results[("reference", what)])
+            first = ("import", "make", "reset", "step")
+            ours = statistics.median(sum(r["times"][k] for k in first) for r in results[("ours", what)])
+            ref = statistics.median(sum(r["times"][k] for k in first) for r in results[("reference", what)])
             print(f"| import + make + reset + step | {ours:.2f} | {ref:.2f} | {ours / ref:.2f} |")
     for name in trees:
         print(f"\n{name}: kernels compiled by the first make, reset and step (last round)")

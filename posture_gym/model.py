@@ -34,6 +34,7 @@ from posture_gym._checks import integer, positive, real_array, vector
 from posture_gym.kernels import dynamics as kd
 from posture_gym.kernels import integrators as ki
 from posture_gym.kernels import kernel_array
+from posture_gym.kernels.first_use import FirstUse
 
 Array = NDArray[np.float64]
 
@@ -75,6 +76,11 @@ def _physical(name: str, values: Array) -> Array:
         raise ValueError(f"{name} must lie in [{low:g}, {high:g}] {unit} (a physical robot), got {shown}")
     return values
 
+
+KINEMATICS = FirstUse(kd.kinematics_batch, "env")
+"""The kinematics kernel, interpreted on an empty cache while it compiles in the background
+(:mod:`posture_gym.kernels.first_use`), as the single env's other kernels."""
+MASS_MATRIX = FirstUse(kd.mass_matrix_batch, "env")
 
 MAX_SUBSTEPS = 1000
 """The most RK4 steps in one control step (each env step and rollout step costs this many
@@ -307,7 +313,7 @@ class PlanarChain:
         n, B = self.n, len(Q)
         out = (np.empty((B, n + 1, 2)), np.empty((B, n, 2)), np.empty((B, 2)), np.empty((B, 2)))
         jac = np.empty((B, 2, n))
-        kd.kinematics_batch(self.data, Q, *out, jac)
+        KINEMATICS(self.data, Q, *out, jac)
         return lead, (*out, jac)
 
     def joint_positions(self, q: ArrayLike) -> Array:
@@ -342,7 +348,7 @@ class PlanarChain:
         """Joint-space mass matrix ``M(q)``; ``(..., n, n)``, symmetric positive definite."""
         lead, (Q,) = self._batch(("q", q, self.n))
         out = np.empty((len(Q), self.n, self.n))
-        kd.mass_matrix_batch(self.data, Q, out)
+        MASS_MATRIX(self.data, Q, out)
         return out.reshape(*lead, self.n, self.n)
 
     def bias(self, q: ArrayLike, dq: ArrayLike) -> Array:

@@ -22,9 +22,15 @@ from numpy.typing import ArrayLike, NDArray
 from posture_gym._checks import flag, positive, real
 from posture_gym.kernels import kernel_array
 from posture_gym.kernels import task as kt
+from posture_gym.kernels.first_use import FirstUse
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
 from posture_gym.model import FourLinkModel, PlanarChain, check_step
 from posture_gym.push import MAX_DURATION, MAX_MAGNITUDE, PAPER_PUSH, PushSpec, check_push_mode
+
+ENV_STEP = FirstUse(kt.env_step_serial, "env")
+"""The env step of a batch too small for threads: on an empty cache the first single env
+steps interpreted while it compiles in the background (:mod:`posture_gym.kernels.first_use`)."""
+STANDING = FirstUse(kt.standing_batch, "env")
 
 MAX_PUSH_STEPS = 10**7
 """The most RK4 steps a force push may be integrated in (about ten seconds of compiled
@@ -212,7 +218,7 @@ def standing(model: PlanarChain, limits: FallLimits, x: ArrayLike) -> NDArray[np
         raise ValueError(f"states must have shape (..., {model.state_dim}), got {x.shape}")
     flat = kernel_array(x.reshape(-1, model.state_dim))
     out = np.empty(len(flat), dtype=np.bool_)
-    kt.standing_batch(model.data, task_data(model, limits), flat, out)
+    STANDING(model.data, task_data(model, limits), flat, out)
     return out.reshape(x.shape[:-1])
 
 
@@ -400,7 +406,7 @@ class BalanceTask:
         force, force_time = kernel_array(force), kernel_array(force_time)
         out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
         terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
-        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else kt.env_step_serial
+        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else ENV_STEP
         kernel(
             self.model.data,
             self.data,
@@ -447,7 +453,7 @@ class BalanceTask:
         terminated, com = np.empty(1, dtype=np.bool_), np.empty((1, 2))
         h, substeps = self.dt / self.substeps, self.substeps
         args = (x, tau, force, force_time, fell_before, h, substeps, False, out, reward, terminated, zmp, com)
-        kt.env_step_serial(self.model.data, self.data, *args)
+        ENV_STEP(self.model.data, self.data, *args)
         finite = math.isfinite(sum(out[0].tolist()) + reward[0])
         if not finite:
             self._fall_where_blown_up(out, tau, reward, terminated, np.zeros(1, dtype=np.intp))
@@ -551,7 +557,7 @@ def _simulate_push(
     B = len(x0)
     out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
     if kind == "force":
-        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else kt.env_step_serial
+        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else ENV_STEP
         no, reward, zmp, com = np.zeros(B, dtype=np.bool_), np.empty(B), np.empty(B), np.empty((B, 2))
         zero = np.zeros((B, model.n))
         kernel(model.data, data, x0, zero, mag, dur, no, h, 1, True, out, reward, fell, zmp, com)
@@ -560,7 +566,7 @@ def _simulate_push(
     if kind == "impulse":
         n = model.n
         out[:, n:] = model.apply_impulse(x0[:, :n], x0[:, n:], np.stack([mag, np.zeros(B)], axis=1))
-    kt.standing_batch(model.data, data, out, fell)
+    STANDING(model.data, data, out, fell)
     np.logical_not(fell, out=fell)  # standing_batch says which stand
     return out, fell
 

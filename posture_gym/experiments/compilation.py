@@ -11,18 +11,27 @@ fraction of a second.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
+try:
+    import fcntl
+except ImportError:  # not POSIX
+    fcntl = None
+
 import posture_gym.envs  # noqa: F401 (registers the envs)
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.experiments.reproduction import ReproduceConfig
 from posture_gym.kernels.compile_log import LOG, Compilation
+from posture_gym.kernels.first_use import in_process
 
 
 def _env() -> None:
@@ -111,10 +120,28 @@ def compile_paths(names: Iterable[str] | None = None, progress: bool = True) -> 
         raise ValueError(f"unknown compile path {unknown[0]!r}; the paths are {', '.join(PATHS)}")
     done = []
     bar = tqdm(names, desc="compiling", unit="path", disable=not progress)
-    with LOG.muted():  # this reports what compiled; no notice inside the bar
+    with _one_at_a_time(), in_process(), LOG.muted():  # this reports what compiled; no notice inside the bar
         for name in bar:
             bar.set_postfix_str(name)
             mark, start = len(LOG.records), time.perf_counter()
             PATHS[name].run()
             done.append(PathCompiled(name, time.perf_counter() - start, tuple(LOG.since(mark))))
     return done
+
+
+@contextlib.contextmanager
+def _one_at_a_time() -> Iterator[None]:
+    """Hold the machine's compile lock (a ``flock`` in the temporary directory, released
+    when the process ends however it ends): two compiling processes (a user's ``posture-gym
+    compile`` beside a background compilation, several env processes starting at once)
+    take turns, and the second finds the first one's kernels on disk."""
+    if fcntl is None:  # not a POSIX system: no lock
+        yield
+        return
+    path = os.path.join(tempfile.gettempdir(), f"posture-gym-compile-{os.getuid()}.lock")
+    with open(path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

@@ -99,6 +99,11 @@ class CompileLog(event.Listener):
     def _notice_on(self) -> bool:
         return not self._muted and os.environ.get(NOTICE_VARIABLE, "1") != "0"
 
+    def notice(self, line: str) -> None:
+        """Write ``line`` (one whole line) unless the notices are off or muted."""
+        if self._notice_on():
+            self._write(line)
+
     def _write(self, line: str) -> None:
         """One whole line in one write, so that other output (a progress bar, a second
         process on the same terminal) cannot land inside it."""

@@ -1,0 +1,188 @@
+"""A kernel's first use on an empty cache: run interpreted while it compiles in the background.
+
+numba compiles a kernel at its first call, and the single env's step kernel takes about
+ten seconds to compile, so a first ``gym.make("FourLinkImpulse-v0")``, ``reset`` and
+``step`` on a fresh install would wait that long. A :class:`FirstUse` kernel looks in
+numba's disk cache at its first call instead. On a hit it is the compiled kernel. On a
+miss it starts one background process that compiles the path's kernels into the cache
+(``posture-gym compile <path>``, on the machine's other core) and, until that process
+ends, runs the kernel's own Python source: the same code, with every kernel it calls
+interpreted too (:func:`interpreted`). The kernels are compiled without ``fastmath``, so
+the interpreted and the compiled runs do the same IEEE operations in the same order and
+give bit-identical results (the tests hold them so); interpreted, an env step takes
+about a millisecond instead of 15 us. When the process has ended, the next call loads
+the compiled kernel from the cache.
+
+Set ``POSTURE_GYM_BACKGROUND_COMPILE=0`` to compile in the calling process instead (the
+behaviour of plain numba: the first call waits for its compilation).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import types
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+from numba.core.registry import CPUDispatcher
+
+from posture_gym.kernels.compile_log import LOG
+
+BACKGROUND_VARIABLE = "POSTURE_GYM_BACKGROUND_COMPILE"
+"""Set to ``0`` to turn background compilation off."""
+
+_INTERPRETED: dict[Any, Callable[..., Any]] = {}
+
+
+def interpreted(kernel: Any) -> Callable[..., Any]:
+    """The Python function behind a numba kernel, whose calls of other kernels call their
+    Python functions too (numba's ``prange`` is ``range`` outside numba)."""
+    if not isinstance(kernel, CPUDispatcher):
+        return kernel
+    if kernel not in _INTERPRETED:
+        func = kernel.py_func
+        scope = dict(func.__globals__)
+        _INTERPRETED[kernel] = types.FunctionType(
+            func.__code__, scope, func.__name__, func.__defaults__, func.__closure__
+        )
+        for name, value in func.__globals__.items():
+            if isinstance(value, CPUDispatcher):
+                scope[name] = interpreted(value)
+    return _INTERPRETED[kernel]
+
+
+def signature(kernel: Any, args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """The numba types of a call's arguments (what numba compiles a kernel for)."""
+    return tuple(kernel.typeof_pyval(a) for a in args)
+
+
+def cached(kernel: Any, args: tuple[Any, ...]) -> bool:
+    """Whether numba has ``kernel`` for the types of ``args`` in memory or in its disk cache
+    (True too when it cannot tell: the call then compiles as numba's calls do)."""
+    try:
+        sig = signature(kernel, args)
+        if sig in kernel.overloads:
+            return True
+        cache = kernel._cache  # numba's FunctionCache: look up the index without loading
+        if not cache._enabled:
+            return True
+        key = cache._index_key(sig, kernel.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # numba's internals moved: behave as numba does
+        return True
+
+
+class BackgroundCompile:
+    """One ``posture-gym compile <path>`` process of this process, started at most once."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self._process: subprocess.Popen[bytes] | None = None
+
+    def start(self) -> None:
+        """Start the process (no-op if it has started)."""
+        if self._process is not None:
+            return
+        LOG.notice(
+            f"posture-gym: compiling the {self.path} kernels in the background (once per install, "
+            "about 15 s); until then they run interpreted, with the same results, slower\n"
+        )
+        env = dict(os.environ, **{BACKGROUND_VARIABLE: "0"})
+        self._process = subprocess.Popen(
+            self.command(),
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+
+    def command(self) -> list[str]:
+        """The process's command line."""
+        return [sys.executable, "-m", "posture_gym", "compile", self.path, "--quiet"]
+
+    @property
+    def running(self) -> bool:
+        """Whether the process has started and not yet ended."""
+        return self._process is not None and self._process.poll() is None
+
+    def wait(self, timeout: float | None = None) -> int | None:
+        """Wait for the process (if started) to end; its exit status, None if not started."""
+        return None if self._process is None else self._process.wait(timeout)
+
+
+_BACKGROUND: dict[str, BackgroundCompile] = {}
+
+
+def background(path: str) -> BackgroundCompile:
+    """The process's background compilation of ``path`` (one per path)."""
+    return _BACKGROUND.setdefault(path, BackgroundCompile(path))
+
+
+class FirstUse:
+    """A kernel called from Python that, on an empty cache, runs interpreted while the
+    kernels of ``path`` (a ``posture-gym compile`` path) compile in the background.
+
+    Args:
+        kernel: the numba kernel.
+        path: the ``posture-gym compile`` path that compiles it.
+    """
+
+    def __init__(self, kernel: Any, path: str) -> None:
+        self.kernel = kernel
+        self.path = path
+        self._compiled = False  # calls go to the compiled kernel from now on
+
+    @property
+    def compiled(self) -> bool:
+        """Whether calls go to the compiled kernel (from the first call after its
+        compilation; until the first call, False)."""
+        return self._compiled
+
+    def __call__(self, *args: Any) -> Any:
+        if self._compiled:
+            return self.kernel(*args)
+        job = background(self.path)
+        if job.running:
+            return self._interpreted(job, args)
+        if job.wait() is None and not cached(self.kernel, args) and _background_on():
+            job.start()
+            return self._interpreted(job, args)
+        self._compiled = True
+        return self.kernel(*args)
+
+    def _interpreted(self, job: BackgroundCompile, args: tuple[Any, ...]) -> Any:
+        """The interpreted call, with numba's semantics where Python's differ: numpy's
+        scalar warnings off (``error_model="numpy"``: x / 0 is inf, quietly), and where
+        Python raises instead of giving inf or NaN (``math.sqrt`` of a negative number,
+        a Python float divided by zero: a blown-up simulation), the compiled kernel,
+        waiting for the background compilation. The kernels wrapped so write only their
+        output arrays, so the compiled call redoes the whole call."""
+        try:
+            with np.errstate(all="ignore"):
+                return interpreted(self.kernel)(*args)
+        except (ArithmeticError, ValueError):
+            job.wait()
+            self._compiled = True
+            return self.kernel(*args)
+
+
+_IN_PROCESS = [0]  # depth of in_process() blocks
+
+
+@contextlib.contextmanager
+def in_process() -> Iterator[None]:
+    """Inside, a kernel missing from the cache compiles in this process (``posture-gym
+    compile`` compiles so)."""
+    _IN_PROCESS[0] += 1
+    try:
+        yield
+    finally:
+        _IN_PROCESS[0] -= 1
+
+
+def _background_on() -> bool:
+    return not _IN_PROCESS[0] and os.environ.get(BACKGROUND_VARIABLE, "1") != "0"
