@@ -6,11 +6,13 @@ See :mod:`posture_gym.experiments.compilation`.
 from __future__ import annotations
 
 import argparse
+import json
 from typing import Any
 
 import numba
 
-from posture_gym.experiments.compilation import PATHS, compile_paths
+from posture_gym.cli.arguments import positive
+from posture_gym.experiments.compilation import PATHS, compile_paths, default_jobs
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
@@ -20,7 +22,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
         for path in PATHS.values():
             print(f"{path.name:12s} {path.description}")
         return 0
-    done = compile_paths(args.paths or None, progress=not args.quiet)
+    done = compile_paths(args.paths or None, progress=not args.quiet, jobs=args.jobs)
+    if args.json:  # a parallel compilation's helper process reports to its parent
+        print(json.dumps([p.to_json() for p in done]))
+        return 0
     total = sum(p.seconds for p in done)
     for p in done:
         kernels = len(p.compiled)
@@ -48,4 +53,12 @@ def add_parser(sub: Any) -> None:
     parser.add_argument("--list", action="store_true", help="list the paths and exit")
     parser.add_argument("--verbose", action="store_true", help="also list each kernel compiled and its time")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--jobs",
+        type=positive(int, "--jobs", upper=64),
+        default=default_jobs(),
+        metavar="N",
+        help="processes compiling at once (default: the cores available, here %(default)s)",
+    )
+    parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     parser.set_defaults(run=cmd_compile)

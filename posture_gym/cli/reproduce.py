@@ -20,6 +20,7 @@ from posture_gym.cli.arguments import (
 from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS
+from posture_gym.experiments.compilation import compile_ahead
 from posture_gym.experiments.reading import BUILT_IN
 from posture_gym.experiments.reproduction import READING_SETS, ReproduceConfig, Reproduction, reproduce
 
@@ -66,6 +67,8 @@ def config_from_args(args: argparse.Namespace) -> ReproduceConfig:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     config, execution = config_from_args(args), execution_from_args(args)
     command = ["posture-gym", "reproduce", *sys.argv[2:]] if sys.argv[1:2] == ["reproduce"] else None
+    paths = ["paper", "feasible" * config.feasible, "env" * config.validate, "mpc" * config.mpc]
+    compile_ahead([p for p in paths if p], progress=not args.quiet)
     print_summary(reproduce(config, execution, command))
     return 0
 

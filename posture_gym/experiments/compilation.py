@@ -12,14 +12,23 @@ fraction of a second.
 from __future__ import annotations
 
 import contextlib
+import functools
+import hashlib
+import json
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
+from llvmlite import binding as llvm
 from tqdm.auto import tqdm
 
 try:
@@ -30,6 +39,7 @@ except ImportError:  # not POSIX
 import posture_gym.envs  # noqa: F401 (registers the envs)
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.experiments.reproduction import ReproduceConfig
+from posture_gym.kernels import task as kt
 from posture_gym.kernels.compile_log import LOG, Compilation
 from posture_gym.kernels.first_use import in_process
 
@@ -76,26 +86,36 @@ def _mpc() -> None:
 
 @dataclass(frozen=True)
 class CompilePath:
-    """A path of the package and the call that runs it once."""
+    """A path of the package, the call that runs it once, and about how long its
+    compilation takes on an empty cache (s; it balances parallel compilations)."""
 
     name: str
     description: str
     run: Callable[[], None]
+    seconds: float
 
 
 PATHS = {
     p.name: p
     for p in (
-        CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env),
-        CompilePath("vector-env", "the native vector env, serial and parallel builds", _vector_env),
-        CompilePath("paper", "the paper's experiment: a population's ILQR solves", _population("paper")),
+        CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env, 13.0),
+        CompilePath("vector-env", "the native vector env, serial and parallel builds", _vector_env, 7.0),
         CompilePath(
-            "feasible", "the feasible experiment: converged ILQR, contact penalty", _population("feasible")
+            "paper", "the paper's experiment: a population's ILQR solves", _population("paper"), 42.0
         ),
-        CompilePath("mpc", "MPCPolicy: one replanning step", _mpc),
+        CompilePath(
+            "feasible",
+            "the feasible experiment: converged ILQR, contact penalty",
+            _population("feasible"),
+            11.0,
+        ),
+        CompilePath("mpc", "MPCPolicy: one replanning step", _mpc, 1.0),
     )
 }
 """The paths ``posture-gym compile`` compiles, by name, in the order it runs them."""
+
+CHILD_VARIABLE = "_POSTURE_GYM_COMPILE_CHILD"
+"""Set in a compilation's helper processes: their parent holds the compile lock."""
 
 
 @dataclass(frozen=True)
@@ -106,27 +126,153 @@ class PathCompiled:
     seconds: float
     compiled: tuple[Compilation, ...]
 
+    def to_json(self) -> dict[str, Any]:
+        """The record as JSON data (a helper process's report)."""
+        return {
+            "path": self.path,
+            "seconds": self.seconds,
+            "compiled": [[c.kernel, c.seconds] for c in self.compiled],
+        }
 
-def compile_paths(names: Iterable[str] | None = None, progress: bool = True) -> list[PathCompiled]:
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PathCompiled:
+        """The record :meth:`to_json` wrote."""
+        compiled = tuple(Compilation(kernel, seconds) for kernel, seconds in data["compiled"])
+        return cls(data["path"], data["seconds"], compiled)
+
+
+def compile_paths(
+    names: Iterable[str] | None = None, progress: bool = True, jobs: int = 1
+) -> list[PathCompiled]:
     """Run each named path of :data:`PATHS` once (all by default), so that its kernels are
-    compiled and cached on disk; returns what each compiled.
+    compiled and cached on disk; returns what each compiled, in the order of ``names``.
+
+    Args:
+        names: path names (default: all).
+        progress: show a progress bar.
+        jobs: processes that compile at once (numba compiles in one thread: a second
+            process uses a second core); the paths are split between them by their
+            expected compile times, this process taking the first share.
 
     Raises:
-        ValueError: an unknown path name.
+        ValueError: an unknown path name, or ``jobs`` under 1.
+        RuntimeError: a helper process failed.
     """
-    names = list(PATHS) if names is None else list(names)
+    names = list(PATHS) if names is None else list(dict.fromkeys(names))
     unknown = [n for n in names if n not in PATHS]
     if unknown:
         raise ValueError(f"unknown compile path {unknown[0]!r}; the paths are {', '.join(PATHS)}")
-    done = []
-    bar = tqdm(names, desc="compiling", unit="path", disable=not progress)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a whole number of processes, at least 1, got {jobs!r}")
+    groups = _split(names, jobs)
+    bar = tqdm(total=len(names), desc="compiling", unit="path", disable=not progress)
+    done: dict[str, PathCompiled] = {}
     with _one_at_a_time(), in_process(), LOG.muted():  # this reports what compiled; no notice inside the bar
-        for name in bar:
-            bar.set_postfix_str(name)
-            mark, start = len(LOG.records), time.perf_counter()
-            PATHS[name].run()
-            done.append(PathCompiled(name, time.perf_counter() - start, tuple(LOG.since(mark))))
-    return done
+        helpers = [_start_helper(group) for group in groups[1:]]
+        try:
+            for name in groups[0]:
+                bar.set_postfix_str(name)
+                mark, start = len(LOG.records), time.perf_counter()
+                PATHS[name].run()
+                done[name] = PathCompiled(name, time.perf_counter() - start, tuple(LOG.since(mark)))
+                bar.update()
+            for helper, group in zip(helpers, groups[1:], strict=True):
+                bar.set_postfix_str(", ".join(group))
+                for record in _finish_helper(helper, group):
+                    done[record.path] = record
+                    bar.update()
+        finally:
+            for helper in helpers:
+                if helper.poll() is None:
+                    helper.kill()
+    bar.close()
+    for name in names:
+        with contextlib.suppress(OSError):  # an unwritable cache: no stamp, nothing cached either
+            _stamp(name).touch()
+    return [done[name] for name in names]
+
+
+def compile_ahead(names: Iterable[str], progress: bool = True) -> list[PathCompiled]:
+    """Compile the paths among ``names`` not yet compiled (:func:`uncompiled`), in
+    :func:`default_jobs` processes, saying so in one line: what a command that needs them
+    all does first on a fresh install, instead of compiling one kernel after another as
+    it reaches them."""
+    ahead = uncompiled(names)
+    if not ahead or numba.config.DISABLE_JIT:
+        return []
+    jobs = min(default_jobs(), len(ahead))
+    LOG.notice(
+        f"posture-gym: compiling the kernels of {', '.join(ahead)} for their first use (once per "
+        f"install, cached on disk) in {jobs} process{'es' * (jobs > 1)}\n"
+    )
+    return compile_paths(ahead, progress=progress, jobs=jobs)
+
+
+def default_jobs() -> int:
+    """The processes a compilation uses by default: the cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _split(names: list[str], jobs: int) -> list[list[str]]:
+    """The paths in at most ``jobs`` groups of about equal expected time (longest first,
+    each to the lightest group), each group in the order of ``names``."""
+    groups: list[list[str]] = [[] for _ in range(min(jobs, len(names)))] or [[]]
+    load = [0.0] * len(groups)
+    for name in sorted(names, key=lambda n: -PATHS[n].seconds):
+        lightest = load.index(min(load))
+        groups[lightest].append(name)
+        load[lightest] += PATHS[name].seconds
+    return [sorted(group, key=names.index) for group in groups if group] or [[]]
+
+
+def _start_helper(group: list[str]) -> subprocess.Popen[str]:
+    command = [sys.executable, "-m", "posture_gym", "compile", *group, "--quiet", "--json"]
+    env = dict(os.environ, **{CHILD_VARIABLE: "1"})
+    return subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _finish_helper(helper: subprocess.Popen[str], group: list[str]) -> list[PathCompiled]:
+    out, err = helper.communicate()
+    if helper.returncode:
+        last = (err.strip().splitlines() or [f"exit status {helper.returncode}"])[-1]
+        raise RuntimeError(f"compiling {', '.join(group)} in a second process failed: {last}")
+    return [PathCompiled.from_json(record) for record in json.loads(out.strip().splitlines()[-1])]
+
+
+def uncompiled(names: Iterable[str]) -> list[str]:
+    """The paths among ``names`` that :func:`compile_paths` has not compiled into this
+    numba cache for these kernel sources, this numba and this CPU (a stamp file beside the
+    cached kernels says it has; deleting the cache deletes the stamps)."""
+    return [name for name in names if not _stamp(name).exists()]
+
+
+def _stamp(name: str) -> Path:
+    return _stamp_folder() / f"posture-gym-compiled-{name}-{_sources_key()}.stamp"
+
+
+@functools.cache
+def _stamp_folder() -> Path:
+    """Where numba caches the kernels (``NUMBA_CACHE_DIR`` or ``__pycache__`` beside them)."""
+    try:
+        folder = Path(kt.env_step_serial._cache._cache_path)  # numba's cache locator's choice
+    except AttributeError:  # numba's internals moved
+        folder = Path(numba.config.CACHE_DIR or Path(kt.__file__).parent / "__pycache__")
+    with contextlib.suppress(OSError):
+        folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+@functools.cache
+def _sources_key() -> str:
+    """A hash of the kernels' sources, numba's and Python's versions and the CPU."""
+    digest = hashlib.sha256()
+    for source in sorted(Path(kt.__file__).parent.glob("*.py")):
+        digest.update(source.read_bytes())
+    digest.update(f"{numba.__version__} {sys.version} {llvm.get_host_cpu_name()}".encode())
+    return digest.hexdigest()[:16]
 
 
 @contextlib.contextmanager
@@ -135,7 +281,7 @@ def _one_at_a_time() -> Iterator[None]:
     when the process ends however it ends): two compiling processes (a user's ``posture-gym
     compile`` beside a background compilation, several env processes starting at once)
     take turns, and the second finds the first one's kernels on disk."""
-    if fcntl is None:  # not a POSIX system: no lock
+    if fcntl is None or os.environ.get(CHILD_VARIABLE):  # not POSIX, or the parent holds it
         yield
         return
     path = os.path.join(tempfile.gettempdir(), f"posture-gym-compile-{os.getuid()}.lock")

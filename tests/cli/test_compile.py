@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import sys
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from numba import njit
 from numba.core import event
 
 import posture_gym.cli as cli
+from posture_gym.experiments import compilation
 from posture_gym.experiments.compilation import PATHS, compile_paths
 from posture_gym.kernels.compile_log import NOTICE_VARIABLE, CompileLog
 
@@ -81,3 +83,53 @@ def test_compile_runs_a_path_and_reports_it(capsys):
     assert out[0].split()[0] == "env" and out[-1].split()[0] == "total"
     done = compile_paths(["env"], progress=False)  # now cached: nothing compiles again
     assert done[0].path == "env" and done[0].compiled == () and np.isfinite(done[0].seconds)
+
+
+def test_parallel_compilation_splits_the_paths_by_their_expected_time():
+    names = list(PATHS)
+    assert compilation._split(names, 1) == [names]
+    two = compilation._split(names, 2)
+    assert sorted(n for group in two for n in group) == sorted(names) and len(two) == 2
+    loads = [sum(PATHS[n].seconds for n in group) for group in two]
+    assert max(loads) == max(p.seconds for p in PATHS.values())  # the longest path alone
+    assert compilation._split(["env", "mpc"], 8) == [["env"], ["mpc"]]
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="jobs must be"):
+            compile_paths(["env"], progress=False, jobs=bad)
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(["compile", "env", "--jobs", "0"])
+    assert exit_.value.code == 2
+
+
+def test_a_second_process_compiles_its_share_and_reports_it(capsys):
+    done = compile_paths(["env", "mpc"], progress=False, jobs=2)  # mpc: a helper process
+    assert [d.path for d in done] == ["env", "mpc"]
+    assert all(np.isfinite(d.seconds) and d.seconds > 0 for d in done)
+    assert compilation.uncompiled(["env", "mpc"]) == []
+
+
+def test_a_failed_helper_process_is_an_error_that_names_its_paths(monkeypatch):
+    def failing(group):
+        code = "import sys; sys.stderr.write('boom: the helper broke\\n'); sys.exit(3)"
+        return compilation.subprocess.Popen(
+            [sys.executable, "-c", code],
+            stdout=compilation.subprocess.PIPE,
+            stderr=compilation.subprocess.PIPE,
+            text=True,
+        )
+
+    monkeypatch.setattr(compilation, "_start_helper", failing)
+    with pytest.raises(
+        RuntimeError, match="compiling mpc in a second process failed: boom: the helper broke"
+    ):
+        compile_paths(["env", "mpc"], progress=False, jobs=2)
+
+
+def test_a_compiled_path_leaves_a_stamp_that_goes_with_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setattr(compilation, "_stamp_folder", lambda: tmp_path)
+    assert compilation.uncompiled(["mpc", "env"]) == ["mpc", "env"]
+    compile_paths(["mpc"], progress=False)
+    assert compilation.uncompiled(["mpc", "env"]) == ["env"]
+    for stamp in tmp_path.iterdir():  # the cache deleted
+        stamp.unlink()
+    assert compilation.uncompiled(["mpc"]) == ["mpc"]
