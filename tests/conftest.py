@@ -6,9 +6,12 @@ matplotlib.use("Agg")  # headless: tests never open a window
 # a kernel's first compilation writes a line to stderr; tests that read stderr see only their own
 os.environ.setdefault("POSTURE_GYM_COMPILE_NOTICE", "0")
 
+import time
+
 import pytest
 
 from posture_gym.cli import main
+from posture_gym.experiments.compilation import PATHS, compile_ahead
 
 SMALL = [
     "--generations",
@@ -21,6 +24,24 @@ SMALL = [
     "30",
     "--quiet",
 ]
+
+
+def pytest_configure(config):
+    """Before the workers start (``-n auto``), compile every kernel path not yet on disk,
+    in one process a core: on a fresh clone the workers then load them instead of each
+    compiling the same kernels at once."""
+    if hasattr(config, "workerinput"):  # a worker: the controller has compiled
+        return
+    start = time.perf_counter()
+    if compile_ahead(list(PATHS), progress=False):
+        print(f"posture-gym tests: kernels compiled ahead in {time.perf_counter() - start:.0f} s")
+
+
+def pytest_collection_modifyitems(items):
+    """The docs site's tests share one build: one worker runs them all."""
+    for item in items:
+        if "site" in item.path.parent.parts[-1:]:
+            item.add_marker(pytest.mark.xdist_group("site"))
 
 
 @pytest.fixture(scope="session")
