@@ -98,18 +98,16 @@ class CompilePath:
 PATHS = {
     p.name: p
     for p in (
-        CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env, 13.0),
-        CompilePath("vector-env", "the native vector env, serial and parallel builds", _vector_env, 7.0),
-        CompilePath(
-            "paper", "the paper's experiment: a population's ILQR solves", _population("paper"), 42.0
-        ),
+        CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env, 13),
+        CompilePath("vector-env", "the native vector env, serial and parallel builds", _vector_env, 7),
+        CompilePath("paper", "the paper's experiment: a population's ILQR solves", _population("paper"), 34),
         CompilePath(
             "feasible",
             "the feasible experiment: converged ILQR, contact penalty",
             _population("feasible"),
-            11.0,
+            12,
         ),
-        CompilePath("mpc", "MPCPolicy: one replanning step", _mpc, 1.0),
+        CompilePath("mpc", "MPCPolicy: one replanning step", _mpc, 0.5),
     )
 }
 """The paths ``posture-gym compile`` compiles, by name, in the order it runs them."""
