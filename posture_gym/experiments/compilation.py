@@ -38,6 +38,7 @@ except ImportError:  # not POSIX
 
 import posture_gym.envs  # noqa: F401 (registers the envs)
 from posture_gym.control.mpc import MPCPolicy
+from posture_gym.experiments.readings import readings_sweep
 from posture_gym.experiments.reproduction import ReproduceConfig
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.compile_log import LOG, Compilation
@@ -84,15 +85,24 @@ def _mpc() -> None:
     env.close()
 
 
+def _readings() -> None:
+    readings_sweep(0, samples=8)  # every built-in reading's kernels, on a few controllers
+
+
 @dataclass(frozen=True)
 class CompilePath:
     """A path of the package, the call that runs it once, and about how long its
-    compilation takes on an empty cache (s; it balances parallel compilations)."""
+    compilation takes on an empty cache (s; it balances parallel compilations).
+
+    ``seconds`` counts what the path compiles after the path named ``after`` (whose
+    kernels it mostly shares: the solver's), and a parallel compilation runs it in the
+    same process, after that one, so that the shared kernels compile once."""
 
     name: str
     description: str
     run: Callable[[], None]
     seconds: float
+    after: str | None = None
 
 
 PATHS = {
@@ -106,8 +116,10 @@ PATHS = {
             "the feasible experiment: converged ILQR, contact penalty",
             _population("feasible"),
             12,
+            after="paper",
         ),
-        CompilePath("mpc", "MPCPolicy: one replanning step", _mpc, 0.5),
+        CompilePath("mpc", "MPCPolicy: one replanning step", _mpc, 0.5, after="paper"),
+        CompilePath("readings", "the built-in readings (RK4 ILQR among them)", _readings, 18),
     )
 }
 """The paths ``posture-gym compile`` compiles, by name, in the order it runs them."""
@@ -215,15 +227,22 @@ def default_jobs() -> int:
 
 
 def _split(names: list[str], jobs: int) -> list[list[str]]:
-    """The paths in at most ``jobs`` groups of about equal expected time (longest first,
-    each to the lightest group), each group in the order of ``names``."""
-    groups: list[list[str]] = [[] for _ in range(min(jobs, len(names)))] or [[]]
+    """The paths in at most ``jobs`` groups of about equal expected time, each group in
+    the order of :data:`PATHS`: a path with an ``after`` among ``names`` goes with it, and
+    then the units go longest first, each to the lightest group."""
+    units: dict[str, list[str]] = {}
+    for name in names:
+        after = PATHS[name].after
+        units.setdefault(after if after in names else name, []).append(name)
+    seconds = {head: sum(PATHS[n].seconds for n in unit) for head, unit in units.items()}
+    groups: list[list[str]] = [[] for _ in range(min(jobs, len(units)))] or [[]]
     load = [0.0] * len(groups)
-    for name in sorted(names, key=lambda n: -PATHS[n].seconds):
+    for head in sorted(units, key=lambda h: -seconds[h]):
         lightest = load.index(min(load))
-        groups[lightest].append(name)
-        load[lightest] += PATHS[name].seconds
-    return [sorted(group, key=names.index) for group in groups if group] or [[]]
+        groups[lightest] += units[head]
+        load[lightest] += seconds[head]
+    order = list(PATHS)
+    return [sorted(group, key=order.index) for group in groups if group] or [[]]
 
 
 def _start_helper(group: list[str]) -> subprocess.Popen[str]:
@@ -242,7 +261,7 @@ def _finish_helper(helper: subprocess.Popen[str], group: list[str]) -> list[Path
 
 def uncompiled(names: Iterable[str]) -> list[str]:
     """The paths among ``names`` that :func:`compile_paths` has not compiled into this
-    numba cache for these kernel sources, this numba and this CPU (a stamp file beside the
+    numba cache for these package sources, this numba and this CPU (a stamp file beside the
     cached kernels says it has; deleting the cache deletes the stamps)."""
     return [name for name in names if not _stamp(name).exists()]
 
@@ -265,9 +284,10 @@ def _stamp_folder() -> Path:
 
 @functools.cache
 def _sources_key() -> str:
-    """A hash of the kernels' sources, numba's and Python's versions and the CPU."""
+    """A hash of the package's sources (the kernels' and their callers', which choose the
+    argument types), numba's and Python's versions and the CPU."""
     digest = hashlib.sha256()
-    for source in sorted(Path(kt.__file__).parent.glob("*.py")):
+    for source in sorted(Path(kt.__file__).parents[1].rglob("*.py")):
         digest.update(source.read_bytes())
     digest.update(f"{numba.__version__} {sys.version} {llvm.get_host_cpu_name()}".encode())
     return digest.hexdigest()[:16]

@@ -88,11 +88,15 @@ def test_compile_runs_a_path_and_reports_it(capsys):
 def test_parallel_compilation_splits_the_paths_by_their_expected_time():
     names = list(PATHS)
     assert compilation._split(names, 1) == [names]
+    assert compilation._split(["feasible", "env", "paper"], 1) == [["env", "paper", "feasible"]]
     two = compilation._split(names, 2)
     assert sorted(n for group in two for n in group) == sorted(names) and len(two) == 2
-    loads = [sum(PATHS[n].seconds for n in group) for group in two]
-    assert max(loads) == max(p.seconds for p in PATHS.values())  # the longest path alone
-    assert compilation._split(["env", "mpc"], 8) == [["env"], ["mpc"]]
+    solver = next(group for group in two if "paper" in group)
+    assert {"feasible", "mpc"} <= set(solver)  # the solver's paths share its kernels: one process
+    assert solver.index("paper") < solver.index("feasible")
+    loads = sorted(sum(PATHS[n].seconds for n in group) for group in two)
+    assert loads[0] >= 0.5 * loads[1]  # about balanced
+    assert compilation._split(["env", "mpc"], 8) == [["env"], ["mpc"]]  # mpc alone: its after is absent
     for bad in (0, -1, 1.5, True):
         with pytest.raises(ValueError, match="jobs must be"):
             compile_paths(["env"], progress=False, jobs=bad)
