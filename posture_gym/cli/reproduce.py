@@ -68,7 +68,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     config, execution = config_from_args(args), execution_from_args(args)
     command = ["posture-gym", "reproduce", *sys.argv[2:]] if sys.argv[1:2] == ["reproduce"] else None
     paths = ["paper", "feasible" * config.feasible, "env" * config.validate, "mpc" * config.mpc]
-    paths.append("readings" * bool(config.readings))
+    paths += ["readings" * bool(config.readings), "solver-parts" * (config.feasible or bool(config.readings))]
     compile_ahead([p for p in paths if p], progress=not args.quiet)
     print_summary(reproduce(config, execution, command))
     return 0

@@ -37,12 +37,16 @@ except ImportError:  # not POSIX
     fcntl = None
 
 import posture_gym.envs  # noqa: F401 (registers the envs)
+from posture_gym.control.discretization import discretize
+from posture_gym.control.feasibility import Feasibility, contact_constraints
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.experiments.readings import readings_sweep
 from posture_gym.experiments.reproduction import ReproduceConfig
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.compile_log import LOG, Compilation
 from posture_gym.kernels.first_use import in_process
+from posture_gym.kernels.shared_compile import one_compiler_per_kernel
+from posture_gym.model import FourLinkModel
 
 
 def _env() -> None:
@@ -85,6 +89,20 @@ def _mpc() -> None:
     env.close()
 
 
+def _solver_parts() -> None:
+    """The solver's kernels that the paper's path does not reach (the RK4 scheme's, the
+    contact constraints and their exact derivatives), called through the Python functions
+    the paths call them through, which choose the same argument types: a parallel
+    compilation's second process compiles them while the first runs the paper's path."""
+    model = FourLinkModel()
+    x, u = np.tile(model.upright_state, (20, 1)), np.zeros((20, model.n))
+    rk4 = discretize(model, 0.02, "rk4")
+    rk4.linearize(x, u)
+    rk4.step(x, u)
+    model.ground_reaction_derivatives(x[:, : model.n], x[:, model.n :], u)
+    contact_constraints(model, Feasibility(), x, u)
+
+
 def _readings() -> None:
     readings_sweep(0, samples=8)  # every built-in reading's kernels, on a few controllers
 
@@ -94,9 +112,11 @@ class CompilePath:
     """A path of the package, the call that runs it once, and about how long its
     compilation takes on an empty cache (s; it balances parallel compilations).
 
-    ``seconds`` counts what the path compiles after the path named ``after`` (whose
-    kernels it mostly shares: the solver's), and a parallel compilation runs it in the
-    same process, after that one, so that the shared kernels compile once."""
+    ``seconds`` counts what the path compiles after the paths before it (in the order of
+    :data:`PATHS`; most kernels are shared, and a kernel that another process is
+    compiling is waited for and loaded, :mod:`posture_gym.kernels.shared_compile`). A
+    path with an ``after`` runs in that path's process, after it (the solver's paths:
+    their kernels come in the same order, so a second process would only wait)."""
 
     name: str
     description: str
@@ -108,18 +128,19 @@ class CompilePath:
 PATHS = {
     p.name: p
     for p in (
-        CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env, 13),
+        CompilePath("solver-parts", "the solver's RK4 and contact kernels, alone", _solver_parts, 25),
+        CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env, 3),
         CompilePath("vector-env", "the native vector env, serial and parallel builds", _vector_env, 7),
         CompilePath("paper", "the paper's experiment: a population's ILQR solves", _population("paper"), 34),
         CompilePath(
             "feasible",
             "the feasible experiment: converged ILQR, contact penalty",
             _population("feasible"),
-            12,
+            3,
             after="paper",
         ),
         CompilePath("mpc", "MPCPolicy: one replanning step", _mpc, 0.5, after="paper"),
-        CompilePath("readings", "the built-in readings (RK4 ILQR among them)", _readings, 18),
+        CompilePath("readings", "the built-in readings (RK4 ILQR among them)", _readings, 3),
     )
 }
 """The paths ``posture-gym compile`` compiles, by name, in the order it runs them."""
@@ -177,7 +198,8 @@ def compile_paths(
     groups = _split(names, jobs)
     bar = tqdm(total=len(names), desc="compiling", unit="path", disable=not progress)
     done: dict[str, PathCompiled] = {}
-    with _one_at_a_time(), in_process(), LOG.muted():  # this reports what compiled; no notice inside the bar
+    # this reports what compiled: no notice inside the bar
+    with _one_at_a_time(), one_compiler_per_kernel(), in_process(), LOG.muted():
         helpers = [_start_helper(group) for group in groups[1:]]
         try:
             for name in groups[0]:

@@ -1,0 +1,81 @@
+"""Processes that compile side by side compile each kernel once.
+
+A parallel ``posture-gym compile`` runs paths in several processes, and paths share
+kernels (every path simulates a push with the env's step; the paper's, the feasible and
+the readings' paths share the solver's). Inside :func:`one_compiler_per_kernel`, numba
+compiles a kernel of this package (a kernel called from Python, or one it calls) that
+is not on disk under a file lock of that kernel and signature: a second process that
+needs it meanwhile waits, then loads it from numba's disk cache. Kernels form a call
+tree, and a process takes a kernel's lock only while compiling one of its callers, so
+the locks are taken in call order and cannot deadlock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from numba.core import sigutils
+from numba.core.dispatcher import Dispatcher
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no locks
+    fcntl = None
+
+OURS = "posture_gym."
+
+
+def lock_folder() -> Path:
+    """Where the per-kernel locks live (the temporary directory, one folder per user)."""
+    folder = Path(tempfile.gettempdir()) / f"posture-gym-kernels-{os.getuid()}"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+def on_disk(kernel: Any, sig: tuple[Any, ...]) -> bool:
+    """Whether numba's disk cache holds ``kernel`` for the argument types ``sig``."""
+    try:
+        cache = kernel._cache  # numba's FunctionCache: its index, without loading
+        key = cache._index_key(sig, kernel.targetctx.codegen())
+        return bool(cache._enabled) and key in cache._cache_file._load_index()
+    except Exception:  # numba's internals moved: take the lock
+        return False
+
+
+@contextlib.contextmanager
+def one_compiler_per_kernel() -> Iterator[None]:
+    """Inside, each of this package's kernels compiles under its own file lock (see the
+    module's docstring); a no-op without POSIX locks."""
+    if fcntl is None:
+        yield
+        return
+    original = Dispatcher.compile
+    folder = lock_folder()
+
+    def compile_once(self: Dispatcher, sig: Any) -> Any:
+        func = self.py_func
+        if not func.__module__.startswith(OURS):
+            return original(self, sig)
+        args, _ = sigutils.normalize_signature(sig)
+        args = tuple(args)
+        if args in self.overloads or on_disk(self, args):
+            return original(self, sig)
+        tag = hashlib.sha256(f"{func.__module__}.{func.__qualname__}{args}".encode()).hexdigest()[:20]
+        with open(folder / f"{tag}.lock", "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # waits while another process compiles it
+            try:
+                return original(self, sig)  # then numba finds it on disk and loads it
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+
+    Dispatcher.compile = compile_once
+    try:
+        yield
+    finally:
+        Dispatcher.compile = original
