@@ -16,7 +16,6 @@ dimensions. Both are thin fronts on the compiled kernels of
 from __future__ import annotations
 
 import warnings
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +32,7 @@ Array = NDArray[np.float64]
 class ModelDynamics:
     """Base: the chain, the time step, the target (upright) and the torque box."""
 
-    _jacobian_kernel: Any = None
+    _jacobian_kernels: tuple = ()
     _scheme = -1
 
     def __init__(self, model: PlanarChain, dt: float) -> None:
@@ -63,7 +62,7 @@ class ModelDynamics:
         lead, X, U, F = self._flat(x, u)
         d, m = self.state_dim, self.control_dim
         A, B = np.empty((len(X), d, d)), np.empty((len(X), d, m))
-        self._jacobian_kernel(self.model.data, X, U, F, self.dt, A, B)  # one build: see kernels.integrators
+        ki.pick(*self._jacobian_kernels, len(X) // 16)(self.model.data, X, U, F, self.dt, A, B)
         return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
 
     def feedback_rollout(self, c: Candidates, lb: Array, ub: Array) -> tuple[Array, Array]:
@@ -72,7 +71,7 @@ class ModelDynamics:
         clipped to ``[lb, ub]``: states (C, N+1, n) and controls (C, N, m)."""
         C, N = len(c.src), c.U.shape[1]
         Xn, Un = np.empty((C, N + 1, self.state_dim)), np.empty((C, N, self.control_dim))
-        kernel = ki.feedback_rollout_parallel  # one build at any C (one build: see kernels.integrators)
+        kernel = ki.feedback_rollout_parallel if C >= 16 else ki.feedback_rollout_serial
         with np.errstate(all="ignore"):
             kernel(
                 self.model.data, self._scheme, self.dt,
@@ -91,22 +90,22 @@ class ModelDynamics:
 class SemiImplicitEuler(ModelDynamics):
     """``v+ = v + dt a``, ``q+ = q + dt v+`` (symplectic Euler)."""
 
-    _jacobian_kernel = staticmethod(ki.euler_jacobians_parallel)
+    _jacobian_kernels = (ki.euler_jacobians_serial, ki.euler_jacobians_parallel)
     _scheme = ki.EULER
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
-        ki.euler_parallel(self.model.data, X, U, F, self.dt, out)
+        ki.pick(ki.euler_serial, ki.euler_parallel, len(X) // 16)(self.model.data, X, U, F, self.dt, out)
 
 
 class RK4(ModelDynamics):
     """Classic fourth-order Runge-Kutta over ``dt`` with the control held constant."""
 
-    _jacobian_kernel = staticmethod(ki.rk4_jacobians_parallel)
+    _jacobian_kernels = (ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel)
     _scheme = ki.RK4
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         ry = np.empty(len(X))
-        ki.rk4_parallel(self.model.data, X, U, F, self.dt, 1, out, ry)
+        ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.model.data, X, U, F, self.dt, 1, out, ry)
 
 
 SCHEMES = {"euler": SemiImplicitEuler, "semi-implicit-euler": SemiImplicitEuler, "rk4": RK4}

@@ -114,7 +114,7 @@ def contact_constraints(
     X = kernel_array(np.broadcast_to(x, (*lead, 2 * n)).reshape(-1, 2 * n))
     U = kernel_array(np.broadcast_to(u, (*lead, n)).reshape(-1, n))
     out = np.empty((len(X), 3))
-    kernel = kc.constraints_parallel  # one build at any batch (one build: see kernels.integrators)
+    kernel = kc.constraints_parallel if len(X) >= 4096 else kc.constraints_serial
     m = feasibility.zmp_margin
     with np.errstate(all="ignore"):
         kernel(

@@ -385,7 +385,7 @@ class ILQR:
         kff = s.kff if every else s.kff[act]
         qu = s.grad_u if every else np.empty((P, self.horizon, self.m))
         d1, d2 = np.empty(P), np.empty(P)
-        kernel = riccati.backward_parallel  # one build at any P (one build: see kernels.integrators)
+        kernel = riccati.backward_parallel if P >= 8 else riccati.backward_serial  # threads pay from ~8
         with np.errstate(all="ignore"):
             kernel(
                 A, B, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],

@@ -56,7 +56,8 @@ def replay(
     P = len(x0)
     force, force_time = _push_schedule(push, magnitudes, P, steps, dt)
     X, U = np.empty((P, steps + 1, d)), np.empty((P, steps, model.n))
-    kernel = ki.tracking_rollout_parallel  # one build at any P (one build: see kernels.integrators)
+    # every robot is hundreds of steps of work: threads pay from two robots on
+    kernel = ki.tracking_rollout_parallel if P > 1 else ki.tracking_rollout_serial
     kernel(
         model.data,
         kernel_array(x0),

@@ -8,13 +8,8 @@ States are ``x = [q (n), dq (n)]``; the torque ``u`` (n) and the push force ``F`
 * classic RK4 over ``h``, optionally ``substeps`` times per call (the env's integrator).
 
 Batched kernels come in two builds: ``*_serial`` and ``*_parallel`` (numba
-``prange`` over chunks of the batch). The solver (:mod:`posture_gym.control`: Jacobians,
-rollouts, the Riccati sweep, the contact constraints) calls the parallel build at every
-batch size, a single problem too: its overhead at one robot is about a microsecond (one
-robot's Euler Jacobians 3.4 against 2.3 us; equal from 16 robots), while compiling the
-serial build as well cost about 11 s more in every fresh process
-(``benchmarks/compile_times.py``). The serial builds stay for the tests and for the
-model's own steps, where :func:`pick` chooses by batch size.
+``prange`` over chunks of the batch); :func:`pick` chooses by batch size, since
+starting threads costs more than a small batch gains on two cores.
 """
 
 from __future__ import annotations
