@@ -8,6 +8,7 @@ os.environ.setdefault("POSTURE_GYM_COMPILE_NOTICE", "0")
 
 import time
 
+import numba
 import pytest
 
 from posture_gym.cli import main
@@ -31,6 +32,11 @@ def pytest_configure(config):
     in one process a core: on a fresh clone the workers then load them instead of each
     compiling the same kernels at once."""
     if hasattr(config, "workerinput"):  # a worker: the controller has compiled
+        # one core a worker: numba's and OpenMP's idle threads spin, and two workers with two
+        # threads each slowed each other (and a tutorial's torch) several times over;
+        # `threads` gives a test that checks the parallel builds every thread
+        numba.set_num_threads(1)
+        os.environ["OMP_NUM_THREADS"] = "1"  # torch's threads, here and in subprocesses (tutorials)
         return
     start = time.perf_counter()
     if compile_ahead(list(PATHS), progress=False):
@@ -42,6 +48,15 @@ def pytest_collection_modifyitems(items):
     for item in items:
         if "site" in item.path.parent.parts[-1:]:
             item.add_marker(pytest.mark.xdist_group("site"))
+
+
+@pytest.fixture
+def threads():
+    """Every numba thread of the process for the test (a worker runs on one otherwise)."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    yield numba.get_num_threads()
+    numba.set_num_threads(before)
 
 
 @pytest.fixture(scope="session")

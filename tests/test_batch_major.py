@@ -69,7 +69,7 @@ def test_the_block_step_is_the_per_robot_step_bit_for_bit(substeps):
 
 
 @pytest.mark.parametrize("batch", [1, 7, LANES, LANES + 1, 300, 1000])
-def test_a_robots_step_does_not_depend_on_its_batch(batch):
+def test_a_robots_step_does_not_depend_on_its_batch(batch, threads):
     rng = np.random.default_rng(batch)
     x, tau = _states(batch, seed=batch), rng.uniform(-30.0, 30.0, (batch, N))
     fx, ft = rng.uniform(-30.0, 30.0, batch), rng.choice([0.0, 0.004, 0.01], batch)

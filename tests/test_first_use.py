@@ -98,7 +98,8 @@ def fresh_path(monkeypatch):
         lambda self: [sys.executable, "-c", "import time; time.sleep(1.5)"],
     )
     monkeypatch.delenv(first_use.BACKGROUND_VARIABLE, raising=False)
-    return name
+    yield name
+    first_use.background(name).wait(timeout=30)  # no process outlives its test
 
 
 def test_a_cache_miss_runs_interpreted_until_the_background_job_ends(monkeypatch, fresh_path, capsys):
@@ -106,6 +107,7 @@ def test_a_cache_miss_runs_interpreted_until_the_background_job_ends(monkeypatch
     monkeypatch.setenv("POSTURE_GYM_COMPILE_NOTICE", "1")
     kernel = FirstUse(kt.env_step_serial, fresh_path)
     calls = []
+    interpreted(kt.env_step_serial)  # built (it builds its callees through the same name)
     monkeypatch.setattr(first_use, "interpreted", lambda k: (calls.append(k), interpreted(k))[1])
     args = _step_args(3, seed=5, push=False, substeps=1)
     kernel(*args)

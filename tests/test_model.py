@@ -301,7 +301,7 @@ def test_everything_vectorises_over_leading_batch_dimensions():
     )
 
 
-def test_parallel_and_serial_kernels_agree_bit_for_bit():
+def test_parallel_and_serial_kernels_agree_bit_for_bit(threads):
     model = FourLinkModel()
     q, dq, tau = random_states(model, 1000)
     x = np.concatenate([q, dq], -1)

@@ -55,7 +55,7 @@ def test_rk4_equals_the_env_integrator():
     )
 
 
-def test_linearize_batches_over_population_and_time():
+def test_linearize_batches_over_population_and_time(threads):
     model, x, u = states(6)
     A, B = SemiImplicitEuler(model, 0.01).linearize(x.reshape(2, 3, 8), u.reshape(2, 3, 4))
     A1, B1 = SemiImplicitEuler(model, 0.01).linearize(x[4], u[4])

@@ -245,7 +245,7 @@ def test_cost_decreases_monotonically_once_feasible(pushed_state):
     assert np.all(np.diff(history) <= 1e-12 * history[:-1])
 
 
-def test_batched_solve_equals_solving_each_alone(pushed_state):
+def test_batched_solve_equals_solving_each_alone(pushed_state, threads):
     rng = np.random.default_rng(3)
     weights = np.column_stack(
         [rng.uniform(0, 3000, (4, 4)), rng.uniform(0, 5, (4, 4)), rng.uniform(0, 1e-5, (4, 4))]
@@ -345,7 +345,7 @@ def test_bad_solver_settings_raise_value_error():
         ILQR(FourLinkModel(), horizon=10)  # a continuous model: discretize it first
 
 
-def test_one_problem_of_a_batch_does_not_change_how_the_others_are_solved():
+def test_one_problem_of_a_batch_does_not_change_how_the_others_are_solved(threads):
     """Weights from an MQEA run whose first step closes only part of its defects: solved in
     a batch, every other problem must still get exactly its solo result."""
     from posture_gym.tuning.problem import PostureProblem

@@ -67,7 +67,7 @@ def test_a_warm_replan_from_the_state_the_plan_predicted_keeps_the_plan():
     np.testing.assert_allclose(warm, converged, rtol=0, atol=0.1)  # N m: 0.02 % of the limits
 
 
-def test_a_batch_replans_together_as_its_robots_would_alone():
+def test_a_batch_replans_together_as_its_robots_would_alone(threads):
     pushes = [{"force": f, "duration": 0.5} for f in (10.0, 20.0, 25.0)]
     envs = [gym.make("FourLinkImpulse-v0", push=p) for p in pushes]
     observations = np.array([e.reset(seed=0)[0] for e in envs])

@@ -19,7 +19,7 @@ def test_make_vec_builds_the_native_vector_env():
     assert venv.unwrapped.max_episode_steps == 500
 
 
-def test_vector_env_equals_single_envs_step_for_step():
+def test_vector_env_equals_single_envs_step_for_step(threads):
     n = 5
     pushes = {"push": {"force": 25.0, "duration": 0.3}}
     venv = make(n, **pushes)
