@@ -18,7 +18,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -318,15 +317,14 @@ def _sources_key() -> str:
 
 @contextlib.contextmanager
 def _one_at_a_time() -> Iterator[None]:
-    """Hold the machine's compile lock (a ``flock`` in the temporary directory, released
-    when the process ends however it ends): two compiling processes (a user's ``posture-gym
-    compile`` beside a background compilation, several env processes starting at once)
-    take turns, and the second finds the first one's kernels on disk."""
+    """Hold the cache's compile lock (a ``flock`` beside numba's cache, released when the
+    process ends however it ends): two compiling processes into one cache (a user's
+    ``posture-gym compile`` beside a background compilation, several env processes
+    starting at once) take turns, and the second finds the first one's kernels on disk."""
     if fcntl is None or os.environ.get(CHILD_VARIABLE):  # not POSIX, or the parent holds it
         yield
         return
-    path = os.path.join(tempfile.gettempdir(), f"posture-gym-compile-{os.getuid()}.lock")
-    with open(path, "a") as lock:
+    with open(_stamp_folder() / "posture-gym-compile.lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             yield

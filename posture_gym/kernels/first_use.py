@@ -31,6 +31,7 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 
 from posture_gym.kernels.compile_log import LOG
+from posture_gym.kernels.shared_compile import on_disk
 
 BACKGROUND_VARIABLE = "POSTURE_GYM_BACKGROUND_COMPILE"
 """Set to ``0`` to turn background compilation off."""
@@ -65,15 +66,9 @@ def cached(kernel: Any, args: tuple[Any, ...]) -> bool:
     (True too when it cannot tell: the call then compiles as numba's calls do)."""
     try:
         sig = signature(kernel, args)
-        if sig in kernel.overloads:
-            return True
-        cache = kernel._cache  # numba's FunctionCache: look up the index without loading
-        if not cache._enabled:
-            return True
-        key = cache._index_key(sig, kernel.targetctx.codegen())
-        return key in cache._cache_file._load_index()
-    except Exception:  # numba's internals moved: behave as numba does
+    except Exception:  # numba cannot type them: its call will say so
         return True
+    return sig in kernel.overloads or on_disk(kernel, sig) is not False
 
 
 class BackgroundCompile:

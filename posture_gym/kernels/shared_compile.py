@@ -31,21 +31,33 @@ except ImportError:  # not POSIX: no locks
 OURS = "posture_gym."
 
 
-def lock_folder() -> Path:
-    """Where the per-kernel locks live (the temporary directory, one folder per user)."""
+def lock_folder(kernel: Any) -> Path:
+    """Where ``kernel``'s compile locks live: beside its cached code (``NUMBA_CACHE_DIR`` or
+    ``__pycache__``), so that processes with other caches do not wait for each other; the
+    temporary directory when numba's cache is not to be found."""
+    try:
+        folder = Path(kernel._cache._cache_path)
+        folder.mkdir(parents=True, exist_ok=True)
+        if os.access(folder, os.W_OK):
+            return folder
+    except (AttributeError, OSError):
+        pass
     folder = Path(tempfile.gettempdir()) / f"posture-gym-kernels-{os.getuid()}"
     folder.mkdir(exist_ok=True)
     return folder
 
 
-def on_disk(kernel: Any, sig: tuple[Any, ...]) -> bool:
-    """Whether numba's disk cache holds ``kernel`` for the argument types ``sig``."""
+def on_disk(kernel: Any, sig: tuple[Any, ...]) -> bool | None:
+    """Whether numba's disk cache holds ``kernel`` for the argument types ``sig`` (its
+    index, read without loading anything); None when it cannot tell (the kernel is not
+    cached on disk, or numba's internals moved)."""
     try:
-        cache = kernel._cache  # numba's FunctionCache: its index, without loading
-        key = cache._index_key(sig, kernel.targetctx.codegen())
-        return bool(cache._enabled) and key in cache._cache_file._load_index()
-    except Exception:  # numba's internals moved: take the lock
-        return False
+        cache = kernel._cache  # numba's FunctionCache
+        if not cache._enabled:
+            return None
+        return cache._index_key(sig, kernel.targetctx.codegen()) in cache._cache_file._load_index()
+    except Exception:
+        return None
 
 
 @contextlib.contextmanager
@@ -56,7 +68,6 @@ def one_compiler_per_kernel() -> Iterator[None]:
         yield
         return
     original = Dispatcher.compile
-    folder = lock_folder()
 
     def compile_once(self: Dispatcher, sig: Any) -> Any:
         func = self.py_func
@@ -67,7 +78,7 @@ def one_compiler_per_kernel() -> Iterator[None]:
         if args in self.overloads or on_disk(self, args):
             return original(self, sig)
         tag = hashlib.sha256(f"{func.__module__}.{func.__qualname__}{args}".encode()).hexdigest()[:20]
-        with open(folder / f"{tag}.lock", "a") as lock:
+        with open(lock_folder(self) / f"posture-gym-{tag}.lock", "a") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # waits while another process compiles it
             try:
                 return original(self, sig)  # then numba finds it on disk and loads it
