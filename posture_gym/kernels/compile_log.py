@@ -9,9 +9,10 @@ it compiled beneath it.
 
 The first compilation of a process writes one line to ``stderr`` as it starts: that
 kernels compile for their first use, once, and how to do it ahead; every compilation of
-a second or more then writes one line with its time. So a first
-``gym.make(...).reset()`` that takes seconds says why, as it starts; ``posture-gym
-compile`` compiles every kernel ahead of use instead. Set ``POSTURE_GYM_COMPILE_NOTICE=0``
+a second or more then writes one line with its time. So a first call that takes
+seconds says why, as it starts (the single env does not wait at all:
+:mod:`posture_gym.kernels.first_use`); ``posture-gym compile`` compiles every kernel
+ahead of use instead. Set ``POSTURE_GYM_COMPILE_NOTICE=0``
 to silence the lines.
 """
 
