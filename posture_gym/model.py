@@ -81,6 +81,7 @@ KINEMATICS = FirstUse(kd.kinematics_batch, "env")
 """The kinematics kernel, interpreted on an empty cache while it compiles in the background
 (:mod:`posture_gym.kernels.first_use`), as the single env's other kernels."""
 MASS_MATRIX = FirstUse(kd.mass_matrix_batch, "env")
+IMPULSE = FirstUse(kd.impulse_batch, "env")
 
 MAX_SUBSTEPS = 1000
 """The most RK4 steps in one control step (each env step and rollout step costs this many
@@ -440,7 +441,7 @@ class PlanarChain:
         """
         lead, (Q, DQ, P) = self._batch(("q", q, self.n), ("dq", dq, self.n), ("impulse", impulse, 2))
         out = np.empty_like(DQ)
-        kd.impulse_batch(self.data, Q, DQ, P, out)
+        IMPULSE(self.data, Q, DQ, P, out)
         return out.reshape(*lead, self.n)
 
     def zmp(

@@ -31,6 +31,8 @@ ENV_STEP = FirstUse(kt.env_step_serial, "env")
 """The env step of a batch too small for threads: on an empty cache the first single env
 steps interpreted while it compiles in the background (:mod:`posture_gym.kernels.first_use`)."""
 STANDING = FirstUse(kt.standing_batch, "env")
+REWARD = FirstUse(kt.reward_batch, "env")
+REWARD_TERMS = FirstUse(kt.reward_terms_batch, "env")
 
 MAX_PUSH_STEPS = 10**7
 """The most RK4 steps a force push may be integrated in (about ten seconds of compiled
@@ -462,12 +464,12 @@ class BalanceTask:
     def reward(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
         """The env's reward (B,) for states ``x`` (B, 2n) reached under torques ``tau`` (B, n),
         ``standing`` saying which stand (for a simulator other than the chain's kernels)."""
-        return self._per_step(kt.reward_batch, x, tau, standing, ())
+        return self._per_step(REWARD, x, tau, standing, ())
 
     def reward_terms(self, x: Array, tau: Array, standing: NDArray[np.bool_]) -> Array:
         """The per-step reward terms (B, 3) behind f1-f3 (see :class:`RewardWeights`,
         ``form="linear"``) of states ``x`` (B, 2n) reached under torques ``tau`` (B, n)."""
-        return self._per_step(kt.reward_terms_batch, x, tau, standing, (3,))
+        return self._per_step(REWARD_TERMS, x, tau, standing, (3,))
 
     def _per_step(
         self, kernel: Any, x: Array, tau: Array, standing: NDArray[np.bool_], shape: tuple[int, ...]

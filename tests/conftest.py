@@ -31,6 +31,7 @@ def pytest_configure(config):
     """Before the workers start (``-n auto``), compile every kernel path not yet on disk,
     in one process a core: on a fresh clone the workers then load them instead of each
     compiling the same kernels at once."""
+    config.addinivalue_line("markers", "xdist_group(name): tests pytest-xdist runs on one worker")
     if hasattr(config, "workerinput"):  # a worker: the controller has compiled
         # one core a worker: numba's and OpenMP's idle threads spin, and two workers with two
         # threads each slowed each other (and a tutorial's torch) several times over;

@@ -234,7 +234,7 @@ def test_ci_runs_the_readmes_test_command():
     """``.ci/run`` runs README's second set-up command (after its own fresh venv)."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     commands = re.search(r"```bash\n(.*?)```", readme, re.S).group(1).strip().splitlines()
-    assert len(commands) == 2 and commands[1].endswith("python -m pytest")
+    assert len(commands) == 2 and " && python -m pytest" in commands[1]
     test_part = commands[1].split("&& ", 2)[2]  # after "python3 -m venv .venv && . .venv/bin/activate"
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").strip().splitlines()
     assert ci[-1] == test_part

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from typing import Any
 
 import numba
@@ -22,7 +23,9 @@ def cmd_compile(args: argparse.Namespace) -> int:
         for path in PATHS.values():
             print(f"{path.name:12s} {path.description}")
         return 0
+    start = time.perf_counter()
     done = compile_paths(args.paths or None, progress=not args.quiet, jobs=args.jobs)
+    wall = time.perf_counter() - start
     if args.json:  # a parallel compilation's helper process reports to its parent
         print(json.dumps([p.to_json() for p in done]))
         return 0
@@ -34,7 +37,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
         if args.verbose:
             for c in sorted(p.compiled, key=lambda c: -c.seconds):
                 print(f"    {c.seconds:6.2f} s  {c.kernel}")
-    print(f"{'total':12s} {total:6.1f} s")
+    jobs = (
+        f" in {args.jobs} processes ({total:.1f} s of compiling)" if args.jobs > 1 and len(done) > 1 else ""
+    )
+    print(f"{'total':12s} {wall:6.1f} s{jobs}")
     if numba.config.DISABLE_JIT:
         print("NUMBA_DISABLE_JIT is set: the kernels run as Python and nothing compiles")
     return 0
@@ -58,7 +64,7 @@ def add_parser(sub: Any) -> None:
         type=positive(int, "--jobs", upper=64),
         default=default_jobs(),
         metavar="N",
-        help="processes compiling at once (default: the cores available, here %(default)s)",
+        help="processes compiling at once, 1-64 (default: the cores available, here %(default)s)",
     )
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     parser.set_defaults(run=cmd_compile)

@@ -16,8 +16,10 @@ import functools
 import hashlib
 import json
 import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -205,7 +207,7 @@ def compile_paths(
             for name in groups[0]:
                 bar.set_postfix_str(name)
                 mark, start = len(LOG.records), time.perf_counter()
-                PATHS[name].run()
+                _run(PATHS[name])
                 done[name] = PathCompiled(name, time.perf_counter() - start, tuple(LOG.since(mark)))
                 bar.update()
             for helper, group in zip(helpers, groups[1:], strict=True):
@@ -248,6 +250,30 @@ def default_jobs() -> int:
         return os.cpu_count() or 1
 
 
+def _run(path: CompilePath) -> None:
+    """Run ``path``; Ctrl-C inside numba's compilation stays Ctrl-C (llvmlite's callbacks
+    swallow the ``KeyboardInterrupt``, and numba raises a ``RuntimeError`` after it)."""
+    interrupted: list[int] = []
+    previous = signal.getsignal(signal.SIGINT)
+
+    def note(signum: int, frame: Any) -> None:
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    main = threading.current_thread() is threading.main_thread()
+    if main and previous is signal.default_int_handler:
+        signal.signal(signal.SIGINT, note)
+    try:
+        path.run()
+    except Exception:
+        if interrupted:
+            raise KeyboardInterrupt from None
+        raise
+    finally:
+        if main and previous is signal.default_int_handler:
+            signal.signal(signal.SIGINT, previous)
+
+
 def _split(names: list[str], jobs: int) -> list[list[str]]:
     """The paths in at most ``jobs`` groups of about equal expected time, each group in
     the order of :data:`PATHS`: a path with an ``after`` among ``names`` goes with it, and
@@ -268,7 +294,7 @@ def _split(names: list[str], jobs: int) -> list[list[str]]:
 
 
 def _start_helper(group: list[str]) -> subprocess.Popen[str]:
-    command = [sys.executable, "-m", "posture_gym", "compile", *group, "--quiet", "--json"]
+    command = [sys.executable, "-m", "posture_gym", "compile", *group, "--quiet", "--json", "--jobs", "1"]
     env = dict(os.environ, **{CHILD_VARIABLE: "1"})
     return subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 

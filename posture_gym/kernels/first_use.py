@@ -19,6 +19,7 @@ behaviour of plain numba: the first call waits for its compilation).
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import subprocess
@@ -72,20 +73,40 @@ def cached(kernel: Any, args: tuple[Any, ...]) -> bool:
 
 
 class BackgroundCompile:
-    """One ``posture-gym compile <path>`` process of this process, started at most once."""
+    """The ``posture-gym compile <path>`` process of this process.
+
+    Started at most twice (a second time if the first died, killed or out of memory; then
+    the kernels compile in the calling process). A process forked from this one (a
+    Gymnasium ``AsyncVectorEnv`` worker) does not inherit it: it starts its own, which
+    waits for the compile lock and loads what the first compiled. The process is left to
+    finish when this one exits, so that the next run starts compiled.
+    """
+
+    ATTEMPTS = 2
 
     def __init__(self, path: str) -> None:
         self.path = path
         self._process: subprocess.Popen[bytes] | None = None
+        self._pid = os.getpid()  # the process that started it
+        self._attempts = 0
 
-    def start(self) -> None:
-        """Start the process (no-op if it has started)."""
-        if self._process is not None:
-            return
-        LOG.notice(
-            f"posture-gym: compiling the {self.path} kernels in the background (once per install, "
-            "about 15 s); until then they run interpreted, with the same results, slower\n"
-        )
+    def _mine(self) -> subprocess.Popen[bytes] | None:
+        if self._pid != os.getpid():  # forked: the parent's child is not ours to wait for
+            self._process, self._pid, self._attempts = None, os.getpid(), 0
+        return self._process
+
+    def start(self) -> bool:
+        """Start the process unless it runs or has been started :attr:`ATTEMPTS` times;
+        whether it runs now."""
+        if self.running:
+            return True
+        if self._attempts >= self.ATTEMPTS or (self._attempts and self._process.returncode == 0):
+            return False
+        if not self._attempts:
+            LOG.notice(
+                f"posture-gym: compiling the {self.path} kernels in the background (once per "
+                "install, about 15 s); until then they run interpreted, with the same results, slower\n"
+            )
         env = dict(os.environ, **{BACKGROUND_VARIABLE: "0"})
         self._process = subprocess.Popen(
             self.command(),
@@ -94,19 +115,47 @@ class BackgroundCompile:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
+        self._attempts += 1
+        _LEFT_RUNNING.append(self._process)
+        return True
 
     def command(self) -> list[str]:
         """The process's command line."""
-        return [sys.executable, "-m", "posture_gym", "compile", self.path, "--quiet"]
+        return [sys.executable, "-m", "posture_gym", "compile", self.path, "--quiet", "--jobs", "1"]
+
+    @property
+    def started(self) -> bool:
+        """Whether this process has started it."""
+        return self._mine() is not None
 
     @property
     def running(self) -> bool:
-        """Whether the process has started and not yet ended."""
-        return self._process is not None and self._process.poll() is None
+        """Whether it has started and not yet ended."""
+        process = self._mine()
+        return process is not None and process.poll() is None
+
+    @property
+    def failed(self) -> bool:
+        """Whether it ended without success (killed, or an error)."""
+        process = self._mine()
+        return process is not None and process.poll() not in (None, 0)
 
     def wait(self, timeout: float | None = None) -> int | None:
-        """Wait for the process (if started) to end; its exit status, None if not started."""
-        return None if self._process is None else self._process.wait(timeout)
+        """Wait for it (if started) to end; its exit status, None if not started."""
+        process = self._mine()
+        return None if process is None else process.wait(timeout)
+
+
+_LEFT_RUNNING: list[subprocess.Popen[bytes]] = []
+
+
+@atexit.register
+def _leave_running() -> None:
+    """A compilation still running when this process exits goes on (the next run starts
+    compiled): no ``ResourceWarning`` for it."""
+    for process in _LEFT_RUNNING:
+        if process.poll() is None:
+            process._child_created = False  # subprocess's own flag: not ours to reap
 
 
 _BACKGROUND: dict[str, BackgroundCompile] = {}
@@ -141,11 +190,16 @@ class FirstUse:
         if self._compiled:
             return self.kernel(*args)
         job = background(self.path)
-        if job.running:
+        if job.running and _small(args):
             return self._interpreted(job, args)
-        if job.wait() is None and not cached(self.kernel, args) and _background_on():
-            job.start()
-            return self._interpreted(job, args)
+        if (
+            (job.failed or not job.started)
+            and _background_on()
+            and _small(args)
+            and not cached(self.kernel, args)
+        ):
+            if job.start():  # the first time, or again after a failed attempt
+                return self._interpreted(job, args)
         self._compiled = True
         return self.kernel(*args)
 
@@ -177,6 +231,18 @@ def in_process() -> Iterator[None]:
         yield
     finally:
         _IN_PROCESS[0] -= 1
+
+
+INTERPRETED_ROWS = 1024
+"""A call on more rows (robots, states) than this compiles in the calling process rather
+than run interpreted (about 0.3 ms a robot's step): a batch of thousands is no first
+look at an env."""
+
+
+def _small(args: tuple[Any, ...]) -> bool:
+    """Whether the call's first array has at most :data:`INTERPRETED_ROWS` rows."""
+    first = next((a for a in args if isinstance(a, np.ndarray)), None)
+    return first is None or first.ndim == 0 or len(first) <= INTERPRETED_ROWS
 
 
 def _background_on() -> bool:
