@@ -189,3 +189,50 @@ def test_the_background_path_compiles_the_signatures_single_envs_call(monkeypatc
     }
     compiled = _signatures(monkeypatch, lambda: compile_paths(["env"], progress=False))
     assert used <= compiled, used - compiled
+
+
+def test_a_background_job_that_dies_is_started_once_more_then_the_kernel_compiles_here(
+    monkeypatch, fresh_path
+):
+    monkeypatch.setattr(first_use, "cached", lambda kernel, args: False)
+    monkeypatch.setattr(
+        first_use.BackgroundCompile, "command", lambda self: [sys.executable, "-c", "import sys; sys.exit(9)"]
+    )
+    kernel = FirstUse(kd.mass_matrix_batch, fresh_path)
+    job = first_use.background(fresh_path)
+    q, out = np.zeros((1, N)), np.empty((1, N, N))
+    kernel(MODEL.data, q, out)  # first attempt starts: interpreted
+    assert job.wait(timeout=30) == 9 and job.failed and not kernel.compiled
+    kernel(MODEL.data, q, out)  # it died: a second attempt, still interpreted
+    assert job._attempts == 2 and not kernel.compiled
+    job.wait(timeout=30)
+    kernel(MODEL.data, q, out)  # died twice: compiled here
+    assert kernel.compiled and job._attempts == 2
+    np.testing.assert_array_equal(out[0], MODEL.mass_matrix(q[0]))
+
+
+def test_a_forked_process_does_not_wait_for_its_parents_job(monkeypatch, fresh_path):
+    monkeypatch.setattr(first_use, "cached", lambda kernel, args: False)
+    job = first_use.background(fresh_path)
+    job.start()
+    assert job.started and job.running
+    monkeypatch.setattr(first_use.os, "getpid", lambda: -1)  # as in a forked child
+    assert not job.started and not job.running and job.wait() is None
+    monkeypatch.undo()
+
+
+def test_a_big_batch_compiles_in_the_process_rather_than_run_interpreted(monkeypatch, fresh_path):
+    monkeypatch.setattr(first_use, "cached", lambda kernel, args: False)
+    kernel = FirstUse(kd.mass_matrix_batch, fresh_path)
+    rows = first_use.INTERPRETED_ROWS + 1
+    kernel(MODEL.data, np.zeros((rows, N)), np.empty((rows, N, N)))
+    assert kernel.compiled and not first_use.background(fresh_path).started
+
+
+def test_the_background_job_compiles_its_path_in_one_process():
+    command = first_use.BackgroundCompile("env").command()
+    assert command[-4:] == ["env", "--quiet", "--jobs", "1"] and command[1:4] == [
+        "-m",
+        "posture_gym",
+        "compile",
+    ]

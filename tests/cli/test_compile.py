@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import os
+import signal
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -137,3 +141,34 @@ def test_a_compiled_path_leaves_a_stamp_that_goes_with_the_cache(tmp_path, monke
     for stamp in tmp_path.iterdir():  # the cache deleted
         stamp.unlink()
     assert compilation.uncompiled(["mpc"]) == ["mpc"]
+
+
+def test_ctrl_c_that_numba_swallows_is_still_ctrl_c(monkeypatch):
+    def swallowed():  # what numba does: llvmlite's callback eats the interrupt, numba raises after
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+        except KeyboardInterrupt:
+            pass
+        raise RuntimeError("no compiled object yet for <Library '_advance_block'>")
+
+    monkeypatch.setitem(PATHS, "env", dataclasses.replace(PATHS["env"], run=swallowed))
+    with pytest.raises(KeyboardInterrupt):
+        compile_paths(["env"], progress=False)
+    monkeypatch.setitem(PATHS, "env", dataclasses.replace(PATHS["env"], run=lambda: 1 / 0))
+    with pytest.raises(ZeroDivisionError):  # an error without Ctrl-C stays that error
+        compile_paths(["env"], progress=False)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_helpers_compile_their_share_in_one_process_each(monkeypatch):
+    started = []
+
+    def record(command, **kwargs):
+        started.append(command)
+        raise OSError("not started")
+
+    monkeypatch.setattr(compilation.subprocess, "Popen", record)
+    with pytest.raises(OSError):
+        compilation._start_helper(["env", "mpc"])
+    assert started[0][-2:] == ["--jobs", "1"] and "--json" in started[0]
