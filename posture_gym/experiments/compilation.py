@@ -255,13 +255,13 @@ def _run(path: CompilePath) -> None:
     swallow the ``KeyboardInterrupt``, and numba raises a ``RuntimeError`` after it)."""
     interrupted: list[int] = []
     previous = signal.getsignal(signal.SIGINT)
+    noted = callable(previous) and threading.current_thread() is threading.main_thread()
 
     def note(signum: int, frame: Any) -> None:
         interrupted.append(signum)
-        raise KeyboardInterrupt
+        previous(signum, frame)  # Python's own handler raises KeyboardInterrupt
 
-    main = threading.current_thread() is threading.main_thread()
-    if main and previous is signal.default_int_handler:
+    if noted:
         signal.signal(signal.SIGINT, note)
     try:
         path.run()
@@ -270,7 +270,7 @@ def _run(path: CompilePath) -> None:
             raise KeyboardInterrupt from None
         raise
     finally:
-        if main and previous is signal.default_int_handler:
+        if noted:
             signal.signal(signal.SIGINT, previous)
 
 

@@ -152,13 +152,17 @@ def test_ctrl_c_that_numba_swallows_is_still_ctrl_c(monkeypatch):
             pass
         raise RuntimeError("no compiled object yet for <Library '_advance_block'>")
 
-    monkeypatch.setitem(PATHS, "env", dataclasses.replace(PATHS["env"], run=swallowed))
-    with pytest.raises(KeyboardInterrupt):
-        compile_paths(["env"], progress=False)
-    monkeypatch.setitem(PATHS, "env", dataclasses.replace(PATHS["env"], run=lambda: 1 / 0))
-    with pytest.raises(ZeroDivisionError):  # an error without Ctrl-C stays that error
-        compile_paths(["env"], progress=False)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (not a worker)
+    try:
+        monkeypatch.setitem(PATHS, "env", dataclasses.replace(PATHS["env"], run=swallowed))
+        with pytest.raises(KeyboardInterrupt):
+            compile_paths(["env"], progress=False)
+        monkeypatch.setitem(PATHS, "env", dataclasses.replace(PATHS["env"], run=lambda: 1 / 0))
+        with pytest.raises(ZeroDivisionError):  # an error without Ctrl-C stays that error
+            compile_paths(["env"], progress=False)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def test_helpers_compile_their_share_in_one_process_each(monkeypatch):
