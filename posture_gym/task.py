@@ -30,6 +30,8 @@ from posture_gym.push import MAX_DURATION, MAX_MAGNITUDE, PAPER_PUSH, PushSpec, 
 ENV_STEP = FirstUse(kt.env_step_serial, "env")
 """The env step of a batch too small for threads: on an empty cache the first single env
 steps interpreted while it compiles in the background (:mod:`posture_gym.kernels.first_use`)."""
+ENV_STEP_ONE = FirstUse(kt.env_step_fields, "env")
+"""The single env's step: :data:`ENV_STEP` with the data as plain tuples (faster to pass)."""
 STANDING = FirstUse(kt.standing_batch, "env")
 REWARD = FirstUse(kt.reward_batch, "env")
 REWARD_TERMS = FirstUse(kt.reward_terms_batch, "env")
@@ -335,6 +337,11 @@ class BalanceTask:
         return spaces.Box(low.copy(), high.copy(), dtype=np.float64)
 
     @cached_property
+    def _fields(self) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+        """The chain's and the task's kernel data as plain tuples (see :data:`ENV_STEP_ONE`)."""
+        return tuple(self.model.data), tuple(self.data)
+
+    @cached_property
     def _no_force(self) -> Array:
         """No push force on a single robot (the single env's every step outside a push)."""
         return np.zeros(1)
@@ -455,7 +462,7 @@ class BalanceTask:
         terminated, com = np.empty(1, dtype=np.bool_), np.empty((1, 2))
         h, substeps = self.dt / self.substeps, self.substeps
         args = (x, tau, force, force_time, fell_before, h, substeps, False, out, reward, terminated, zmp, com)
-        ENV_STEP(self.model.data, self.data, *args)
+        ENV_STEP_ONE(*self._fields, *args)
         finite = math.isfinite(sum(out[0].tolist()) + reward[0])
         if not finite:
             self._fall_where_blown_up(out, tau, reward, terminated, np.zeros(1, dtype=np.intp))
