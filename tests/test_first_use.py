@@ -211,13 +211,21 @@ def test_a_background_job_that_dies_is_started_once_more_then_the_kernel_compile
     np.testing.assert_array_equal(out[0], MODEL.mass_matrix(q[0]))
 
 
-def test_a_forked_process_does_not_wait_for_its_parents_job(monkeypatch, fresh_path):
-    monkeypatch.setattr(first_use, "cached", lambda kernel, args: False)
+def test_a_forked_process_does_not_wait_for_its_parents_job_nor_repeat_its_notice(
+    monkeypatch, fresh_path, capsys
+):
+    monkeypatch.setenv("POSTURE_GYM_COMPILE_NOTICE", "1")
     job = first_use.background(fresh_path)
     job.start()
     assert job.started and job.running
+    assert capsys.readouterr().err.count("in the background") == 1
+    parent = job._process
     monkeypatch.setattr(first_use.os, "getpid", lambda: -1)  # as in a forked child
     assert not job.started and not job.running and job.wait() is None
+    assert job.start() and job._process is not parent  # its own job ...
+    assert capsys.readouterr().err == ""  # ... without a second notice line
+    job.wait(timeout=30)
+    parent.wait(timeout=30)
     monkeypatch.undo()
 
 

@@ -89,6 +89,7 @@ class BackgroundCompile:
         self._process: subprocess.Popen[bytes] | None = None
         self._pid = os.getpid()  # the process that started it
         self._attempts = 0
+        self._told = False  # the notice is written (a forked child inherits that it was)
 
     def _mine(self) -> subprocess.Popen[bytes] | None:
         if self._pid != os.getpid():  # forked: the parent's child is not ours to wait for
@@ -102,7 +103,8 @@ class BackgroundCompile:
             return True
         if self._attempts >= self.ATTEMPTS or (self._attempts and self._process.returncode == 0):
             return False
-        if not self._attempts:
+        if not self._told:
+            self._told = True
             LOG.notice(
                 f"posture-gym: compiling the {self.path} kernels in the background (once per "
                 "install, about 15 s); until then they run interpreted, with the same results, slower\n"
