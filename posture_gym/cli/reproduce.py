@@ -67,9 +67,15 @@ def config_from_args(args: argparse.Namespace) -> ReproduceConfig:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     config, execution = config_from_args(args), execution_from_args(args)
     command = ["posture-gym", "reproduce", *sys.argv[2:]] if sys.argv[1:2] == ["reproduce"] else None
-    paths = ["paper", "feasible" * config.feasible, "env" * config.validate, "mpc" * config.mpc]
-    paths += ["readings" * bool(config.readings), "solver-parts" * (config.feasible or bool(config.readings))]
-    compile_ahead([p for p in paths if p], progress=not args.quiet)
+    needed = {
+        "paper": True,
+        "feasible": config.feasible,
+        "env": config.validate,
+        "mpc": config.mpc,
+        "readings": bool(config.readings),
+        "solver-parts": config.feasible or bool(config.readings),
+    }
+    compile_ahead([path for path, used in needed.items() if used], progress=not args.quiet)
     print_summary(reproduce(config, execution, command))
     return 0
 

@@ -32,11 +32,6 @@ import numpy as np
 from llvmlite import binding as llvm
 from tqdm.auto import tqdm
 
-try:
-    import fcntl
-except ImportError:  # not POSIX
-    fcntl = None
-
 import posture_gym.envs  # noqa: F401 (registers the envs)
 from posture_gym.control.discretization import discretize
 from posture_gym.control.feasibility import Feasibility, contact_constraints
@@ -46,7 +41,7 @@ from posture_gym.experiments.reproduction import ReproduceConfig
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.compile_log import LOG, Compilation
 from posture_gym.kernels.first_use import in_process
-from posture_gym.kernels.shared_compile import one_compiler_per_kernel
+from posture_gym.kernels.shared_compile import cache_folder, file_lock, one_compiler_per_kernel
 from posture_gym.model import FourLinkModel
 
 
@@ -320,14 +315,8 @@ def _stamp(name: str) -> Path:
 
 @functools.cache
 def _stamp_folder() -> Path:
-    """Where numba caches the kernels (``NUMBA_CACHE_DIR`` or ``__pycache__`` beside them)."""
-    try:
-        folder = Path(kt.env_step_serial._cache._cache_path)  # numba's cache locator's choice
-    except AttributeError:  # numba's internals moved
-        folder = Path(numba.config.CACHE_DIR or Path(kt.__file__).parent / "__pycache__")
-    with contextlib.suppress(OSError):
-        folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    """Where numba caches the kernels (the stamps and the compile lock live there)."""
+    return cache_folder(kt.env_step_serial)
 
 
 @functools.cache
@@ -347,12 +336,8 @@ def _one_at_a_time() -> Iterator[None]:
     process ends however it ends): two compiling processes into one cache (a user's
     ``posture-gym compile`` beside a background compilation, several env processes
     starting at once) take turns, and the second finds the first one's kernels on disk."""
-    if fcntl is None or os.environ.get(CHILD_VARIABLE):  # not POSIX, or the parent holds it
+    if os.environ.get(CHILD_VARIABLE):  # the parent holds it
         yield
         return
-    with open(_stamp_folder() / "posture-gym-compile.lock", "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+    with file_lock(_stamp_folder() / "posture-gym-compile.lock"):
+        yield

@@ -10,7 +10,7 @@ ends, runs the kernel's own Python source: the same code, with every kernel it c
 interpreted too (:func:`interpreted`). The kernels are compiled without ``fastmath``, so
 the interpreted and the compiled runs do the same IEEE operations in the same order and
 give bit-identical results (the tests hold them so); interpreted, an env step takes
-about a millisecond instead of 15 us. When the process has ended, the next call loads
+about 0.3 ms instead of 13 us. When the process has ended, the next call loads
 the compiled kernel from the cache.
 
 Set ``POSTURE_GYM_BACKGROUND_COMPILE=0`` to compile in the calling process instead (the

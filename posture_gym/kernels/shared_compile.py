@@ -31,10 +31,11 @@ except ImportError:  # not POSIX: no locks
 OURS = "posture_gym."
 
 
-def lock_folder(kernel: Any) -> Path:
-    """Where ``kernel``'s compile locks live: beside its cached code (``NUMBA_CACHE_DIR`` or
-    ``__pycache__``), so that processes with other caches do not wait for each other; the
-    temporary directory when numba's cache is not to be found."""
+def cache_folder(kernel: Any) -> Path:
+    """Where numba caches ``kernel`` (``NUMBA_CACHE_DIR`` or ``__pycache__`` beside it), made
+    if missing: the compile locks and stamps live beside the code they guard, so that
+    processes with other caches do not wait for each other; the temporary directory when
+    that folder is not to be found or not writable."""
     try:
         folder = Path(kernel._cache._cache_path)
         folder.mkdir(parents=True, exist_ok=True)
@@ -45,6 +46,22 @@ def lock_folder(kernel: Any) -> Path:
     folder = Path(tempfile.gettempdir()) / f"posture-gym-kernels-{os.getuid()}"
     folder.mkdir(exist_ok=True)
     return folder
+
+
+@contextlib.contextmanager
+def file_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (made if missing) inside the block, waiting
+    for another process that holds it; the system releases it when a process ends however
+    it ends. A no-op without POSIX locks."""
+    if fcntl is None:
+        yield
+        return
+    with open(path, "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def on_disk(kernel: Any, sig: tuple[Any, ...]) -> bool | None:
@@ -78,12 +95,8 @@ def one_compiler_per_kernel() -> Iterator[None]:
         if args in self.overloads or on_disk(self, args):
             return original(self, sig)
         tag = hashlib.sha256(f"{func.__module__}.{func.__qualname__}{args}".encode()).hexdigest()[:20]
-        with open(lock_folder(self) / f"posture-gym-{tag}.lock", "a") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # waits while another process compiles it
-            try:
-                return original(self, sig)  # then numba finds it on disk and loads it
-            finally:
-                fcntl.flock(lock, fcntl.LOCK_UN)
+        with file_lock(cache_folder(self) / f"posture-gym-{tag}.lock"):  # waits while another compiles it
+            return original(self, sig)  # then numba finds it on disk and loads it
 
     Dispatcher.compile = compile_once
     try:
