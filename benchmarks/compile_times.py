@@ -98,8 +98,11 @@ def until_compiled(env) -> float:
     The reference compiles in the first call, so it is compiled after the first step."""
     import posture_gym.task as task
 
-    step = getattr(task, "ENV_STEP", None)
+    step = getattr(task, "ENV_STEP_ONE", None) or getattr(task, "ENV_STEP", None)  # the single env's
+    deadline = time.perf_counter() + 300.0
     while step is not None and not step.compiled:
+        if time.perf_counter() > deadline:
+            raise SystemExit("the env's step still runs interpreted after 300 s")
         episode(env, 100)
     return time.perf_counter()
 
