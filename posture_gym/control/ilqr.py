@@ -20,9 +20,10 @@ Each iteration of every still-active problem, in one batch:
 
 1. ``ILQR._linearize``: ``A_k, B_k`` along the nominal trajectories and the cost
    derivatives;
-2. the backward pass (:mod:`posture_gym.kernels.riccati`, compiled, parallel over
-   problems) with the box rule ``box="clamp"`` (an active set taken at the nominal
-   control, no inner iterations) or ``box="qp"`` (Tassa, Mansard & Todorov 2014's
+2. the backward pass (:mod:`posture_gym.kernels.riccati`, compiled, in blocks of
+   problems laid out for SIMD lanes, the blocks over numba's thread count) with the
+   box rule ``box="clamp"`` (an active set taken at the nominal control, no inner
+   iterations) or ``box="qp"`` (Tassa, Mansard & Todorov 2014's
    projected-Newton box QP);
 3. ``ILQR._line_search``: closed-loop rollouts (compiled, parallel over
    candidates) of the full step, then the half step, then every shorter step at once,
@@ -46,6 +47,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -385,11 +387,11 @@ class ILQR:
         kff = s.kff if every else s.kff[act]
         qu = s.grad_u if every else np.empty((P, self.horizon, self.m))
         d1, d2 = np.empty(P), np.empty(P)
-        kernel = riccati.backward_parallel if P >= 8 else riccati.backward_serial  # threads pay from ~8
         with np.errstate(all="ignore"):
-            kernel(
+            riccati.backward(
                 A, B, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],
                 lb, ub, self.limits is not None, s.mu[act], self._box_rules(s, act), K, kff, qu, d1, d2,
+                threads=numba.get_num_threads(),
             )  # fmt: skip
         if not every:
             s.K[act], s.kff[act], s.grad_u[act] = K, kff, qu

@@ -27,95 +27,21 @@ box QP), symmetrised so rounding asymmetry cannot grow along unstable dynamics.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from posture_gym.kernels.dynamics import JIT, cholesky, cholesky_solve
-from posture_gym.kernels.integrators import PARALLEL_CHUNKS
+from posture_gym.kernels.box_qp import box_qp, factor_free
+from posture_gym.kernels.dynamics import JIT, cholesky_solve
+from posture_gym.kernels.riccati_blocks import BOX_QP, CLAMP, LANES, sweep_block
 
-CLAMP, BOX_QP = 0, 1
-"""Box rules of the backward pass."""
-
-BOX_QP_MAX_ITER = 50
-BOX_QP_TOL = 1e-10
-ARMIJO = 0.1
-STEP_SHRINK = 0.6
-
-
-@njit(inline="always", **JIT)
-def _factor_free(H, free, reg, chol, inv_diag):
-    """Cholesky factor of ``H + reg I`` on the free channels (held ones get identity rows)."""
-    m = H.shape[0]
-    for i in range(m):
-        for j in range(m):
-            if free[i] and free[j]:
-                chol[i, j] = H[i, j] + (reg if i == j else 0.0)
-            else:
-                chol[i, j] = 1.0 if i == j else 0.0
-    cholesky(chol, inv_diag)
+__all__ = ["BOX_QP", "CLAMP", "LANES", "backward", "blocks", "sweep_one"]
 
 
 @njit(**JIT)
-def _qp_gradient(H, q, reg, x, g):
-    """``g = q + (H + reg I) x``; returns the objective ``1/2 x' (H + reg I) x + q' x``."""
-    m = q.shape[0]
-    value = 0.0
-    for i in range(m):
-        acc = reg * x[i]
-        for j in range(m):
-            acc += H[i, j] * x[j]
-        g[i] = q[i] + acc
-        value += x[i] * (q[i] + 0.5 * acc)
-    return value
-
-
-@njit(**JIT)
-def _box_qp(H, q, lower, upper, reg, x, free, chol, inv_diag, g, dx, xc, scratch):
-    """Projected Newton on ``min 1/2 x' (H + reg I) x + q' x``, ``lower <= x <= upper``.
-
-    ``x`` holds the warm start and receives the solution, ``free`` its free set and
-    ``chol`` the factor on that set; ``g``, ``dx``, ``xc`` and ``scratch`` are (m,) work.
-    Returns the number of Newton steps taken.
-    """
-    m = q.shape[0]
-    for i in range(m):
-        x[i] = min(max(x[i], lower[i]), upper[i])
-    stalled = False
-    for it in range(BOX_QP_MAX_ITER + 1):
-        value = _qp_gradient(H, q, reg, x, g)
-        gnorm = 0.0
-        for i in range(m):
-            free[i] = not ((x[i] <= lower[i] and g[i] > 0.0) or (x[i] >= upper[i] and g[i] < 0.0))
-            if free[i]:
-                gnorm += g[i] * g[i]
-        _factor_free(H, free, reg, chol, inv_diag)
-        if stalled or gnorm < BOX_QP_TOL * BOX_QP_TOL or it == BOX_QP_MAX_ITER:
-            return it
-        for i in range(m):
-            dx[i] = -g[i] if free[i] else 0.0
-        cholesky_solve(chol, inv_diag, dx)
-        slope = 0.0
-        for i in range(m):
-            if not free[i]:
-                dx[i] = 0.0
-            slope += g[i] * dx[i]
-        step = 1.0
-        while step > 1e-12:  # Armijo on the projected step
-            for i in range(m):
-                xc[i] = min(max(x[i] + step * dx[i], lower[i]), upper[i])
-            if value - _qp_gradient(H, q, reg, xc, scratch) >= -ARMIJO * step * slope:
-                break
-            step *= STEP_SHRINK
-        moved = 0.0
-        for i in range(m):
-            moved = max(moved, abs(xc[i] - x[i]))
-            x[i] = xc[i]
-        stalled = moved < 1e-15
-    return BOX_QP_MAX_ITER
-
-
-@njit(**JIT)
-def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+def sweep_one(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     N, n, m = U.shape[1], B.shape[2], B.shape[3]
     V = lxx[p, N].copy()
     v = lx[p, N].copy()
@@ -183,13 +109,13 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
             scale = abs(scale / m)
             reg = mu[p] * (scale if scale > 0.0 else 1.0)  # a cost with no curvature in u: absolute
         # ------------------------------------------------ the step's feedback
-        box_qp = mode[p] == BOX_QP and limited
-        if box_qp:
+        use_qp = mode[p] == BOX_QP and limited
+        if use_qp:
             for i in range(m):
                 lower[i] = lb[i] - U[p, k, i]
                 upper[i] = ub[i] - U[p, k, i]
                 x_qp[i] = kff[p, k, i]  # warm start: the last iteration's step
-            _box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
+            box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
             for i in range(m):
                 kff[p, k, i] = x_qp[i]
         else:
@@ -203,7 +129,7 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
                     at_lb = lb[i] > -np.inf and U[p, k, i] <= lb[i] + 1e-9 * span
                     held = (at_ub and Qu[i] < 0.0) or (at_lb and Qu[i] > 0.0)
                 free[i] = not held
-            _factor_free(Quu, free, reg, chol, inv_diag)
+            factor_free(Quu, free, reg, chol, inv_diag)
             for i in range(m):
                 rhs[i] = -Qu[i] if free[i] else 0.0
             cholesky_solve(chol, inv_diag, rhs)
@@ -217,7 +143,7 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
                 K[p, k, i, j] = rhs[i] if free[i] else 0.0
         # ------------------------------------------------ the value function
         Kk, kk = K[p, k], kff[p, k]
-        exact = box_qp
+        exact = use_qp
         for i in range(n):
             for j in range(i, n):
                 acc = Qxx[i, j]
@@ -247,8 +173,24 @@ def _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K
     d2[p] = dd2
 
 
-@njit(**JIT)
-def backward_serial(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+MIN_LANES = 8
+"""A batch is split into more blocks than it fills (to give every thread one) only down to
+blocks of this many problems."""
+
+
+def blocks(P: int, threads: int = 1) -> int:
+    """The number of lane blocks of ``P`` problems on ``threads`` threads: at most
+    ``LANES`` problems a block, at least one block a thread while blocks keep
+    ``MIN_LANES`` problems. Block ``c`` is problems ``c P // blocks .. (c + 1) P // blocks``."""
+    return max(-(-P // LANES), min(threads, P // MIN_LANES), 1)
+
+
+def _sweep_blocks(bounds, args) -> None:
+    for lo, hi in bounds:
+        sweep_block(lo, hi - lo, *args)
+
+
+def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, threads=1):
     """The backward pass of every problem (see the module docstring).
 
     In: ``A`` (P, N, n, n), ``B`` (P, N, n, m) (or one step, (P, 1, ...), for all),
@@ -259,16 +201,39 @@ def backward_serial(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, m
     start. Out: gains ``K`` (P, N, m, n), steps ``kff``, the control gradients ``qu``
     (P, N, m) (``Q_u`` at the nominal: the box QP's KKT residual), and the predicted cost change
     terms ``d1 = sum k' Q_u`` and ``d2 = sum k' Q_uu k`` (P,).
+
+    One problem sweeps alone (:func:`sweep_one`); more sweep in blocks of lanes
+    (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`), which compute the same,
+    the blocks spread over ``threads`` Python threads (the kernels release the GIL). Threads
+    rather than numba's ``prange``: one compiled build instead of two (the parallel build
+    of the block sweep compiled in 16 s), and no OpenMP workers left spinning between calls.
     """
-    for p in range(B.shape[0]):
-        _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
-
-
-@njit(parallel=True, **JIT)
-def backward_parallel(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
-    """:func:`backward_serial` with the problems spread over threads."""
+    args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
     P = B.shape[0]
-    chunks = min(P, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        for p in range(c * P // chunks, (c + 1) * P // chunks):
-            _sweep(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
+    if P == 1:
+        sweep_one(0, *args)
+        return
+    count = blocks(P, threads)
+    bounds = [(c * P // count, (c + 1) * P // count) for c in range(count)]
+    workers = min(threads, count)
+    if workers == 1:
+        _sweep_blocks(bounds, args)
+        return
+    shares = [bounds[w::workers] for w in range(workers)]
+    futures = [_pool(workers).submit(_sweep_blocks, share, args) for share in shares[1:]]
+    _sweep_blocks(shares[0], args)
+    for future in futures:
+        future.result()
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A pool of ``workers - 1`` threads (the caller's thread is the other), made once a process."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="posture-gym-riccati")
+    return _POOLS[workers]
+
+
+os.register_at_fork(after_in_child=_POOLS.clear)  # a forked child has none of its parent's threads

@@ -129,7 +129,7 @@ def test_the_box_qp_fixed_point_satisfies_the_box_kkt_conditions(pushed_state):
 def test_the_box_qp_kernel_solves_random_box_qps():
     from scipy.optimize import minimize
 
-    from posture_gym.kernels.riccati import _box_qp
+    from posture_gym.kernels.box_qp import box_qp as _box_qp
 
     rng = np.random.default_rng(0)
     m = 4

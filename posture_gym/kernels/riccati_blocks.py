@@ -1,0 +1,273 @@
+"""The ILQR backward pass for a block of problems at once, laid out for SIMD lanes.
+
+:func:`posture_gym.kernels.riccati` sweeps one problem at a time, whose 8x8 and 4x8
+products are too short for vector registers. Here a block of up to :data:`LANES`
+problems sweeps together, structure-of-arrays: every work array has the problem as its
+last, contiguous axis (``V[i, j, l]`` is entry ``(i, j)`` of problem ``l``'s value
+Hessian), and every innermost loop runs over the block's lanes with a runtime trip
+count, which LLVM spreads over vector registers (as :mod:`posture_gym.kernels.blocks`
+does for the env's step).
+
+Each formula is the per-problem sweep's, operation for operation in the same order, so
+a lane computes what :func:`~posture_gym.kernels.riccati.sweep_one` computes (the tests
+hold them equal). The step's inputs are gathered into the lanes once per step (the
+quantities ``Q_x .. Q_ux`` start as the cost's derivatives, so their gather is their
+initialisation), the gains scattered back. A problem whose box rule is the box QP
+solves its QP on its own (:func:`~posture_gym.kernels.box_qp.box_qp`, iterative, with
+its own active set), its lane's factor replaced by the QP's.
+
+The helpers are ordinary compiled functions, not inlined: one call covers a block, so
+the call costs nothing against its work and the compilation stays short.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from posture_gym.kernels.blocks import cholesky_block, cholesky_solve_block
+from posture_gym.kernels.box_qp import box_qp
+from posture_gym.kernels.options import JIT
+
+LANES = 32
+"""Problems per block at most (a batch splits into near-equal blocks): enough lanes that
+every loop's vector body runs several times, few enough that a block's work arrays
+(about 20 of (8, 8, LANES) doubles) stay in the L1 and L2 caches."""
+
+CLAMP, BOX_QP = 0, 1
+"""Box rules of the backward pass (as :mod:`posture_gym.kernels.riccati`)."""
+
+
+@njit(**JIT)
+def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
+    """Step ``k`` of problems ``p0 ..`` into the lanes: ``A, B``, the defects, the nominal
+    controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
+    L = a.shape[2]
+    n, m = a.shape[0], b.shape[1]
+    kk = min(k, A.shape[1] - 1)
+    for l in range(L):
+        p = p0 + l
+        for i in range(n):
+            g[i, l] = gaps[p, k, i]
+            Qx[i, l] = lx[p, k, i]
+            for j in range(n):
+                a[i, j, l] = A[p, kk, i, j]
+                Qxx[i, j, l] = lxx[p, k, i, j]
+            for j in range(m):
+                b[i, j, l] = B[p, kk, i, j]
+        for i in range(m):
+            u[i, l] = U[p, k, i]
+            Qu[i, l] = lu[p, k, i]
+            for j in range(m):
+                Quu[i, j, l] = luu[p, k, i, j]
+            for j in range(n):
+                Qux[i, j, l] = lux[p, k, i, j]
+
+
+@njit(**JIT)
+def _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux):
+    """The quadratic model of the step: ``Q_* += `` the propagated value function."""
+    L = a.shape[2]
+    n, m = a.shape[0], b.shape[1]
+    for i in range(n):
+        for l in range(L):
+            vn[i, l] = v[i, l]
+        for j in range(n):
+            for l in range(L):
+                vn[i, l] += V[i, j, l] * g[j, l]
+    for i in range(n):
+        for j in range(n):
+            for l in range(L):
+                VA[i, j, l] = 0.0
+        for j in range(m):
+            for l in range(L):
+                VB[i, j, l] = 0.0
+        for t in range(n):
+            for j in range(n):
+                for l in range(L):
+                    VA[i, j, l] += V[i, t, l] * a[t, j, l]
+            for j in range(m):
+                for l in range(L):
+                    VB[i, j, l] += V[i, t, l] * b[t, j, l]
+    for t in range(n):
+        for i in range(n):
+            for l in range(L):
+                Qx[i, l] += a[t, i, l] * vn[t, l]
+            for j in range(n):
+                for l in range(L):
+                    Qxx[i, j, l] += a[t, i, l] * VA[t, j, l]
+        for i in range(m):
+            for l in range(L):
+                Qu[i, l] += b[t, i, l] * vn[t, l]
+            for j in range(m):
+                for l in range(L):
+                    Quu[i, j, l] += b[t, i, l] * VB[t, j, l]
+            for j in range(n):
+                for l in range(L):
+                    Qux[i, j, l] += b[t, i, l] * VA[t, j, l]
+
+
+@njit(**JIT)
+def _clamped(u, Qu, Quu, lb, ub, limited, reg, free, chol, inv_diag, kb, t):
+    """The clamping rule in every lane: free channels, the factor of ``Q_uu + reg I`` on
+    them, and the feed-forward step ``kb``."""
+    m, L = u.shape
+    for i in range(m):
+        span = ub[i] - lb[i]
+        if not span < np.inf:
+            span = max(1.0, abs(ub[i]) if ub[i] < np.inf else abs(lb[i]))
+        for l in range(L):
+            held = False
+            if limited:  # at a finite bound (within 1e-9 of the box's span), pushed outward
+                at_ub = ub[i] < np.inf and u[i, l] >= ub[i] - 1e-9 * span
+                at_lb = lb[i] > -np.inf and u[i, l] <= lb[i] + 1e-9 * span
+                held = (at_ub and Qu[i, l] < 0.0) or (at_lb and Qu[i, l] > 0.0)
+            free[i, l] = not held
+    for i in range(m):
+        for j in range(m):
+            for l in range(L):
+                both = free[i, l] and free[j, l]
+                diag = 1.0 if i == j else 0.0
+                chol[i, j, l] = Quu[i, j, l] + (reg[l] if i == j else 0.0) if both else diag
+    cholesky_block(chol, inv_diag, t)
+    for i in range(m):
+        for l in range(L):
+            kb[i, l] = -Qu[i, l] if free[i, l] else 0.0
+    cholesky_solve_block(chol, inv_diag, kb, t)
+
+
+@njit(**JIT)
+def _box_qp_lane(l, p, k, u, Qu, Quu, lb, ub, reg, kff, free, chol, inv_diag, kb, s):
+    """The box QP of lane ``l`` (problem ``p``) on its own, warm-started from its last
+    step; its step, free set and factor into the lane. ``s`` holds the scalar work."""
+    H, q, lower, upper, x, fr, ch, inv, g, dx, xc, scratch = s
+    m = q.shape[0]
+    for i in range(m):
+        q[i] = Qu[i, l]
+        lower[i] = lb[i] - u[i, l]
+        upper[i] = ub[i] - u[i, l]
+        x[i] = kff[p, k, i]
+        for j in range(m):
+            H[i, j] = Quu[i, j, l]
+    box_qp(H, q, lower, upper, reg[l], x, fr, ch, inv, g, dx, xc, scratch)
+    for i in range(m):
+        kb[i, l] = x[i]
+        free[i, l] = fr[i]
+        inv_diag[i, l] = inv[i]
+        for j in range(m):
+            chol[i, j, l] = ch[i, j]
+
+
+@njit(**JIT)
+def _gains(chol, inv_diag, free, Qux, Kb, rhs, t):
+    """The feedback gains ``K = -Q_uu^-1 Q_ux`` on the free channels (none on held ones)."""
+    m, n, L = Qux.shape
+    for j in range(n):
+        for i in range(m):
+            for l in range(L):
+                rhs[i, l] = -Qux[i, j, l] if free[i, l] else 0.0
+        cholesky_solve_block(chol, inv_diag, rhs, t)
+        for i in range(m):
+            for l in range(L):
+                Kb[i, j, l] = rhs[i, l] if free[i, l] else 0.0
+
+
+@njit(**JIT)
+def _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t):
+    """The value function of the step into ``V, v``, and the predicted-change sums."""
+    m, n, L = Qux.shape
+    for i in range(n):
+        for j in range(i, n):
+            for l in range(L):
+                t[l] = Qxx[i, j, l]
+            for r in range(m):
+                for l in range(L):
+                    t[l] += 0.5 * (Qux[r, i, l] * Kb[r, j, l] + Kb[r, i, l] * Qux[r, j, l])
+            if any_exact:
+                for r in range(m):
+                    for l in range(L):
+                        if exact[l]:
+                            t[l] += 0.5 * (Kb[r, i, l] * Qux[r, j, l] + Qux[r, i, l] * Kb[r, j, l])
+                    for s in range(m):
+                        for l in range(L):
+                            if exact[l]:
+                                t[l] += Kb[r, i, l] * Quu[r, s, l] * Kb[s, j, l]
+            for l in range(L):
+                V[i, j, l] = t[l]
+                V[j, i, l] = t[l]
+        for l in range(L):
+            t[l] = Qx[i, l]
+        for r in range(m):
+            for l in range(L):
+                t[l] += 0.5 * (Qux[r, i, l] * kb[r, l] + Kb[r, i, l] * Qu[r, l])
+        if any_exact:
+            for r in range(m):
+                for l in range(L):
+                    if exact[l]:
+                        t[l] += 0.5 * (Kb[r, i, l] * Qu[r, l] + Qux[r, i, l] * kb[r, l])
+                for s in range(m):
+                    for l in range(L):
+                        if exact[l]:
+                            t[l] += Kb[r, i, l] * Quu[r, s, l] * kb[s, l]
+        for l in range(L):
+            v[i, l] = t[l]
+    for i in range(m):
+        for l in range(L):
+            dd1[l] += kb[i, l] * Qu[i, l]
+        for j in range(m):
+            for l in range(L):
+                dd2[l] += kb[i, l] * Quu[i, j, l] * kb[j, l]
+
+
+@njit(**JIT)
+def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+    """The backward pass of problems ``p0 .. p0 + L`` together (arguments as
+    :func:`~posture_gym.kernels.riccati.backward_serial`)."""
+    N, n, m = U.shape[1], B.shape[2], B.shape[3]
+    V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
+    VB, b = np.empty((n, m, L)), np.empty((n, m, L))
+    Quu, chol, Qux, Kb = np.empty((m, m, L)), np.empty((m, m, L)), np.empty((m, n, L)), np.empty((m, n, L))
+    v, vn, Qx, g = np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L))
+    u, Qu, kb = np.empty((m, L)), np.empty((m, L)), np.empty((m, L))
+    rhs, inv_diag = np.empty((m, L)), np.empty((m, L))
+    free = np.ones((m, L), dtype=np.bool_)
+    reg, dd1, dd2, t = np.zeros(L), np.zeros(L), np.zeros(L), np.empty(L)
+    scalar = (
+        np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.ones(m, dtype=np.bool_),
+        np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
+    )  # fmt: skip
+    exact = np.zeros(L, dtype=np.bool_)
+    for l in range(L):
+        exact[l] = mode[p0 + l] == BOX_QP and limited
+        for i in range(n):
+            v[i, l] = lx[p0 + l, N, i]
+            for j in range(n):
+                V[i, j, l] = lxx[p0 + l, N, i, j]
+    any_exact = exact.any()
+    for k in range(N - 1, -1, -1):
+        _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+        _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
+        if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
+            for l in range(L):
+                scale = 0.0
+                for i in range(m):
+                    scale += Quu[i, i, l]
+                scale = abs(scale / m)
+                reg[l] = mu[p0 + l] * (scale if scale > 0.0 else 1.0)  # no curvature in u: absolute
+        _clamped(u, Qu, Quu, lb, ub, limited, reg, free, chol, inv_diag, kb, t)
+        if any_exact:
+            for l in range(L):
+                if exact[l]:
+                    _box_qp_lane(l, p0 + l, k, u, Qu, Quu, lb, ub, reg, kff, free, chol, inv_diag, kb, scalar)
+        _gains(chol, inv_diag, free, Qux, Kb, rhs, t)
+        _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t)
+        for l in range(L):
+            p = p0 + l
+            for i in range(m):
+                qu[p, k, i] = Qu[i, l]
+                kff[p, k, i] = kb[i, l]
+                for j in range(n):
+                    K[p, k, i, j] = Kb[i, j, l]
+    for l in range(L):
+        d1[p0 + l] = dd1[l]
+        d2[p0 + l] = dd2[l]

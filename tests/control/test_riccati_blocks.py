@@ -1,0 +1,92 @@
+"""The backward pass in blocks of lanes computes what the per-problem sweep computes, bit for bit.
+
+A batch of ILQR problems sweeps in blocks of up to ``LANES`` problems laid out
+problem-last (:mod:`posture_gym.kernels.riccati_blocks`); one problem sweeps alone
+(:func:`posture_gym.kernels.riccati.sweep_one`). Both take the same operations in the same
+order, for either box rule, with and without limits, for a held start (one linearisation
+for every step), and wherever the blocks and threads split the batch.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from posture_gym.kernels import riccati
+
+N, n, m = 40, 8, 4
+
+
+def _problem(P, seed, mode, held=False):
+    rng = np.random.default_rng(seed)
+    steps = 1 if held else N
+    A = rng.normal(size=(P, steps, n, n)) * 0.3 + np.eye(n)
+    B = rng.normal(size=(P, steps, n, m)) * 0.1
+    M = rng.normal(size=(P, N + 1, n, n))
+    R = rng.normal(size=(P, N, m, m))
+    lb, ub = np.full(m, -1.5), np.array([1.5, 1.5, 1.5, np.inf])
+    modes = rng.integers(0, 2, P) if mode == "mixed" else np.full(P, riccati.BOX_QP if mode == "qp" else 0)
+    return dict(
+        A=A, B=B, lx=rng.normal(size=(P, N + 1, n)), lu=rng.normal(size=(P, N, m)),
+        lxx=0.1 * M @ M.transpose(0, 1, 3, 2), luu=R @ R.transpose(0, 1, 3, 2) + np.eye(m),
+        lux=0.1 * rng.normal(size=(P, N, m, n)), gaps=0.01 * rng.normal(size=(P, N, n)),
+        U=np.clip(rng.uniform(-2, 2, (P, N, m)), lb, ub), lb=lb, ub=ub,
+        mu=10.0 ** rng.uniform(-8, -2, P), mode=modes.astype(np.int64),
+        kff=0.1 * rng.normal(size=(P, N, m)),
+    )  # fmt: skip
+
+
+def _sweep(problem, limited, kernel=None):
+    p = dict(problem)
+    P = len(p["A"])
+    K, kff, qu, d1, d2 = (
+        np.zeros((P, N, m, n)),
+        p.pop("kff").copy(),
+        np.zeros((P, N, m)),
+        np.zeros(P),
+        np.zeros(P),
+    )
+    args = [p[k] for k in ("A", "B", "lx", "lu", "lxx", "luu", "lux", "gaps", "U", "lb", "ub")]
+    args += [limited, p["mu"], p["mode"], K, kff, qu, d1, d2]
+    if kernel is None:
+        for i in range(P):
+            riccati.sweep_one(i, *args)
+    else:
+        kernel(*args)
+    return K, kff, qu, d1, d2
+
+
+@pytest.mark.parametrize("mode", ["clamp", "qp", "mixed"])
+@pytest.mark.parametrize("limited", [True, False])
+def test_blocks_sweep_as_the_per_problem_sweep_bit_for_bit(mode, limited):
+    problem = _problem(2 * riccati.LANES + 5, seed=3, mode=mode)
+    one = _sweep(problem, limited)
+    for threads in (1, 2, 3):
+        kernel = functools.partial(riccati.backward, threads=threads)
+        for a, b in zip(one, _sweep(problem, limited, kernel), strict=True):
+            assert np.isfinite(a).all()
+            np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("P", [1, 2, 7])
+def test_a_held_start_and_small_batches_sweep_as_one_problem(P):
+    problem = _problem(P, seed=P, mode="mixed", held=True)
+    for a, b in zip(_sweep(problem, True), _sweep(problem, True, riccati.backward), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_problems_gains_do_not_depend_on_its_batch():
+    """Problem 0 alone, in a block of 3 and in the first of several blocks: the same gains."""
+    assert riccati.blocks(3 * riccati.LANES) == 3 and riccati.blocks(20, threads=2) == 2
+    big = _problem(3 * riccati.LANES, seed=5, mode="mixed")
+    gains = []
+    for size in (1, 3, len(big["A"])):
+        small = {
+            k: (v[:size] if isinstance(v, np.ndarray) and len(v) == len(big["A"]) else v)
+            for k, v in big.items()
+        }
+        gains.append(_sweep(small, True, riccati.backward)[0][0])
+    np.testing.assert_array_equal(gains[0], gains[1])
+    np.testing.assert_array_equal(gains[0], gains[2])
