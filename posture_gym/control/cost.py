@@ -26,7 +26,7 @@ cost has the 1/2, its terminal cost not), crocoddyl's ``dt`` and 1.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -47,26 +47,48 @@ class CostDerivatives:
     lxx: Array  # (B, N+1, n, n)
     luu: Array  # (B, N, m, m)
     lux: Array  # (B, N, m, n)
+    hessian_of: tuple | None = field(default=None, repr=False)
+    """The cost and rows whose constant Hessians these arrays hold (see :meth:`Cost.derivatives`)."""
 
     @classmethod
-    def zeros(cls, batch: int, horizon: int, n: int, m: int) -> CostDerivatives:
+    def zeros(cls, batch: int, horizon: int, n: int, m: int, constant: bool = False) -> CostDerivatives:
+        """Zero derivatives; with ``constant``, Hessians held once (a running step and the
+        terminal one: ``lxx`` (B, 2, n, n), ``luu`` (B, 1, m, m), ``lux`` (B, 1, m, n)) for
+        costs whose Hessians do not change along the trajectory."""
+        hx, hu = (2, 1) if constant else (horizon + 1, horizon)
         return cls(
             np.zeros((batch, horizon + 1, n)),
             np.zeros((batch, horizon, m)),
-            np.zeros((batch, horizon + 1, n, n)),
-            np.zeros((batch, horizon, m, m)),
-            np.zeros((batch, horizon, m, n)),
+            np.zeros((batch, hx, n, n)),
+            np.zeros((batch, hu, m, m)),
+            np.zeros((batch, hu, m, n)),
         )
+
+    @property
+    def constant(self) -> bool:
+        """Whether the Hessians are held once for every step (see :meth:`zeros`)."""
+        return self.luu.shape[1] == 1
 
 
 class CostTerm:
     """Base of a cost term; subclasses implement :meth:`CostTerm.value` and
-    :meth:`CostTerm.add_derivatives`."""
+    :meth:`CostTerm.add_derivatives`.
+
+    A term whose Hessians do not depend on the trajectory sets ``constant_hessian`` and
+    implements :meth:`CostTerm.add_gradient`: an ILQR then writes its Hessians once a solve,
+    not once an iteration. Terms are immutable once built.
+    """
+
+    constant_hessian = False
 
     def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
         raise NotImplementedError
 
     def add_derivatives(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
+        raise NotImplementedError
+
+    def add_gradient(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
+        """Add the gradient only (``d.lx``, ``d.lu``): for terms with ``constant_hessian``."""
         raise NotImplementedError
 
     def problems(self) -> int | None:
@@ -148,11 +170,19 @@ class DiagonalQuadratic(CostTerm):
         )
         return out
 
+    constant_hessian = True
+
     def add_derivatives(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
+        self._add(X, U, rows, d, True)
+
+    def add_gradient(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
+        self._add(X, U, rows, d, False)
+
+    def _add(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives, hessian: bool) -> None:
         q, r, qf = self._weights(rows)
         kc.diagonal_quadratic_derivatives(
             X, U, self.x_ref, self.u_ref, q, r, qf, self.running_scale, self.terminal_scale,
-            d.lx, d.lu, d.lxx, d.luu,
+            d.lx, d.lu, d.lxx, d.luu, hessian,
         )  # fmt: skip
 
 
@@ -184,10 +214,14 @@ class TerminalQuadratic(CostTerm):
         dx = X[:, -1] - self.x_ref
         return 0.5 * np.einsum("bi,bij,bj->b", dx, self._matrices(rows, len(dx)), dx)
 
+    constant_hessian = True
+
     def add_derivatives(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
-        P = self._matrices(rows, len(X))
-        d.lx[:, -1] += np.einsum("bij,bj->bi", P, X[:, -1] - self.x_ref)
-        d.lxx[:, -1] += P
+        self.add_gradient(X, U, rows, d)
+        d.lxx[:, -1] += self._matrices(rows, len(X))
+
+    def add_gradient(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
+        d.lx[:, -1] += np.einsum("bij,bj->bi", self._matrices(rows, len(X)), X[:, -1] - self.x_ref)
 
 
 class Cost:
@@ -218,14 +252,32 @@ class Cost:
     def derivatives(
         self, X: Array, U: Array, rows: NDArray[np.intp], out: CostDerivatives | None = None
     ) -> CostDerivatives:
-        """Derivatives along trajectories, summed over the terms (into ``out``, zeroed, if given)."""
+        """Derivatives along trajectories, summed over the terms (into ``out``, zeroed, if given).
+
+        When every term's Hessians are constant, they are held once for every step
+        (:meth:`CostDerivatives.zeros` with ``constant``), and if ``out`` already holds this
+        cost's Hessians for the same ``rows`` (an ILQR's next iteration), only the gradients
+        are recomputed: the Hessians are most of the arrays, and writing them (and reading
+        them in the backward pass) dominated the step. An ``out`` of the other layout is
+        replaced.
+        """
         B, N1, n = X.shape
-        if out is None:
-            out = CostDerivatives.zeros(B, N1 - 1, n, U.shape[2])
+        rows = np.asarray(rows)
+        constant = all(t.constant_hessian for t in self.terms)
+        kept = (
+            constant
+            and out is not None
+            and out.hessian_of is not None
+            and out.hessian_of[0] is self
+            and np.array_equal(out.hessian_of[1], rows)
+        )
+        if out is None or (out.constant != constant and N1 > 2):
+            out = CostDerivatives.zeros(B, N1 - 1, n, U.shape[2], constant)
         else:
-            for a in (out.lx, out.lu, out.lxx, out.luu, out.lux):
+            for a in (out.lx, out.lu) if kept else (out.lx, out.lu, out.lxx, out.luu, out.lux):
                 a.fill(0.0)
         X, U = kernel_array(X), kernel_array(U)
         for t in self.terms:
-            t.add_derivatives(X, U, rows, out)
+            (t.add_gradient if kept else t.add_derivatives)(X, U, rows, out)
+        out.hessian_of = (self, rows.copy()) if constant else None
         return out

@@ -35,22 +35,28 @@ def diagonal_quadratic_value(X, U, x_ref, u_ref, q, r, qf, running_scale, termin
 
 @njit(**JIT)
 def diagonal_quadratic_derivatives(
-    X, U, x_ref, u_ref, q, r, qf, running_scale, terminal_scale, lx, lu, lxx, luu
+    X, U, x_ref, u_ref, q, r, qf, running_scale, terminal_scale, lx, lu, lxx, luu, hessian
 ):
-    """Add the term's gradient and (exact, diagonal) Hessian into ``lx, lu, lxx, luu``."""
+    """Add the term's gradient into ``lx, lu`` and, if ``hessian``, its (exact, diagonal,
+    constant) Hessian into ``lxx, luu``: at every step if they have one (``lxx`` (B, N+1, n,
+    n)), or once if they hold one running step and the terminal one (``lxx`` (B, 2, n, n),
+    ``luu`` (B, 1, m, m))."""
     B, N1, n = X.shape
     m = U.shape[2]
     for b in range(B):
         for k in range(N1 - 1):
             for i in range(n):
-                w = running_scale * q[b, i]
-                lx[b, k, i] += w * (X[b, k, i] - x_ref[i])
-                lxx[b, k, i, i] += w
+                lx[b, k, i] += running_scale * q[b, i] * (X[b, k, i] - x_ref[i])
             for i in range(m):
-                w = running_scale * r[b, i]
-                lu[b, k, i] += w * (U[b, k, i] - u_ref[i])
-                luu[b, k, i, i] += w
+                lu[b, k, i] += running_scale * r[b, i] * (U[b, k, i] - u_ref[i])
         for i in range(n):
-            w = terminal_scale * qf[b, i]
-            lx[b, N1 - 1, i] += w * (X[b, N1 - 1, i] - x_ref[i])
-            lxx[b, N1 - 1, i, i] += w
+            lx[b, N1 - 1, i] += terminal_scale * qf[b, i] * (X[b, N1 - 1, i] - x_ref[i])
+        if hessian:
+            for k in range(lxx.shape[1] - 1):
+                for i in range(n):
+                    lxx[b, k, i, i] += running_scale * q[b, i]
+            for k in range(luu.shape[1]):
+                for i in range(m):
+                    luu[b, k, i, i] += running_scale * r[b, i]
+            for i in range(n):
+                lxx[b, lxx.shape[1] - 1, i, i] += terminal_scale * qf[b, i]

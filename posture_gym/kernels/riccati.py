@@ -43,7 +43,7 @@ __all__ = ["BOX_QP", "CLAMP", "LANES", "backward", "blocks", "sweep_one"]
 @njit(**JIT)
 def sweep_one(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     N, n, m = U.shape[1], B.shape[2], B.shape[3]
-    V = lxx[p, N].copy()
+    V = lxx[p, lxx.shape[1] - 1].copy()  # the terminal Hessian: last, in either layout
     v = lx[p, N].copy()
     VA, VB = np.empty((n, n)), np.empty((n, m))
     Qxx, Qux, Quu = np.empty((n, n)), np.empty((m, n)), np.empty((m, m))
@@ -58,6 +58,7 @@ def sweep_one(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode
     steps = A.shape[1]  # 1: a held start, linearised once
     for k in range(N - 1, -1, -1):
         a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
+        kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
         # the products in axpy order (innermost loop over a contiguous output row), which
         # the compiler vectorises, rather than as dot products
         for i in range(n):
@@ -79,19 +80,19 @@ def sweep_one(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode
         for i in range(n):
             Qx[i] = lx[p, k, i]
             for j in range(n):
-                Qxx[i, j] = lxx[p, k, i, j]
+                Qxx[i, j] = lxx[p, kx, i, j]
         for i in range(m):
             Qu[i] = lu[p, k, i]
             for j in range(m):
-                Quu[i, j] = luu[p, k, i, j]
+                Quu[i, j] = luu[p, ku, i, j]
             for j in range(n):
-                Qux[i, j] = lux[p, k, i, j]
+                Qux[i, j] = lux[p, ku, i, j]
         for t in range(n):
             vt = vn[t]
             for i in range(n):
                 ati = a[t, i]
                 Qx[i] += ati * vt
-                for j in range(n):
+                for j in range(i, n):  # the upper triangle: the value function reads no more
                     Qxx[i, j] += ati * VA[t, j]
             for i in range(m):
                 bti = b[t, i]
@@ -195,7 +196,9 @@ def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K,
 
     In: ``A`` (P, N, n, n), ``B`` (P, N, n, m) (or one step, (P, 1, ...), for all),
     ``lx`` (P, N+1, n), ``lu`` (P, N, m),
-    ``lxx`` (P, N+1, n, n), ``luu`` (P, N, m, m), ``lux`` (P, N, m, n), ``gaps`` (P, N, n),
+    ``lxx`` (P, N+1, n, n), ``luu`` (P, N, m, m), ``lux`` (P, N, m, n) (or, for Hessians
+    constant along the trajectory, one running step and the terminal one: (P, 2, n, n),
+    (P, 1, m, m), (P, 1, m, n)), ``gaps`` (P, N, n),
     the nominal controls ``U`` (P, N, m), the box ``lb``, ``ub`` (m,) if ``limited``,
     ``mu`` (P,) and each problem's box rule ``mode`` (P,). ``kff`` (P, N, m) is read as the box QP's warm
     start. Out: gains ``K`` (P, N, m, n), steps ``kff``, the control gradients ``qu``

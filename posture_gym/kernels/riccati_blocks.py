@@ -45,6 +45,7 @@ def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx
     L = a.shape[2]
     n, m = a.shape[0], b.shape[1]
     kk = min(k, A.shape[1] - 1)
+    kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
     for l in range(L):
         p = p0 + l
         for i in range(n):
@@ -52,16 +53,16 @@ def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx
             Qx[i, l] = lx[p, k, i]
             for j in range(n):
                 a[i, j, l] = A[p, kk, i, j]
-                Qxx[i, j, l] = lxx[p, k, i, j]
+                Qxx[i, j, l] = lxx[p, kx, i, j]
             for j in range(m):
                 b[i, j, l] = B[p, kk, i, j]
         for i in range(m):
             u[i, l] = U[p, k, i]
             Qu[i, l] = lu[p, k, i]
             for j in range(m):
-                Quu[i, j, l] = luu[p, k, i, j]
+                Quu[i, j, l] = luu[p, ku, i, j]
             for j in range(n):
-                Qux[i, j, l] = lux[p, k, i, j]
+                Qux[i, j, l] = lux[p, ku, i, j]
 
 
 @njit(**JIT)
@@ -93,7 +94,7 @@ def _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux):
         for i in range(n):
             for l in range(L):
                 Qx[i, l] += a[t, i, l] * vn[t, l]
-            for j in range(n):
+            for j in range(i, n):  # the upper triangle: the value function reads no more
                 for l in range(L):
                     Qxx[i, j, l] += a[t, i, l] * VA[t, j, l]
         for i in range(m):
@@ -242,7 +243,7 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
         for i in range(n):
             v[i, l] = lx[p0 + l, N, i]
             for j in range(n):
-                V[i, j, l] = lxx[p0 + l, N, i, j]
+                V[i, j, l] = lxx[p0 + l, lxx.shape[1] - 1, i, j]
     any_exact = exact.any()
     for k in range(N - 1, -1, -1):
         _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
