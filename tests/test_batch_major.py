@@ -1,8 +1,8 @@
 """The batch-major kernels compute what the per-robot ones compute, for any batch, bit for bit.
 
-The env step and the push run on blocks of robots laid out robot-last
-(:mod:`posture_gym.kernels.blocks`); the ILQR's rollouts keep the per-robot bodies of
-:mod:`posture_gym.kernels.integrators`. Both take the same operations in the same order,
+The env step, the push and the ILQR's Euler linearisation run on blocks of robots laid
+out robot-last (:mod:`posture_gym.kernels.blocks`, :mod:`posture_gym.kernels.jacobian_blocks`);
+the ILQR's rollouts keep the per-robot bodies of :mod:`posture_gym.kernels.integrators`. Both take the same operations in the same order,
 so they agree exactly; and a robot's step cannot depend on the others in its batch, nor
 on where the batch's blocks and threads split it.
 """
@@ -12,11 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from posture_gym.kernels import jacobian_blocks
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.blocks import LANES
 from posture_gym.kernels.dynamics import MAT_COUNT, VEC_ROWS
 from posture_gym.kernels.elementary import sincos
-from posture_gym.kernels.integrators import pushed_step_one, rk4_one
+from posture_gym.kernels.integrators import euler_jacobians_serial, pushed_step_one, rk4_one
 from posture_gym.task import FallLimits, RewardWeights, build_model, post_push, task_data
 
 MODEL = build_model(None, {})
@@ -133,3 +134,23 @@ def test_the_block_outcome_is_the_per_robot_outcome_bit_for_bit(form, on_zmp):
         assert zmp[i] == z and terminated[i] == fell
         assert reward[i] == kt.reward_one(data, ref, tau[i], not fell)
     assert terminated.any() and not terminated.all()
+
+
+@pytest.mark.parametrize("rows", [1, 5, LANES, 3 * LANES + 7])
+def test_the_block_euler_jacobians_are_the_per_robot_ones_bit_for_bit(rows):
+    """The ILQR's linearisation in blocks of lanes (:mod:`posture_gym.kernels.jacobian_blocks`)
+    against the per-robot kernel, over any split of the rows into blocks and shares."""
+    rng = np.random.default_rng(rows)
+    x = _states(rows, seed=rows)
+    x[:, N:] += rng.normal(0.0, 1.0, (rows, N))
+    tau, force = rng.normal(0.0, 50.0, (rows, N)), rng.normal(0.0, 10.0, (rows, 2))
+    out = [(np.empty((rows, 2 * N, 2 * N)), np.empty((rows, 2 * N, N))) for _ in range(3)]
+    euler_jacobians_serial(MODEL.data, x, tau, force, 0.01, *out[0])
+    jacobian_blocks.euler_jacobians_range(MODEL.data, x, tau, force, 0.01, *out[1], 0, rows)
+    half = rows // 2
+    for lo, hi in ((0, half), (half, rows)):
+        jacobian_blocks.euler_jacobians_range(MODEL.data, x, tau, force, 0.01, *out[2], lo, hi)
+    assert np.all(np.isfinite(out[0][0])) and np.any(out[0][1] != 0)
+    for A, B in out[1:]:
+        np.testing.assert_array_equal(A, out[0][0])
+        np.testing.assert_array_equal(B, out[0][1])

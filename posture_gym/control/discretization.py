@@ -15,6 +15,7 @@ dimensions. Both are thin fronts on the compiled kernels of
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -23,7 +24,7 @@ from numpy.typing import NDArray
 from posture_gym._checks import choice, positive
 from posture_gym.control.candidates import Candidates
 from posture_gym.kernels import integrators as ki
-from posture_gym.kernels import kernel_array
+from posture_gym.kernels import jacobian_blocks, kernel_array, threads
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -32,7 +33,6 @@ Array = NDArray[np.float64]
 class ModelDynamics:
     """Base: the chain, the time step, the target (upright) and the torque box."""
 
-    _jacobian_kernels: tuple = ()
     _scheme = -1
 
     def __init__(self, model: PlanarChain, dt: float) -> None:
@@ -62,8 +62,11 @@ class ModelDynamics:
         lead, X, U, F = self._flat(x, u)
         d, m = self.state_dim, self.control_dim
         A, B = np.empty((len(X), d, d)), np.empty((len(X), d, m))
-        ki.pick(*self._jacobian_kernels, len(X) // 16)(self.model.data, X, U, F, self.dt, A, B)
+        self._linearize(X, U, F, A, B)
         return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
+
+    def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
+        raise NotImplementedError
 
     def feedback_rollout(self, c: Candidates, lb: Array, ub: Array) -> tuple[Array, Array]:
         """The ILQR's closed-loop candidate rollouts, compiled (see
@@ -90,8 +93,17 @@ class ModelDynamics:
 class SemiImplicitEuler(ModelDynamics):
     """``v+ = v + dt a``, ``q+ = q + dt v+`` (symplectic Euler)."""
 
-    _jacobian_kernels = (ki.euler_jacobians_serial, ki.euler_jacobians_parallel)
     _scheme = ki.EULER
+
+    def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
+        """In blocks of rows laid out for SIMD lanes (:mod:`posture_gym.kernels.jacobian_blocks`),
+        over threads from a few thousand rows."""
+        args = (self.model.data, X, U, F, self.dt, A, B)
+        parts = threads.thread_count() if len(X) >= ki.PARALLEL_MIN_BATCH * 16 else 1
+        threads.run(
+            [functools.partial(jacobian_blocks.euler_jacobians_range, *args, lo, hi)
+             for lo, hi in threads.shares(len(X), parts)]
+        )  # fmt: skip
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         ki.pick(ki.euler_serial, ki.euler_parallel, len(X) // 16)(self.model.data, X, U, F, self.dt, out)
@@ -100,8 +112,12 @@ class SemiImplicitEuler(ModelDynamics):
 class RK4(ModelDynamics):
     """Classic fourth-order Runge-Kutta over ``dt`` with the control held constant."""
 
-    _jacobian_kernels = (ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel)
     _scheme = ki.RK4
+
+    def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
+        ki.pick(ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel, len(X) // 16)(
+            self.model.data, X, U, F, self.dt, A, B
+        )
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         ry = np.empty(len(X))

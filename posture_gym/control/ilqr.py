@@ -47,7 +47,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -55,6 +54,7 @@ from posture_gym._checks import choice, integer, is_number, positive
 from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
 from posture_gym.kernels import kernel_array, riccati
+from posture_gym.kernels.threads import thread_count
 
 Array = NDArray[np.float64]
 
@@ -391,7 +391,7 @@ class ILQR:
             riccati.backward(
                 A, B, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],
                 lb, ub, self.limits is not None, s.mu[act], self._box_rules(s, act), K, kff, qu, d1, d2,
-                threads=numba.get_num_threads(),
+                threads=thread_count(),
             )  # fmt: skip
         if not every:
             s.K[act], s.kff[act], s.grad_u[act] = K, kff, qu

@@ -203,17 +203,11 @@ def _euler_jacobian_range(ch, X, U, F, dt, A, Bm, lo, hi):
 
 @njit(**JIT)
 def euler_jacobians_serial(ch, X, U, F, dt, A, Bm):
-    """Jacobians ``A = dx+/dx`` (B, 2n, 2n) and ``Bm = dx+/du`` (B, 2n, n) of Euler steps."""
+    """Jacobians ``A = dx+/dx`` (B, 2n, 2n) and ``Bm = dx+/du`` (B, 2n, n) of Euler steps,
+    robot by robot: the reference of the ILQR's block kernel
+    (:func:`posture_gym.kernels.jacobian_blocks.euler_jacobians_range`), which the tests
+    hold equal to it."""
     _euler_jacobian_range(ch, X, U, F, dt, A, Bm, 0, X.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def euler_jacobians_parallel(ch, X, U, F, dt, A, Bm):
-    """:func:`euler_jacobians_serial` split over threads."""
-    B = X.shape[0]
-    chunks = min(B, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        _euler_jacobian_range(ch, X, U, F, dt, A, Bm, c * B // chunks, (c + 1) * B // chunks)
 
 
 @njit(**JIT)

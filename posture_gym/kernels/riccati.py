@@ -27,8 +27,7 @@ box QP), symmetrised so rounding asymmetry cannot grow along unstable dynamics.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
+import functools
 
 import numpy as np
 from numba import njit
@@ -36,6 +35,7 @@ from numba import njit
 from posture_gym.kernels.box_qp import box_qp, factor_free
 from posture_gym.kernels.dynamics import JIT, cholesky_solve
 from posture_gym.kernels.riccati_blocks import BOX_QP, CLAMP, LANES, sweep_block
+from posture_gym.kernels.threads import run
 
 __all__ = ["BOX_QP", "CLAMP", "LANES", "backward", "blocks", "sweep_one"]
 
@@ -207,9 +207,7 @@ def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K,
 
     One problem sweeps alone (:func:`sweep_one`); more sweep in blocks of lanes
     (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`), which compute the same,
-    the blocks spread over ``threads`` Python threads (the kernels release the GIL). Threads
-    rather than numba's ``prange``: one compiled build instead of two (the parallel build
-    of the block sweep compiled in 16 s), and no OpenMP workers left spinning between calls.
+    the blocks spread over ``threads`` Python threads (:mod:`posture_gym.kernels.threads`).
     """
     args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
     P = B.shape[0]
@@ -219,24 +217,4 @@ def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K,
     count = blocks(P, threads)
     bounds = [(c * P // count, (c + 1) * P // count) for c in range(count)]
     workers = min(threads, count)
-    if workers == 1:
-        _sweep_blocks(bounds, args)
-        return
-    shares = [bounds[w::workers] for w in range(workers)]
-    futures = [_pool(workers).submit(_sweep_blocks, share, args) for share in shares[1:]]
-    _sweep_blocks(shares[0], args)
-    for future in futures:
-        future.result()
-
-
-_POOLS: dict[int, ThreadPoolExecutor] = {}
-
-
-def _pool(workers: int) -> ThreadPoolExecutor:
-    """A pool of ``workers - 1`` threads (the caller's thread is the other), made once a process."""
-    if workers not in _POOLS:
-        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="posture-gym-riccati")
-    return _POOLS[workers]
-
-
-os.register_at_fork(after_in_child=_POOLS.clear)  # a forked child has none of its parent's threads
+    run([functools.partial(_sweep_blocks, bounds[w::workers], args) for w in range(workers)])

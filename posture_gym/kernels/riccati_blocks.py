@@ -29,10 +29,12 @@ from posture_gym.kernels.blocks import cholesky_block, cholesky_solve_block
 from posture_gym.kernels.box_qp import box_qp
 from posture_gym.kernels.options import JIT
 
-LANES = 32
-"""Problems per block at most (a batch splits into near-equal blocks): enough lanes that
-every loop's vector body runs several times, few enough that a block's work arrays
-(about 20 of (8, 8, LANES) doubles) stay in the L1 and L2 caches."""
+LANES = 128
+"""Problems per block at most (a batch splits into near-equal blocks, at least one a
+thread): each innermost loop's set-up (the run-time checks that its arrays do not overlap)
+is paid once a loop, so longer loops pay: measured per problem-step on one thread, 0.92 us
+in blocks of 32, 0.83 in blocks of 128 (the per-problem sweep 1.0-1.2). A block's work
+arrays (about 20 of (8, 8, 128) doubles at most) stay in the L2 cache."""
 
 CLAMP, BOX_QP = 0, 1
 """Box rules of the backward pass (as :mod:`posture_gym.kernels.riccati`)."""

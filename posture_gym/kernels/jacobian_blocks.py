@@ -1,0 +1,164 @@
+"""The chain's dynamics Jacobians and the ILQR's Euler linearisation for a block of rows at once.
+
+:func:`~posture_gym.kernels.dynamics.derivatives_one` differentiates one robot's
+accelerations, with 4x4 products too short for SIMD lanes. Here the same formulas run on a
+block of up to :data:`~posture_gym.kernels.blocks.LANES` rows (robots, or the steps of
+trajectories) laid out robot-last, as :mod:`posture_gym.kernels.blocks` does for the
+env's step: every array has the row as its last, contiguous axis and every innermost loop
+runs over the block's lanes. Each formula is the per-robot one, operation for operation
+in the same order, so a lane computes what the per-robot body computes, bit for bit (the
+tests hold them equal).
+
+:func:`euler_jacobians_range` is the ILQR's linearisation of the semi-implicit Euler
+step (:func:`~posture_gym.kernels.integrators.euler_jacobians_serial`'s formulas): rows
+are gathered into the lanes, the Jacobians scattered back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from posture_gym.kernels.blocks import LANES, block_work, cholesky_solve_block, state_derivative_block
+from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
+from posture_gym.kernels.options import JIT
+
+MABS, DABS, INV, Y, G = range(5)
+"""Matrices of the block's work array ``mats`` (5, n, n, LANES)."""
+
+
+@njit(**JIT)
+def _inverse_and_products(ch, v, chol, mats, col, t):
+    """``M_abs``, ``D``, ``M_abs^-1`` (from the factor ``chol``) and ``Y = M_abs^-1 D`` of
+    every lane into ``mats``."""
+    n, L = col.shape
+    m_abs, d_abs, inv, y = mats[MABS], mats[DABS], mats[INV], mats[Y]
+    c, s = v[COS], v[SIN]
+    for j in range(n):
+        for k in range(n):
+            cjk = ch.inertia[j, k]
+            for l in range(L):
+                m_abs[j, k, l] = cjk * (c[j, l] * c[k, l] + s[j, l] * s[k, l])
+                d_abs[j, k, l] = cjk * (s[j, l] * c[k, l] - c[j, l] * s[k, l])
+    inv_diag = v[INVD]
+    for cc in range(n):  # M_abs^-1, column by column
+        for i in range(n):
+            for l in range(L):
+                col[i, l] = 1.0 if i == cc else 0.0
+        cholesky_solve_block(chol, inv_diag, col, t)
+        for i in range(n):
+            for l in range(L):
+                inv[i, cc, l] = col[i, l]
+    for i in range(n):
+        for cc in range(n):
+            for l in range(L):
+                t[l] = 0.0
+            for k in range(n):
+                for l in range(L):
+                    t[l] += inv[i, k, l] * d_abs[k, cc, l]
+            for l in range(L):
+                y[i, cc, l] = t[l]
+
+
+@njit(**JIT)
+def _joint_space(g, work, out, t):
+    """``out = -T g S`` for every lane (``reverse_cumsum_columns`` then
+    ``difference_rows(., -1)`` of :mod:`posture_gym.kernels.dynamics`); ``work`` (n, n, L)."""
+    n, L = g.shape[0], g.shape[2]
+    for i in range(n):
+        for l in range(L):
+            t[l] = 0.0
+        for cc in range(n - 1, -1, -1):
+            for l in range(L):
+                t[l] += g[i, cc, l]
+                work[i, cc, l] = t[l]
+    for i in range(n - 1, -1, -1):
+        for cc in range(n):
+            for l in range(L):
+                out[i, cc, l] = -1.0 * (work[i, cc, l] - work[i - 1, cc, l] if i > 0 else work[i, cc, l])
+
+
+@njit(**JIT)
+def derivatives_block(ch, x, tau, fx, fy, xdot, ry, d_q, d_dq, d_tau, v, chol, acc, mats, col):
+    """``dx/dt`` (2n, L), the vertical reactions and the acceleration Jacobians ``d_q``,
+    ``d_dq``, ``d_tau`` (n, n, L) of every lane
+    (:func:`~posture_gym.kernels.dynamics.derivatives_one`)."""
+    n, L = tau.shape
+    state_derivative_block(ch, x, tau, fx, fy, xdot, ry, v, chol, acc)
+    _inverse_and_products(ch, v, chol, mats, col, acc[0])
+    m_abs, d_abs, inv, y, g = mats[MABS], mats[DABS], mats[INV], mats[Y], mats[G]
+    ddphi, w2, dphi = v[DDPHI], v[W2], v[DPHI]
+    diag, t = col, acc[0]
+    for j in range(n):
+        gb, lever = ch.gravity * ch.moments[j], ch.push_levers[j]
+        for l in range(L):
+            t[l] = -gb * v[SIN, j, l]
+            t[l] += lever * (v[COS, j, l] * fx[l] + v[SIN, j, l] * fy[l])
+        for k in range(n):
+            for l in range(L):
+                t[l] += m_abs[j, k, l] * w2[k, l] - d_abs[j, k, l] * ddphi[k, l]
+        for l in range(L):
+            diag[j, l] = t[l]
+    for i in range(n):  # d ddq / d q = -T g_phi S
+        for j in range(n):
+            for l in range(L):
+                g[i, j, l] = (
+                    y[i, j, l] * ddphi[j, l] + inv[i, j, l] * diag[j, l] - (w2[i, l] if i == j else 0.0)
+                )
+    _joint_space(g, m_abs, d_q, t)
+    for i in range(n):  # d ddq / d dq = -T g_dphi S
+        for j in range(n):
+            for l in range(L):
+                g[i, j, l] = 2.0 * y[i, j, l] * dphi[j, l]
+    _joint_space(g, m_abs, d_dq, t)
+    for i in range(n - 1, -1, -1):  # d ddq / d tau = T M_abs^-1 T'
+        for cc in range(n):
+            for l in range(L):
+                g[i, cc, l] = 1.0 * (inv[i, cc, l] - inv[i - 1, cc, l] if i > 0 else inv[i, cc, l])
+    for i in range(n):
+        for cc in range(n - 1, -1, -1):
+            for l in range(L):
+                d_tau[i, cc, l] = g[i, cc, l] - g[i, cc - 1, l] if cc > 0 else g[i, cc, l]
+
+
+@njit(**JIT)
+def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
+    """Jacobians ``A = dx+/dx`` (B, 2n, 2n) and ``Bm = dx+/du`` (B, 2n, n) of semi-implicit
+    Euler steps of rows ``lo .. hi`` of ``X`` (B, 2n), ``U`` (B, n), ``F`` (B, 2), in blocks."""
+    n = U.shape[1]
+    count = hi - lo
+    blocks = max(1, (count + LANES - 1) // LANES)
+    for c in range(blocks):
+        b0, b1 = lo + c * count // blocks, lo + (c + 1) * count // blocks
+        L = b1 - b0
+        v, chol, acc, stage = block_work(n, L)
+        mats, d = np.empty((5, n, n, L)), np.empty((3, n, n, L))
+        x, tau, fx, fy, col = (
+            np.empty((2 * n, L)),
+            np.empty((n, L)),
+            np.empty(L),
+            np.empty(L),
+            np.empty((n, L)),
+        )
+        for l in range(L):
+            r = b0 + l
+            for i in range(2 * n):
+                x[i, l] = X[r, i]
+            for i in range(n):
+                tau[i, l] = U[r, i]
+            fx[l], fy[l] = F[r, 0], F[r, 1]
+        derivatives_block(ch, x, tau, fx, fy, stage[0], acc[1], d[0], d[1], d[2], v, chol, acc, mats, col)
+        fq, fv, fu = d[0], d[1], d[2]
+        for l in range(L):
+            a, b = A[b0 + l], Bm[b0 + l]
+            # dv+/dx = [dt fq, I + dt fv];  dq+/dx = [I, 0] + dt dv+/dx
+            for i in range(n):
+                for j in range(n):
+                    a[n + i, j] = dt * fq[i, j, l]
+                    a[n + i, n + j] = dt * fv[i, j, l] + (1.0 if i == j else 0.0)
+                    b[n + i, j] = dt * fu[i, j, l]
+            for i in range(n):
+                for j in range(2 * n):
+                    a[i, j] = dt * a[n + i, j] + (1.0 if i == j else 0.0)
+                for j in range(n):
+                    b[i, j] = dt * b[n + i, j]

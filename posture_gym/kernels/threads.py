@@ -1,0 +1,52 @@
+"""Compiled kernels over Python threads: the kernels release the GIL (``nogil``), so a
+batch split into contiguous shares runs on several cores with one compiled build.
+
+Used instead of numba's ``prange`` where a second, parallel build of a kernel would cost
+its compilation again (the ILQR's block sweep: 16 s), and where numba's OpenMP workers,
+left spinning between calls, would slow a neighbouring process.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+import numba
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def thread_count() -> int:
+    """The threads a kernel may use: numba's setting for the calling thread
+    (``NUMBA_NUM_THREADS``, :func:`numba.set_num_threads`)."""
+    return numba.get_num_threads()
+
+
+def shares(count: int, parts: int) -> list[tuple[int, int]]:
+    """``count`` items in ``parts`` near-equal contiguous ranges ``(lo, hi)`` (none empty)."""
+    parts = max(1, min(parts, count))
+    return [(c * count // parts, (c + 1) * count // parts) for c in range(parts)]
+
+
+def run(tasks: list[Callable[[], None]]) -> None:
+    """Run ``tasks``, the first in the calling thread and the others in a pool; re-raise
+    the first error."""
+    if len(tasks) == 1:
+        tasks[0]()
+        return
+    pool = _pool(len(tasks))
+    futures = [pool.submit(task) for task in tasks[1:]]
+    tasks[0]()
+    for future in futures:
+        future.result()
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """A pool of ``workers - 1`` threads (the caller's thread is the other), made once a process."""
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="posture-gym-kernel")
+    return _POOLS[workers]
+
+
+os.register_at_fork(after_in_child=_POOLS.clear)  # a forked child has none of its parent's threads
