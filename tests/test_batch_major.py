@@ -3,8 +3,9 @@
 The env step, the push and the ILQR's Euler linearisation run on blocks of robots laid
 out robot-last (:mod:`posture_gym.kernels.blocks`, :mod:`posture_gym.kernels.jacobian_blocks`);
 the ILQR's rollouts keep the per-robot bodies of :mod:`posture_gym.kernels.integrators`.
-Both take the same operations in the same order, so they agree exactly; and a robot's step cannot depend on the others in its batch, nor
-on where the batch's blocks and threads split it.
+Both take the same operations in the same order, so they agree exactly; and a robot's
+step cannot depend on the others in its batch, nor on where the batch's blocks and
+threads split it.
 """
 
 from __future__ import annotations
