@@ -1,7 +1,7 @@
 """The batch-major kernels compute what the per-robot ones compute, for any batch, bit for bit.
 
 The env step, the push and the ILQR's Euler linearisation run on blocks of robots laid
-out robot-last (:mod:`posture_gym.kernels.blocks`, :mod:`posture_gym.kernels.jacobian_blocks`);
+out robot-last (:mod:`posture_gym.kernels.blocks`, :mod:`posture_gym.kernels.ilqr_blocks`);
 the ILQR's rollouts keep the per-robot bodies of :mod:`posture_gym.kernels.integrators`.
 Both take the same operations in the same order, so they agree exactly; and a robot's
 step cannot depend on the others in its batch, nor on where the batch's blocks and
@@ -13,12 +13,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from posture_gym.kernels import jacobian_blocks
+from posture_gym.kernels import ilqr_blocks
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.blocks import LANES
 from posture_gym.kernels.dynamics import MAT_COUNT, VEC_ROWS
 from posture_gym.kernels.elementary import sincos
-from posture_gym.kernels.integrators import euler_jacobians_serial, pushed_step_one, rk4_one
+from posture_gym.kernels.integrators import (
+    EULER,
+    RK4,
+    euler_jacobians_serial,
+    feedback_rollout_serial,
+    pushed_step_one,
+    rk4_one,
+)
 from posture_gym.task import FallLimits, RewardWeights, build_model, post_push, task_data
 
 MODEL = build_model(None, {})
@@ -139,7 +146,7 @@ def test_the_block_outcome_is_the_per_robot_outcome_bit_for_bit(form, on_zmp):
 
 @pytest.mark.parametrize("rows", [1, 5, LANES, 3 * LANES + 7])
 def test_the_block_euler_jacobians_are_the_per_robot_ones_bit_for_bit(rows):
-    """The ILQR's linearisation in blocks of lanes (:mod:`posture_gym.kernels.jacobian_blocks`)
+    """The ILQR's linearisation in blocks of lanes (:mod:`posture_gym.kernels.ilqr_blocks`)
     against the per-robot kernel, over any split of the rows into blocks and shares."""
     rng = np.random.default_rng(rows)
     x = _states(rows, seed=rows)
@@ -147,11 +154,35 @@ def test_the_block_euler_jacobians_are_the_per_robot_ones_bit_for_bit(rows):
     tau, force = rng.normal(0.0, 50.0, (rows, N)), rng.normal(0.0, 10.0, (rows, 2))
     out = [(np.empty((rows, 2 * N, 2 * N)), np.empty((rows, 2 * N, N))) for _ in range(3)]
     euler_jacobians_serial(MODEL.data, x, tau, force, 0.01, *out[0])
-    jacobian_blocks.euler_jacobians_range(MODEL.data, x, tau, force, 0.01, *out[1], 0, rows)
+    ilqr_blocks.euler_jacobians_range(MODEL.data, x, tau, force, 0.01, *out[1], 0, rows)
     half = rows // 2
     for lo, hi in ((0, half), (half, rows)):
-        jacobian_blocks.euler_jacobians_range(MODEL.data, x, tau, force, 0.01, *out[2], lo, hi)
+        ilqr_blocks.euler_jacobians_range(MODEL.data, x, tau, force, 0.01, *out[2], lo, hi)
     assert np.all(np.isfinite(out[0][0])) and np.any(out[0][1] != 0)
     for A, B in out[1:]:
         np.testing.assert_array_equal(A, out[0][0])
         np.testing.assert_array_equal(B, out[0][1])
+
+
+@pytest.mark.parametrize("scheme", [EULER, RK4])
+@pytest.mark.parametrize("closing", [False, True])
+def test_the_block_feedback_rollouts_are_the_per_robot_ones_bit_for_bit(scheme, closing):
+    """The line search's candidates in blocks of lanes, over any split, against the per-robot
+    kernel: each its own problem, step length and defects, saturating controls."""
+    rng = np.random.default_rng(scheme + 2 * closing)
+    P, steps, C = 7, 60, LANES + 9
+    X0 = _states(P, seed=4)
+    X = X0[:, None] + rng.normal(0.0, 0.01, (P, steps + 1, 2 * N))
+    U, kff = rng.normal(0.0, 20.0, (P, steps, N)), rng.normal(0.0, 5.0, (P, steps, N))
+    K = rng.normal(0.0, 50.0, (P, steps, N, 2 * N))
+    gaps = rng.normal(0.0, 1e-3, (P, steps, 2 * N)) if closing else np.zeros((0, 1, 1))
+    src, alpha = rng.integers(0, P, C), 0.5 ** rng.integers(0, 4, C)
+    bounds = (np.full(N, -60.0), np.full(N, 60.0))
+    out = [(np.empty((C, steps + 1, 2 * N)), np.empty((C, steps, N))) for _ in range(2)]
+    args = (MODEL.data, scheme, 0.01, X0, X, U, K, kff, alpha, src, gaps, *bounds)
+    feedback_rollout_serial(*args, *out[0])
+    for lo, hi in ((0, 5), (5, C)):
+        ilqr_blocks.feedback_rollout_range(*args, *out[1], lo, hi)
+    assert np.all(np.isfinite(out[0][0])) and np.any(np.abs(out[0][1]) == 60.0)
+    np.testing.assert_array_equal(out[1][0], out[0][0])
+    np.testing.assert_array_equal(out[1][1], out[0][1])

@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 
 from posture_gym._checks import choice, positive
 from posture_gym.control.candidates import Candidates
+from posture_gym.kernels import ilqr_blocks, kernel_array, threads
 from posture_gym.kernels import integrators as ki
-from posture_gym.kernels import jacobian_blocks, kernel_array, threads
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -71,18 +71,24 @@ class ModelDynamics:
     def feedback_rollout(self, c: Candidates, lb: Array, ub: Array) -> tuple[Array, Array]:
         """The ILQR's closed-loop candidate rollouts, compiled (see
         :func:`posture_gym.kernels.integrators.feedback_rollout_serial`), their controls
-        clipped to ``[lb, ub]``: states (C, N+1, n) and controls (C, N, m)."""
+        clipped to ``[lb, ub]``: states (C, N+1, n) and controls (C, N, m). In blocks of
+        candidates laid out for SIMD lanes (:mod:`posture_gym.kernels.ilqr_blocks`), over
+        threads from 16 candidates."""
         C, N = len(c.src), c.U.shape[1]
         Xn, Un = np.empty((C, N + 1, self.state_dim)), np.empty((C, N, self.control_dim))
-        kernel = ki.feedback_rollout_parallel if C >= 16 else ki.feedback_rollout_serial
+        args = (
+            self.model.data, self._scheme, self.dt,
+            *(kernel_array(a, dtype=np.float64) for a in (c.x0, c.X, c.U, c.K, c.kff, c.alpha)),
+            kernel_array(c.src, dtype=np.intp),
+            np.zeros((0, 1, 1)) if c.gaps is None else kernel_array(c.gaps),
+            kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),
+            Xn, Un,
+        )  # fmt: skip
+        parts = threads.thread_count() if C >= 16 else 1
         with np.errstate(all="ignore"):
-            kernel(
-                self.model.data, self._scheme, self.dt,
-                *(kernel_array(a, dtype=np.float64) for a in (c.x0, c.X, c.U, c.K, c.kff, c.alpha)),
-                kernel_array(c.src, dtype=np.intp),
-                np.zeros((0, 1, 1)) if c.gaps is None else kernel_array(c.gaps),
-                kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),
-                Xn, Un,
+            threads.run(
+                [functools.partial(ilqr_blocks.feedback_rollout_range, *args, lo, hi)
+                 for lo, hi in threads.shares(C, parts)]
             )  # fmt: skip
         return Xn, Un
 
@@ -96,12 +102,12 @@ class SemiImplicitEuler(ModelDynamics):
     _scheme = ki.EULER
 
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
-        """In blocks of rows laid out for SIMD lanes (:mod:`posture_gym.kernels.jacobian_blocks`),
+        """In blocks of rows laid out for SIMD lanes (:mod:`posture_gym.kernels.ilqr_blocks`),
         over threads from a few thousand rows."""
         args = (self.model.data, X, U, F, self.dt, A, B)
         parts = threads.thread_count() if len(X) >= ki.PARALLEL_MIN_BATCH * 16 else 1
         threads.run(
-            [functools.partial(jacobian_blocks.euler_jacobians_range, *args, lo, hi)
+            [functools.partial(ilqr_blocks.euler_jacobians_range, *args, lo, hi)
              for lo, hi in threads.shares(len(X), parts)]
         )  # fmt: skip
 

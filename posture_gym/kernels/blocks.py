@@ -188,3 +188,17 @@ def rk4_block(ch, x, tau, fx, fy, h, out, ry, v, chol, acc, stage):
     for i in range(n2):
         for l in range(L):
             out[i, l] = x[i, l] + h[l] / 6.0 * (k1[i, l] + 2.0 * (k2[i, l] + k3[i, l]) + k4[i, l])
+
+
+@njit(**JIT)
+def euler_block(ch, x, tau, fx, fy, dt, out, xdot, ry, v, chol, acc):
+    """One semi-implicit Euler step of ``dt`` of every lane into ``out`` (not ``x``);
+    ``xdot`` (2n, LANES) work (:func:`~posture_gym.kernels.integrators.euler_one`)."""
+    L = x.shape[1]
+    n = tau.shape[0]
+    state_derivative_block(ch, x, tau, fx, fy, xdot, ry, v, chol, acc)
+    for i in range(n):
+        for l in range(L):
+            vel = x[n + i, l] + dt * xdot[n + i, l]
+            out[i, l] = x[i, l] + dt * vel
+            out[n + i, l] = vel

@@ -205,7 +205,7 @@ def _euler_jacobian_range(ch, X, U, F, dt, A, Bm, lo, hi):
 def euler_jacobians_serial(ch, X, U, F, dt, A, Bm):
     """Jacobians ``A = dx+/dx`` (B, 2n, 2n) and ``Bm = dx+/du`` (B, 2n, n) of Euler steps,
     robot by robot: the reference of the ILQR's block kernel
-    (:func:`posture_gym.kernels.jacobian_blocks.euler_jacobians_range`), which the tests
+    (:func:`posture_gym.kernels.ilqr_blocks.euler_jacobians_range`), which the tests
     hold equal to it."""
     _euler_jacobian_range(ch, X, U, F, dt, A, Bm, 0, X.shape[0])
 
@@ -379,15 +379,9 @@ def feedback_rollout_serial(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, l
     ``u = clip(U_k + alpha k_k + K_k (x - X_k))``, ``x+ = f(x, u) - (1 - alpha) gap_k``
     (crocoddyl's FDDP: a full step closes every defect; ``gaps`` of length 0: none).
     ``X0`` (P, 2n), ``X`` (P, N+1, 2n), ``U`` (P, N, n), ``K`` (P, N, n, 2n), ``kff`` (P, N, n),
-    ``alpha`` (C,), ``src`` (C,); writes ``Xn`` (C, N+1, 2n) and ``Un`` (C, N, n)."""
+    ``alpha`` (C,), ``src`` (C,); writes ``Xn`` (C, N+1, 2n) and ``Un`` (C, N, n).
+
+    Robot by robot: the reference of the ILQR's block kernel
+    (:func:`posture_gym.kernels.ilqr_blocks.feedback_rollout_range`), which the tests hold
+    equal to it."""
     _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, 0, len(src))
-
-
-@njit(parallel=True, **JIT)
-def feedback_rollout_parallel(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un):
-    """:func:`feedback_rollout_serial` with the candidates spread over threads."""
-    C = len(src)
-    chunks = min(C, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        lo, hi = c * C // chunks, (c + 1) * C // chunks
-        _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)

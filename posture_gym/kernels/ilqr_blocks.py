@@ -1,4 +1,4 @@
-"""The chain's dynamics Jacobians and the ILQR's Euler linearisation for a block of rows at once.
+"""The ILQR's linearisation and closed-loop rollouts for a block of rows at once.
 
 :func:`~posture_gym.kernels.dynamics.derivatives_one` differentiates one robot's
 accelerations, with 4x4 products too short for SIMD lanes. Here the same formulas run on a
@@ -11,7 +11,10 @@ tests hold them equal).
 
 :func:`euler_jacobians_range` is the ILQR's linearisation of the semi-implicit Euler
 step (:func:`~posture_gym.kernels.integrators.euler_jacobians_serial`'s formulas): rows
-are gathered into the lanes, the Jacobians scattered back.
+are gathered into the lanes, the Jacobians scattered back. :func:`feedback_rollout_range`
+is the line search's closed-loop rollouts
+(:func:`~posture_gym.kernels.integrators.feedback_rollout_serial`'s): every candidate's
+feedback law in its lane, the dynamics of the block's candidates together.
 """
 
 from __future__ import annotations
@@ -19,8 +22,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from posture_gym.kernels.blocks import LANES, block_work, cholesky_solve_block, state_derivative_block
+from posture_gym.kernels.blocks import (
+    LANES,
+    block_work,
+    cholesky_solve_block,
+    euler_block,
+    rk4_block,
+    state_derivative_block,
+)
 from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
+from posture_gym.kernels.integrators import EULER
 from posture_gym.kernels.options import JIT
 
 MABS, DABS, INV, Y, G = range(5)
@@ -162,3 +173,52 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
                     a[i, j] = dt * a[n + i, j] + (1.0 if i == j else 0.0)
                 for j in range(n):
                     b[i, j] = dt * b[n + i, j]
+
+
+@njit(**JIT)
+def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
+    """Candidates ``lo .. hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
+    (same arguments), in blocks of lanes."""
+    N, n = U.shape[1], U.shape[2]
+    count = hi - lo
+    blocks = max(1, (count + LANES - 1) // LANES)
+    closing = gaps.shape[0] > 0
+    for c in range(blocks):
+        b0, b1 = lo + c * count // blocks, lo + (c + 1) * count // blocks
+        L = b1 - b0
+        v, chol, acc, stage = block_work(n, L)
+        x, nxt, tau = np.empty((2 * n, L)), np.empty((2 * n, L)), np.empty((n, L))
+        zeros, hs, ry = np.zeros(L), np.full(L, h), np.empty(L)
+        for l in range(L):
+            p = src[b0 + l]
+            for j in range(2 * n):
+                x[j, l] = X0[p, j]
+                Xn[b0 + l, 0, j] = X0[p, j]
+        for k in range(N):
+            for l in range(L):  # every candidate's own feedback law, as the per-robot body
+                cand = b0 + l
+                p, a = src[cand], alpha[cand]
+                for i in range(n):
+                    u = U[p, k, i] + a * kff[p, k, i]
+                    fb = 0.0
+                    for j in range(2 * n):
+                        fb += K[p, k, i, j] * (x[j, l] - X[p, k, j])
+                    u += fb
+                    if u > ub[i]:
+                        u = ub[i]
+                    elif u < lb[i]:
+                        u = lb[i]
+                    Un[cand, k, i] = u
+                    tau[i, l] = u
+            if scheme == EULER:
+                euler_block(ch, x, tau, zeros, zeros, h, nxt, stage[0], ry, v, chol, acc)
+            else:
+                rk4_block(ch, x, tau, zeros, zeros, hs, nxt, ry, v, chol, acc, stage)
+            for l in range(L):
+                cand = b0 + l
+                p, a = src[cand], alpha[cand]
+                for j in range(2 * n):
+                    if closing and a != 1.0:
+                        nxt[j, l] -= (1.0 - a) * gaps[p, k, j]
+                    x[j, l] = nxt[j, l]
+                    Xn[cand, k + 1, j] = nxt[j, l]
