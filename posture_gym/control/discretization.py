@@ -59,11 +59,24 @@ class ModelDynamics:
 
     def linearize(self, x: Array, u: Array) -> tuple[Array, Array]:
         """``A = dx+/dx`` ``(..., 2n, 2n)`` and ``B = dx+/du`` ``(..., 2n, n)``."""
+        d, m = self.state_dim, self.control_dim
+        lead = np.shape(x)[:-1]
+        A, B = np.empty((*lead, d, d)), np.empty((*lead, d, m))
+        self.linearize_into(x, u, A, B)
+        return A, B
+
+    def linearize_into(self, x: Array, u: Array, A: Array, B: Array) -> None:
+        """:meth:`linearize` into C-contiguous ``A`` ``(..., 2n, 2n)`` and ``B`` ``(..., 2n, n)``
+        (an ILQR keeps them between iterations: fresh memory costs its zeroing by the system)."""
         lead, X, U, F = self._flat(x, u)
         d, m = self.state_dim, self.control_dim
-        A, B = np.empty((len(X), d, d)), np.empty((len(X), d, m))
-        self._linearize(X, U, F, A, B)
-        return A.reshape(*lead, d, d), B.reshape(*lead, d, m)
+        if A.shape != (*lead, d, d) or B.shape != (*lead, d, m):
+            raise ValueError(
+                f"A and B must have shapes {(*lead, d, d)} and {(*lead, d, m)}, got {A.shape}, {B.shape}"
+            )
+        if not (A.flags.c_contiguous and B.flags.c_contiguous):
+            raise ValueError("A and B must be C-contiguous")
+        self._linearize(X, U, F, A.reshape(len(X), d, d), B.reshape(len(X), d, m))
 
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
         raise NotImplementedError

@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 from posture_gym._checks import choice, integer, is_number, positive
 from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
+from posture_gym.control.workspace import Workspace, workspace
 from posture_gym.kernels import kernel_array, riccati
 from posture_gym.kernels.threads import thread_count
 
@@ -147,6 +148,7 @@ class _Solve:
     iterations: NDArray[np.int64]
     history: list[Array] = field(default_factory=list)
     derivatives: Any = None  # the cost derivatives' buffers, reused between iterations
+    work: Workspace = field(default_factory=Workspace)  # work arrays kept between solves
 
 
 class ILQR:
@@ -362,8 +364,15 @@ class ILQR:
         every = len(act) == len(s.X)
         X, U = (s.X, s.U) if every else (s.X[act], s.U[act])
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
-        A, B = self.dynamics.linearize(X[:, :1], U[:, :1]) if held else self.dynamics.linearize(X[:, :-1], U)
+        x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
+        into = getattr(self.dynamics, "linearize_into", None)
         steps, n, m = (1 if held else self.horizon), self.n, self.m
+        if into is None:
+            A, B = self.dynamics.linearize(x, u)
+        else:  # the dynamics write into work arrays kept between solves
+            A = s.work.array("A", (len(act), steps, n, n))
+            B = s.work.array("B", (len(act), steps, n, m))
+            into(x, u, A, B)
         if np.shape(A) != (len(act), steps, n, n) or np.shape(B) != (len(act), steps, n, m):
             raise ValueError(
                 f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "
@@ -379,7 +388,7 @@ class ILQR:
         A, B, d = self._linearize(s, act)
         P, every = len(act), len(act) == len(s.X)
         if s.gaps is None:
-            gaps = np.zeros((P, self.horizon, self.n))
+            gaps = s.work.array("no gaps", (P, self.horizon, self.n), zeros=True)
         else:
             gaps = s.gaps if every else s.gaps[act]
         lb, ub = self.limits if self.limits is not None else (np.zeros(self.m), np.zeros(self.m))
@@ -524,15 +533,16 @@ class ILQR:
             np.ones(P, dtype=bool), np.full(P, MAX_ITER, dtype="<U9"), np.zeros(P, dtype=np.int64),
         )  # fmt: skip
         self._finish(s, np.flatnonzero(~np.isfinite(J)), DIVERGED)
-        for _ in range(max_iter):
-            act = np.flatnonzero(s.active)
-            if act.size == 0:
-                break
-            d = self._backward(s, act)
-            s.iterations[act] += 1
-            J_old, was_infeasible = s.J[act].copy(), s.infeasible[act].copy()
-            accepted = self._line_search(s, act)
-            self._update(s, act, accepted, was_infeasible, J_old, d, tol)
-            s.history.append(s.J.copy())
+        with workspace() as s.work:
+            for _ in range(max_iter):
+                act = np.flatnonzero(s.active)
+                if act.size == 0:
+                    break
+                d = self._backward(s, act)
+                s.iterations[act] += 1
+                J_old, was_infeasible = s.J[act].copy(), s.infeasible[act].copy()
+                accepted = self._line_search(s, act)
+                self._update(s, act, accepted, was_infeasible, J_old, d, tol)
+                s.history.append(s.J.copy())
         result = ILQRResult(s.X, s.U, s.K, s.kff, s.J, s.iterations, s.status, s.history, s.grad_u)
         return result if batched else result[0]
