@@ -10,6 +10,7 @@ A solve started inside another in the same thread gets arrays of its own.
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -23,10 +24,11 @@ _LOCAL = threading.local()
 
 
 class Workspace:
-    """Named work arrays, reused while their shape stays the same."""
+    """Named work arrays by shape, the least recently used dropped past :data:`KEEP_BYTES`
+    (solves of several sizes in turn, such as a population's and one problem's, keep theirs)."""
 
     def __init__(self) -> None:
-        self.arrays: dict[tuple[str, tuple[int, ...]], NDArray[np.float64]] = {}
+        self.arrays: OrderedDict[tuple[str, tuple[int, ...]], NDArray[np.float64]] = OrderedDict()
         self.busy = False
 
     def array(self, name: str, shape: tuple[int, ...], zeros: bool = False) -> NDArray[np.float64]:
@@ -35,12 +37,13 @@ class Workspace:
         key = (name, tuple(int(s) for s in shape))
         kept = self.arrays.get(key)
         if kept is not None:
+            self.arrays.move_to_end(key)
             return kept
         out = np.zeros(key[1]) if zeros else np.empty(key[1])
-        for old in [k for k in self.arrays if k[0] == name]:  # one shape a name
-            del self.arrays[old]
-        if out.nbytes + sum(a.nbytes for a in self.arrays.values()) <= KEEP_BYTES:
+        if out.nbytes <= KEEP_BYTES:
             self.arrays[key] = out
+            while sum(a.nbytes for a in self.arrays.values()) > KEEP_BYTES:
+                self.arrays.popitem(last=False)
         return out
 
 
