@@ -42,10 +42,10 @@ CLAMP, BOX_QP = 0, 1
 
 @njit(**JIT)
 def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
-    """Step ``k`` of problems ``p0 ..`` into the lanes: ``A, B``, the defects, the nominal
-    controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
+    """Step ``k`` of problems ``p0 ..`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
+    defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
     L = a.shape[2]
-    n, m = a.shape[0], b.shape[1]
+    n, m = a.shape[0], b.shape[0]
     kk = min(k, A.shape[1] - 1)
     kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
     for l in range(L):
@@ -54,10 +54,10 @@ def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx
             g[i, l] = gaps[p, k, i]
             Qx[i, l] = lx[p, k, i]
             for j in range(n):
-                a[i, j, l] = A[p, kk, i, j]
+                a[j, i, l] = A[p, kk, i, j]  # transposed: A'
                 Qxx[i, j, l] = lxx[p, kx, i, j]
             for j in range(m):
-                b[i, j, l] = B[p, kk, i, j]
+                b[j, i, l] = B[p, kk, i, j]  # transposed: B'
         for i in range(m):
             u[i, l] = U[p, k, i]
             Qu[i, l] = lu[p, k, i]
@@ -68,46 +68,57 @@ def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx
 
 
 @njit(**JIT)
-def _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux):
-    """The quadratic model of the step: ``Q_* += `` the propagated value function."""
-    L = a.shape[2]
-    n, m = a.shape[0], b.shape[1]
+def _times(out, left, right, L, start):
+    """``out[l] = start + sum_t left[t, l] right[t, l]`` (``start`` None: ``out[l]``, else 0),
+    the terms added in the order of ``t``, four a pass so that the sum stays in a register
+    (one chained expression is the sequential sum, rounding for rounding)."""
+    count = left.shape[0]
+    if start:
+        for l in range(L):
+            out[l] = 0.0
+    t = 0
+    while t + 4 <= count:
+        l0, l1, l2, l3 = left[t], left[t + 1], left[t + 2], left[t + 3]
+        r0, r1, r2, r3 = right[t], right[t + 1], right[t + 2], right[t + 3]
+        for l in range(L):
+            out[l] = (((out[l] + l0[l] * r0[l]) + l1[l] * r1[l]) + l2[l] * r2[l]) + l3[l] * r3[l]
+        t += 4
+    while t < count:
+        lt, rt = left[t], right[t]
+        for l in range(L):
+            out[l] += lt[l] * rt[l]
+        t += 1
+
+
+@njit(**JIT)
+def _expand(V, v, aT, bT, g, vn, VAT, VBT, Qx, Qu, Qxx, Quu, Qux):
+    """The quadratic model of the step: ``Q_* += `` the propagated value function.
+
+    ``aT``, ``bT`` hold ``A'``, ``B'``, and ``VAT``, ``VBT`` receive ``(V A)'``, ``(V B)'``,
+    so that every sum runs over rows. Every entry's terms are added in the per-problem
+    sweep's order (over the shared index, ascending), four a pass (:func:`_times`).
+    """
+    L = aT.shape[2]
+    n, m = aT.shape[0], bT.shape[0]
     for i in range(n):
         for l in range(L):
             vn[i, l] = v[i, l]
+        _times(vn[i], V[i], g, L, False)
+    for i in range(n):  # VA = V A, VB = V B
         for j in range(n):
-            for l in range(L):
-                vn[i, l] += V[i, j, l] * g[j, l]
-    for i in range(n):
-        for j in range(n):
-            for l in range(L):
-                VA[i, j, l] = 0.0
+            _times(VAT[j, i], V[i], aT[j], L, True)
         for j in range(m):
-            for l in range(L):
-                VB[i, j, l] = 0.0
-        for t in range(n):
-            for j in range(n):
-                for l in range(L):
-                    VA[i, j, l] += V[i, t, l] * a[t, j, l]
-            for j in range(m):
-                for l in range(L):
-                    VB[i, j, l] += V[i, t, l] * b[t, j, l]
-    for t in range(n):
-        for i in range(n):
-            for l in range(L):
-                Qx[i, l] += a[t, i, l] * vn[t, l]
-            for j in range(i, n):  # the upper triangle: the value function reads no more
-                for l in range(L):
-                    Qxx[i, j, l] += a[t, i, l] * VA[t, j, l]
-        for i in range(m):
-            for l in range(L):
-                Qu[i, l] += b[t, i, l] * vn[t, l]
-            for j in range(m):
-                for l in range(L):
-                    Quu[i, j, l] += b[t, i, l] * VB[t, j, l]
-            for j in range(n):
-                for l in range(L):
-                    Qux[i, j, l] += b[t, i, l] * VA[t, j, l]
+            _times(VBT[j, i], V[i], bT[j], L, True)
+    for i in range(n):  # Q_x += A' vn, Q_xx += A' VA (upper triangle: all the value function reads)
+        _times(Qx[i], aT[i], vn, L, False)
+        for j in range(i, n):
+            _times(Qxx[i, j], aT[i], VAT[j], L, False)
+    for i in range(m):  # Q_u += B' vn, Q_uu += B' VB, Q_ux += B' VA
+        _times(Qu[i], bT[i], vn, L, False)
+        for j in range(m):
+            _times(Quu[i, j], bT[i], VBT[j], L, False)
+        for j in range(n):
+            _times(Qux[i, j], bT[i], VAT[j], L, False)
 
 
 @njit(**JIT)
@@ -228,7 +239,7 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
     :func:`~posture_gym.kernels.riccati.backward_serial`)."""
     N, n, m = U.shape[1], B.shape[2], B.shape[3]
     V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
-    VB, b = np.empty((n, m, L)), np.empty((n, m, L))
+    VB, b = np.empty((m, n, L)), np.empty((m, n, L))  # transposed: (V B)', B'
     Quu, chol, Qux, Kb = np.empty((m, m, L)), np.empty((m, m, L)), np.empty((m, n, L)), np.empty((m, n, L))
     v, vn, Qx, g = np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L))
     u, Qu, kb = np.empty((m, L)), np.empty((m, L)), np.empty((m, L))
