@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from posture_gym._checks import integer, positive, real_array, vector
 from posture_gym.kernels import dynamics as kd
 from posture_gym.kernels import integrators as ki
-from posture_gym.kernels import kernel_array
+from posture_gym.kernels import kernel_array, threads
 from posture_gym.kernels.first_use import FirstUse
 
 Array = NDArray[np.float64]
@@ -558,7 +558,12 @@ class PlanarChain:
         dt, substeps = check_step(dt, substeps)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out, ry = np.empty_like(X), np.empty(len(X))
-        ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.data, X, U, F, dt / substeps, substeps, out, ry)
+        threads.over_rows(
+            ki.rk4_range,
+            len(X),
+            (self.data, X, U, F, dt / substeps, substeps, out, ry),
+            ki.PARALLEL_MIN_BATCH,
+        )
         return out.reshape(*lead, 2 * n)
 
     def euler_step(
@@ -569,7 +574,7 @@ class PlanarChain:
         dt, _ = check_step(dt)
         lead, (X, U, F) = self._batch(("x", x, 2 * n), ("tau", tau, n), ("external_force", external_force, 2))
         out = np.empty_like(X)
-        ki.pick(ki.euler_serial, ki.euler_parallel, len(X))(self.data, X, U, F, dt, out)
+        threads.over_rows(ki.euler_range, len(X), (self.data, X, U, F, dt, out), ki.PARALLEL_MIN_BATCH)
         return out.reshape(*lead, 2 * n)
 
 

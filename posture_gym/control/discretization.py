@@ -125,7 +125,9 @@ class SemiImplicitEuler(ModelDynamics):
         )  # fmt: skip
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
-        ki.pick(ki.euler_serial, ki.euler_parallel, len(X) // 16)(self.model.data, X, U, F, self.dt, out)
+        threads.over_rows(
+            ki.euler_range, len(X), (self.model.data, X, U, F, self.dt, out), 16 * ki.PARALLEL_MIN_BATCH
+        )
 
 
 class RK4(ModelDynamics):
@@ -134,13 +136,13 @@ class RK4(ModelDynamics):
     _scheme = ki.RK4
 
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
-        ki.pick(ki.rk4_jacobians_serial, ki.rk4_jacobians_parallel, len(X) // 16)(
-            self.model.data, X, U, F, self.dt, A, B
-        )
+        args = (self.model.data, X, U, F, self.dt, A, B)
+        threads.over_rows(ki.rk4_jacobians_range, len(X), args, 16 * ki.PARALLEL_MIN_BATCH)
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         ry = np.empty(len(X))
-        ki.pick(ki.rk4_serial, ki.rk4_parallel, len(X))(self.model.data, X, U, F, self.dt, 1, out, ry)
+        args = (self.model.data, X, U, F, self.dt, 1, out, ry)
+        threads.over_rows(ki.rk4_range, len(X), args, ki.PARALLEL_MIN_BATCH)
 
 
 SCHEMES = {"euler": SemiImplicitEuler, "semi-implicit-euler": SemiImplicitEuler, "rk4": RK4}

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from posture_gym._checks import flag, positive
 from posture_gym.control.cost import CostDerivatives, CostTerm
 from posture_gym.kernels import contact as kc
-from posture_gym.kernels import kernel_array
+from posture_gym.kernels import kernel_array, threads
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -114,13 +114,13 @@ def contact_constraints(
     X = kernel_array(np.broadcast_to(x, (*lead, 2 * n)).reshape(-1, 2 * n))
     U = kernel_array(np.broadcast_to(u, (*lead, n)).reshape(-1, n))
     out = np.empty((len(X), 3))
-    kernel = kc.constraints_parallel if len(X) >= 4096 else kc.constraints_serial
     m = feasibility.zmp_margin
+    args = (
+        model.data, X, U, model.foot_toe - m, model.foot_heel - m, feasibility.friction,
+        1.0 / (model.total_mass * model.gravity), bool(clip_lift), out,
+    )  # fmt: skip
     with np.errstate(all="ignore"):
-        kernel(
-            model.data, X, U, model.foot_toe - m, model.foot_heel - m, feasibility.friction,
-            1.0 / (model.total_mass * model.gravity), bool(clip_lift), out,
-        )  # fmt: skip
+        threads.over_rows(kc.constraints_range, len(X), args, 4096)
     return out.reshape(*lead, 3)
 
 

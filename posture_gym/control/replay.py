@@ -17,7 +17,7 @@ from posture_gym._checks import integer
 from posture_gym.control.discretization import ModelDynamics
 from posture_gym.control.policy import Plan
 from posture_gym.kernels import integrators as ki
-from posture_gym.kernels import kernel_array
+from posture_gym.kernels import kernel_array, threads
 from posture_gym.model import PlanarChain
 from posture_gym.push import PushSpec
 from posture_gym.task import push_force_time
@@ -56,9 +56,7 @@ def replay(
     P = len(x0)
     force, force_time = _push_schedule(push, magnitudes, P, steps, dt)
     X, U = np.empty((P, steps + 1, d)), np.empty((P, steps, model.n))
-    # every robot is hundreds of steps of work: threads pay from two robots on
-    kernel = ki.tracking_rollout_parallel if P > 1 else ki.tracking_rollout_serial
-    kernel(
+    args = (
         model.data,
         kernel_array(x0),
         kernel_array(plan.x, dtype=np.float64),
@@ -76,6 +74,8 @@ def replay(
         X,
         U,
     )
+    # every robot is hundreds of steps of work: threads pay from two robots on
+    threads.over_rows(ki.tracking_rollout_range, P, args, 2)
     return Trajectory(X, U, dt)
 
 

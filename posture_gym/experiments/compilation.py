@@ -92,12 +92,11 @@ def _solver_parts() -> None:
     compilation's second process compiles them while the first runs the paper's path."""
     model = FourLinkModel()
     rk4 = discretize(model, 0.02, "rk4")
-    for rows in (20, 5000):  # the serial and the parallel builds
-        x, u = np.tile(model.upright_state, (rows, 1)), np.zeros((rows, model.n))
-        rk4.linearize(x, u)
-        rk4.step(x, u)
-        model.ground_reaction_derivatives(x[:, : model.n], x[:, model.n :], u)
-        contact_constraints(model, Feasibility(), x, u)
+    x, u = np.tile(model.upright_state, (20, 1)), np.zeros((20, model.n))
+    rk4.linearize(x, u)
+    rk4.step(x, u)
+    model.ground_reaction_derivatives(x[:, : model.n], x[:, model.n :], u)
+    contact_constraints(model, Feasibility(), x, u)
 
 
 def _readings() -> None:
@@ -125,10 +124,10 @@ class CompilePath:
 PATHS = {
     p.name: p
     for p in (
-        CompilePath("solver-parts", "the solver's RK4 and contact kernels, alone", _solver_parts, 25),
+        CompilePath("solver-parts", "the solver's RK4 and contact kernels, alone", _solver_parts, 15),
         CompilePath("env", "FourLinkImpulse-v0: make, reset, step", _env, 3),
         CompilePath("vector-env", "the native vector env, serial and parallel builds", _vector_env, 7),
-        CompilePath("paper", "the paper's experiment: a population's ILQR solves", _population("paper"), 42),
+        CompilePath("paper", "the paper's experiment: a population's ILQR solves", _population("paper"), 33),
         CompilePath(
             "feasible",
             "the feasible experiment: converged ILQR, contact penalty",

@@ -16,7 +16,7 @@ output instead of going through reaction arrays.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from posture_gym.kernels.dynamics import (
     JIT,
@@ -25,11 +25,12 @@ from posture_gym.kernels.dynamics import (
     accelerations_one,
     horizontal_reaction,
 )
-from posture_gym.kernels.integrators import PARALLEL_CHUNKS
 
 
 @njit(**JIT)
-def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, lo, hi):
+def constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, lo, hi):
+    """The three constraint values (K, 3) of points ``lo:hi`` (``clip_lift``: ``R_y``
+    floored at 0)."""
     n = U.shape[1]
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
@@ -43,19 +44,3 @@ def _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, o
         out[i, 0] = (tau1 - toe_arm * ry) * inv_weight
         out[i, 1] = (-tau1 - heel_arm * ry) * inv_weight
         out[i, 2] = (abs(rx) - mu * ry) * inv_weight
-
-
-@njit(**JIT)
-def constraints_serial(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out):
-    """The three constraint values (K, 3) of K points (``clip_lift``: ``R_y`` floored at 0)."""
-    _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, 0, X.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def constraints_parallel(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out):
-    """:func:`constraints_serial` in chunks over threads."""
-    K = X.shape[0]
-    chunks = min(K, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        lo, hi = c * K // chunks, (c + 1) * K // chunks
-        _constraints_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, clip_lift, out, lo, hi)

@@ -135,7 +135,7 @@ def derivatives_block(ch, x, tau, fx, fy, xdot, ry, d_q, d_dq, d_tau, v, chol, a
 @njit(**JIT)
 def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
     """Jacobians ``A = dx+/dx`` (B, 2n, 2n) and ``Bm = dx+/du`` (B, 2n, n) of semi-implicit
-    Euler steps of rows ``lo .. hi`` of ``X`` (B, 2n), ``U`` (B, n), ``F`` (B, 2), in blocks."""
+    Euler steps of rows ``lo:hi`` of ``X`` (B, 2n), ``U`` (B, n), ``F`` (B, 2), in blocks."""
     n = U.shape[1]
     count = hi - lo
     blocks = max(1, (count + LANES - 1) // LANES)
@@ -177,7 +177,7 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
 
 @njit(**JIT)
 def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
-    """Candidates ``lo .. hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
+    """Candidates ``lo:hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
     (same arguments), in blocks of lanes."""
     N, n = U.shape[1], U.shape[2]
     count = hi - lo

@@ -7,15 +7,17 @@ States are ``x = [q (n), dq (n)]``; the torque ``u`` (n) and the push force ``F`
   ``q+ = q + dt v+``;
 * classic RK4 over ``h``, optionally ``substeps`` times per call (the env's integrator).
 
-Batched kernels come in two builds: ``*_serial`` and ``*_parallel`` (numba
-``prange`` over chunks of the batch); :func:`pick` chooses by batch size, since
-starting threads costs more than a small batch gains on two cores.
+Batched kernels work on a range of rows (``*_range(..., lo, hi)``): one compiled build,
+which :func:`posture_gym.kernels.threads.over_rows` spreads over threads from
+:data:`PARALLEL_MIN_BATCH` rows (they release the GIL). Before, each had a serial and a
+``prange`` build: twice the compilation (the RK4 Jacobians' parallel build alone took
+12 s), and numba's OpenMP workers spinning between calls slowed the processes beside them.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from posture_gym.kernels.dynamics import (
     JIT,
@@ -31,14 +33,10 @@ costs more than the split gains under a few hundred robots)."""
 
 
 PARALLEL_CHUNKS = 32
-"""A parallel kernel splits its batch into this many chunks (at most), each a serial loop
-with its own work arrays; numba spreads the chunks over its threads. (A fixed number:
-asking numba for its thread count inside a kernel would stop it from being cached.)"""
-
-
-def pick(serial, parallel, batch: int):
-    """The serial or the parallel build of a kernel for a batch of ``batch`` robots."""
-    return parallel if batch >= PARALLEL_MIN_BATCH else serial
+"""A ``prange`` kernel (the vector env's step) splits its batch into this many chunks (at
+most), each a serial loop with its own work arrays; numba spreads the chunks over its
+threads. (A fixed number: asking numba for its thread count inside a kernel would stop it
+from being cached.)"""
 
 
 # --------------------------------------------------------------------- per robot
@@ -119,7 +117,9 @@ def euler_one(ch, x, u, fx, fy, dt, out, acc, v, mats):
 
 # ------------------------------------------------------------------ batched steps
 @njit(**JIT)
-def _rk4_range(ch, X, U, F, h, substeps, out, ry, lo, hi):
+def rk4_range(ch, X, U, F, h, substeps, out, ry, lo, hi):
+    """RK4 over ``substeps * h`` for rows ``lo:hi`` of states X (B, 2n), torques U (B, n),
+    forces F (B, 2) into ``out``, the vertical reactions at the start into ``ry`` (B,)."""
     n = U.shape[1]
     stage = np.empty((5, 2 * n))
     v = np.empty((VEC_ROWS, n))
@@ -129,43 +129,15 @@ def _rk4_range(ch, X, U, F, h, substeps, out, ry, lo, hi):
 
 
 @njit(**JIT)
-def rk4_serial(ch, X, U, F, h, substeps, out, ry):
-    """RK4 over ``substeps * h`` for states X (B, 2n), torques U (B, n), forces F (B, 2)."""
-    _rk4_range(ch, X, U, F, h, substeps, out, ry, 0, X.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def rk4_parallel(ch, X, U, F, h, substeps, out, ry):
-    """:func:`rk4_serial` split over threads."""
-    B = X.shape[0]
-    chunks = min(B, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        _rk4_range(ch, X, U, F, h, substeps, out, ry, c * B // chunks, (c + 1) * B // chunks)
-
-
-@njit(**JIT)
-def _euler_range(ch, X, U, F, dt, out, lo, hi):
+def euler_range(ch, X, U, F, dt, out, lo, hi):
+    """Semi-implicit Euler steps of rows ``lo:hi`` of states X (B, 2n) under U (B, n) and
+    F (B, 2) into ``out``."""
     n = U.shape[1]
     acc = np.empty(n)
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
     for i in range(lo, hi):
         euler_one(ch, X[i], U[i], F[i, 0], F[i, 1], dt, out[i], acc, v, mats)
-
-
-@njit(**JIT)
-def euler_serial(ch, X, U, F, dt, out):
-    """Semi-implicit Euler steps of states X (B, 2n) under U (B, n) and F (B, 2)."""
-    _euler_range(ch, X, U, F, dt, out, 0, X.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def euler_parallel(ch, X, U, F, dt, out):
-    """:func:`euler_serial` split over threads."""
-    B = X.shape[0]
-    chunks = min(B, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        _euler_range(ch, X, U, F, dt, out, c * B // chunks, (c + 1) * B // chunks)
 
 
 # ------------------------------------------------------------------- Jacobians
@@ -224,7 +196,9 @@ def _flow_times(fq, fv, m, out):
 
 
 @njit(**JIT)
-def _rk4_jacobian_range(ch, X, U, F, h, A, Bm, lo, hi):
+def rk4_jacobians_range(ch, X, U, F, h, A, Bm, lo, hi):
+    """Jacobians ``A`` (B, 2n, 2n) and ``Bm`` (B, 2n, n) of one RK4 step of ``h`` of rows
+    ``lo:hi``."""
     n = U.shape[1]
     n2 = 2 * n
     k = np.empty((4, n2))
@@ -263,24 +237,19 @@ def _rk4_jacobian_range(ch, X, U, F, h, A, Bm, lo, hi):
                 Bm[p, i, j] = h6 * (ku[0, i, j] + 2.0 * (ku[1, i, j] + ku[2, i, j]) + ku[3, i, j])
 
 
-@njit(**JIT)
-def rk4_jacobians_serial(ch, X, U, F, h, A, Bm):
-    """Jacobians ``A`` (B, 2n, 2n) and ``Bm`` (B, 2n, n) of one RK4 step of ``h``."""
-    _rk4_jacobian_range(ch, X, U, F, h, A, Bm, 0, X.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def rk4_jacobians_parallel(ch, X, U, F, h, A, Bm):
-    """:func:`rk4_jacobians_serial` split over threads."""
-    B = X.shape[0]
-    chunks = min(B, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        _rk4_jacobian_range(ch, X, U, F, h, A, Bm, c * B // chunks, (c + 1) * B // chunks)
-
-
 # -------------------------------------------------------------- tracking rollout
 @njit(**JIT)
-def _tracking_range(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U, lo, hi):
+def tracking_rollout_range(
+    ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U, lo, hi
+):
+    """Simulate robots ``lo:hi`` of X0 (P, 2n) for ``U.shape[1]`` steps of ``substeps * h`` (RK4) under
+    the command ``c_k = clip(UP_k + K_k (x_k + noise_k - XP_k))`` (``closed``) or
+    ``clip(UP_k)``, the plan's last step held past its horizon; the torque applied at step
+    ``k`` is ``c_{k - delay}`` (zero for the first ``delay`` steps). ``noise`` (T, 2n) is
+    the sensor error added to every robot's measured state (length 0: none). A push the
+    controller acts in: the force FX (P,) (N) at the push point during the first FT[k]
+    seconds of each step k < len(FT) (length 0: none). Writes the states X (P, T+1, 2n)
+    and applied torques U (P, T, n)."""
     n = UP.shape[2]
     horizon = UP.shape[1]
     T = U.shape[1]
@@ -309,31 +278,6 @@ def _tracking_range(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, d
                 pushed_step_one(ch, X[p, k], U[p, k], FX[p], FT[k], h, substeps, X[p, k + 1], stage, v, mats)
             else:
                 rk4_substeps_one(ch, X[p, k], U[p, k], 0.0, 0.0, h, substeps, X[p, k + 1], stage, v, mats)
-
-
-@njit(**JIT)
-def tracking_rollout_serial(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U):
-    """Simulate robots X0 (P, 2n) for ``U.shape[1]`` steps of ``substeps * h`` (RK4) under
-    the command ``c_k = clip(UP_k + K_k (x_k + noise_k - XP_k))`` (``closed``) or
-    ``clip(UP_k)``, the plan's last step held past its horizon; the torque applied at step
-    ``k`` is ``c_{k - delay}`` (zero for the first ``delay`` steps). ``noise`` (T, 2n) is
-    the sensor error added to every robot's measured state (length 0: none). A push the
-    controller acts in: the force FX (P,) (N) at the push point during the first FT[k]
-    seconds of each step k < len(FT) (length 0: none). Writes the states X (P, T+1, 2n)
-    and applied torques U (P, T, n)."""
-    args = (X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U)
-    _tracking_range(ch, *args, 0, X.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def tracking_rollout_parallel(ch, X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U):
-    """:func:`tracking_rollout_serial` split over threads (robots are independent)."""
-    P = X.shape[0]
-    chunks = min(P, PARALLEL_CHUNKS)
-    for c in prange(chunks):
-        lo, hi = c * P // chunks, (c + 1) * P // chunks
-        args = (X0, XP, UP, K, u_lo, u_hi, closed, h, substeps, noise, delay, FX, FT, X, U)
-        _tracking_range(ch, *args, lo, hi)
 
 
 # ------------------------------------------------------------ ILQR forward rollout

@@ -182,7 +182,7 @@ blocks of this many problems."""
 def blocks(P: int, threads: int = 1) -> int:
     """The number of lane blocks of ``P`` problems on ``threads`` threads: at most
     ``LANES`` problems a block, at least one block a thread while blocks keep
-    ``MIN_LANES`` problems. Block ``c`` is problems ``c P // blocks .. (c + 1) P // blocks``."""
+    ``MIN_LANES`` problems. Block ``c`` is problems ``c P // blocks:(c + 1) P // blocks``."""
     return max(-(-P // LANES), min(threads, P // MIN_LANES), 1)
 
 

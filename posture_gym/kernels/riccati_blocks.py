@@ -42,7 +42,7 @@ CLAMP, BOX_QP = 0, 1
 
 @njit(**JIT)
 def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
-    """Step ``k`` of problems ``p0 ..`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
+    """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
     defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
     L = a.shape[2]
     n, m = a.shape[0], b.shape[0]
@@ -235,8 +235,8 @@ def _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t):
 
 @njit(**JIT)
 def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
-    """The backward pass of problems ``p0 .. p0 + L`` together (arguments as
-    :func:`~posture_gym.kernels.riccati.backward_serial`)."""
+    """The backward pass of problems ``p0:p0 + L`` together (arguments as
+    :func:`~posture_gym.kernels.riccati.backward`)."""
     N, n, m = U.shape[1], B.shape[2], B.shape[3]
     V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
     VB, b = np.empty((m, n, L)), np.empty((m, n, L))  # transposed: (V B)', B'

@@ -8,6 +8,7 @@ left spinning between calls, would slow a neighbouring process.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -27,6 +28,13 @@ def shares(count: int, parts: int) -> list[tuple[int, int]]:
     """``count`` items in ``parts`` near-equal contiguous ranges ``(lo, hi)`` (none empty)."""
     parts = max(1, min(parts, count))
     return [(c * count // parts, (c + 1) * count // parts) for c in range(parts)]
+
+
+def over_rows(kernel: Callable[..., None], rows: int, args: tuple, min_rows: int = 1) -> None:
+    """``kernel(*args, lo, hi)`` over ``rows`` rows: one contiguous share a thread from
+    ``min_rows`` rows on (below, where starting threads costs more than it gains, one)."""
+    parts = thread_count() if rows >= min_rows else 1
+    run([functools.partial(kernel, *args, lo, hi) for lo, hi in shares(rows, parts)])
 
 
 def run(tasks: list[Callable[[], None]]) -> None:
