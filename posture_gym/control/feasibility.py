@@ -188,7 +188,9 @@ class FeasibilityPenalty(CostTerm):
         return self.model.state_dim, self.model.n
 
     def _jacobians(self, x: Array, u: Array) -> Array:
-        """Exact ``d g / d [x, u]`` (K, 2n + n, 3) of the contact constraints at K points."""
+        """Exact ``d g / d [x, u]`` (K, 2n + n, 3) of the contact constraints at K points, in
+        numpy: the reference the compiled derivatives
+        (:func:`posture_gym.kernels.contact.penalty_derivatives_range`) are tested against."""
         model, f = self.model, self.feasibility
         n = model.n
         with np.errstate(all="ignore"):
@@ -222,22 +224,16 @@ class FeasibilityPenalty(CostTerm):
         w = self.feasibility.weight
         if w == 0:
             return
-        n = X.shape[-1]
         with np.errstate(all="ignore"):
             g = self._running(X, U)
-        hot = np.any(g > 0, axis=-1) & np.all(np.isfinite(g), axis=-1)
-        if hot.any():
-            b, k = np.nonzero(hot)
-            J = self._jacobians(X[b, k], U[b, k])  # (K, n+m, c)
-            active = np.maximum(g[b, k], 0.0)  # (K, c)
-            Jx, Ju = J[:, :n], J[:, n:]
-            Ja_x = Jx * (active > 0)[:, None, :]
-            Ja_u = Ju * (active > 0)[:, None, :]
-            d.lx[b, k] += w * np.einsum("kdc,kc->kd", Jx, active)
-            d.lu[b, k] += w * np.einsum("kdc,kc->kd", Ju, active)
-            d.lxx[b, k] += w * np.einsum("kic,kjc->kij", Ja_x, Ja_x)
-            d.luu[b, k] += w * np.einsum("kic,kjc->kij", Ja_u, Ja_u)
-            d.lux[b, k] += w * np.einsum("kic,kjc->kij", Ja_u, Ja_x)
+        m, f = self.model, self.feasibility
+        args = (
+            m.data, kernel_array(X), kernel_array(U), kernel_array(g), m.foot_toe - f.zmp_margin,
+            m.foot_heel - f.zmp_margin, f.friction, 1.0 / (m.total_mass * m.gravity), w,
+            d.lx, d.lu, d.lxx, d.luu, d.lux,
+        )  # fmt: skip
+        with np.errstate(all="ignore"):  # compiled: the steps with a violated constraint only
+            threads.over_rows(kc.penalty_derivatives_range, len(X), args, 64)
         if self.feasibility.joint_ranges:
             r = self._ranges(X)  # (B, N+1, 2 nq): exact, linear in q
             nq = self.model.n

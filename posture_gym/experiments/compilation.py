@@ -33,8 +33,9 @@ from llvmlite import binding as llvm
 from tqdm.auto import tqdm
 
 import posture_gym.envs  # noqa: F401 (registers the envs)
+from posture_gym.control.cost import CostDerivatives
 from posture_gym.control.discretization import discretize
-from posture_gym.control.feasibility import Feasibility, contact_constraints
+from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty, contact_constraints
 from posture_gym.control.mpc import MPCPolicy
 from posture_gym.experiments.readings import readings_sweep
 from posture_gym.experiments.reproduction import ReproduceConfig
@@ -87,16 +88,19 @@ def _mpc() -> None:
 
 def _solver_parts() -> None:
     """The solver's kernels that the paper's path does not reach (the RK4 scheme's, the
-    contact constraints and their exact derivatives), called through the Python functions
-    the paths call them through, which choose the same argument types: a parallel
+    contact constraints and their penalty's derivatives), called through the Python
+    functions the paths call them through, which choose the same argument types: a parallel
     compilation's second process compiles them while the first runs the paper's path."""
     model = FourLinkModel()
     rk4 = discretize(model, 0.02, "rk4")
     x, u = np.tile(model.upright_state, (20, 1)), np.zeros((20, model.n))
     rk4.linearize(x, u)
     rk4.step(x, u)
-    model.ground_reaction_derivatives(x[:, : model.n], x[:, model.n :], u)
     contact_constraints(model, Feasibility(), x, u)
+    X, U = np.tile(model.upright_state, (2, 3, 1)), np.zeros((2, 2, model.n))
+    FeasibilityPenalty(model, Feasibility()).add_derivatives(
+        X, U, np.arange(2), CostDerivatives.zeros(2, 2, 2 * model.n, model.n)
+    )
 
 
 def _readings() -> None:

@@ -89,6 +89,41 @@ def test_the_penalty_gradient_matches_finite_differences_of_its_value():
     assert term.value(still, np.zeros((1, N, 4)), rows)[0] == 0 and not zero.lx.any()
 
 
+def test_the_compiled_penalty_derivatives_equal_the_numpy_reference():
+    """The kernel's Gauss-Newton terms against the term's numpy Jacobians (``_jacobians``,
+    from :meth:`ground_reaction_derivatives`) summed as the Gauss-Newton formula says, on
+    trajectories where some steps violate some constraints and one is not finite."""
+    rng = np.random.default_rng(5)
+    B, N = 3, 40
+    X = np.tile(np.r_[CHAIN.upright_q, np.zeros(4)], (B, N + 1, 1)) + rng.normal(0, 0.1, (B, N + 1, 8))
+    U = rng.normal(0, 150, (B, N, 4))
+    U[1, 7] = np.nan
+    term = FeasibilityPenalty(CHAIN, Feasibility(joint_ranges=False))
+    rows = np.arange(B)
+    d = CostDerivatives.zeros(B, N, 8, 4)
+    term.add_derivatives(X, U, rows, d)
+    with np.errstate(all="ignore"):
+        g = term._running(X, U)
+    hot = np.any(g > 0, axis=-1) & np.all(np.isfinite(g), axis=-1)
+    assert 10 < hot.sum() < hot.size and not hot[1, 7]
+    b, k = np.nonzero(hot)
+    J = term._jacobians(X[b, k], U[b, k])
+    active = np.maximum(g[b, k], 0.0)
+    Ja = J * (active > 0)[:, None, :]
+    w = term.feasibility.weight
+    ref = CostDerivatives.zeros(B, N, 8, 4)
+    np.add.at(ref.lx, (b, k), w * np.einsum("kdc,kc->kd", J[:, :8], active))
+    np.add.at(ref.lu, (b, k), w * np.einsum("kdc,kc->kd", J[:, 8:], active))
+    np.add.at(ref.lxx, (b, k), w * np.einsum("kic,kjc->kij", Ja[:, :8], Ja[:, :8]))
+    np.add.at(ref.luu, (b, k), w * np.einsum("kic,kjc->kij", Ja[:, 8:], Ja[:, 8:]))
+    np.add.at(ref.lux, (b, k), w * np.einsum("kic,kjc->kij", Ja[:, 8:], Ja[:, :8]))
+    for name in ("lx", "lu", "lxx", "luu", "lux"):
+        ours, theirs = getattr(d, name), getattr(ref, name)
+        scale = np.abs(theirs).max()
+        assert scale > 0
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12 * scale, err_msg=name)
+
+
 def test_impulses_accumulate_while_the_excess_lasts_and_are_worked_off_by_slack():
     assert _lindley_peak(np.array([[1.0, -0.5, 1.0, -3.0, 0.5]]))[0] == pytest.approx(1.5)
     assert _lindley_peak(np.array([[-1.0, -2.0]]))[0] == 0.0
