@@ -385,7 +385,9 @@ class BalanceTask:
             raise ValueError(f"{what} must have shape {expected}, got {arr.shape}")
         limit = bound * (1.0 + 1e-6)
         if batch is None:  # one action: a check of n floats in Python beats numpy's reductions
-            if not all(-limit <= v <= limit for v in arr.tolist()):  # False for NaN too
+            values = arr.tolist()
+            total = sum(values)  # NaN or inf anywhere: total - total is NaN
+            if not (-limit <= min(values) and max(values) <= limit and total - total == 0.0):
                 _raise_bad(arr, bound)
         elif not np.abs(arr).max() <= limit:
             _raise_bad(arr, bound)
@@ -462,7 +464,7 @@ class BalanceTask:
         terminated, com = np.empty(1, dtype=np.bool_), np.empty((1, 2))
         h, substeps = self.dt / self.substeps, self.substeps
         args = (x, tau, force, force_time, fell_before, h, substeps, False, out, reward, terminated, zmp, com)
-        ENV_STEP_ONE(*self._fields, *args)
+        ENV_STEP_ONE.call(*self._fields, *args)
         finite = math.isfinite(sum(out[0].tolist()) + reward[0])
         if not finite:
             self._fall_where_blown_up(out, tau, reward, terminated, np.zeros(1, dtype=np.intp))

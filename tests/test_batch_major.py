@@ -186,3 +186,27 @@ def test_the_block_feedback_rollouts_are_the_per_robot_ones_bit_for_bit(scheme, 
     assert np.all(np.isfinite(out[0][0])) and np.any(np.abs(out[0][1]) == 60.0)
     np.testing.assert_array_equal(out[1][0], out[0][0])
     np.testing.assert_array_equal(out[1][1], out[0][1])
+
+
+@pytest.mark.parametrize("on_zmp", [False, True])
+def test_the_single_robot_step_is_the_block_step_bit_for_bit(on_zmp):
+    """The single env's step of one robot (per-robot functions, no work arrays of a block)
+    against the same robot in a batch: with and without a push acting during the step, a
+    fall during the push kept, falls by speed, and the ZMP test."""
+    data = task_data(MODEL, FallLimits.of(MODEL, 25.0), terminate_on_zmp=on_zmp)
+    rng = np.random.default_rng(9)
+    B = 40
+    x, tau = _states(B, seed=9), rng.uniform(-80.0, 80.0, (B, N))
+    x[:5, N:] *= 40.0
+    fx, ft = rng.uniform(-60.0, 60.0, B), np.where(rng.random(B) < 0.5, rng.uniform(0.0, 0.012, B), 0.0)
+    fell_before = rng.random(B) < 0.2
+    batch = [np.empty_like(x), np.empty(B), np.empty(B, np.bool_), np.empty(B), np.empty((B, 2))]
+    kt.env_step_serial(MODEL.data, data, x, tau, fx, ft, fell_before, 0.005, 2, False, *batch)
+    fields = (tuple(MODEL.data), tuple(data))
+    for i in range(B):
+        one = [np.empty((1, 2 * N)), np.empty(1), np.empty(1, np.bool_), np.empty(1), np.empty((1, 2))]
+        rows = (x[i : i + 1], tau[i : i + 1], fx[i : i + 1], ft[i : i + 1], fell_before[i : i + 1])
+        kt.env_step_fields(*fields, *rows, 0.005, 2, False, *one)
+        for a, b in zip(one, batch, strict=True):
+            np.testing.assert_array_equal(a[0], b[i])
+    assert batch[2].any() and not batch[2].all()

@@ -18,8 +18,8 @@ import numpy as np
 from numba import njit, prange
 
 from posture_gym.kernels.blocks import LANES, angles_block, block_work, rk4_block
-from posture_gym.kernels.dynamics import COS, JIT, SIN, VEC_ROWS, ChainData, angles, com_one
-from posture_gym.kernels.integrators import PARALLEL_CHUNKS
+from posture_gym.kernels.dynamics import COS, JIT, MAT_COUNT, SIN, VEC_ROWS, ChainData, angles, com_one
+from posture_gym.kernels.integrators import PARALLEL_CHUNKS, pushed_step_one
 
 TaskData = namedtuple(
     "TaskData",
@@ -293,9 +293,47 @@ def env_step_fields(
 ):
     """:func:`env_step_serial` with the chain's and the task's data as plain tuples
     (``tuple(chain_data)``, ``tuple(task_data)``), for the single env: numba unboxes a
-    tuple in a third of the time of a namedtuple (a call 6.8 against 8.0 us)."""
+    tuple in a third of the time of a namedtuple (a call 6.8 against 8.0 us).
+
+    One robot's step (not a push) runs the per-robot functions, which the block's lanes
+    equal operation for operation (``tests/test_batch_major.py``): a block of one paid
+    two dozen work arrays and loops of one lane (5.2 against 3.4 us a step)."""
+    chain, task = ChainData(*ch), TaskData(*td)
+    if X.shape[0] == 1 and not push:
+        _step_robot(
+            chain,
+            task,
+            X[0],
+            TAU[0],
+            FX[0],
+            FT[0],
+            fell_before[0],
+            h,
+            substeps,
+            out,
+            reward,
+            terminated,
+            zmp,
+            com,
+        )
+        return
     args = (X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com)
-    env_step_serial(ChainData(*ch), TaskData(*td), *args)
+    env_step_serial(chain, task, *args)
+
+
+@njit(**JIT)
+def _step_robot(ch, td, x, tau, fx, ft, fell_before, h, substeps, out, reward, terminated, zmp, com):
+    """One robot's env step by the per-robot functions (see :func:`env_step_fields`)."""
+    n = tau.shape[0]
+    stage, v, mats = np.empty((5, 2 * n)), np.empty((VEC_ROWS, n)), np.empty((MAT_COUNT, n, n))
+    ry = pushed_step_one(ch, x, tau, fx, ft, h, substeps, out[0], stage, v, mats)
+    standing = standing_one(ch, td, out[0], v)
+    com[0, 0], com[0, 1] = com_one(ch, v)
+    z = tau[0] / ry
+    off_foot = td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe)
+    fell = fell_before or not standing or off_foot
+    zmp[0], terminated[0] = z, fell
+    reward[0] = reward_one(td, out[0], tau, not fell)
 
 
 @njit(parallel=True, **JIT)
