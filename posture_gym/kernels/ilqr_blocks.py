@@ -31,8 +31,13 @@ from posture_gym.kernels.blocks import (
     state_derivative_block,
 )
 from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
-from posture_gym.kernels.integrators import EULER
+from posture_gym.kernels.integrators import EULER, _feedback_range
 from posture_gym.kernels.options import JIT
+
+FEW_CANDIDATES = 4
+"""Fewer candidates than this roll out robot by robot (a converged solve's line search
+tries one step at a time): a block of one lane is several times slower than the
+per-robot body, which computes the same."""
 
 MABS, DABS, INV, Y, G = range(5)
 """Matrices of the block's work array ``mats`` (5, n, n, LANES)."""
@@ -179,6 +184,9 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
 def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
     """Candidates ``lo:hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
     (same arguments), in blocks of lanes."""
+    if hi - lo < FEW_CANDIDATES:  # loops of a lane or two pay their set-up: the per-robot body
+        _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)
+        return
     N, n = U.shape[1], U.shape[2]
     count = hi - lo
     blocks = max(1, (count + LANES - 1) // LANES)
