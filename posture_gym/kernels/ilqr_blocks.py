@@ -31,7 +31,7 @@ from posture_gym.kernels.blocks import (
     state_derivative_block,
 )
 from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
-from posture_gym.kernels.integrators import EULER, _feedback_range
+from posture_gym.kernels.integrators import EULER, _feedback_range, euler_jacobians_from
 from posture_gym.kernels.options import JIT
 
 FEW_CANDIDATES = 4
@@ -166,18 +166,7 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
         derivatives_block(ch, x, tau, fx, fy, stage[0], acc[1], d[0], d[1], d[2], v, chol, acc, mats, col)
         fq, fv, fu = d[0], d[1], d[2]
         for l in range(L):
-            a, b = A[b0 + l], Bm[b0 + l]
-            # dv+/dx = [dt fq, I + dt fv];  dq+/dx = [I, 0] + dt dv+/dx
-            for i in range(n):
-                for j in range(n):
-                    a[n + i, j] = dt * fq[i, j, l]
-                    a[n + i, n + j] = dt * fv[i, j, l] + (1.0 if i == j else 0.0)
-                    b[n + i, j] = dt * fu[i, j, l]
-            for i in range(n):
-                for j in range(2 * n):
-                    a[i, j] = dt * a[n + i, j] + (1.0 if i == j else 0.0)
-                for j in range(n):
-                    b[i, j] = dt * b[n + i, j]
+            euler_jacobians_from(dt, fq[:, :, l], fv[:, :, l], fu[:, :, l], A[b0 + l], Bm[b0 + l])
 
 
 @njit(**JIT)

@@ -159,18 +159,25 @@ def _euler_jacobian_range(ch, X, U, F, dt, A, Bm, lo, hi):
     mats = np.empty((MAT_COUNT, n, n))
     for p in range(lo, hi):
         _continuous_jacobians(ch, X[p], U[p], F[p, 0], F[p, 1], k, fq, fv, fu, v, mats)
-        a, b = A[p], Bm[p]
-        # dv+/dx = [dt fq, I + dt fv];  dq+/dx = [I, 0] + dt dv+/dx
-        for i in range(n):
-            for j in range(n):
-                a[n + i, j] = dt * fq[i, j]
-                a[n + i, n + j] = dt * fv[i, j] + (1.0 if i == j else 0.0)
-                b[n + i, j] = dt * fu[i, j]
-        for i in range(n):
-            for j in range(2 * n):
-                a[i, j] = dt * a[n + i, j] + (1.0 if i == j else 0.0)
-            for j in range(n):
-                b[i, j] = dt * b[n + i, j]
+        euler_jacobians_from(dt, fq, fv, fu, A[p], Bm[p])
+
+
+@njit(inline="always", **JIT)
+def euler_jacobians_from(dt, fq, fv, fu, a, b):
+    """One Euler step's ``a = dx+/dx`` (2n, 2n) and ``b = dx+/du`` (2n, n) from the
+    acceleration Jacobians ``fq, fv, fu`` (n, n)."""
+    n = fq.shape[0]
+    # dv+/dx = [dt fq, I + dt fv];  dq+/dx = [I, 0] + dt dv+/dx
+    for i in range(n):
+        for j in range(n):
+            a[n + i, j] = dt * fq[i, j]
+            a[n + i, n + j] = dt * fv[i, j] + (1.0 if i == j else 0.0)
+            b[n + i, j] = dt * fu[i, j]
+    for i in range(n):
+        for j in range(2 * n):
+            a[i, j] = dt * a[n + i, j] + (1.0 if i == j else 0.0)
+        for j in range(n):
+            b[i, j] = dt * b[n + i, j]
 
 
 @njit(**JIT)
