@@ -31,7 +31,7 @@ from posture_gym.kernels.blocks import (
     state_derivative_block,
 )
 from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
-from posture_gym.kernels.integrators import EULER, _feedback_range, euler_jacobians_from
+from posture_gym.kernels.integrators import EULER, _feedback_range, euler_jacobians_from, feedback_control
 from posture_gym.kernels.options import JIT
 
 FEW_CANDIDATES = 4
@@ -196,15 +196,7 @@ def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb
                 cand = b0 + l
                 p, a = src[cand], alpha[cand]
                 for i in range(n):
-                    u = U[p, k, i] + a * kff[p, k, i]
-                    fb = 0.0
-                    for j in range(2 * n):
-                        fb += K[p, k, i, j] * (x[j, l] - X[p, k, j])
-                    u += fb
-                    if u > ub[i]:
-                        u = ub[i]
-                    elif u < lb[i]:
-                        u = lb[i]
+                    u = feedback_control(U, kff, K, X, p, k, i, a, x[:, l], lb, ub)
                     Un[cand, k, i] = u
                     tau[i, l] = u
             if scheme == EULER:

@@ -292,6 +292,22 @@ EULER, RK4 = 0, 1
 """Schemes of :func:`feedback_rollout_serial`."""
 
 
+@njit(inline="always", **JIT)
+def feedback_control(U, kff, K, X, p, k, i, a, x, lb, ub):
+    """Channel ``i`` of a line-search candidate's control at step ``k`` from the state ``x``:
+    ``clip(U_k + a k_k + K_k (x - X_k))`` of problem ``p``."""
+    u = U[p, k, i] + a * kff[p, k, i]
+    fb = 0.0
+    for j in range(x.shape[0]):
+        fb += K[p, k, i, j] * (x[j] - X[p, k, j])
+    u += fb
+    if u > ub[i]:
+        u = ub[i]
+    elif u < lb[i]:
+        u = lb[i]
+    return u
+
+
 @njit(**JIT)
 def _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
     N, n = U.shape[1], U.shape[2]
@@ -304,16 +320,7 @@ def _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, X
         Xn[c, 0] = X0[p]
         for k in range(N):
             for i in range(n):
-                u = U[p, k, i] + a * kff[p, k, i]
-                fb = 0.0
-                for j in range(2 * n):
-                    fb += K[p, k, i, j] * (Xn[c, k, j] - X[p, k, j])
-                u += fb
-                if u > ub[i]:
-                    u = ub[i]
-                elif u < lb[i]:
-                    u = lb[i]
-                Un[c, k, i] = u
+                Un[c, k, i] = feedback_control(U, kff, K, X, p, k, i, a, Xn[c, k], lb, ub)
             if scheme == EULER:
                 euler_one(ch, Xn[c, k], Un[c, k], 0.0, 0.0, h, Xn[c, k + 1], acc, v, mats)
             else:
