@@ -378,6 +378,8 @@ class BalanceTask:
         Raises ``ValueError`` for a wrong shape, NaN, inf or a value out of range.
         """
         n, bound = self.model.n, self.action_bound
+        if np.iscomplexobj(action):
+            raise ValueError("actions must be real")
         arr = np.asarray(action, dtype=np.float64)
         expected = (n,) if batch is None else (batch, n)
         if arr.shape != expected:

@@ -196,11 +196,20 @@ class TerminalQuadratic(CostTerm):
     """
 
     def __init__(self, P: ArrayLike, x_ref: ArrayLike) -> None:
+        if np.iscomplexobj(P) or np.iscomplexobj(x_ref):
+            raise ValueError("P and x_ref must be real")
         self.x_ref = np.asarray(x_ref, dtype=np.float64)
         self.P = np.asarray(P, dtype=np.float64)
+        if self.x_ref.ndim != 1 or not np.all(np.isfinite(self.x_ref)):
+            raise ValueError(f"x_ref must be a finite 1-d state, got shape {self.x_ref.shape}")
         n = self.x_ref.shape[-1]
         if self.P.shape[-2:] != (n, n) or self.P.ndim not in (2, 3) or not np.all(np.isfinite(self.P)):
             raise ValueError(f"P must be finite, of shape ({n}, {n}) or (B, {n}, {n}); got {self.P.shape}")
+        scale = max(float(np.abs(self.P).max()), 1e-300)
+        if not np.allclose(self.P, np.swapaxes(self.P, -1, -2), rtol=0.0, atol=1e-9 * scale):
+            raise ValueError("P must be symmetric (a cost-to-go's Hessian)")
+        if np.linalg.eigvalsh(self.P).min() < -1e-9 * scale:
+            raise ValueError("P must be positive semi-definite (a cost-to-go's Hessian)")
 
     def problems(self) -> int | None:
         return None if self.P.ndim == 2 else len(self.P)
@@ -222,6 +231,34 @@ class TerminalQuadratic(CostTerm):
 
     def add_gradient(self, X: Array, U: Array, rows: NDArray[np.intp], d: CostDerivatives) -> None:
         d.lx[:, -1] += np.einsum("bij,bj->bi", self._matrices(rows, len(X)), X[:, -1] - self.x_ref)
+
+
+def _constant_hessian(term: CostTerm) -> bool:
+    """A term's ``constant_hessian``, honoured only where its ``add_gradient`` is defined at
+    least as far down the class tree as its ``add_derivatives`` (a subclass overriding
+    ``add_derivatives`` alone gets it called every iteration)."""
+    if not term.constant_hessian:
+        return False
+    mro = type(term).__mro__
+    gradient = next(c for c in mro if "add_gradient" in c.__dict__)
+    full = next(c for c in mro if "add_derivatives" in c.__dict__)
+    return issubclass(gradient, full)
+
+
+def _check_out(out: CostDerivatives, B: int, N: int, n: int, m: int) -> None:
+    """``out`` must be derivatives of B trajectories of N steps, in either layout."""
+    full = CostDerivatives.zeros(0, N, n, m)
+    for constant in (False, True):
+        want = CostDerivatives.zeros(0, N, n, m, constant) if constant else full
+        names = ("lx", "lu", "lxx", "luu", "lux")
+        if all(getattr(out, k).shape == (B, *getattr(want, k).shape[1:]) for k in names):
+            if all(getattr(out, k).dtype == np.float64 and getattr(out, k).flags.writeable for k in names):
+                return
+    raise ValueError(
+        f"out must hold the derivatives of {B} trajectories of {N} steps ({n} states, {m} controls), "
+        f"writable float64 (CostDerivatives.zeros({B}, {N}, {n}, {m})); got lx {out.lx.shape}, "
+        f"lxx {out.lxx.shape}"
+    )
 
 
 class Cost:
@@ -263,7 +300,7 @@ class Cost:
         """
         B, N1, n = X.shape
         rows = np.asarray(rows)
-        constant = all(t.constant_hessian for t in self.terms)
+        constant = all(_constant_hessian(t) for t in self.terms)
         kept = (
             constant
             and out is not None
@@ -271,6 +308,8 @@ class Cost:
             and out.hessian_of[0] is self
             and np.array_equal(out.hessian_of[1], rows)
         )
+        if out is not None:
+            _check_out(out, B, N1 - 1, n, U.shape[2])
         if out is None or (out.constant != constant and N1 > 2):
             out = CostDerivatives.zeros(B, N1 - 1, n, U.shape[2], constant)
         else:

@@ -70,12 +70,17 @@ class ModelDynamics:
         (an ILQR keeps them between iterations: fresh memory costs its zeroing by the system)."""
         lead, X, U, F = self._flat(x, u)
         d, m = self.state_dim, self.control_dim
+        for name, a in (("A", A), ("B", B)):
+            if not (isinstance(a, np.ndarray) and a.dtype == np.float64):
+                raise ValueError(
+                    f"{name} must be a float64 array, got {getattr(a, 'dtype', type(a).__name__)}"
+                )
+            if not (a.flags.c_contiguous and a.flags.writeable):
+                raise ValueError(f"{name} must be C-contiguous and writable")
         if A.shape != (*lead, d, d) or B.shape != (*lead, d, m):
             raise ValueError(
                 f"A and B must have shapes {(*lead, d, d)} and {(*lead, d, m)}, got {A.shape}, {B.shape}"
             )
-        if not (A.flags.c_contiguous and B.flags.c_contiguous):
-            raise ValueError("A and B must be C-contiguous")
         self._linearize(X, U, F, A.reshape(len(X), d, d), B.reshape(len(X), d, m))
 
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:

@@ -151,6 +151,16 @@ class _Solve:
     work: Workspace = field(default_factory=Workspace)  # work arrays kept between solves
 
 
+def _writes_into(dynamics: Any) -> bool:
+    """Whether the ILQR may call ``dynamics.linearize_into``: only where it is defined at
+    least as far down the class tree as ``linearize`` (a subclass overriding ``linearize``
+    alone is linearised by its override)."""
+    mro = type(dynamics).__mro__
+    into = next((c for c in mro if "linearize_into" in c.__dict__), None)
+    plain = next((c for c in mro if "linearize" in c.__dict__), None)
+    return into is not None and (plain is None or issubclass(into, plain))
+
+
 class ILQR:
     """Batched iterative LQR with box-constrained controls.
 
@@ -239,6 +249,8 @@ class ILQR:
         self, x0: ArrayLike, weights: ArrayLike | None, cost: Cost | None, u_init: ArrayLike | None
     ) -> tuple[Array, Cost, Array, bool]:
         n, m, N = self.n, self.m, self.horizon
+        if np.iscomplexobj(x0):
+            raise ValueError("x0 must be real")
         x = np.asarray(x0, dtype=np.float64)
         if x.ndim not in (1, 2) or x.shape[-1] != n:
             raise ValueError(f"x0 must have shape ({n},) or (P, {n}), got {x.shape}")
@@ -274,6 +286,7 @@ class ILQR:
                 f"{len(X0)}, {size} and {extra}"
             )
         P = sizes.pop() if sizes else 1
+        batched |= extra is not None and extra > 1  # the solver's cost terms are per problem
         X0 = kernel_array(np.broadcast_to(X0, (P, n)))
         if cost is None:
             cost = self.paper_cost(np.broadcast_to(np.atleast_2d(w), (P, n + m)))
@@ -365,7 +378,7 @@ class ILQR:
         X, U = (s.X, s.U) if every else (s.X[act], s.U[act])
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
         x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
-        into = getattr(self.dynamics, "linearize_into", None)
+        into = getattr(self.dynamics, "linearize_into", None) if _writes_into(self.dynamics) else None
         steps, n, m = (1 if held else self.horizon), self.n, self.m
         if into is None:
             A, B = self.dynamics.linearize(x, u)

@@ -389,20 +389,13 @@ def validate_picks(
     the trials to draw; ``validation.md`` written."""
     validation: dict[str, Any] = {}
     trials: dict[str, Any] = {}
-    weights = {
-        exp: {label: np.asarray(sel["weights"]) for label, sel in selections.items()}
-        for exp, (_, selections) in runs.items()
-    }
-    # the experiments side by side: the ILQR kernels and MuJoCo's steps release the GIL
-    with ThreadPoolExecutor(max_workers=min(2, len(runs)) or 1) as pool:
-        futures = {
-            exp: pool.submit(validate_experiment, problem, weights[exp], envelope_iterations)
-            for exp, (problem, _) in runs.items()
-        }
-        results = {exp: future.result() for exp, future in futures.items()}
-    for exp, result in results.items():
+    results: dict[str, Any] = {}
+    for exp, (problem, selections) in runs.items():
+        weights = {label: np.asarray(sel["weights"]) for label, sel in selections.items()}
+        result = validate_experiment(problem, weights, envelope_iterations)
         validation[exp] = {"rows": result["rows"], "capture_impulse": result["capture_impulse"]}
-        trials[exp] = (result["trial"], list(weights[exp]))
+        trials[exp] = (result["trial"], list(weights))
+        results[exp] = result
     write_validation_table(out, results)
     return validation, trials
 

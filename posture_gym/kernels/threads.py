@@ -14,13 +14,20 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
+import numba.np.ufunc.parallel as numba_parallel
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
 
 
 def thread_count() -> int:
     """The threads a kernel may use: numba's setting for the calling thread
-    (``NUMBA_NUM_THREADS``, :func:`numba.set_num_threads`)."""
+    (:func:`numba.set_num_threads`, else ``NUMBA_NUM_THREADS``).
+
+    Read without starting numba's threading layer: :func:`numba.get_num_threads` starts it
+    (OpenMP here), after which a forked child that runs a ``prange`` kernel aborts. Before
+    the layer is up, no thread has set a count, so the configured one holds."""
+    if not numba_parallel._is_initialized:
+        return numba.config.NUMBA_NUM_THREADS
     return numba.get_num_threads()
 
 
