@@ -169,3 +169,13 @@ def vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> ND
     if positive and np.any(arr <= 0):
         raise ValueError(f"{name} must be positive, got {arr.tolist()}")
     return arr
+
+
+def fast_path_applies(obj: object, fast: str, plain: str) -> bool:
+    """Whether ``obj``'s method ``fast`` (an optimised path of ``plain``) may stand in for
+    ``plain``: only where ``fast`` is defined at least as far down ``obj``'s class tree as
+    ``plain``, so that a subclass overriding ``plain`` alone is called through its override."""
+    mro = type(obj).__mro__
+    fast_at = next((c for c in mro if fast in c.__dict__), None)
+    plain_at = next((c for c in mro if plain in c.__dict__), None)
+    return fast_at is not None and (plain_at is None or issubclass(fast_at, plain_at))

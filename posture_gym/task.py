@@ -466,7 +466,7 @@ class BalanceTask:
         terminated, com = np.empty(1, dtype=np.bool_), np.empty((1, 2))
         h, substeps = self.dt / self.substeps, self.substeps
         args = (x, tau, force, force_time, fell_before, h, substeps, False, out, reward, terminated, zmp, com)
-        ENV_STEP_ONE.call(*self._fields, *args)
+        ENV_STEP_ONE(*self._fields, *args)
         finite = math.isfinite(sum(out[0].tolist()) + reward[0])
         if not finite:
             self._fall_where_blown_up(out, tau, reward, terminated, np.zeros(1, dtype=np.intp))

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from posture_gym._checks import positive
+from posture_gym._checks import fast_path_applies, positive
 from posture_gym.kernels import cost as kc
 from posture_gym.kernels import kernel_array
 
@@ -237,28 +237,24 @@ def _constant_hessian(term: CostTerm) -> bool:
     """A term's ``constant_hessian``, honoured only where its ``add_gradient`` is defined at
     least as far down the class tree as its ``add_derivatives`` (a subclass overriding
     ``add_derivatives`` alone gets it called every iteration)."""
-    if not term.constant_hessian:
-        return False
-    mro = type(term).__mro__
-    gradient = next(c for c in mro if "add_gradient" in c.__dict__)
-    full = next(c for c in mro if "add_derivatives" in c.__dict__)
-    return issubclass(gradient, full)
+    return term.constant_hessian and fast_path_applies(term, "add_gradient", "add_derivatives")
 
 
 def _check_out(out: CostDerivatives, B: int, N: int, n: int, m: int) -> None:
-    """``out`` must be derivatives of B trajectories of N steps, in either layout."""
-    full = CostDerivatives.zeros(0, N, n, m)
-    for constant in (False, True):
-        want = CostDerivatives.zeros(0, N, n, m, constant) if constant else full
-        names = ("lx", "lu", "lxx", "luu", "lux")
-        if all(getattr(out, k).shape == (B, *getattr(want, k).shape[1:]) for k in names):
-            if all(getattr(out, k).dtype == np.float64 and getattr(out, k).flags.writeable for k in names):
-                return
-    raise ValueError(
-        f"out must hold the derivatives of {B} trajectories of {N} steps ({n} states, {m} controls), "
-        f"writable float64 (CostDerivatives.zeros({B}, {N}, {n}, {m})); got lx {out.lx.shape}, "
-        f"lxx {out.lxx.shape}"
-    )
+    """``out`` must be writable float64 derivatives of B trajectories of N steps, in either
+    layout (see :meth:`CostDerivatives.zeros`)."""
+    arrays = (out.lx, out.lu, out.lxx, out.luu, out.lux)
+    shapes = tuple(a.shape for a in arrays)
+    layouts = [
+        ((B, N + 1, n), (B, N, m), (B, hx, n, n), (B, hu, m, m), (B, hu, m, n))
+        for hx, hu in ((N + 1, N), (2, 1))
+    ]
+    if shapes not in layouts or not all(a.dtype == np.float64 and a.flags.writeable for a in arrays):
+        raise ValueError(
+            f"out must hold the derivatives of {B} trajectories of {N} steps ({n} states, {m} "
+            f"controls), writable float64 (CostDerivatives.zeros({B}, {N}, {n}, {m})); got lx "
+            f"{out.lx.shape}, lxx {out.lxx.shape}"
+        )
 
 
 class Cost:

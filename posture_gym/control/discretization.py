@@ -15,7 +15,6 @@ dimensions. Both are thin fronts on the compiled kernels of
 
 from __future__ import annotations
 
-import functools
 import warnings
 
 import numpy as np
@@ -102,12 +101,8 @@ class ModelDynamics:
             kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),
             Xn, Un,
         )  # fmt: skip
-        parts = threads.thread_count() if C >= 16 else 1
         with np.errstate(all="ignore"):
-            threads.run(
-                [functools.partial(ilqr_blocks.feedback_rollout_range, *args, lo, hi)
-                 for lo, hi in threads.shares(C, parts)]
-            )  # fmt: skip
+            threads.over_rows(ilqr_blocks.feedback_rollout_range, C, args, 16)
         return Xn, Un
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
@@ -123,11 +118,7 @@ class SemiImplicitEuler(ModelDynamics):
         """In blocks of rows laid out for SIMD lanes (:mod:`posture_gym.kernels.ilqr_blocks`),
         over threads from a few thousand rows."""
         args = (self.model.data, X, U, F, self.dt, A, B)
-        parts = threads.thread_count() if len(X) >= ki.PARALLEL_MIN_BATCH * 16 else 1
-        threads.run(
-            [functools.partial(ilqr_blocks.euler_jacobians_range, *args, lo, hi)
-             for lo, hi in threads.shares(len(X), parts)]
-        )  # fmt: skip
+        threads.over_rows(ilqr_blocks.euler_jacobians_range, len(X), args, 16 * ki.PARALLEL_MIN_BATCH)
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         threads.over_rows(

@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from posture_gym._checks import choice, integer, is_number, positive
+from posture_gym._checks import choice, fast_path_applies, integer, is_number, positive
 from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
 from posture_gym.control.workspace import Workspace, workspace
@@ -149,16 +149,6 @@ class _Solve:
     history: list[Array] = field(default_factory=list)
     derivatives: Any = None  # the cost derivatives' buffers, reused between iterations
     work: Workspace = field(default_factory=Workspace)  # work arrays kept between solves
-
-
-def _writes_into(dynamics: Any) -> bool:
-    """Whether the ILQR may call ``dynamics.linearize_into``: only where it is defined at
-    least as far down the class tree as ``linearize`` (a subclass overriding ``linearize``
-    alone is linearised by its override)."""
-    mro = type(dynamics).__mro__
-    into = next((c for c in mro if "linearize_into" in c.__dict__), None)
-    plain = next((c for c in mro if "linearize" in c.__dict__), None)
-    return into is not None and (plain is None or issubclass(into, plain))
 
 
 class ILQR:
@@ -378,14 +368,13 @@ class ILQR:
         X, U = (s.X, s.U) if every else (s.X[act], s.U[act])
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
         x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
-        into = getattr(self.dynamics, "linearize_into", None) if _writes_into(self.dynamics) else None
         steps, n, m = (1 if held else self.horizon), self.n, self.m
-        if into is None:
+        if not fast_path_applies(self.dynamics, "linearize_into", "linearize"):
             A, B = self.dynamics.linearize(x, u)
         else:  # the dynamics write into work arrays kept between solves
             A = s.work.array("A", (len(act), steps, n, n))
             B = s.work.array("B", (len(act), steps, n, m))
-            into(x, u, A, B)
+            self.dynamics.linearize_into(x, u, A, B)
         if np.shape(A) != (len(act), steps, n, n) or np.shape(B) != (len(act), steps, n, m):
             raise ValueError(
                 f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "

@@ -181,20 +181,12 @@ class FirstUse:
         self.kernel = kernel
         self.path = path
         self._compiled = False  # calls go to the compiled kernel from now on
-        self.call: Any = self
-        """The cheapest callable for the next call: this object until the compiled kernel
-        is in use, then the kernel itself (a hot loop such as the single env's step calls
-        ``call`` and skips this object's frame, about 0.4 us)."""
 
     @property
     def compiled(self) -> bool:
         """Whether calls go to the compiled kernel (from the first call after its
         compilation; until the first call, False)."""
         return self._compiled
-
-    def _use_compiled(self) -> None:
-        self._compiled = True
-        self.call = self.kernel
 
     def __call__(self, *args: Any) -> Any:
         if self._compiled:
@@ -210,7 +202,7 @@ class FirstUse:
         ):
             if job.start():  # the first time, or again after a failed attempt
                 return self._interpreted(job, args)
-        self._use_compiled()
+        self._compiled = True
         return self.kernel(*args)
 
     def _interpreted(self, job: BackgroundCompile, args: tuple[Any, ...]) -> Any:
@@ -225,7 +217,7 @@ class FirstUse:
                 return interpreted(self.kernel)(*args)
         except (ArithmeticError, ValueError):
             job.wait()
-            self._use_compiled()
+            self._compiled = True
             return self.kernel(*args)
 
 

@@ -31,7 +31,12 @@ from posture_gym.kernels.blocks import (
     state_derivative_block,
 )
 from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
-from posture_gym.kernels.integrators import EULER, _feedback_range, euler_jacobians_from, feedback_control
+from posture_gym.kernels.integrators import (
+    EULER,
+    euler_jacobians_from,
+    feedback_control,
+    feedback_rollout_robots,
+)
 from posture_gym.kernels.options import JIT
 
 FEW_CANDIDATES = 4
@@ -174,7 +179,7 @@ def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb
     """Candidates ``lo:hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
     (same arguments), in blocks of lanes."""
     if hi - lo < FEW_CANDIDATES:  # loops of a lane or two pay their set-up: the per-robot body
-        _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)
+        feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)
         return
     N, n = U.shape[1], U.shape[2]
     count = hi - lo

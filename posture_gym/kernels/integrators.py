@@ -309,7 +309,8 @@ def feedback_control(U, kff, K, X, p, k, i, a, x, lb, ub):
 
 
 @njit(**JIT)
-def _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
+def feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
+    """Candidates ``lo:hi`` of :func:`feedback_rollout_serial`, robot by robot."""
     N, n = U.shape[1], U.shape[2]
     stage = np.empty((5, 2 * n))
     acc = np.empty(n)
@@ -342,4 +343,4 @@ def feedback_rollout_serial(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, l
     Robot by robot: the reference of the ILQR's block kernel
     (:func:`posture_gym.kernels.ilqr_blocks.feedback_rollout_range`), which the tests hold
     equal to it."""
-    _feedback_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, 0, len(src))
+    feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, 0, len(src))

@@ -35,7 +35,7 @@ from numba import njit
 from posture_gym.kernels.box_qp import box_qp, factor_free
 from posture_gym.kernels.dynamics import JIT, cholesky_solve
 from posture_gym.kernels.riccati_blocks import BOX_QP, CLAMP, LANES, sweep_block
-from posture_gym.kernels.threads import run
+from posture_gym.kernels.threads import run, shares
 
 __all__ = ["BOX_QP", "CLAMP", "LANES", "backward", "blocks", "sweep_one"]
 
@@ -214,7 +214,6 @@ def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K,
     if P == 1:
         sweep_one(0, *args)
         return
-    count = blocks(P, threads)
-    bounds = [(c * P // count, (c + 1) * P // count) for c in range(count)]
-    workers = min(threads, count)
+    bounds = shares(P, blocks(P, threads))
+    workers = min(threads, len(bounds))
     run([functools.partial(_sweep_blocks, bounds[w::workers], args) for w in range(workers)])
