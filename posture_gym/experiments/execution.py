@@ -22,9 +22,11 @@ class Execution:
         force: start afresh over the checkpoints in ``out`` (a fresh start refuses to
             overwrite them otherwise).
         quiet: no progress bars.
-        scheduler: a running Dask scheduler, ``tcp://HOST:PORT`` (default: a local cluster).
-        workers: worker processes of the local cluster (default: one per core).
-        dashboard: serve the local cluster's Dask dashboard on :8787.
+        scheduler: a running Dask scheduler, ``tcp://HOST:PORT``.
+        workers: worker processes of a local Dask cluster (where a command runs in this
+            process by default, asking for workers starts that cluster; commands that
+            always fan out start one worker per core without it).
+        dashboard: serve the local cluster's Dask dashboard on :8787 (starts the cluster).
     """
 
     out: Path = Path("out")
@@ -46,6 +48,12 @@ class Execution:
         if self.workers is not None:
             integer("workers", self.workers, minimum=1)
         check_cluster(self.scheduler, self.workers)
+
+    @property
+    def uses_cluster(self) -> bool:
+        """Whether these settings ask for a Dask cluster (a scheduler, a worker count or the
+        dashboard); without one, ``reproduce`` runs in this process."""
+        return self.scheduler is not None or self.workers is not None or self.dashboard
 
     def folder(self) -> Path:
         """The output folder, created if needed."""

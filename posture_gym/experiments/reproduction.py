@@ -13,10 +13,12 @@ the reading with 1 ILQR iteration (where f1 is a live objective), and ``run.json
 ``robust=SET`` adds a third experiment, the feasible one tuned on a scenario set
 (``robust_unconstrained``: without the contact constraints).
 
-The paper's and the side experiments are optimized side by side, each generation's
-population evaluated in chunks on a Dask cluster (a local one, or a scheduler), with
-the readings and the 1-iteration rerun as tasks beside them; the results equal a serial
-run's bit for bit. Every generation of either experiment is checkpointed (atomically);
+The paper's and the side experiments are optimized in this process, one after the other,
+each generation's population one batched ILQR solve over every core; with a cluster asked
+for (``Execution(workers=...)``, ``scheduler=...`` or ``dashboard=True``) they run side by
+side, each generation evaluated in chunks on the Dask workers, with the readings and the
+1-iteration rerun as tasks beside them. The results are the same bit for bit.
+Every generation of every experiment is checkpointed (atomically);
 ``resume`` continues both, and a fresh start refuses to overwrite the checkpoints without
 ``force``. Same seed, same output::
 
@@ -26,7 +28,6 @@ run's bit for bit. Every generation of either experiment is checkpointed (atomic
 
 from __future__ import annotations
 
-import contextlib
 import sys
 import time
 from collections.abc import Mapping
@@ -328,10 +329,12 @@ class Optimized:
 
 
 def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Experiments) -> Optimized:
-    """Optimize the paper's and the side experiments side by side (their generations are
-    cluster tasks), with the readings and the 1-iteration rerun as tasks beside them."""
+    """Optimize the paper's and the side experiments and run the readings and the
+    1-iteration rerun: in this process one after the other (the compiled kernels spread
+    each batched solve over every core), or, on a cluster the execution asks for, side by
+    side (their generations chunked over the workers, the readings and the rerun as tasks
+    beside them). Both give the same results bit for bit."""
     started = time.perf_counter()
-    fan_out = config.readings or experiments.side or execution.scheduler is not None
     out = execution.out
 
     def run(name: str, problem: PostureProblem, client: Any, position: int) -> Algorithm:
@@ -341,7 +344,14 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
             checkpoint_of(config, out, name), execution.resume, client, execution.quiet, desc, position,
         )  # fmt: skip
 
-    with execution.client() if fan_out else contextlib.nullcontext() as client:
+    if not execution.uses_cluster:
+        remove(experiments.stale)
+        paper = run("paper", experiments.paper, None, 0)
+        side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
+        rows = readings_sweep(config.seed) if config.readings else []
+        one_iteration = one_iteration_reading(config) if config.readings else None
+        return Optimized(paper, side, rows, one_iteration, time.perf_counter() - started)
+    with execution.client() as client:
         remove(experiments.stale)  # only now: an unreachable cluster loses nothing
         readings = alternative = None
         if config.readings:  # independent of the optimization: tasks beside it

@@ -37,158 +37,173 @@ from posture_gym.kernels.dynamics import JIT, cholesky_solve
 from posture_gym.kernels.riccati_blocks import BOX_QP, CLAMP, LANES, sweep_block
 from posture_gym.kernels.threads import run, shares
 
-__all__ = ["BOX_QP", "CLAMP", "LANES", "backward", "blocks", "sweep_one"]
+__all__ = ["BOX_QP", "CLAMP", "LANES", "MIN_LANES", "backward", "pieces", "sweep_each"]
 
 
 @njit(**JIT)
-def sweep_one(p, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
-    N, n, m = U.shape[1], B.shape[2], B.shape[3]
-    V = lxx[p, lxx.shape[1] - 1].copy()  # the terminal Hessian: last, in either layout
-    v = lx[p, N].copy()
-    VA, VB = np.empty((n, n)), np.empty((n, m))
-    Qxx, Qux, Quu = np.empty((n, n)), np.empty((m, n)), np.empty((m, m))
-    Qx, Qu, vn = np.empty(n), np.empty(m), np.empty(n)
-    chol, inv_diag = np.empty((m, m)), np.empty(m)
-    free = np.ones(m, dtype=np.bool_)
-    rhs = np.empty(m)
-    lower, upper, x_qp, g, xc = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    dx, scratch = np.empty(m), np.empty(m)
-    reg = 0.0
-    dd1, dd2 = 0.0, 0.0
-    steps = A.shape[1]  # 1: a held start, linearised once
-    for k in range(N - 1, -1, -1):
-        a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
-        kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
-        # the products in axpy order (innermost loop over a contiguous output row), which
-        # the compiler vectorises, rather than as dot products
-        for i in range(n):
-            acc = v[i]
-            for j in range(n):
-                acc += V[i, j] * gaps[p, k, j]
-            vn[i] = acc
-        for i in range(n):
-            for j in range(n):
-                VA[i, j] = 0.0
-            for j in range(m):
-                VB[i, j] = 0.0
-            for t in range(n):
-                vit = V[i, t]
-                for j in range(n):
-                    VA[i, j] += vit * a[t, j]
-                for j in range(m):
-                    VB[i, j] += vit * b[t, j]
-        for i in range(n):
-            Qx[i] = lx[p, k, i]
-            for j in range(n):
-                Qxx[i, j] = lxx[p, kx, i, j]
-        for i in range(m):
-            Qu[i] = lu[p, k, i]
-            for j in range(m):
-                Quu[i, j] = luu[p, ku, i, j]
-            for j in range(n):
-                Qux[i, j] = lux[p, ku, i, j]
-        for t in range(n):
-            vt = vn[t]
+def sweep_each(lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+    """The backward pass of problems ``lo:hi``, one after the other (arguments as
+    :func:`backward`)."""
+    for p in range(lo, hi):
+        N, n, m = U.shape[1], B.shape[2], B.shape[3]
+        V = lxx[p, lxx.shape[1] - 1].copy()  # the terminal Hessian: last, in either layout
+        v = lx[p, N].copy()
+        VA, VB = np.empty((n, n)), np.empty((n, m))
+        Qxx, Qux, Quu = np.empty((n, n)), np.empty((m, n)), np.empty((m, m))
+        Qx, Qu, vn = np.empty(n), np.empty(m), np.empty(n)
+        chol, inv_diag = np.empty((m, m)), np.empty(m)
+        free = np.ones(m, dtype=np.bool_)
+        rhs = np.empty(m)
+        lower, upper, x_qp, g, xc = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+        dx, scratch = np.empty(m), np.empty(m)
+        reg = 0.0
+        dd1, dd2 = 0.0, 0.0
+        steps = A.shape[1]  # 1: a held start, linearised once
+        for k in range(N - 1, -1, -1):
+            a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
+            kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
+            # the products in axpy order (innermost loop over a contiguous output row), which
+            # the compiler vectorises, rather than as dot products
             for i in range(n):
-                ati = a[t, i]
-                Qx[i] += ati * vt
-                for j in range(i, n):  # the upper triangle: the value function reads no more
-                    Qxx[i, j] += ati * VA[t, j]
-            for i in range(m):
-                bti = b[t, i]
-                Qu[i] += bti * vt
-                for j in range(m):
-                    Quu[i, j] += bti * VB[t, j]
+                acc = v[i]
                 for j in range(n):
-                    Qux[i, j] += bti * VA[t, j]
-        for i in range(m):
-            qu[p, k, i] = Qu[i]
-        if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
-            scale = 0.0
+                    acc += V[i, j] * gaps[p, k, j]
+                vn[i] = acc
+            for i in range(n):
+                for j in range(n):
+                    VA[i, j] = 0.0
+                for j in range(m):
+                    VB[i, j] = 0.0
+                for t in range(n):
+                    vit = V[i, t]
+                    for j in range(n):
+                        VA[i, j] += vit * a[t, j]
+                    for j in range(m):
+                        VB[i, j] += vit * b[t, j]
+            for i in range(n):
+                Qx[i] = lx[p, k, i]
+                for j in range(n):
+                    Qxx[i, j] = lxx[p, kx, i, j]
             for i in range(m):
-                scale += Quu[i, i]
-            scale = abs(scale / m)
-            reg = mu[p] * (scale if scale > 0.0 else 1.0)  # a cost with no curvature in u: absolute
-        # ------------------------------------------------ the step's feedback
-        use_qp = mode[p] == BOX_QP and limited
-        if use_qp:
+                Qu[i] = lu[p, k, i]
+                for j in range(m):
+                    Quu[i, j] = luu[p, ku, i, j]
+                for j in range(n):
+                    Qux[i, j] = lux[p, ku, i, j]
+            for t in range(n):
+                vt = vn[t]
+                for i in range(n):
+                    ati = a[t, i]
+                    Qx[i] += ati * vt
+                    for j in range(i, n):  # the upper triangle: the value function reads no more
+                        Qxx[i, j] += ati * VA[t, j]
+                for i in range(m):
+                    bti = b[t, i]
+                    Qu[i] += bti * vt
+                    for j in range(m):
+                        Quu[i, j] += bti * VB[t, j]
+                    for j in range(n):
+                        Qux[i, j] += bti * VA[t, j]
             for i in range(m):
-                lower[i] = lb[i] - U[p, k, i]
-                upper[i] = ub[i] - U[p, k, i]
-                x_qp[i] = kff[p, k, i]  # warm start: the last iteration's step
-            box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
-            for i in range(m):
-                kff[p, k, i] = x_qp[i]
-        else:
-            for i in range(m):
-                held = False
-                if limited:  # at a finite bound (within 1e-9 of the box's span), pushed outward
-                    span = ub[i] - lb[i]
-                    if not span < np.inf:
-                        span = max(1.0, abs(ub[i]) if ub[i] < np.inf else abs(lb[i]))
-                    at_ub = ub[i] < np.inf and U[p, k, i] >= ub[i] - 1e-9 * span
-                    at_lb = lb[i] > -np.inf and U[p, k, i] <= lb[i] + 1e-9 * span
-                    held = (at_ub and Qu[i] < 0.0) or (at_lb and Qu[i] > 0.0)
-                free[i] = not held
-            factor_free(Quu, free, reg, chol, inv_diag)
-            for i in range(m):
-                rhs[i] = -Qu[i] if free[i] else 0.0
-            cholesky_solve(chol, inv_diag, rhs)
-            for i in range(m):
-                kff[p, k, i] = rhs[i]
-        for j in range(n):  # the gains on the free channels; held channels get none
-            for i in range(m):
-                rhs[i] = -Qux[i, j] if free[i] else 0.0
-            cholesky_solve(chol, inv_diag, rhs)
-            for i in range(m):
-                K[p, k, i, j] = rhs[i] if free[i] else 0.0
-        # ------------------------------------------------ the value function
-        Kk, kk = K[p, k], kff[p, k]
-        exact = use_qp
-        for i in range(n):
-            for j in range(i, n):
-                acc = Qxx[i, j]
+                qu[p, k, i] = Qu[i]
+            if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
+                scale = 0.0
+                for i in range(m):
+                    scale += Quu[i, i]
+                scale = abs(scale / m)
+                reg = mu[p] * (scale if scale > 0.0 else 1.0)  # a cost with no curvature in u: absolute
+            # ------------------------------------------------ the step's feedback
+            use_qp = mode[p] == BOX_QP and limited
+            if use_qp:
+                for i in range(m):
+                    lower[i] = lb[i] - U[p, k, i]
+                    upper[i] = ub[i] - U[p, k, i]
+                    x_qp[i] = kff[p, k, i]  # warm start: the last iteration's step
+                box_qp(Quu, Qu, lower, upper, reg, x_qp, free, chol, inv_diag, g, dx, xc, scratch)
+                for i in range(m):
+                    kff[p, k, i] = x_qp[i]
+            else:
+                for i in range(m):
+                    held = False
+                    if limited:  # at a finite bound (within 1e-9 of the box's span), pushed outward
+                        span = ub[i] - lb[i]
+                        if not span < np.inf:
+                            span = max(1.0, abs(ub[i]) if ub[i] < np.inf else abs(lb[i]))
+                        at_ub = ub[i] < np.inf and U[p, k, i] >= ub[i] - 1e-9 * span
+                        at_lb = lb[i] > -np.inf and U[p, k, i] <= lb[i] + 1e-9 * span
+                        held = (at_ub and Qu[i] < 0.0) or (at_lb and Qu[i] > 0.0)
+                    free[i] = not held
+                factor_free(Quu, free, reg, chol, inv_diag)
+                for i in range(m):
+                    rhs[i] = -Qu[i] if free[i] else 0.0
+                cholesky_solve(chol, inv_diag, rhs)
+                for i in range(m):
+                    kff[p, k, i] = rhs[i]
+            for j in range(n):  # the gains on the free channels; held channels get none
+                for i in range(m):
+                    rhs[i] = -Qux[i, j] if free[i] else 0.0
+                cholesky_solve(chol, inv_diag, rhs)
+                for i in range(m):
+                    K[p, k, i, j] = rhs[i] if free[i] else 0.0
+            # ------------------------------------------------ the value function
+            Kk, kk = K[p, k], kff[p, k]
+            exact = use_qp
+            for i in range(n):
+                for j in range(i, n):
+                    acc = Qxx[i, j]
+                    for t in range(m):
+                        acc += 0.5 * (Qux[t, i] * Kk[t, j] + Kk[t, i] * Qux[t, j])
+                    if exact:
+                        for t in range(m):
+                            acc += 0.5 * (Kk[t, i] * Qux[t, j] + Qux[t, i] * Kk[t, j])
+                            for s in range(m):
+                                acc += Kk[t, i] * Quu[t, s] * Kk[s, j]
+                    V[i, j] = acc
+                    V[j, i] = acc
+                acc = Qx[i]
                 for t in range(m):
-                    acc += 0.5 * (Qux[t, i] * Kk[t, j] + Kk[t, i] * Qux[t, j])
+                    acc += 0.5 * (Qux[t, i] * kk[t] + Kk[t, i] * Qu[t])
                 if exact:
                     for t in range(m):
-                        acc += 0.5 * (Kk[t, i] * Qux[t, j] + Qux[t, i] * Kk[t, j])
+                        acc += 0.5 * (Kk[t, i] * Qu[t] + Qux[t, i] * kk[t])
                         for s in range(m):
-                            acc += Kk[t, i] * Quu[t, s] * Kk[s, j]
-                V[i, j] = acc
-                V[j, i] = acc
-            acc = Qx[i]
-            for t in range(m):
-                acc += 0.5 * (Qux[t, i] * kk[t] + Kk[t, i] * Qu[t])
-            if exact:
-                for t in range(m):
-                    acc += 0.5 * (Kk[t, i] * Qu[t] + Qux[t, i] * kk[t])
-                    for s in range(m):
-                        acc += Kk[t, i] * Quu[t, s] * kk[s]
-            v[i] = acc
-        for i in range(m):
-            dd1 += kk[i] * Qu[i]
-            for j in range(m):
-                dd2 += kk[i] * Quu[i, j] * kk[j]
-    d1[p] = dd1
-    d2[p] = dd2
+                            acc += Kk[t, i] * Quu[t, s] * kk[s]
+                v[i] = acc
+            for i in range(m):
+                dd1 += kk[i] * Qu[i]
+                for j in range(m):
+                    dd2 += kk[i] * Quu[i, j] * kk[j]
+        d1[p] = dd1
+        d2[p] = dd2
 
 
-MIN_LANES = 8
-"""A batch is split into more blocks than it fills (to give every thread one) only down to
-blocks of this many problems."""
+MIN_LANES = 16
+"""A thread's share of fewer problems sweeps them one at a time (:func:`sweep_each`): a
+block pays about 200 loop set-ups a step whatever its width, which at 8 lanes costs more
+than it gains (measured per problem-step on one thread: 1.77 us in a block of 8 and 1.09
+in a block of 16, against 1.0-1.15 one at a time)."""
 
 
-def blocks(P: int, threads: int = 1) -> int:
-    """The number of lane blocks of ``P`` problems on ``threads`` threads: at most
-    ``LANES`` problems a block, at least one block a thread while blocks keep
-    ``MIN_LANES`` problems. Block ``c`` is problems ``c P // blocks:(c + 1) P // blocks``."""
-    return max(-(-P // LANES), min(threads, P // MIN_LANES), 1)
+def pieces(P: int, threads: int = 1) -> list[list[tuple[int, int, bool]]]:
+    """How ``P`` problems sweep on ``threads`` threads: a list per thread of ``(lo, hi,
+    block)``: problems ``lo:hi`` in one block of lanes (at most ``LANES``, at least
+    ``MIN_LANES`` problems) or, where ``block`` is false, one at a time. The threads take
+    near-equal contiguous shares (at most one a problem)."""
+    plan = []
+    for lo, hi in shares(P, min(threads, P)):
+        if hi - lo < MIN_LANES:
+            plan.append([(lo, hi, False)])
+        else:
+            plan.append([(a + lo, b + lo, True) for a, b in shares(hi - lo, -(-(hi - lo) // LANES))])
+    return plan
 
 
-def _sweep_blocks(bounds, args) -> None:
-    for lo, hi in bounds:
-        sweep_block(lo, hi - lo, *args)
+def _sweep_pieces(share, args) -> None:
+    for lo, hi, block in share:
+        if block:
+            sweep_block(lo, hi - lo, *args)
+        else:
+            sweep_each(lo, hi, *args)
 
 
 def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, threads=1):
@@ -205,15 +220,10 @@ def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K,
     (P, N, m) (``Q_u`` at the nominal: the box QP's KKT residual), and the predicted cost change
     terms ``d1 = sum k' Q_u`` and ``d2 = sum k' Q_uu k`` (P,).
 
-    One problem sweeps alone (:func:`sweep_one`); more sweep in blocks of lanes
-    (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`), which compute the same,
-    the blocks spread over ``threads`` Python threads (:mod:`posture_gym.kernels.threads`).
+    The problems are shared among ``threads`` Python threads
+    (:mod:`posture_gym.kernels.threads`); a share sweeps in blocks of lanes
+    (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`) or, if small, one problem at
+    a time (:func:`sweep_each`), which compute the same (see :func:`pieces`).
     """
     args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
-    P = B.shape[0]
-    if P == 1:
-        sweep_one(0, *args)
-        return
-    bounds = shares(P, blocks(P, threads))
-    workers = min(threads, len(bounds))
-    run([functools.partial(_sweep_blocks, bounds[w::workers], args) for w in range(workers)])
+    run([functools.partial(_sweep_pieces, share, args) for share in pieces(B.shape[0], threads)])

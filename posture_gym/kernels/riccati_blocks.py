@@ -9,7 +9,7 @@ count, which LLVM spreads over vector registers (as :mod:`posture_gym.kernels.bl
 does for the env's step).
 
 Each formula is the per-problem sweep's, operation for operation in the same order, so
-a lane computes what :func:`~posture_gym.kernels.riccati.sweep_one` computes (the tests
+a lane computes what :func:`~posture_gym.kernels.riccati.sweep_each` computes (the tests
 hold them equal). The step's inputs are gathered into the lanes once per step (the
 quantities ``Q_x .. Q_ux`` start as the cost's derivatives, so their gather is their
 initialisation), the gains scattered back. A problem whose box rule is the box QP

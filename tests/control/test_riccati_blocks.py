@@ -2,7 +2,8 @@
 
 A batch of ILQR problems sweeps in blocks of up to ``LANES`` problems laid out
 problem-last (:mod:`posture_gym.kernels.riccati_blocks`); one problem sweeps alone
-(:func:`posture_gym.kernels.riccati.sweep_one`). Both take the same operations in the same
+(:func:`posture_gym.kernels.riccati.sweep_each`), as does a thread's share of fewer than
+``MIN_LANES``. Both take the same operations in the same
 order, for either box rule, with and without limits, for a held start (one linearisation
 for every step), and wherever the blocks and threads split the batch.
 """
@@ -10,6 +11,7 @@ for every step), and wherever the blocks and threads split the batch.
 from __future__ import annotations
 
 import functools
+import itertools
 
 import numpy as np
 import pytest
@@ -52,7 +54,7 @@ def _sweep(problem, limited, kernel=None):
     args += [limited, p["mu"], p["mode"], K, kff, qu, d1, d2]
     if kernel is None:
         for i in range(P):
-            riccati.sweep_one(i, *args)
+            riccati.sweep_each(i, i + 1, *args)
     else:
         kernel(*args)
     return K, kff, qu, d1, d2
@@ -70,16 +72,32 @@ def test_blocks_sweep_as_the_per_problem_sweep_bit_for_bit(mode, limited):
             np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("P", [1, 2, 7])
+@pytest.mark.parametrize("P", [1, 2, 7, 2 * riccati.MIN_LANES + 1])
 def test_a_held_start_and_small_batches_sweep_as_one_problem(P):
     problem = _problem(P, seed=P, mode="mixed", held=True)
-    for a, b in zip(_sweep(problem, True), _sweep(problem, True, riccati.backward), strict=True):
-        np.testing.assert_array_equal(a, b)
+    for threads in (1, 2, 3):
+        kernel = functools.partial(riccati.backward, threads=threads)
+        for a, b in zip(_sweep(problem, True), _sweep(problem, True, kernel), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_the_batch_is_shared_among_threads_in_blocks_or_one_problem_at_a_time():
+    lanes, least = riccati.LANES, riccati.MIN_LANES
+    assert riccati.pieces(1, threads=2) == [[(0, 1, False)]]
+    assert riccati.pieces(least - 1) == [[(0, least - 1, False)]]
+    assert riccati.pieces(least) == [[(0, least, True)]]
+    two = riccati.pieces(2 * least - 2, threads=2)  # each thread's share too small for a block
+    assert two == [[(0, least - 1, False)], [(least - 1, 2 * least - 2, False)]]
+    big = riccati.pieces(2 * lanes + 1, threads=2)
+    covered = [(lo, hi) for share in big for lo, hi, _ in share]
+    assert covered[0][0] == 0 and covered[-1][1] == 2 * lanes + 1
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(covered))  # contiguous, no overlap
+    assert all(least <= hi - lo <= lanes for share in big for lo, hi, block in share if block)
 
 
 def test_a_problems_gains_do_not_depend_on_its_batch():
     """Problem 0 alone, in a block of 3 and in the first of several blocks: the same gains."""
-    assert riccati.blocks(3 * riccati.LANES) == 3 and riccati.blocks(20, threads=2) == 2
+    assert [len(share) for share in riccati.pieces(3 * riccati.LANES)] == [3]
     big = _problem(3 * riccati.LANES, seed=5, mode="mixed")
     gains = []
     for size in (1, 3, len(big["A"])):

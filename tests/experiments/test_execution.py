@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -128,3 +129,15 @@ def test_an_unreachable_cluster_under_force_deletes_nothing(command, tmp_path, c
     code = main([*argv, "--out", str(out), "--force", "--quiet", "--scheduler", "tcp://127.0.0.1:1"])
     assert code == 2 and "cannot reach the Dask scheduler" in capsys.readouterr().err
     assert all((folder / name).read_bytes() == b"an earlier run" for name in earlier)
+
+
+def test_reproduce_in_this_process_equals_its_run_on_a_local_cluster(tmp_path):
+    """Without a cluster asked for, the experiments run here one after the other; with
+    ``workers`` on a local Dask cluster side by side, chunked: the same record."""
+    config = ReproduceConfig(pop_size=10, generations=2, validate=False, animations=False, dpi=30)
+    here = reproduce(config, Execution(out=tmp_path / "here", quiet=True))
+    there = reproduce(config, Execution(out=tmp_path / "there", quiet=True, workers=2))
+    assert not Execution().uses_cluster and Execution(workers=1).uses_cluster
+    records = [json.loads(run.record.read_text()) for run in (here, there)]
+    assert records[0]["readings"] and records[0]["experiments"]["feasible"]["selections"]
+    assert records[0] == records[1]
