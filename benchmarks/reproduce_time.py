@@ -1,8 +1,10 @@
 """Time `posture-gym reproduce` on its defaults, and the same pipeline one individual at a time.
 
-(1) the whole command, as a user runs it (subprocess, wall time, figures included), and
-    the paper-faithful experiment alone (without the feasible experiment and the MuJoCo
-    validation);
+(1) the whole command, as a user runs it (subprocess, wall time, figures included), in
+    its own process (the default) and on a local Dask cluster of two workers
+    (``--workers 2``, the default before), and the paper-faithful experiment alone
+    (without the feasible experiment and the MuJoCo validation); prints the ratio of the
+    first two;
 (2) in-process, interleaved: MQEA's 550 evaluations plus PSSA with the population
     solved in one batched ILQR call per generation, against a PostureProblem that
     solves and replays each individual alone. Prints the ratio.
@@ -54,6 +56,7 @@ def main() -> None:
     args = parser.parse_args()
     variants = {
         "`posture-gym reproduce` (defaults, all outputs, wall)": [],
+        "the same on a local Dask cluster (`--workers 2`, wall)": ["--workers", "2"],
         "the paper-faithful experiment only (`--no-feasible --no-validate`, wall)": [
             "--no-feasible",
             "--no-validate",
@@ -83,7 +86,9 @@ def main() -> None:
         print(f"| {name} | {statistics.median(times):.1f} |")
     print(f"| MQEA 550 evaluations + PSSA, batched population | {b:.1f} |")
     print(f"| the same, one individual per ILQR solve | {s:.1f} |")
-    print(f"\nbatched / one at a time = {b / s:.2f}")
+    here, cluster = (statistics.median(walls[name]) for name in list(walls)[:2])
+    print(f"\nin its own process / on the local cluster = {here / cluster:.2f}")
+    print(f"batched / one at a time = {b / s:.2f}")
 
 
 if __name__ == "__main__":

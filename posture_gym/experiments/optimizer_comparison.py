@@ -23,7 +23,6 @@ import numpy as np
 from pymoo.indicators.hv import HV
 from pymoo.indicators.igd_plus import IGDPlus
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
-from scipy.stats import ranksums
 
 from posture_gym._checks import choice, integer, is_integer
 from posture_gym.cluster.tasks import run_tasks
@@ -189,6 +188,8 @@ def table_lines(
         "| evaluations | algorithm | hypervolume | p | IGD+ | p |",
         "|---|---|---|---|---|---|",
     ]
+    from scipy.stats import ranksums  # here: scipy.stats takes 0.4 s to import, on every command
+
     for budget in config.budgets:
         ref = table[budget].get(reference)
         for name, cell in table[budget].items():

@@ -11,6 +11,7 @@ import math
 import os
 import platform
 import secrets
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -89,6 +90,25 @@ _REPLACING: contextvars.ContextVar[list[tuple[Path, tuple[str, ...]]] | None] = 
 )
 """The folders (resolved) of the current output set, each with the patterns of the earlier
 run's files it replaces (a nested set adds its own)."""
+
+
+STOPPING: contextvars.ContextVar[threading.Event | None] = contextvars.ContextVar(
+    "posture_gym_stopping", default=None
+)
+"""Set for work that runs beside its caller (:mod:`posture_gym.experiments.beside`): once
+the event is set, a write raises :class:`Stopped` instead of joining the output set,
+whose end has come or is coming without it."""
+
+
+class Stopped(Exception):
+    """Work beside its caller was told to stop (the caller failed or was interrupted)."""
+
+
+def check_stopping() -> None:
+    """Raise :class:`Stopped` if this is work beside its caller that was told to stop."""
+    event = STOPPING.get()
+    if event is not None and event.is_set():
+        raise Stopped("stopped: the work it was beside ended first")
 
 
 def _replaced(folder: Path, written: set[Path]) -> set[Path]:
@@ -222,6 +242,7 @@ def replacing(path: str | Path) -> Iterator[Path]:
             naming ``path`` and saying the earlier file (or, in a set, the earlier outputs)
             is intact, or that none was written; the temporary file is removed.
     """
+    check_stopping()
     path = Path(path)
     existed = path.exists()
     pending = _PENDING.get()
@@ -230,6 +251,7 @@ def replacing(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         _sync(tmp)
+        check_stopping()  # a set given up while this was written: the file goes, not into it
         if pending is None:
             os.replace(tmp, path)
         else:

@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 from tqdm import tqdm
 
 from posture_gym._checks import is_integer, is_number
@@ -156,6 +155,8 @@ class SearchSpec:
         elif self.readings == 0:
             rows = []
         elif self.method == "lhs":
+            from scipy.stats import qmc  # here: scipy.stats takes 0.4 s to import, on every command
+
             unit = qmc.LatinHypercube(d=len(names), seed=self.seed).random(self.readings)
             rows = [
                 [min(int(u * len(v)), len(v) - 1) for u, v in zip(row, values, strict=True)] for row in unit

@@ -11,7 +11,8 @@ Table III's twelve numbers of ``|log10(ours / paper)|`` (f1 floored at 0.01 degr
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -87,5 +88,10 @@ def score_reading(reading: Reading, draws: np.ndarray) -> dict[str, Any]:
 
 def readings_sweep(seed: int, samples: int = SAMPLES) -> list[dict[str, Any]]:
     """:func:`score_reading` of every built-in reading on the same random weights."""
+    return [score() for score in reading_scores(seed, samples)]
+
+
+def reading_scores(seed: int, samples: int = SAMPLES) -> list[Callable[[], dict[str, Any]]]:
+    """:func:`readings_sweep` as steps, one a reading (for work beside another)."""
     draws = weight_draws(seed, samples)
-    return [score_reading(reading, draws) for reading in BUILT_IN.values()]
+    return [functools.partial(score_reading, reading, draws) for reading in BUILT_IN.values()]

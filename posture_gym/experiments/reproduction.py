@@ -28,6 +28,7 @@ Every generation of every experiment is checkpointed (atomically);
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections.abc import Mapping
@@ -45,6 +46,7 @@ from posture_gym.control.ilqr import ITERATION_LIMIT
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
+from posture_gym.experiments.beside import beside
 from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
@@ -52,7 +54,7 @@ from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
 from posture_gym.experiments.reading import BUILT_IN, Reading
-from posture_gym.experiments.readings import readings_sweep
+from posture_gym.experiments.readings import reading_scores, readings_sweep
 from posture_gym.experiments.report import write_figures, write_readings, write_tables
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
@@ -346,10 +348,12 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
 
     if not execution.uses_cluster:
         remove(experiments.stale)
-        paper = run("paper", experiments.paper, None, 0)
-        side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
-        rows = readings_sweep(config.seed) if config.readings else []
-        one_iteration = one_iteration_reading(config) if config.readings else None
+        readings = [*reading_scores(config.seed), functools.partial(one_iteration_reading, config)]
+        with beside(readings if config.readings else []) as work:  # on the core the solves leave
+            paper = run("paper", experiments.paper, None, 0)
+            side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
+            rows = work.result()
+        one_iteration = rows.pop() if rows else None
         return Optimized(paper, side, rows, one_iteration, time.perf_counter() - started)
     with execution.client() as client:
         remove(experiments.stale)  # only now: an unreachable cluster loses nothing
@@ -481,7 +485,17 @@ def reproduce(
     side_runs = {}
     for name, optimizer in optimized.side.items():
         side_runs[name], record_experiments[name] = side_record(optimizer)
-    with output_set(out, REPRODUCTION_OUTPUTS):  # they replace the earlier run's together, or none does
+    evaluated = evaluated_points(problem)
+    all_F = evaluated.get("F", main_run["front"])
+    if "fell" in evaluated:
+        all_F = all_F[evaluated["fell"][:, 0] < 0.5]  # fallen points sit at the penalties
+    model_figures = functools.partial(
+        write_figures, out, problem, main_run["front"], all_F, main_run["picks"], main_run["traj"],
+        config.dpi, animations=config.animations,
+    )  # fmt: skip
+    # they replace the earlier run's together, or none does; the model's figures are drawn
+    # beside the MuJoCo validation (on the core its solves and MuJoCo's steps leave)
+    with output_set(out, REPRODUCTION_OUTPUTS), beside([model_figures]) as drawing:
         validation, trials = {}, {}
         if config.validate:
             stage = time.perf_counter()
@@ -497,16 +511,9 @@ def reproduce(
                 "settings": {**problem.settings, "max_iter": 1},
                 "selections": optimized.one_iteration["selections"],
             }
-        evaluated = evaluated_points(problem)
         record = run_record(config, optimized, main_run, record_experiments, validation, evaluated, command)
         write_json(out / "run.json", record)
-        all_F = evaluated.get("F", main_run["front"])
-        if "fell" in evaluated:
-            all_F = all_F[evaluated["fell"][:, 0] < 0.5]  # fallen points sit at the penalties
-        figures = write_figures(
-            out, problem, main_run["front"], all_F, main_run["picks"], main_run["traj"], config.dpi,
-            animations=config.animations,
-        )  # fmt: skip
+        figures = drawing.result()[0]
         if validation:
             figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
         figures.append(

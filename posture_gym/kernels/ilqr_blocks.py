@@ -39,10 +39,11 @@ from posture_gym.kernels.integrators import (
 )
 from posture_gym.kernels.options import JIT
 
-FEW_CANDIDATES = 4
+FEW_CANDIDATES = 7
 """Fewer candidates than this roll out robot by robot (a converged solve's line search
-tries one step at a time): a block of one lane is several times slower than the
-per-robot body, which computes the same."""
+tries one step at a time): a block of a few lanes pays its loops' set-up, and the
+per-robot body computes the same (measured per candidate-step on one thread: 0.25 us
+robot by robot at any count; in a block 0.33 us at 4 candidates, 0.27 at 6, 0.20 at 8)."""
 
 MABS, DABS, INV, Y, G = range(5)
 """Matrices of the block's work array ``mats`` (5, n, n, LANES)."""

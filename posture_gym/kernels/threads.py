@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numba.np.ufunc.parallel as numba_parallel
-
-_POOLS: dict[int, ThreadPoolExecutor] = {}
 
 
 def thread_count() -> int:
@@ -57,11 +56,19 @@ def run(tasks: list[Callable[[], None]]) -> None:
         future.result()
 
 
+_LOCAL = threading.local()
+
+
 def _pool(workers: int) -> ThreadPoolExecutor:
-    """A pool of ``workers - 1`` threads (the caller's thread is the other), made once a process."""
-    if workers not in _POOLS:
-        _POOLS[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="posture-gym-kernel")
-    return _POOLS[workers]
-
-
-os.register_at_fork(after_in_child=_POOLS.clear)  # a forked child has none of its parent's threads
+    """A pool of ``workers - 1`` threads (the caller's thread is the other), made once a
+    calling thread and process: two threads running kernels at once (a thread of work
+    beside the main one) each have their own, so neither waits for the other's share.
+    A pool goes with its thread; a forked child (which has none of its parent's threads)
+    makes new ones."""
+    pid, pools = getattr(_LOCAL, "pools", (None, None))
+    if pid != os.getpid():
+        pools = {}
+        _LOCAL.pools = (os.getpid(), pools)
+    if workers not in pools:
+        pools[workers] = ThreadPoolExecutor(workers - 1, thread_name_prefix="posture-gym-kernel")
+    return pools[workers]

@@ -203,29 +203,27 @@ class MuJoCoTwin:
         line about which the contact forces have no moment, ``sum(fz x - fx z) / sum(fz)``.
         """
         d, P = self.data, self.copies
-        fz, fx, moment = np.zeros(P), np.zeros(P), np.zeros(P)
-        points = np.zeros(P, dtype=np.int64)
-        ncon = d.ncon
-        if ncon:
+        if not d.ncon:
+            fz, fx, moment, points = np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, dtype=np.int64)
+        else:
             con = d.contact
-            robot = np.maximum(self._robot_of_geom[con.geom1], self._robot_of_geom[con.geom2])
+            on_robot = self._robot_of_geom
+            g1, g2 = on_robot[con.geom1], on_robot[con.geom2]
             adr = con.efc_address
-            ok = (robot >= 0) & (adr >= 0)  # a contact MuJoCo excluded has no force (address -1)
-            forces = np.concatenate([d.efc_force, np.zeros(3)])  # excluded ones read zeros
-            adr = np.where(adr >= 0, adr, len(d.efc_force))
-            local = np.stack([forces[adr], forces[adr + 1], forces[adr + 2]], axis=1)
-            frame = con.frame.reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
+            ok = np.flatnonzero((np.maximum(g1, g2) >= 0) & (adr >= 0))  # an excluded contact: no force
+            robot = np.maximum(g1, g2)[ok]
+            local = d.efc_force[adr[ok, None] + np.arange(3)]  # normal, tangent 1, tangent 2
+            frame = con.frame[ok].reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
             world = np.einsum("cij,ci->cj", frame, local)
             # the normal points from geom1 to geom2: the floor (geom1) pushes the foot along it
-            sign = np.where(self._robot_of_geom[con.geom2] >= 0, 1.0, -1.0)
-            world *= sign[:, None]
-            r = robot[ok]
-            np.add.at(fz, r, world[ok, 2])
-            np.add.at(fx, r, world[ok, 0])
+            world *= np.where(g2[ok] >= 0, 1.0, -1.0)[:, None]
+            pos = con.pos[ok]
+            fz = np.bincount(robot, world[:, 2], minlength=P)
+            fx = np.bincount(robot, world[:, 0], minlength=P)
             # moment about the floor line z = 0: contact points sit a penetration depth below
             # it, where opposing friction forces at heel and toe would otherwise shift the CoP
-            np.add.at(moment, r, world[ok, 2] * con.pos[ok, 0] - world[ok, 0] * con.pos[ok, 2])
-            np.add.at(points, r, 1)
+            moment = np.bincount(robot, world[:, 2] * pos[:, 0] - world[:, 0] * pos[:, 2], minlength=P)
+            points = np.bincount(robot, minlength=P)
         with np.errstate(invalid="ignore", divide="ignore"):
             cop = np.where(fz > 0, moment / fz, np.nan)
         return Contact(fz, fx, cop, points)
@@ -254,11 +252,12 @@ class MuJoCoTwin:
         d.xfrc_applied[body] = 0.0
         if not self.push_force.any():
             return
-        force = np.zeros((self.copies, 3))
-        force[:, 0] = self.push_force
         arm = self.shoulder() - d.xipos[body]
-        d.xfrc_applied[body, :3] = force
-        d.xfrc_applied[body, 3:] = np.cross(arm, force)
+        applied = np.zeros((self.copies, 6))  # the force along x, and its moment arm x force
+        applied[:, 0] = self.push_force
+        applied[:, 4] = arm[:, 2] * self.push_force
+        applied[:, 5] = -arm[:, 1] * self.push_force
+        d.xfrc_applied[body] = applied
 
     def schedule_push(self, magnitudes: ArrayLike, duration: float, gain: float = 1.0) -> None:
         """Push every robot from the next :meth:`step` on: a horizontal force ``magnitudes``

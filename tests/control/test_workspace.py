@@ -10,6 +10,7 @@ import numpy as np
 from posture_gym.control import workspace as ws
 from posture_gym.control.discretization import discretize
 from posture_gym.control.ilqr import ILQR
+from posture_gym.kernels import threads
 from posture_gym.model import FourLinkModel
 
 
@@ -51,3 +52,23 @@ def test_solves_that_reuse_work_arrays_give_the_results_of_fresh_ones(monkeypatc
         np.testing.assert_array_equal(r.u, first.u)
         np.testing.assert_array_equal(r.K, first.K)
     assert again.u is not first.u and again.K is not first.K
+
+
+def test_threads_running_kernels_at_once_each_have_their_own_helper_threads():
+    """Two callers splitting their work at once: four shares run together (one shared
+    helper thread would leave one share waiting, and the barrier would break)."""
+    barrier = threading.Barrier(4, timeout=5)
+    errors = []
+
+    def caller():
+        try:
+            threads.run([barrier.wait, barrier.wait])
+        except threading.BrokenBarrierError as exc:
+            errors.append(exc)
+
+    callers = [threading.Thread(target=caller) for _ in range(2)]
+    for c in callers:
+        c.start()
+    for c in callers:
+        c.join()
+    assert not errors

@@ -1,0 +1,62 @@
+"""Work in a thread beside the caller's, stopped within one of its steps if the caller fails.
+
+A reproduction has work that needs none of what it does next: the readings of the
+paper's open details need no optimization, the model's figures no MuJoCo validation. The
+compiled kernels release the GIL (so do MuJoCo's steps), so such work runs on the core
+the caller leaves idle::
+
+    >>> with beside([lambda: 1 + 1, lambda: 2 * 3]) as work:  # doctest: +SKIP
+    ...     other_work()
+    ...     results = work.result()  # [2, 6]
+
+The steps run one after the other, in a copy of the caller's context, so their writes
+join the caller's :func:`~posture_gym.experiments.outputs.output_set`. If the block
+raises (an error, a Ctrl-C), the work is told to stop: it ends after its current step
+(a write in it raises :class:`~posture_gym.experiments.outputs.Stopped`) and is waited
+for, so none of its files outlives the block's outputs; then the block's exception goes on.
+"""
+
+from __future__ import annotations
+
+import contextvars
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, wait
+from contextlib import contextmanager
+from typing import Any
+
+from posture_gym.experiments.outputs import STOPPING, check_stopping
+
+
+@contextmanager
+def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
+    """Run ``steps`` in a thread while the block runs.
+
+    Args:
+        steps: callables without arguments, run in order; between two, a stop asked for
+            ends the work.
+
+    Yields:
+        The future of the steps' results, in order; ``result()`` re-raises a step's error.
+    """
+    stop = threading.Event()
+    context = contextvars.copy_context()
+    context.run(STOPPING.set, stop)
+
+    def work() -> list[Any]:
+        results = []
+        for step in steps:
+            check_stopping()
+            results.append(step())
+        return results
+
+    executor = ThreadPoolExecutor(1, thread_name_prefix="posture-gym-beside")
+    future = executor.submit(context.run, work)
+    executor.shutdown(wait=False)
+    try:
+        yield future
+    except BaseException:
+        stop.set()
+        wait([future])
+        raise
+    wait([future])  # the block's end is the work's: nothing runs on past it

@@ -1,0 +1,58 @@
+"""Work beside the caller: its results in order, its writes in the caller's output set, and
+stopped within a step, leaving no file, when the caller's block fails."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from posture_gym.experiments.beside import beside
+from posture_gym.experiments.outputs import Stopped, output_set, write_text
+
+
+def test_the_steps_run_in_order_in_another_thread():
+    caller = threading.get_ident()
+    with beside([lambda: 1 + 1, threading.get_ident, lambda: "last"]) as work:
+        results = work.result()
+    assert results[0] == 2 and results[1] != caller and results[2] == "last"
+
+
+def test_a_steps_error_reaches_the_caller_at_its_result():
+    def broken():
+        raise RuntimeError("a figure that cannot be drawn")
+
+    with beside([broken]) as work, pytest.raises(RuntimeError, match="cannot be drawn"):
+        work.result()
+
+
+def test_its_writes_replace_their_files_with_the_callers_output_set(tmp_path):
+    (tmp_path / "a.md").write_text("old")
+    with output_set(), beside([lambda: write_text(tmp_path / "a.md", "new")]) as work:
+        work.result()
+        assert (tmp_path / "a.md").read_text() == "old"  # not before the set ends
+    assert (tmp_path / "a.md").read_text() == "new"
+
+
+def test_a_failing_block_stops_the_work_after_its_step_and_leaves_no_file(tmp_path):
+    (tmp_path / "a.md").write_text("old")
+    failed, ran = threading.Event(), []
+
+    def first():  # still running when the block fails; its write then is refused
+        failed.wait(5)
+        time.sleep(0.05)
+        try:
+            write_text(tmp_path / "b.md", "new")
+        except Stopped:
+            ran.append("stopped")
+            raise
+
+    steps = [first, lambda: ran.append("second")]
+    with pytest.raises(KeyboardInterrupt), output_set(), beside(steps):
+        write_text(tmp_path / "a.md", "new")
+        failed.set()
+        raise KeyboardInterrupt  # a Ctrl-C in the caller
+    assert ran == ["stopped"]  # waited for, and the step after it never ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md"]  # no temporary, no b.md
+    assert (tmp_path / "a.md").read_text() == "old"
