@@ -56,7 +56,7 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(stable_baselines3|mo_gymnasium|crocoddyl|tqdm|PIL|sphinx)(\..*)?"),
     (
         r"py:.*",
-        r"(typing|collections|pathlib|contextlib|argparse|concurrent|types|enum|dataclasses|abc)(\..*)?",
+        r"(typing|collections|pathlib|contextlib|contextvars|argparse|concurrent|threading|types|enum|dataclasses|abc)(\..*)?",
     ),
     (
         r"py:.*",

@@ -54,6 +54,7 @@ DEFERRED = (
     "posture_gym.rl",
     "posture_gym.cluster.worker_plugin",
     "matplotlib.pyplot",  # only for render_mode="human": it picks a GUI backend when imported
+    "scipy.stats",  # 0.4 s to import, for one test statistic and one sampler
 )
 """What an import inside a function may defer: heavy or optional dependencies."""
 MAX_FUNCTION_LINES = 80

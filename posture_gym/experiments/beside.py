@@ -25,7 +25,7 @@ from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any
 
-from posture_gym.experiments.outputs import STOPPING, check_stopping
+from posture_gym.experiments.outputs import check_stopping, refuse_writes_once
 
 
 @contextmanager
@@ -41,7 +41,7 @@ def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
     """
     stop = threading.Event()
     context = contextvars.copy_context()
-    context.run(STOPPING.set, stop)
+    context.run(refuse_writes_once, stop)
 
     def work() -> list[Any]:
         results = []

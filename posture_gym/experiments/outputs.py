@@ -92,12 +92,17 @@ _REPLACING: contextvars.ContextVar[list[tuple[Path, tuple[str, ...]]] | None] = 
 run's files it replaces (a nested set adds its own)."""
 
 
-STOPPING: contextvars.ContextVar[threading.Event | None] = contextvars.ContextVar(
+_STOPPING: contextvars.ContextVar[threading.Event | None] = contextvars.ContextVar(
     "posture_gym_stopping", default=None
 )
-"""Set for work that runs beside its caller (:mod:`posture_gym.experiments.beside`): once
-the event is set, a write raises :class:`Stopped` instead of joining the output set,
-whose end has come or is coming without it."""
+"""Set for work that runs beside its caller (:func:`refuse_writes_once`)."""
+
+
+def refuse_writes_once(event: threading.Event) -> None:
+    """In the current context, make every write raise :class:`Stopped` once ``event`` is
+    set: for work beside its caller (:mod:`posture_gym.experiments.beside`), whose output
+    set ends, or is ending, without it."""
+    _STOPPING.set(event)
 
 
 class Stopped(Exception):
@@ -106,7 +111,7 @@ class Stopped(Exception):
 
 def check_stopping() -> None:
     """Raise :class:`Stopped` if this is work beside its caller that was told to stop."""
-    event = STOPPING.get()
+    event = _STOPPING.get()
     if event is not None and event.is_set():
         raise Stopped("stopped: the work it was beside ended first")
 
