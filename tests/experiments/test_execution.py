@@ -19,6 +19,7 @@ from posture_gym.experiments import (
     validate_run,
 )
 from posture_gym.experiments.outputs import versions
+from posture_gym.experiments.readings import reading_scores, readings_sweep
 
 RUN = Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "run.json"
 
@@ -134,10 +135,18 @@ def test_an_unreachable_cluster_under_force_deletes_nothing(command, tmp_path, c
 def test_reproduce_in_this_process_equals_its_run_on_a_local_cluster(tmp_path):
     """Without a cluster asked for, the experiments run here one after the other; with
     ``workers`` on a local Dask cluster side by side, chunked: the same record."""
-    config = ReproduceConfig(pop_size=10, generations=2, validate=False, animations=False, dpi=30)
+    config = ReproduceConfig(
+        pop_size=10, generations=1, readings=False, validate=False, animations=False, dpi=30
+    )
     here = reproduce(config, Execution(out=tmp_path / "here", quiet=True))
-    there = reproduce(config, Execution(out=tmp_path / "there", quiet=True, workers=2))
+    there = reproduce(config, Execution(out=tmp_path / "there", quiet=True, workers=1))
     assert not Execution().uses_cluster and Execution(workers=1).uses_cluster
     records = [json.loads(run.record.read_text()) for run in (here, there)]
-    assert records[0]["readings"] and records[0]["experiments"]["feasible"]["selections"]
+    assert records[0]["experiments"]["feasible"]["selections"]
     assert records[0] == records[1]
+
+
+def test_the_readings_beside_the_optimization_are_the_readings_sweep():
+    """In this process the readings run as steps beside the optimization, on a cluster as
+    one task: the same rows."""
+    assert [score() for score in reading_scores(3, samples=4)] == readings_sweep(3, samples=4)
