@@ -90,13 +90,15 @@ def add_cluster_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scheduler",
         default=None,
-        help="address of a running Dask scheduler, tcp://HOST:PORT (default: a local cluster)",
+        help="address of a running Dask scheduler, tcp://HOST:PORT (default: a local cluster, or "
+        "for reproduce this process)",
     )
     parser.add_argument(
         "--workers",
         type=positive(int, "--workers", upper=1024),
         default=None,
-        help="worker processes of the local cluster (default: one per core)",
+        help="worker processes of a local Dask cluster (default: one per core; reproduce runs "
+        "in its own process unless this, --scheduler or --dashboard asks for a cluster)",
     )
     parser.add_argument(
         "--dashboard", action="store_true", help="serve the local cluster's Dask dashboard on :8787"
