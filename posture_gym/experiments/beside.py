@@ -11,9 +11,10 @@ the caller leaves idle::
 
 The steps run one after the other, in a copy of the caller's context, so their writes
 join the caller's :func:`~posture_gym.experiments.outputs.output_set`. If the block
-raises (an error, a Ctrl-C), the work is told to stop: it ends after its current step
-(a write in it raises :class:`~posture_gym.experiments.outputs.Stopped`) and is waited
-for, so none of its files outlives the block's outputs; then the block's exception goes on.
+raises (an error, a Ctrl-C), the work is told to stop (:mod:`posture_gym.experiments.stopping`):
+it ends at its next check, between steps, at a write or at an optimizer's next
+generation (raising :class:`~posture_gym.experiments.stopping.Stopped`), and is waited for,
+so none of its files outlives the block's outputs; then the block's exception goes on.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any
 
-from posture_gym.experiments.outputs import check_stopping, refuse_writes_once
+from posture_gym.experiments.stopping import check_stopping, stop_on
 
 
 @contextmanager
@@ -41,7 +42,7 @@ def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
     """
     stop = threading.Event()
     context = contextvars.copy_context()
-    context.run(refuse_writes_once, stop)
+    context.run(stop_on, stop)
 
     def work() -> list[Any]:
         results = []

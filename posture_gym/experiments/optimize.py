@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from posture_gym.experiments.algorithms import make_algorithm
 from posture_gym.experiments.checkpoint import Checkpoint
+from posture_gym.experiments.stopping import check_stopping
 
 
 def reference_point(problem: Any) -> np.ndarray:
@@ -28,6 +29,7 @@ def run_to_budget(problem: Problem, algorithm: str, pop_size: int, budget: int, 
     optimizer = make_algorithm(algorithm, pop_size)
     optimizer.setup(problem, termination=("n_eval", budget), seed=seed, verbose=False)
     while optimizer.has_next():
+        check_stopping()  # work beside a caller that failed ends within a generation
         optimizer.next()
     return optimizer
 

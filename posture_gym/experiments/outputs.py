@@ -11,7 +11,6 @@ import math
 import os
 import platform
 import secrets
-import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -23,6 +22,7 @@ import numpy as np
 
 from posture_gym._version import __version__
 from posture_gym.envs import render
+from posture_gym.experiments.stopping import check_stopping
 
 
 def listed(what: str, value: Any) -> tuple[Any, ...]:
@@ -90,30 +90,6 @@ _REPLACING: contextvars.ContextVar[list[tuple[Path, tuple[str, ...]]] | None] = 
 )
 """The folders (resolved) of the current output set, each with the patterns of the earlier
 run's files it replaces (a nested set adds its own)."""
-
-
-_STOPPING: contextvars.ContextVar[threading.Event | None] = contextvars.ContextVar(
-    "posture_gym_stopping", default=None
-)
-"""Set for work that runs beside its caller (:func:`refuse_writes_once`)."""
-
-
-def refuse_writes_once(event: threading.Event) -> None:
-    """In the current context, make every write raise :class:`Stopped` once ``event`` is
-    set: for work beside its caller (:mod:`posture_gym.experiments.beside`), whose output
-    set ends, or is ending, without it."""
-    _STOPPING.set(event)
-
-
-class Stopped(Exception):
-    """Work beside its caller was told to stop (the caller failed or was interrupted)."""
-
-
-def check_stopping() -> None:
-    """Raise :class:`Stopped` if this is work beside its caller that was told to stop."""
-    event = _STOPPING.get()
-    if event is not None and event.is_set():
-        raise Stopped("stopped: the work it was beside ended first")
 
 
 def _replaced(folder: Path, written: set[Path]) -> set[Path]:
@@ -256,7 +232,7 @@ def replacing(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         _sync(tmp)
-        check_stopping()  # a set given up while this was written: the file goes, not into it
+        check_stopping()  # work told to stop while it wrote this: the file goes, not into the set
         if pending is None:
             os.replace(tmp, path)
         else:

@@ -203,14 +203,16 @@ class MuJoCoTwin:
         line about which the contact forces have no moment, ``sum(fz x - fx z) / sum(fz)``.
         """
         d, P = self.data, self.copies
-        if not d.ncon:
-            fz, fx, moment, points = np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, dtype=np.int64)
-        else:
+        ok = np.zeros(0, dtype=np.int64)
+        if d.ncon:
             con = d.contact
             on_robot = self._robot_of_geom
             g1, g2 = on_robot[con.geom1], on_robot[con.geom2]
             adr = con.efc_address
             ok = np.flatnonzero((np.maximum(g1, g2) >= 0) & (adr >= 0))  # an excluded contact: no force
+        if not ok.size:  # no contact on a foot (bincount of nothing would be integers)
+            fz, fx, moment, points = np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, dtype=np.int64)
+        else:
             robot = np.maximum(g1, g2)[ok]
             local = d.efc_force[adr[ok, None] + np.arange(3)]  # normal, tangent 1, tangent 2
             frame = con.frame[ok].reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
@@ -253,10 +255,13 @@ class MuJoCoTwin:
         if not self.push_force.any():
             return
         arm = self.shoulder() - d.xipos[body]
+        f = self.push_force
         applied = np.zeros((self.copies, 6))  # the force along x, and its moment arm x force
-        applied[:, 0] = self.push_force
-        applied[:, 4] = arm[:, 2] * self.push_force
-        applied[:, 5] = -arm[:, 1] * self.push_force
+        applied[:, 0] = f
+        # np.cross(arm, (f, 0, 0)) term for term (its signed zeros too), without its overhead
+        applied[:, 3] = arm[:, 1] * 0.0 - arm[:, 2] * 0.0
+        applied[:, 4] = arm[:, 2] * f - arm[:, 0] * 0.0
+        applied[:, 5] = arm[:, 0] * 0.0 - arm[:, 1] * f
         d.xfrc_applied[body] = applied
 
     def schedule_push(self, magnitudes: ArrayLike, duration: float, gain: float = 1.0) -> None:

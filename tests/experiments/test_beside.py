@@ -9,7 +9,10 @@ import time
 import pytest
 
 from posture_gym.experiments.beside import beside
-from posture_gym.experiments.outputs import Stopped, output_set, write_text
+from posture_gym.experiments.optimize import run_to_budget
+from posture_gym.experiments.outputs import output_set, write_text
+from posture_gym.experiments.stopping import Stopped
+from posture_gym.tuning.problem import PostureProblem
 
 
 def test_the_steps_run_in_order_in_another_thread():
@@ -56,3 +59,25 @@ def test_a_failing_block_stops_the_work_after_its_step_and_leaves_no_file(tmp_pa
     assert ran == ["stopped"]  # waited for, and the step after it never ran
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md"]  # no temporary, no b.md
     assert (tmp_path / "a.md").read_text() == "old"
+
+
+def test_an_optimization_beside_a_failing_block_stops_within_a_generation():
+    """A long optimization beside the caller (the 1-iteration rerun of a reproduction) is
+    not waited for to its end: it stops at its next generation."""
+    problem = PostureProblem(horizon=50, record_history=False)
+    started, stopped = threading.Event(), []
+
+    def optimization():
+        started.set()
+        try:
+            run_to_budget(problem, "mqea", 10, 1_000_000, seed=0)
+        except Stopped:
+            stopped.append(time.perf_counter())
+            raise
+
+    with pytest.raises(KeyboardInterrupt), beside([optimization]):
+        started.wait(30)
+        time.sleep(0.2)  # some generations in
+        interrupted = time.perf_counter()
+        raise KeyboardInterrupt
+    assert stopped and stopped[0] - interrupted < 1.0

@@ -92,3 +92,20 @@ def test_the_mjcf_is_generated_from_the_chain():
         twin_mjcf(chain, copies=0)
     with pytest.raises(ValueError, match="friction"):
         TwinSettings(friction=-1)
+
+
+def test_a_fallen_link_on_the_floor_with_the_foot_in_the_air_is_no_ground_reaction():
+    """A contact of a link, none of the foot: zero force in floats, no centre of pressure."""
+    twin = MuJoCoTwin(FourLinkModel(), copies=1)
+    twin.reset()
+    twin.data.qpos[twin._root_qpos[:, 1]] += 0.3  # the foot 0.3 m up: the robot falls on a link
+    mujoco.mj_forward(twin.model, twin.data)
+    seen = False
+    for _ in range(400):
+        twin.step(np.zeros(4), 0.01)
+        c = twin.contact()
+        assert c.fz.dtype == c.fx.dtype == c.cop.dtype == np.float64
+        if twin.data.ncon and twin.links_on_floor()[0] and c.points[0] == 0:
+            seen = True
+            assert c.fz[0] == 0.0 and c.fx[0] == 0.0 and np.isnan(c.cop[0])
+    assert seen
