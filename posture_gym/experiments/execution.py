@@ -23,9 +23,9 @@ class Execution:
             overwrite them otherwise).
         quiet: no progress bars.
         scheduler: a running Dask scheduler, ``tcp://HOST:PORT``.
-        workers: worker processes of a local Dask cluster (where a command runs in this
-            process by default, asking for workers starts that cluster; commands that
-            always fan out start one worker per core without it).
+        workers: worker processes of a local Dask cluster. ``reproduce`` runs in this
+            process unless workers, a scheduler or the dashboard are asked for; the
+            commands that always fan out start one worker per core by default.
         dashboard: serve the local cluster's Dask dashboard on :8787 (starts the cluster).
     """
 

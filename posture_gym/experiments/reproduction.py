@@ -348,8 +348,8 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
 
     if not execution.uses_cluster:
         remove(experiments.stale)
-        readings = [*reading_scores(config.seed), functools.partial(one_iteration_reading, config)]
-        with beside(readings if config.readings else []) as work:  # on the core the solves leave
+        steps = [*reading_scores(config.seed), functools.partial(one_iteration_reading, config)]
+        with beside(steps if config.readings else []) as work:  # on the core the solves leave
             paper = run("paper", experiments.paper, None, 0)
             side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
             rows = work.result()

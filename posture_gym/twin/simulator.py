@@ -206,14 +206,14 @@ class MuJoCoTwin:
         ok = np.zeros(0, dtype=np.int64)
         if d.ncon:
             con = d.contact
-            on_robot = self._robot_of_geom
-            g1, g2 = on_robot[con.geom1], on_robot[con.geom2]
+            g2 = self._robot_of_geom[con.geom2]
+            robot = np.maximum(self._robot_of_geom[con.geom1], g2)
             adr = con.efc_address
-            ok = np.flatnonzero((np.maximum(g1, g2) >= 0) & (adr >= 0))  # an excluded contact: no force
+            ok = np.flatnonzero((robot >= 0) & (adr >= 0))  # an excluded contact: no force
         if not ok.size:  # no contact on a foot (bincount of nothing would be integers)
             fz, fx, moment, points = np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, dtype=np.int64)
         else:
-            robot = np.maximum(g1, g2)[ok]
+            robot = robot[ok]
             local = d.efc_force[adr[ok, None] + np.arange(3)]  # normal, tangent 1, tangent 2
             frame = con.frame[ok].reshape(-1, 3, 3)  # rows: normal, tangent 1, tangent 2
             world = np.einsum("cij,ci->cj", frame, local)
