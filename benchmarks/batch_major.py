@@ -10,7 +10,13 @@ Acrobot-v1 beside it, and one batched ILQR solve of 50, 500 and 5000 problems (3
 iterations; ``benchmarks/ilqr_speed.py``'s (a), best of the round's repeats). GFLOP/s
 counts :func:`env_step_flops` per env-step and 4 MFLOP per ILQR iteration of a problem.
 
-    python benchmarks/batch_major.py [--reference 5bf9289] [--rounds 5] [--seconds 1.0] [--no-ilqr]
+With ``--rl``, also PPO's training speed (posture-gym's settings, 16 robots, 50,000 steps,
+PyTorch on one thread as ``OMP_NUM_THREADS=1`` asks) beside a process that keeps one core
+busy (another seed's run, a test worker), and PyTorch's thread count after it: the
+vector env's pool of pushed starts steps its robots over numba's threads, whose start
+set PyTorch's count to numba's.
+
+    python benchmarks/batch_major.py [--reference 5bf9289] [--rounds 5] [--seconds 1.0] [--no-ilqr] [--rl]
 """
 
 from __future__ import annotations
@@ -76,6 +82,18 @@ def _child(kind: str, size: int, seconds: float) -> None:
             best = min(best, time.perf_counter() - t)
         print(json.dumps(size / best))  # problems solved per second
         return
+    if kind == "ppo":  # --rl: PPO's env-steps/s on one torch thread, and torch's threads after
+        import tempfile as tf
+
+        import torch
+
+        from posture_gym import rl
+
+        torch.get_num_threads()  # set up from OMP_NUM_THREADS=1 before the env's first reset
+        start = time.perf_counter()
+        rl.train("ppo", size, Path(tf.mkdtemp()), seed=0)
+        print(json.dumps([size / (time.perf_counter() - start), torch.get_num_threads()]))
+        return
     if kind == "vector":
         envs = gym.make_vec("FourLinkImpulse-v0", num_envs=size, vectorization_mode="vector_entry_point")
         actions = np.random.default_rng(0).uniform(-0.2, 0.2, (16, size, 4)).astype(np.float32)
@@ -120,12 +138,24 @@ def reference_tree(commit: str) -> Path:
     return tree
 
 
-def measure(tree: Path, kind: str, size: int, seconds: float) -> float:
+def measure(tree: Path, kind: str, size: int, seconds: float) -> float | list[float]:
     env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(tree / ".numba-cache")}
     env["POSTURE_GYM_COMPILE_NOTICE"] = "0"
+    if kind == "ppo":
+        env["OMP_NUM_THREADS"] = "1"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", kind, str(size), str(seconds)]
     out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def beside_a_busy_core(tree: Path, steps: int) -> list[float]:
+    """:func:`measure` of PPO's training while another process keeps a core busy."""
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        return measure(tree, "ppo", steps, 0.0)
+    finally:
+        busy.kill()
+        busy.wait()
 
 
 def main() -> None:
@@ -134,6 +164,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
     parser.add_argument("--no-ilqr", action="store_true", help="the envs only (the ILQR takes most time)")
+    parser.add_argument("--rl", action="store_true", help="also PPO's training beside a busy core")
     parser.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.rounds < 1:
@@ -148,12 +179,19 @@ def main() -> None:
     for tree in trees.values():  # compile (or load) every kernel before any timing
         for kind, size in cases:
             measure(tree, kind, size, 0.05)
-    rates: dict[tuple[str, str, int], list[float]] = {}
+    rates: dict[tuple[str, str, int], list] = {}
+    if args.rl:
+        for tree in trees.values():
+            measure(tree, "ppo", 1000, 0.0)  # compiled or loaded before the timing
     for _ in range(args.rounds):
+        if args.rl:
+            for name, tree in trees.items():
+                rates.setdefault((name, "ppo", 50_000), []).append(beside_a_busy_core(tree, 50_000))
         for kind, size in cases:
             for name, tree in trees.items():
                 rates.setdefault((name, kind, size), []).append(measure(tree, kind, size, args.seconds))
         rates.setdefault(("acrobot", "acrobot", 1), []).append(measure(ROOT, "acrobot", 1, args.seconds))
+    ppo = {k: rates.pop(k) for k in list(rates) if k[1] == "ppo"}
     med = {k: statistics.median(v) for k, v in rates.items()}
     flops = env_step_flops()
     print(f"reference: {args.reference}; median of {args.rounds} rounds, interleaved; {flops} FLOP/env-step")
@@ -170,6 +208,15 @@ def main() -> None:
     print(f"| FourLinkImpulse-v0, ours | {single:,.0f} | {single / acro:.2f} |")
     print(f"| FourLinkImpulse-v0, reference | {ref_single:,.0f} | {ref_single / acro:.2f} |")
     print(f"| Acrobot-v1 | {acro:,.0f} | 1.00 |")
+    if ppo:
+        print("\n| PPO, 16 robots, 50,000 steps, beside a busy core | env-steps/s | torch threads after |")
+        print("|---|---|---|")
+        for name in trees:
+            runs = ppo[(name, "ppo", 50_000)]
+            threads = sorted({int(t) for _, t in runs})
+            print(f"| {name} | {statistics.median(r for r, _ in runs):,.0f} | {threads} |")
+        ours, ref = (statistics.median(r for r, _ in ppo[(n, "ppo", 50_000)]) for n in trees)
+        print(f"ours / reference (speed): {ours / ref:.2f}")
     if args.no_ilqr:
         return
     print("\n| ILQR population, 3 iterations | ours, s | GFLOP/s | reference, s | ours / reference (time) |")

@@ -485,8 +485,7 @@ class PlanarChain:
             ("q", q, n), ("dq", dq, n), ("tau", tau, n), ("external_force", external_force, 2)
         )
         out = np.empty((len(Q), 2))
-        kernel = kd.ground_reaction_parallel if len(Q) >= 4096 else kd.ground_reaction_batch
-        kernel(self.data, Q, DQ, TAU, F, out)
+        threads.over_rows(kd.ground_reaction_range, len(Q), (self.data, Q, DQ, TAU, F, out), 4096)
         return out.reshape(*lead, 2)
 
     def ground_reaction_derivatives(

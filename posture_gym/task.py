@@ -20,7 +20,7 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from posture_gym._checks import flag, positive, real
-from posture_gym.kernels import kernel_array
+from posture_gym.kernels import kernel_array, threads
 from posture_gym.kernels import task as kt
 from posture_gym.kernels.first_use import FirstUse
 from posture_gym.kernels.integrators import PARALLEL_MIN_BATCH
@@ -35,6 +35,23 @@ ENV_STEP_ONE = FirstUse(kt.env_step_fields, "env")
 STANDING = FirstUse(kt.standing_batch, "env")
 REWARD = FirstUse(kt.reward_batch, "env")
 REWARD_TERMS = FirstUse(kt.reward_terms_batch, "env")
+
+
+def env_step(*args: Any) -> None:
+    """:func:`posture_gym.kernels.task.env_step_serial` of a batch (its arguments), from
+    :data:`~posture_gym.kernels.integrators.PARALLEL_MIN_BATCH` robots on over numba's
+    threads (their layer started keeping PyTorch's thread count:
+    :func:`~posture_gym.kernels.threads.start_parallel_layer`).
+
+    ``prange`` rather than Python threads: waking a sleeping thread costs about 50 us
+    here, numba's spinning OpenMP threads 1.6 us, which is a quarter of a step of 1024
+    robots."""
+    if args[2].shape[0] < PARALLEL_MIN_BATCH:
+        ENV_STEP(*args)
+        return
+    threads.start_parallel_layer()
+    kt.env_step_parallel(*args)
+
 
 MAX_PUSH_STEPS = 10**7
 """The most RK4 steps a force push may be integrated in (about ten seconds of compiled
@@ -419,8 +436,7 @@ class BalanceTask:
         force, force_time = kernel_array(force), kernel_array(force_time)
         out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
         terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
-        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else ENV_STEP
-        kernel(
+        env_step(
             self.model.data,
             self.data,
             x,
@@ -570,10 +586,9 @@ def _simulate_push(
     B = len(x0)
     out, fell = np.empty_like(x0), np.empty(B, dtype=np.bool_)
     if kind == "force":
-        kernel = kt.env_step_parallel if B >= PARALLEL_MIN_BATCH else ENV_STEP
         no, reward, zmp, com = np.zeros(B, dtype=np.bool_), np.empty(B), np.empty(B), np.empty((B, 2))
         zero = np.zeros((B, model.n))
-        kernel(model.data, data, x0, zero, mag, dur, no, h, 1, True, out, reward, fell, zmp, com)
+        env_step(model.data, data, x0, zero, mag, dur, no, h, 1, True, out, reward, fell, zmp, com)
         return out, fell
     out[:] = x0
     if kind == "impulse":

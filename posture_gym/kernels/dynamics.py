@@ -32,7 +32,7 @@ from collections import namedtuple
 from math import sqrt
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from posture_gym.kernels import kernel_array
 from posture_gym.kernels.elementary import sincos
@@ -372,7 +372,8 @@ def forward_dynamics_batch(ch, q, dq, tau, force, ddq, ry):
 
 
 @njit(**JIT)
-def _ground_reaction_range(ch, q, dq, tau, force, out, lo, hi):
+def ground_reaction_range(ch, q, dq, tau, force, out, lo, hi):
+    """:func:`ground_reaction_batch` of rows ``lo:hi`` (a thread's share)."""
     v = np.empty((VEC_ROWS, q.shape[1]))
     mats = np.empty((MAT_COUNT, q.shape[1], q.shape[1]))
     ddq = np.empty(q.shape[1])
@@ -384,16 +385,7 @@ def _ground_reaction_range(ch, q, dq, tau, force, out, lo, hi):
 @njit(**JIT)
 def ground_reaction_batch(ch, q, dq, tau, force, out):
     """The ground reaction ``(R_x, R_y)`` (B, 2) while ``tau`` acts at ``(q, dq)``."""
-    _ground_reaction_range(ch, q, dq, tau, force, out, 0, q.shape[0])
-
-
-@njit(parallel=True, **JIT)
-def ground_reaction_parallel(ch, q, dq, tau, force, out):
-    """:func:`ground_reaction_batch` in chunks over threads (for the ILQR's many points)."""
-    B = q.shape[0]
-    chunks = min(B, 32)
-    for c in prange(chunks):
-        _ground_reaction_range(ch, q, dq, tau, force, out, c * B // chunks, (c + 1) * B // chunks)
+    ground_reaction_range(ch, q, dq, tau, force, out, 0, q.shape[0])
 
 
 @njit(**JIT)

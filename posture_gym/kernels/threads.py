@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -28,6 +29,23 @@ def thread_count() -> int:
     if not numba_parallel._is_initialized:
         return numba.config.NUMBA_NUM_THREADS
     return numba.get_num_threads()
+
+
+def start_parallel_layer() -> None:
+    """Start numba's threading layer (before a ``prange`` kernel's first call) keeping
+    PyTorch's thread count.
+
+    The layer is OpenMP here, and numba's OpenMP calls bind to the OpenMP runtime PyTorch
+    loaded first: starting the layer set PyTorch's thread count to numba's, so an agent
+    asked for one thread (``torch.set_num_threads(1)``, ``OMP_NUM_THREADS=1``) ran on two,
+    and beside a busy core PPO trained 3.3 times slower (``tests`` hold the count)."""
+    if numba_parallel._is_initialized:
+        return
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    numba.get_num_threads()  # starts the layer
+    if torch is not None and torch.get_num_threads() != before:
+        torch.set_num_threads(before)
 
 
 def shares(count: int, parts: int) -> list[tuple[int, int]]:

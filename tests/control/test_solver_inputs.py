@@ -22,8 +22,18 @@ UP = MODEL.upright_state + np.r_[0.0, 0.0, 0.0, 0.0, 0.3, -0.2, 0.1, 0.0]
 WEIGHTS = np.r_[np.full(4, 100.0), np.full(4, 1.0), np.full(4, 1e-4)]
 
 
-def test_a_solve_does_not_start_numbas_threading_layer():
-    """A started OpenMP layer makes a later fork that runs a prange kernel abort."""
+def _run(code: str) -> str:
+    env = {"POSTURE_GYM_COMPILE_NOTICE": "0", "OMP_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env={**os.environ, **env}
+    )
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_a_solve_and_the_ground_reaction_do_not_start_numbas_threading_layer():
+    """A started OpenMP layer makes a later fork that runs a prange kernel abort; the
+    solves and the contact forces of many points run on Python threads."""
     code = (
         "import numpy as np, numba.np.ufunc.parallel as p\n"
         "from posture_gym.control.discretization import discretize\n"
@@ -32,14 +42,27 @@ def test_a_solve_does_not_start_numbas_threading_layer():
         "m = FourLinkModel()\n"
         "x = np.tile(m.upright_state, (40, 1)); x[:, 4] += 0.3\n"
         "ILQR(discretize(m, 0.01), 30).solve(x, np.ones((40, 12)))\n"
+        "m.ground_reaction(np.zeros((5000, 4)), np.zeros((5000, 4)), np.zeros((5000, 4)))\n"
         "print(p._is_initialized)\n"
     )
-    env = {"POSTURE_GYM_COMPILE_NOTICE": "0", "OMP_NUM_THREADS": "1"}
-    done = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env={**os.environ, **env}
+    assert _run(code) == "False"
+
+
+def test_the_vector_envs_threads_leave_torchs_thread_count_as_it_was():
+    """Numba's OpenMP calls bind to the runtime torch loaded: starting its layer (the
+    vector env's step of many robots, its pool of pushed starts) set torch's count to
+    numba's, and an agent asked for one thread ran on two."""
+    pytest.importorskip("torch")
+    code = (
+        "import torch, numpy as np, gymnasium as gym, posture_gym, numba.np.ufunc.parallel as p\n"
+        "torch.set_num_threads(1)\n"
+        "assert torch.get_num_threads() == 1\n"  # torch's threads set up before the env's
+        "env = gym.make_vec('FourLinkImpulse-v0', num_envs=300, vectorization_mode='vector_entry_point',\n"
+        "                   push={'force': (10.0, 30.0), 'duration': (0.2, 0.6)})\n"
+        "env.reset(seed=0); env.step(np.zeros((300, 4)))\n"
+        "print(p._is_initialized, torch.get_num_threads())\n"
     )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "False"
+    assert _run(code) == "True 1"
 
 
 def test_a_subclass_overriding_linearize_is_linearised_by_its_override():
