@@ -15,6 +15,8 @@ raises (an error, a Ctrl-C), the work is told to stop (:mod:`posture_gym.experim
 it ends at its next check, between steps, at a write or at an optimizer's next
 generation (raising :class:`~posture_gym.experiments.stopping.Stopped`), and is waited for,
 so none of its files outlives the block's outputs; then the block's exception goes on.
+If a step fails, the block is told to stop the same way: it ends at its next check with
+that step's error, not after the rest of its own work.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from typing import Any
 
-from posture_gym.experiments.stopping import check_stopping, stop_on
+from posture_gym.experiments.stopping import Stopped, check_stopping, stop_on, stopping_on
 
 
 @contextmanager
@@ -40,24 +42,33 @@ def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
     Yields:
         The future of the steps' results, in order; ``result()`` re-raises a step's error.
     """
-    stop = threading.Event()
+    stop, failed = threading.Event(), threading.Event()
     context = contextvars.copy_context()
     context.run(stop_on, stop)
 
     def work() -> list[Any]:
         results = []
-        for step in steps:
-            check_stopping()
-            results.append(step())
+        try:
+            for step in steps:
+                check_stopping()
+                results.append(step())
+        except Stopped:
+            raise
+        except BaseException:
+            failed.set()  # the block stops at its next check
+            raise
         return results
 
     executor = ThreadPoolExecutor(1, thread_name_prefix="posture-gym-beside")
     future = executor.submit(context.run, work)
     executor.shutdown(wait=False)
     try:
-        yield future
-    except BaseException:
+        with stopping_on(failed):
+            yield future
+    except BaseException as error:
         stop.set()
         wait([future])
+        if isinstance(error, Stopped) and failed.is_set():
+            raise future.exception() from None  # the step's error, not the stop it caused
         raise
     wait([future])  # the block's end is the work's: nothing runs on past it

@@ -88,6 +88,7 @@ def optimize(
         position=position,
     ) as bar:
         while optimizer.has_next():
+            check_stopping()  # a failing step beside the run ends it within a generation
             optimizer.next()
             bar.update(optimizer.evaluator.n_eval - bar.n)
             front = optimizer.opt.get("F")

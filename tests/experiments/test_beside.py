@@ -81,3 +81,18 @@ def test_an_optimization_beside_a_failing_block_stops_within_a_generation():
         interrupted = time.perf_counter()
         raise KeyboardInterrupt
     assert stopped and stopped[0] - interrupted < 1.0
+
+
+def test_a_failing_step_stops_the_block_at_its_next_generation_with_the_steps_error():
+    """A reading that fails beside a long optimization ends the run then, with its error,
+    not after the optimization."""
+    problem = PostureProblem(horizon=50, record_history=False)
+
+    def broken():
+        time.sleep(0.2)
+        raise RuntimeError("a reading that cannot be scored")
+
+    start = time.perf_counter()
+    with pytest.raises(RuntimeError, match="cannot be scored"), beside([broken]):
+        run_to_budget(problem, "mqea", 10, 20_000, seed=0)  # about 10 s to its end
+    assert time.perf_counter() - start < 3.0
