@@ -373,6 +373,20 @@ class BalanceTask:
         """:func:`observation_bounds` of this task, computed once (every step reads them)."""
         return observation_bounds(self.model, self.limits.max_velocity)
 
+    @cached_property
+    def _tiles(self) -> dict[str, Array]:
+        """Rows repeated for batches (see :meth:`_rows_for`), by name."""
+        return {}
+
+    def _rows_for(self, name: str, row: Array, batch: int) -> Array:
+        """``row`` repeated ``batch`` times, ``(batch, len(row))``, kept for the largest batch
+        asked for: numpy's elementwise operations against a broadcast row of 4 or 8 cost 6-8
+        times those against a whole array (23 against 2.8 us for 4096 robots' states)."""
+        tiled = self._tiles.get(name)
+        if tiled is None or len(tiled) < batch:
+            tiled = self._tiles[name] = np.tile(row.reshape(1, -1), (batch, 1))
+        return tiled[:batch]
+
     def observe(self, x: Array, finite: bool = False) -> Array:
         """The observation of states ``x``: a copy, clipped to :meth:`observation_space`.
 
@@ -381,6 +395,8 @@ class BalanceTask:
         every observation is inside ``observation_space``; ``env.unwrapped.state`` keeps
         the state itself. ``finite``: the caller knows ``x`` holds no NaN (a faster path)."""
         low, high = self._bounds
+        if x.ndim == 2 and len(x) > 1:
+            low, high = self._rows_for("low", low, len(x)), self._rows_for("high", high, len(x))
         if finite:  # max then min: a state inside the box comes back exactly, as a copy
             return np.minimum(np.maximum(x, low), high)
         if (x >= low).all() and (x <= high).all():  # every step but an episode's last (NaN fails)
@@ -410,7 +426,11 @@ class BalanceTask:
                 _raise_bad(arr, bound)
         elif not np.abs(arr).max() <= limit:
             _raise_bad(arr, bound)
-        return arr * self._torque_scale if self.normalize_actions else arr.reshape(-1, n).copy()
+        if not self.normalize_actions:
+            return arr.reshape(-1, n).copy()
+        if batch is None or batch == 1:
+            return arr * self._torque_scale
+        return arr * self._rows_for("torque scale", self._torque_scale, batch)
 
     # --------------------------------------------------------------- dynamics
     def step(
