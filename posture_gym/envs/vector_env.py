@@ -143,7 +143,7 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         # push_mode="actuated": each robot's push force (N) and duration (s) from its start
         self._force, self._force_duration = np.zeros(n), np.zeros(n)
         self._reset_called = False
-        self._pool: tuple[NDArray, NDArray, NDArray] | None = None  # _simulate's, K of each
+        self._pool: tuple[NDArray, ...] | None = None  # _simulate's and the centres of mass, K of each
         self._pool_pos = 0
 
     # ----------------------------------------------------------- push states
@@ -165,18 +165,19 @@ class FourLinkImpulseVectorEnv(VectorEnv):
         )  # fmt: skip
         return x, fell, pending
 
-    def _draw_starts(self, size: int) -> tuple[NDArray, NDArray, NDArray]:
-        """``size`` start states for autoresets under the env's own push (as :meth:`_simulate`)."""
+    def _draw_starts(self, size: int) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """``size`` start states for autoresets under the env's own push (as :meth:`_simulate`),
+        and their centres of mass (computed once for the pool they come from)."""
         push = self.task.push
         start = initial_state({}, self.model)
         if push.is_fixed:
             if self._pool is None:
-                self._pool = self._simulate(push, start, 1)
+                self._pool = self._with_com(self._simulate(push, start, 1))
             return tuple(np.repeat(part, size, axis=0) for part in self._pool)
-        out: list[list[NDArray]] = [[], [], []]
+        out: list[list[NDArray]] = [[], [], [], []]
         while size > 0:
             if self._pool is None or self._pool_pos >= len(self._pool[0]):
-                self._pool = self._simulate(push, start, max(self.push_batch, size))
+                self._pool = self._with_com(self._simulate(push, start, max(self.push_batch, size)))
                 self._pool_pos = 0
             take = min(size, len(self._pool[0]) - self._pool_pos)
             sl = slice(self._pool_pos, self._pool_pos + take)
@@ -185,6 +186,10 @@ class FourLinkImpulseVectorEnv(VectorEnv):
             self._pool_pos += take
             size -= take
         return tuple(np.concatenate(part) for part in out)
+
+    def _with_com(self, pool: tuple[NDArray, NDArray, NDArray]) -> tuple[NDArray, ...]:
+        """A pool of :meth:`_simulate` and the centre of mass of each of its states."""
+        return (*pool, self.model.com(pool[0][:, : self.model.n]))
 
     # --------------------------------------------------------------- gym API
     def reset(
@@ -204,15 +209,14 @@ class FourLinkImpulseVectorEnv(VectorEnv):
                     f"initial_state must be ({d},) or ({n}, {d}) finite numbers, got shape {x0.shape}"
                 )
             spec = PushSpec.parse(options["push"]) if "push" in options else self.task.push
-            self._x, self._fell_during_push, pending = self._simulate(spec, x0, n)
+            self._x, self._fell_during_push, pending, com = self._with_com(self._simulate(spec, x0, n))
         else:
-            self._x, self._fell_during_push, pending = self._draw_starts(n)
+            self._x, self._fell_during_push, pending, com = self._draw_starts(n)
         self._force, self._force_duration = pending[:, 0].copy(), pending[:, 1].copy()
         self._steps[:] = 0
         self._prev_done[:] = False
         self._zmp[:] = 0.0
         self._reset_called = True
-        com = self.model.com(self._x[:, : self.model.n])
         return self.task.observe(self._x), self._infos(np.zeros((n, self.model.n)), com)
 
     def step(
@@ -239,13 +243,13 @@ class FourLinkImpulseVectorEnv(VectorEnv):
 
         same_step = self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
         done = (terminated | truncated) if same_step else self._prev_done
-        final_obs = task.observe(self._x[done])
+        final_obs = task.observe(self._x[done]) if same_step else None  # before the resets
         if done.any():
-            self._x[done], self._fell_during_push[done], pending = self._draw_starts(int(done.sum()))
+            starts = self._draw_starts(int(done.sum()))
+            self._x[done], self._fell_during_push[done], pending, com[done] = starts
             self._force[done], self._force_duration[done] = pending[:, 0], pending[:, 1]
             self._steps[done] = 0
             self._zmp[done] = 0.0
-            com[done] = self.model.com(self._x[done, : self.model.n])
             if not same_step:  # this step was the reset: its action is ignored
                 reward[done] = 0.0
                 terminated[done] = False
