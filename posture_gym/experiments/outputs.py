@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from posture_gym._signals import interrupts_deferred
 from posture_gym._version import __version__
 from posture_gym.envs import render
 from posture_gym.experiments.stopping import check_stopping
@@ -123,9 +124,10 @@ def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -
     its temporary file and is synced; only when the block ends without an exception are
     they renamed over their destinations, one after the other (renames need no disk space).
     On an exception (a full disk, a figure that cannot be drawn, a Ctrl-C) none is renamed
-    and the temporary files go, so a run's earlier tables, figures and record stay as one
-    consistent set instead of new tables beside old figures. A nested block is part of the
-    outer one (its folder and patterns too). A file read back inside the block is its
+    and the temporary files go (a Ctrl-C among the renames is raised after the last), so a
+    run's earlier tables, figures and record stay as one consistent set instead of new
+    tables beside old figures. A nested block is part of the outer one (its folder and
+    patterns too). A file read back inside the block is its
     earlier version.
 
     Args:
@@ -159,18 +161,20 @@ def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -
     finally:
         _PENDING.reset(token)
         _REPLACING.reset(where)
-    for i, (tmp, path) in enumerate(pending):
-        try:
-            os.replace(tmp, path)
-        except OSError as exc:
-            _discard(pending[i:])
-            done = f"{i} of the {len(pending)} files were replaced before it" if i else "none was replaced"
-            raise OutputWriteError(
-                exc.errno, f"cannot write {path}: {exc.strerror or exc}; {done}", str(path)
-            ) from exc
-    for path in stale:
-        with contextlib.suppress(OSError):
-            path.unlink()
+    with interrupts_deferred():  # a Ctrl-C among the renames waits for the last: the whole set
+        for i, (tmp, path) in enumerate(pending):
+            try:
+                os.replace(tmp, path)
+            except OSError as exc:
+                _discard(pending[i:])
+                done = f"{i} of the {len(pending)} files were replaced before it"
+                done = done if i else "none was replaced"
+                raise OutputWriteError(
+                    exc.errno, f"cannot write {path}: {exc.strerror or exc}; {done}", str(path)
+                ) from exc
+        for path in stale:
+            with contextlib.suppress(OSError):
+                path.unlink()
 
 
 def staged(path: str | Path) -> Path:

@@ -191,6 +191,24 @@ def test_an_output_set_replaces_its_files_together_or_not_at_all(tmp_path):
     assert (tmp_path / "c.md").read_text() == "outside a set"
 
 
+def test_a_ctrl_c_among_the_renames_waits_for_the_whole_set(tmp_path, monkeypatch):
+    for name in ("a.md", "b.md", "c.md"):
+        (tmp_path / name).write_text("old")
+    replace = os.replace
+
+    def interrupted_replace(src, dst):  # Ctrl-C as the first file is renamed
+        replace(src, dst)
+        if Path(dst).name == "a.md":
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(outputs.os, "replace", interrupted_replace)
+    with pytest.raises(KeyboardInterrupt), output_set():
+        for name in ("a.md", "b.md", "c.md"):
+            write_text(tmp_path / name, "new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.md", "c.md"]  # no temporary left
+    assert all((tmp_path / name).read_text() == "new" for name in ("a.md", "b.md", "c.md"))
+
+
 def test_a_new_run_removes_the_earlier_runs_outputs_it_does_not_write(tiny_run, tmp_path, capsys):
     """A run into a folder of an earlier one with more experiments: the folder holds one run
     (not the earlier feasible tables beside the new record), and its page lists that run."""
