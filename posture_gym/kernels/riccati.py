@@ -177,11 +177,11 @@ def sweep_each(lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
         d2[p] = dd2
 
 
-MIN_LANES = 16
+MIN_LANES = 8
 """A thread's share of fewer problems sweeps them one at a time (:func:`sweep_each`): a
-block pays about 200 loop set-ups a step whatever its width, which at 8 lanes costs more
-than it gains (measured per problem-step on one thread: 1.77 us in a block of 8 and 1.09
-in a block of 16, against 1.0-1.15 one at a time)."""
+block pays its loop set-ups a step whatever its width, which at a few lanes costs more
+than it gains (measured per problem-step on one thread: 2.04 us in a block of 4 against
+1.27 one at a time, 1.39 in a block of 8 against 1.56)."""
 
 
 def pieces(P: int, threads: int = 1) -> list[list[tuple[int, int, bool]]]:

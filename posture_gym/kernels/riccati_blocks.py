@@ -17,7 +17,12 @@ solves its QP on its own (:func:`~posture_gym.kernels.box_qp.box_qp`, iterative,
 its own active set), its lane's factor replaced by the QP's.
 
 The helpers are ordinary compiled functions, not inlined: one call covers a block, so
-the call costs nothing against its work and the compilation stays short.
+the call costs little against its work and the compilation stays short. The exception
+is :func:`_times`, called about 200 times a step on views of the work arrays: each call
+(its views' reference counts) cost about as much as its work in blocks of under 64
+problems. Inlined, a 500-step sweep on one thread takes 1.04 against 1.35 us a
+problem-step in a block of 25 problems, 1.78 against 2.49 in one of 16 and 0.87 against
+1.00 in one of 64 (bit for bit the same; 2 s more compilation).
 """
 
 from __future__ import annotations
@@ -67,7 +72,7 @@ def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx
                 Qux[i, j, l] = lux[p, ku, i, j]
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _times(out, left, right, L, start):
     """``out[l] = start + sum_t left[t, l] right[t, l]`` (``start`` None: ``out[l]``, else 0),
     the terms added in the order of ``t``, four a pass so that the sum stays in a register
