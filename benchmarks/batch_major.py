@@ -90,9 +90,10 @@ def _child(kind: str, size: int, seconds: float) -> None:
         from posture_gym import rl
 
         torch.get_num_threads()  # set up from OMP_NUM_THREADS=1 before the env's first reset
-        start = time.perf_counter()
-        rl.train("ppo", size, Path(tf.mkdtemp()), seed=0)
-        print(json.dumps([size / (time.perf_counter() - start), torch.get_num_threads()]))
+        with tf.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            rl.train("ppo", size, Path(out), seed=0)
+            print(json.dumps([size / (time.perf_counter() - start), torch.get_num_threads()]))
         return
     if kind == "vector":
         envs = gym.make_vec("FourLinkImpulse-v0", num_envs=size, vectorization_mode="vector_entry_point")

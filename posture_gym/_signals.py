@@ -46,10 +46,13 @@ class TermAsInterrupt:
 
 @contextmanager
 def interrupts_deferred() -> Iterator[None]:
-    """Within the block, Ctrl-C and SIGTERM wait: they are raised (``KeyboardInterrupt``) as
-    the block ends. For what an interrupt must not cut in half, such as a Dask cluster
-    starting up (cut there, its atexit hook and its workers print tracebacks as the
-    process exits). In the main thread only; elsewhere the block runs as it is."""
+    """Within the block, Ctrl-C and SIGTERM wait: as the block ends, each that came is
+    handled as it would have been (``KeyboardInterrupt`` from Python's or
+    :class:`TermAsInterrupt`'s handler, nothing if it was ignored, the end of the process
+    for a default SIGTERM). For what an interrupt must not cut in half, such as a Dask
+    cluster starting up (cut there, its atexit hook and its workers print tracebacks as the
+    process exits) or an output set's renames. In the main thread only; elsewhere the block
+    runs as it is."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -58,14 +61,26 @@ def interrupts_deferred() -> Iterator[None]:
     def hold(signum: int, frame: FrameType | None) -> None:
         pending.append(signum)
 
-    previous = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    held = {signal.SIGINT, signal.SIGTERM}
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, held)  # none lands between the two
+    try:
+        previous = {s: signal.signal(s, hold) for s in held}
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
     try:
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    if pending:
-        handler = previous[signal.Signals(pending[0])]
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    for signum in dict.fromkeys(pending):  # each signal once, in the order they came
+        handler = previous[signal.Signals(signum)]
+        if handler == signal.SIG_IGN:
+            continue
         if callable(handler):
-            handler(pending[0], None)  # TermAsInterrupt's, or Python's default for Ctrl-C
-        raise KeyboardInterrupt
+            handler(signum, None)  # TermAsInterrupt's or Python's raise KeyboardInterrupt
+        else:  # the default disposition (SIGTERM's ends the process), or a C handler
+            signal.raise_signal(signum)

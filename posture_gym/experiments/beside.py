@@ -32,7 +32,7 @@ from posture_gym.experiments.stopping import Stopped, check_stopping, stop_on, s
 
 
 @contextmanager
-def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
+def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Steps]:
     """Run ``steps`` in a thread while the block runs.
 
     Args:
@@ -40,7 +40,8 @@ def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
             ends the work.
 
     Yields:
-        The future of the steps' results, in order; ``result()`` re-raises a step's error.
+        The steps' work: ``result()`` gives their results in order or re-raises a step's
+        error; a failure the block never asked ``result()`` about is raised as it ends.
     """
     stop, failed = threading.Event(), threading.Event()
     context = contextvars.copy_context()
@@ -62,9 +63,10 @@ def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
     executor = ThreadPoolExecutor(1, thread_name_prefix="posture-gym-beside")
     future = executor.submit(context.run, work)
     executor.shutdown(wait=False)
+    steps_work = Steps(future)
     try:
         with stopping_on(failed):
-            yield future
+            yield steps_work
     except BaseException as error:
         stop.set()
         wait([future])
@@ -72,3 +74,22 @@ def beside(steps: Sequence[Callable[[], Any]]) -> Iterator[Future[list[Any]]]:
             raise future.exception() from None  # the step's error, not the stop it caused
         raise
     wait([future])  # the block's end is the work's: nothing runs on past it
+    if not steps_work.retrieved and future.exception() is not None:
+        raise future.exception()  # a failure the block never asked about is not lost
+
+
+class Steps:
+    """The work of :func:`beside`: its steps' results (a future's ``result`` and ``done``)."""
+
+    def __init__(self, future: Future[list[Any]]) -> None:
+        self._future, self.retrieved = future, False
+
+    def result(self, timeout: float | None = None) -> list[Any]:
+        """The steps' results in order, waiting up to ``timeout`` seconds (None: until they
+        end); re-raises a step's error."""
+        self.retrieved = True
+        return self._future.result(timeout)
+
+    def done(self) -> bool:
+        """Whether the steps have ended (finished or failed)."""
+        return self._future.done()

@@ -151,30 +151,31 @@ def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -
     pending: list[tuple[Path, Path]] = []
     token = _PENDING.set(pending)
     where = _REPLACING.set([] if entry is None else [entry])
+    renamed = 0
     try:
         yield
         written = {path.resolve() for _, path in pending}
         stale = {p for folder_, _ in _REPLACING.get() for p in _replaced(folder_, written)}
-    except BaseException:
-        _discard(pending)
+        with interrupts_deferred():  # a Ctrl-C among the renames waits for the last: the whole set
+            for tmp, path in pending:
+                try:
+                    os.replace(tmp, path)
+                except OSError as exc:
+                    done = f"{renamed} of the {len(pending)} files were replaced before it"
+                    done = done if renamed else "none was replaced"
+                    raise OutputWriteError(
+                        exc.errno, f"cannot write {path}: {exc.strerror or exc}; {done}", str(path)
+                    ) from exc
+                renamed += 1
+            for path in stale:
+                with contextlib.suppress(OSError):
+                    path.unlink()
+    except BaseException:  # the block's, a failed rename's, or a Ctrl-C before the renames
+        _discard(pending[renamed:])
         raise
     finally:
         _PENDING.reset(token)
         _REPLACING.reset(where)
-    with interrupts_deferred():  # a Ctrl-C among the renames waits for the last: the whole set
-        for i, (tmp, path) in enumerate(pending):
-            try:
-                os.replace(tmp, path)
-            except OSError as exc:
-                _discard(pending[i:])
-                done = f"{i} of the {len(pending)} files were replaced before it"
-                done = done if i else "none was replaced"
-                raise OutputWriteError(
-                    exc.errno, f"cannot write {path}: {exc.strerror or exc}; {done}", str(path)
-                ) from exc
-        for path in stale:
-            with contextlib.suppress(OSError):
-                path.unlink()
 
 
 def staged(path: str | Path) -> Path:

@@ -38,14 +38,16 @@ def start_parallel_layer() -> None:
     The layer is OpenMP here, and numba's OpenMP calls bind to the OpenMP runtime PyTorch
     loaded first: starting the layer set PyTorch's thread count to numba's, so an agent
     asked for one thread (``torch.set_num_threads(1)``, ``OMP_NUM_THREADS=1``) ran on two,
-    and beside a busy core PPO trained 3.3 times slower (``tests`` hold the count)."""
+    and beside a busy core PPO trained 2.3 times slower (``benchmarks/batch_major.py
+    --rl``; ``tests/control/test_solver_inputs.py`` holds the count)."""
     if numba_parallel._is_initialized:
         return
     torch = sys.modules.get("torch")
-    before = torch.get_num_threads() if torch is not None else None
+    get, put = (getattr(torch, name, None) for name in ("get_num_threads", "set_num_threads"))
+    before = get() if callable(get) else None
     numba.get_num_threads()  # starts the layer
-    if torch is not None and torch.get_num_threads() != before:
-        torch.set_num_threads(before)
+    if before is not None and callable(put) and get() != before:
+        put(before)
 
 
 def shares(count: int, parts: int) -> list[tuple[int, int]]:

@@ -56,3 +56,22 @@ def test_an_interrupt_during_a_deferred_block_waits_for_its_end():
         except KeyboardInterrupt:
             reached.append("interrupted")
     assert reached == ["end of block", "interrupted"]
+
+
+def test_a_deferred_signal_is_handled_as_it_would_have_been_ignored_ones_too():
+    from posture_gym._signals import interrupts_deferred
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a background job's Ctrl-C
+    try:
+        with interrupts_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN  # ignored, and still ignored
+        calls = []
+        signal.signal(signal.SIGINT, lambda signum, frame: calls.append(signum))  # a handler that returns
+        with interrupts_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        assert calls == [signal.SIGINT]  # called once, as the block ended, and nothing raised
+    finally:
+        signal.signal(signal.SIGINT, previous)

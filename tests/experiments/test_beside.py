@@ -96,3 +96,12 @@ def test_a_failing_step_stops_the_block_at_its_next_generation_with_the_steps_er
     with pytest.raises(RuntimeError, match="cannot be scored"), beside([broken]):
         run_to_budget(problem, "mqea", 10, 20_000, seed=0)  # about 10 s to its end
     assert time.perf_counter() - start < 3.0
+
+
+def test_a_failure_the_block_never_asked_about_is_raised_as_it_ends():
+    def broken():
+        raise RuntimeError("a figure that cannot be drawn")
+
+    with pytest.raises(RuntimeError, match="cannot be drawn"), beside([broken]) as work:
+        while not work.done():
+            time.sleep(0.01)  # a block without a check, that ends normally

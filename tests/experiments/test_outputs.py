@@ -1,6 +1,7 @@
 """Output files: written atomically (a full disk leaves the earlier file, named in one line),
 and an output folder locked against a second posture-gym process writing into it."""
 
+import contextlib
 import errno
 import hashlib
 import os
@@ -207,6 +208,22 @@ def test_a_ctrl_c_among_the_renames_waits_for_the_whole_set(tmp_path, monkeypatc
             write_text(tmp_path / name, "new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.md", "c.md"]  # no temporary left
     assert all((tmp_path / name).read_text() == "new" for name in ("a.md", "b.md", "c.md"))
+
+
+def test_a_ctrl_c_after_the_block_before_the_renames_leaves_no_temporary(tmp_path, monkeypatch):
+    (tmp_path / "a.md").write_text("old")
+
+    @contextlib.contextmanager
+    def interrupted_before_deferring():  # a Ctrl-C before the renames' handlers are in place
+        raise KeyboardInterrupt
+        yield
+
+    monkeypatch.setattr(outputs, "interrupts_deferred", interrupted_before_deferring)
+    with pytest.raises(KeyboardInterrupt), output_set(tmp_path, ["*.md"]):
+        write_text(tmp_path / "a.md", "new")
+        write_text(tmp_path / "b.md", "new")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md"]  # the old set, no temporary
+    assert (tmp_path / "a.md").read_text() == "old"
 
 
 def test_a_new_run_removes_the_earlier_runs_outputs_it_does_not_write(tiny_run, tmp_path, capsys):
