@@ -18,7 +18,7 @@ its own active set), its lane's factor replaced by the QP's.
 
 The helpers are ordinary compiled functions, not inlined: one call covers a block, so
 the call costs little against its work and the compilation stays short. The exception
-is :func:`_times`, called about 200 times a step on views of the work arrays: each call
+is ``_times``, called about 200 times a step on views of the work arrays: each call
 (its views' reference counts) cost about as much as its work in blocks of under 64
 problems. Inlined, a 500-step sweep on one thread takes 1.04 against 1.35 us a
 problem-step in a block of 25 problems, 1.78 against 2.49 in one of 16 and 0.87 against

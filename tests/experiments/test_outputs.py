@@ -203,9 +203,13 @@ def test_a_ctrl_c_among_the_renames_waits_for_the_whole_set(tmp_path, monkeypatc
             signal.raise_signal(signal.SIGINT)
 
     monkeypatch.setattr(outputs.os, "replace", interrupted_replace)
-    with pytest.raises(KeyboardInterrupt), output_set():
-        for name in ("a.md", "b.md", "c.md"):
-            write_text(tmp_path / name, "new")
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # an xdist worker ignores it
+    try:
+        with pytest.raises(KeyboardInterrupt), output_set():
+            for name in ("a.md", "b.md", "c.md"):
+                write_text(tmp_path / name, "new")
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.md", "b.md", "c.md"]  # no temporary left
     assert all((tmp_path / name).read_text() == "new" for name in ("a.md", "b.md", "c.md"))
 
