@@ -61,21 +61,11 @@ def interrupts_deferred() -> Iterator[None]:
     def hold(signum: int, frame: FrameType | None) -> None:
         pending.append(signum)
 
-    held = {signal.SIGINT, signal.SIGTERM}
-    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, held)  # none lands between the two
-    try:
-        previous = {s: signal.signal(s, hold) for s in held}
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+    previous = _install(dict.fromkeys((signal.SIGINT, signal.SIGTERM), hold))
     try:
         yield
     finally:
-        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-        try:
-            for s, handler in previous.items():
-                signal.signal(s, handler)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        _install(previous)
     for signum in dict.fromkeys(pending):  # each signal once, in the order they came
         handler = previous[signal.Signals(signum)]
         if handler == signal.SIG_IGN:
@@ -84,3 +74,13 @@ def interrupts_deferred() -> Iterator[None]:
             handler(signum, None)  # TermAsInterrupt's or Python's raise KeyboardInterrupt
         else:  # the default disposition (SIGTERM's ends the process), or a C handler
             signal.raise_signal(signum)
+
+
+def _install(handlers: dict[signal.Signals, Any]) -> dict[signal.Signals, Any]:
+    """Install ``handlers`` with their signals blocked meanwhile (none lands between two of
+    them); return the handlers they replace."""
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, handlers)
+    try:
+        return {s: signal.signal(s, handler) for s, handler in handlers.items()}
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)

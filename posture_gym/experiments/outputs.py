@@ -127,8 +127,7 @@ def output_set(folder: str | Path | None = None, replaces: Sequence[str] = ()) -
     and the temporary files go (a Ctrl-C among the renames is raised after the last), so a
     run's earlier tables, figures and record stay as one consistent set instead of new
     tables beside old figures. A nested block is part of the outer one (its folder and
-    patterns too). A file read back inside the block is its
-    earlier version.
+    patterns too). A file read back inside the block is its earlier version.
 
     Args:
         folder: the run's output folder, with ``replaces``.

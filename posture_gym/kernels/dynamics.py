@@ -373,19 +373,14 @@ def forward_dynamics_batch(ch, q, dq, tau, force, ddq, ry):
 
 @njit(**JIT)
 def ground_reaction_range(ch, q, dq, tau, force, out, lo, hi):
-    """:func:`ground_reaction_batch` of rows ``lo:hi`` (a thread's share)."""
+    """The ground reaction ``(R_x, R_y)`` into ``out`` (B, 2) while ``tau`` acts at
+    ``(q, dq)``, for rows ``lo:hi`` (a thread's share)."""
     v = np.empty((VEC_ROWS, q.shape[1]))
     mats = np.empty((MAT_COUNT, q.shape[1], q.shape[1]))
     ddq = np.empty(q.shape[1])
     for i in range(lo, hi):
         out[i, 1] = accelerations_one(ch, q[i], dq[i], tau[i], force[i, 0], force[i, 1], ddq, v, mats)
         out[i, 0] = horizontal_reaction(ch, v, force[i, 0])
-
-
-@njit(**JIT)
-def ground_reaction_batch(ch, q, dq, tau, force, out):
-    """The ground reaction ``(R_x, R_y)`` (B, 2) while ``tau`` acts at ``(q, dq)``."""
-    ground_reaction_range(ch, q, dq, tau, force, out, 0, q.shape[0])
 
 
 @njit(**JIT)
