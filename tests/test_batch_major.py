@@ -210,3 +210,16 @@ def test_the_single_robot_step_is_the_block_step_bit_for_bit(on_zmp):
         for a, b in zip(one, batch, strict=True):
             np.testing.assert_array_equal(a[0], b[i])
     assert batch[2].any() and not batch[2].all()
+
+
+def test_the_single_robot_step_refuses_a_batch_or_a_push():
+    """It compiles the per-robot path alone; a batch or a push belongs to env_step_serial."""
+    data = task_data(MODEL, FallLimits.of(MODEL, 25.0))
+    fields = (tuple(MODEL.data), tuple(data))
+    for B, push in ((2, False), (1, True)):
+        x, tau = _states(B, seed=1), np.zeros((B, N))
+        out = [np.empty_like(x), np.empty(B), np.empty(B, np.bool_), np.empty(B), np.empty((B, 2))]
+        with pytest.raises(ValueError, match="one robot without a push"):
+            kt.env_step_fields(
+                *fields, x, tau, np.zeros(B), np.zeros(B), np.zeros(B, np.bool_), 0.005, 2, push, *out
+            )

@@ -82,7 +82,7 @@ def test_interpreted_replaces_every_kernel_it_calls_and_leaves_other_names():
     step = interpreted(kt.env_step_serial)
     assert step is interpreted(kt.env_step_serial)  # built once
     assert not hasattr(step, "overloads")  # a Python function
-    assert step.__globals__["_step_range"] is interpreted(kt._step_range)
+    assert step.__globals__["_schedule"] is interpreted(kt._schedule)
     assert step.__globals__["np"] is np
     assert interpreted(len) is len  # not a kernel: itself
 

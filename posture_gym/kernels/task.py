@@ -141,7 +141,7 @@ def _schedule(ft, fx, h, substeps, push, lane, n1, n_all, h1, h2, f1, f2):
     n1[lane], n_all[lane], h1[lane], h2[lane] = pushed, pushed + free, ft / pushed, rest / free
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0):
     """Every lane of a block through its schedule (:func:`_schedule`); with ``push`` a lane
     that falls stops at its first fallen state."""
@@ -161,7 +161,7 @@ def _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0):
                         n_all[l] = k + 1
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def _outcome_block(ch, td, xb, taub, ry0, fell, v, acc, com, reward, zmp):
     """The block's outcome after its step, in lanes: the ZMP of the step's torque, the new
     states' centres of mass, falls (``fell`` holds each lane's earlier fall and receives
@@ -218,12 +218,30 @@ def _outcome_block(ch, td, xb, taub, ry0, fell, v, acc, com, reward, zmp):
 
 
 @njit(**JIT)
-def _step_range(
-    ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com, lo, hi
+def env_step_serial(
+    ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com
 ):
-    n = TAU.shape[1]
-    blocks = max(1, (hi - lo + LANES - 1) // LANES)
-    width = max(1, (hi - lo + blocks - 1) // blocks)  # equal blocks: a batch of one is a block of one
+    """One env step of every robot: ``substeps`` RK4 steps of ``h`` under torques TAU (B, n),
+    with a push force FX (B,) (N) at the push point for the step's first FT (B,) seconds
+    (0 outside a push the controller acts in).
+
+    Writes the new states ``out`` (B, 2n), ``reward`` (B,), ``terminated`` (B,) (a fall,
+    a fall during the push in ``fell_before``, or with ``terminate_on_zmp`` the ZMP off
+    the foot), ``zmp`` (B,) of the step's torque at its start state and ``com`` (B, 2).
+
+    With ``push`` True it simulates each robot's push instead (the same kernel, so a reset
+    compiles nothing a step does not): the force FX held for FT seconds, in RK4 steps of
+    ``h`` and one shorter last step, a robot that falls stopping at its first fallen state
+    (``terminated``: fell; ``substeps`` and ``fell_before`` unused).
+
+    The robots go through in blocks of at most :data:`~posture_gym.kernels.blocks.LANES`
+    lanes; its helpers are inlined (``inline="always"``), because numba re-optimises every
+    compiled callee inside each caller: a level of ordinary calls cost its whole tree
+    again (a thin wrapper around this loop cost 3 s of a 19 s build).
+    """
+    n, hi = TAU.shape[1], X.shape[0]
+    blocks = max(1, (hi + LANES - 1) // LANES)
+    width = max(1, (hi + blocks - 1) // blocks)  # equal blocks: a batch of one is a block of one
     v, chol, acc, stage = block_work(n, width)
     xb, taub = np.empty((2 * n, width)), np.empty((n, width))
     row = np.empty((VEC_ROWS, n))
@@ -244,7 +262,7 @@ def _step_range(
     ry0 = np.empty(width)
     fb, acc4, comb = np.empty(width, np.bool_), np.empty((4, width)), np.empty((2, width))
     rb, zb = np.empty(width), np.empty(width)
-    for start in range(lo, hi, width):
+    for start in range(0, hi, width):
         count = min(width, hi - start)
         for l in range(width):  # lanes past the batch's end repeat the block's first robot
             i = start + l if l < count else start
@@ -266,74 +284,32 @@ def _step_range(
 
 
 @njit(**JIT)
-def env_step_serial(
-    ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com
-):
-    """One env step of every robot: ``substeps`` RK4 steps of ``h`` under torques TAU (B, n),
-    with a push force FX (B,) (N) at the push point for the step's first FT (B,) seconds
-    (0 outside a push the controller acts in).
-
-    Writes the new states ``out`` (B, 2n), ``reward`` (B,), ``terminated`` (B,) (a fall,
-    a fall during the push in ``fell_before``, or with ``terminate_on_zmp`` the ZMP off
-    the foot), ``zmp`` (B,) of the step's torque at its start state and ``com`` (B, 2).
-
-    With ``push`` True it simulates each robot's push instead (the same kernel, so a reset
-    compiles nothing a step does not): the force FX held for FT seconds, in RK4 steps of
-    ``h`` and one shorter last step, a robot that falls stopping at its first fallen state
-    (``terminated``: fell; ``substeps`` and ``fell_before`` unused).
-    """
-    B = X.shape[0]
-    args = (X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com)
-    _step_range(ch, td, *args, 0, B)
-
-
-@njit(**JIT)
 def env_step_fields(
     ch, td, X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com
 ):
-    """:func:`env_step_serial` with the chain's and the task's data as plain tuples
-    (``tuple(chain_data)``, ``tuple(task_data)``), for the single env: numba unboxes a
-    tuple in a third of the time of a namedtuple (a call 6.8 against 8.0 us).
+    """:func:`env_step_serial` of one robot (not a push), for the single env, with the
+    chain's and the task's data as plain tuples (``tuple(chain_data)``,
+    ``tuple(task_data)``): numba unboxes a tuple in a third of the time of a namedtuple (a
+    call 6.8 against 8.0 us).
 
-    One robot's step (not a push) runs the per-robot functions, which the block's lanes
-    equal operation for operation (``tests/test_batch_major.py``): a block of one paid
-    two dozen work arrays and loops of one lane (5.2 against 3.4 us a step)."""
+    It runs the per-robot functions, which the block's lanes equal operation for operation
+    (``tests/test_batch_major.py``): a block of one paid two dozen work arrays and loops of
+    one lane (5.2 against 3.4 us a step). A batch or a push is
+    :func:`env_step_serial`'s (the single env pushes through it): here it would compile
+    that kernel's tree a second time."""
+    if X.shape[0] != 1 or push:
+        raise ValueError("env_step_fields steps one robot without a push; use env_step_serial")
     chain, task = ChainData(*ch), TaskData(*td)
-    if X.shape[0] == 1 and not push:
-        _step_robot(
-            chain,
-            task,
-            X[0],
-            TAU[0],
-            FX[0],
-            FT[0],
-            fell_before[0],
-            h,
-            substeps,
-            out,
-            reward,
-            terminated,
-            zmp,
-            com,
-        )
-        return
-    args = (X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com)
-    env_step_serial(chain, task, *args)
-
-
-@njit(**JIT)
-def _step_robot(ch, td, x, tau, fx, ft, fell_before, h, substeps, out, reward, terminated, zmp, com):
-    """One robot's env step by the per-robot functions (see :func:`env_step_fields`)."""
-    n = tau.shape[0]
+    x, tau, n = X[0], TAU[0], TAU.shape[1]
     stage, v, mats = np.empty((5, 2 * n)), np.empty((VEC_ROWS, n)), np.empty((MAT_COUNT, n, n))
-    ry = pushed_step_one(ch, x, tau, fx, ft, h, substeps, out[0], stage, v, mats)
-    standing = standing_one(ch, td, out[0], v)
-    com[0, 0], com[0, 1] = com_one(ch, v)
+    ry = pushed_step_one(chain, x, tau, FX[0], FT[0], h, substeps, out[0], stage, v, mats)
+    standing = standing_one(chain, task, out[0], v)
+    com[0, 0], com[0, 1] = com_one(chain, v)
     z = tau[0] / ry
-    off_foot = td.terminate_on_zmp and not (z >= -td.heel and z <= td.toe)
-    fell = fell_before or not standing or off_foot
+    off_foot = task.terminate_on_zmp and not (z >= -task.heel and z <= task.toe)
+    fell = fell_before[0] or not standing or off_foot
     zmp[0], terminated[0] = z, fell
-    reward[0] = reward_one(td, out[0], tau, not fell)
+    reward[0] = reward_one(task, out[0], tau, not fell)
 
 
 @njit(parallel=True, **JIT)
@@ -346,8 +322,10 @@ def env_step_parallel(
     chunks = min(blocks, PARALLEL_CHUNKS)
     for c in prange(chunks):  # whole blocks of lanes per chunk
         lo, hi = c * blocks // chunks * LANES, min(B, (c + 1) * blocks // chunks * LANES)
-        args = (X, TAU, FX, FT, fell_before, h, substeps, push, out, reward, terminated, zmp, com)
-        _step_range(ch, td, *args, lo, hi)
+        env_step_serial(
+            ch, td, X[lo:hi], TAU[lo:hi], FX[lo:hi], FT[lo:hi], fell_before[lo:hi], h, substeps, push,
+            out[lo:hi], reward[lo:hi], terminated[lo:hi], zmp[lo:hi], com[lo:hi],
+        )  # fmt: skip
 
 
 @njit(**JIT)
