@@ -13,10 +13,17 @@ size. Hence the rule the kernels follow:
 - a large helper, or one that many kernels call (:func:`~posture_gym.kernels.dynamics.accelerations_one`,
   :func:`~posture_gym.kernels.blocks.rk4_block`, the block sweep's steps), is an ordinary
   call. Inlined, the per-robot dynamics cost the solver's parts 22.3 against 10.9 s to
-  compile, and the block sweep's steps 15.5 against 11.7-13.0 s.
+  compile, the block sweep's steps 15.5 against 11.7-13.0 s and the block linearisation's
+  helpers 8.4 against 6.0 s.
 
-Measured with ``posture-gym compile --verbose --jobs 1`` on empty caches, against
-reference commit 30f86a2 (``benchmarks/compile_times.py`` times the whole first use).
+A small helper that runs in a hot loop stays inlined even where a call would compile
+faster: as calls, the block steps' four small helpers saved 5 s of a 57 s build and cost
+the ILQR of 50 problems 12 % of its time (the Cholesky factor and solve run in every step
+of every sweep).
+
+Measured with ``posture-gym compile --verbose --jobs 1`` on empty caches, against commit
+30f86a2 (the tries not kept against f8aaa6b); ``benchmarks/compile_times.py`` times the
+whole first use, ``benchmarks/batch_major.py`` the kernels' speed.
 """
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}
