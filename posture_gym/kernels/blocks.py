@@ -10,10 +10,11 @@ the block's lanes, a constant trip count that LLVM spreads over vector registers
 Each formula is the per-robot one, operation for operation in the same order, so a
 lane computes what the per-robot body computes (the tests hold them equal, and the
 env's step, which runs here, bit-identical between the single and the vector env).
-The small pieces (angles, mass matrix, Cholesky factor and solve) are inlined into the
-block steps that use them; the block steps (:func:`state_derivative_block`,
-:func:`rk4_block`, :func:`euler_block`), which several kernels call, stay ordinary calls,
-one call a block of robots (the rule in :mod:`posture_gym.kernels.options`).
+The small pieces (angles, mass matrix, Cholesky factor and solve) are inlined where they
+are used (the block steps here, the Riccati sweep's steps, the env step's outcome); the
+block steps (:func:`state_derivative_block`, :func:`rk4_block`, :func:`euler_block`),
+which several kernels call, stay ordinary calls, one call a block of robots (measured:
+:mod:`posture_gym.kernels.options`).
 
 Work arrays of one block, allocated once per chunk of the batch (:func:`block_work`):
 ``v`` (VEC_ROWS, n, LANES) the angles and their rows as in the per-robot ``v``,

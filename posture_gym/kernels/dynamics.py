@@ -210,7 +210,7 @@ def mass_and_rhs_abs(ch, v, tau, fx, fy, m_abs, rhs):
         rhs[j] = t - h - ch.gravity * ch.moments[j] * cj + ch.push_levers[j] * (-sj * fx + cj * fy)
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def accelerations_one(ch, q, dq, tau, fx, fy, ddq, v, mats):
     """Joint accelerations into ``ddq``; returns the vertical ground reaction ``R_y``.
 
@@ -250,7 +250,7 @@ def difference_rows(a, out, sign):
             out[i, c] = sign * (a[i, c] - a[i - 1, c] if i > 0 else a[i, c])
 
 
-@njit(**JIT)
+@njit(inline="always", **JIT)
 def derivatives_one(ch, q, dq, tau, fx, fy, ddq, d_q, d_dq, d_tau, v, mats):
     """Accelerations and their exact Jacobians in ``q``, ``dq`` and ``tau``.
 

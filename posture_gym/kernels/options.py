@@ -1,29 +1,34 @@
-"""The compile options every kernel shares, and when a kernel's helper is inlined.
+"""The compile options every kernel shares, and how a kernel's helpers are chosen to be
+inlined or called.
 
 numba compiles a compiled function that another calls on its own (typing, lowering, LLVM's
 optimisation and code generation), then links its LLVM module into each caller's and
 optimises it there again: every level of ordinary calls pays for the whole tree below it
 once more. ``inline="always"`` skips that second pass, but types and lowers the helper's
 body afresh inside the caller, and numba's typing of a function grows faster than its
-size. Hence the rule the kernels follow:
+size. Neither is cheaper in general, and a call costs time at run time where the work
+between calls is small, so each choice below was measured, compile time and speed:
 
-- a small helper (a few loops: the angles, a Cholesky factor, a 4x4 product) is inlined;
-- a wrapper whose body is a call or a loop of calls goes: its body moves into its caller
-  (a thin wrapper around the env's block loop cost 3 s of a 19 s build);
-- a large helper, or one that many kernels call (:func:`~posture_gym.kernels.dynamics.accelerations_one`,
-  :func:`~posture_gym.kernels.blocks.rk4_block`, the block sweep's steps), is an ordinary
-  call. Inlined, the per-robot dynamics cost the solver's parts 22.3 against 10.9 s to
-  compile, the block sweep's steps 15.5 against 11.7-13.0 s and the block linearisation's
-  helpers 8.4 against 6.0 s.
+- Inlined for speed, although calls would compile faster: the per-robot dynamics
+  (:func:`~posture_gym.kernels.dynamics.accelerations_one`,
+  :func:`~posture_gym.kernels.dynamics.derivatives_one` and their pieces), called once per
+  robot and substep. As calls the solver's parts compiled in 10.9 against 22.3 s, but a
+  population's objectives took 1.2x (1.5x with 4 substeps) and a 200-robot RK4 step 1.9x
+  the time. Likewise the block Cholesky factor and solve, which run in every step of every
+  sweep: as calls (with the block angles and mass matrix) 5 s of a 57 s build saved, the
+  ILQR of 50 problems 1.12x slower.
+- Inlined because it compiles faster: the env step's two block helpers, with the block
+  loop itself moved into :func:`~posture_gym.kernels.task.env_step_serial` (a thin wrapper
+  level around it cost 3 s of a 19 s build): the env path 16.5 against 22.7 s.
+- Ordinary calls because inlined they compiled slower: the block sweep's steps
+  (:mod:`posture_gym.kernels.riccati_blocks`; the sweep 15.5 against 11.7-13.0 s) and the
+  block linearisation's two helpers (8.4 against 6.0 s), and the block steps that several
+  kernels call (:func:`~posture_gym.kernels.blocks.rk4_block` and its kin).
 
-A small helper that runs in a hot loop stays inlined even where a call would compile
-faster: as calls, the block steps' four small helpers saved 5 s of a 57 s build and cost
-the ILQR of 50 problems 12 % of its time (the Cholesky factor and solve run in every step
-of every sweep).
-
-Measured with ``posture-gym compile --verbose --jobs 1`` on empty caches, against commit
-30f86a2 (the tries not kept against f8aaa6b); ``benchmarks/compile_times.py`` times the
-whole first use, ``benchmarks/batch_major.py`` the kernels' speed.
+Measured with ``posture-gym compile --verbose --jobs 1`` on empty caches against commits
+30f86a2 and f8aaa6b, the speed with ``benchmarks/batch_major.py`` and per-robot timings
+(``benchmarks/compile_times.py`` times the whole first use). Other thin wrappers remain
+(``forward_dynamics_batch`` around its range kernel, for one), not measured yet.
 """
 
 JIT = {"cache": True, "error_model": "numpy", "nogil": True}

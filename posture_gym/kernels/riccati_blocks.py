@@ -17,7 +17,9 @@ solves its QP on its own (:func:`~posture_gym.kernels.box_qp.box_qp`, iterative,
 its own active set), its lane's factor replaced by the QP's.
 
 The helpers are ordinary compiled functions, not inlined: one call covers a block, so
-the call costs little against its work and the compilation stays short. The exception
+the call costs little against its work, and inlined they compiled slower (the sweep
+15.5 against 11.7-13.0 s; :mod:`posture_gym.kernels.options`). They inline the block
+Cholesky factor and solve of :mod:`posture_gym.kernels.blocks`. The exception
 is ``_times``, called about 200 times a step on views of the work arrays: each call
 (its views' reference counts) cost about as much as its work in blocks of under 64
 problems. Inlined, a 500-step sweep on one thread takes 1.04 against 1.35 us a

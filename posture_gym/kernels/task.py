@@ -235,9 +235,11 @@ def env_step_serial(
     (``terminated``: fell; ``substeps`` and ``fell_before`` unused).
 
     The robots go through in blocks of at most :data:`~posture_gym.kernels.blocks.LANES`
-    lanes; its helpers are inlined (``inline="always"``), because numba re-optimises every
-    compiled callee inside each caller: a level of ordinary calls cost its whole tree
-    again (a thin wrapper around this loop cost 3 s of a 19 s build).
+    lanes, in this function itself, and its two block helpers (``_advance_block``,
+    ``_outcome_block``) are inlined (``inline="always"``), because numba re-optimises
+    every compiled callee inside each caller: a level of ordinary calls cost its whole
+    tree again (a thin wrapper around this loop cost 3 s of a 19 s build; see
+    :mod:`posture_gym.kernels.options`).
     """
     n, hi = TAU.shape[1], X.shape[0]
     blocks = max(1, (hi + LANES - 1) // LANES)
