@@ -65,6 +65,22 @@ float (a weight of 1e308 made the first reward -inf)."""
 Array = NDArray[np.float64]
 
 
+def _check_batch(n: int, x: Array, tau: Array, fell_before: NDArray, force: Array, force_time: Array) -> None:
+    """``ValueError`` unless ``x`` is (B, 2n) and ``tau`` (B, n), ``fell_before``, ``force``
+    and ``force_time`` (B,): the kernel reads them without bounds checks."""
+    if x.ndim != 2 or x.shape[1] != 2 * n:
+        raise ValueError(f"x must be a batch of states of shape (B, {2 * n}), got shape {x.shape}")
+    B = x.shape[0]
+    for name, a, shape in (
+        ("tau", tau, (B, n)),
+        ("fell_before", fell_before, (B,)),
+        ("force", force, (B,)),
+        ("force_time", force_time, (B,)),
+    ):
+        if a.shape != shape:
+            raise ValueError(f"{name} must have shape {shape} for {B} states, got shape {a.shape}")
+
+
 REWARD_FORMS = ("exp", "linear")
 OPTION_KEYS = ("push", "initial_state")
 """The keys ``reset(options=...)`` takes."""
@@ -449,11 +465,12 @@ class BalanceTask:
         push in ``fell_before``; with ``terminate_on_zmp`` the ZMP off the foot), the
         ZMP of the step's torque at its start state and the centres of mass (B, 2).
         """
-        B = len(x)
         x, tau, fell_before = kernel_array(x), kernel_array(tau), kernel_array(fell_before, np.bool_)
+        B = len(x)
         if force is None or force_time is None:
             force = force_time = self._no_force if B == 1 else np.zeros(B)
         force, force_time = kernel_array(force), kernel_array(force_time)
+        _check_batch(self.model.n, x, tau, fell_before, force, force_time)
         out, reward, zmp = np.empty_like(x), np.empty(B), np.empty(B)
         terminated, com = np.empty(B, dtype=np.bool_), np.empty((B, 2))
         env_step(

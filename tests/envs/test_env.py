@@ -271,6 +271,28 @@ def test_bad_reset_options_raise_value_error():
         env.reset(options={"initial_state": [0.0] * 7})
 
 
+@pytest.mark.parametrize(
+    "shapes, message",
+    [
+        (((5, 7), (5, 4), (5,), (5,)), r"x must be a batch of states of shape \(B, 8\)"),
+        (((5, 8), (3, 4), (5,), (5,)), r"tau must have shape \(5, 4\) for 5 states"),
+        (((5, 8), (5, 3), (5,), (5,)), r"tau must have shape \(5, 4\)"),
+        (((500, 8), (500, 4), (2,), (500,)), r"fell_before must have shape \(500,\)"),
+        (((500, 8), (500, 4), (500,), (3,)), r"force must have shape \(500,\)"),
+        (((8,), (4,), (1,), (1,)), r"x must be a batch of states"),
+    ],
+)
+def test_the_task_step_refuses_arrays_of_mismatched_shapes(shapes, message):
+    """The compiled step reads its arrays without bounds checks: a wrong shape must be
+    a ValueError, not an out-of-bounds read or an abort."""
+    task = gym.make("FourLinkImpulse-v0").unwrapped.task
+    x_shape, tau_shape, fell_shape, force_shape = shapes
+    x = np.broadcast_to(task.model.upright_state[: x_shape[-1]], x_shape)
+    with pytest.raises(ValueError, match=message):
+        force = np.ones(force_shape)
+        task.step(x, np.zeros(tau_shape), np.zeros(fell_shape, bool), force, force)
+
+
 def test_step_after_termination_warns_and_returns_zero_reward():
     env = gym.make("FourLinkImpulse-v0").unwrapped
     env.reset(seed=0)
