@@ -10,6 +10,12 @@ Acrobot-v1 beside it, and one batched ILQR solve of 50, 500 and 5000 problems (3
 iterations; ``benchmarks/ilqr_speed.py``'s (a), best of the round's repeats). GFLOP/s
 counts :func:`env_step_flops` per env-step and 4 MFLOP per ILQR iteration of a problem.
 
+Also the per-robot paths, which the vector env and the Euler ILQR do not take (an
+inlining change once made them 1.2-1.9x slower while the tables above held still): a
+population's objectives (``PostureProblem`` on the paper's defaults, 50 individuals, one
+pymoo ``evaluate``), the RK4 scheme's linearisation of 200 robots, and the single env
+with 10 RK4 substeps a step (a reference without one of them prints n/a).
+
 With ``--rl``, also PPO's training speed (posture-gym's settings, 16 robots, 50,000 steps,
 PyTorch on one thread as ``OMP_NUM_THREADS=1`` asks) beside a process that keeps one core
 busy (another seed's run, a test worker), and PyTorch's thread count after it: the
@@ -22,6 +28,7 @@ set PyTorch's count to numba's.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import statistics
@@ -34,6 +41,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SIZES = (64, 1024, 4096, 16384)
 POPULATIONS = (50, 500, 5000)
+PER_ROBOT = {
+    "objectives": (50, "a population's objectives (PostureProblem, defaults), 50 individuals"),
+    "rk4-linearize": (200, "RK4 linearisation, 200 robots"),
+    "single-10": (1, "single env, 10 RK4 substeps a step"),
+}
+"""The per-robot measurements: their size and their row in the table."""
 ILQR_FLOP = 3 * 4e6
 """FLOP of one problem's 3-iteration solve (``benchmarks/ilqr_speed.py``: 4 MFLOP an iteration)."""
 
@@ -82,6 +95,9 @@ def _child(kind: str, size: int, seconds: float) -> None:
             best = min(best, time.perf_counter() - t)
         print(json.dumps(size / best))  # problems solved per second
         return
+    if kind in PER_ROBOT:
+        print(json.dumps(_per_robot_rate(kind, size, seconds)))
+        return
     if kind == "ppo":  # --rl: PPO's env-steps/s on one torch thread, and torch's threads after
         import tempfile as tf
 
@@ -106,7 +122,7 @@ def _child(kind: str, size: int, seconds: float) -> None:
             steps += 1
         print(json.dumps(steps * size / (time.perf_counter() - start)))
         return
-    env = gym.make("FourLinkImpulse-v0" if kind == "single" else "Acrobot-v1")
+    env = gym.make("Acrobot-v1") if kind == "acrobot" else gym.make("FourLinkImpulse-v0")
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(256)]
     env.reset(seed=0)
@@ -119,6 +135,55 @@ def _child(kind: str, size: int, seconds: float) -> None:
                 env.reset()
         steps += len(actions)
     print(json.dumps(steps / (time.perf_counter() - start)))
+
+
+def _per_robot_rate(kind: str, size: int, seconds: float) -> float | None:
+    """Items per second of one per-robot measurement (individuals, robots or env steps),
+    the best of repeats over ``seconds``; None where the tree lacks the API."""
+    import gymnasium as gym
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    try:
+        from posture_gym.control import discretize
+        from posture_gym.model import FourLinkModel
+        from posture_gym.tuning.problem import PostureProblem
+    except ImportError:
+        return None
+    if kind == "objectives":
+        problem = PostureProblem()
+        X = rng.uniform(problem.xl, problem.xu, (size, problem.n_var))
+
+        def run():
+            problem.evaluate(X)
+    elif kind == "rk4-linearize":
+        model = FourLinkModel()
+        scheme = discretize(model, 0.01, "rk4")
+        X = np.tile(model.upright_state, (size, 1)) + rng.normal(0.0, 0.1, (size, 2 * model.n))
+        U = rng.normal(0.0, 50.0, (size, model.n))
+
+        def run():
+            scheme.linearize(X, U)
+    else:  # "single-10": the single env, 10 RK4 substeps a step, 256 random actions a run
+        env = gym.make("FourLinkImpulse-v0", substeps=10)
+        env.action_space.seed(0)
+        actions = [env.action_space.sample() for _ in range(256)]
+        env.reset(seed=0)
+
+        def run():
+            for a in actions:
+                _, _, terminated, truncated, _ = env.step(a)
+                if terminated or truncated:
+                    env.reset()
+
+        size = len(actions)
+    run()  # compiled or loaded before the timing
+    best, start = np.inf, time.perf_counter()
+    while time.perf_counter() - start < seconds or best == np.inf:
+        t = time.perf_counter()
+        run()
+        best = min(best, time.perf_counter() - t)
+    return size / best
 
 
 def reference_tree(commit: str) -> Path:
@@ -139,8 +204,19 @@ def reference_tree(commit: str) -> Path:
     return tree
 
 
+def cache_dir(tree: Path) -> Path:
+    """The tree's numba cache, one per content of its sources: numba's cache checks only
+    a kernel's own file, so a kernel cached before a helper in another file changed keeps
+    the old helper's code (a stale cache once made this tree's per-robot paths look 1.5-2x
+    slower than they were)."""
+    digest = hashlib.sha256()
+    for source in sorted((tree / "posture_gym").rglob("*.py")):
+        digest.update(source.read_bytes())
+    return tree / ".numba-cache" / digest.hexdigest()[:16]
+
+
 def measure(tree: Path, kind: str, size: int, seconds: float) -> float | list[float]:
-    env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(tree / ".numba-cache")}
+    env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(cache_dir(tree))}
     env["POSTURE_GYM_COMPILE_NOTICE"] = "0"
     if kind == "ppo":
         env["OMP_NUM_THREADS"] = "1"
@@ -175,6 +251,7 @@ def main() -> None:
         return
     trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
     cases = [("vector", s) for s in SIZES] + [("single", 1)]
+    cases += [(kind, size) for kind, (size, _) in PER_ROBOT.items()]
     if not args.no_ilqr:
         cases += [("ilqr", p) for p in POPULATIONS]
     for tree in trees.values():  # compile (or load) every kernel before any timing
@@ -193,7 +270,7 @@ def main() -> None:
                 rates.setdefault((name, kind, size), []).append(measure(tree, kind, size, args.seconds))
         rates.setdefault(("acrobot", "acrobot", 1), []).append(measure(ROOT, "acrobot", 1, args.seconds))
     ppo = {k: rates.pop(k) for k in list(rates) if k[1] == "ppo"}
-    med = {k: statistics.median(v) for k, v in rates.items()}
+    med = {k: None if None in v else statistics.median(v) for k, v in rates.items()}
     flops = env_step_flops()
     print(f"reference: {args.reference}; median of {args.rounds} rounds, interleaved; {flops} FLOP/env-step")
     print()
@@ -209,6 +286,12 @@ def main() -> None:
     print(f"| FourLinkImpulse-v0, ours | {single:,.0f} | {single / acro:.2f} |")
     print(f"| FourLinkImpulse-v0, reference | {ref_single:,.0f} | {ref_single / acro:.2f} |")
     print(f"| Acrobot-v1 | {acro:,.0f} | 1.00 |")
+    print("\n| per-robot path | ours, per s | reference, per s | ours / reference (speed) |")
+    print("|---|---|---|---|")
+    for kind, (size, row) in PER_ROBOT.items():
+        ours, ref = med[("ours", kind, size)], med[("reference", kind, size)]
+        ratio = f"{ours / ref:.2f}" if ours and ref else "n/a"
+        print(f"| {row} | {ours or 0:,.0f} | {f'{ref:,.0f}' if ref else 'n/a'} | {ratio} |")
     if ppo:
         print("\n| PPO, 16 robots, 50,000 steps, beside a busy core | env-steps/s | torch threads after |")
         print("|---|---|---|")
