@@ -144,10 +144,12 @@ def _per_robot_rate(kind: str, size: int, seconds: float) -> float | None:
     import numpy as np
 
     rng = np.random.default_rng(0)
-    try:
-        from posture_gym.control import discretize
-        from posture_gym.model import FourLinkModel
-        from posture_gym.tuning.problem import PostureProblem
+    try:  # each measurement needs only its own API
+        if kind == "objectives":
+            from posture_gym.tuning.problem import PostureProblem
+        elif kind == "rk4-linearize":
+            from posture_gym.control import discretize
+            from posture_gym.model import FourLinkModel
     except ImportError:
         return None
     if kind == "objectives":
@@ -290,8 +292,9 @@ def main() -> None:
     print("|---|---|---|---|")
     for kind, (size, row) in PER_ROBOT.items():
         ours, ref = med[("ours", kind, size)], med[("reference", kind, size)]
-        ratio = f"{ours / ref:.2f}" if ours and ref else "n/a"
-        print(f"| {row} | {ours or 0:,.0f} | {f'{ref:,.0f}' if ref else 'n/a'} | {ratio} |")
+        ratio = "n/a" if ours is None or ref is None else f"{ours / ref:.2f}"
+        ours_s, ref_s = ("n/a" if r is None else f"{r:,.0f}" for r in (ours, ref))
+        print(f"| {row} | {ours_s} | {ref_s} | {ratio} |")
     if ppo:
         print("\n| PPO, 16 robots, 50,000 steps, beside a busy core | env-steps/s | torch threads after |")
         print("|---|---|---|")

@@ -467,6 +467,8 @@ class BalanceTask:
         """
         x, tau, fell_before = kernel_array(x), kernel_array(tau), kernel_array(fell_before, np.bool_)
         B = len(x)
+        if (force is None) != (force_time is None):
+            raise ValueError("force and force_time go together: give both (a push) or neither")
         if force is None or force_time is None:
             force = force_time = self._no_force if B == 1 else np.zeros(B)
         force, force_time = kernel_array(force), kernel_array(force_time)

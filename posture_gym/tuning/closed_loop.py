@@ -54,7 +54,7 @@ def run_closed_loop(
     down = np.zeros(P, dtype=bool)
     queue: list[NDArray[np.float64]] = [np.zeros((P, n))] * int(torque_delay)
     if push is None:
-        force = np.zeros(P)
+        force = None
     else:
         size = push.magnitude if magnitudes is None else magnitudes
         force = np.broadcast_to(np.asarray(size, dtype=np.float64), (P,)).copy()

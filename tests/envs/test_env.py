@@ -293,6 +293,15 @@ def test_the_task_step_refuses_arrays_of_mismatched_shapes(shapes, message):
         task.step(x, np.zeros(tau_shape), np.zeros(fell_shape, bool), force, force)
 
 
+def test_the_task_step_refuses_a_force_without_its_time():
+    """Half a push was dropped without a word."""
+    task = gym.make("FourLinkImpulse-v0").unwrapped.task
+    x = np.tile(task.model.upright_state, (3, 1))
+    for force, force_time in ((np.full(3, 50.0), None), (None, np.full(3, 0.01))):
+        with pytest.raises(ValueError, match="force and force_time go together"):
+            task.step(x, np.zeros((3, 4)), np.zeros(3, bool), force, force_time)
+
+
 def test_step_after_termination_warns_and_returns_zero_reward():
     env = gym.make("FourLinkImpulse-v0").unwrapped
     env.reset(seed=0)
