@@ -5,9 +5,12 @@ reference's (a git worktree, as in ``benchmarks/batch_major.py``) on ``PYTHONPAT
 in interleaved rounds (median counts). Measured: the first ``gym.make``, ``reset`` and
 ``step`` of FourLinkImpulse-v0 (the issue's goal: within 3 s), and with ``--reproduce``
 the first ``posture-gym reproduce`` on its defaults (slow: minutes). For this tree it
-also lists each kernel's compile time (numba's compile events).
+also lists each kernel's compile time (numba's compile events). With ``--paths``, instead,
+``posture-gym compile --jobs 1`` of every path, each path's compile time side by side
+(a reference that has the ``compile`` command, e.g. 30f86a2).
 
     python benchmarks/compile_times.py [--reference 5bf9289] [--rounds 3] [--reproduce]
+    python benchmarks/compile_times.py --paths --reference 30f86a2 [--rounds 1]
 """
 
 from __future__ import annotations
@@ -122,11 +125,29 @@ def run_fresh(tree: Path, what: str) -> dict:
             return {"times": {"reproduce": time.perf_counter() - start}, "compiled": []}
 
 
+def compile_paths_fresh(tree: Path) -> dict[str, float]:
+    """Each path's compile time (s) of ``posture-gym compile --jobs 1`` in ``tree`` on an
+    empty cache, and the whole run's under ``"all paths, one process"``."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": cache}
+        cmd = [sys.executable, "-m", "posture_gym.cli", "compile", "--quiet", "--jobs", "1", "--json"]
+        start = time.perf_counter()
+        out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
+        wall = time.perf_counter() - start
+    if out.returncode:
+        raise SystemExit(
+            f"{tree}: posture-gym compile failed (a tree without the command?):\n{out.stderr[-500:]}"
+        )
+    paths = {p["path"]: p["seconds"] for p in json.loads(out.stdout.strip().splitlines()[-1])}
+    return {**paths, "all paths, one process": wall}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reference", default="5bf9289", help="the commit to compare against")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--reproduce", action="store_true", help="also time a first reproduce (minutes)")
+    parser.add_argument("--paths", action="store_true", help="each compile path's time instead")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.rounds < 1:
@@ -135,6 +156,24 @@ def main() -> None:
         _first_env()
         return
     trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
+    if args.paths:
+        runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
+        for _ in range(args.rounds):
+            for name, tree in trees.items():
+                runs[name].append(compile_paths_fresh(tree))
+        print(f"reference: {args.reference}; empty numba cache; median of {args.rounds} interleaved rounds\n")
+        print("| path | ours, s | reference, s | ours / reference |")
+        print("|---|---|---|---|")
+        for key in runs["ours"][0]:
+            if all(key in r for r in runs["reference"]):
+                ours = statistics.median(r[key] for r in runs["ours"])
+                ref = statistics.median(r[key] for r in runs["reference"])
+                print(
+                    f"| {key} | {ours:.1f} | {ref:.1f} | {ours / ref:.2f} |"
+                    if ref
+                    else f"| {key} | {ours:.1f} | {ref:.1f} | n/a |"
+                )
+        return
     whats = ["env", "reproduce"] if args.reproduce else ["env"]
     results: dict[tuple[str, str], list[dict]] = {}
     for _ in range(args.rounds):
