@@ -95,7 +95,7 @@ def _child(kind: str, size: int, seconds: float) -> None:
             best = min(best, time.perf_counter() - t)
         print(json.dumps(size / best))  # problems solved per second
         return
-    if kind in PER_ROBOT:
+    if kind in ("objectives", "rk4-linearize"):
         print(json.dumps(_per_robot_rate(kind, size, seconds)))
         return
     if kind == "ppo":  # --rl: PPO's env-steps/s on one torch thread, and torch's threads after
@@ -122,7 +122,10 @@ def _child(kind: str, size: int, seconds: float) -> None:
             steps += 1
         print(json.dumps(steps * size / (time.perf_counter() - start)))
         return
-    env = gym.make("Acrobot-v1") if kind == "acrobot" else gym.make("FourLinkImpulse-v0")
+    if kind == "acrobot":
+        env = gym.make("Acrobot-v1")
+    else:  # "single", or "single-10": 10 RK4 substeps a step
+        env = gym.make("FourLinkImpulse-v0", **({"substeps": 10} if kind == "single-10" else {}))
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(256)]
     env.reset(seed=0)
@@ -138,16 +141,15 @@ def _child(kind: str, size: int, seconds: float) -> None:
 
 
 def _per_robot_rate(kind: str, size: int, seconds: float) -> float | None:
-    """Items per second of one per-robot measurement (individuals, robots or env steps),
-    the best of repeats over ``seconds``; None where the tree lacks the API."""
-    import gymnasium as gym
+    """Individuals or robots per second of a population's objectives or the RK4
+    linearisation, the best of repeats over ``seconds``; None where the tree lacks the API."""
     import numpy as np
 
     rng = np.random.default_rng(0)
     try:  # each measurement needs only its own API
         if kind == "objectives":
             from posture_gym.tuning.problem import PostureProblem
-        elif kind == "rk4-linearize":
+        else:
             from posture_gym.control import discretize
             from posture_gym.model import FourLinkModel
     except ImportError:
@@ -158,7 +160,7 @@ def _per_robot_rate(kind: str, size: int, seconds: float) -> float | None:
 
         def run():
             problem.evaluate(X)
-    elif kind == "rk4-linearize":
+    else:
         model = FourLinkModel()
         scheme = discretize(model, 0.01, "rk4")
         X = np.tile(model.upright_state, (size, 1)) + rng.normal(0.0, 0.1, (size, 2 * model.n))
@@ -166,19 +168,7 @@ def _per_robot_rate(kind: str, size: int, seconds: float) -> float | None:
 
         def run():
             scheme.linearize(X, U)
-    else:  # "single-10": the single env, 10 RK4 substeps a step, 256 random actions a run
-        env = gym.make("FourLinkImpulse-v0", substeps=10)
-        env.action_space.seed(0)
-        actions = [env.action_space.sample() for _ in range(256)]
-        env.reset(seed=0)
 
-        def run():
-            for a in actions:
-                _, _, terminated, truncated, _ = env.step(a)
-                if terminated or truncated:
-                    env.reset()
-
-        size = len(actions)
     run()  # compiled or loaded before the timing
     best, start = np.inf, time.perf_counter()
     while time.perf_counter() - start < seconds or best == np.inf:

@@ -469,7 +469,7 @@ class BalanceTask:
         B = len(x)
         if (force is None) != (force_time is None):
             raise ValueError("force and force_time go together: give both (a push) or neither")
-        if force is None or force_time is None:
+        if force is None:
             force = force_time = self._no_force if B == 1 else np.zeros(B)
         force, force_time = kernel_array(force), kernel_array(force_time)
         _check_batch(self.model.n, x, tau, fell_before, force, force_time)
