@@ -166,10 +166,11 @@ def test_the_block_euler_jacobians_are_the_per_robot_ones_bit_for_bit(rows):
 
 @pytest.mark.parametrize("scheme", [EULER, RK4])
 @pytest.mark.parametrize("closing", [False, True])
-def test_the_block_feedback_rollouts_are_the_per_robot_ones_bit_for_bit(scheme, closing):
+@pytest.mark.parametrize("pushed", [False, True])
+def test_the_block_feedback_rollouts_are_the_per_robot_ones_bit_for_bit(scheme, closing, pushed):
     """The line search's candidates in blocks of lanes, over any split, against the per-robot
-    kernel: each its own problem, step length and defects, saturating controls."""
-    rng = np.random.default_rng(scheme + 2 * closing)
+    kernel: each its own problem, step length, defects and external force, saturating controls."""
+    rng = np.random.default_rng(scheme + 2 * closing + 4 * pushed)
     P, steps, C = 7, 60, LANES + 9
     X0 = _states(P, seed=4)
     X = X0[:, None] + rng.normal(0.0, 0.01, (P, steps + 1, 2 * N))
@@ -179,7 +180,8 @@ def test_the_block_feedback_rollouts_are_the_per_robot_ones_bit_for_bit(scheme, 
     src, alpha = rng.integers(0, P, C), 0.5 ** rng.integers(0, 4, C)
     bounds = (np.full(N, -60.0), np.full(N, 60.0))
     out = [(np.empty((C, steps + 1, 2 * N)), np.empty((C, steps, N))) for _ in range(2)]
-    args = (MODEL.data, scheme, 0.01, X0, X, U, K, kff, alpha, src, gaps, *bounds)
+    force = rng.normal(0.0, 40.0, (P, 2)) if pushed else np.zeros((P, 2))
+    args = (MODEL.data, scheme, 0.01, X0, force, X, U, K, kff, alpha, src, gaps, *bounds)
     feedback_rollout_serial(*args, *out[0])
     for lo, hi in ((0, 5), (5, C)):
         ilqr_blocks.feedback_rollout_range(*args, *out[1], lo, hi)

@@ -6,7 +6,8 @@ Candidate ``c`` follows problem ``src[c]`` with step length ``alpha[c]``::
 
 from ``x0[src[c]]``, along the nominal ``X`` (P, N+1, n), ``U`` (P, N, m) with gains ``K``
 (P, N, m, n) and ``kff`` (P, N, m), and the nominal's defects ``gaps`` (P, N, n; None for a
-feasible nominal). A dynamics object may roll them out itself, compiled
+feasible nominal), under each problem's constant external force ``external_force`` (P, 2) at the push
+point (None: none). A dynamics object may roll them out itself, compiled
 (:meth:`~posture_gym.control.discretization.ModelDynamics.feedback_rollout`).
 """
 
@@ -31,3 +32,4 @@ class Candidates(NamedTuple):
     alpha: Array
     src: NDArray[np.intp]
     gaps: Array | None
+    external_force: Array | None = None

@@ -43,31 +43,43 @@ class ModelDynamics:
     def __repr__(self) -> str:
         return f"{type(self).__name__}(dt={self.dt})"
 
-    def _flat(self, x: Array, u: Array) -> tuple[tuple[int, ...], Array, Array, Array]:
+    accepts_force = True
+    """Its :meth:`step`, :meth:`linearize` and :meth:`feedback_rollout` take an external
+    force at the push point (what :meth:`ILQR.solve`'s ``external_force`` needs)."""
+
+    def _flat(
+        self, x: Array, u: Array, external_force: Array | None = None
+    ) -> tuple[tuple[int, ...], Array, Array, Array]:
         lead, (X, U, F) = self.model._batch(
-            ("x", x, self.state_dim), ("u", u, self.control_dim), ("external_force", None, 2)
+            ("x", x, self.state_dim), ("u", u, self.control_dim), ("external_force", external_force, 2)
         )
         return lead, X, U, F
 
-    def step(self, x: Array, u: Array) -> Array:
-        """``x+`` for states ``(..., 2n)`` and controls ``(..., n)``."""
-        lead, X, U, F = self._flat(x, u)
+    def step(self, x: Array, u: Array, external_force: Array | None = None) -> Array:
+        """``x+`` for states ``(..., 2n)`` and controls ``(..., n)``, under the horizontal and
+        vertical ``external_force`` ``(..., 2)`` (N) at the chain's push point held over the step
+        (default none)."""
+        lead, X, U, F = self._flat(x, u, external_force)
         out = np.empty_like(X)
         self._step(X, U, F, out)
         return out.reshape(*lead, self.state_dim)
 
-    def linearize(self, x: Array, u: Array) -> tuple[Array, Array]:
-        """``A = dx+/dx`` ``(..., 2n, 2n)`` and ``B = dx+/du`` ``(..., 2n, n)``."""
+    def linearize(self, x: Array, u: Array, external_force: Array | None = None) -> tuple[Array, Array]:
+        """``A = dx+/dx`` ``(..., 2n, 2n)`` and ``B = dx+/du`` ``(..., 2n, n)`` (under
+        ``external_force`` as in :meth:`step`)."""
         d, m = self.state_dim, self.control_dim
-        lead = np.shape(x)[:-1]
+        pushed = () if external_force is None else np.shape(external_force)[:-1]
+        lead = np.broadcast_shapes(np.shape(x)[:-1], np.shape(u)[:-1], pushed)
         A, B = np.empty((*lead, d, d)), np.empty((*lead, d, m))
-        self.linearize_into(x, u, A, B)
+        self.linearize_into(x, u, A, B, external_force)
         return A, B
 
-    def linearize_into(self, x: Array, u: Array, A: Array, B: Array) -> None:
+    def linearize_into(
+        self, x: Array, u: Array, A: Array, B: Array, external_force: Array | None = None
+    ) -> None:
         """:meth:`linearize` into C-contiguous ``A`` ``(..., 2n, 2n)`` and ``B`` ``(..., 2n, n)``
         (an ILQR keeps them between iterations: fresh memory costs its zeroing by the system)."""
-        lead, X, U, F = self._flat(x, u)
+        lead, X, U, F = self._flat(x, u, external_force)
         d, m = self.state_dim, self.control_dim
         for name, a in (("A", A), ("B", B)):
             if not (isinstance(a, np.ndarray) and a.dtype == np.float64):
@@ -88,14 +100,16 @@ class ModelDynamics:
     def feedback_rollout(self, c: Candidates, lb: Array, ub: Array) -> tuple[Array, Array]:
         """The ILQR's closed-loop candidate rollouts, compiled (see
         :func:`posture_gym.kernels.integrators.feedback_rollout_serial`), their controls
-        clipped to ``[lb, ub]``: states (C, N+1, n) and controls (C, N, m). In blocks of
-        candidates laid out for SIMD lanes (:mod:`posture_gym.kernels.ilqr_blocks`), over
-        threads from 16 candidates."""
+        clipped to ``[lb, ub]``, each under its problem's ``c.external_force``: states (C, N+1, n) and
+        controls (C, N, m). In blocks of candidates laid out for SIMD lanes
+        (:mod:`posture_gym.kernels.ilqr_blocks`), over threads from 16 candidates."""
         C, N = len(c.src), c.U.shape[1]
         Xn, Un = np.empty((C, N + 1, self.state_dim)), np.empty((C, N, self.control_dim))
+        force = np.zeros((len(c.x0), 2)) if c.external_force is None else c.external_force
         args = (
-            self.model.data, self._scheme, self.dt,
-            *(kernel_array(a, dtype=np.float64) for a in (c.x0, c.X, c.U, c.K, c.kff, c.alpha)),
+            self.model.data, self._scheme, self.dt, kernel_array(c.x0, dtype=np.float64),
+            kernel_array(np.broadcast_to(force, (len(c.x0), 2)), dtype=np.float64),
+            *(kernel_array(a, dtype=np.float64) for a in (c.X, c.U, c.K, c.kff, c.alpha)),
             kernel_array(c.src, dtype=np.intp),
             np.zeros((0, 1, 1)) if c.gaps is None else kernel_array(c.gaps),
             kernel_array(lb, dtype=np.float64), kernel_array(ub, dtype=np.float64),

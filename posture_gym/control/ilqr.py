@@ -149,6 +149,7 @@ class _Solve:
     history: list[Array] = field(default_factory=list)
     derivatives: Any = None  # the cost derivatives' buffers, reused between iterations
     work: Workspace = field(default_factory=Workspace)  # work arrays kept between solves
+    force: Array | None = None  # (P, 2): each problem's constant external force, or None
 
 
 class ILQR:
@@ -291,22 +292,45 @@ class ILQR:
             U = np.broadcast_to(U, (P, N, m)).copy()
         return X0, cost, self._clip(U), batched
 
+    def _force(self, external_force: ArrayLike | None, P: int) -> Array | None:
+        """``external_force`` checked and broadcast to (P, 2), or None."""
+        if external_force is None:
+            return None
+        if not getattr(self.dynamics, "accepts_force", False):
+            raise ValueError(
+                "external_force needs dynamics that take one (accepts_force): "
+                f"{type(self.dynamics).__name__} does not; use posture_gym.control.discretize(model, dt)"
+            )
+        try:
+            F = np.asarray(external_force, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"external_force must be numbers, got {external_force!r:.60}") from None
+        if F.shape not in ((2,), (P, 2)):
+            raise ValueError(f"external_force must have shape (2,) or ({P}, 2), got {F.shape}")
+        if not np.all(np.isfinite(F)):
+            raise ValueError("external_force must be finite (got NaN or inf)")
+        return kernel_array(np.broadcast_to(F, (P, 2)))
+
     def _clip(self, u: Array) -> Array:
         return u if self.limits is None else np.clip(u, self.limits[0], self.limits[1])
 
     # ------------------------------------------------------------ trajectories
-    def rollout(self, x0: Array, U: Array) -> Array:
-        """Open-loop states of controls ``U`` (P, N, m) from ``x0`` (P, n)."""
+    def rollout(self, x0: Array, U: Array, external_force: Array | None = None) -> Array:
+        """Open-loop states of controls ``U`` (P, N, m) from ``x0`` (P, n), under each
+        problem's constant ``external_force`` (P, 2) if given."""
         P = len(x0)
         zeros = np.zeros((P, self.horizon, self.m, self.n))
         X = np.repeat(x0[:, None], self.horizon + 1, axis=1)
-        free = Candidates(x0, X, U, zeros, np.zeros_like(U), np.ones(P), np.arange(P), None)
+        free = Candidates(x0, X, U, zeros, np.zeros_like(U), np.ones(P), np.arange(P), None, external_force)
         return self._rollouts(free)[0]
 
-    def gaps(self, X: Array, U: Array) -> Array:
-        """Defects ``f(x_k, u_k) - x_{k+1}`` of a trajectory, all steps in one call."""
+    def gaps(self, X: Array, U: Array, external_force: Array | None = None) -> Array:
+        """Defects ``f(x_k, u_k) - x_{k+1}`` of a trajectory, all steps in one call (under
+        each problem's constant ``external_force`` (P, 2) if given)."""
         with np.errstate(all="ignore"):
-            return self.dynamics.step(X[:, :-1], U) - X[:, 1:]
+            if external_force is None:
+                return self.dynamics.step(X[:, :-1], U) - X[:, 1:]
+            return self.dynamics.step(X[:, :-1], U, external_force[:, None]) - X[:, 1:]
 
     def _rollouts(self, c: Candidates) -> tuple[Array, Array]:
         """Closed-loop rollouts of the candidates (:mod:`posture_gym.control.candidates`): by
@@ -317,7 +341,7 @@ class ILQR:
         compiled = getattr(self.dynamics, "feedback_rollout", None)
         if compiled is not None:
             return compiled(c, lb, ub)
-        x0, X, U, K, kff, alpha, src, gaps = c
+        x0, X, U, K, kff, alpha, src, gaps, force = c
         C, N = len(src), self.horizon
         Xn, Un = np.empty((C, N + 1, self.n)), np.empty((C, N, self.m))
         Xn[:, 0] = x = x0[src]
@@ -326,14 +350,20 @@ class ILQR:
             for k in range(N):
                 u = U[src, k] + a * kff[src, k] + np.einsum("cij,cj->ci", K[src, k], x - X[src, k])
                 Un[:, k] = u = np.clip(u, lb, ub)
-                x = self.dynamics.step(x, u)
+                x = self.dynamics.step(x, u) if force is None else self.dynamics.step(x, u, force[src])
                 if gaps is not None:
                     x = x - (1.0 - a) * gaps[src, k]
                 Xn[:, k + 1] = x
         return Xn, Un
 
     def _initial(
-        self, X0: Array, U: Array, init: str, max_iter: int, x_init: ArrayLike | None = None
+        self,
+        X0: Array,
+        U: Array,
+        init: str,
+        max_iter: int,
+        x_init: ArrayLike | None = None,
+        force: Array | None = None,
     ) -> tuple[Array, Array | None]:
         """The nominal states of iteration 1 and their defects (None for a rollout)."""
         if x_init is not None:
@@ -346,16 +376,16 @@ class ILQR:
             if not np.all(np.isfinite(X)):
                 raise ValueError("x_init must be finite (got NaN or inf)")
             if max_iter == 0:  # no iteration to close its gaps: the rollout, as for any init
-                return self.rollout(X0, U), None
+                return self.rollout(X0, U, force), None
             X = np.broadcast_to(X, (P, N + 1, n)).copy()
             X[:, 0] = X0
-            return X, self.gaps(X, U)
+            return X, self.gaps(X, U, force)
         if init == "rollout" or max_iter == 0:
-            return self.rollout(X0, U), None
+            return self.rollout(X0, U, force), None
         start = X0 if init == "hold" else np.broadcast_to(self.target, X0.shape)
         X = np.repeat(start[:, None], self.horizon + 1, axis=1)
         X[:, 0] = X0
-        return X, self.gaps(X, U)
+        return X, self.gaps(X, U, force)
 
     # ------------------------------------------------------------ one iteration
     def _linearize(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array, Any]:
@@ -369,12 +399,13 @@ class ILQR:
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
         x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
         steps, n, m = (1 if held else self.horizon), self.n, self.m
+        pushed = () if s.force is None else (np.broadcast_to(s.force[act][:, None], (len(act), steps, 2)),)
         if not fast_path_applies(self.dynamics, "linearize_into", "linearize"):
-            A, B = self.dynamics.linearize(x, u)
+            A, B = self.dynamics.linearize(x, u, *pushed)
         else:  # the dynamics write into work arrays kept between solves
             A = s.work.array("A", (len(act), steps, n, n))
             B = s.work.array("B", (len(act), steps, n, m))
-            self.dynamics.linearize_into(x, u, A, B)
+            self.dynamics.linearize_into(x, u, A, B, *pushed)
         if np.shape(A) != (len(act), steps, n, n) or np.shape(B) != (len(act), steps, n, m):
             raise ValueError(
                 f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "
@@ -431,7 +462,7 @@ class ILQR:
             rows = act[todo]
             src = np.repeat(rows, alphas.size)
             step = np.tile(alphas, todo.size)
-            Xn, Un = self._rollouts(Candidates(s.x0, s.X, s.U, s.K, s.kff, step, src, s.gaps))
+            Xn, Un = self._rollouts(Candidates(s.x0, s.X, s.U, s.K, s.kff, step, src, s.gaps, s.force))
             Jn = s.cost.value(Xn, Un, src).reshape(todo.size, alphas.size)
             closing = (s.infeasible[rows] | (not self.line_search))[:, None]
             ok = np.where(closing, np.isfinite(Jn), Jn < s.J[rows][:, None])
@@ -494,6 +525,7 @@ class ILQR:
         init: str = "hold",
         cost: Cost | None = None,
         x_init: ArrayLike | None = None,
+        external_force: ArrayLike | None = None,
     ) -> ILQRResult:
         """Solve one problem (``x0`` (n,), ``weights`` (n+m,)) or a batch ((P, n), (P, n+m)).
 
@@ -516,6 +548,13 @@ class ILQR:
         ``init`` (its first state replaced by ``x0``): an infeasible start whose gaps
         the iterations close, as crocoddyl's ``solve(xs, us)`` warm start, e.g. the last
         solution of a receding-horizon controller shifted by a step.
+
+        ``external_force`` ((2,) or (P, 2), N) is a horizontal and vertical force at the
+        push point that each problem's dynamics carry over its whole horizon (say, a push
+        a disturbance observer has measured, :class:`~posture_gym.control.mpc.MPCPolicy`'s
+        ``observer``); it needs dynamics with ``accepts_force`` (those of
+        :func:`~posture_gym.control.discretization.discretize`). The cost terms do not see
+        it (the contact constraints are those of the unpushed robot).
         """
         integer("max_iter", max_iter, minimum=0, maximum=ITERATION_LIMIT)
         if tol is not None:
@@ -525,7 +564,8 @@ class ILQR:
             raise ValueError("init='target' needs dynamics.target")
         X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
-        X, gaps = self._initial(X0, U, init, max_iter, x_init)
+        force = self._force(external_force, P)
+        X, gaps = self._initial(X0, U, init, max_iter, x_init, force)
         J = cost.value(X, U, np.arange(P))
         infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))
         s = _Solve(
@@ -533,6 +573,7 @@ class ILQR:
             np.zeros((P, N, self.m, self.n)), np.zeros((P, N, self.m)), np.zeros((P, N, self.m)),
             np.full(P, self.mu_init),
             np.ones(P, dtype=bool), np.full(P, MAX_ITER, dtype="<U9"), np.zeros(P, dtype=np.int64),
+            force=force,
         )  # fmt: skip
         self._finish(s, np.flatnonzero(~np.isfinite(J)), DIVERGED)
         with workspace() as s.work:

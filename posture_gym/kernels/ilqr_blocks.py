@@ -176,11 +176,11 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
 
 
 @njit(**JIT)
-def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
+def feedback_rollout_range(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
     """Candidates ``lo:hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
     (same arguments), in blocks of lanes."""
     if hi - lo < FEW_CANDIDATES:  # loops of a lane or two pay their set-up: the per-robot body
-        feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)
+        feedback_rollout_robots(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi)
         return
     N, n = U.shape[1], U.shape[2]
     count = hi - lo
@@ -191,9 +191,10 @@ def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb
         L = b1 - b0
         v, chol, acc, stage = block_work(n, L)
         x, nxt, tau = np.empty((2 * n, L)), np.empty((2 * n, L)), np.empty((n, L))
-        zeros, hs, ry = np.zeros(L), np.full(L, h), np.empty(L)
+        fx, fy, hs, ry = np.empty(L), np.empty(L), np.full(L, h), np.empty(L)
         for l in range(L):
             p = src[b0 + l]
+            fx[l], fy[l] = F[p, 0], F[p, 1]
             for j in range(2 * n):
                 x[j, l] = X0[p, j]
                 Xn[b0 + l, 0, j] = X0[p, j]
@@ -206,9 +207,9 @@ def feedback_rollout_range(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb
                     Un[cand, k, i] = u
                     tau[i, l] = u
             if scheme == EULER:
-                euler_block(ch, x, tau, zeros, zeros, h, nxt, stage[0], ry, v, chol, acc)
+                euler_block(ch, x, tau, fx, fy, h, nxt, stage[0], ry, v, chol, acc)
             else:
-                rk4_block(ch, x, tau, zeros, zeros, hs, nxt, ry, v, chol, acc, stage)
+                rk4_block(ch, x, tau, fx, fy, hs, nxt, ry, v, chol, acc, stage)
             for l in range(L):
                 cand = b0 + l
                 p, a = src[cand], alpha[cand]

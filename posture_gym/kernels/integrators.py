@@ -309,7 +309,7 @@ def feedback_control(U, kff, K, X, p, k, i, a, x, lb, ub):
 
 
 @njit(**JIT)
-def feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
+def feedback_rollout_robots(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
     """Candidates ``lo:hi`` of :func:`feedback_rollout_serial`, robot by robot."""
     N, n = U.shape[1], U.shape[2]
     stage = np.empty((5, 2 * n))
@@ -323,24 +323,25 @@ def feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, l
             for i in range(n):
                 Un[c, k, i] = feedback_control(U, kff, K, X, p, k, i, a, Xn[c, k], lb, ub)
             if scheme == EULER:
-                euler_one(ch, Xn[c, k], Un[c, k], 0.0, 0.0, h, Xn[c, k + 1], acc, v, mats)
+                euler_one(ch, Xn[c, k], Un[c, k], F[p, 0], F[p, 1], h, Xn[c, k + 1], acc, v, mats)
             else:
-                rk4_one(ch, Xn[c, k], Un[c, k], 0.0, 0.0, h, Xn[c, k + 1], stage, v, mats)
+                rk4_one(ch, Xn[c, k], Un[c, k], F[p, 0], F[p, 1], h, Xn[c, k + 1], stage, v, mats)
             if gaps.shape[0] > 0 and a != 1.0:
                 for j in range(2 * n):
                     Xn[c, k + 1, j] -= (1.0 - a) * gaps[p, k, j]
 
 
 @njit(**JIT)
-def feedback_rollout_serial(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un):
+def feedback_rollout_serial(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un):
     """Closed-loop rollouts of ILQR candidates: candidate ``c`` follows problem ``src[c]``'s
     nominal ``X, U`` with step length ``alpha[c]``:
     ``u = clip(U_k + alpha k_k + K_k (x - X_k))``, ``x+ = f(x, u) - (1 - alpha) gap_k``
     (crocoddyl's FDDP: a full step closes every defect; ``gaps`` of length 0: none).
-    ``X0`` (P, 2n), ``X`` (P, N+1, 2n), ``U`` (P, N, n), ``K`` (P, N, n, 2n), ``kff`` (P, N, n),
-    ``alpha`` (C,), ``src`` (C,); writes ``Xn`` (C, N+1, 2n) and ``Un`` (C, N, n).
+    ``X0`` (P, 2n), ``F`` (P, 2) each problem's constant external force at the push point
+    (N; zeros: none), ``X`` (P, N+1, 2n), ``U`` (P, N, n), ``K`` (P, N, n, 2n), ``kff``
+    (P, N, n), ``alpha`` (C,), ``src`` (C,); writes ``Xn`` (C, N+1, 2n) and ``Un`` (C, N, n).
 
     Robot by robot: the reference of the ILQR's block kernel
     (:func:`posture_gym.kernels.ilqr_blocks.feedback_rollout_range`), which the tests hold
     equal to it."""
-    feedback_rollout_robots(ch, scheme, h, X0, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, 0, len(src))
+    feedback_rollout_robots(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, 0, len(src))

@@ -435,3 +435,69 @@ def test_generic_dynamics_need_no_target_when_a_cost_is_given():
     assert solver.solve(np.array([0.5, 0.0]), cost=cost, max_iter=20, tol=1e-10).status == CONVERGED
     with pytest.raises(ValueError, match=r"dynamics\.target"):
         solver.solve(np.array([0.5, 0.0]), np.ones(3))
+
+
+class StepByStep(SemiImplicitEuler):
+    """The same dynamics without their compiled line search: the solver rolls out step by step."""
+
+    feedback_rollout = None
+
+
+@pytest.mark.parametrize("scheme", ["euler", "rk4"])
+def test_a_zero_external_force_is_no_force_bit_for_bit(pushed_state, scheme):
+    solver = robot_solver(scheme=scheme, horizon=60)
+    x0 = np.stack([pushed_state, pushed_state * 0.99])
+    plain = solver.solve(x0, CHECK_WEIGHTS, max_iter=3)
+    zero = solver.solve(x0, CHECK_WEIGHTS, max_iter=3, external_force=np.zeros(2))
+    np.testing.assert_array_equal(zero.u, plain.u)
+    np.testing.assert_array_equal(zero.K, plain.K)
+
+
+def test_the_plan_under_an_external_force_is_a_rollout_of_the_pushed_dynamics(pushed_state):
+    """Each problem's returned trajectory follows its own force, the compiled line search
+    equals the step-by-step one, and the force changes the plan (it is not ignored)."""
+    model = FourLinkModel()
+    force = np.array([[60.0, 0.0], [-40.0, 10.0]])
+    x0 = np.stack([pushed_state, pushed_state])
+    compiled = ILQR(discretize(model, 0.01), horizon=80)
+    res = compiled.solve(x0, CHECK_WEIGHTS, max_iter=4, external_force=force)
+    for p in range(2):
+        after = compiled.dynamics.step(res.x[p, :-1], res.u[p], np.broadcast_to(force[p], (80, 2)))
+        np.testing.assert_allclose(after, res.x[p, 1:], rtol=0, atol=1e-12)
+    fallback = ILQR(StepByStep(model, 0.01), horizon=80).solve(
+        x0, CHECK_WEIGHTS, max_iter=4, external_force=force
+    )
+    np.testing.assert_allclose(fallback.u, res.u, rtol=1e-9, atol=1e-9)
+    plain = compiled.solve(x0, CHECK_WEIGHTS, max_iter=4)
+    assert np.abs(plain.u - res.u).max() > 1.0  # N m: the plan leans against the push
+
+
+def test_the_external_force_enters_as_the_model_s_push():
+    """The dynamics' force is the chain model's ``external_force`` at the push point."""
+    model = FourLinkModel()
+    rng = np.random.default_rng(3)
+    x, u, f = rng.normal(0, 0.1, 8) + model.upright_state, rng.normal(0, 30, 4), np.array([50.0, -20.0])
+    step = SemiImplicitEuler(model, 0.01).step(x, u, f)
+    ddq = model.forward_dynamics(x[:4], x[4:], u, f)
+    np.testing.assert_allclose(step[4:], x[4:] + 0.01 * ddq, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "force, match",
+    [
+        (np.zeros(3), r"shape \(2,\) or \(2, 2\)"),
+        (np.zeros((3, 2)), r"shape \(2,\) or \(2, 2\)"),
+        (np.array([np.nan, 0.0]), "finite"),
+        ("push", "numbers"),
+    ],
+)
+def test_a_bad_external_force_is_a_value_error(pushed_state, force, match):
+    solver = robot_solver(horizon=20)
+    with pytest.raises(ValueError, match=match):
+        solver.solve(np.stack([pushed_state] * 2), CHECK_WEIGHTS, external_force=force)
+
+
+def test_an_external_force_needs_dynamics_that_take_one(pushed_state):
+    solver = ILQR(LinearDynamics(), horizon=20)
+    with pytest.raises(ValueError, match="accepts_force"):
+        solver.solve(pushed_state, CHECK_WEIGHTS, external_force=[10.0, 0.0])
