@@ -5,7 +5,8 @@ Read in crocoddyl's order: :mod:`~posture_gym.control.discretization` (the chain
 :mod:`~posture_gym.control.feasibility` (what a real foot can execute, as a cost term and
 as constraints), :mod:`~posture_gym.control.ilqr` (the solver),
 :mod:`~posture_gym.control.policy` (a plan and the controller that follows it),
-:mod:`~posture_gym.control.mpc` (a controller that replans every step) and
+:mod:`~posture_gym.control.mpc` (a controller that replans every step),
+:mod:`~posture_gym.control.observer` (the push it feels, estimated from its measurements) and
 :mod:`~posture_gym.control.replay` (plans replayed in the env's own dynamics).
 """
 
@@ -15,6 +16,7 @@ from posture_gym.control.discretization import RK4, SemiImplicitEuler, discretiz
 from posture_gym.control.feasibility import CONSTRAINTS, Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import ILQR, ILQRResult
 from posture_gym.control.mpc import MPCPolicy
+from posture_gym.control.observer import PushObserver
 from posture_gym.control.policy import ILQRPolicy, Plan
 
 __all__ = [
@@ -32,6 +34,7 @@ __all__ = [
     "ILQRResult",
     "MPCPolicy",
     "Plan",
+    "PushObserver",
     "SemiImplicitEuler",
     "discretize",
 ]

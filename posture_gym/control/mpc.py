@@ -41,6 +41,7 @@ from posture_gym.control.discretization import SCHEMES, discretize
 from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
 from posture_gym.control.ilqr import BOX_RULES, ILQR, ITERATION_LIMIT
 from posture_gym.control.lqr import lqr_about_upright
+from posture_gym.control.observer import PushObserver
 from posture_gym.control.policy import LOOPS, Plan, cost_weights, predict_inputs
 from posture_gym.model import FourLinkModel, PlanarChain
 
@@ -99,6 +100,11 @@ class MPCPolicy:
             Case 1 (belief) weights, replanning over 0.5 s, fall on all ten held-out pushes
             in the twin (their one-shot plan stands on seven), with ``"lqr"`` they stand
             on seven.
+        observer: a :class:`~posture_gym.control.observer.PushObserver` (or ``True`` for
+            its defaults, or a dict of its fields): every control step it estimates the
+            horizontal force at the push point that the robot felt over the last step,
+            and every replan plans as if that force persisted over the horizon; ``None``
+            (default): plans for a robot that is not pushed.
 
     Raises:
         ValueError: a horizon of zero or longer than the episode, a period under one
@@ -126,6 +132,7 @@ class MPCPolicy:
         normalize_actions: bool = True,
         episode_seconds: float = EPISODE_SECONDS,
         terminal: str = "lqr",
+        observer: PushObserver | dict[str, Any] | bool | None = None,
     ) -> None:
         self.model = FourLinkModel() if model is None else model
         if not isinstance(self.model, PlanarChain):
@@ -161,6 +168,7 @@ class MPCPolicy:
             raise ValueError(f"feasibility must be a Feasibility or None, got {type(feasibility).__name__}")
         self.feasibility = feasibility
         self.terminal = choice("terminal", terminal, TERMINALS)
+        self.observer = PushObserver.parse(observer)
         terms = self._cost_terms(cost_terms)
         self.ilqr = ILQR(
             discretize(self.model, self.dt, scheme),
@@ -179,6 +187,8 @@ class MPCPolicy:
         self.plan: Plan | None = None
         self._since = np.zeros(0, dtype=np.int64)  # steps each robot has followed its plan
         self.diverged = np.zeros(0, dtype=bool)  # whose cold plan diverged (zero torque since)
+        self.force_estimate = np.zeros(0)  # each robot's push as its observer sees it (N)
+        self._last: tuple[NDArray, NDArray] | None = None  # the last step's (states, torques)
         self.replan_seconds: list[float] = []  # the wall time of every warm replan
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
 
@@ -235,9 +245,20 @@ class MPCPolicy:
                 else self._values[np.arange(len(obs)) if rows is None else rows]
             )
         x_init, u_init = (None, None) if warm is None else warm
+        force = None
+        if self.observer is not None:
+            force = np.zeros((len(obs), 2))
+            force[:, 0] = self.force_estimate if rows is None else self.force_estimate[rows]
         started = time.perf_counter()
         res = self.ilqr.solve(
-            obs, weights, max_iter=iterations, tol=self.tol, u_init=u_init, init="hold", x_init=x_init
+            obs,
+            weights,
+            max_iter=iterations,
+            tol=self.tol,
+            u_init=u_init,
+            init="hold",
+            x_init=x_init,
+            external_force=force,
         )
         (self.start_seconds if warm is None else self.replan_seconds).append(time.perf_counter() - started)
         return Plan.from_result(res, self.ilqr.limits, self.loop)
@@ -262,12 +283,16 @@ class MPCPolicy:
         objectives say so)."""
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         if self.plan is None or (rows is None and len(obs) != len(self.plan.x)):
+            self.force_estimate = np.zeros(len(obs))
+            self._last = None
             self.plan = self._solve(obs, None, self.start_iterations, None)
             self._since = np.zeros(len(obs), dtype=np.int64)
             self.diverged = np.zeros(len(obs), dtype=bool)
             self._zero_where_diverged(np.arange(len(obs)), obs)
             return
         rows = np.arange(len(obs)) if rows is None else np.asarray(rows, dtype=np.intp)
+        if cold:  # a new episode: no push felt yet
+            self.force_estimate[rows] = 0.0
         cold = cold or not self.warm_start
         iterations = self.start_iterations if cold else self.iterations
         new = self._solve(obs, None if cold else self._shifted(rows), iterations, rows)
@@ -315,6 +340,7 @@ class MPCPolicy:
         """
         obs, single, steps, starts = predict_inputs(observation, state, episode_start, self.ilqr.n)
         n_envs = len(obs)
+        self._observe(obs, starts)
         if self.plan is None or len(self.plan.x) != n_envs:
             self.replan(obs)  # a new batch: every robot planned cold
             steps[:] = 0
@@ -330,9 +356,22 @@ class MPCPolicy:
                 rows = np.flatnonzero(due)
                 self.replan(obs[rows], rows)
         torque = self.plan.torque(self._since, obs)
+        if self.observer is not None:
+            self._last = (np.array(obs, dtype=np.float64), np.array(torque, dtype=np.float64))
         self._since += 1
         action = (torque / self.action_scale).astype(np.float32)
         return (action[0] if single else action), steps + 1
+
+    def _observe(self, obs: NDArray, starts: NDArray[np.bool_]) -> None:
+        """The observer's update from the last step (its states and torques) to ``obs``, for
+        the robots continuing an episode."""
+        if self.observer is None or self._last is None or len(self._last[0]) != len(obs):
+            return
+        going = np.flatnonzero(~starts)
+        if going.size:
+            x_prev, tau = self._last[0][going], self._last[1][going]
+            measured = self.observer.measure(self.ilqr.dynamics, x_prev, tau, obs[going])
+            self.force_estimate[going] = self.observer.update(self.force_estimate[going], measured)
 
     @property
     def batch_size(self) -> int | None:

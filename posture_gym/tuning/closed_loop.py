@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posture_gym.control.mpc import MPCPolicy
+from posture_gym.control.observer import PushObserver
 from posture_gym.model import PlanarChain
 from posture_gym.push import PushSpec
 from posture_gym.task import BalanceTask, push_force_time
@@ -72,9 +73,18 @@ def run_closed_loop(
 
 def mpc_settings(settings: Any) -> dict[str, Any]:
     """The receding-horizon settings of an MPC experiment, checked (``horizon`` s,
-    ``iterations``, ``period``, ``start_iterations``, ``terminal``), with :class:`MPCPolicy`'s defaults
-    for what is left out; unknown keys are a ``ValueError``."""
-    known = {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None, "terminal": "lqr"}
+    ``iterations``, ``period``, ``start_iterations``, ``terminal``, ``observer``: None or
+    a :class:`~posture_gym.control.observer.PushObserver`'s fields, True for its
+    defaults), with :class:`MPCPolicy`'s defaults for what is left out; unknown keys are a
+    ``ValueError``."""
+    known = {
+        "horizon": 0.5,
+        "iterations": 2,
+        "period": 1,
+        "start_iterations": None,
+        "terminal": "lqr",
+        "observer": None,
+    }
     if settings is None:
         settings = {}
     if not isinstance(settings, dict):
@@ -82,4 +92,7 @@ def mpc_settings(settings: Any) -> dict[str, Any]:
     unknown = sorted(set(settings) - set(known))
     if unknown:
         raise ValueError(f"unknown mpc setting(s) {unknown}; expected among {sorted(known)}")
-    return {**known, **settings}
+    out = {**known, **settings}
+    observer = PushObserver.parse(out["observer"])
+    out["observer"] = None if observer is None else observer.to_dict()
+    return out

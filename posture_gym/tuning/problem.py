@@ -576,6 +576,7 @@ class PostureProblem(Problem):
             tol=self.tol,
             period=mpc["period"],
             terminal=mpc["terminal"],
+            observer=mpc.get("observer"),
             loop=self.loop,
             feasibility=self.feasibility,
             box=s["box"],

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 import posture_gym  # noqa: F401
-from posture_gym.control import ILQRPolicy, MPCPolicy
+from posture_gym.control import ILQRPolicy, MPCPolicy, PushObserver, discretize
 from posture_gym.control.mpc import DEFAULT_WEIGHTS
+from posture_gym.model import FourLinkModel
 from posture_gym.tuning import load_mpc_policy, load_policy
 
 WEIGHTS = [2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6]
@@ -67,11 +68,14 @@ def test_a_warm_replan_from_the_state_the_plan_predicted_keeps_the_plan():
     np.testing.assert_allclose(warm, converged, rtol=0, atol=0.1)  # N m: 0.02 % of the limits
 
 
-def test_a_batch_replans_together_as_its_robots_would_alone(threads):
+@pytest.mark.parametrize("observer", [None, PushObserver(gain=0.5)])
+def test_a_batch_replans_together_as_its_robots_would_alone(threads, observer):
     pushes = [{"force": f, "duration": 0.5} for f in (10.0, 20.0, 25.0)]
-    envs = [gym.make("FourLinkImpulse-v0", push=p) for p in pushes]
+    push_mode = "unactuated" if observer is None else "actuated"  # an observer sees the push
+    envs = [gym.make("FourLinkImpulse-v0", push=p, push_mode=push_mode) for p in pushes]
     observations = np.array([e.reset(seed=0)[0] for e in envs])
-    batched, alone = MPCPolicy(horizon=0.3), [MPCPolicy(horizon=0.3) for _ in envs]
+    batched = MPCPolicy(horizon=0.3, observer=observer)
+    alone = [MPCPolicy(horizon=0.3, observer=observer) for _ in envs]
     state, start = None, True
     for _ in range(6):
         actions, state = batched.predict(observations, state, start)
@@ -80,6 +84,9 @@ def test_a_batch_replans_together_as_its_robots_would_alone(threads):
         start = False
         observations = np.array([e.step(a)[0] for e, a in zip(envs, actions, strict=True)])
     assert batched.timing()["replans"] == 5  # one batched solve per step, not one per robot
+    if observer is not None:  # each robot's own push, as it would see it alone
+        assert np.all(np.diff(batched.force_estimate) > 0)
+        np.testing.assert_allclose(batched.force_estimate, [p.force_estimate[0] for p in alone], atol=1e-9)
     # a new episode for one robot plans it alone, cold; the others replan warm together
     batched.predict(observations, state, np.array([False, True, False]))
     assert batched.timing()["starts"] == 2 and batched.timing()["replans"] == 6
@@ -215,3 +222,67 @@ def test_the_lqr_value_beyond_the_horizon_is_the_riccati_solution_of_each_robots
     assert MPCPolicy(WEIGHTS, terminal="weights")._values is None
     with pytest.raises(ValueError, match="terminal must be one of"):
         MPCPolicy(terminal="infinite")
+
+
+def test_the_observer_measures_the_push_the_robot_feels_and_forgets_it_after():
+    """With gain 1 the estimate is the last step's force: the env's RK4 step of the chain
+    under a 60 N push, read through the plan's Euler model (within 3 N), then none."""
+    env = gym.make("FourLinkImpulse-v0", push={"force": 60.0, "duration": 0.5}, push_mode="actuated")
+    policy = MPCPolicy(horizon=0.3, observer=PushObserver(gain=1.0))
+    obs, _ = env.reset(seed=0)
+    state, start, estimates = None, True, []
+    for _ in range(80):
+        action, state = policy.predict(obs, state, start)
+        start = False
+        estimates.append(float(policy.force_estimate[0]))
+        obs, *_ = env.step(action)
+    estimates = np.array(estimates)  # [k]: the push felt over step k - 1; the push is steps 0-49
+    assert estimates[0] == 0.0
+    assert np.abs(estimates[1:51] - 60.0).max() < 3.0
+    assert np.abs(estimates[52:]).max() < 3.0
+    policy.predict(obs, state, True)  # a new episode: nothing felt yet
+    assert policy.force_estimate[0] == 0.0
+
+
+def test_the_observer_s_measurement_is_exact_for_the_plan_s_own_model():
+    model = FourLinkModel()
+    dynamics = discretize(model, 0.01)
+    rng = np.random.default_rng(5)
+    x = model.upright_state + rng.normal(0.0, 0.05, (4, 8))
+    tau, push = rng.normal(0.0, 50.0, (4, 4)), np.array([-80.0, -5.0, 0.0, 120.0])
+    after = dynamics.step(x, tau, np.column_stack([push, np.zeros(4)]))
+    np.testing.assert_allclose(PushObserver().measure(dynamics, x, tau, after), push, rtol=1e-9)
+    # a velocity error that no push at the shoulder makes (a rocking foot, say) is no push
+    jolt = after + np.concatenate([np.zeros((4, 4)), rng.normal(0.0, 0.5, (4, 4))], axis=1)
+    assert np.all(PushObserver().measure(dynamics, x, tau, jolt) == 0.0)
+    assert np.all(PushObserver(min_fit=0.0).measure(dynamics, x, tau, jolt) != 0.0)
+    observer = PushObserver(gain=0.25, limit=100.0)
+    np.testing.assert_allclose(observer.update(np.zeros(4), push), [-20.0, -1.25, 0.0, 30.0])
+    np.testing.assert_allclose(observer.update(np.zeros(4), 10 * push), [-100.0, -12.5, 0.0, 100.0])
+
+
+def test_with_the_observer_it_stands_on_the_real_foot_where_it_fell_without():
+    """80 N at the shoulder for 0.5 s, the controller acting (more than the ankle strategy's
+    capture-point bound of 39.2 N s): planned for a robot that is not pushed, the default
+    falls; planned against the push it measures, it stands."""
+    push = {"force": 80.0, "duration": 0.5}
+    env = gym.make("FourLinkImpulseMuJoCo-v0", push=push, push_mode="actuated")
+    assert episode(env, MPCPolicy(), 500)[2]
+    actions, _, fell = episode(env, MPCPolicy(observer=True), 500)
+    assert not fell and len(actions) == 500
+
+
+@pytest.mark.parametrize(
+    ("observer", "message"),
+    [
+        ("yes", "observer must be a PushObserver"),
+        ({"gain": 0.0}, "gain must be"),
+        ({"gain": 2.0}, r"gain must be in \(0, 1\]"),
+        ({"limit": -1.0}, "limit must be"),
+        ({"gian": 0.1}, r"unknown observer option\(s\) \['gian'\]"),
+        ({"min_fit": 1.5}, r"min_fit must be in \[0, 1\]"),
+    ],
+)
+def test_a_bad_observer_is_refused_by_name(observer, message):
+    with pytest.raises(ValueError, match=message):
+        MPCPolicy(observer=observer)

@@ -6,6 +6,7 @@ from pymoo.algorithms.moo.nsga2 import NSGA2
 from pymoo.optimize import minimize
 
 from posture_gym.control.mpc import DEFAULT_WEIGHTS
+from posture_gym.control.observer import PushObserver
 from posture_gym.objectives import evaluate
 from posture_gym.push import PAPER_PUSH
 from posture_gym.tuning.problem import FEASIBLE_WEIGHT_UPPER, PostureProblem
@@ -20,9 +21,11 @@ def mpc_problem(**kw):
     )
 
 
-@pytest.mark.parametrize("push_mode", ["unactuated", "actuated"])
-def test_the_population_replanning_together_is_each_controller_in_the_env(push_mode):
-    problem = mpc_problem(horizon=150, push_mode=push_mode)
+@pytest.mark.parametrize(
+    "push_mode, observer", [("unactuated", None), ("actuated", None), ("actuated", {"gain": 0.2})]
+)
+def test_the_population_replanning_together_is_each_controller_in_the_env(push_mode, observer):
+    problem = mpc_problem(horizon=150, push_mode=push_mode, mpc={"observer": observer})
     objectives, run, traj = problem.simulate(W)
     assert not run.diverged.any() and run.policy.timing()["replans"] == 149  # one batched replan a step
     for i, w in enumerate(W):
@@ -46,10 +49,21 @@ def test_the_mpc_problem_in_the_twin_is_the_mujoco_envs_episode():
 def test_an_mpc_problem_is_recorded_rebuilt_and_optimised_by_any_pymoo_algorithm():
     problem = mpc_problem(horizon=40, mpc={"horizon": 0.2, "period": 2})
     assert problem.settings["controller"] == "mpc"
-    expected = {"horizon": 0.2, "iterations": 2, "period": 2, "start_iterations": None, "terminal": "lqr"}
+    expected = {
+        "horizon": 0.2,
+        "iterations": 2,
+        "period": 2,
+        "start_iterations": None,
+        "terminal": "lqr",
+        "observer": None,
+    }
     assert problem.settings["mpc"] == expected
     rebuilt = PostureProblem.from_settings(problem.settings)
     assert rebuilt.mpc == problem.mpc and rebuilt.mpc_policy(W[0]).horizon_steps == 20
+    observed = mpc_problem(horizon=40, mpc={"horizon": 0.2, "observer": True})
+    assert observed.settings["mpc"]["observer"] == {"gain": 0.1, "limit": 500.0, "min_fit": 0.9}
+    rebuilt = PostureProblem.from_settings(observed.settings)
+    assert rebuilt.mpc_policy(W[0]).observer == PushObserver()
     res = minimize(problem, NSGA2(pop_size=4), ("n_gen", 1), seed=1)
     assert res.pop.get("F").shape == (4, 3) and np.isfinite(res.pop.get("F")).all()
 
@@ -61,6 +75,9 @@ def test_an_mpc_problem_is_recorded_rebuilt_and_optimised_by_any_pymoo_algorithm
         ({"mpc": {"horizon": 0.5}}, "mpc settings are for controller='mpc'"),
         ({"controller": "mpc", "mpc": {"horizn": 0.5}}, r"unknown mpc setting\(s\) \['horizn'\]"),
         ({"controller": "mpc", "mpc": [0.5]}, "mpc settings must be a dict"),
+        ({"controller": "mpc", "mpc": {"observer": {"gian": 0.1}}}, r"unknown observer option\(s\)"),
+        ({"controller": "mpc", "mpc": {"observer": {"gain": 1.5}}}, r"gain must be in \(0, 1\]"),
+        ({"controller": "mpc", "mpc": {"observer": "yes"}}, "observer must be a PushObserver"),
     ],
 )
 def test_bad_mpc_settings_are_refused(kwargs, message):
