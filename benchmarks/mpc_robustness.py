@@ -1,17 +1,19 @@
 """One-shot plans, replanning controllers and RL agents off the design point, in both push readings.
 
     python benchmarks/mpc_robustness.py [--run docs/reproduction/run.json] [--robust-run RUN.json]
-        [--mpc-run RUN.json] [--models ppo.zip sac.zip] [--workers 2] [--only NAME ...]
-        [--out benchmarks/mpc_robustness.json]
+        [--mpc-run RUN.json] [--models ppo.zip sac.zip] [--observer-gains 0.1 ...] [--workers 2]
+        [--only NAME ...] [--out benchmarks/mpc_robustness.json]
 
-Controllers: ``MPCPolicy()`` as it comes; the feasible experiment's four PSSA picks of
-``--run`` as one-shot ``ILQRPolicy`` plans and the same weights replanning
-(``load_mpc_policy``); a robust run's picks (``--robust-run``, e.g. a run of
-``benchmarks/robust_seeds.py``); the MPC experiment's picks replanning as tuned
-(``--mpc-run``, a run of ``reproduce --mpc``); any SB3 agents (``--models``, scored in the reading
-each was trained in if its file name holds ``actuated``, else in both). Conditions, each
-scored in the chain model and the MuJoCo twin, in both push readings (the joints
-unactuated during a force push, the paper's; or the controller acting in it):
+Controllers: ``MPCPolicy()`` as it comes, and without its push observer; the feasible
+experiment's four PSSA picks of ``--run`` as one-shot ``ILQRPolicy`` plans and the same
+weights replanning (``load_mpc_policy``); a robust run's picks (``--robust-run``, e.g. a
+run of ``benchmarks/robust_seeds.py``); the MPC experiment's picks replanning as tuned
+(``--mpc-run``, a run of ``reproduce --mpc``); ``MPCPolicy()`` with a push observer of
+each gain of ``--observer-gains`` (:class:`~posture_gym.control.observer.PushObserver`);
+any SB3 agents (``--models``, scored in the reading each was trained in if its file name
+holds ``actuated``, else in both). Conditions, each scored in the chain model and the
+MuJoCo twin, in both push readings (the joints unactuated during a force push, the
+paper's; or the controller acting in it):
 
 * ``held-out``: the ten held-out pushes (``HELD_OUT_PUSHES``);
 * ``masses/lengths``: the paper's push on the robot with its masses, or lengths, 10 %
@@ -86,6 +88,10 @@ def controller(spec: tuple[str, str, str]) -> Any:
         from posture_gym.control import MPCPolicy
 
         return MPCPolicy()
+    if kind == "mpc-observer":  # MPCPolicy() with a push observer of gain ``source`` (or none)
+        from posture_gym.control import MPCPolicy, PushObserver
+
+        return MPCPolicy(observer=None if source == "none" else PushObserver(gain=float(source)))
     if kind == "agent":
         from posture_gym.rl.training import load_agent
 
@@ -138,6 +144,9 @@ def policy_model(policy: Any) -> Any:
 
 def specs(args: argparse.Namespace) -> dict[str, tuple[str, str, str]]:
     out: dict[str, tuple[str, str, str]] = {"MPCPolicy()": ("mpc-default", "", "")}
+    out["MPCPolicy(observer=None)"] = ("mpc-observer", "none", "")
+    for gain in args.observer_gains:
+        out[f"MPCPolicy(observer=PushObserver(gain={gain:g}))"] = ("mpc-observer", repr(gain), "")
     for pick in PICKS:
         out[f"feasible {pick}, one-shot"] = ("ilqr", str(args.run), f"feasible|{pick}")
         out[f"feasible {pick}, MPC"] = ("mpc", str(args.run), f"feasible|{pick}")
@@ -181,6 +190,9 @@ def main() -> None:
     parser.add_argument("--robust-run", type=Path, default=None)
     parser.add_argument("--mpc-run", type=Path, default=None, help="a run of reproduce --mpc")
     parser.add_argument("--models", nargs="*", default=[])
+    parser.add_argument(
+        "--observer-gains", nargs="*", type=float, default=[], help="MPCPolicy() with a PushObserver of each"
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--only", nargs="*", default=None, help="controller names to score (default all)")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/mpc_robustness.json"))

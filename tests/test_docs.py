@@ -6,14 +6,14 @@ import pytest
 
 from optimizers import knapsack, mqea, pssa
 from posture_gym import _checks, model
-from posture_gym.control import policy
+from posture_gym.control import observer, policy
 from posture_gym.envs import env, mujoco_env, vector_env
 from posture_gym.tuning import scenarios
 
 
 @pytest.mark.parametrize(
     "module",
-    [_checks, env, mujoco_env, vector_env, model, policy, scenarios, pssa, mqea, knapsack],
+    [_checks, env, mujoco_env, vector_env, model, policy, observer, scenarios, pssa, mqea, knapsack],
     ids=lambda m: m.__name__,
 )
 def test_docstring_examples(module):

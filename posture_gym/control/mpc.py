@@ -52,6 +52,9 @@ feasible experiment's Case 1 (belief) pick of ``docs/reproduction/run.json``, ro
 DEFAULT_FEASIBILITY = Feasibility()
 """The contact constraints an MPC plans with by default: :class:`Feasibility`'s margins."""
 
+DEFAULT_OBSERVER = PushObserver()
+"""The push observer an MPC replans with by default (:class:`PushObserver`'s defaults)."""
+
 TERMINALS = ("lqr", "weights")
 """The costs an MPC puts beyond its horizon (see :class:`MPCPolicy`'s ``terminal``)."""
 
@@ -100,11 +103,15 @@ class MPCPolicy:
             Case 1 (belief) weights, replanning over 0.5 s, fall on all ten held-out pushes
             in the twin (their one-shot plan stands on seven), with ``"lqr"`` they stand
             on seven.
-        observer: a :class:`~posture_gym.control.observer.PushObserver` (or ``True`` for
-            its defaults, or a dict of its fields): every control step it estimates the
-            horizontal force at the push point that the robot felt over the last step,
-            and every replan plans as if that force persisted over the horizon; ``None``
-            (default): plans for a robot that is not pushed.
+        observer: a :class:`~posture_gym.control.observer.PushObserver` (default
+            :data:`DEFAULT_OBSERVER`; ``True`` for its defaults, or a dict of its
+            fields): every control step it estimates the horizontal force at the push
+            point that the robot felt over the last step, and every replan plans as if
+            that force persisted over the horizon. ``None``: plans for a robot that is
+            not pushed. Measured in the twin (``docs/mpc.md``): with it the default
+            stands on 0.5 s pushes of up to 94 N while it acts (47 N s; the ankle
+            strategy's capture-point bound is 39.2 N s), without it up to 74 N; where it
+            cannot act during the push (the paper's reading) it changes nothing measured.
 
     Raises:
         ValueError: a horizon of zero or longer than the episode, a period under one
@@ -132,7 +139,7 @@ class MPCPolicy:
         normalize_actions: bool = True,
         episode_seconds: float = EPISODE_SECONDS,
         terminal: str = "lqr",
-        observer: PushObserver | dict[str, Any] | bool | None = None,
+        observer: PushObserver | dict[str, Any] | bool | None = DEFAULT_OBSERVER,
     ) -> None:
         self.model = FourLinkModel() if model is None else model
         if not isinstance(self.model, PlanarChain):
@@ -184,6 +191,10 @@ class MPCPolicy:
         lo, hi = self.ilqr.limits if self.ilqr.limits is not None else (None, None)
         self.limits = (lo, hi)
         self.action_scale = hi if normalize_actions else np.ones(self.ilqr.m)
+        self._no_batch_yet()
+
+    def _no_batch_yet(self) -> None:
+        """The state of a controller that has seen no observation."""
         self.plan: Plan | None = None
         self._since = np.zeros(0, dtype=np.int64)  # steps each robot has followed its plan
         self.diverged = np.zeros(0, dtype=bool)  # whose cold plan diverged (zero torque since)
@@ -191,6 +202,7 @@ class MPCPolicy:
         self._last: tuple[NDArray, NDArray] | None = None  # the last step's (states, torques)
         self.replan_seconds: list[float] = []  # the wall time of every warm replan
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
+        self.observer_seconds: list[float] = []  # and of every push observer's update
 
     # ---------------------------------------------------------------- planning
     def _cost_terms(self, cost_terms: Sequence[CostTerm]) -> list[CostTerm]:
@@ -369,9 +381,11 @@ class MPCPolicy:
             return
         going = np.flatnonzero(~starts)
         if going.size:
+            started = time.perf_counter()
             x_prev, tau = self._last[0][going], self._last[1][going]
             measured = self.observer.measure(self.ilqr.dynamics, x_prev, tau, obs[going])
             self.force_estimate[going] = self.observer.update(self.force_estimate[going], measured)
+            self.observer_seconds.append(time.perf_counter() - started)
 
     @property
     def batch_size(self) -> int | None:
@@ -391,8 +405,9 @@ class MPCPolicy:
     def timing(self) -> dict[str, Any]:
         """The wall time of the warm replans so far, to read beside the control period:
         ``replans`` (how many), ``median``, ``p99`` and ``worst`` (s; NaN before the
-        first), ``dt`` (s); and of the cold plans that start episodes: ``starts`` and
-        ``start_worst`` (s)."""
+        first), ``dt`` (s); of the cold plans that start episodes: ``starts`` and
+        ``start_worst`` (s); and of the push observer's updates (one a control step, before
+        the replan): ``observer_median`` (s; NaN without an observer)."""
         t = np.asarray(self.replan_seconds)
         stats = (np.median(t), np.quantile(t, 0.99), t.max()) if t.size else (math.nan,) * 3
         return {
@@ -403,6 +418,7 @@ class MPCPolicy:
             "dt": self.dt,
             "starts": len(self.start_seconds),
             "start_worst": max(self.start_seconds, default=math.nan),
+            "observer_median": float(np.median(self.observer_seconds)) if self.observer_seconds else math.nan,
         }
 
 

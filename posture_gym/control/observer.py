@@ -48,14 +48,17 @@ class PushObserver:
 
     Args:
         gain: the low-pass filter's step, in (0, 1]: the estimate moves this fraction of
-            the way to each step's measurement (1: the last measurement alone; 0.1: a
-            time constant of about ten control steps).
+            the way to each step's measurement (1: the last measurement alone; 0.5, the
+            default: a time constant of about two control steps). Measured in the twin
+            (``benchmarks/mpc_envelope.py``), the largest 0.5 s push
+            :class:`~posture_gym.control.mpc.MPCPolicy` stands on while it acts: 88, 90
+            and 94 N with gains 0.1, 0.2 and 0.5, against 74 N without an observer.
         limit: the largest estimate (N), either way.
         min_fit: the least fraction of a step's squared velocity error (R^2) that the
             fitted push must explain to count; below it the step counts as no push.
     """
 
-    gain: float = 0.1
+    gain: float = 0.5
     limit: float = 500.0
     min_fit: float = 0.9
 

@@ -74,8 +74,8 @@ def run_closed_loop(
 def mpc_settings(settings: Any) -> dict[str, Any]:
     """The receding-horizon settings of an MPC experiment, checked (``horizon`` s,
     ``iterations``, ``period``, ``start_iterations``, ``terminal``, ``observer``: None or
-    a :class:`~posture_gym.control.observer.PushObserver`'s fields, True for its
-    defaults), with :class:`MPCPolicy`'s defaults for what is left out; unknown keys are a
+    a :class:`~posture_gym.control.observer.PushObserver`'s fields, True (default) for
+    its defaults), with :class:`MPCPolicy`'s defaults for what is left out; unknown keys are a
     ``ValueError``."""
     known = {
         "horizon": 0.5,
@@ -83,7 +83,7 @@ def mpc_settings(settings: Any) -> dict[str, Any]:
         "period": 1,
         "start_iterations": None,
         "terminal": "lqr",
-        "observer": None,
+        "observer": True,
     }
     if settings is None:
         settings = {}

@@ -456,6 +456,8 @@ class PostureProblem(Problem):
                 kwargs[key] = settings[key]
         if settings.get("feasibility") is not None:
             kwargs["feasibility"] = settings["feasibility"]
+        if isinstance(kwargs.get("mpc"), Mapping) and "observer" not in kwargs["mpc"]:
+            kwargs["mpc"] = {**kwargs["mpc"], "observer": None}  # recorded before MPCs had one
         if settings.get("scenarios") is not None:
             kwargs["scenarios"] = settings["scenarios"]
         kwargs.update(overrides)
@@ -576,7 +578,7 @@ class PostureProblem(Problem):
             tol=self.tol,
             period=mpc["period"],
             terminal=mpc["terminal"],
-            observer=mpc.get("observer"),
+            observer=mpc["observer"],
             loop=self.loop,
             feasibility=self.feasibility,
             box=s["box"],

@@ -286,7 +286,7 @@ def load_mpc_policy(
         mpc = problem.mpc
         options.update(horizon=mpc["horizon"], iterations=mpc["iterations"], period=mpc["period"])
         options.update(terminal=mpc["terminal"], start_iterations=mpc["start_iterations"] or problem.max_iter)
-        options.update(observer=mpc.get("observer"))
+        options.update(observer=mpc["observer"])
     options.update(settings)
     try:
         return MPCPolicy(weights[name], **options)

@@ -107,7 +107,11 @@ def test_timing_is_kept_for_every_replan_beside_the_control_period():
     timing = mpc.timing()
     assert len(actions) == 10 and timing["starts"] == 1 and timing["replans"] == 3  # steps 3, 6, 9
     assert 0 < timing["median"] <= timing["p99"] <= timing["worst"] and timing["dt"] == 0.01
+    assert len(mpc.observer_seconds) == 9 and 0 < timing["observer_median"]  # every step after the first
     assert np.isnan(MPCPolicy().timing()["median"])
+    blind = MPCPolicy(horizon=0.2, observer=None)
+    episode(gym.make("FourLinkImpulse-v0"), blind, 3)
+    assert np.isnan(blind.timing()["observer_median"])
 
 
 def test_a_replan_that_diverges_keeps_the_robot_on_its_last_plan(monkeypatch):
@@ -263,12 +267,12 @@ def test_the_observer_s_measurement_is_exact_for_the_plan_s_own_model():
 
 def test_with_the_observer_it_stands_on_the_real_foot_where_it_fell_without():
     """80 N at the shoulder for 0.5 s, the controller acting (more than the ankle strategy's
-    capture-point bound of 39.2 N s): planned for a robot that is not pushed, the default
-    falls; planned against the push it measures, it stands."""
+    capture-point bound of 39.2 N s): planned for a robot that is not pushed, it falls;
+    planned against the push it measures (the default), it stands."""
     push = {"force": 80.0, "duration": 0.5}
     env = gym.make("FourLinkImpulseMuJoCo-v0", push=push, push_mode="actuated")
-    assert episode(env, MPCPolicy(), 500)[2]
-    actions, _, fell = episode(env, MPCPolicy(observer=True), 500)
+    assert episode(env, MPCPolicy(observer=None), 500)[2]
+    actions, _, fell = episode(env, MPCPolicy(), 500)
     assert not fell and len(actions) == 500
 
 

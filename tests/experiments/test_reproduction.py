@@ -314,11 +314,13 @@ def test_the_mpc_experiment_is_opt_in_recorded_and_refused_on_a_resume_without_i
     record = RunRecord.load(out / "run.json")
     problem = record.problem("mpc")
     assert problem.controller == "mpc" and problem.feasibility is not None
+    observer = {"gain": 0.5, "limit": 500.0, "min_fit": 0.9}  # MPCPolicy()'s push observer
     expected = {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None, "terminal": "lqr"}
-    assert problem.mpc == expected
+    assert problem.mpc == {**expected, "observer": observer}
     assert "MPC experiment" in (out / "table3_mpc.md").read_text()
     pick = next(iter(record.weights("mpc")))
-    assert load_mpc_policy(out / "run.json", pick, "mpc").horizon_steps == 50
+    rebuilt = load_mpc_policy(out / "run.json", pick, "mpc")
+    assert rebuilt.horizon_steps == 50 and rebuilt.observer.to_dict() == observer
     capsys.readouterr()
     assert main([*argv, "--resume"]) == 2  # would drop the finished MPC experiment
     assert "checkpoint_mpc.pkl holds an MPC experiment; pass --mpc" in capsys.readouterr().err

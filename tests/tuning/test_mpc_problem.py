@@ -22,7 +22,7 @@ def mpc_problem(**kw):
 
 
 @pytest.mark.parametrize(
-    "push_mode, observer", [("unactuated", None), ("actuated", None), ("actuated", {"gain": 0.2})]
+    "push_mode, observer", [("unactuated", True), ("actuated", None), ("actuated", {"gain": 0.2})]
 )
 def test_the_population_replanning_together_is_each_controller_in_the_env(push_mode, observer):
     problem = mpc_problem(horizon=150, push_mode=push_mode, mpc={"observer": observer})
@@ -55,15 +55,18 @@ def test_an_mpc_problem_is_recorded_rebuilt_and_optimised_by_any_pymoo_algorithm
         "period": 2,
         "start_iterations": None,
         "terminal": "lqr",
-        "observer": None,
+        "observer": {"gain": 0.5, "limit": 500.0, "min_fit": 0.9},
     }
     assert problem.settings["mpc"] == expected
     rebuilt = PostureProblem.from_settings(problem.settings)
     assert rebuilt.mpc == problem.mpc and rebuilt.mpc_policy(W[0]).horizon_steps == 20
-    observed = mpc_problem(horizon=40, mpc={"horizon": 0.2, "observer": True})
-    assert observed.settings["mpc"]["observer"] == {"gain": 0.1, "limit": 500.0, "min_fit": 0.9}
-    rebuilt = PostureProblem.from_settings(observed.settings)
     assert rebuilt.mpc_policy(W[0]).observer == PushObserver()
+    blind = mpc_problem(horizon=40, mpc={"horizon": 0.2, "observer": None})
+    assert blind.settings["mpc"]["observer"] is None
+    assert PostureProblem.from_settings(blind.settings).mpc_policy(W[0]).observer is None
+    # a record made before MPCs had an observer rebuilds the MPC it tuned: without one
+    old = {**problem.settings, "mpc": {k: v for k, v in expected.items() if k != "observer"}}
+    assert PostureProblem.from_settings(old).mpc_policy(W[0]).observer is None
     res = minimize(problem, NSGA2(pop_size=4), ("n_gen", 1), seed=1)
     assert res.pop.get("F").shape == (4, 3) and np.isfinite(res.pop.get("F")).all()
 

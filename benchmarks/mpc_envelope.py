@@ -1,0 +1,212 @@
+"""How large a push replanning controllers stand on the real foot, with and without a push observer.
+
+    python benchmarks/mpc_envelope.py [--observer-gains 0.1 ...] [--push-modes actuated unactuated]
+        [--step 2] [--off-design] [--workers 2] [--out benchmarks/mpc_envelope.json]
+
+For ``MPCPolicy()`` without its push observer (``observer=None``) and with a
+:class:`~posture_gym.control.observer.PushObserver` of each gain (0.5: as it comes), in the MuJoCo twin
+(``FourLinkImpulseMuJoCo-v0``: box foot, contact, the stand test of the env), on a grid of
+pushes at the shoulder: 0.5 s forces every ``--step`` N from 10 N, and instantaneous
+impulses every ``--step`` / 2 N s from 5 N s, each episode 5 s. A bisection assumes that
+a controller which stands on a push stands on every smaller one; a grid shows whether it
+does. Prints, per controller, reading and kind, the envelope (the largest push below
+which every push of the grid stood) and the largest push stood at all, beside the
+ankle strategy's capture-point bound ``m toe sqrt(g / z)``
+(:func:`posture_gym.tuning.envelope.capture_impulse`: 39.2 N s, a 0.5 s force of 78.4 N),
+and the replanning time of the controller over all its episodes.
+
+``--off-design``: the 0.5 s force envelope in the actuated reading also on a floor of
+friction 0.6 and 1.0 (nominal 0.8), with contacts of 20 ms (``solref``; nominal 5 ms) and
+on robots whose masses are 10 % lighter or heavier than the controller plans with.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DURATION = 0.5
+
+
+CONDITIONS = {
+    "nominal": {},
+    "friction 0.6": {"twin": {"friction": 0.6}},
+    "friction 1.0": {"twin": {"friction": 1.0}},
+    "contact 20 ms": {"twin": {"contact_time": 0.02}},
+    "masses -10 %": {"masses": 0.9},
+    "masses +10 %": {"masses": 1.1},
+}
+"""The conditions of ``--off-design``: the twin's floor and contact, the robot's masses."""
+
+
+def episode_options(condition: str) -> dict[str, Any]:
+    """``run_episode`` keyword arguments of a condition."""
+    from posture_gym.model import FourLinkModel, PlanarChain
+    from posture_gym.twin.mjcf import TwinSettings
+
+    spec = CONDITIONS[condition]
+    out: dict[str, Any] = {}
+    if "twin" in spec:
+        out["twin"] = TwinSettings(**spec["twin"])
+    if "masses" in spec:
+        nominal = FourLinkModel()
+        data = {**nominal.to_dict(), "masses": (nominal.masses * spec["masses"]).tolist()}
+        out["model"] = PlanarChain.from_dict(data)
+    return out
+
+
+def controller(gain: float | None) -> Any:
+    from posture_gym.control import MPCPolicy, PushObserver
+
+    return MPCPolicy(observer=None if gain is None else PushObserver(gain=gain))
+
+
+def stands(policy: Any, push: dict[str, float], push_mode: str, options: dict[str, Any]) -> bool:
+    from posture_gym.objectives import evaluate
+    from posture_gym.tuning.scoring import run_episode
+
+    traj, _, fell = run_episode(policy, push=push, simulator="mujoco", push_mode=push_mode, **options)
+    return not (fell or bool(evaluate(traj, options.get("model", policy.model)).fell[0]))
+
+
+def grid(kind: str, step: float, high: float) -> np.ndarray:
+    return np.arange(10.0, high + 1e-9, step) if kind == "force" else np.arange(5.0, high + 1e-9, step / 2)
+
+
+def task(
+    gain: float | None, push_mode: str, kind: str, step: float, high: float, condition: str = "nominal"
+) -> dict[str, Any]:
+    """Every push of the grid, smallest first; stops after three falls in a row."""
+    policy = controller(gain)
+    options = episode_options(condition)
+    started = time.perf_counter()
+    stood: list[float] = []
+    fell: list[float] = []
+    in_a_row = 0
+    for size in grid(kind, step, high):
+        push = {"force": size, "duration": DURATION} if kind == "force" else {"impulse": size}
+        ok = stands(policy, push, push_mode, options)
+        (stood if ok else fell).append(float(size))
+        in_a_row = 0 if ok else in_a_row + 1
+        if in_a_row == 3:
+            break
+    first_fall = min(fell, default=np.inf)
+    envelope = max((s for s in stood if s < first_fall), default=0.0)
+    t = policy.timing()
+    return {
+        "gain": gain,
+        "push_mode": push_mode,
+        "kind": kind,
+        "condition": condition,
+        "envelope": envelope,
+        "largest_stood": max(stood, default=0.0),
+        "stood": stood,
+        "fell": fell,
+        "replan_ms": {k: 1e3 * t[k] for k in ("median", "p99", "worst")},
+        "seconds": time.perf_counter() - started,
+    }
+
+
+def bound() -> float:
+    from posture_gym.tuning.envelope import capture_impulse
+    from posture_gym.tuning.problem import PostureProblem
+
+    return capture_impulse(PostureProblem())
+
+
+def ankle_force_bound(duration: float = DURATION) -> float:
+    """A linear-inverted-pendulum estimate of the largest force at the push point, held for
+    ``duration``, that an ankle strategy stands on: the centre of pressure at the toe from
+    the start, no hip motion. With ``w = sqrt(g / z)`` the centre of mass obeys
+    ``x'' = w^2 (x - toe) + F h / (m z)`` during the push and is captured after it while
+    ``x + x' / w <= toe``, which holds for ``F h / (m g) <= toe e^(wT) / (e^(wT) - 1)``."""
+    import math
+
+    from posture_gym.model import FourLinkModel
+
+    model = FourLinkModel()
+    z = float(model.com(model.upright_q)[1])
+    h = float(model.push_point(model.upright_q)[1])
+    grow = math.exp(math.sqrt(model.gravity / z) * duration)
+    return model.foot_toe * grow / (grow - 1) * model.total_mass * model.gravity / h
+
+
+def name(gain: float | None) -> str:
+    from posture_gym.control.mpc import DEFAULT_OBSERVER
+
+    if gain is None:
+        return "MPCPolicy(observer=None)"
+    if gain == DEFAULT_OBSERVER.gain:
+        return "MPCPolicy()"
+    return f"MPCPolicy(observer=PushObserver(gain={gain:g}))"
+
+
+def table(rows: list[dict[str, Any]], capture: float) -> str:
+    lines = [
+        f"capture-point bound of an ankle strategy: {capture:.1f} N s (a {DURATION:g} s force of "
+        f"{capture / DURATION:.1f} N); the linear-inverted-pendulum estimate of an ankle strategy "
+        f"against a {DURATION:g} s force at the push point: {ankle_force_bound():.1f} N",
+        "",
+        "| controller | reading | push | condition | envelope (twin) | as impulse (N s) | largest stood | "
+        "replan median / p99 (ms) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        unit = "N" if r["kind"] == "force" else "N s"
+        impulse = r["envelope"] * (DURATION if r["kind"] == "force" else 1.0)
+        ms = r["replan_ms"]
+        lines.append(
+            f"| {name(r['gain'])} | {r['push_mode']} | {r['kind']} | {r['condition']} | "
+            f"{r['envelope']:g} {unit} | {impulse:.1f} | {r['largest_stood']:g} {unit} | "
+            f"{ms['median']:.2f} / {ms['p99']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--observer-gains", nargs="*", type=float, default=[0.5])
+    parser.add_argument("--push-modes", nargs="*", default=["actuated", "unactuated"])
+    parser.add_argument("--step", type=float, default=2.0, help="the force grid's step (N)")
+    parser.add_argument("--high", type=float, default=120.0, help="the largest force of the grid (N)")
+    parser.add_argument("--off-design", action="store_true", help="also the actuated force envelope off it")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/mpc_envelope.json"))
+    args = parser.parse_args()
+    if args.step <= 0 or args.high <= 10 or args.workers < 1:
+        parser.error("--step must be > 0, --high > 10 and --workers >= 1")
+    bad = sorted(set(args.push_modes) - {"actuated", "unactuated"})
+    if bad or any(not 0 < g <= 1 for g in args.observer_gains):
+        parser.error("--push-modes are 'actuated' and/or 'unactuated'; --observer-gains lie in (0, 1]")
+    started = time.perf_counter()
+    gains: list[float | None] = [None, *args.observer_gains]
+    with ProcessPoolExecutor(args.workers) as pool:
+        jobs = [
+            pool.submit(task, g, mode, kind, args.step, args.high if kind == "force" else args.high / 2)
+            for g in gains
+            for mode in args.push_modes
+            for kind in ("force", "impulse")
+        ]
+        if args.off_design:
+            jobs += [
+                pool.submit(task, g, "actuated", "force", args.step, args.high, c)
+                for g in gains
+                for c in list(CONDITIONS)[1:]
+            ]
+        rows = [j.result() for j in jobs]
+    capture = bound()
+    seconds = time.perf_counter() - started
+    record = {"capture_impulse": capture, "ankle_force_bound": ankle_force_bound(), "rows": rows}
+    args.out.write_text(json.dumps({**record, "seconds": seconds}, indent=1))
+    print(table(rows, capture))
+    print(f"{len(rows)} tasks in {seconds:.0f} s on {args.workers} workers; wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
