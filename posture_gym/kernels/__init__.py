@@ -12,15 +12,20 @@ Every public kernel works on a batch ``(B, ...)`` of robots and writes into outp
 arrays the caller allocates; :class:`posture_gym.model.PlanarChain` is the friendly,
 validated, shape-flexible front end. Kernels are compiled with ``cache=True``, so a
 fresh install pays the compilation once (see docs/benchmarks.md); ``NUMBA_CACHE_DIR`` moves the
-cache when the package directory is read-only. The first compilation of a process prints
-one line that says so (:mod:`posture_gym.kernels.compile_log`); ``posture-gym compile``
-compiles every kernel ahead of use.
+cache when the package directory is read-only. A change to any kernel source drops the
+cached kernels at the next import (:mod:`posture_gym.kernels.cache_guard`: numba checks a
+kernel against its own file only, not the helpers it inlines from others). The first
+compilation of a process prints one line that says so
+(:mod:`posture_gym.kernels.compile_log`); ``posture-gym compile`` compiles every kernel
+ahead of use.
 """
 
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from posture_gym.kernels import compile_log  # noqa: F401 (listens from the first import)
+from posture_gym.kernels import cache_guard, compile_log  # noqa: F401 (listens from the first import)
+
+cache_guard.guard()  # before any kernel loads from the disk cache: none built from other sources
 
 
 def kernel_array(a: ArrayLike, dtype: DTypeLike = np.float64) -> np.ndarray:
