@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from posture_gym._checks import choice, fast_path_applies, integer, is_number, positive
+from posture_gym._checks import choice, fast_path_applies, integer, is_number, positive, real_array
 from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
 from posture_gym.control.workspace import Workspace, workspace
@@ -301,10 +301,7 @@ class ILQR:
                 "external_force needs dynamics that take one (accepts_force): "
                 f"{type(self.dynamics).__name__} does not; use posture_gym.control.discretize(model, dt)"
             )
-        try:
-            F = np.asarray(external_force, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"external_force must be numbers, got {external_force!r:.60}") from None
+        F = real_array("external_force", external_force)
         if F.shape not in ((2,), (P, 2)):
             raise ValueError(f"external_force must have shape (2,) or ({P}, 2), got {F.shape}")
         if not np.all(np.isfinite(F)):

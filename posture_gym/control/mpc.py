@@ -199,6 +199,7 @@ class MPCPolicy:
         self._since = np.zeros(0, dtype=np.int64)  # steps each robot has followed its plan
         self.diverged = np.zeros(0, dtype=bool)  # whose cold plan diverged (zero torque since)
         self.force_estimate = np.zeros(0)  # each robot's push as its observer sees it (N)
+        self._fits = np.zeros((0, 1, 2))  # each robot's observer's fit history
         self._last: tuple[NDArray, NDArray] | None = None  # the last step's (states, torques)
         self.replan_seconds: list[float] = []  # the wall time of every warm replan
         self.start_seconds: list[float] = []  # and of every cold plan (an episode's first)
@@ -296,6 +297,7 @@ class MPCPolicy:
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
         if self.plan is None or (rows is None and len(obs) != len(self.plan.x)):
             self.force_estimate = np.zeros(len(obs))
+            self._fits = self.observer.history(len(obs)) if self.observer is not None else self._fits
             self._last = None
             self.plan = self._solve(obs, None, self.start_iterations, None)
             self._since = np.zeros(len(obs), dtype=np.int64)
@@ -305,6 +307,8 @@ class MPCPolicy:
         rows = np.arange(len(obs)) if rows is None else np.asarray(rows, dtype=np.intp)
         if cold:  # a new episode: no push felt yet
             self.force_estimate[rows] = 0.0
+            if self.observer is not None:
+                self._fits[rows] = 0.0
         cold = cold or not self.warm_start
         iterations = self.start_iterations if cold else self.iterations
         new = self._solve(obs, None if cold else self._shifted(rows), iterations, rows)
@@ -383,8 +387,9 @@ class MPCPolicy:
         if going.size:
             started = time.perf_counter()
             x_prev, tau = self._last[0][going], self._last[1][going]
-            measured = self.observer.measure(self.ilqr.dynamics, x_prev, tau, obs[going])
-            self.force_estimate[going] = self.observer.update(self.force_estimate[going], measured)
+            self.force_estimate[going], self._fits[going] = self.observer.step(
+                self.force_estimate[going], self._fits[going], self.ilqr.dynamics, x_prev, tau, obs[going]
+            )
             self.observer_seconds.append(time.perf_counter() - started)
 
     @property

@@ -10,13 +10,17 @@ robots have it, closes that gap: after each control step it compares the state m
 with the one its model predicted from the last state and torque, and takes the
 horizontal force at the push point that explains the difference (least squares over the
 joint velocities; exact for the semi-implicit Euler model, where the velocities are
-affine in that force). A step whose velocity error that force explains poorly (less
-than ``min_fit`` of its square, the R^2 of the fit) is read as no push: a real foot that
-rocks, or a robot folded by the paper's unactuated push, moves the joints in patterns a
-push at the shoulder does not make (measured in the twin: R^2 of 0-0.5 there, 0.99-1.0
-under a push, also with masses 10 % off). The estimate is low-pass filtered (``gain``
-per step) and clipped (``limit``); the controller then plans as if it persisted over its
-horizon (:meth:`~posture_gym.control.ilqr.ILQR.solve`'s ``external_force``).
+affine in that force). A measurement counts only while a push at the shoulder explains
+most of the velocity error of the last ``window`` steps together (at least ``min_fit``
+of its squares, each step fitted with its own force); otherwise the step reads as no
+push. A real foot that rocks, or a robot folded by the paper's unactuated push, moves
+the joints in patterns a push at the shoulder does not make (measured in the twin: a
+fit of 0-0.5 there, 0.99-1.0 under a push, also with masses 10 % off), and sensor noise
+in no pattern at all: one noisy step can fit a push by chance (and, differentiated over
+10 ms, read as hundreds of newtons), five together hardly ever do. The estimate is
+low-pass filtered (``gain`` per step) and clipped (``limit``); the controller then plans
+as if it persisted over its horizon (:meth:`~posture_gym.control.ilqr.ILQR.solve`'s
+``external_force``).
 
     >>> import numpy as np
     >>> from posture_gym.control import PushObserver, discretize
@@ -25,8 +29,9 @@ horizon (:meth:`~posture_gym.control.ilqr.ILQR.solve`'s ``external_force``).
     >>> dynamics = discretize(model, 0.01)
     >>> x, tau = model.upright_state[None], np.zeros((1, 4))
     >>> pushed = dynamics.step(x, tau, np.array([[80.0, 0.0]]))
-    >>> round(float(PushObserver().measure(dynamics, x, tau, pushed)[0]), 6)
-    80.0
+    >>> force, explained, total = PushObserver().measure(dynamics, x, tau, pushed)
+    >>> round(float(force[0]), 6), round(float(explained[0] / total[0]), 6)
+    (80.0, 1.0)
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from posture_gym._checks import positive
+from posture_gym._checks import finite, integer, positive
 
 Array = NDArray[np.float64]
 
@@ -54,22 +59,25 @@ class PushObserver:
             :class:`~posture_gym.control.mpc.MPCPolicy` stands on while it acts: 88, 90
             and 94 N with gains 0.1, 0.2 and 0.5, against 74 N without an observer.
         limit: the largest estimate (N), either way.
-        min_fit: the least fraction of a step's squared velocity error (R^2) that the
-            fitted push must explain to count; below it the step counts as no push.
+        min_fit: the least fraction, in [0, 1], of the squared velocity error of the
+            last ``window`` steps that a push explains for a measurement to count.
+        window: how many steps (at least 1) that fit pools.
     """
 
     gain: float = 0.5
     limit: float = 500.0
     min_fit: float = 0.9
+    window: int = 5
 
     def __post_init__(self) -> None:
-        positive("gain", self.gain)
-        if self.gain > 1:
-            raise ValueError(f"gain must be in (0, 1], got {self.gain:g}")
-        positive("limit", self.limit)
-        positive("min_fit", self.min_fit, allow_zero=True)
-        if self.min_fit > 1:
-            raise ValueError(f"min_fit must be in [0, 1], got {self.min_fit:g}")
+        checked = {  # plain Python numbers: the settings go to JSON
+            "gain": finite("gain", self.gain, minimum=0.0, maximum=1.0, strict=True),
+            "limit": positive("limit", self.limit),
+            "min_fit": finite("min_fit", self.min_fit, minimum=0.0, maximum=1.0),
+            "window": integer("window", self.window, minimum=1),
+        }
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -91,11 +99,13 @@ class PushObserver:
             return cls(**value)
         raise ValueError(f"observer must be a PushObserver, a dict, True or None, got {value!r:.60}")
 
-    def measure(self, dynamics: Any, x_prev: Array, tau: Array, x: Array) -> Array:
-        """The horizontal force (P,) at the push point under which ``dynamics`` step the
-        states ``x_prev`` (P, 2n) under the torques ``tau`` (P, n) closest to the measured
-        ``x`` (P, 2n), in the least-squares sense over the joint velocities; 0 where it
-        explains less than ``min_fit`` of the velocity error."""
+    @staticmethod
+    def measure(dynamics: Any, x_prev: Array, tau: Array, x: Array) -> tuple[Array, Array, Array]:
+        """One step's measurement for states ``x_prev`` (P, 2n) stepped under the torques
+        ``tau`` (P, n) to the measured ``x`` (P, 2n): the horizontal force (P,) at the
+        push point under which ``dynamics`` come closest to ``x`` (least squares over the
+        joint velocities; 0 where not finite), the squared velocity error it explains
+        and the whole squared velocity error (P,)."""
         n = x.shape[-1] // 2
         unit = np.zeros((len(x), 2))
         free = dynamics.step(x_prev, tau, unit)
@@ -105,9 +115,30 @@ class PushObserver:
         along = np.einsum("pi,pi->p", per_newton, error)
         size = np.einsum("pi,pi->p", per_newton, per_newton)
         with np.errstate(all="ignore"):
-            out = along / size
-            fit = along**2 / (size * np.einsum("pi,pi->p", error, error))
-        return np.where(np.isfinite(out) & (np.nan_to_num(fit, nan=1.0) >= self.min_fit), out, 0.0)
+            force = along / size
+            explained = along * force
+        total = np.einsum("pi,pi->p", error, error)
+        ok = np.isfinite(force) & np.isfinite(explained) & np.isfinite(total)
+        return np.where(ok, force, 0.0), np.where(ok, explained, 0.0), np.where(ok, total, 0.0)
+
+    def history(self, count: int) -> Array:
+        """An empty fit history of ``count`` robots: ``(count, window, 2)``, each step's
+        explained and whole squared velocity error."""
+        return np.zeros((count, self.window, 2))
+
+    def step(
+        self, estimate: Array, history: Array, dynamics: Any, x_prev: Array, tau: Array, x: Array
+    ) -> tuple[Array, Array]:
+        """The estimates (P,) and fit histories (P, window, 2) after one more step (see
+        :meth:`measure`): the step's force counts where the window's pooled fit reaches
+        ``min_fit``, else it reads as no push; the estimate is low-pass filtered and clipped."""
+        force, explained, total = self.measure(dynamics, x_prev, tau, x)
+        history = np.concatenate([history[:, 1:], np.stack([explained, total], axis=-1)[:, None]], axis=1)
+        pooled = history.sum(axis=1)
+        with np.errstate(all="ignore"):
+            fit = np.where(pooled[:, 1] > 0, pooled[:, 0] / pooled[:, 1], 1.0)
+        measured = np.where(fit >= self.min_fit, force, 0.0)
+        return self.update(estimate, measured), history
 
     def update(self, estimate: Array, measured: Array) -> Array:
         """The filtered estimate after a step's ``measured`` force, clipped to the limit."""

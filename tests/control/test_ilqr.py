@@ -488,7 +488,9 @@ def test_the_external_force_enters_as_the_model_s_push():
         (np.zeros(3), r"shape \(2,\) or \(2, 2\)"),
         (np.zeros((3, 2)), r"shape \(2,\) or \(2, 2\)"),
         (np.array([np.nan, 0.0]), "finite"),
-        ("push", "numbers"),
+        ("push", "real numbers"),
+        (np.array([1.0 + 2j, 0.0]), "real numbers"),
+        ([True, False], "real numbers"),
     ],
 )
 def test_a_bad_external_force_is_a_value_error(pushed_state, force, match):

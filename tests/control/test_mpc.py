@@ -255,14 +255,35 @@ def test_the_observer_s_measurement_is_exact_for_the_plan_s_own_model():
     x = model.upright_state + rng.normal(0.0, 0.05, (4, 8))
     tau, push = rng.normal(0.0, 50.0, (4, 4)), np.array([-80.0, -5.0, 0.0, 120.0])
     after = dynamics.step(x, tau, np.column_stack([push, np.zeros(4)]))
-    np.testing.assert_allclose(PushObserver().measure(dynamics, x, tau, after), push, rtol=1e-9)
-    # a velocity error that no push at the shoulder makes (a rocking foot, say) is no push
-    jolt = after + np.concatenate([np.zeros((4, 4)), rng.normal(0.0, 0.5, (4, 4))], axis=1)
-    assert np.all(PushObserver().measure(dynamics, x, tau, jolt) == 0.0)
-    assert np.all(PushObserver(min_fit=0.0).measure(dynamics, x, tau, jolt) != 0.0)
+    force, explained, total = PushObserver.measure(dynamics, x, tau, after)
+    np.testing.assert_allclose(force, push, rtol=1e-9)
+    np.testing.assert_allclose(explained[[0, 1, 3]], total[[0, 1, 3]], rtol=1e-9)  # a push explains it all
     observer = PushObserver(gain=0.25, limit=100.0)
-    np.testing.assert_allclose(observer.update(np.zeros(4), push), [-20.0, -1.25, 0.0, 30.0])
+    estimate, history = observer.step(np.zeros(4), observer.history(4), dynamics, x, tau, after)
+    np.testing.assert_allclose(estimate, [-20.0, -1.25, 0.0, 30.0])
     np.testing.assert_allclose(observer.update(np.zeros(4), 10 * push), [-100.0, -12.5, 0.0, 100.0])
+    assert history.shape == (4, 5, 2) and np.all(history[:, :-1] == 0.0)
+
+
+def test_the_observer_reads_velocity_errors_no_push_makes_as_no_push():
+    """A jolt in no push's pattern (a rocking foot, sensor noise) counts as no push, even
+    when one step of it happens to fit a push: the fit pools the last five steps."""
+    model = FourLinkModel()
+    dynamics = discretize(model, 0.01)
+    rng = np.random.default_rng(6)
+    x, tau = model.upright_state + rng.normal(0.0, 0.05, (8, 8)), rng.normal(0.0, 50.0, (8, 4))
+    observer = PushObserver()
+    free = dynamics.step(x, tau)
+    estimate, history = np.zeros(8), observer.history(8)
+    for _ in range(5):  # five steps of sensor noise (0.05 rad/s)
+        jolt = free + np.concatenate([np.zeros((8, 4)), rng.normal(0.0, 0.05, (8, 4))], axis=1)
+        estimate, history = observer.step(estimate, history, dynamics, x, tau, jolt)
+        assert np.all(estimate == 0.0)
+    lucky = dynamics.step(x, tau, np.tile([300.0, 0.0], (8, 1)))  # one step that fits a push exactly
+    estimate, _ = observer.step(estimate, history, dynamics, x, tau, lucky)
+    assert np.all(estimate == 0.0)  # its force is not taken: the window's fit is poor
+    fresh, _ = observer.step(np.zeros(8), observer.history(8), dynamics, x, tau, lucky)
+    np.testing.assert_allclose(fresh, 150.0)  # alone (nothing before it), it would be
 
 
 def test_with_the_observer_it_stands_on_the_real_foot_where_it_fell_without():
@@ -276,15 +297,30 @@ def test_with_the_observer_it_stands_on_the_real_foot_where_it_fell_without():
     assert not fell and len(actions) == 500
 
 
+@pytest.mark.parametrize("seed", [1, 2])
+def test_sensor_noise_is_not_read_as_a_push_in_the_twin(seed):
+    """Sensor noise (0.005 rad, 0.05 rad/s) on a 5 N push, acting: an observer that trusts
+    one step's fit reads noise as pushes of hundreds of newtons and falls; the default,
+    which pools five steps, stands."""
+    from posture_gym.tuning.scoring import run_episode
+
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(size=(300, 8)) * np.r_[np.full(4, 0.005), np.full(4, 0.05)]
+    kwargs = dict(push={"force": 5.0, "duration": 0.5}, simulator="mujoco", push_mode="actuated", steps=300)
+    assert run_episode(MPCPolicy(observer=PushObserver(window=1)), sensor_noise=noise, **kwargs)[2]
+    assert not run_episode(MPCPolicy(), sensor_noise=noise, **kwargs)[2]
+
+
 @pytest.mark.parametrize(
     ("observer", "message"),
     [
         ("yes", "observer must be a PushObserver"),
         ({"gain": 0.0}, "gain must be"),
-        ({"gain": 2.0}, r"gain must be in \(0, 1\]"),
+        ({"gain": 2.0}, r"gain must be a finite number > 0 and <= 1"),
+        ({"window": 0}, "window must be an integer >= 1"),
         ({"limit": -1.0}, "limit must be"),
         ({"gian": 0.1}, r"unknown observer option\(s\) \['gian'\]"),
-        ({"min_fit": 1.5}, r"min_fit must be in \[0, 1\]"),
+        ({"min_fit": 1.5}, "min_fit must be a finite number >= 0 and <= 1"),
     ],
 )
 def test_a_bad_observer_is_refused_by_name(observer, message):

@@ -314,7 +314,7 @@ def test_the_mpc_experiment_is_opt_in_recorded_and_refused_on_a_resume_without_i
     record = RunRecord.load(out / "run.json")
     problem = record.problem("mpc")
     assert problem.controller == "mpc" and problem.feasibility is not None
-    observer = {"gain": 0.5, "limit": 500.0, "min_fit": 0.9}  # MPCPolicy()'s push observer
+    observer = {"gain": 0.5, "limit": 500.0, "min_fit": 0.9, "window": 5}  # MPCPolicy()'s
     expected = {"horizon": 0.5, "iterations": 2, "period": 1, "start_iterations": None, "terminal": "lqr"}
     assert problem.mpc == {**expected, "observer": observer}
     assert "MPC experiment" in (out / "table3_mpc.md").read_text()

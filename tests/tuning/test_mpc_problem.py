@@ -55,7 +55,7 @@ def test_an_mpc_problem_is_recorded_rebuilt_and_optimised_by_any_pymoo_algorithm
         "period": 2,
         "start_iterations": None,
         "terminal": "lqr",
-        "observer": {"gain": 0.5, "limit": 500.0, "min_fit": 0.9},
+        "observer": {"gain": 0.5, "limit": 500.0, "min_fit": 0.9, "window": 5},
     }
     assert problem.settings["mpc"] == expected
     rebuilt = PostureProblem.from_settings(problem.settings)
@@ -79,7 +79,7 @@ def test_an_mpc_problem_is_recorded_rebuilt_and_optimised_by_any_pymoo_algorithm
         ({"controller": "mpc", "mpc": {"horizn": 0.5}}, r"unknown mpc setting\(s\) \['horizn'\]"),
         ({"controller": "mpc", "mpc": [0.5]}, "mpc settings must be a dict"),
         ({"controller": "mpc", "mpc": {"observer": {"gian": 0.1}}}, r"unknown observer option\(s\)"),
-        ({"controller": "mpc", "mpc": {"observer": {"gain": 1.5}}}, r"gain must be in \(0, 1\]"),
+        ({"controller": "mpc", "mpc": {"observer": {"gain": 1.5}}}, "gain must be a finite number > 0"),
         ({"controller": "mpc", "mpc": {"observer": "yes"}}, "observer must be a PushObserver"),
     ],
 )
