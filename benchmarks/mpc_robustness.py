@@ -20,13 +20,13 @@ paper's; or the controller acting in it):
   lighter and heavier (shorter and longer); the controllers plan for the nominal robot;
 * ``contact``: the paper's push on a floor of friction 0.6 and 1.0, contact time constants
   (``solref``) of 10 and 20 ms (the twin; in the model the same as the nominal push);
-* ``sensors``: the paper's push with sensor noise (0.005 rad, 0.05 rad/s, seed 0) and a
-  torque delay of one and of two steps (the model only: the twin has no noise or delay);
+* ``sensors``: the paper's push with sensor noise on what the controller sees (0.005 rad,
+  0.05 rad/s, seed 0) and a torque delay of one and of two steps;
 * ``start``: the paper's push from a start 0.002 rad and 0.01 rad/s off upright at the ankle.
 
 One task per (controller, reading, simulator), over ``--workers`` processes. Writes the
 episodes stood per condition and the median f2 and f3 of the stood episodes to ``--out``
-and prints the table.
+(with ``--only``, into the controllers already there) and prints the table.
 """
 
 from __future__ import annotations
@@ -64,12 +64,11 @@ def conditions(simulator: str) -> dict[str, list[dict[str, Any]]]:
         twins = [TwinSettings(friction=f) for f in (0.6, 1.0)]
         twins += [TwinSettings(contact_time=t) for t in (0.01, 0.02)]
         out["contact"] = [{"push": PAPER, "twin": t} for t in twins]
-    else:
-        rng = np.random.default_rng(0)
-        noise = rng.normal(0.0, 1.0, (500, 8)) * np.r_[np.full(4, 0.005), np.full(4, 0.05)]
-        out["sensors"] = [{"push": PAPER, "sensor_noise": noise}] + [
-            {"push": PAPER, "torque_delay": d} for d in (1, 2)
-        ]
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 1.0, (500, 8)) * np.r_[np.full(4, 0.005), np.full(4, 0.05)]
+    out["sensors"] = [{"push": PAPER, "sensor_noise": noise}] + [
+        {"push": PAPER, "torque_delay": d} for d in (1, 2)
+    ]
     return out
 
 
@@ -210,9 +209,11 @@ def main() -> None:
         results: dict[str, list[dict[str, Any]]] = {}
         for name, job in jobs:
             results.setdefault(name, []).append(job.result())
-    args.out.write_text(json.dumps({"results": results, "seconds": time.perf_counter() - started}, indent=1))
-    print(table(results))
     seconds = time.perf_counter() - started
+    if args.only and args.out.exists():  # re-scored controllers replace their old rows
+        results = {**json.loads(args.out.read_text())["results"], **results}
+    args.out.write_text(json.dumps({"results": results, "seconds": seconds}, indent=1))
+    print(table(results))
     print(f"{len(jobs)} tasks in {seconds:.0f} s on {args.workers} workers; wrote {args.out}")
 
 

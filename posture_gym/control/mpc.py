@@ -109,9 +109,10 @@ class MPCPolicy:
             point that the robot felt over the last step, and every replan plans as if
             that force persisted over the horizon. ``None``: plans for a robot that is
             not pushed. Measured in the twin (``docs/mpc.md``): with it the default
-            stands on 0.5 s pushes of up to 94 N while it acts (47 N s; the ankle
-            strategy's capture-point bound is 39.2 N s), without it up to 74 N; where it
-            cannot act during the push (the paper's reading) it changes nothing measured.
+            stands on 0.5 s pushes at the shoulder of up to 94 N forward and 42 N
+            backward while it acts (an ankle strategy's estimate for such pushes: 91 and
+            46 N), without it up to 74 and 32 N; where it cannot act during the push (the
+            paper's reading), or under sensor noise alone, it changes nothing measured.
 
     Raises:
         ValueError: a horizon of zero or longer than the episode, a period under one
@@ -345,7 +346,9 @@ class MPCPolicy:
                 (``None`` on the first call).
             episode_start: True for an env starting an episode (default True for every
                 env): a cold plan from its observation; otherwise each env replans, warm,
-                every ``period`` steps and follows its plan in between.
+                every ``period`` steps and follows its plan in between. Pass True where
+                an env was reset (SB3's ``episode_starts = dones``): a reset read as one
+                more step would reach the push observer as a jump in the velocities.
             deterministic: accepted for compatibility; the controller is deterministic.
 
         Returns:

@@ -56,7 +56,7 @@ class PushObserver:
             the way to each step's measurement (1: the last measurement alone; 0.5, the
             default: a time constant of about two control steps). Measured in the twin
             (``benchmarks/mpc_envelope.py``), the largest 0.5 s push
-            :class:`~posture_gym.control.mpc.MPCPolicy` stands on while it acts: 88, 90
+            :class:`~posture_gym.control.mpc.MPCPolicy` stands on while it acts: 86, 90
             and 94 N with gains 0.1, 0.2 and 0.5, against 74 N without an observer.
         limit: the largest estimate (N), either way.
         min_fit: the least fraction, in [0, 1], of the squared velocity error of the

@@ -238,8 +238,10 @@ class PostureProblem(Problem):
             from the measured state every ``period`` steps; the population replans together
             (one batched solve per control step), closed loop in the model or the twin.
         mpc: with ``controller="mpc"``, its ``horizon`` (s, default 0.5), ``iterations``
-            per replan (2), ``period`` (1), ``start_iterations`` (default ``max_iter``) and
-            ``terminal`` (``"lqr"``, see :class:`~posture_gym.control.mpc.MPCPolicy`).
+            per replan (2), ``period`` (1), ``start_iterations`` (default ``max_iter``),
+            ``terminal`` (``"lqr"``) and ``observer`` (default on: ``MPCPolicy()``'s
+            :class:`~posture_gym.control.observer.PushObserver`; ``False`` or ``None`` for
+            none), see :class:`~posture_gym.control.mpc.MPCPolicy`.
         line_search: the ILQR's backtracking line search (off: every step taken whole).
         replay: ``"env"`` (the env's RK4) or ``"plan"`` (the ILQR's own discrete model,
             e.g. semi-implicit Euler at ``dt``; one push in the chain, after the push).

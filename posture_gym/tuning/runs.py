@@ -254,8 +254,11 @@ def load_mpc_policy(
     """Selected controller ``name`` of a run record's ``experiment`` as a receding-horizon
     :class:`~posture_gym.control.mpc.MPCPolicy`: its weights, robot, control step,
     discretisation, torque-box rule, cost factors, contact constraints, loop and first-plan
-    iterations; ``settings`` (``horizon``, ``iterations``, ``period``, ...) as for
-    ``MPCPolicy``::
+    iterations. An MPC experiment's picks replan as they were tuned (its horizon,
+    iterations, period, terminal cost and push observer); the picks of a one-shot
+    experiment replan with ``MPCPolicy``'s defaults, its push observer included.
+    ``settings`` (``horizon``, ``iterations``, ``period``, ``observer=None``, ...) override
+    either, as for ``MPCPolicy``::
 
         >>> mpc = load_mpc_policy("out/run.json", "Case 1 (belief)", "feasible")  # doctest: +SKIP
     """
