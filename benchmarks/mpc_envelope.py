@@ -126,6 +126,7 @@ def task(
         "condition": condition,
         "envelope": envelope,
         "largest_stood": max(stood, default=0.0),
+        "capped": not fell,  # stood on the whole grid: the envelope is at least its top
         "stood": stood,
         "fell": fell,
         "replan_ms": None if t is None else {k: 1e3 * t[k] for k in ("median", "p99", "worst")},
@@ -188,7 +189,8 @@ def table(rows: list[dict[str, Any]], capture: float) -> str:
         ms = r["replan_ms"] or {"median": float("nan"), "p99": float("nan")}
         lines.append(
             f"| {r['controller']} | {r['push_mode']} | {r['kind']} | {r['condition']} | "
-            f"{r['envelope']:g} {unit} | {impulse:.1f} | {r['largest_stood']:g} {unit} | "
+            f"{'>= ' if r.get('capped') else ''}{r['envelope']:g} {unit} | {impulse:.1f} | "
+            f"{r['largest_stood']:g} {unit} | "
             f"{ms['median']:.2f} / {ms['p99']:.2f} |"
         )
     return "\n".join(lines)
@@ -205,8 +207,17 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("benchmarks/mpc_envelope.json"))
     args = parser.parse_args()
-    if args.step <= 0 or args.high <= 10 or args.workers < 1:
-        parser.error("--step must be > 0, --high > 10 and --workers >= 1")
+    if not (0 < args.step < args.high < 1e4) or args.high <= 10 or args.workers < 1:
+        parser.error("--step must be > 0, --high in (10, 1e4) and above --step, --workers >= 1")
+    if args.off_design and "actuated" not in args.push_modes:
+        parser.error("--off-design measures the actuated reading: include it in --push-modes")
+    if args.picks is not None:  # fail now, not after the MPC tasks
+        from posture_gym.tuning.runs import RunRecord
+
+        try:
+            RunRecord.load(args.picks).problem("feasible")
+        except (OSError, ValueError) as error:
+            parser.error(f"--picks: {error}")
     bad = sorted(set(args.push_modes) - {"actuated", "unactuated"})
     if bad or any(not 0 < g <= 1 for g in args.observer_gains):
         parser.error("--push-modes are 'actuated' and/or 'unactuated'; --observer-gains lie in (0, 1]")

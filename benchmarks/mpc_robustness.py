@@ -197,7 +197,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/mpc_robustness.json"))
     args = parser.parse_args()
     chosen = specs(args)
-    if args.only:
+    if args.only is not None:
+        unknown = sorted(set(args.only) - set(chosen))
+        if not args.only or unknown:
+            parser.error(f"--only takes names of {sorted(chosen)}; unknown: {unknown or 'none given'}")
         chosen = {k: v for k, v in chosen.items() if k in args.only}
     started = time.perf_counter()
     jobs = []
@@ -210,7 +213,7 @@ def main() -> None:
         for name, job in jobs:
             results.setdefault(name, []).append(job.result())
     seconds = time.perf_counter() - started
-    if args.only and args.out.exists():  # re-scored controllers replace their old rows
+    if args.only is not None and args.out.exists():  # re-scored controllers replace their old rows
         results = {**json.loads(args.out.read_text())["results"], **results}
     args.out.write_text(json.dumps({"results": results, "seconds": seconds}, indent=1))
     print(table(results))

@@ -344,11 +344,15 @@ class MPCPolicy:
             observation: one state ``(2n,)`` or a batch ``(n_envs, 2n)``.
             state: each env's step count in its episode, as the previous call returned it
                 (``None`` on the first call).
-            episode_start: True for an env starting an episode (default True for every
-                env): a cold plan from its observation; otherwise each env replans, warm,
-                every ``period`` steps and follows its plan in between. Pass True where
-                an env was reset (SB3's ``episode_starts = dones``): a reset read as one
-                more step would reach the push observer as a jump in the velocities.
+            episode_start: True for an env starting an episode: a cold plan from its
+                observation; otherwise each env replans, warm, every ``period`` steps and
+                follows its plan in between. If None: every env starts when ``state`` is
+                None, none when a ``state`` is passed back (as SB3's recurrent policies
+                read it). Pass True with the first observation of each new episode (a
+                reset read as one more step reaches the push observer as a jump in the
+                velocities): in an SB3 ``VecEnv``, which resets within the step that
+                ends an episode, ``episode_start=dones``; in a Gymnasium vector env with
+                its default next-step autoreset, the ``dones`` of the step before.
             deterministic: accepted for compatibility; the controller is deterministic.
 
         Returns:

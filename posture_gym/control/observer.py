@@ -17,7 +17,10 @@ push. A real foot that rocks, or a robot folded by the paper's unactuated push, 
 the joints in patterns a push at the shoulder does not make (measured in the twin: a
 fit of 0-0.5 there, 0.99-1.0 under a push, also with masses 10 % off), and sensor noise
 in no pattern at all: one noisy step can fit a push by chance (and, differentiated over
-10 ms, read as hundreds of newtons), five together hardly ever do. The estimate is
+10 ms, read as hundreds of newtons), five together hardly ever do. In an episode's first
+``window - 1`` steps the pool holds the steps so far, so that a push that starts with the
+episode (the actuated reading) is seen at once; there noise passes the gate more often
+(about 1 % of steps at 0.05 rad/s, against 0.01 % later). The estimate is
 low-pass filtered (``gain`` per step) and clipped (``limit``); the controller then plans
 as if it persisted over its horizon (:meth:`~posture_gym.control.ilqr.ILQR.solve`'s
 ``external_force``).
@@ -61,7 +64,7 @@ class PushObserver:
         limit: the largest estimate (N), either way.
         min_fit: the least fraction, in [0, 1], of the squared velocity error of the
             last ``window`` steps that a push explains for a measurement to count.
-        window: how many steps (at least 1) that fit pools.
+        window: how many steps that fit pools, 1-1000 (1: each step alone).
     """
 
     gain: float = 0.5
@@ -74,7 +77,7 @@ class PushObserver:
             "gain": finite("gain", self.gain, minimum=0.0, maximum=1.0, strict=True),
             "limit": positive("limit", self.limit),
             "min_fit": finite("min_fit", self.min_fit, minimum=0.0, maximum=1.0),
-            "window": integer("window", self.window, minimum=1),
+            "window": integer("window", self.window, minimum=1, maximum=1000),
         }
         for name, value in checked.items():
             object.__setattr__(self, name, value)

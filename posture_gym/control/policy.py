@@ -52,7 +52,8 @@ def predict_inputs(
 ) -> tuple[NDArray[np.float64], bool, NDArray[np.int64], NDArray[np.bool_]]:
     """SB3's ``predict`` arguments as arrays: observations (n_envs, n), whether one was given
     alone, each env's step count (``state``; zeros if None) and which envs start an episode
-    (``episode_start``; all if None). An observation of the wrong shape, NaN or infinite is
+    (``episode_start``; if None, as in SB3's recurrent policies: every env when ``state`` is
+    None, none when a ``state`` is passed back). An observation of the wrong shape, NaN or infinite is
     a ``ValueError`` naming it."""
     obs = np.asarray(observation, dtype=np.float64)
     single = obs.ndim == 1
@@ -65,7 +66,7 @@ def predict_inputs(
     n_envs = len(obs)
     if n_envs == 0:
         raise ValueError(f"observation holds no env: shape {np.shape(observation)}")
-    return obs, single, _step_counts(state, n_envs), _starts(episode_start, n_envs)
+    return obs, single, _step_counts(state, n_envs), _starts(episode_start, n_envs, state is None)
 
 
 def _step_counts(state: ArrayLike | None, n_envs: int) -> NDArray[np.int64]:
@@ -80,10 +81,11 @@ def _step_counts(state: ArrayLike | None, n_envs: int) -> NDArray[np.int64]:
     return given.astype(np.int64).reshape(n_envs)
 
 
-def _starts(episode_start: ArrayLike | None, n_envs: int) -> NDArray[np.bool_]:
-    """``episode_start`` of ``predict``: one bool (or 0/1), or one per env (all if None)."""
+def _starts(episode_start: ArrayLike | None, n_envs: int, default: bool = True) -> NDArray[np.bool_]:
+    """``episode_start`` of ``predict``: one bool (or 0/1), or one per env (``default`` for
+    every env if None)."""
     if episode_start is None:
-        return np.ones(n_envs, dtype=bool)
+        return np.full(n_envs, default)
     given = np.asarray(episode_start)
     if given.size not in (1, n_envs) or not (
         given.dtype.kind == "b" or (given.dtype.kind in "iu" and np.all((given == 0) | (given == 1)))
@@ -199,7 +201,8 @@ class ILQRPolicy:
             state: each env's step in its plan, as the previous call returned it (``None``
                 on the first call).
             episode_start: True for an env whose observation starts an episode (a fresh
-                post-push state): it is planned anew; default False.
+                post-push state): it is planned anew. If None: every env when ``state``
+                is None, none when a ``state`` is passed back (as SB3 reads it).
             deterministic: accepted for compatibility; the controller is deterministic.
 
         Returns:

@@ -318,6 +318,7 @@ def test_sensor_noise_is_not_read_as_a_push_in_the_twin(seed):
         ({"gain": 0.0}, "gain must be"),
         ({"gain": 2.0}, r"gain must be a finite number > 0 and <= 1"),
         ({"window": 0}, "window must be an integer >= 1"),
+        ({"window": 10**9}, "window must be an integer >= 1 and <= 1000"),
         ({"limit": -1.0}, "limit must be"),
         ({"gian": 0.1}, r"unknown observer option\(s\) \['gian'\]"),
         ({"min_fit": 1.5}, "min_fit must be a finite number >= 0 and <= 1"),
@@ -326,3 +327,23 @@ def test_sensor_noise_is_not_read_as_a_push_in_the_twin(seed):
 def test_a_bad_observer_is_refused_by_name(observer, message):
     with pytest.raises(ValueError, match=message):
         MPCPolicy(observer=observer)
+
+
+@pytest.mark.parametrize("make", [lambda: MPCPolicy(), lambda: ILQRPolicy(WEIGHTS)])
+def test_without_episode_start_a_returned_state_continues_the_episode(make):
+    """SB3's ``predict(obs, state)`` with no ``episode_start``: the first call (no state)
+    starts an episode, the later ones (their state passed back) continue it, as with
+    ``episode_start=False``; they do not plan cold every step."""
+    env = gym.make("FourLinkImpulse-v0", push={"force": 60.0, "duration": 0.5}, push_mode="actuated")
+    runs = []
+    for given in (True, False):
+        policy, (obs, _), state, actions = make(), env.reset(seed=0), None, []
+        for k in range(30):
+            start = {"episode_start": k == 0} if given else {}
+            action, state = policy.predict(obs, state, **start)
+            obs = env.step(action)[0]
+            actions.append(action)
+        runs.append(np.array(actions))
+        if isinstance(policy, MPCPolicy):
+            assert len(policy.replan_seconds) == 29 and np.any(policy.force_estimate != 0.0)
+    np.testing.assert_array_equal(runs[0], runs[1])
