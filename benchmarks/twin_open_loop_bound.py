@@ -115,14 +115,15 @@ def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) 
     seeded, mpc_stood = mpc_torques(push, steps)
     rollouts = Rollouts(env, qpos, qvel, samples)
     knots = np.arange(0.0, seconds + 1e-9, KNOT)
-    t = np.arange(steps) * env.dt
+    t = np.minimum(np.arange(steps) * env.dt, knots[-1])  # past the last knot: held, as np.interp does
+    left = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)  # each step's knot
+    span, offset = (knots[left + 1] - knots[left])[None, :, None], (t - knots[left])[None, :, None]
 
     def expand(base: np.ndarray, params: np.ndarray) -> np.ndarray:  # (S, knots, n) -> (S, steps, n)
-        """``base`` plus the knots' offsets, linear between knots, within the limits."""
-        out = np.empty((len(params), steps, params.shape[2]))
-        for j in range(params.shape[2]):
-            out[:, :, j] = np.array([np.interp(t, knots, p[:, j]) for p in params])
-        return np.clip(base[None] + out, -high, high)
+        """``base`` plus the knots' offsets, linear between knots (``np.interp``'s formula,
+        all samples at once), within the limits."""
+        slope = (params[:, left + 1] - params[:, left]) / span
+        return np.clip(base[None] + slope * offset + params[:, left], -high, high)
 
     rng = np.random.default_rng(seed)
     elite_count = max(4, samples // 16)
