@@ -1,22 +1,33 @@
 """Can any controller stand on the held-out pushes in the paper's reading on the real foot?
 
-    python benchmarks/twin_open_loop_bound.py [--seconds 1.5] [--samples 256] [--iterations 30]
-        [--pushes 0 1 ...] [--out benchmarks/twin_open_loop_bound.json]
+    python benchmarks/twin_open_loop_bound.py [--method open-loop | receding] [--seconds 1.5]
+        [--samples 256] [--iterations 30 | 3] [--horizon 1.0] [--commit 5] [--pushes 0 1 ...]
+        [--out benchmarks/twin_<method>_bound.json] [--torques-out found.npz]
 
 In the paper's reading the joints are limp while the push lasts and the controller starts
 from the state the push leaves. The MuJoCo twin is deterministic, so from that state no
 feedback controller does better than the best open-loop torque sequence: if no sequence
 keeps the robot standing (the env's fall test: the chain's joints, speeds and centre of
 mass, no link on the floor, the foot neither tipped past 10 degrees nor slid 2 cm) for
-``--seconds``, no controller stands on that push. This script searches for such a
-sequence with the cross-entropy method in the twin's own physics (contacts, foot and all;
-``--samples`` robots in one MuJoCo model per iteration): torques within the limits, the
-torques ``MPCPolicy()`` applied on that push plus offsets at knots every 0.1 s (linear in
-between; the first sample is those torques unchanged), then offsets from no torque at all.
-It reports per held-out push the longest time standing that the
-search found, beside ``MPCPolicy()``'s own. A search that fails is evidence, not proof (it
-is a local search over 4 torques at 16 knots for the default 1.5 s); one that succeeds proves the push
-standable for that long. Each push's row is written to ``--out`` as soon as it is done.
+``--seconds``, no controller stands on that push. Two searches look for such a sequence in
+the twin's own physics (contacts, foot and all; ``--samples`` robots in one MuJoCo model
+a rollout), torques within the limits, as splines with knots every 0.1 s:
+
+* ``open-loop``: the cross-entropy method over the whole sequence, around the torques
+  ``MPCPolicy()`` applied on that push (the first sample is those torques unchanged), then
+  from no torque at all;
+* ``receding``: predictive sampling (MuJoCo MPC's sampling planner) with the twin as its
+  own, perfect model: every ``--commit`` control steps, ``--samples`` splines over
+  ``--horizon`` seconds around the last best one, ``--iterations`` rounds with the noise
+  halved each round, the best committed. Not a real-time controller (seconds of
+  computing a replan): an existence search.
+
+It reports per held-out push the longest time standing that the search found (and, for
+``receding``, the sequence replayed in ``FourLinkImpulseMuJoCo-v0`` itself: time stood,
+largest foot pitch, smallest CoP margin, f2, and how far the joints are from upright in
+the last second). A search that fails is evidence, not proof; one that succeeds proves
+the push standable for that long, by the env's fall test. Each push's row is written to
+``--out`` as soon as it is done.
 """
 
 from __future__ import annotations
@@ -64,7 +75,8 @@ def mpc_torques(push: Any, steps: int) -> tuple[np.ndarray, int]:
 
 
 class Rollouts:
-    """``samples`` copies of the robot in one twin, each started at the post-push state."""
+    """``samples`` copies of the robot in one twin, each started at the post-push state
+    (or at a state of one copy that :meth:`standing_steps` recorded)."""
 
     def __init__(self, env: Any, qpos: np.ndarray, qvel: np.ndarray, samples: int) -> None:
         from posture_gym.twin.simulator import MuJoCoTwin
@@ -79,24 +91,29 @@ class Rollouts:
         self.qpos, self.qvel = qpos[self._from], qvel[self._from_v]
         self.start_x = float(qpos[one._root_qpos[0, 0]])
 
-    def standing_steps(self, torques: np.ndarray) -> np.ndarray:
-        """How many control steps each sequence (samples, steps, n) stands, and a posture
-        cost to break ties (samples,)."""
+    def standing_steps(
+        self, torques: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None = None, keep: int = 0
+    ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """How many control steps each sequence (samples, steps, n) stands from ``start``
+        (a ``(qpos, qvel)`` of one robot, default the post-push state), a posture cost to
+        break ties (samples,), and every robot's ``(qpos, qvel)`` after ``keep`` steps."""
         import mujoco
 
         from posture_gym.task import standing
         from posture_gym.twin.foot import SLIP_M, TIP_DEG
 
         twin, env = self.twin, self.env
+        qpos, qvel = (self.qpos, self.qvel) if start is None else start
         mujoco.mj_resetData(twin.model, twin.data)
-        twin.data.qpos[self._to] = self.qpos
-        twin.data.qvel[self._to_v] = self.qvel
+        twin.data.qpos[self._to] = qpos
+        twin.data.qvel[self._to_v] = qvel
         mujoco.mj_forward(twin.model, twin.data)
         steps = torques.shape[1]
         alive = np.ones(self.samples, dtype=bool)
         stood = np.zeros(self.samples, dtype=np.int64)
         posture = np.zeros(self.samples)
         up = env.model.upright_state
+        kept = (qpos, qvel)
         for k in range(steps):
             twin.step(torques[:, k], env.dt)
             x, pose = twin.chain_state(), twin.foot_pose()
@@ -105,7 +122,26 @@ class Rollouts:
             alive &= ok & np.all(np.isfinite(x), axis=1)
             stood += alive
             posture += np.where(alive, ((x - up) ** 2).sum(axis=1), 0.0)
-        return stood, posture
+            if k + 1 == keep:
+                kept = (twin.data.qpos[self._to].copy(), twin.data.qvel[self._to_v].copy())
+        return stood, posture, kept
+
+
+def knot_expansion(seconds: float, steps: int, dt: float) -> Any:
+    """``expand(base, params, high)``, the torques of every sample at each of ``steps``
+    control steps (samples, steps, n): ``base`` (steps, n) plus offsets at knots every
+    :data:`KNOT` seconds (samples, knots, n), linear between knots (``np.interp``'s formula
+    for all samples at once, held past the last knot), within ``high``; and the knots' times."""
+    knots = np.arange(0.0, seconds + 1e-9, KNOT)
+    t = np.minimum(np.arange(steps) * dt, knots[-1])
+    left = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)  # each step's knot
+    span, offset = (knots[left + 1] - knots[left])[None, :, None], (t - knots[left])[None, :, None]
+
+    def expand(base: np.ndarray, params: np.ndarray, high: np.ndarray) -> np.ndarray:
+        slope = (params[:, left + 1] - params[:, left]) / span
+        return np.clip(base[None] + slope * offset + params[:, left], -high, high)
+
+    return expand, knots
 
 
 def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) -> dict[str, Any]:
@@ -114,16 +150,10 @@ def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) 
     high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), (env.model.n,)).copy()
     seeded, mpc_stood = mpc_torques(push, steps)
     rollouts = Rollouts(env, qpos, qvel, samples)
-    knots = np.arange(0.0, seconds + 1e-9, KNOT)
-    t = np.minimum(np.arange(steps) * env.dt, knots[-1])  # past the last knot: held, as np.interp does
-    left = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)  # each step's knot
-    span, offset = (knots[left + 1] - knots[left])[None, :, None], (t - knots[left])[None, :, None]
+    expansion, knots = knot_expansion(seconds, steps, env.dt)
 
     def expand(base: np.ndarray, params: np.ndarray) -> np.ndarray:  # (S, knots, n) -> (S, steps, n)
-        """``base`` plus the knots' offsets, linear between knots (``np.interp``'s formula,
-        all samples at once), within the limits."""
-        slope = (params[:, left + 1] - params[:, left]) / span
-        return np.clip(base[None] + slope * offset + params[:, left], -high, high)
+        return expansion(base, params, high)
 
     rng = np.random.default_rng(seed)
     elite_count = max(4, samples // 16)
@@ -135,7 +165,7 @@ def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) 
         for _ in range(iterations):
             params = mean + std * rng.normal(size=(samples, *mean.shape))
             params[0] = 0.0 if best is None else best  # the base itself, then the best so far
-            stood, posture = rollouts.standing_steps(expand(base, params))
+            stood, posture, _ = rollouts.standing_steps(expand(base, params))
             order = np.lexsort((posture, -stood))  # longest standing first, then nearest upright
             if stood[order[0]] >= stood_here:
                 best, stood_here = params[order[0]].copy(), int(stood[order[0]])
@@ -156,33 +186,138 @@ def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) 
     }
 
 
+def receding(
+    push: Any, seconds: float, samples: int, iterations: int, seed: int, horizon: float, commit: int
+) -> dict[str, Any]:
+    """Predictive sampling (MuJoCo MPC's sampling planner) with the twin as its own, perfect
+    model: every ``commit`` control steps, from the state reached, ``samples`` torque
+    splines around the last best one (shifted by the steps committed) are rolled out over
+    ``horizon`` seconds, ``iterations`` rounds with the noise halved each round; the best
+    (longest standing, then nearest upright) is committed for ``commit`` steps. The torques
+    committed are replayed end to end from the post-push state to give the time stood."""
+    env, qpos, qvel = start_of(push)
+    n, steps, H = env.model.n, round(seconds / env.dt), round(horizon / env.dt)
+    high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), (n,)).copy()
+    rollouts = Rollouts(env, qpos, qvel, samples)
+    expansion, knots = knot_expansion(horizon, H, env.dt)
+    zero, nominal = np.zeros((H, n)), np.zeros((len(knots), n))
+    rng = np.random.default_rng(seed)
+    state, applied, replans = (rollouts.qpos, rollouts.qvel), [], 0
+    started = time.perf_counter()
+    while len(applied) < steps:
+        best = nominal
+        for round_ in range(iterations):
+            params = best + 0.3 * high * 0.5**round_ * rng.normal(size=(samples, *best.shape))
+            params[0] = best
+            torques = expansion(zero, params, high)
+            stood, posture, kept = rollouts.standing_steps(torques, state, keep=commit)
+            i = np.lexsort((posture, -stood))[0]
+            best, chosen, chosen_stood = np.clip(params[i], -high, high), torques[i], stood[i]
+            chosen_state = (kept[0][i], kept[1][i])
+        replans += 1
+        applied.extend(chosen[:commit])
+        if chosen_stood < commit:  # no sample stays up through the steps to commit: fallen
+            break
+        state = chosen_state
+        shifted = knots + commit * env.dt
+        nominal = np.stack([np.interp(shifted, knots, best[:, j]) for j in range(n)], axis=1)
+    check = Rollouts(env, qpos, qvel, 1)
+    stood, _, _ = check.standing_steps(np.array(applied[:steps])[None])
+    return {
+        "push": push.label(),
+        "seconds": seconds,
+        "search_stood_s": int(stood[0]) * env.dt,
+        "standable_for_seconds": int(stood[0]) == steps,
+        "replans": replans,
+        "search_seconds": time.perf_counter() - started,
+        "torques": np.array(applied[:steps]),
+    }
+
+
+def replay_in_env(push: Any, torques: np.ndarray) -> dict[str, Any]:
+    """``torques`` (steps, n) replayed in ``FourLinkImpulseMuJoCo-v0`` from its reset (the
+    env's own fall test): the time stood, the largest foot pitch (degrees), the smallest
+    CoP margin while standing (m), f2 (the sum over joints of ``|tau|``, averaged over the
+    steps stood) and the joint angles' largest distance from upright over the last second
+    (degrees; NaN if it fell)."""
+    env, _, _ = start_of(push)
+    scale = np.asarray(env.action_space.high, dtype=float)
+    high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), torques.shape[1:])
+    pitch, margin, angles, stood = [], [], [], 0
+    for tau in torques:
+        obs, _, terminated, _, info = env.step((np.clip(tau, -high, high) / high * scale).astype(np.float32))
+        if terminated:
+            break
+        stood += 1
+        pitch.append(abs(info["foot"][2]))
+        margin.append(info["cop_margin"])
+        angles.append(env.twin.chain_state()[0, : env.model.n] - env.model.upright_q)
+    last = round(1.0 / env.dt)
+    return {
+        "env_stood_s": stood * env.dt,
+        "max_foot_pitch_deg": float(np.rad2deg(max(pitch, default=np.nan))),
+        "min_cop_margin_m": float(np.nanmin(margin)) if margin else float("nan"),
+        "f2": float(np.abs(torques[:stood]).sum(axis=1).mean()) if stood else float("nan"),
+        "last_second_deviation_deg": (
+            float(np.rad2deg(np.abs(angles[-last:]).max())) if stood == len(torques) else float("nan")
+        ),
+    }
+
+
 def main() -> None:
     from posture_gym.push import HELD_OUT_PUSHES
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--method", choices=("open-loop", "receding"), default="open-loop")
     parser.add_argument("--seconds", type=float, default=1.5)
     parser.add_argument("--samples", type=int, default=256)
-    parser.add_argument("--iterations", type=int, default=30)
+    parser.add_argument("--iterations", type=int, default=None, help="default 30 open-loop, 3 receding")
+    parser.add_argument("--horizon", type=float, default=1.0, help="receding: seconds planned ahead")
+    parser.add_argument("--commit", type=int, default=5, help="receding: control steps between replans")
     parser.add_argument("--pushes", type=int, nargs="*", default=list(range(len(HELD_OUT_PUSHES))))
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/twin_open_loop_bound.json"))
+    parser.add_argument("--out", type=Path, default=None, help="default benchmarks/twin_<method>_bound.json")
+    parser.add_argument("--torques-out", type=Path, default=None, help="receding: the torques found (.npz)")
     args = parser.parse_args()
+    receding_search = args.method == "receding"
+    args.iterations = args.iterations or (3 if receding_search else 30)
+    args.out = args.out or Path(f"benchmarks/twin_{args.method.replace('-', '_')}_bound.json")
     if not (KNOT < args.seconds <= 60) or args.samples < 8 or args.iterations < 1 or args.seed < 0:
         parser.error(f"--seconds must be in ({KNOT}, 60], --samples >= 8, --iterations >= 1, --seed >= 0")
+    if not (KNOT < args.horizon <= args.seconds) or not 1 <= args.commit <= round(args.horizon / 0.01):
+        parser.error("--horizon must be in (0.1, --seconds] and --commit from 1 to the horizon's steps")
     if not args.pushes or any(not 0 <= i < len(HELD_OUT_PUSHES) for i in args.pushes):
         parser.error(f"--pushes are one or more indices 0-{len(HELD_OUT_PUSHES) - 1} of HELD_OUT_PUSHES")
-    rows = []
-    print("| held-out push | MPCPolicy() stood (s) | best sequence found stood (s) | standable that long |")
-    print("|---|---|---|---|")
+    rows, found = [], {}
+    print(
+        "| held-out push | MPCPolicy() stood (s) | best sequence found stood (s) | replayed in the env (s) "
+        "| standable that long |"
+    )
+    print("|---|---|---|---|---|")
     for i in args.pushes:
-        row = search(HELD_OUT_PUSHES[i], args.seconds, args.samples, args.iterations, args.seed)
+        push = HELD_OUT_PUSHES[i]
+        if receding_search:
+            row = receding(
+                push, args.seconds, args.samples, args.iterations, args.seed, args.horizon, args.commit
+            )
+        else:
+            row = search(push, args.seconds, args.samples, args.iterations, args.seed)
+        if "torques" in row:  # kept out of the JSON record, replayed in the env itself
+            found[f"push_{i}"] = row.pop("torques")
+            row.update(replay_in_env(push, found[f"push_{i}"]))
+            if args.torques_out is not None:
+                np.savez(args.torques_out, **found)
         rows.append(row)
+        shown = {k: f"{row[k]:.2f}" if k in row else "-" for k in ("mpc_stood_s", "env_stood_s")}
         print(
-            f"| {row['push']} | {row['mpc_stood_s']:.2f} | {row['search_stood_s']:.2f} | "
-            f"{'yes' if row['standable_for_seconds'] else 'not found'} |",
+            f"| {row['push']} | {shown['mpc_stood_s']} | {row['search_stood_s']:.2f} | "
+            f"{shown['env_stood_s']} | {'yes' if row['standable_for_seconds'] else 'not found'} |",
             flush=True,
         )
-        record = {"settings": vars(args) | {"out": str(args.out)}, "rows": rows}
+        record = {
+            "settings": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
+            "rows": rows,
+        }
         args.out.write_text(json.dumps(record, indent=1))
 
 
