@@ -239,7 +239,7 @@ def replay_in_env(push: Any, torques: np.ndarray) -> dict[str, Any]:
     env's own fall test): the time stood, the largest foot pitch (degrees), the smallest
     CoP margin while standing (m), f2 (the sum over joints of ``|tau|``, averaged over the
     steps stood) and the joint angles' largest distance from upright over the last second
-    (degrees; NaN if it fell)."""
+    (degrees; None if it fell)."""
     env, _, _ = start_of(push)
     scale = np.asarray(env.action_space.high, dtype=float)
     high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), torques.shape[1:])
@@ -253,13 +253,13 @@ def replay_in_env(push: Any, torques: np.ndarray) -> dict[str, Any]:
         margin.append(info["cop_margin"])
         angles.append(env.twin.chain_state()[0, : env.model.n] - env.model.upright_q)
     last = round(1.0 / env.dt)
-    return {
+    return {  # None where there is nothing to measure (strict JSON has no NaN)
         "env_stood_s": stood * env.dt,
-        "max_foot_pitch_deg": float(np.rad2deg(max(pitch, default=np.nan))),
-        "min_cop_margin_m": float(np.nanmin(margin)) if margin else float("nan"),
-        "f2": float(np.abs(torques[:stood]).sum(axis=1).mean()) if stood else float("nan"),
+        "max_foot_pitch_deg": float(np.rad2deg(max(pitch))) if pitch else None,
+        "min_cop_margin_m": float(np.nanmin(margin)) if np.isfinite(margin).any() else None,
+        "f2": float(np.abs(torques[:stood]).sum(axis=1).mean()) if stood else None,
         "last_second_deviation_deg": (
-            float(np.rad2deg(np.abs(angles[-last:]).max())) if stood == len(torques) else float("nan")
+            float(np.rad2deg(np.abs(angles[-last:]).max())) if stood == len(torques) else None
         ),
     }
 
