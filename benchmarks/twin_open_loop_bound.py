@@ -1,7 +1,8 @@
 """Can any controller stand on the held-out pushes in the paper's reading on the real foot?
 
     python benchmarks/twin_open_loop_bound.py [--method open-loop | receding] [--seconds 1.5]
-        [--samples 256] [--iterations 30 | 3] [--horizon 1.0] [--commit 5] [--pushes 0 1 ...]
+        [--samples 256] [--iterations 30 | 3] [--horizon 1.0] [--commit 5] [--tip-deg 10]
+        [--pushes 0 1 ...]
         [--out benchmarks/twin_<method>_bound.json] [--torques-out found.npz]
 
 In the paper's reading the joints are limp while the push lasts and the controller starts
@@ -20,7 +21,8 @@ a rollout), torques within the limits, as splines with knots every 0.1 s:
   own, perfect model: every ``--commit`` control steps, ``--samples`` splines over
   ``--horizon`` seconds around the last best one, ``--iterations`` rounds with the noise
   halved each round, the best committed. Not a real-time controller (seconds of
-  computing a replan): an existence search.
+  computing a replan): an existence search. ``--tip-deg`` asks its rollouts for a foot
+  that tips less than the env's 10 degrees (about 1: flat, as the contact constraints ask).
 
 It reports per held-out push the longest time standing that the search found (and, for
 ``receding``, the sequence replayed in ``FourLinkImpulseMuJoCo-v0`` itself: time stood,
@@ -78,10 +80,14 @@ class Rollouts:
     """``samples`` copies of the robot in one twin, each started at the post-push state
     (or at a state of one copy that :meth:`standing_steps` recorded)."""
 
-    def __init__(self, env: Any, qpos: np.ndarray, qvel: np.ndarray, samples: int) -> None:
+    def __init__(
+        self, env: Any, qpos: np.ndarray, qvel: np.ndarray, samples: int, tip_deg: float | None = None
+    ) -> None:
+        from posture_gym.twin.foot import TIP_DEG
         from posture_gym.twin.simulator import MuJoCoTwin
 
         self.env, self.samples = env, samples
+        self.tip = np.deg2rad(TIP_DEG if tip_deg is None else tip_deg)  # the fall test's tip, or stricter
         self.twin = MuJoCoTwin(env.model, env.twin.settings, copies=samples)
         one = env.twin
         self._from = np.concatenate([one._root_qpos[0], one._qpos[0]])
@@ -100,7 +106,7 @@ class Rollouts:
         import mujoco
 
         from posture_gym.task import standing
-        from posture_gym.twin.foot import SLIP_M, TIP_DEG
+        from posture_gym.twin.foot import SLIP_M
 
         twin, env = self.twin, self.env
         qpos, qvel = (self.qpos, self.qvel) if start is None else start
@@ -118,7 +124,7 @@ class Rollouts:
             twin.step(torques[:, k], env.dt)
             x, pose = twin.chain_state(), twin.foot_pose()
             ok = standing(env.model, env.task.limits, x) & ~twin.links_on_floor()
-            ok &= (np.abs(pose[:, 2]) <= np.deg2rad(TIP_DEG)) & (np.abs(pose[:, 0] - self.start_x) <= SLIP_M)
+            ok &= (np.abs(pose[:, 2]) <= self.tip) & (np.abs(pose[:, 0] - self.start_x) <= SLIP_M)
             alive &= ok & np.all(np.isfinite(x), axis=1)
             stood += alive
             posture += np.where(alive, ((x - up) ** 2).sum(axis=1), 0.0)
@@ -187,18 +193,27 @@ def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) 
 
 
 def receding(
-    push: Any, seconds: float, samples: int, iterations: int, seed: int, horizon: float, commit: int
+    push: Any,
+    seconds: float,
+    samples: int,
+    iterations: int,
+    seed: int,
+    horizon: float,
+    commit: int,
+    tip_deg: float | None = None,
 ) -> dict[str, Any]:
     """Predictive sampling (MuJoCo MPC's sampling planner) with the twin as its own, perfect
     model: every ``commit`` control steps, from the state reached, ``samples`` torque
     splines around the last best one (shifted by the steps committed) are rolled out over
     ``horizon`` seconds, ``iterations`` rounds with the noise halved each round; the best
     (longest standing, then nearest upright) is committed for ``commit`` steps. The torques
-    committed are replayed end to end from the post-push state to give the time stood."""
+    committed are replayed end to end from the post-push state to give the time stood.
+    ``tip_deg`` counts a foot pitched past it as fallen (default the env's 10 degrees; a
+    degree or so asks for a foot that stays flat, as the contact constraints do)."""
     env, qpos, qvel = start_of(push)
     n, steps, H = env.model.n, round(seconds / env.dt), round(horizon / env.dt)
     high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), (n,)).copy()
-    rollouts = Rollouts(env, qpos, qvel, samples)
+    rollouts = Rollouts(env, qpos, qvel, samples, tip_deg)
     expansion, knots = knot_expansion(horizon, H, env.dt)
     zero, nominal = np.zeros((H, n)), np.zeros((len(knots), n))
     rng = np.random.default_rng(seed)
@@ -221,7 +236,7 @@ def receding(
         state = chosen_state
         shifted = knots + commit * env.dt
         nominal = np.stack([np.interp(shifted, knots, best[:, j]) for j in range(n)], axis=1)
-    check = Rollouts(env, qpos, qvel, 1)
+    check = Rollouts(env, qpos, qvel, 1, tip_deg)
     stood, _, _ = check.standing_steps(np.array(applied[:steps])[None])
     return {
         "push": push.label(),
@@ -274,6 +289,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=None, help="default 30 open-loop, 3 receding")
     parser.add_argument("--horizon", type=float, default=1.0, help="receding: seconds planned ahead")
     parser.add_argument("--commit", type=int, default=5, help="receding: control steps between replans")
+    parser.add_argument("--tip-deg", type=float, default=None, help="receding: a stricter tip test (deg)")
     parser.add_argument("--pushes", type=int, nargs="*", default=list(range(len(HELD_OUT_PUSHES))))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="default benchmarks/twin_<method>_bound.json")
@@ -286,6 +302,8 @@ def main() -> None:
         parser.error(f"--seconds must be in ({KNOT}, 60], --samples >= 8, --iterations >= 1, --seed >= 0")
     if not (KNOT < args.horizon <= args.seconds) or not 1 <= args.commit <= round(args.horizon / 0.01):
         parser.error("--horizon must be in (0.1, --seconds] and --commit from 1 to the horizon's steps")
+    if args.tip_deg is not None and not 0 < args.tip_deg <= 10:
+        parser.error("--tip-deg must be in (0, 10] degrees (10: the env's own tip test)")
     if not args.pushes or any(not 0 <= i < len(HELD_OUT_PUSHES) for i in args.pushes):
         parser.error(f"--pushes are one or more indices 0-{len(HELD_OUT_PUSHES) - 1} of HELD_OUT_PUSHES")
     rows, found = [], {}
@@ -298,8 +316,9 @@ def main() -> None:
         push = HELD_OUT_PUSHES[i]
         if receding_search:
             row = receding(
-                push, args.seconds, args.samples, args.iterations, args.seed, args.horizon, args.commit
-            )
+                push, args.seconds, args.samples, args.iterations, args.seed, args.horizon, args.commit,
+                args.tip_deg,
+            )  # fmt: skip
         else:
             row = search(push, args.seconds, args.samples, args.iterations, args.seed)
         if "torques" in row:  # kept out of the JSON record, replayed in the env itself

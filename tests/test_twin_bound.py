@@ -44,3 +44,12 @@ def test_receding_search_stands_as_long_as_the_env_says(bound, push):
     replayed = bound["replay_in_env"](HELD_OUT_PUSHES[push], torques)
     assert replayed["env_stood_s"] == pytest.approx(row["search_stood_s"], abs=0.011)
     assert row["standable_for_seconds"] == (row["search_stood_s"] >= 0.4 - 1e-9)
+
+
+def test_a_stricter_tip_test_keeps_the_foot_flatter(bound):
+    """``tip_deg=1``: the search counts a foot pitched past 1 degree as fallen, so what it
+    finds standing keeps the foot within that in the env's replay too (the env tests 10)."""
+    row = bound["receding"](HELD_OUT_PUSHES[0], 0.4, 16, 1, 0, 0.2, 5, 1.0)
+    assert row["standable_for_seconds"]
+    replayed = bound["replay_in_env"](HELD_OUT_PUSHES[0], row.pop("torques"))
+    assert replayed["env_stood_s"] == pytest.approx(0.4) and replayed["max_foot_pitch_deg"] <= 1.0 + 1e-6
