@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 KNOT = 0.1  # s between the torque knots
+DT = 0.01  # s, the env's control step (checked against it in start_of)
 
 
 def start_of(push: Any) -> tuple[Any, np.ndarray, np.ndarray]:
@@ -52,6 +53,8 @@ def start_of(push: Any) -> tuple[Any, np.ndarray, np.ndarray]:
     import posture_gym  # noqa: F401  (registers the envs)
 
     env = gym.make("FourLinkImpulseMuJoCo-v0", push=push.to_dict()).unwrapped
+    if abs(env.dt - DT) > 1e-12:
+        raise RuntimeError(f"the env's control step is {env.dt} s, this script assumes {DT} s")
     env.reset(seed=0)
     return env, env.twin.data.qpos.copy(), env.twin.data.qvel.copy()
 
@@ -96,6 +99,7 @@ class Rollouts:
         self._to_v = np.concatenate([self.twin._root_qvel, self.twin._qvel], axis=1)
         self.qpos, self.qvel = qpos[self._from], qvel[self._from_v]
         self.start_x = float(qpos[one._root_qpos[0, 0]])
+        self.unstable = 0  # rollouts in which MuJoCo reset the model (every copy then counts as fallen)
 
     def standing_steps(
         self, torques: np.ndarray, start: tuple[np.ndarray, np.ndarray] | None = None, keep: int = 0
@@ -119,9 +123,15 @@ class Rollouts:
         stood = np.zeros(self.samples, dtype=np.int64)
         posture = np.zeros(self.samples)
         up = env.model.upright_state
+        if not 1 <= keep <= steps and keep != 0:
+            raise ValueError(f"keep must be 0 (none) or a step from 1 to {steps}, got {keep}")
         kept = (qpos, qvel)
         for k in range(steps):
             twin.step(torques[:, k], env.dt)
+            if twin.unstable:  # MuJoCo reset the whole model: no copy's state is one reached
+                self.unstable += 1
+                alive[:] = False
+                break
             x, pose = twin.chain_state(), twin.foot_pose()
             ok = standing(env.model, env.task.limits, x) & ~twin.links_on_floor()
             ok &= (np.abs(pose[:, 2]) <= self.tip) & (np.abs(pose[:, 0] - self.start_x) <= SLIP_M)
@@ -138,6 +148,8 @@ def knot_expansion(seconds: float, steps: int, dt: float) -> Any:
     control steps (samples, steps, n): ``base`` (steps, n) plus offsets at knots every
     :data:`KNOT` seconds (samples, knots, n), linear between knots (``np.interp``'s formula
     for all samples at once, held past the last knot), within ``high``; and the knots' times."""
+    if seconds <= KNOT:
+        raise ValueError(f"a spline needs more than one knot interval ({KNOT} s), got {seconds} s")
     knots = np.arange(0.0, seconds + 1e-9, KNOT)
     t = np.minimum(np.arange(steps) * dt, knots[-1])
     left = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(knots) - 2)  # each step's knot
@@ -222,12 +234,13 @@ def receding(
     while len(applied) < steps:
         best = nominal
         for round_ in range(iterations):
-            params = best + 0.3 * high * 0.5**round_ * rng.normal(size=(samples, *best.shape))
+            noise = 0.3 * high * 0.5**round_ * rng.normal(size=(samples, *best.shape))
+            params = np.clip(best + noise, -high, high)  # knots within the limits: the plan scored
             params[0] = best
             torques = expansion(zero, params, high)
             stood, posture, kept = rollouts.standing_steps(torques, state, keep=commit)
             i = np.lexsort((posture, -stood))[0]
-            best, chosen, chosen_stood = np.clip(params[i], -high, high), torques[i], stood[i]
+            best, chosen, chosen_stood = params[i].copy(), torques[i], stood[i]
             chosen_state = (kept[0][i], kept[1][i])
         replans += 1
         applied.extend(chosen[:commit])
@@ -237,46 +250,120 @@ def receding(
         shifted = knots + commit * env.dt
         nominal = np.stack([np.interp(shifted, knots, best[:, j]) for j in range(n)], axis=1)
     check = Rollouts(env, qpos, qvel, 1, tip_deg)
-    stood, _, _ = check.standing_steps(np.array(applied[:steps])[None])
+    found = np.array(applied[:steps])
+    stood, _, _ = check.standing_steps(found[None])
     return {
         "push": push.label(),
         "seconds": seconds,
         "search_stood_s": int(stood[0]) * env.dt,
         "standable_for_seconds": int(stood[0]) == steps,
         "replans": replans,
+        "unstable_rollouts": rollouts.unstable + check.unstable,
+        "noisy_replays_stood": noisy_replays(env, qpos, qvel, found, tip_deg),
         "search_seconds": time.perf_counter() - started,
-        "torques": np.array(applied[:steps]),
+        "torques": found,
     }
 
 
-def replay_in_env(push: Any, torques: np.ndarray) -> dict[str, Any]:
+NOISE = (1e-3, 0.1)  # N m, the torque noise of the margin check
+NOISY_REPLAYS = 20
+
+
+def noisy_replays(env: Any, qpos: np.ndarray, qvel: np.ndarray, torques: np.ndarray, tip_deg: Any) -> dict:
+    """The sequence's margin: of :data:`NOISY_REPLAYS` open-loop replays with Gaussian torque
+    noise of each size in :data:`NOISE` (seeded), how many stand as long as it does (an
+    open-loop sequence with no margin says the push is standable, not that a controller
+    that senses no better than the twin's numerics would stand on it)."""
+    rollouts = Rollouts(env, qpos, qvel, NOISY_REPLAYS, tip_deg)
+    target, _, _ = Rollouts(env, qpos, qvel, 1, tip_deg).standing_steps(torques[None])
+    rng, out = np.random.default_rng(0), {}
+    for sigma in NOISE:
+        noisy = torques[None] + sigma * rng.normal(size=(NOISY_REPLAYS, *torques.shape))
+        stood, _, _ = rollouts.standing_steps(noisy)
+        out[f"{sigma:g} N m"] = int((stood >= target[0]).sum())
+    return out
+
+
+def replay_in_env(push: Any, torques: np.ndarray, seconds: float | None = None) -> dict[str, Any]:
     """``torques`` (steps, n) replayed in ``FourLinkImpulseMuJoCo-v0`` from its reset (the
-    env's own fall test): the time stood, the largest foot pitch (degrees), the smallest
-    CoP margin while standing (m), f2 (the sum over joints of ``|tau|``, averaged over the
-    steps stood) and the joint angles' largest distance from upright over the last second
-    (degrees; None if it fell)."""
+    env's own fall test): the time stood (``env_fell``: whether the env ended it before the
+    torques ran out), the largest foot pitch (degrees), the smallest CoP margin while
+    standing (m), f2 (the sum over joints of ``|tau|``, averaged over the steps stood) and,
+    if it stood all of ``seconds`` (default the torques' length), over its last second:
+    how near upright it came (the least over time of the largest joint's distance from
+    upright, degrees) and each joint's angle range (degrees); None where there is nothing
+    to measure."""
     env, _, _ = start_of(push)
     scale = np.asarray(env.action_space.high, dtype=float)
     high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), torques.shape[1:])
-    pitch, margin, angles, stood = [], [], [], 0
+    pitch, margin, angles, stood, fell = [], [], [], 0, False
     for tau in torques:
-        obs, _, terminated, _, info = env.step((np.clip(tau, -high, high) / high * scale).astype(np.float32))
-        if terminated:
+        obs, _, fell, _, info = env.step((np.clip(tau, -high, high) / high * scale).astype(np.float32))
+        if fell:
             break
         stood += 1
         pitch.append(abs(info["foot"][2]))
         margin.append(info["cop_margin"])
-        angles.append(env.twin.chain_state()[0, : env.model.n] - env.model.upright_q)
-    last = round(1.0 / env.dt)
+        angles.append(env.twin.chain_state()[0, : env.model.n])
+    last, whole = round(1.0 / env.dt), len(torques) if seconds is None else round(seconds / env.dt)
+    end = np.rad2deg(np.array(angles[-last:])) if stood == whole and stood >= last else None
+    up = np.rad2deg(env.model.upright_q)
     return {  # None where there is nothing to measure (strict JSON has no NaN)
         "env_stood_s": stood * env.dt,
+        "env_fell": bool(fell),
         "max_foot_pitch_deg": float(np.rad2deg(max(pitch))) if pitch else None,
         "min_cop_margin_m": float(np.nanmin(margin)) if np.isfinite(margin).any() else None,
         "f2": float(np.abs(torques[:stood]).sum(axis=1).mean()) if stood else None,
-        "last_second_deviation_deg": (
-            float(np.rad2deg(np.abs(angles[-last:]).max())) if stood == len(torques) else None
-        ),
+        "last_second_nearest_upright_deg": None if end is None else float(np.abs(end - up).max(axis=1).min()),
+        "last_second_joint_ranges_deg": None
+        if end is None
+        else np.c_[end.min(0), end.max(0)].round(1).tolist(),
     }
+
+
+RECEDING_ONLY = {"horizon": 1.0, "commit": 5, "tip_deg": None, "torques_out": None}
+
+
+def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace, pushes: int) -> None:
+    """Every argument checked before the long work: one line and exit 2 for a bad one."""
+    if not (KNOT < args.seconds <= 60) or args.samples < 8 or args.iterations < 1 or args.seed < 0:
+        parser.error(f"--seconds must be in ({KNOT}, 60], --samples >= 8, --iterations >= 1, --seed >= 0")
+    if not args.pushes or any(not 0 <= i < pushes for i in args.pushes):
+        parser.error(f"--pushes are one or more indices 0-{pushes - 1} of HELD_OUT_PUSHES")
+    if len(set(args.pushes)) < len(args.pushes):
+        parser.error(f"--pushes names a push twice: {args.pushes}")
+    if args.method == "receding":
+        if not KNOT < args.horizon <= args.seconds:
+            parser.error(f"--horizon must be in ({KNOT}, --seconds] s, got {args.horizon}")
+        if not 1 <= args.commit <= round(args.horizon / DT):
+            parser.error(
+                f"--commit must be 1 to the horizon's {round(args.horizon / DT)} steps, got {args.commit}"
+            )
+        if args.tip_deg is not None and not 0 < args.tip_deg <= 10:
+            parser.error("--tip-deg must be in (0, 10] degrees (10: the env's own tip test)")
+        if args.torques_out is not None and args.torques_out.suffix != ".npz":
+            parser.error(f"--torques-out must end in .npz (numpy would add it), got {args.torques_out}")
+    else:
+        given = [k for k, default in RECEDING_ONLY.items() if getattr(args, k) != default]
+        if given:
+            parser.error(f"--{given[0].replace('_', '-')} is for --method receding only")
+    for path in (args.out, args.torques_out):
+        if path is not None and not writable(path):
+            parser.error(f"cannot write {path}")
+
+
+def writable(path: Path) -> bool:
+    """Whether ``path`` can be written (tried: as root, permission bits say little), leaving
+    nothing behind that was not there."""
+    existed = path.exists()
+    try:
+        with open(path, "a"):
+            pass
+    except OSError:
+        return False
+    if not existed:
+        path.unlink()
+    return True
 
 
 def main() -> None:
@@ -296,16 +383,10 @@ def main() -> None:
     parser.add_argument("--torques-out", type=Path, default=None, help="receding: the torques found (.npz)")
     args = parser.parse_args()
     receding_search = args.method == "receding"
-    args.iterations = args.iterations or (3 if receding_search else 30)
+    if args.iterations is None:
+        args.iterations = 3 if receding_search else 30
     args.out = args.out or Path(f"benchmarks/twin_{args.method.replace('-', '_')}_bound.json")
-    if not (KNOT < args.seconds <= 60) or args.samples < 8 or args.iterations < 1 or args.seed < 0:
-        parser.error(f"--seconds must be in ({KNOT}, 60], --samples >= 8, --iterations >= 1, --seed >= 0")
-    if not (KNOT < args.horizon <= args.seconds) or not 1 <= args.commit <= round(args.horizon / 0.01):
-        parser.error("--horizon must be in (0.1, --seconds] and --commit from 1 to the horizon's steps")
-    if args.tip_deg is not None and not 0 < args.tip_deg <= 10:
-        parser.error("--tip-deg must be in (0, 10] degrees (10: the env's own tip test)")
-    if not args.pushes or any(not 0 <= i < len(HELD_OUT_PUSHES) for i in args.pushes):
-        parser.error(f"--pushes are one or more indices 0-{len(HELD_OUT_PUSHES) - 1} of HELD_OUT_PUSHES")
+    check_arguments(parser, args, len(HELD_OUT_PUSHES))
     rows, found = [], {}
     print(
         "| held-out push | MPCPolicy() stood (s) | best sequence found stood (s) | replayed in the env (s) "
@@ -323,7 +404,7 @@ def main() -> None:
             row = search(push, args.seconds, args.samples, args.iterations, args.seed)
         if "torques" in row:  # kept out of the JSON record, replayed in the env itself
             found[f"push_{i}"] = row.pop("torques")
-            row.update(replay_in_env(push, found[f"push_{i}"]))
+            row.update(replay_in_env(push, found[f"push_{i}"], args.seconds))
             if args.torques_out is not None:
                 np.savez(args.torques_out, **found)
         rows.append(row)
