@@ -53,3 +53,16 @@ def test_a_stricter_tip_test_keeps_the_foot_flatter(bound):
     assert row["standable_for_seconds"]
     replayed = bound["replay_in_env"](HELD_OUT_PUSHES[0], row.pop("torques"))
     assert replayed["env_stood_s"] == pytest.approx(0.4) and replayed["max_foot_pitch_deg"] <= 1.0 + 1e-6
+
+
+def test_a_replay_cut_short_is_not_an_episode_stood(bound):
+    """Torques that run out before the episode's end (a search stopped by a stricter tip
+    test) leave the env standing but not ``env_fell``, and give no last-second measures."""
+    row = bound["receding"](HELD_OUT_PUSHES[0], 0.4, 16, 1, 0, 0.2, 5)
+    torques = row.pop("torques")
+    assert row["standable_for_seconds"] and row["unstable_rollouts"] == 0
+    short = bound["replay_in_env"](HELD_OUT_PUSHES[0], torques[:20], seconds=0.4)
+    assert not short["env_fell"] and short["env_stood_s"] == pytest.approx(0.2)
+    assert short["last_second_nearest_upright_deg"] is None and short["last_second_joint_ranges_deg"] is None
+    with pytest.raises(ValueError, match="keep"):
+        bound["Rollouts"](*bound["start_of"](HELD_OUT_PUSHES[0]), 2).standing_steps(torques[None, :5], keep=6)
