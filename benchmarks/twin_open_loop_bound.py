@@ -81,7 +81,9 @@ def mpc_torques(push: Any, steps: int) -> tuple[np.ndarray, int]:
 
 class Rollouts:
     """``samples`` copies of the robot in one twin, each started at the post-push state
-    (or at a state of one copy that :meth:`standing_steps` recorded)."""
+    (or at a state of one copy that :meth:`standing_steps` recorded). The copies share one
+    MuJoCo solve, so a copy ends within about 1e-9 rad of where a model of that robot alone
+    takes it, not bit for bit: the times reported come from a one-robot replay and the env."""
 
     def __init__(
         self, env: Any, qpos: np.ndarray, qvel: np.ndarray, samples: int, tip_deg: float | None = None
