@@ -59,6 +59,11 @@ def start_of(push: Any) -> tuple[Any, np.ndarray, np.ndarray]:
     return env, env.twin.data.qpos.copy(), env.twin.data.qvel.copy()
 
 
+def torque_limits(env: Any) -> np.ndarray:
+    """Each joint's torque limit (n,) of ``env``'s robot."""
+    return np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), (env.model.n,)).copy()
+
+
 def mpc_torques(push: Any, steps: int) -> tuple[np.ndarray, int]:
     """The torques ``MPCPolicy()`` applies on ``push`` (steps, n; held at its last past a
     fall) and the steps it stood."""
@@ -92,7 +97,7 @@ class Rollouts:
         from posture_gym.twin.simulator import MuJoCoTwin
 
         self.env, self.samples = env, samples
-        self.tip = np.deg2rad(TIP_DEG if tip_deg is None else tip_deg)  # the fall test's tip, or stricter
+        self.tip_deg = TIP_DEG if tip_deg is None else tip_deg  # the fall test's tip, or stricter
         self.twin = MuJoCoTwin(env.model, env.twin.settings, copies=samples)
         one = env.twin
         self._from = np.concatenate([one._root_qpos[0], one._qpos[0]])
@@ -112,7 +117,7 @@ class Rollouts:
         import mujoco
 
         from posture_gym.task import standing
-        from posture_gym.twin.foot import SLIP_M
+        from posture_gym.twin.foot import foot_events
 
         twin, env = self.twin, self.env
         qpos, qvel = (self.qpos, self.qvel) if start is None else start
@@ -135,8 +140,8 @@ class Rollouts:
                 alive[:] = False
                 break
             x, pose = twin.chain_state(), twin.foot_pose()
-            ok = standing(env.model, env.task.limits, x) & ~twin.links_on_floor()
-            ok &= (np.abs(pose[:, 2]) <= self.tip) & (np.abs(pose[:, 0] - self.start_x) <= SLIP_M)
+            tipped, slipped = foot_events(pose, self.start_x, self.tip_deg)
+            ok = standing(env.model, env.task.limits, x) & ~twin.links_on_floor() & ~tipped & ~slipped
             alive &= ok & np.all(np.isfinite(x), axis=1)
             stood += alive
             posture += np.where(alive, ((x - up) ** 2).sum(axis=1), 0.0)
@@ -167,7 +172,7 @@ def knot_expansion(seconds: float, steps: int, dt: float) -> Any:
 def search(push: Any, seconds: float, samples: int, iterations: int, seed: int) -> dict[str, Any]:
     env, qpos, qvel = start_of(push)
     steps = round(seconds / env.dt)
-    high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), (env.model.n,)).copy()
+    high = torque_limits(env)
     seeded, mpc_stood = mpc_torques(push, steps)
     rollouts = Rollouts(env, qpos, qvel, samples)
     expansion, knots = knot_expansion(seconds, steps, env.dt)
@@ -226,7 +231,7 @@ def receding(
     degree or so asks for a foot that stays flat, as the contact constraints do)."""
     env, qpos, qvel = start_of(push)
     n, steps, H = env.model.n, round(seconds / env.dt), round(horizon / env.dt)
-    high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), (n,)).copy()
+    high = torque_limits(env)
     rollouts = Rollouts(env, qpos, qvel, samples, tip_deg)
     expansion, knots = knot_expansion(horizon, H, env.dt)
     zero, nominal = np.zeros((H, n)), np.zeros((len(knots), n))
@@ -261,7 +266,7 @@ def receding(
         "standable_for_seconds": int(stood[0]) == steps,
         "replans": replans,
         "unstable_rollouts": rollouts.unstable + check.unstable,
-        "noisy_replays_stood": noisy_replays(env, qpos, qvel, found, tip_deg),
+        "noisy_replays_stood": noisy_replays(env, qpos, qvel, found, int(stood[0]), tip_deg),
         "search_seconds": time.perf_counter() - started,
         "torques": found,
     }
@@ -271,18 +276,19 @@ NOISE = (1e-3, 0.1)  # N m, the torque noise of the margin check
 NOISY_REPLAYS = 20
 
 
-def noisy_replays(env: Any, qpos: np.ndarray, qvel: np.ndarray, torques: np.ndarray, tip_deg: Any) -> dict:
+def noisy_replays(
+    env: Any, qpos: np.ndarray, qvel: np.ndarray, torques: np.ndarray, stood: int, tip_deg: Any
+) -> dict[str, int]:
     """The sequence's margin: of :data:`NOISY_REPLAYS` open-loop replays with Gaussian torque
-    noise of each size in :data:`NOISE` (seeded), how many stand as long as it does (an
+    noise of each size in :data:`NOISE` (seeded), how many stand the ``stood`` steps it does (an
     open-loop sequence with no margin says the push is standable, not that a controller
     that senses no better than the twin's numerics would stand on it)."""
     rollouts = Rollouts(env, qpos, qvel, NOISY_REPLAYS, tip_deg)
-    target, _, _ = Rollouts(env, qpos, qvel, 1, tip_deg).standing_steps(torques[None])
     rng, out = np.random.default_rng(0), {}
     for sigma in NOISE:
         noisy = torques[None] + sigma * rng.normal(size=(NOISY_REPLAYS, *torques.shape))
-        stood, _, _ = rollouts.standing_steps(noisy)
-        out[f"{sigma:g} N m"] = int((stood >= target[0]).sum())
+        replayed, _, _ = rollouts.standing_steps(noisy)
+        out[f"{sigma:g} N m"] = int((replayed >= stood).sum())
     return out
 
 
@@ -296,8 +302,7 @@ def replay_in_env(push: Any, torques: np.ndarray, seconds: float | None = None) 
     upright, degrees) and each joint's angle range (degrees); None where there is nothing
     to measure."""
     env, _, _ = start_of(push)
-    scale = np.asarray(env.action_space.high, dtype=float)
-    high = np.broadcast_to(np.asarray(env.model.torque_limits, dtype=float), torques.shape[1:])
+    scale, high = np.asarray(env.action_space.high, dtype=float), torque_limits(env)
     pitch, margin, angles, stood, fell = [], [], [], 0, False
     for tau in torques:
         obs, _, fell, _, info = env.step((np.clip(tau, -high, high) / high * scale).astype(np.float32))
@@ -310,6 +315,7 @@ def replay_in_env(push: Any, torques: np.ndarray, seconds: float | None = None) 
     last, whole = round(1.0 / env.dt), len(torques) if seconds is None else round(seconds / env.dt)
     end = np.rad2deg(np.array(angles[-last:])) if stood == whole and stood >= last else None
     up = np.rad2deg(env.model.upright_q)
+    ranges = None if end is None else np.c_[end.min(axis=0), end.max(axis=0)].round(1).tolist()
     return {  # None where there is nothing to measure (strict JSON has no NaN)
         "env_stood_s": stood * env.dt,
         "env_fell": bool(fell),
@@ -317,9 +323,7 @@ def replay_in_env(push: Any, torques: np.ndarray, seconds: float | None = None) 
         "min_cop_margin_m": float(np.nanmin(margin)) if np.isfinite(margin).any() else None,
         "f2": float(np.abs(torques[:stood]).sum(axis=1).mean()) if stood else None,
         "last_second_nearest_upright_deg": None if end is None else float(np.abs(end - up).max(axis=1).min()),
-        "last_second_joint_ranges_deg": None
-        if end is None
-        else np.c_[end.min(0), end.max(0)].round(1).tolist(),
+        "last_second_joint_ranges_deg": ranges,
     }
 
 

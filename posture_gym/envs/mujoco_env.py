@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from posture_gym.envs.base import BalanceEnv
 from posture_gym.push import PushSpec, acts_during
 from posture_gym.task import BalanceTask, initial_state, standing
-from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin
+from posture_gym.twin.foot import cop_margin, foot_events
 from posture_gym.twin.mjcf import TwinSettings
 from posture_gym.twin.push import push_in_twin
 from posture_gym.twin.simulator import MuJoCoTwin, check_control_step
@@ -126,9 +126,8 @@ class FourLinkImpulseMuJoCoEnv(BalanceEnv):
     def _standing(self, x: NDArray[np.float64]) -> tuple[bool, bool, bool]:
         """(standing, tipped, slipped): standing is the chain's fall test passed, no link on
         the floor, the foot neither tipped nor slid, and the simulation stable."""
-        pitch = float(self.twin.foot_pose()[0, 2])
-        tipped = bool(abs(pitch) > np.deg2rad(TIP_DEG))
-        slipped = bool(abs(float(self.twin.foot_pose()[0, 0]) - self._start_x) > SLIP_M)
+        tip, slip = foot_events(self.twin.foot_pose()[0], self._start_x)
+        tipped, slipped = bool(tip), bool(slip)
         upright = bool(standing(self.model, self.task.limits, x[None])[0])
         upright &= not bool(self.twin.links_on_floor()[0]) and not self.twin.unstable
         return upright and not tipped and not slipped, tipped, slipped

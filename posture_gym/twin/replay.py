@@ -37,7 +37,7 @@ from posture_gym.objectives import ObjectiveDefinition, Objectives, evaluate
 from posture_gym.push import PushSpec, acts_during, check_push_mode
 from posture_gym.task import FallLimits, standing
 from posture_gym.trajectory import Trajectory
-from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin
+from posture_gym.twin.foot import SLIP_M, TIP_DEG, cop_margin, foot_events
 from posture_gym.twin.mjcf import TwinSettings
 from posture_gym.twin.push import push_in_twin
 from posture_gym.twin.simulator import MuJoCoTwin, check_control_step
@@ -218,9 +218,8 @@ def _classify(
     T = x.shape[1] - 1
     with np.errstate(all="ignore"):
         margin = cop_margin(chain, s["cop"], foot)
-    tipped = np.abs(foot[..., 2]) > np.deg2rad(tip_deg)
+    tipped, slipped = foot_events(foot, 0.0, tip_deg, slip_m)  # slid from where it stood: x = 0
     margin = np.where(tipped, np.nan, margin)  # on an edge or in the air: no margin to speak of
-    slipped = np.abs(foot[..., 0]) > slip_m  # from where it stood before the push (x = 0)
     fell = ~standing(chain, FallLimits.of(chain, max_velocity), x) | s["grounded"]
     events = np.stack([s["diverged"], tipped, slipped, fell])  # a tie goes to the first
     first = np.where(events.any(-1), np.argmax(events, axis=-1), T + 1)  # (4, P)
