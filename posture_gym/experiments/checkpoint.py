@@ -10,10 +10,19 @@ the previous checkpoint intact. A checkpoint that does not load or does not fit 
 version's, one without a version, other settings, an algorithm never set up) is an
 :class:`UnfitCheckpoint`, a ``ValueError`` naming the file in one line. Being a pickle,
 loading one runs code: resume only checkpoints you made.
+
+A run that finishes lists its checkpoints' SHA-256 digests in ``checkpoints.json`` beside
+them (:func:`mark_finished`). A fresh start into the same folder replaces checkpoints
+listed there without ``--force``: they hold a finished run (whose outputs are written,
+and whose settings give it again bit for bit), so nothing is lost. A checkpoint not listed
+(an unfinished run's, or one changed since) is refused as before. Telling the two apart
+reads no pickle, so a fresh start never runs a checkpoint's code.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import pickle
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -67,16 +76,56 @@ def _differ(a: Any, b: Any) -> bool:
         return True
 
 
+FINISHED = "checkpoints.json"
+"""The file beside a finished run's checkpoints that lists their digests."""
+
+
+def digest(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    sha = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            sha.update(block)
+    return sha.hexdigest()
+
+
+def mark_finished(paths: list[Path]) -> None:
+    """Record checkpoints ``paths`` (those that exist) as a finished run's, in
+    :data:`FINISHED` beside them (one file a folder, replaced atomically)."""
+    folders: dict[Path, dict[str, str]] = {}
+    for p in map(Path, paths):
+        if p.is_file():
+            folders.setdefault(p.parent, {})[p.name] = digest(p)
+    for folder, digests in folders.items():
+        atomic_write(folder / FINISHED, (json.dumps({"finished": digests}, indent=1) + "\n").encode())
+
+
+def finished(path: Path) -> bool:
+    """Whether checkpoint ``path`` is, byte for byte, one that :func:`mark_finished` recorded
+    as a finished run's (a missing, unreadable or malformed record: no)."""
+    try:
+        record = json.loads((path.parent / FINISHED).read_text(encoding="utf-8"))
+        expected = record["finished"][path.name]
+        return isinstance(expected, str) and digest(path) == expected
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
 def refuse_fresh_start(paths: list[Path], force: bool) -> list[Path]:
-    """A fresh start must not overwrite the checkpoints of an earlier run: a ``ValueError``
-    naming them, unless ``force``. Returns the earlier checkpoints for :func:`remove`, which
-    the caller calls once everything else that can fail (the cluster) has not."""
+    """A fresh start must not overwrite the checkpoints of an unfinished earlier run: a
+    ``ValueError`` naming them, unless ``force``; a finished run's (:func:`finished`) are
+    replaced. Returns the earlier checkpoints for :func:`remove`, which the caller calls
+    once everything else that can fail (the cluster) has not."""
     existing = [p for p in paths if p.exists()]
-    if existing and not force:
-        more = f" and {len(existing) - 3} more" if len(existing) > 3 else ""
-        names = ", ".join(map(str, existing[:3])) + more
-        verb = "exists" if len(existing) == 1 else "exist"
-        raise ValueError(f"{names} {verb} from an earlier run; --resume continues it, --force starts afresh")
+    kept = [p for p in existing if not finished(p)]
+    if kept and not force:
+        more = f" and {len(kept) - 3} more" if len(kept) > 3 else ""
+        names = ", ".join(map(str, kept[:3])) + more
+        verb = "exists" if len(kept) == 1 else "exist"
+        raise ValueError(
+            f"{names} {verb} from an earlier run not recorded as finished; --resume continues it, "
+            "--force starts afresh"
+        )
     return existing
 
 

@@ -47,7 +47,7 @@ from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS, make_algorithm
 from posture_gym.experiments.analysis import selections_of
 from posture_gym.experiments.beside import beside
-from posture_gym.experiments.checkpoint import Checkpoint, refuse_fresh_start, remove
+from posture_gym.experiments.checkpoint import Checkpoint, mark_finished, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
 from posture_gym.experiments.html_report import write_index
@@ -521,6 +521,7 @@ def reproduce(
                 out, "posture-gym reproduce", record["settings"], command, summary=run_summary(record)
             )
         )
+    mark_finished([checkpoint_of(config, out, name).path for name in experiments.names])
     seconds["all outputs"] = time.perf_counter() - started
     return Reproduction(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],

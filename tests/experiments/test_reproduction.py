@@ -1,5 +1,6 @@
 """posture-gym reproduce on a reduced run: outputs, pictures, determinism, resume, bad input."""
 
+import hashlib
 import json
 import pickle
 
@@ -216,10 +217,35 @@ def test_a_fresh_start_does_not_overwrite_a_checkpoint_without_force(run, tmp_pa
     argv = ["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "checkpoint.pkl exists from an earlier run" in err and err.count("\n") == 1
+    assert "checkpoint.pkl exists from an earlier run not recorded as finished" in err
+    assert err.count("\n") == 1
     assert (tmp_path / "checkpoint.pkl").read_bytes() == (run / "checkpoint.pkl").read_bytes()
     assert main([*argv, "--force"]) == 0
     assert (tmp_path / "table3.md").read_bytes() == (run / "table3.md").read_bytes()
+
+
+def test_a_rerun_into_a_finished_runs_folder_replaces_it_and_an_unfinished_one_is_kept(run, tmp_path, capsys):
+    """A finished run's checkpoints are listed, by digest, as finished: the same command
+    again starts afresh without --force and gives the same outputs; a checkpoint that
+    changed since (another, unfinished run's) is refused and left in place."""
+    import shutil
+
+    folder = tmp_path / "out"
+    shutil.copytree(run, folder)
+    listed = json.loads((folder / "checkpoints.json").read_text())["finished"]
+    assert set(listed) == {"checkpoint.pkl"}
+    argv = ["reproduce", "--out", str(folder), *REDUCED]
+    assert main(argv) == 0
+    for name in ("run.json", "table3.md"):
+        assert (folder / name).read_bytes() == (run / name).read_bytes(), name
+    relisted = json.loads((folder / "checkpoints.json").read_text())["finished"]
+    assert relisted["checkpoint.pkl"] == hashlib.sha256((folder / "checkpoint.pkl").read_bytes()).hexdigest()
+    unfinished = (folder / "checkpoint.pkl").read_bytes() + b" "  # no longer the finished one
+    (folder / "checkpoint.pkl").write_bytes(unfinished)
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert "not recorded as finished" in capsys.readouterr().err
+    assert (folder / "checkpoint.pkl").read_bytes() == unfinished
 
 
 def test_a_bad_setting_is_refused_before_any_cluster_or_run_starts(tmp_path, capsys):
