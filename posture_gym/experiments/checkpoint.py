@@ -11,12 +11,13 @@ version's, one without a version, other settings, an algorithm never set up) is 
 :class:`UnfitCheckpoint`, a ``ValueError`` naming the file in one line. Being a pickle,
 loading one runs code: resume only checkpoints you made.
 
-A run that finishes lists its checkpoints' SHA-256 digests in ``checkpoints.json`` beside
-them (:func:`mark_finished`). A fresh start into the same folder replaces checkpoints
-listed there without ``--force``: they hold a finished run (whose outputs are written,
-and whose settings give it again bit for bit), so nothing is lost. A checkpoint not listed
-(an unfinished run's, or one changed since) is refused as before. Telling the two apart
-reads no pickle, so a fresh start never runs a checkpoint's code.
+A run that finishes records its checkpoints in ``checkpoints.json`` beside them
+(:func:`mark_finished`): each file's SHA-256 digest and a digest of the settings it was
+made with. A fresh start of the same run (the same settings, so the same outputs bit for
+bit) into the same folder replaces checkpoints recorded there without ``--force``: nothing
+is lost. Any other checkpoint (an unfinished run's, one changed since, one of other
+settings or of an experiment this run does not make) is refused as before. Telling them
+apart reads no pickle, so a fresh start never runs a checkpoint's code.
 """
 
 from __future__ import annotations
@@ -77,7 +78,9 @@ def _differ(a: Any, b: Any) -> bool:
 
 
 FINISHED = "checkpoints.json"
-"""The file beside a finished run's checkpoints that lists their digests."""
+"""The file beside a finished run's checkpoints that records them."""
+FINISHED_MAX_BYTES = 1 << 20
+"""A larger record is not one :func:`mark_finished` wrote: it is not read."""
 
 
 def digest(path: Path) -> str:
@@ -89,43 +92,71 @@ def digest(path: Path) -> str:
     return sha.hexdigest()
 
 
-def mark_finished(paths: list[Path]) -> None:
-    """Record checkpoints ``paths`` (those that exist) as a finished run's, in
-    :data:`FINISHED` beside them (one file a folder, replaced atomically)."""
-    folders: dict[Path, dict[str, str]] = {}
-    for p in map(Path, paths):
-        if p.is_file():
-            folders.setdefault(p.parent, {})[p.name] = digest(p)
-    for folder, digests in folders.items():
-        atomic_write(folder / FINISHED, (json.dumps({"finished": digests}, indent=1) + "\n").encode())
+def _settings_digest(signature: Mapping[str, Any]) -> str:
+    text = json.dumps(signature, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
-def finished(path: Path) -> bool:
-    """Whether checkpoint ``path`` is, byte for byte, one that :func:`mark_finished` recorded
-    as a finished run's (a missing, unreadable or malformed record: no)."""
+def _entry(checkpoint: Checkpoint) -> dict[str, str]:
+    return {"digest": digest(checkpoint.path), "settings": _settings_digest(checkpoint.signature)}
+
+
+def _record(folder: Path) -> dict[str, Any]:
+    """The finished checkpoints recorded in ``folder`` (none if the record is missing, not a
+    regular file, too large or malformed)."""
+    path = folder / FINISHED
     try:
-        record = json.loads((path.parent / FINISHED).read_text(encoding="utf-8"))
-        expected = record["finished"][path.name]
-        return isinstance(expected, str) and digest(path) == expected
-    except (OSError, ValueError, KeyError, TypeError):
+        if not path.is_file() or path.stat().st_size > FINISHED_MAX_BYTES:
+            return {}
+        entries = json.loads(path.read_text(encoding="utf-8"))["finished"]
+        return entries if isinstance(entries, dict) else {}
+    except (OSError, ValueError, KeyError, TypeError, RecursionError):
+        return {}
+
+
+def finished(checkpoint: Checkpoint) -> bool:
+    """Whether ``checkpoint``'s file is, byte for byte, one :func:`mark_finished` recorded as
+    a finished run's, made with ``checkpoint``'s settings."""
+    try:
+        return _record(checkpoint.path.parent).get(checkpoint.path.name) == _entry(checkpoint)
+    except OSError:
         return False
 
 
-def refuse_fresh_start(paths: list[Path], force: bool) -> list[Path]:
-    """A fresh start must not overwrite the checkpoints of an unfinished earlier run: a
-    ``ValueError`` naming them, unless ``force``; a finished run's (:func:`finished`) are
-    replaced. Returns the earlier checkpoints for :func:`remove`, which the caller calls
-    once everything else that can fail (the cluster) has not."""
+def mark_finished(checkpoints: list[Checkpoint]) -> None:
+    """Record ``checkpoints`` (those whose files exist) as a finished run's in
+    :data:`FINISHED` beside them, keeping the entries of other checkpoints there that still
+    match their files (a finished experiment this run resumed without making)."""
+    folders: dict[Path, list[Checkpoint]] = {}
+    for c in checkpoints:
+        folders.setdefault(c.path.parent, []).append(c)
+    for folder, mine in folders.items():
+        entries = {}
+        for name, entry in _record(folder).items():
+            try:
+                if isinstance(entry, dict) and entry.get("digest") == digest(folder / name):
+                    entries[name] = entry
+            except OSError:  # gone: so is its entry
+                pass
+        entries.update({c.path.name: _entry(c) for c in mine if c.path.is_file()})
+        text = json.dumps({"finished": dict(sorted(entries.items()))}, indent=1) + "\n"
+        atomic_write(folder / FINISHED, text.encode())
+
+
+def refuse_fresh_start(paths: list[Path], force: bool, replaceable: list[Checkpoint] = ()) -> list[Path]:
+    """A fresh start must not overwrite the checkpoints of an earlier run: a ``ValueError``
+    naming them, unless ``force`` or they are among ``replaceable`` (this run's own
+    checkpoints, with its settings) and recorded as a finished run's (:func:`finished`).
+    Returns the earlier checkpoints for :func:`remove`, which the caller calls once
+    everything else that can fail (the cluster) has not."""
     existing = [p for p in paths if p.exists()]
-    kept = [p for p in existing if not finished(p)]
+    done = {c.path for c in replaceable if c.path.exists() and finished(c)}
+    kept = [p for p in existing if p not in done]
     if kept and not force:
         more = f" and {len(kept) - 3} more" if len(kept) > 3 else ""
         names = ", ".join(map(str, kept[:3])) + more
         verb = "exists" if len(kept) == 1 else "exist"
-        raise ValueError(
-            f"{names} {verb} from an earlier run not recorded as finished; --resume continues it, "
-            "--force starts afresh"
-        )
+        raise ValueError(f"{names} {verb} from an earlier run; --resume continues it, --force starts afresh")
     return existing
 
 

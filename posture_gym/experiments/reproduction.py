@@ -293,9 +293,11 @@ def prepare(config: ReproduceConfig, execution: Execution) -> Experiments:
         experiments.side["mpc"] = config.mpc_problem()
     folder = execution.folder()
     if not execution.resume:  # every experiment's checkpoint, also one this run does not ask for
-        mine = [checkpoint_of(config, folder, e).path for e in experiments.names]
-        others = [p for p in sorted(folder.glob("checkpoint_*.pkl")) if p not in mine]
-        experiments.stale = refuse_fresh_start([*mine, *others], execution.force)
+        mine = [checkpoint_of(config, folder, e) for e in experiments.names]
+        paths = [c.path for c in mine]
+        others = [p for p in sorted(folder.glob("checkpoint_*.pkl")) if p not in paths]
+        # a finished run's own checkpoints, of these settings, are replaced (checkpoint.FINISHED)
+        experiments.stale = refuse_fresh_start([*paths, *others], execution.force, replaceable=mine)
     return experiments
 
 
@@ -521,7 +523,7 @@ def reproduce(
                 out, "posture-gym reproduce", record["settings"], command, summary=run_summary(record)
             )
         )
-    mark_finished([checkpoint_of(config, out, name).path for name in experiments.names])
+    mark_finished([checkpoint_of(config, out, name) for name in experiments.names])
     seconds["all outputs"] = time.perf_counter() - started
     return Reproduction(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],

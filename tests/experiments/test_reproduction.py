@@ -217,17 +217,16 @@ def test_a_fresh_start_does_not_overwrite_a_checkpoint_without_force(run, tmp_pa
     argv = ["reproduce", "--out", str(tmp_path), *REDUCED, "--no-animations"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "checkpoint.pkl exists from an earlier run not recorded as finished" in err
-    assert err.count("\n") == 1
+    assert "checkpoint.pkl exists from an earlier run" in err and err.count("\n") == 1
     assert (tmp_path / "checkpoint.pkl").read_bytes() == (run / "checkpoint.pkl").read_bytes()
     assert main([*argv, "--force"]) == 0
     assert (tmp_path / "table3.md").read_bytes() == (run / "table3.md").read_bytes()
 
 
 def test_a_rerun_into_a_finished_runs_folder_replaces_it_and_an_unfinished_one_is_kept(run, tmp_path, capsys):
-    """A finished run's checkpoints are listed, by digest, as finished: the same command
-    again starts afresh without --force and gives the same outputs; a checkpoint that
-    changed since (another, unfinished run's) is refused and left in place."""
+    """A finished run's checkpoints are recorded (digest, settings): the same command again
+    starts afresh without --force and gives the same outputs; other settings, or a
+    checkpoint that changed since (another, unfinished run's), are refused and left in place."""
     import shutil
 
     folder = tmp_path / "out"
@@ -238,14 +237,34 @@ def test_a_rerun_into_a_finished_runs_folder_replaces_it_and_an_unfinished_one_i
     assert main(argv) == 0
     for name in ("run.json", "table3.md"):
         assert (folder / name).read_bytes() == (run / name).read_bytes(), name
-    relisted = json.loads((folder / "checkpoints.json").read_text())["finished"]
-    assert relisted["checkpoint.pkl"] == hashlib.sha256((folder / "checkpoint.pkl").read_bytes()).hexdigest()
-    unfinished = (folder / "checkpoint.pkl").read_bytes() + b" "  # no longer the finished one
-    (folder / "checkpoint.pkl").write_bytes(unfinished)
+    relisted = json.loads((folder / "checkpoints.json").read_text())["finished"]["checkpoint.pkl"]
+    assert relisted["digest"] == hashlib.sha256((folder / "checkpoint.pkl").read_bytes()).hexdigest()
+    before = (folder / "checkpoint.pkl").read_bytes()
     capsys.readouterr()
+    assert main([*argv, "--seed", "2"]) == 2  # other settings: that finished run would be lost
+    assert "checkpoint.pkl exists from an earlier run" in capsys.readouterr().err
+    unfinished = before + b" "  # no longer the finished one
+    (folder / "checkpoint.pkl").write_bytes(unfinished)
     assert main(argv) == 2
-    assert "not recorded as finished" in capsys.readouterr().err
+    assert "checkpoint.pkl exists from an earlier run" in capsys.readouterr().err
     assert (folder / "checkpoint.pkl").read_bytes() == unfinished
+
+
+@pytest.mark.parametrize("record", ["[" * 100000, "not json", '{"finished": [1]}', "fifo"])
+def test_a_malformed_finished_record_replaces_nothing(run, tmp_path, capsys, record):
+    import os
+    import shutil
+
+    folder = tmp_path / "out"
+    shutil.copytree(run, folder)
+    (folder / "checkpoints.json").unlink()
+    if record == "fifo":
+        os.mkfifo(folder / "checkpoints.json")  # reading it would wait for ever
+    else:
+        (folder / "checkpoints.json").write_text(record)
+    assert main(["reproduce", "--out", str(folder), *REDUCED]) == 2
+    err = capsys.readouterr().err
+    assert "checkpoint.pkl exists from an earlier run" in err and err.count("\n") == 1
 
 
 def test_a_bad_setting_is_refused_before_any_cluster_or_run_starts(tmp_path, capsys):
