@@ -40,6 +40,7 @@ from posture_gym.control.mpc import MPCPolicy
 from posture_gym.experiments.readings import readings_sweep
 from posture_gym.experiments.reproduction import ReproduceConfig
 from posture_gym.kernels import task as kt
+from posture_gym.kernels import threads
 from posture_gym.kernels.compile_log import LOG, Compilation
 from posture_gym.kernels.first_use import in_process
 from posture_gym.kernels.shared_compile import cache_folder, file_lock, one_compiler_per_kernel
@@ -242,10 +243,7 @@ def compile_ahead(names: Iterable[str], progress: bool = True) -> list[PathCompi
 
 def default_jobs() -> int:
     """The processes a compilation uses by default: the cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
+    return threads.cores()
 
 
 def _run(path: CompilePath) -> None:

@@ -50,6 +50,7 @@ from posture_gym.experiments.beside import beside
 from posture_gym.experiments.checkpoint import Checkpoint, mark_finished, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
+from posture_gym.experiments.helper_process import HelperProcess, helper_process
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
@@ -58,8 +59,9 @@ from posture_gym.experiments.readings import reading_scores, readings_sweep
 from posture_gym.experiments.report import write_figures, write_readings, write_tables
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
+    ENVELOPE_MODULES,
     MAX_ENVELOPE_ITERATIONS,
-    validate_experiment,
+    validate_experiments,
     write_validation_figures,
     write_validation_table,
 )
@@ -399,19 +401,22 @@ def side_record(optimizer: Algorithm) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def validate_picks(
-    out: Path, runs: dict[str, tuple[PostureProblem, dict[str, Any]]], envelope_iterations: int
+    out: Path,
+    runs: dict[str, tuple[PostureProblem, dict[str, Any]]],
+    envelope_iterations: int,
+    helper: HelperProcess | None = None,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Every experiment's picks replayed in the twin: the record's ``validation`` entries and
-    the trials to draw; ``validation.md`` written."""
-    validation: dict[str, Any] = {}
-    trials: dict[str, Any] = {}
-    results: dict[str, Any] = {}
-    for exp, (problem, selections) in runs.items():
-        weights = {label: np.asarray(sel["weights"]) for label, sel in selections.items()}
-        result = validate_experiment(problem, weights, envelope_iterations)
-        validation[exp] = {"rows": result["rows"], "capture_impulse": result["capture_impulse"]}
-        trials[exp] = (result["trial"], list(weights))
-        results[exp] = result
+    """Every experiment's picks replayed in the twin (the envelopes in ``helper``, if any):
+    the record's ``validation`` entries and the trials to draw; ``validation.md`` written."""
+    picks = {
+        exp: (problem, {label: np.asarray(sel["weights"]) for label, sel in selections.items()})
+        for exp, (problem, selections) in runs.items()
+    }
+    results = validate_experiments(picks, envelope_iterations, helper)
+    validation = {
+        exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()
+    }
+    trials = {exp: (result["trial"], list(picks[exp][1])) for exp, result in results.items()}
     write_validation_table(out, results)
     return validation, trials
 
@@ -477,6 +482,20 @@ def reproduce(
             "warning: the push topples the robot before control starts; every controller will fall",
             file=sys.stderr,
         )
+    # the envelopes' helper process starts now, so that its imports overlap the optimization
+    with helper_process(config.validate and config.envelope_iterations > 0, ENVELOPE_MODULES) as helper:
+        return _run(config, execution, command, experiments, helper, started)
+
+
+def _run(
+    config: ReproduceConfig,
+    execution: Execution,
+    command: list[str] | None,
+    experiments: Experiments,
+    helper: HelperProcess | None,
+    started: float,
+) -> Reproduction:
+    """:func:`reproduce` once its refusals are past: optimize, validate, write."""
     optimized = optimize_all(config, execution, experiments)
     seconds = {"optimization": optimized.seconds}
     out, problem = execution.out, optimized.paper.problem
@@ -505,7 +524,7 @@ def reproduce(
             runs.update(
                 {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
             )
-            validation, trials = validate_picks(out, runs, config.envelope_iterations)
+            validation, trials = validate_picks(out, runs, config.envelope_iterations, helper)
             seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
         tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
         if optimized.one_iteration:

@@ -12,6 +12,7 @@ foot), ``twin_cop_margin.png`` and a GIF per pick.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import re
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from posture_gym.control.lqr import solve_started
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
+from posture_gym.experiments.helper_process import HelperProcess, helper_process, submit
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
@@ -269,20 +271,46 @@ def _rows(trials: dict[str, TwinTrial]) -> dict[str, tuple[np.ndarray, np.ndarra
     return out
 
 
+ENVELOPE_MODULES = ("posture_gym.tuning.envelope",)
+"""What a helper process imports ahead of its envelopes."""
+
+
+def validate_experiments(
+    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]],
+    envelope_iterations: int = 0,
+    helper: HelperProcess | None = None,
+) -> dict[str, dict[str, Any]]:
+    """:func:`validate_experiment` of every ``name: (problem, weights)``, the envelopes (most
+    of the time) in a helper process beside the rest
+    (:mod:`~posture_gym.experiments.helper_process`; ``helper``, or one started here): the
+    side experiments' first, and those the helper has not started when the rest is done
+    taken back and computed here. The same results bit for bit as one after the other."""
+    with contextlib.ExitStack() as stack:
+        if helper is None:
+            helper = stack.enter_context(helper_process(envelope_iterations > 0, ENVELOPE_MODULES))
+        envelopes = {}
+        if envelope_iterations:
+            for exp in reversed(list(experiments)):  # the side experiments' (feasibility terms) are slower
+                problem, weights = experiments[exp]
+                envelopes[exp] = submit(helper, envelope_table, problem, weights, envelope_iterations)
+        results = {exp: validate_experiment(*picks) for exp, picks in experiments.items()}
+        for exp in reversed(list(envelopes)):  # the last submitted first: those not started yet
+            table = envelopes[exp].result()
+            for name, row in results[exp]["rows"].items():
+                row["envelope"] = table.get(name, {})
+    return results
+
+
 def validate_record(
     run: RunRecord, experiments: list[str] | None, envelope_iterations: int
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Any], PostureProblem]:
     """Validate the named experiments of a run (default: all)."""
     names = list(run.experiments()) if not experiments else experiments
-    results, trials, problem = {}, {}, None
-    for exp in names:
-        problem = run.problem(exp, simulator="model")
-        weights = run.weights(exp, problem)
-        result = validate_experiment(problem, weights, envelope_iterations)
-        results[exp] = result
-        trials[exp] = (result["trial"], list(weights))
-    assert problem is not None
-    return results, trials, problem
+    problems = {exp: run.problem(exp, simulator="model") for exp in names}
+    picks = {exp: (problem, run.weights(exp, problem)) for exp, problem in problems.items()}
+    results = validate_experiments(picks, envelope_iterations)
+    trials = {exp: (result["trial"], list(picks[exp][1])) for exp, result in results.items()}
+    return results, trials, problems[names[-1]]
 
 
 @dataclass

@@ -31,6 +31,14 @@ def thread_count() -> int:
     return numba.get_num_threads()
 
 
+def cores() -> int:
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
 def start_parallel_layer() -> None:
     """Start numba's threading layer (before a ``prange`` kernel's first call) keeping
     PyTorch's thread count.

@@ -152,3 +152,28 @@ def test_mpc_picks_are_validated_in_the_twin_in_both_push_readings():
     row = result["rows"]["default"]
     assert row["twin"]["outcome"] == "stands" and row["twin_controller_in_push"]["outcome"] == "stands"
     assert result["trial"].x.shape == (1, 81, 8)
+
+
+def test_envelopes_in_the_helper_process_equal_those_computed_here(monkeypatch):
+    """Two experiments' envelopes, one in the helper and one taken back (or both here with
+    the helper turned off): the same rows bit for bit."""
+    import json
+
+    from posture_gym.experiments.validate import validate_experiments
+    from posture_gym.tuning.problem import PostureProblem
+
+    w = np.array([2000, 2000, 1500, 1500, 2, 2, 2, 2, 2e-6, 2e-6, 2e-6, 2e-6])  # in the paper's bounds
+    picks = {
+        "paper": (PostureProblem(horizon=60, record_history=False), {"a": w}),
+        "feasible": (PostureProblem(horizon=60, feasibility=True, record_history=False), {"b": w * 0.5}),
+    }
+
+    def rows() -> str:
+        results = validate_experiments(picks, envelope_iterations=2)
+        return json.dumps({exp: r["rows"] for exp, r in results.items()}, sort_keys=True)
+
+    beside = rows()
+    monkeypatch.setenv("POSTURE_GYM_HELPER_PROCESS", "0")
+    here = rows()
+    assert beside == here
+    assert json.loads(here)["feasible"]["b"]["envelope"]["force_model"] >= 0

@@ -1,0 +1,90 @@
+"""The helper process: work runs in it or is taken back, errors come back, a death loses nothing."""
+
+import operator
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from posture_gym.experiments import helper_process as hp
+
+
+def _wait_until_sent(task, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while task.state == hp._PENDING and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert task.state != hp._PENDING, "the helper never took the task"
+
+
+def test_a_task_the_helper_took_runs_there_and_one_still_waiting_is_taken_back():
+    with hp.HelperProcess() as helper:
+        there = helper.submit(os.getpid)
+        _wait_until_sent(there)
+        busy = helper.submit(time.sleep, 2.0)
+        _wait_until_sent(busy)
+        waiting = helper.submit(os.getpid)  # behind the sleep: the caller takes it back
+        assert waiting.result() == os.getpid() and not waiting.ran_in_helper
+        assert there.result() != os.getpid() and there.ran_in_helper
+        assert busy.result() is None and busy.ran_in_helper
+
+
+def test_an_error_in_the_helper_is_raised_in_the_caller():
+    with hp.HelperProcess() as helper:
+        task = helper.submit(operator.truediv, 1, 0)
+        _wait_until_sent(task)
+        with pytest.raises(ZeroDivisionError):
+            task.result()
+        again = helper.submit(operator.add, 2, 3)  # and the helper goes on
+        _wait_until_sent(again)
+        assert again.result() == 5 and again.ran_in_helper
+
+
+def test_a_helper_that_dies_loses_no_work():
+    with hp.HelperProcess() as helper:
+        task = helper.submit(time.sleep, 1.0)
+        _wait_until_sent(task)
+        behind = helper.submit(operator.mul, 6, 7)  # never sent
+        helper._process.kill()  # mid-task
+        assert task.result() is None and not task.ran_in_helper  # done here instead
+        assert behind.result() == 42 and not behind.ran_in_helper
+        assert helper.submit(operator.add, 1, 1).result() == 2
+
+
+def test_closing_a_busy_helper_ends_its_process_at_once():
+    helper = hp.HelperProcess()
+    task = helper.submit(time.sleep, 60.0)
+    _wait_until_sent(task)
+    started = time.monotonic()
+    helper.close()
+    assert time.monotonic() - started < 5
+    assert helper._process.poll() is not None
+    assert helper.submit(operator.add, 1, 2).result() == 3  # after closing: computed here
+
+
+def test_the_variable_turns_the_helper_off(monkeypatch):
+    monkeypatch.setenv(hp.VARIABLE, "0")
+    with hp.helper_process(True) as helper:
+        assert helper is None
+        assert hp.submit(helper, operator.add, 1, 2).result() == 3
+
+
+def test_a_script_without_a_main_guard_does_not_start_itself(tmp_path):
+    """multiprocessing's spawn would run the script again in its child; the helper does not."""
+    marker = tmp_path / "runs"
+    script = tmp_path / "script.py"
+    script.write_text(
+        "import operator\n"
+        "from posture_gym.experiments.helper_process import HelperProcess\n"
+        f"open({str(marker)!r}, 'a').write('x')\n"
+        "with HelperProcess() as h:\n"
+        "    t = h.submit(operator.add, 2, 2)\n"
+        "    while t.state == 0:\n"
+        "        pass\n"
+        "    print(t.result(), t.ran_in_helper)\n"
+    )
+    command = [sys.executable, str(script)]
+    out = subprocess.run(command, capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["4", "True"]
+    assert marker.read_text() == "x"
