@@ -50,7 +50,6 @@ from posture_gym.experiments.beside import beside
 from posture_gym.experiments.checkpoint import Checkpoint, mark_finished, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
-from posture_gym.experiments.helper_process import HelperProcess, helper_process
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
@@ -59,7 +58,6 @@ from posture_gym.experiments.readings import reading_scores, readings_sweep
 from posture_gym.experiments.report import write_figures, write_readings, write_tables
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
-    ENVELOPE_MODULES,
     MAX_ENVELOPE_ITERATIONS,
     validate_experiments,
     write_validation_figures,
@@ -401,18 +399,16 @@ def side_record(optimizer: Algorithm) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def validate_picks(
-    out: Path,
-    runs: dict[str, tuple[PostureProblem, dict[str, Any]]],
-    envelope_iterations: int,
-    helper: HelperProcess | None = None,
+    out: Path, runs: dict[str, tuple[PostureProblem, dict[str, Any]]], envelope_iterations: int
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Every experiment's picks replayed in the twin (the envelopes in ``helper``, if any):
-    the record's ``validation`` entries and the trials to draw; ``validation.md`` written."""
+    """Every experiment's picks replayed in the twin (the envelopes in a helper process
+    beside the rest): the record's ``validation`` entries and the trials to draw;
+    ``validation.md`` written."""
     picks = {
         exp: (problem, {label: np.asarray(sel["weights"]) for label, sel in selections.items()})
         for exp, (problem, selections) in runs.items()
     }
-    results = validate_experiments(picks, envelope_iterations, helper)
+    results = validate_experiments(picks, envelope_iterations)
     validation = {
         exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()
     }
@@ -482,20 +478,6 @@ def reproduce(
             "warning: the push topples the robot before control starts; every controller will fall",
             file=sys.stderr,
         )
-    # the envelopes' helper process starts now, so that its imports overlap the optimization
-    with helper_process(config.validate and config.envelope_iterations > 0, ENVELOPE_MODULES) as helper:
-        return _run(config, execution, command, experiments, helper, started)
-
-
-def _run(
-    config: ReproduceConfig,
-    execution: Execution,
-    command: list[str] | None,
-    experiments: Experiments,
-    helper: HelperProcess | None,
-    started: float,
-) -> Reproduction:
-    """:func:`reproduce` once its refusals are past: optimize, validate, write."""
     optimized = optimize_all(config, execution, experiments)
     seconds = {"optimization": optimized.seconds}
     out, problem = execution.out, optimized.paper.problem
@@ -524,7 +506,7 @@ def _run(
             runs.update(
                 {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
             )
-            validation, trials = validate_picks(out, runs, config.envelope_iterations, helper)
+            validation, trials = validate_picks(out, runs, config.envelope_iterations)
             seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
         tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
         if optimized.one_iteration:
