@@ -16,8 +16,8 @@ whose ``spawn`` runs the caller's ``__main__`` again (a script calling
 :func:`~posture_gym.experiments.reproduction.reproduce` without an ``if __name__ ==
 "__main__"`` guard would start itself). If the worker dies (killed, out of memory), its
 task is computed in the caller: the run loses time, not work. It ignores Ctrl-C, which
-the caller handles, and ends with its caller. ``POSTURE_GYM_HELPER_PROCESS=0`` computes
-everything in the caller.
+the caller handles, and ends with its caller. ``POSTURE_GYM_HELPER_PROCESS=0``, one
+core, or numba's threads set to one compute everything in the caller (:func:`wanted`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from typing import IO, Any
 
-from posture_gym.kernels.threads import cores
+from posture_gym.kernels.threads import cores, thread_count
 
 VARIABLE = "POSTURE_GYM_HELPER_PROCESS"
 """Set to ``0`` to run every task in the calling process."""
@@ -169,8 +169,10 @@ def _read(stream: IO[bytes]) -> Any:
 
 
 def wanted() -> bool:
-    """Whether a helper process can gain anything here: a second core, and not turned off."""
-    return os.environ.get(VARIABLE, "1") != "0" and cores() > 1
+    """Whether a helper process can gain anything here: not turned off, a second core, and
+    the kernels of this thread allowed more than one (:func:`numba.set_num_threads` or
+    ``NUMBA_NUM_THREADS`` at 1 ask for one core: a test worker beside others, say)."""
+    return os.environ.get(VARIABLE, "1") != "0" and cores() > 1 and thread_count() > 1
 
 
 @contextlib.contextmanager

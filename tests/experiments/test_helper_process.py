@@ -63,11 +63,19 @@ def test_closing_a_busy_helper_ends_its_process_at_once():
     assert helper.submit(operator.add, 1, 2).result() == 3  # after closing: computed here
 
 
-def test_the_variable_turns_the_helper_off(monkeypatch):
+def test_the_variable_or_one_thread_turns_the_helper_off(monkeypatch, threads):
+    if hp.cores() < 2:
+        pytest.skip("one core: no helper process")
+    assert hp.wanted()
     monkeypatch.setenv(hp.VARIABLE, "0")
     with hp.helper_process(True) as helper:
         assert helper is None
         assert hp.submit(helper, operator.add, 1, 2).result() == 3
+    monkeypatch.delenv(hp.VARIABLE)
+    import numba
+
+    numba.set_num_threads(1)  # one core asked for (the fixture puts it back)
+    assert not hp.wanted()
 
 
 def test_a_script_without_a_main_guard_does_not_start_itself(tmp_path):

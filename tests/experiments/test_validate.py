@@ -154,7 +154,7 @@ def test_mpc_picks_are_validated_in_the_twin_in_both_push_readings():
     assert result["trial"].x.shape == (1, 81, 8)
 
 
-def test_envelopes_in_the_helper_process_equal_those_computed_here(monkeypatch):
+def test_envelopes_in_the_helper_process_equal_those_computed_here(monkeypatch, threads):
     """Two experiments' envelopes, one in the helper and one taken back (or both here with
     the helper turned off): the same rows bit for bit."""
     import json
@@ -172,6 +172,11 @@ def test_envelopes_in_the_helper_process_equal_those_computed_here(monkeypatch):
         results = validate_experiments(picks, envelope_iterations=2)
         return json.dumps({exp: r["rows"] for exp, r in results.items()}, sort_keys=True)
 
+    from posture_gym.experiments.helper_process import cores, wanted
+
+    if cores() < 2:
+        pytest.skip("one core: no helper process")
+    assert wanted()  # every thread: the helper runs (a test worker has one otherwise)
     beside = rows()
     monkeypatch.setenv("POSTURE_GYM_HELPER_PROCESS", "0")
     here = rows()
