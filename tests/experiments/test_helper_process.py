@@ -41,12 +41,21 @@ def test_an_error_in_the_helper_is_raised_in_the_caller():
         assert again.result() == 5 and again.ran_in_helper
 
 
-def test_a_helper_that_dies_loses_no_work():
+def _warm(helper):
+    """A first task answered: the helper is up and importing nothing any more."""
+    first = helper.submit(operator.add, 0, 0)
+    _wait_until_sent(first)
+    assert first.result() == 0 and first.ran_in_helper
+
+
+def test_a_helper_that_dies_mid_task_loses_no_work():
     with hp.HelperProcess() as helper:
+        _warm(helper)
         task = helper.submit(time.sleep, 1.0)
         _wait_until_sent(task)
         behind = helper.submit(operator.mul, 6, 7)  # never sent
-        helper._process.kill()  # mid-task
+        time.sleep(0.3)  # inside the sleep
+        helper._process.kill()
         assert task.result() is None and not task.ran_in_helper  # done here instead
         assert behind.result() == 42 and not behind.ran_in_helper
         assert helper.submit(operator.add, 1, 1).result() == 2
@@ -54,13 +63,57 @@ def test_a_helper_that_dies_loses_no_work():
 
 def test_closing_a_busy_helper_ends_its_process_at_once():
     helper = hp.HelperProcess()
+    _warm(helper)
     task = helper.submit(time.sleep, 60.0)
     _wait_until_sent(task)
+    time.sleep(0.3)
     started = time.monotonic()
     helper.close()
     assert time.monotonic() - started < 5
     assert helper._process.poll() is not None
     assert helper.submit(operator.add, 1, 2).result() == 3  # after closing: computed here
+
+
+def test_a_taken_back_task_gives_its_result_again():
+    with hp.HelperProcess() as helper:
+        _warm(helper)
+        busy = helper.submit(time.sleep, 1.0)
+        _wait_until_sent(busy)
+        waiting = helper.submit(operator.add, 2, 2)
+        assert waiting.result() == 4 and waiting.result() == 4 and not waiting.ran_in_helper
+
+
+def test_a_task_the_helper_cannot_take_is_computed_here(monkeypatch):
+    """A function of a module only the caller has (a class of the caller's script, say)."""
+    import types
+
+    only_here = types.ModuleType("only_here")
+    exec("def triple(x):\n    return 3 * x\n", only_here.__dict__)
+    only_here.triple.__module__ = "only_here"
+    monkeypatch.setitem(sys.modules, "only_here", only_here)
+    with hp.HelperProcess() as helper:
+        task = helper.submit(only_here.triple, 5)
+        _wait_until_sent(task)
+        assert task.result() == 15 and not task.ran_in_helper
+        _warm(helper)  # the helper goes on
+
+
+def test_an_error_in_the_helper_carries_its_traceback():
+    with hp.HelperProcess() as helper:
+        task = helper.submit(operator.truediv, 1, 0)
+        _wait_until_sent(task)
+        with pytest.raises(ZeroDivisionError) as info:
+            task.result()
+        assert any("raised in the posture-gym helper process" in note for note in info.value.__notes__)
+
+
+def test_a_helper_that_cannot_start_leaves_the_work_here(monkeypatch, threads):
+    if hp.cores() < 2:
+        pytest.skip("one core: no helper process")
+    monkeypatch.setattr(sys, "executable", "/nonexistent/python")
+    with hp.helper_process(True) as helper:
+        assert helper is None
+        assert hp.submit(helper, operator.add, 1, 2).result() == 3
 
 
 def test_the_variable_or_one_thread_turns_the_helper_off(monkeypatch, threads):

@@ -172,12 +172,15 @@ def test_envelopes_in_the_helper_process_equal_those_computed_here(monkeypatch, 
         results = validate_experiments(picks, envelope_iterations=2)
         return json.dumps({exp: r["rows"] for exp, r in results.items()}, sort_keys=True)
 
-    from posture_gym.experiments.helper_process import cores, wanted
+    import posture_gym.experiments.validate as validate
+    from posture_gym.experiments.helper_process import cores, submit
 
     if cores() < 2:
         pytest.skip("one core: no helper process")
-    assert wanted()  # every thread: the helper runs (a test worker has one otherwise)
+    tasks = []
+    monkeypatch.setattr(validate, "submit", lambda *a: tasks.append(submit(*a)) or tasks[-1])
     beside = rows()
+    assert any(t.ran_in_helper for t in tasks) and len(tasks) == 2  # the helper computed one
     monkeypatch.setenv("POSTURE_GYM_HELPER_PROCESS", "0")
     here = rows()
     assert beside == here
