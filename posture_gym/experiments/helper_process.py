@@ -13,7 +13,7 @@ same result bit for bit wherever it runs: the same code on the same (pickled) in
 the compiled kernels loaded from numba's disk cache (or compiled once, under
 :func:`~posture_gym.kernels.shared_compile.one_compiler_per_kernel`, on an empty one).
 
-The worker is a plain subprocess fed pickles over a pipe, not :mod:`multiprocessing`,
+The worker is a plain subprocess fed pickles over a pipe, not ``multiprocessing``,
 whose ``spawn`` runs the caller's ``__main__`` again (a script calling
 :func:`~posture_gym.experiments.reproduction.reproduce` without an ``if __name__ ==
 "__main__"`` guard would start itself). A worker that cannot start, dies (killed, out of
@@ -52,11 +52,11 @@ MAGIC = b"PGH1"
 OK, RAISED, REFUSED = "ok", "raised", "refused"
 """An answer's status: a value, the task's exception, or a task the worker could not take."""
 MAX_MESSAGE = 1 << 34
-"""A larger length is not one :func:`_write` wrote."""
+"""A larger length is not one this module wrote."""
 
 
 class Task:
-    """A submitted call ``fn(*args)``: :meth:`result` returns its value from the worker, or
+    """A submitted call ``fn(*args)``: :meth:`Task.result` returns its value from the worker, or
     computes it here if the worker has not started it (or could not run it)."""
 
     def __init__(self, fn: Callable[..., Any], args: tuple[Any, ...], helper: HelperProcess | None) -> None:
