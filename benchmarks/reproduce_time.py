@@ -89,9 +89,7 @@ def main() -> None:
                     env={**os.environ, **env},
                 )
                 walls[name].append(time.perf_counter() - start)
-                found = re.search(
-                    r"evaluations in ([\d.]+) s(?:; MuJoCo validation and envelopes ([\d.]+) s)?", done.stdout
-                )
+                found = re.search(STAGES, done.stdout)
                 if found:
                     stages[name].append((float(found[1]), float(found[2] or "nan")))
     batched, single = [], []

@@ -59,6 +59,7 @@ from posture_gym.experiments.report import write_figures, write_readings, write_
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
     MAX_ENVELOPE_ITERATIONS,
+    trials_of,
     validate_experiments,
     write_validation_figures,
     write_validation_table,
@@ -412,9 +413,8 @@ def validate_picks(
     validation = {
         exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()
     }
-    trials = {exp: (result["trial"], list(picks[exp][1])) for exp, result in results.items()}
     write_validation_table(out, results)
-    return validation, trials
+    return validation, trials_of(picks, results)
 
 
 @dataclass

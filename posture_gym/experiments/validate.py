@@ -12,7 +12,6 @@ foot), ``twin_cop_margin.png`` and a GIF per pick.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import re
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from posture_gym.control.lqr import solve_started
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
-from posture_gym.experiments.helper_process import HelperProcess, helper_process, submit
+from posture_gym.experiments.helper_process import helper_process, submit
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
@@ -276,18 +275,14 @@ ENVELOPE_MODULES = ("posture_gym.tuning.envelope",)
 
 
 def validate_experiments(
-    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]],
-    envelope_iterations: int = 0,
-    helper: HelperProcess | None = None,
+    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]], envelope_iterations: int = 0
 ) -> dict[str, dict[str, Any]]:
     """:func:`validate_experiment` of every ``name: (problem, weights)``, the envelopes (most
     of the time) in a helper process beside the rest
-    (:mod:`~posture_gym.experiments.helper_process`; ``helper``, or one started here): the
-    side experiments' first, and those the helper has not started when the rest is done
-    taken back and computed here. The same results bit for bit as one after the other."""
-    with contextlib.ExitStack() as stack:
-        if helper is None:
-            helper = stack.enter_context(helper_process(envelope_iterations > 0, ENVELOPE_MODULES))
+    (:mod:`~posture_gym.experiments.helper_process`): the side experiments' first, and
+    those the helper has not started when the rest is done taken back and computed here.
+    The same results bit for bit as one after the other."""
+    with helper_process(envelope_iterations > 0, ENVELOPE_MODULES) as helper:
         envelopes = {}
         if envelope_iterations:
             for exp in reversed(list(experiments)):  # the side experiments' (feasibility terms) are slower
@@ -301,6 +296,13 @@ def validate_experiments(
     return results
 
 
+def trials_of(
+    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]], results: dict[str, dict[str, Any]]
+) -> dict[str, tuple[TwinTrial, list[str]]]:
+    """Each experiment's twin trial and its controllers' names (what the figures draw)."""
+    return {exp: (result["trial"], list(experiments[exp][1])) for exp, result in results.items()}
+
+
 def validate_record(
     run: RunRecord, experiments: list[str] | None, envelope_iterations: int
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Any], PostureProblem]:
@@ -309,8 +311,7 @@ def validate_record(
     problems = {exp: run.problem(exp, simulator="model") for exp in names}
     picks = {exp: (problem, run.weights(exp, problem)) for exp, problem in problems.items()}
     results = validate_experiments(picks, envelope_iterations)
-    trials = {exp: (result["trial"], list(picks[exp][1])) for exp, result in results.items()}
-    return results, trials, problems[names[-1]]
+    return results, trials_of(picks, results), problems[names[-1]]
 
 
 @dataclass
