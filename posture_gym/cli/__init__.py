@@ -15,7 +15,9 @@ Subcommands:
 * ``compile``: compile every kernel ahead of use;
 * ``docs``: build the documentation site of a checkout (the ``docs`` extra).
 
-Bad input ends with a one-line message and exit status 2, never a traceback. A command
+Bad input ends with a one-line message and exit status 2, never a traceback; a command whose
+stdout's reader has gone (``posture-gym reproduce | head -1``) ends silently with status 141,
+as a writer killed by ``SIGPIPE`` does. A command
 that writes into a folder holds its lock (:func:`~posture_gym.experiments.outputs.output_lock`)
 while it runs: a second one writing there is refused.
 """
@@ -24,7 +26,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
+import select
 import shlex
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -101,9 +106,43 @@ def output_folder(args: argparse.Namespace) -> Path | None:
     return None if args.out is None else Path(args.out)
 
 
+CLOSED_STDOUT = 128 + signal.SIGPIPE
+"""Exit status when stdout's reader has gone (141: a writer killed by ``SIGPIPE``)."""
+
+
+def _stdout_flushed() -> bool:
+    """Flush stdout; False when its reader has gone, stdout then pointed at the null device
+    so that the interpreter's last flush reports nothing ("Exception ignored ...
+    BrokenPipeError")."""
+    try:
+        sys.stdout.flush()
+        return True
+    except BrokenPipeError:
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+        return False
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether stdout is a pipe whose reader has closed it (its write end polls as an error)."""
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poll.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll (Windows), no file descriptor
+        return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit:  # --help, --version or a usage error, printed
+        if not _stdout_flushed():
+            return CLOSED_STDOUT
+        raise
     term = TermAsInterrupt()
     try:
         folder = output_folder(args)
@@ -112,7 +151,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             lock = output_lock(folder, shlex.join(["posture-gym", *argv]))
         with lock, term:
-            return args.run(args)
+            status = args.run(args)
+            return status if _stdout_flushed() else CLOSED_STDOUT  # a closed pipe met here, not at exit
+    except BrokenPipeError as exc:
+        if _stdout_reader_gone():  # ``| head`` ended while it ran; another pipe is an error
+            _stdout_flushed()
+            return CLOSED_STDOUT
+        print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     except (ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2

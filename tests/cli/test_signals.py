@@ -75,3 +75,48 @@ def test_a_deferred_signal_is_handled_as_it_would_have_been_ignored_ones_too():
         assert calls == [signal.SIGINT]  # called once, as the block ended, and nothing raised
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _closed_stdout_run(code: str) -> subprocess.CompletedProcess:
+    """``python -c code`` with its stdout a pipe whose reader closed it before anything came."""
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader (``| head -1``) is gone before the command prints
+    _, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, b"", err)
+
+
+@pytest.mark.parametrize(
+    "argv, statuses",
+    [
+        (["reproduce", "--help"], (0, 128 + signal.SIGPIPE)),  # argparse prints (ignoring errors) and exits
+        (["compile", "env"], (128 + signal.SIGPIPE,)),  # the command prints as it runs
+    ],
+)
+def test_a_reader_that_goes_ends_the_command_silently_with_status_141(argv, statuses):
+    code = (
+        "import sys\n"
+        "import posture_gym.cli as cli\n"
+        "import posture_gym.cli.compile as command\n"
+        "def run(args):\n"
+        "    for i in range(100_000):\n"
+        "        print('a line of a table', i)\n"
+        "    return 0\n"
+        "command.cmd_compile = run\n"
+        f"sys.exit(cli.main({argv!r}))\n"
+    )
+    done = _closed_stdout_run(code)
+    assert done.returncode in statuses, done.stderr.decode()
+    assert done.stderr.decode().strip() == ""  # no "Broken pipe" error, no "Exception ignored"
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_an_error_naming_it(monkeypatch, capsys):
+    import posture_gym.cli as cli
+    import posture_gym.cli.compile as command
+
+    def run(args):
+        raise BrokenPipeError(32, "Broken pipe to a helper process")
+
+    monkeypatch.setattr(command, "cmd_compile", run)
+    assert cli.main(["compile", "env"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["posture-gym compile: error: [Errno 32] Broken pipe to a helper process"]
