@@ -17,13 +17,14 @@ cached kernels at the next import (:mod:`posture_gym.kernels.cache_guard`: numba
 kernel against its own file only, not the helpers it inlines from others). The first
 compilation of a process prints one line that says so
 (:mod:`posture_gym.kernels.compile_log`); ``posture-gym compile`` compiles every kernel
-ahead of use.
+ahead of use. They compile without LLVM's Loop Strength Reduction, which cost a fifth of
+their compile time for no speed (:mod:`posture_gym.kernels.codegen`).
 """
 
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from posture_gym.kernels import cache_guard, compile_log  # noqa: F401 (listens from the first import)
+from posture_gym.kernels import cache_guard, codegen, compile_log  # noqa: F401 (listen from the first import)
 
 cache_guard.guard()  # before any kernel loads from the disk cache: none built from other sources
 

@@ -36,6 +36,11 @@ OURS = ("posture_gym.",)
 """Modules whose kernels are recorded (a user's own numba functions are not)."""
 
 
+def is_ours(ev: event.Event) -> bool:
+    """Whether a ``numba:compile`` event is the compilation of one of this package's kernels."""
+    return ev.data["dispatcher"].py_func.__module__.startswith(OURS)
+
+
 @dataclass(frozen=True)
 class Compilation:
     """One top-level compilation: the kernel's qualified name and its wall time (s),
@@ -95,7 +100,7 @@ class CompileLog(event.Listener):
 
     @staticmethod
     def _ours(ev: event.Event) -> bool:
-        return ev.data["dispatcher"].py_func.__module__.startswith(OURS)
+        return is_ours(ev)
 
     def _notice_on(self) -> bool:
         return not self._muted and os.environ.get(NOTICE_VARIABLE, "1") != "0"
