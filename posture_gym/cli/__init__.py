@@ -113,7 +113,9 @@ CLOSED_STDOUT = 128 + signal.SIGPIPE
 def _stdout_flushed() -> bool:
     """Flush stdout; False when its reader has gone, stdout then pointed at the null device
     so that the interpreter's last flush reports nothing ("Exception ignored ...
-    BrokenPipeError")."""
+    BrokenPipeError"). True without a stdout (``>&-``: Python's is None)."""
+    if sys.stdout is None:
+        return True
     try:
         sys.stdout.flush()
         return True
@@ -130,19 +132,14 @@ def _stdout_reader_gone() -> bool:
     try:
         poll = select.poll()
         poll.register(sys.stdout.fileno(), select.POLLOUT)
-        return any(events & select.POLLERR for _, events in poll.poll(0))
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poll.poll(0))
     except (AttributeError, OSError, ValueError):  # no poll (Windows), no file descriptor
         return False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        args = build_parser().parse_args(argv)
-    except SystemExit:  # --help, --version or a usage error, printed
-        if not _stdout_flushed():
-            return CLOSED_STDOUT
-        raise
+    args = build_parser().parse_args(argv)  # argparse's own prints ignore a closed stdout
     term = TermAsInterrupt()
     try:
         folder = output_folder(args)

@@ -11,10 +11,16 @@ the same inputs, ran 0.96-1.02x the time without it (the per-problem sweep 0.85x
 
 :class:`WithoutLoopStrengthReduction` listens to numba's ``numba:compile`` event and turns
 the pass off (LLVM's ``-disable-lsr``) while one of this package's kernels compiles, and
-back on when it is done: a user's own numba functions compiled in the same process keep
-LLVM's defaults. Compilation holds numba's global compiler lock, so the nesting depth is
-one counter and no other compilation runs meanwhile. ``POSTURE_GYM_LSR=1`` keeps the pass
-(a comparison's reference build).
+back on for any other function: a user's own numba functions compiled in the same process
+(also one compiled inside one of our kernels, a callback it takes) keep LLVM's defaults.
+Compilation holds numba's global compiler lock, so one stack of the open compilations
+says which applies, and every start sets the option for the function it starts (an end
+that another listener's error skipped cannot leave it off for the next one). Its
+listener is registered before any other of this package's, so that another's error at
+an end cannot skip it. ``POSTURE_GYM_LSR=1`` keeps the pass for our kernels too: for
+those compiled after it is set (a comparison's reference build, into an empty
+``NUMBA_CACHE_DIR``; numba's cache does not key on LLVM's options). A user's own
+``set_option("", "-disable-lsr")`` is reset when one of our kernels has compiled.
 """
 
 from __future__ import annotations
@@ -24,31 +30,42 @@ import os
 from llvmlite import binding as llvm
 from numba.core import event
 
-from posture_gym.kernels.compile_log import is_ours
-
 KEEP_VARIABLE = "POSTURE_GYM_LSR"
 """Set to ``1`` to compile every kernel with LLVM's defaults."""
 
+OURS = ("posture_gym.",)
+"""Modules whose kernels are this package's (a user's own numba functions are not)."""
+
+
+def is_ours(ev: event.Event) -> bool:
+    """Whether a ``numba:compile`` event is the compilation of one of this package's kernels
+    (a function without a module, made by ``exec``, is not)."""
+    func = getattr(ev.data.get("dispatcher"), "py_func", None)
+    return (getattr(func, "__module__", None) or "").startswith(OURS)
+
 
 class WithoutLoopStrengthReduction(event.Listener):
-    """``-disable-lsr`` from the start of the outermost compilation of one of our kernels
-    to its end (a helper it compiles beneath it is inside it)."""
+    """``-disable-lsr`` while the innermost open compilation is one of our kernels (a helper
+    it compiles beneath it is one too), LLVM's default while it is any other function."""
 
     def __init__(self) -> None:
-        self._depth = 0
-        self._ours_at = 0  # the depth at which one of ours started, 0 while none has
+        self._open: list[bool] = []  # per open compilation, innermost last: LSR off for it
+        self._off = False  # what LLVM was last told
 
     def on_start(self, ev: event.Event) -> None:
-        self._depth += 1
-        if not self._ours_at and is_ours(ev) and os.environ.get(KEEP_VARIABLE) != "1":
-            self._ours_at = self._depth
-            llvm.set_option("", "-disable-lsr")
+        off = is_ours(ev) and os.environ.get(KEEP_VARIABLE) != "1"
+        self._open.append(off)
+        self._tell(off)
 
     def on_end(self, ev: event.Event) -> None:
-        if self._ours_at == self._depth:
-            self._ours_at = 0
-            llvm.set_option("", "-disable-lsr=false")
-        self._depth -= 1
+        if self._open:
+            self._open.pop()
+        self._tell(bool(self._open) and self._open[-1])
+
+    def _tell(self, off: bool) -> None:
+        if off != self._off:
+            llvm.set_option("", "-disable-lsr" if off else "-disable-lsr=false")
+            self._off = off
 
 
 LISTENER = WithoutLoopStrengthReduction()

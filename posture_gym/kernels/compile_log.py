@@ -29,16 +29,11 @@ from typing import TextIO
 
 from numba.core import event
 
+from posture_gym.kernels.codegen import is_ours  # first: its listener before this one
+
 NOTICE_VARIABLE = "POSTURE_GYM_COMPILE_NOTICE"
 SLOW_SECONDS = 1.0
 """A later compilation at least this long says so too."""
-OURS = ("posture_gym.",)
-"""Modules whose kernels are recorded (a user's own numba functions are not)."""
-
-
-def is_ours(ev: event.Event) -> bool:
-    """Whether a ``numba:compile`` event is the compilation of one of this package's kernels."""
-    return ev.data["dispatcher"].py_func.__module__.startswith(OURS)
 
 
 @dataclass(frozen=True)

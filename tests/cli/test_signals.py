@@ -77,46 +77,72 @@ def test_a_deferred_signal_is_handled_as_it_would_have_been_ignored_ones_too():
         signal.signal(signal.SIGINT, previous)
 
 
-def _closed_stdout_run(code: str) -> subprocess.CompletedProcess:
-    """``python -c code`` with its stdout a pipe whose reader closed it before anything came."""
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    proc.stdout.close()  # the reader (``| head -1``) is gone before the command prints
-    _, err = proc.communicate(timeout=120)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, b"", err)
+ROWS = "for i in range(100_000): print('a row', i)"
 
 
-@pytest.mark.parametrize(
-    "argv, statuses",
-    [
-        (["reproduce", "--help"], (0, 128 + signal.SIGPIPE)),  # argparse prints (ignoring errors) and exits
-        (["compile", "env"], (128 + signal.SIGPIPE,)),  # the command prints as it runs
-    ],
-)
-def test_a_reader_that_goes_ends_the_command_silently_with_status_141(argv, statuses):
-    code = (
+def _command_that_prints(argv: list[str], run_body: str = ROWS) -> str:
+    """``python -c`` code that runs ``posture-gym argv`` with the compile command's body
+    replaced by ``run_body`` (no kernel compiles)."""
+    return (
         "import sys\n"
         "import posture_gym.cli as cli\n"
         "import posture_gym.cli.compile as command\n"
         "def run(args):\n"
-        "    for i in range(100_000):\n"
-        "        print('a line of a table', i)\n"
+        f"    {run_body}\n"
         "    return 0\n"
         "command.cmd_compile = run\n"
         f"sys.exit(cli.main({argv!r}))\n"
     )
-    done = _closed_stdout_run(code)
-    assert done.returncode in statuses, done.stderr.decode()
-    assert done.stderr.decode().strip() == ""  # no "Broken pipe" error, no "Exception ignored"
 
 
-def test_a_broken_pipe_that_is_not_stdout_is_an_error_naming_it(monkeypatch, capsys):
-    import posture_gym.cli as cli
-    import posture_gym.cli.compile as command
+def test_a_reader_that_goes_ends_the_command_silently_with_status_141():
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _command_that_prints(["compile", "env"])],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()  # the reader (``| head -1``) is gone before the command prints
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGPIPE, err.decode()
+    assert err.decode().strip() == ""  # no "Broken pipe" error, no "Exception ignored"
 
-    def run(args):
-        raise BrokenPipeError(32, "Broken pipe to a helper process")
 
-    monkeypatch.setattr(command, "cmd_compile", run)
-    assert cli.main(["compile", "env"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["posture-gym compile: error: [Errno 32] Broken pipe to a helper process"]
+def _without_stdout(code: str, how: str) -> tuple[int, str]:
+    """Run ``python -c code`` with no stdout (``how="closed"``: started with file
+    descriptor 1 closed, as ``>&-`` does) or with its reader gone (``"gone"``)."""
+    argv, pipe = [sys.executable, "-c", code], subprocess.PIPE
+    if how == "closed":
+        proc = subprocess.Popen(argv, stdout=None, stderr=pipe, preexec_fn=lambda: os.close(1))
+    else:
+        proc = subprocess.Popen(argv, stdout=pipe, stderr=pipe)
+        proc.stdout.close()
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err.decode()
+
+
+@pytest.mark.parametrize("how", ["closed", "gone"])
+@pytest.mark.parametrize("argv", [["--help"], ["reproduce", "--help"], ["--version"], ["no-such-command"]])
+def test_arguments_with_stdout_closed_or_its_reader_gone_give_no_traceback(argv, how):
+    status, err = _without_stdout(_command_that_prints(argv), how)
+    assert status == (2 if argv == ["no-such-command"] else 0), err
+    assert "Traceback" not in err and "Exception ignored" not in err
+
+
+def test_a_command_run_with_stdout_closed_gives_no_traceback():
+    status, err = _without_stdout(_command_that_prints(["compile", "env"]), "closed")
+    assert status == 0, err  # print() to no stdout writes nothing (Python's sys.stdout is None)
+    assert err.strip() == ""
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_an_error_naming_it():
+    body = "raise BrokenPipeError(32, 'Broken pipe to a helper process')"
+    done = subprocess.run(
+        [sys.executable, "-c", _command_that_prints(["compile", "env"], body)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )  # stdout an open pipe, read to its end
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "posture-gym compile: error: [Errno 32] Broken pipe to a helper process"
+    ]
