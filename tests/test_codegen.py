@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import subprocess
 import sys
 import types
@@ -123,15 +124,10 @@ from numba import njit
 from llvmlite import binding as llvm
 import posture_gym.kernels  # the listener
 
-def loops(x):
-    s = 0.0
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            s += x[i, j] * x[j, i]
-    return s
+LOOPS
 
 def function(name, module):
-    f = types.FunctionType(loops.__code__, {"__builtins__": __builtins__}, name)
+    f = types.FunctionType(_loops.__code__, {"__builtins__": __builtins__}, name)
     f.__module__ = module
     return njit(f)
 
@@ -154,7 +150,8 @@ print(lsr_passes(function("mine_before", "user_code")), lsr_passes(function("our
 
 
 def test_llvm_builds_our_kernels_without_lsr_and_a_users_with_it():
-    done = subprocess.run([sys.executable, "-c", LLVM_PROBE], capture_output=True, text=True, timeout=300)
+    probe = LLVM_PROBE.replace("LOOPS", inspect.getsource(_loops))
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     before, ours, after = map(int, done.stdout.split())
     assert before > 0 and after > 0
