@@ -150,13 +150,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         with lock, term:
             status = args.run(args)
             return status if _stdout_flushed() else CLOSED_STDOUT  # a closed pipe met here, not at exit
-    except BrokenPipeError as exc:
-        if _stdout_reader_gone():  # ``| head`` ended while it ran; another pipe is an error
+    except (ValueError, OSError) as exc:
+        if isinstance(exc, BrokenPipeError) and _stdout_reader_gone():  # ``| head`` ended while it ran
             _stdout_flushed()
             return CLOSED_STDOUT
-        print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except (ValueError, OSError) as exc:
         print(f"posture-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except MemoryError:

@@ -6,8 +6,9 @@ are many short loops over a block's lanes or a robot's links, its search over th
 rewrites was the largest single pass of a compilation: 1.5-3.2 s of each large kernel's
 8-12 s of LLVM (numba's ``NUMBA_LLVM_PASS_TIMINGS``: 1.8 s of ``sweep_block``'s 3.1 s of
 code generation, 3.2 of ``feedback_rollout_range``'s 5.1), for code that runs no faster:
-each kernel built twice in one process, with and without it, and timed alternately on
-the same inputs, ran 0.96-1.02x the time without it (the per-problem sweep 0.85x).
+each kernel built twice in one process, with and without it, and called alternately on
+the same inputs, ran 0.93-1.00x the time without it (the per-problem sweep 0.87-0.89x;
+``benchmarks/lsr_speed.py``).
 
 :class:`WithoutLoopStrengthReduction` listens to numba's ``numba:compile`` event and turns
 the pass off (LLVM's ``-disable-lsr``) while one of this package's kernels compiles, and

@@ -64,7 +64,7 @@ class CompileLog(event.Listener):
     def on_start(self, ev: event.Event) -> None:
         if self._depth == 0:
             self._start = time.perf_counter()
-            if not self._told and self._ours(ev) and self._notice_on():
+            if not self._told and is_ours(ev) and self._notice_on():
                 self._told = True
                 self._write(
                     "posture-gym: compiling kernels for their first use (once per install, then "
@@ -74,7 +74,7 @@ class CompileLog(event.Listener):
 
     def on_end(self, ev: event.Event) -> None:
         self._depth -= 1
-        if self._depth or not self._ours(ev):
+        if self._depth or not is_ours(ev):
             return
         func = ev.data["dispatcher"].py_func
         record = Compilation(f"{func.__module__}.{func.__qualname__}", time.perf_counter() - self._start)
@@ -92,10 +92,6 @@ class CompileLog(event.Listener):
             yield
         finally:
             self._muted -= 1
-
-    @staticmethod
-    def _ours(ev: event.Event) -> bool:
-        return is_ours(ev)
 
     def _notice_on(self) -> bool:
         return not self._muted and os.environ.get(NOTICE_VARIABLE, "1") != "0"
