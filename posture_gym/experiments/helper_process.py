@@ -106,8 +106,9 @@ class HelperProcess:
         )
         flags = subprocess._args_from_interpreter_flags()  # -W, -X and the like, as multiprocessing does
         command = [sys.executable, *flags, "-c", code, setup]
+        env = {**os.environ, "NUMBA_NUM_THREADS": "1"}  # the second core: its kernels on one thread
         self._process = subprocess.Popen(
-            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True
+            command, stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True, env=env
         )
         self._queue: deque[Task] = deque()
         self._lock = threading.Condition()

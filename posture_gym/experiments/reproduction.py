@@ -31,7 +31,7 @@ from __future__ import annotations
 import functools
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +50,7 @@ from posture_gym.experiments.beside import beside
 from posture_gym.experiments.checkpoint import Checkpoint, mark_finished, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
+from posture_gym.experiments.helper_process import HelperProcess, Task, helper_process
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
@@ -58,7 +59,9 @@ from posture_gym.experiments.readings import reading_scores, readings_sweep
 from posture_gym.experiments.report import write_figures, write_readings, write_tables
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
+    ENVELOPE_MODULES,
     MAX_ENVELOPE_ITERATIONS,
+    submit_envelopes,
     trials_of,
     validate_experiments,
     write_validation_figures,
@@ -333,12 +336,19 @@ class Optimized:
     seconds: float
 
 
-def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Experiments) -> Optimized:
+def optimize_all(
+    config: ReproduceConfig,
+    execution: Execution,
+    experiments: Experiments,
+    paper_done: Callable[[Algorithm], Any] | None = None,
+) -> Optimized:
     """Optimize the paper's and the side experiments and run the readings and the
     1-iteration rerun: in this process one after the other (the compiled kernels spread
     each batched solve over every core), or, on a cluster the execution asks for, side by
     side (their generations chunked over the workers, the readings and the rerun as tasks
-    beside them). Both give the same results bit for bit."""
+    beside them). Both give the same results bit for bit. ``paper_done`` is called with
+    the paper's finished optimizer as soon as it is (the side experiments may still run)."""
+    paper_done = paper_done or (lambda paper: None)
     started = time.perf_counter()
     out = execution.out
 
@@ -354,6 +364,7 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
         steps = [*reading_scores(config.seed), functools.partial(one_iteration_reading, config)]
         with beside(steps if config.readings else []) as work:  # on the core the solves leave
             paper = run("paper", experiments.paper, None, 0)
+            paper_done(paper)
             side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
             rows = work.result()
         one_iteration = rows.pop() if rows else None
@@ -371,6 +382,7 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
         }
         pool.shutdown(wait=False)
         paper = run("paper", experiments.paper, client, 0)
+        paper_done(paper)
         side = {name: future.result() for name, future in background.items()}
         rows = readings.result() if readings is not None else []
         one_iteration = alternative.result() if alternative is not None else None
@@ -399,22 +411,53 @@ def side_record(optimizer: Algorithm) -> tuple[dict[str, Any], dict[str, Any]]:
     return run, entry
 
 
+def pick_weights(selections: dict[str, Any]) -> dict[str, np.ndarray]:
+    """``label: weights`` of an experiment's picks (its record's ``selections``)."""
+    return {label: np.asarray(sel["weights"]) for label, sel in selections.items()}
+
+
+class PaperFirst:
+    """The paper experiment's picks as soon as its optimization ends (``optimize_all``'s
+    ``paper_done``), and with a helper process their envelopes queued on it: they are
+    computed while the side experiments optimize, on the core their solves leave."""
+
+    def __init__(self, config: ReproduceConfig, helper: HelperProcess | None) -> None:
+        self.config, self.helper = config, helper
+        self.run: dict[str, Any] | None = None
+        self.envelopes: dict[str, list[Task]] = {}
+
+    def __call__(self, paper: Algorithm) -> None:
+        self.run = selections_of(paper.problem, paper.opt)
+        if self.helper is not None and self.config.validate:
+            picks = {"paper": (paper.problem, pick_weights(self.run["selections"]))}
+            self.envelopes = submit_envelopes(self.helper, picks, self.config.envelope_iterations)
+
+
 def validate_picks(
-    out: Path, runs: dict[str, tuple[PostureProblem, dict[str, Any]]], envelope_iterations: int
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Every experiment's picks replayed in the twin (the envelopes in a helper process
-    beside the rest): the record's ``validation`` entries and the trials to draw;
-    ``validation.md`` written."""
-    picks = {
-        exp: (problem, {label: np.asarray(sel["weights"]) for label, sel in selections.items()})
-        for exp, (problem, selections) in runs.items()
-    }
-    results = validate_experiments(picks, envelope_iterations)
+    out: Path,
+    runs: dict[str, tuple[PostureProblem, dict[str, Any]]],
+    config: ReproduceConfig,
+    helper: HelperProcess | None = None,
+    envelopes: dict[str, list[Task]] | None = None,
+) -> tuple[dict[str, Any], list[Path]]:
+    """Every experiment's picks replayed in the twin, the envelopes in ``helper`` beside the
+    rest (:func:`~posture_gym.experiments.validate.validate_experiments`): the record's
+    ``validation`` entries and the validation figures (drawn while the helper computes
+    the envelopes); ``validation.md`` written. ``envelopes``: the tasks of experiments whose
+    envelopes were submitted earlier (:class:`PaperFirst`)."""
+    picks = {exp: (problem, pick_weights(selections)) for exp, (problem, selections) in runs.items()}
+    figures: list[Path] = []
+
+    def draw(results: dict[str, dict[str, Any]]) -> None:
+        trials = trials_of(picks, results)
+        figures.extend(write_validation_figures(out, runs["paper"][0], trials, config.dpi, config.animations))
+
+    results = validate_experiments(picks, config.envelope_iterations, helper, draw, envelopes)
     validation = {
         exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()
     }
     write_validation_table(out, results)
-    return validation, trials_of(picks, results)
+    return validation, figures
 
 
 @dataclass
@@ -478,10 +521,29 @@ def reproduce(
             "warning: the push topples the robot before control starts; every controller will fall",
             file=sys.stderr,
         )
-    optimized = optimize_all(config, execution, experiments)
+    # the envelopes' helper process starts now, its imports beside the optimization
+    with helper_process(config.validate and config.envelope_iterations > 0, ENVELOPE_MODULES) as helper:
+        paper_first = PaperFirst(config, helper)
+        optimized = optimize_all(config, execution, experiments, paper_first)
+        reproduction = _outputs(config, execution, experiments, optimized, paper_first, command)
+    mark_finished([checkpoint_of(config, execution.out, name) for name in experiments.names])
+    reproduction.seconds["all outputs"] = time.perf_counter() - started
+    return reproduction
+
+
+def _outputs(
+    config: ReproduceConfig,
+    execution: Execution,
+    experiments: Experiments,
+    optimized: Optimized,
+    paper_first: PaperFirst,
+    command: list[str] | None,
+) -> Reproduction:
+    """Everything :func:`reproduce` writes after the optimization: the picks, their
+    validation in the twin, the tables, figures and ``run.json``."""
     seconds = {"optimization": optimized.seconds}
     out, problem = execution.out, optimized.paper.problem
-    main_run = selections_of(problem, optimized.paper.opt)
+    main_run = paper_first.run if paper_first.run is not None else selections_of(problem, optimized.paper.opt)
     record_experiments: dict[str, Any] = {
         "paper": {"settings": problem.settings, "selections": main_run["selections"]}
     }
@@ -499,14 +561,16 @@ def reproduce(
     # they replace the earlier run's together, or none does; the model's figures are drawn
     # beside the MuJoCo validation (on the core its solves and MuJoCo's steps leave)
     with output_set(out, REPRODUCTION_OUTPUTS), beside([model_figures]) as drawing:
-        validation, trials = {}, {}
+        validation, twin_figures = {}, []
         if config.validate:
             stage = time.perf_counter()
             runs = {"paper": (problem, main_run["selections"])}
             runs.update(
                 {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
             )
-            validation, trials = validate_picks(out, runs, config.envelope_iterations)
+            validation, twin_figures = validate_picks(
+                out, runs, config, paper_first.helper, paper_first.envelopes
+            )
             seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
         tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
         if optimized.one_iteration:
@@ -516,16 +580,12 @@ def reproduce(
             }
         record = run_record(config, optimized, main_run, record_experiments, validation, evaluated, command)
         write_json(out / "run.json", record)
-        figures = drawing.result()[0]
-        if validation:
-            figures += write_validation_figures(out, problem, trials, config.dpi, config.animations)
+        figures = [*drawing.result()[0], *twin_figures]
         figures.append(
             write_index(
                 out, "posture-gym reproduce", record["settings"], command, summary=run_summary(record)
             )
         )
-    mark_finished([checkpoint_of(config, out, name) for name in experiments.names])
-    seconds["all outputs"] = time.perf_counter() - started
     return Reproduction(
         out, int(optimized.paper.evaluator.n_eval), main_run["correlations"], main_run["checks"],
         tables, figures, seconds,

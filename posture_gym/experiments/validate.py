@@ -12,8 +12,10 @@ foot), ``twin_cop_margin.png`` and a GIF per pick.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,7 @@ from posture_gym.control.lqr import solve_started
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
-from posture_gym.experiments.helper_process import helper_process, submit
+from posture_gym.experiments.helper_process import HelperProcess, Task, helper_process, submit
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
@@ -37,8 +39,8 @@ from posture_gym.experiments.outputs import (
     write_json,
     write_text,
 )
-from posture_gym.tuning.envelope import capture_impulse, envelope_table
-from posture_gym.tuning.problem import PostureProblem
+from posture_gym.tuning.envelope import KINDS, capture_impulse, envelope_table
+from posture_gym.tuning.problem import SIMULATORS, PostureProblem
 from posture_gym.tuning.runs import RunRecord
 from posture_gym.twin.foot import SLIP_M, TIP_DEG
 from posture_gym.twin.mjcf import TwinSettings
@@ -274,25 +276,62 @@ ENVELOPE_MODULES = ("posture_gym.tuning.envelope",)
 """What a helper process imports ahead of its envelopes."""
 
 
+def submit_envelopes(
+    helper: HelperProcess | None,
+    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]],
+    envelope_iterations: int,
+) -> dict[str, list[Task]]:
+    """The envelope tables of every ``name: (problem, weights)``, one task per experiment and
+    push kind (:func:`~posture_gym.tuning.envelope.envelope_table` of that kind), queued on
+    ``helper`` (or computed by the caller, without one) with the side experiments' first:
+    their feasibility terms make their solves the slowest."""
+    if not envelope_iterations:
+        return {}
+    return {
+        exp: [
+            submit(helper, envelope_table, *experiments[exp], envelope_iterations, SIMULATORS, (kind,))
+            for kind in KINDS
+        ]
+        for exp in reversed(list(experiments))
+    }
+
+
+def add_envelopes(results: dict[str, dict[str, Any]], envelopes: dict[str, list[Task]]) -> None:
+    """Each row's ``envelope`` from the tasks of :func:`submit_envelopes`, the last submitted
+    taken first: a task the helper has not started is computed here meanwhile."""
+    tasks = [(exp, i) for exp in envelopes for i in range(len(envelopes[exp]))]
+    tables = {key: envelopes[key[0]][key[1]].result() for key in reversed(tasks)}
+    for exp, kinds in envelopes.items():
+        for name, row in results[exp]["rows"].items():
+            parts = [tables[exp, i].get(name, {}) for i in range(len(kinds))]
+            row["envelope"] = {k: v for part in parts for k, v in part.items()}
+
+
 def validate_experiments(
-    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]], envelope_iterations: int = 0
+    experiments: dict[str, tuple[PostureProblem, dict[str, np.ndarray]]],
+    envelope_iterations: int = 0,
+    helper: HelperProcess | None = None,
+    meanwhile: Callable[[dict[str, dict[str, Any]]], Any] | None = None,
+    envelopes: dict[str, list[Task]] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """:func:`validate_experiment` of every ``name: (problem, weights)``, the envelopes (most
     of the time) in a helper process beside the rest
-    (:mod:`~posture_gym.experiments.helper_process`): the side experiments' first, and
-    those the helper has not started when the rest is done taken back and computed here.
-    The same results bit for bit as one after the other."""
-    with helper_process(envelope_iterations > 0, ENVELOPE_MODULES) as helper:
-        envelopes = {}
-        if envelope_iterations:
-            for exp in reversed(list(experiments)):  # the side experiments' (feasibility terms) are slower
-                problem, weights = experiments[exp]
-                envelopes[exp] = submit(helper, envelope_table, problem, weights, envelope_iterations)
+    (:mod:`~posture_gym.experiments.helper_process`; ``helper``, or one started here) and
+    those it has not started when the rest is done taken back and computed here (see
+    :func:`submit_envelopes`; ``envelopes``: tasks of some experiments submitted earlier).
+    ``meanwhile`` is called with the results before their envelopes are collected (a
+    reproduction draws its figures while the helper works). The same results bit for bit
+    as one after the other."""
+    with contextlib.ExitStack() as stack:
+        if helper is None:
+            helper = stack.enter_context(helper_process(envelope_iterations > 0, ENVELOPE_MODULES))
+        given = envelopes or {}
+        rest = {exp: picks for exp, picks in experiments.items() if exp not in given}
+        envelopes = {**given, **submit_envelopes(helper, rest, envelope_iterations)}
         results = {exp: validate_experiment(*picks) for exp, picks in experiments.items()}
-        for exp in reversed(list(envelopes)):  # the last submitted first: those not started yet
-            table = envelopes[exp].result()
-            for name, row in results[exp]["rows"].items():
-                row["envelope"] = table.get(name, {})
+        if meanwhile is not None:
+            meanwhile(results)
+        add_envelopes(results, envelopes)
     return results
 
 

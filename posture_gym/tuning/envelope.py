@@ -91,8 +91,14 @@ def survives_all(
         x0_all.append(x0)
         fell_all.append(fell)
     x0 = np.concatenate(x0_all)
-    res = solve_started(problem.ilqr, x0, W_all, problem.init, problem.max_iter, problem.tol)
+    # the model's and the twin's bisections of a kind plan from the same starts until their
+    # verdicts differ: each distinct (start, weights) is solved once (a problem's solve does
+    # not depend on the others in its batch)
+    _, first, solved = np.unique(np.hstack([x0, W_all]), axis=0, return_index=True, return_inverse=True)
+    res = solve_started(problem.ilqr, x0[first], W_all[first], problem.init, problem.max_iter, problem.tol)
+    solved = solved.ravel()
     plan = Plan.from_result(res, problem.ilqr.limits, problem.loop)
+    plan = Plan(plan.x[solved], plan.u[solved], plan.K[solved], plan.limits, plan.loop)
     starts = np.concatenate([[0], np.cumsum(sizes)])
     ok = np.zeros(len(W_all), dtype=bool)
     for kind in KINDS:
@@ -113,7 +119,7 @@ def survives_all(
                 push=push if acting else None, magnitudes=mags if acting else None,
             )  # fmt: skip
             ok[r] = ~evaluate(traj, problem.model, tolerance_deg=problem.tolerance_deg).fell
-    ok &= ~np.concatenate(fell_all) & ~res.diverged
+    ok &= ~np.concatenate(fell_all) & ~res.diverged[solved]
     return [ok[starts[i] : starts[i + 1]] for i in range(len(trials))]
 
 
@@ -215,16 +221,23 @@ def push_envelope(
 
 
 def envelope_table(
-    problem: PostureProblem, weights: dict[str, ArrayLike], iterations: int = 7, simulators: Any = SIMULATORS
+    problem: PostureProblem,
+    weights: dict[str, ArrayLike],
+    iterations: int = 7,
+    simulators: Any = SIMULATORS,
+    kinds: Any = KINDS,
 ) -> dict[str, dict[str, float]]:
     """``{name: {"force_model", "force_mujoco", "impulse_model", "impulse_mujoco"}}`` for
-    the named controllers (all four bisections in one batch per step), with each kind's
-    search bound ``*_high`` and ``*_resolution``: 0 means less than the resolution, the
-    bound means at least the bound."""
+    the named controllers (every bisection of the ``kinds`` and ``simulators`` in one batch
+    per step), with each kind's search bound ``*_high`` and ``*_resolution``: 0 means less
+    than the resolution, the bound means at least the bound. A table of one kind is the
+    same as that kind's part of the table of both."""
+    for kind in kinds:
+        choice("kind", kind, KINDS)
     names = list(weights)
     W = np.array([np.asarray(weights[k], dtype=np.float64) for k in names])
     unique, index = np.unique(W, axis=0, return_inverse=True)  # PSSA's cases often pick alike
-    cases = [(kind, sim, _default_high(problem, kind)) for kind in KINDS for sim in simulators]
+    cases = [(kind, sim, _default_high(problem, kind)) for kind in kinds for sim in simulators]
     values = bisect_envelopes(problem, unique, cases, iterations)
     out: dict[str, dict[str, float]] = {k: {} for k in names}
     for (kind, sim, _), column in zip(cases, values, strict=True):

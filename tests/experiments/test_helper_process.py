@@ -149,3 +149,13 @@ def test_a_script_without_a_main_guard_does_not_start_itself(tmp_path):
     out = subprocess.run(command, capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.split() == ["4", "True"]
     assert marker.read_text() == "x"
+
+
+def test_the_helpers_kernels_run_on_one_thread():
+    """The helper is the second core: its kernels' threads would fight the caller's for it."""
+    from posture_gym.kernels.threads import thread_count
+
+    with hp.HelperProcess() as helper:
+        task = helper.submit(thread_count)
+        _wait_until_sent(task)
+        assert task.result() == 1 and task.ran_in_helper

@@ -180,7 +180,7 @@ def test_envelopes_in_the_helper_process_equal_those_computed_here(monkeypatch, 
     tasks = []
     monkeypatch.setattr(validate, "submit", lambda *a: tasks.append(submit(*a)) or tasks[-1])
     beside = rows()
-    assert any(t.ran_in_helper for t in tasks) and len(tasks) == 2  # the helper computed one
+    assert any(t.ran_in_helper for t in tasks) and len(tasks) == 4  # one per experiment and kind
     monkeypatch.setenv("POSTURE_GYM_HELPER_PROCESS", "0")
     here = rows()
     assert beside == here

@@ -37,3 +37,38 @@ def test_the_actuated_envelope_is_what_the_actuated_env_survives():
         push = {"force": float(force), "duration": 0.5}
         _, _, fell = run_episode(policy, push, push_mode="actuated")
         assert fell != stands and survives(acting, w, "force", [force], "model")[0] == stands
+
+
+def test_a_table_of_one_kind_is_that_kinds_part_of_the_table_of_both():
+    """The envelopes of a reproduction run one task per kind: each the same bit for bit."""
+    from posture_gym.tuning.envelope import envelope_table
+
+    problem = PostureProblem(horizon=60, feasibility=True, record_history=False)
+    w = np.array([2000] * 4 + [2] * 4 + [2e-6] * 4, dtype=float)
+    weights = {"a": w, "b": w * 0.5, "a again": w}
+    both = envelope_table(problem, weights, 2)
+    parts = [envelope_table(problem, weights, 2, kinds=(kind,)) for kind in ("force", "impulse")]
+    assert {name: {**parts[0][name], **parts[1][name]} for name in weights} == both
+    assert list(both["a"]) == [k for part in parts for k in part["a"]]  # the record's key order
+    with pytest.raises(ValueError, match="kind"):
+        envelope_table(problem, weights, 2, kinds=("kick",))
+
+
+def test_trials_that_share_their_starts_are_solved_once_and_judged_apart(monkeypatch):
+    """The model's and the twin's bisections of a kind plan from the same starts: one solve,
+    and each trial's verdict the same as alone."""
+    import posture_gym.tuning.envelope as envelope
+
+    problem = PostureProblem(horizon=60, record_history=False)
+    W = np.array([[2000] * 4 + [2] * 4 + [2e-6] * 4, [500] * 4 + [5] * 4 + [1e-5] * 4], dtype=float)
+    trials = [(W, "force", np.array([40.0, 120.0]), "model"), (W, "force", np.array([40.0, 120.0]), "mujoco")]
+    solved = []
+    solve = envelope.solve_started
+    monkeypatch.setattr(
+        envelope, "solve_started", lambda ilqr, x0, *a: solved.append(len(x0)) or solve(ilqr, x0, *a)
+    )
+    together = envelope.survives_all(problem, trials)
+    assert solved == [2]  # four trials' rows, two distinct starts
+    alone = [envelope.survives_all(problem, [trial])[0] for trial in trials]
+    for a, b in zip(together, alone, strict=True):
+        np.testing.assert_array_equal(a, b)
