@@ -213,7 +213,25 @@ class FeasibilityPenalty(CostTerm):
             return np.zeros((*X.shape[:-1], 0))
         return range_constraints(self.model, X)
 
+    def _limits(self) -> Array:
+        """The joint ranges the penalty keeps the joints in: (n, 2), or (0, 2) for none."""
+        return self.model.joint_ranges if self.feasibility.joint_ranges else np.zeros((0, 2))
+
     def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
+        """The penalty of each trajectory, compiled in one pass
+        (:func:`~posture_gym.kernels.contact.penalty_values_range`): the same bit for bit as
+        :meth:`reference_value`, without its constraint arrays."""
+        m, f = self.model, self.feasibility
+        out = np.empty(len(X))
+        args = (
+            m.data, kernel_array(X), kernel_array(U), m.foot_toe - f.zmp_margin, m.foot_heel - f.zmp_margin,
+            f.friction, 1.0 / (m.total_mass * m.gravity), kernel_array(self._limits()), 0.5 * f.weight, out,
+        )  # fmt: skip
+        threads.over_rows(kc.penalty_values_range, len(X), args, 8)
+        return out
+
+    def reference_value(self, X: Array, U: Array) -> Array:
+        """:meth:`value` in numpy, from the constraint arrays (what the tests hold it to)."""
         with np.errstate(all="ignore"):
             g = np.maximum(self._running(X, U), 0.0)
             r = np.maximum(self._ranges(X), 0.0)
@@ -227,20 +245,16 @@ class FeasibilityPenalty(CostTerm):
         with np.errstate(all="ignore"):
             g = self._running(X, U)
         m, f = self.model, self.feasibility
+        X = kernel_array(X)
         args = (
-            m.data, kernel_array(X), kernel_array(U), kernel_array(g), m.foot_toe - f.zmp_margin,
+            m.data, X, kernel_array(U), kernel_array(g), m.foot_toe - f.zmp_margin,
             m.foot_heel - f.zmp_margin, f.friction, 1.0 / (m.total_mass * m.gravity), w,
             d.lx, d.lu, d.lxx, d.luu, d.lux,
         )  # fmt: skip
-        with np.errstate(all="ignore"):  # compiled: the steps with a violated constraint only
-            threads.over_rows(kc.penalty_derivatives_range, len(X), args, 64)
-        if self.feasibility.joint_ranges:
-            r = self._ranges(X)  # (B, N+1, 2 nq): exact, linear in q
-            nq = self.model.n
-            lo, hi = np.maximum(r[..., :nq], 0.0), np.maximum(r[..., nq:], 0.0)
-            lo = np.where(np.isfinite(lo), lo, 0.0)
-            hi = np.where(np.isfinite(hi), hi, 0.0)
-            d.lx[..., :nq] += w * (hi - lo)
-            diag = ((lo > 0) | (hi > 0)).astype(np.float64) * w
-            q_idx = np.arange(nq)
-            d.lxx[..., q_idx, q_idx] += diag
+        # compiled: the contact terms at the steps with a violated constraint, then the
+        # joint ranges' (exact, linear in q) at every state
+        threads.over_rows(kc.penalty_derivatives_range, len(X), args, 64)
+        if f.joint_ranges:
+            threads.over_rows(
+                kc.range_penalty_derivatives_range, len(X), (X, self._limits(), w, d.lx, d.lxx), 64
+            )

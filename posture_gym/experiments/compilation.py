@@ -89,7 +89,7 @@ def _mpc() -> None:
 
 def _solver_parts() -> None:
     """The solver's kernels that the paper's path does not reach (the RK4 scheme's, the
-    contact constraints and their penalty's derivatives), called through the Python
+    contact constraints, their penalty and its derivatives), called through the Python
     functions the paths call them through, which choose the same argument types: a parallel
     compilation's second process compiles them while the first runs the paper's path."""
     model = FourLinkModel()
@@ -99,9 +99,9 @@ def _solver_parts() -> None:
     rk4.step(x, u)
     contact_constraints(model, Feasibility(), x, u)
     X, U = np.tile(model.upright_state, (2, 3, 1)), np.zeros((2, 2, model.n))
-    FeasibilityPenalty(model, Feasibility()).add_derivatives(
-        X, U, np.arange(2), CostDerivatives.zeros(2, 2, 2 * model.n, model.n)
-    )
+    penalty = FeasibilityPenalty(model, Feasibility())
+    penalty.add_derivatives(X, U, np.arange(2), CostDerivatives.zeros(2, 2, 2 * model.n, model.n))
+    penalty.value(X, U, np.arange(2))
 
 
 def _readings() -> None:

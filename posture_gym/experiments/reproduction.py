@@ -31,7 +31,7 @@ from __future__ import annotations
 import functools
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,7 +50,7 @@ from posture_gym.experiments.beside import beside
 from posture_gym.experiments.checkpoint import Checkpoint, mark_finished, refuse_fresh_start, remove
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import check_dpi
-from posture_gym.experiments.helper_process import HelperProcess, Task, helper_process
+from posture_gym.experiments.helper_process import HelperProcess, helper_process
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.optimize import optimize, run_to_budget
 from posture_gym.experiments.outputs import output_set, versions, write_json
@@ -61,7 +61,6 @@ from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
     ENVELOPE_MODULES,
     MAX_ENVELOPE_ITERATIONS,
-    submit_envelopes,
     trials_of,
     validate_experiments,
     write_validation_figures,
@@ -336,19 +335,12 @@ class Optimized:
     seconds: float
 
 
-def optimize_all(
-    config: ReproduceConfig,
-    execution: Execution,
-    experiments: Experiments,
-    paper_done: Callable[[Algorithm], Any] | None = None,
-) -> Optimized:
+def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Experiments) -> Optimized:
     """Optimize the paper's and the side experiments and run the readings and the
     1-iteration rerun: in this process one after the other (the compiled kernels spread
     each batched solve over every core), or, on a cluster the execution asks for, side by
     side (their generations chunked over the workers, the readings and the rerun as tasks
-    beside them). Both give the same results bit for bit. ``paper_done`` is called with
-    the paper's finished optimizer as soon as it is (the side experiments may still run)."""
-    paper_done = paper_done or (lambda paper: None)
+    beside them). Both give the same results bit for bit."""
     started = time.perf_counter()
     out = execution.out
 
@@ -364,7 +356,6 @@ def optimize_all(
         steps = [*reading_scores(config.seed), functools.partial(one_iteration_reading, config)]
         with beside(steps if config.readings else []) as work:  # on the core the solves leave
             paper = run("paper", experiments.paper, None, 0)
-            paper_done(paper)
             side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
             rows = work.result()
         one_iteration = rows.pop() if rows else None
@@ -382,7 +373,6 @@ def optimize_all(
         }
         pool.shutdown(wait=False)
         paper = run("paper", experiments.paper, client, 0)
-        paper_done(paper)
         side = {name: future.result() for name, future in background.items()}
         rows = readings.result() if readings is not None else []
         one_iteration = alternative.result() if alternative is not None else None
@@ -416,35 +406,16 @@ def pick_weights(selections: dict[str, Any]) -> dict[str, np.ndarray]:
     return {label: np.asarray(sel["weights"]) for label, sel in selections.items()}
 
 
-class PaperFirst:
-    """The paper experiment's picks as soon as its optimization ends (``optimize_all``'s
-    ``paper_done``), and with a helper process their envelopes queued on it: they are
-    computed while the side experiments optimize, on the core their solves leave."""
-
-    def __init__(self, config: ReproduceConfig, helper: HelperProcess | None) -> None:
-        self.config, self.helper = config, helper
-        self.run: dict[str, Any] | None = None
-        self.envelopes: dict[str, list[Task]] = {}
-
-    def __call__(self, paper: Algorithm) -> None:
-        self.run = selections_of(paper.problem, paper.opt)
-        if self.helper is not None and self.config.validate:
-            picks = {"paper": (paper.problem, pick_weights(self.run["selections"]))}
-            self.envelopes = submit_envelopes(self.helper, picks, self.config.envelope_iterations)
-
-
 def validate_picks(
     out: Path,
     runs: dict[str, tuple[PostureProblem, dict[str, Any]]],
     config: ReproduceConfig,
     helper: HelperProcess | None = None,
-    envelopes: dict[str, list[Task]] | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
     """Every experiment's picks replayed in the twin, the envelopes in ``helper`` beside the
     rest (:func:`~posture_gym.experiments.validate.validate_experiments`): the record's
     ``validation`` entries and the validation figures (drawn while the helper computes
-    the envelopes); ``validation.md`` written. ``envelopes``: the tasks of experiments whose
-    envelopes were submitted earlier (:class:`PaperFirst`)."""
+    the envelopes); ``validation.md`` written."""
     picks = {exp: (problem, pick_weights(selections)) for exp, (problem, selections) in runs.items()}
     figures: list[Path] = []
 
@@ -452,7 +423,7 @@ def validate_picks(
         trials = trials_of(picks, results)
         figures.extend(write_validation_figures(out, runs["paper"][0], trials, config.dpi, config.animations))
 
-    results = validate_experiments(picks, config.envelope_iterations, helper, draw, envelopes)
+    results = validate_experiments(picks, config.envelope_iterations, helper, draw)
     validation = {
         exp: {"rows": r["rows"], "capture_impulse": r["capture_impulse"]} for exp, r in results.items()
     }
@@ -523,9 +494,8 @@ def reproduce(
         )
     # the envelopes' helper process starts now, its imports beside the optimization
     with helper_process(config.validate and config.envelope_iterations > 0, ENVELOPE_MODULES) as helper:
-        paper_first = PaperFirst(config, helper)
-        optimized = optimize_all(config, execution, experiments, paper_first)
-        reproduction = _outputs(config, execution, experiments, optimized, paper_first, command)
+        optimized = optimize_all(config, execution, experiments)
+        reproduction = _outputs(config, execution, experiments, optimized, helper, command)
     mark_finished([checkpoint_of(config, execution.out, name) for name in experiments.names])
     reproduction.seconds["all outputs"] = time.perf_counter() - started
     return reproduction
@@ -536,14 +506,14 @@ def _outputs(
     execution: Execution,
     experiments: Experiments,
     optimized: Optimized,
-    paper_first: PaperFirst,
+    helper: HelperProcess | None,
     command: list[str] | None,
 ) -> Reproduction:
     """Everything :func:`reproduce` writes after the optimization: the picks, their
     validation in the twin, the tables, figures and ``run.json``."""
     seconds = {"optimization": optimized.seconds}
     out, problem = execution.out, optimized.paper.problem
-    main_run = paper_first.run if paper_first.run is not None else selections_of(problem, optimized.paper.opt)
+    main_run = selections_of(problem, optimized.paper.opt)
     record_experiments: dict[str, Any] = {
         "paper": {"settings": problem.settings, "selections": main_run["selections"]}
     }
@@ -568,9 +538,7 @@ def _outputs(
             runs.update(
                 {name: (optimized.side[name].problem, run["selections"]) for name, run in side_runs.items()}
             )
-            validation, twin_figures = validate_picks(
-                out, runs, config, paper_first.helper, paper_first.envelopes
-            )
+            validation, twin_figures = validate_picks(out, runs, config, helper)
             seconds["MuJoCo validation and envelopes"] = time.perf_counter() - stage
         tables = _write_tables(out, config, experiments, main_run, side_runs, validation, optimized)
         if optimized.one_iteration:

@@ -312,22 +312,18 @@ def validate_experiments(
     envelope_iterations: int = 0,
     helper: HelperProcess | None = None,
     meanwhile: Callable[[dict[str, dict[str, Any]]], Any] | None = None,
-    envelopes: dict[str, list[Task]] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """:func:`validate_experiment` of every ``name: (problem, weights)``, the envelopes (most
     of the time) in a helper process beside the rest
     (:mod:`~posture_gym.experiments.helper_process`; ``helper``, or one started here) and
     those it has not started when the rest is done taken back and computed here (see
-    :func:`submit_envelopes`; ``envelopes``: tasks of some experiments submitted earlier).
-    ``meanwhile`` is called with the results before their envelopes are collected (a
-    reproduction draws its figures while the helper works). The same results bit for bit
-    as one after the other."""
+    :func:`submit_envelopes`). ``meanwhile`` is called with the results before their
+    envelopes are collected (a reproduction draws its figures while the helper works).
+    The same results bit for bit as one after the other."""
     with contextlib.ExitStack() as stack:
         if helper is None:
             helper = stack.enter_context(helper_process(envelope_iterations > 0, ENVELOPE_MODULES))
-        given = envelopes or {}
-        rest = {exp: picks for exp, picks in experiments.items() if exp not in given}
-        envelopes = {**given, **submit_envelopes(helper, rest, envelope_iterations)}
+        envelopes = submit_envelopes(helper, experiments, envelope_iterations)
         results = {exp: validate_experiment(*picks) for exp, picks in experiments.items()}
         if meanwhile is not None:
             meanwhile(results)

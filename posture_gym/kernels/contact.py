@@ -10,7 +10,9 @@ feasible), over the robot's weight ``m g``::
 
 with ``toe_arm = foot_toe - margin`` and ``heel_arm = foot_heel - margin``. Called on
 every candidate trajectory of the ILQR's line search, so it writes straight into its
-output instead of going through reaction arrays.
+output instead of going through reaction arrays; :func:`penalty_values_range` goes further
+and gives each trajectory's penalty (its constraints and joint ranges squared and summed,
+in the order numpy sums them: :func:`pairwise_sum`) without the constraint arrays.
 """
 
 from __future__ import annotations
@@ -139,3 +141,120 @@ def penalty_derivatives_range(
                         luu[p, k, i, j] += w * Jc[n2 + i] * Jc[n2 + j]
                     for j in range(n2):
                         lux[p, k, i, j] += w * Jc[n2 + i] * Jc[j]
+
+
+@njit(**JIT)
+def _block_sum(a, lo, n):
+    """numpy's sum of at most 128 values ``a[lo:lo + n]``: eight running sums, combined
+    pairwise, then the rest added in turn (fewer than eight: one sum)."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i, end = 8, n - n % 8
+    while i < end:
+        j = lo + i
+        r0, r1, r2, r3 = r0 + a[j], r1 + a[j + 1], r2 + a[j + 2], r3 + a[j + 3]
+        r4, r5, r6, r7 = r4 + a[j + 4], r5 + a[j + 5], r6 + a[j + 6], r7 + a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(**JIT)
+def pairwise_sum(a, lo, n):
+    """``a[lo:lo + n].sum()`` in numpy's order, bit for bit: its pairwise summation (blocks
+    of at most 128 values, :func:`_block_sum`, a longer run halved at a multiple of eight
+    and the halves' sums added), so a compiled reduction gives what ``ndarray.sum`` over a
+    contiguous axis gives. The halving runs on a stack of its own, not by recursion (numba's
+    disk cache cannot load a recursive function: numba issue 6061)."""
+    starts, sizes, stage = np.empty(64, np.int64), np.empty(64, np.int64), np.empty(64, np.int64)
+    sums = np.empty(64)
+    top, held = 0, 0
+    starts[0], sizes[0], stage[0] = lo, n, 0
+    while top >= 0:
+        start, size = starts[top], sizes[top]
+        if size <= 128:
+            sums[held] = _block_sum(a, start, size)
+            held += 1
+            top -= 1
+            continue
+        half = size // 2
+        half -= half % 8
+        if stage[top] == 0:  # the first half
+            stage[top] = 1
+            top += 1
+            starts[top], sizes[top], stage[top] = start, half, 0
+        elif stage[top] == 1:  # then the second
+            stage[top] = 2
+            top += 1
+            starts[top], sizes[top], stage[top] = start + half, size - half, 0
+        else:  # both done: their sum
+            held -= 1
+            sums[held - 1] = sums[held - 1] + sums[held]
+            top -= 1
+    return sums[0]
+
+
+@njit(inline="always", **JIT)
+def _hinge_squared(g):
+    """``max(0, g)^2`` as numpy's ``np.maximum(g, 0) ** 2`` (NaN stays NaN)."""
+    v = g if (g > 0.0 or g != g) else 0.0
+    return v * v
+
+
+@njit(**JIT)
+def penalty_values_range(ch, X, U, toe_arm, heel_arm, mu, inv_weight, ranges, half_weight, out, lo, hi):
+    """``out[p] = half_weight * (sum max(0, g)^2 + sum max(0, r)^2)`` of trajectories
+    ``lo:hi`` (``X`` (B, N+1, 2n), ``U`` (B, N, n)): ``g`` the three contact constraints
+    of every running step (:func:`constraints_range`'s), ``r`` the joint-range excursions
+    ``low - q`` and ``q - high`` of every state (``ranges`` (n, 2); (0, 2) for none),
+    each sum in numpy's order (:func:`pairwise_sum`); a total that is not finite is inf."""
+    N, n = U.shape[1], U.shape[2]
+    v = np.empty((VEC_ROWS, n))
+    mats = np.empty((MAT_COUNT, n, n))
+    ddq = np.empty(n)
+    hinged = np.empty(3 * N)
+    m = 2 * n if ranges.shape[0] > 0 else 0
+    excursions = np.empty((N + 1) * m)
+    for p in range(lo, hi):
+        for k in range(N):
+            x = X[p, k]
+            ry = accelerations_one(ch, x[:n], x[n:], U[p, k], 0.0, 0.0, ddq, v, mats)
+            rx = horizontal_reaction(ch, v, 0.0)
+            tau1 = U[p, k, 0]
+            hinged[3 * k] = _hinge_squared((tau1 - toe_arm * ry) * inv_weight)
+            hinged[3 * k + 1] = _hinge_squared((-tau1 - heel_arm * ry) * inv_weight)
+            hinged[3 * k + 2] = _hinge_squared((abs(rx) - mu * ry) * inv_weight)
+        total = pairwise_sum(hinged, 0, 3 * N)
+        if m > 0:
+            for k in range(N + 1):
+                for i in range(n):
+                    q = X[p, k, i]
+                    excursions[k * m + i] = _hinge_squared(ranges[i, 0] - q)
+                    excursions[k * m + n + i] = _hinge_squared(q - ranges[i, 1])
+            total += pairwise_sum(excursions, 0, (N + 1) * m)
+        out[p] = half_weight * (total if np.isfinite(total) else np.inf)
+
+
+@njit(**JIT)
+def range_penalty_derivatives_range(X, ranges, w, lx, lxx, lo, hi):
+    """Add the derivatives of ``w / 2 sum max(0, r)^2`` over the joint-range excursions of
+    trajectories ``lo:hi`` (``X`` (B, N+1, 2n), ``ranges`` (n, 2)) into ``lx`` and ``lxx``:
+    exact, as the excursions are linear in ``q`` (a non-finite excursion adds nothing)."""
+    n = ranges.shape[0]
+    for p in range(lo, hi):
+        for k in range(X.shape[1]):
+            for i in range(n):
+                q = X[p, k, i]
+                below, above = max(ranges[i, 0] - q, 0.0), max(q - ranges[i, 1], 0.0)
+                below = below if np.isfinite(below) else 0.0
+                above = above if np.isfinite(above) else 0.0
+                lx[p, k, i] += w * (above - below)
+                lxx[p, k, i, i] += (1.0 if (below > 0.0 or above > 0.0) else 0.0) * w

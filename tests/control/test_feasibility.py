@@ -124,6 +124,58 @@ def test_the_compiled_penalty_derivatives_equal_the_numpy_reference():
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12 * scale, err_msg=name)
 
 
+def test_the_compiled_sum_is_numpys_bit_for_bit():
+    """The penalty's compiled reduction sums as ``ndarray.sum`` does (pairwise), so the
+    compiled penalty and the numpy one agree to the last bit, not to a tolerance."""
+    from posture_gym.kernels.contact import pairwise_sum
+
+    rng = np.random.default_rng(8)
+    for n in [*range(0, 300), 1500, 4008, 100_003]:
+        a = rng.standard_normal(n + 3) ** 2
+        for lo in (0, 3):
+            assert pairwise_sum(a, lo, n) == a[lo : lo + n].sum(), (n, lo)
+
+
+@pytest.mark.parametrize("joint_ranges", [True, False])
+def test_the_compiled_penalty_equals_the_numpy_one_bit_for_bit(joint_ranges):
+    """On trajectories of every length class of the sum, with joints past their stops, a NaN
+    torque and an infinite state (whose penalty is inf), across the threads' shares."""
+    rng = np.random.default_rng(6)
+    term = FeasibilityPenalty(CHAIN, Feasibility(joint_ranges=joint_ranges))
+    for B, N in ((1, 1), (3, 40), (12, 129), (50, 500)):
+        X = np.tile(np.r_[CHAIN.upright_q, np.zeros(4)], (B, N + 1, 1)) + rng.normal(0, 0.6, (B, N + 1, 8))
+        U = rng.normal(0, 150, (B, N, 4))
+        if B > 2:
+            U[1, N // 2] = np.nan
+            X[2, 0, 1] = np.inf
+        ours, numpy = term.value(X, U, np.arange(B)), term.reference_value(X, U)
+        np.testing.assert_array_equal(ours, numpy)
+        assert np.all(ours > 0) and (B < 3 or np.isinf(ours[[1, 2]]).all())
+
+
+def test_the_compiled_joint_range_derivatives_equal_the_exact_ones():
+    """On top of the contact terms: ``w (q - high)+ - w (low - q)+`` and ``w`` on the diagonal
+    where a joint is past a stop, at every state; a non-finite excursion adds nothing."""
+    rng = np.random.default_rng(7)
+    B, N = 9, 30
+    X = np.tile(np.r_[CHAIN.upright_q, np.zeros(4)], (B, N + 1, 1)) + rng.normal(0, 0.8, (B, N + 1, 8))
+    X[0, 3, 0] = np.nan
+    U = rng.normal(0, 150, (B, N, 4))
+    d, contact = CostDerivatives.zeros(B, N, 8, 4), CostDerivatives.zeros(B, N, 8, 4)
+    FeasibilityPenalty(CHAIN, Feasibility()).add_derivatives(X, U, np.arange(B), d)
+    FeasibilityPenalty(CHAIN, Feasibility(joint_ranges=False)).add_derivatives(X, U, np.arange(B), contact)
+    w, (low, high) = Feasibility().weight, CHAIN.joint_ranges.T
+    q = X[..., :4]
+    with np.errstate(invalid="ignore"):
+        below, above = np.nan_to_num(np.maximum(low - q, 0.0)), np.nan_to_num(np.maximum(q - high, 0.0))
+    assert (below > 0).any() and (above > 0).any() and contact.lx.any()
+    np.testing.assert_array_equal(d.lx[..., :4], contact.lx[..., :4] + w * (above - below))
+    diagonal = np.diagonal(contact.lxx, axis1=-2, axis2=-1)[..., :4] + w * ((below > 0) | (above > 0))
+    np.testing.assert_array_equal(np.diagonal(d.lxx, axis1=-2, axis2=-1)[..., :4], diagonal)
+    np.testing.assert_array_equal(d.lx[..., 4:], contact.lx[..., 4:])
+    np.testing.assert_array_equal(d.lu, contact.lu)
+
+
 def test_impulses_accumulate_while_the_excess_lasts_and_are_worked_off_by_slack():
     assert _lindley_peak(np.array([[1.0, -0.5, 1.0, -3.0, 0.5]]))[0] == pytest.approx(1.5)
     assert _lindley_peak(np.array([[-1.0, -2.0]]))[0] == 0.0
