@@ -11,7 +11,11 @@
     solved in one batched ILQR call per generation, against a PostureProblem that
     solves and replays each individual alone. Prints the ratio.
 
-    python benchmarks/reproduce_time.py [--rounds 3]
+(3) with ``--reference COMMIT``: the default command of that commit too (a git worktree
+    on ``PYTHONPATH``, its kernels cached by an untimed run first), in the same rounds;
+    ``--only-reference`` leaves out the other variants (ours against the reference only).
+
+    python benchmarks/reproduce_time.py [--rounds 3] [--reference 5170f61 [--only-reference]]
 """
 
 from __future__ import annotations
@@ -24,8 +28,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
+from compile_times import ROOT, reference_tree
 from pymoo.optimize import minimize
 
 from optimizers import MQEA, PSSA
@@ -58,47 +64,13 @@ def pipeline(problem_class) -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rounds", type=int, default=3)
-    args = parser.parse_args()
-    default = "`posture-gym reproduce` (defaults, all outputs, wall)"
-    variants = {  # (flags, environment)
-        default: ([], {}),
-        "the same, the envelopes in the main process (no helper process, as before)": (
-            [],
-            {"POSTURE_GYM_HELPER_PROCESS": "0"},
-        ),
-        "the same on a local Dask cluster (`--workers 2`, wall)": (["--workers", "2"], {}),
-        "the paper-faithful experiment only (`--no-feasible --no-validate`, wall)": (
-            ["--no-feasible", "--no-validate"],
-            {},
-        ),
-    }
-    walls: dict[str, list[float]] = {name: [] for name in variants}
-    stages: dict[str, list[tuple[float, float]]] = {name: [] for name in variants}
-    for _ in range(args.rounds):
-        for name, (flags, env) in variants.items():
-            with tempfile.TemporaryDirectory() as out:
-                start = time.perf_counter()
-                done = subprocess.run(
-                    [sys.executable, "-m", "posture_gym.cli", "reproduce", "--out", out, *flags],
-                    check=True,
-                    capture_output=True,
-                    text=True,
-                    env={**os.environ, **env},
-                )
-                walls[name].append(time.perf_counter() - start)
-                found = re.search(STAGES, done.stdout)
-                if found:
-                    stages[name].append((float(found[1]), float(found[2] or "nan")))
-    batched, single = [], []
-    pipeline(PostureProblem)  # first calls (kernel cache loads) outside the timing
-    for r in range(args.rounds):  # alternate which goes first
-        for problem_class in (PostureProblem, OneAtATime) if r % 2 == 0 else (OneAtATime, PostureProblem):
-            (batched if problem_class is PostureProblem else single).append(pipeline(problem_class))
-    b, s = statistics.median(batched), statistics.median(single)
-    print(f"median of {args.rounds} rounds\n")
+def tree_env(tree: Path) -> dict[str, str]:
+    """The environment that runs ``tree``'s package (ours: as installed)."""
+    return dict(os.environ) if tree == ROOT else {**os.environ, "PYTHONPATH": str(tree)}
+
+
+def table(walls: dict[str, list[float]], stages: dict[str, list], default: str, rounds: int) -> None:
+    print(f"median of {rounds} rounds (each round's order the last one's reversed)\n")
     print("| run | seconds | / the default | optimization, s | validation and envelopes, s |")
     print("|---|---|---|---|---|")
     here = statistics.median(walls[default])
@@ -106,6 +78,68 @@ def main() -> None:
         wall = statistics.median(times)
         opt, val = (statistics.median(x) for x in zip(*stages[name], strict=True)) if stages[name] else (0, 0)
         print(f"| {name} | {wall:.1f} | {wall / here:.2f} | {opt:.1f} | {val:.1f} |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--reference", help="a commit whose default command is timed beside ours")
+    parser.add_argument("--only-reference", action="store_true", help="ours and the reference only")
+    args = parser.parse_args()
+    default = "`posture-gym reproduce` (defaults, all outputs, wall)"
+    trees = {"ours": ROOT}
+    variants = {  # (flags, environment, tree)
+        default: ([], {}, "ours"),
+        "the same, the envelopes in the main process (no helper process, as before)": (
+            [],
+            {"POSTURE_GYM_HELPER_PROCESS": "0"},
+            "ours",
+        ),
+        "the same on a local Dask cluster (`--workers 2`, wall)": (["--workers", "2"], {}, "ours"),
+        "the paper-faithful experiment only (`--no-feasible --no-validate`, wall)": (
+            ["--no-feasible", "--no-validate"],
+            {},
+            "ours",
+        ),
+    }
+    if args.only_reference:
+        variants = {default: variants[default]}
+    if args.reference:
+        trees["reference"] = reference_tree(args.reference)
+        variants[f"the default command at {args.reference}"] = ([], {}, "reference")
+    for tree in trees.values():  # the kernels cached (a first run compiles what is not)
+        with tempfile.TemporaryDirectory() as out:
+            command = [sys.executable, "-m", "posture_gym.cli", "reproduce", "--out", out, "--quiet"]
+            subprocess.run(command, check=True, capture_output=True, cwd=tree, env=tree_env(tree))
+    walls: dict[str, list[float]] = {name: [] for name in variants}
+    stages: dict[str, list[tuple[float, float]]] = {name: [] for name in variants}
+    for r in range(args.rounds):
+        for name in list(variants) if r % 2 == 0 else list(variants)[::-1]:  # both orders
+            flags, env, tree = variants[name]
+            with tempfile.TemporaryDirectory() as out:
+                start = time.perf_counter()
+                done = subprocess.run(
+                    [sys.executable, "-m", "posture_gym.cli", "reproduce", "--out", out, *flags],
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                    cwd=trees[tree],
+                    env={**tree_env(trees[tree]), **env},
+                )
+                walls[name].append(time.perf_counter() - start)
+                found = re.search(STAGES, done.stdout)
+                if found:
+                    stages[name].append((float(found[1]), float(found[2] or "nan")))
+    if args.only_reference:
+        table(walls, stages, default, args.rounds)
+        return
+    batched, single = [], []
+    pipeline(PostureProblem)  # first calls (kernel cache loads) outside the timing
+    for r in range(args.rounds):  # alternate which goes first
+        for problem_class in (PostureProblem, OneAtATime) if r % 2 == 0 else (OneAtATime, PostureProblem):
+            (batched if problem_class is PostureProblem else single).append(pipeline(problem_class))
+    b, s = statistics.median(batched), statistics.median(single)
+    table(walls, stages, default, args.rounds)
     print(f"| MQEA 550 evaluations + PSSA, batched population | {b:.1f} | | | |")
     print(f"| the same, one individual per ILQR solve | {s:.1f} | | | |")
     print(f"\nbatched / one at a time = {b / s:.2f}")

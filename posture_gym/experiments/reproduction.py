@@ -28,10 +28,11 @@ Every generation of every experiment is checkpointed (atomically);
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -335,12 +336,18 @@ class Optimized:
     seconds: float
 
 
-def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Experiments) -> Optimized:
+def optimize_all(
+    config: ReproduceConfig,
+    execution: Execution,
+    experiments: Experiments,
+    then: Callable[[], Any] | None = None,
+) -> Optimized:
     """Optimize the paper's and the side experiments and run the readings and the
     1-iteration rerun: in this process one after the other (the compiled kernels spread
     each batched solve over every core), or, on a cluster the execution asks for, side by
     side (their generations chunked over the workers, the readings and the rerun as tasks
-    beside them). Both give the same results bit for bit."""
+    beside them). Both give the same results bit for bit. ``then`` runs beside the
+    optimizations once the work beside them is done (on a cluster: as they start)."""
     started = time.perf_counter()
     out = execution.out
 
@@ -354,14 +361,17 @@ def optimize_all(config: ReproduceConfig, execution: Execution, experiments: Exp
     if not execution.uses_cluster:
         remove(experiments.stale)
         steps = [*reading_scores(config.seed), functools.partial(one_iteration_reading, config)]
-        with beside(steps if config.readings else []) as work:  # on the core the solves leave
+        steps = steps if config.readings else []
+        with beside([*steps, *([then] if then else [])]) as work:  # on the core the solves leave
             paper = run("paper", experiments.paper, None, 0)
             side = {name: run(name, problem, None, 0) for name, problem in experiments.side.items()}
-            rows = work.result()
+            rows = work.result()[: len(steps)]
         one_iteration = rows.pop() if rows else None
         return Optimized(paper, side, rows, one_iteration, time.perf_counter() - started)
     with execution.client() as client:
         remove(experiments.stale)  # only now: an unreachable cluster loses nothing
+        if then is not None:
+            then()
         readings = alternative = None
         if config.readings:  # independent of the optimization: tasks beside it
             readings = client.submit(readings_sweep, config.seed, pure=False)
@@ -478,6 +488,31 @@ def run_summary(record: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     }
 
 
+class LateHelper:
+    """The envelopes' helper process (:mod:`~posture_gym.experiments.helper_process`), started
+    by :meth:`start` once the work beside the optimizations is done: its imports (2-4 s of
+    a core) then take the core the side experiments' solves leave (started with the run,
+    they slowed the optimization by 1.5-2 s; started with the validation, they delayed it
+    by as much). A context manager that ends the helper, however the block ends."""
+
+    def __init__(self, use: bool) -> None:
+        self.use, self.helper, self.started = use, None, False
+        self._stack = contextlib.ExitStack()
+
+    def start(self) -> HelperProcess | None:
+        """Start the helper if it is not (called again: the same one); None without one."""
+        if not self.started:
+            self.started = True
+            self.helper = self._stack.enter_context(helper_process(self.use, ENVELOPE_MODULES))
+        return self.helper
+
+    def __enter__(self) -> LateHelper:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stack.close()
+
+
 def reproduce(
     config: ReproduceConfig, execution: Execution, command: list[str] | None = None
 ) -> Reproduction:
@@ -492,10 +527,9 @@ def reproduce(
             "warning: the push topples the robot before control starts; every controller will fall",
             file=sys.stderr,
         )
-    # the envelopes' helper process starts now, its imports beside the optimization
-    with helper_process(config.validate and config.envelope_iterations > 0, ENVELOPE_MODULES) as helper:
-        optimized = optimize_all(config, execution, experiments)
-        reproduction = _outputs(config, execution, experiments, optimized, helper, command)
+    with LateHelper(config.validate and config.envelope_iterations > 0) as helper:
+        optimized = optimize_all(config, execution, experiments, then=helper.start)
+        reproduction = _outputs(config, execution, experiments, optimized, helper.start(), command)
     mark_finished([checkpoint_of(config, execution.out, name) for name in experiments.names])
     reproduction.seconds["all outputs"] = time.perf_counter() - started
     return reproduction
