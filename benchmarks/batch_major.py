@@ -34,11 +34,11 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from posture_gym._reference_tree import ROOT, reference_tree
+
 SIZES = (64, 1024, 4096, 16384)
 POPULATIONS = (50, 500, 5000)
 PER_ROBOT = {
@@ -176,24 +176,6 @@ def _per_robot_rate(kind: str, size: int, seconds: float) -> float | None:
         run()
         best = min(best, time.perf_counter() - t)
     return size / best
-
-
-def reference_tree(commit: str) -> Path:
-    """A worktree of ``commit`` beside the repository's (made once, then reused while it is
-    at that commit; moved to it otherwise)."""
-    git = ["git", "-C", str(ROOT)]
-    verify = [*git, "rev-parse", "--verify", f"{commit}^{{commit}}"]
-    sha = subprocess.run(verify, capture_output=True, text=True)
-    if sha.returncode:
-        raise SystemExit(f"--reference {commit!r}: not a commit of this repository")
-    sha = sha.stdout.strip()
-    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{sha[:12]}"
-    if not (tree / "posture_gym").is_dir():
-        subprocess.run([*git, "worktree", "add", "--detach", str(tree), sha], check=True)
-    head = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True)
-    if head.stdout.strip() != sha:
-        subprocess.run(["git", "-C", str(tree), "checkout", "--quiet", "--detach", sha], check=True)
-    return tree
 
 
 def cache_dir(tree: Path) -> Path:

@@ -27,25 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def reference_tree(commit: str) -> Path:
-    """A worktree of ``commit`` beside the repository's (made once, then reused while it is
-    at that commit; moved to it otherwise)."""
-    git = ["git", "-C", str(ROOT)]
-    verify = [*git, "rev-parse", "--verify", f"{commit}^{{commit}}"]
-    sha = subprocess.run(verify, capture_output=True, text=True)
-    if sha.returncode:
-        raise SystemExit(f"--reference {commit!r}: not a commit of this repository")
-    sha = sha.stdout.strip()
-    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{sha[:12]}"
-    if not (tree / "posture_gym").is_dir():
-        subprocess.run([*git, "worktree", "add", "--detach", str(tree), sha], check=True)
-    head = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True)
-    if head.stdout.strip() != sha:
-        subprocess.run(["git", "-C", str(tree), "checkout", "--quiet", "--detach", sha], check=True)
-    return tree
+from posture_gym._reference_tree import ROOT, reference_tree
 
 
 def _first_env() -> None:

@@ -31,10 +31,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from compile_times import ROOT, reference_tree
 from pymoo.optimize import minimize
 
 from optimizers import MQEA, PSSA
+from posture_gym._reference_tree import ROOT, reference_tree
 from posture_gym.tuning.problem import PostureProblem
 
 

@@ -1,0 +1,33 @@
+"""A git worktree of another commit, for the benchmarks that time this tree against it.
+
+Not part of the package's API: ``benchmarks/`` scripts (``batch_major.py``,
+``compile_times.py``, ``reproduce_time.py``) run a reference commit's package from such a
+tree, on ``PYTHONPATH``, beside this one's.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The repository this package was imported from (a clone: the benchmarks' checkout)."""
+
+
+def reference_tree(commit: str) -> Path:
+    """A worktree of ``commit`` beside the repository's (made once, then reused while it is
+    at that commit; moved to it otherwise). ``SystemExit`` naming it if it is no commit."""
+    git = ["git", "-C", str(ROOT)]
+    verify = [*git, "rev-parse", "--verify", f"{commit}^{{commit}}"]
+    sha = subprocess.run(verify, capture_output=True, text=True)
+    if sha.returncode:
+        raise SystemExit(f"--reference {commit!r}: not a commit of this repository")
+    sha = sha.stdout.strip()
+    tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{sha[:12]}"
+    if not (tree / "posture_gym").is_dir():
+        subprocess.run([*git, "worktree", "add", "--detach", str(tree), sha], check=True)
+    head = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.stdout.strip() != sha:
+        subprocess.run(["git", "-C", str(tree), "checkout", "--quiet", "--detach", sha], check=True)
+    return tree
