@@ -37,7 +37,10 @@ import sys
 import time
 from pathlib import Path
 
-from posture_gym._reference_tree import ROOT, reference_tree
+from posture_gym._reference_tree import reference_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The checkout this script belongs to (its package is "ours")."""
 
 SIZES = (64, 1024, 4096, 16384)
 POPULATIONS = (50, 500, 5000)
@@ -223,7 +226,7 @@ def main() -> None:
     if args.child:
         _child(args.child[0], int(args.child[1]), float(args.child[2]))
         return
-    trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
+    trees = {"ours": ROOT, "reference": reference_tree(args.reference, ROOT)}
     cases = [("vector", s) for s in SIZES] + [("single", 1)]
     cases += [(kind, size) for kind, (size, _) in PER_ROBOT.items()]
     if not args.no_ilqr:

@@ -27,7 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from posture_gym._reference_tree import ROOT, reference_tree
+from posture_gym._reference_tree import reference_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The checkout this script belongs to (its package is "ours")."""
 
 
 def _first_env() -> None:
@@ -137,7 +140,7 @@ def main() -> None:
     if args.child:
         _first_env()
         return
-    trees = {"ours": ROOT, "reference": reference_tree(args.reference)}
+    trees = {"ours": ROOT, "reference": reference_tree(args.reference, ROOT)}
     if args.paths:
         runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
         for _ in range(args.rounds):

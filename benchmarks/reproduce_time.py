@@ -34,8 +34,11 @@ import numpy as np
 from pymoo.optimize import minimize
 
 from optimizers import MQEA, PSSA
-from posture_gym._reference_tree import ROOT, reference_tree
+from posture_gym._reference_tree import reference_tree
 from posture_gym.tuning.problem import PostureProblem
+
+ROOT = Path(__file__).resolve().parents[1]
+"""The checkout this script belongs to (its package is "ours")."""
 
 
 class OneAtATime(PostureProblem):
@@ -65,8 +68,8 @@ def pipeline(problem_class) -> float:
 
 
 def tree_env(tree: Path) -> dict[str, str]:
-    """The environment that runs ``tree``'s package (ours: as installed)."""
-    return dict(os.environ) if tree == ROOT else {**os.environ, "PYTHONPATH": str(tree)}
+    """The environment that runs ``tree``'s package (this checkout's, or the reference's)."""
+    return {**os.environ, "PYTHONPATH": str(tree)}
 
 
 def table(walls: dict[str, list[float]], stages: dict[str, list], default: str, rounds: int) -> None:
@@ -86,6 +89,8 @@ def main() -> None:
     parser.add_argument("--reference", help="a commit whose default command is timed beside ours")
     parser.add_argument("--only-reference", action="store_true", help="ours and the reference only")
     args = parser.parse_args()
+    if args.only_reference and not args.reference:
+        parser.error("--only-reference needs --reference COMMIT")
     default = "`posture-gym reproduce` (defaults, all outputs, wall)"
     trees = {"ours": ROOT}
     variants = {  # (flags, environment, tree)
@@ -105,7 +110,7 @@ def main() -> None:
     if args.only_reference:
         variants = {default: variants[default]}
     if args.reference:
-        trees["reference"] = reference_tree(args.reference)
+        trees["reference"] = reference_tree(args.reference, ROOT)
         variants[f"the default command at {args.reference}"] = ([], {}, "reference")
     for tree in trees.values():  # the kernels cached (a first run compiles what is not)
         with tempfile.TemporaryDirectory() as out:

@@ -11,18 +11,17 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-"""The repository this package was imported from (a clone: the benchmarks' checkout)."""
 
-
-def reference_tree(commit: str) -> Path:
-    """A worktree of ``commit`` beside the repository's (made once, then reused while it is
-    at that commit; moved to it otherwise). ``SystemExit`` naming it if it is no commit."""
-    git = ["git", "-C", str(ROOT)]
+def reference_tree(commit: str, repository: Path) -> Path:
+    """A worktree of ``commit`` of ``repository`` (the calling benchmark's checkout: the
+    folder above its ``benchmarks/``), made once in the temporary directory, then reused
+    while it is at that commit and moved to it otherwise. ``SystemExit`` naming ``commit``
+    if it is no commit there."""
+    git = ["git", "-C", str(repository)]
     verify = [*git, "rev-parse", "--verify", f"{commit}^{{commit}}"]
     sha = subprocess.run(verify, capture_output=True, text=True)
     if sha.returncode:
-        raise SystemExit(f"--reference {commit!r}: not a commit of this repository")
+        raise SystemExit(f"--reference {commit!r}: not a commit of the repository at {repository}")
     sha = sha.stdout.strip()
     tree = Path(tempfile.gettempdir()) / f"posture-gym-reference-{sha[:12]}"
     if not (tree / "posture_gym").is_dir():

@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from posture_gym._checks import flag, positive
 from posture_gym.control.cost import CostDerivatives, CostTerm
@@ -217,14 +217,35 @@ class FeasibilityPenalty(CostTerm):
         """The joint ranges the penalty keeps the joints in: (n, 2), or (0, 2) for none."""
         return self.model.joint_ranges if self.feasibility.joint_ranges else np.zeros((0, 2))
 
+    def _checked(self, X: ArrayLike, U: ArrayLike) -> tuple[Array, Array]:
+        """``X`` (B, N+1, 2n) and ``U`` (B, N, n) as the kernels read them (C-contiguous
+        float64); a ``ValueError`` naming the shapes otherwise (the kernels check no bounds)."""
+        X, U = kernel_array(X), kernel_array(U)
+        n = self.model.n
+        if (
+            X.ndim != 3
+            or U.ndim != 3
+            or X.shape[2] != 2 * n
+            or U.shape[2] != n
+            or (X.shape[0] != U.shape[0] or X.shape[1] != U.shape[1] + 1)
+        ):
+            raise ValueError(
+                f"the feasibility penalty takes states (B, N+1, {2 * n}) and torques (B, N, {n}), "
+                f"got {X.shape} and {U.shape}"
+            )
+        return X, U
+
     def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
         """The penalty of each trajectory, compiled in one pass
-        (:func:`~posture_gym.kernels.contact.penalty_values_range`): the same bit for bit as
-        :meth:`reference_value`, without its constraint arrays."""
+        (:func:`~posture_gym.kernels.contact.penalty_values_range`): the same bits as
+        :meth:`reference_value` on C-contiguous float64 trajectories (what the ILQR passes;
+        numpy's sums follow the memory layout, so another layout may differ in the last bit),
+        without its constraint arrays."""
+        X, U = self._checked(X, U)
         m, f = self.model, self.feasibility
         out = np.empty(len(X))
         args = (
-            m.data, kernel_array(X), kernel_array(U), m.foot_toe - f.zmp_margin, m.foot_heel - f.zmp_margin,
+            m.data, X, U, m.foot_toe - f.zmp_margin, m.foot_heel - f.zmp_margin,
             f.friction, 1.0 / (m.total_mass * m.gravity), kernel_array(self._limits()), 0.5 * f.weight, out,
         )  # fmt: skip
         threads.over_rows(kc.penalty_values_range, len(X), args, 8)
@@ -242,12 +263,12 @@ class FeasibilityPenalty(CostTerm):
         w = self.feasibility.weight
         if w == 0:
             return
+        X, U = self._checked(X, U)
         with np.errstate(all="ignore"):
             g = self._running(X, U)
         m, f = self.model, self.feasibility
-        X = kernel_array(X)
         args = (
-            m.data, X, kernel_array(U), kernel_array(g), m.foot_toe - f.zmp_margin,
+            m.data, X, U, kernel_array(g), m.foot_toe - f.zmp_margin,
             m.foot_heel - f.zmp_margin, f.friction, 1.0 / (m.total_mass * m.gravity), w,
             d.lx, d.lu, d.lxx, d.luu, d.lux,
         )  # fmt: skip

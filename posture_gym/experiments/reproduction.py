@@ -490,10 +490,11 @@ def run_summary(record: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
 
 class LateHelper:
     """The envelopes' helper process (:mod:`~posture_gym.experiments.helper_process`), started
-    by ``start()`` once the work beside the optimizations is done: its imports (2-4 s of
-    a core) then take the core the side experiments' solves leave (started with the run,
-    they slowed the optimization by 1.5-2 s; started with the validation, they delayed it
-    by as much). A context manager that ends the helper, however the block ends."""
+    by ``start()`` once the work beside the optimizations is done (with none, as they
+    start): its imports (2-4 s of a core) then take the core the side experiments' solves
+    leave (started with the run beside the readings, they slowed the optimization by
+    1.5-2 s; started with the validation, they delayed it by as much). A context manager
+    that ends the helper, however the block ends."""
 
     def __init__(self, use: bool) -> None:
         self.use, self.helper, self.started = use, None, False

@@ -170,10 +170,11 @@ def _block_sum(a, lo, n):
 @njit(**JIT)
 def pairwise_sum(a, lo, n):
     """``a[lo:lo + n].sum()`` in numpy's order, bit for bit: its pairwise summation (blocks
-    of at most 128 values, ``_block_sum``, a longer run halved at a multiple of eight
-    and the halves' sums added), so a compiled reduction gives what ``ndarray.sum`` over a
-    contiguous axis gives. The halving runs on a stack of its own, not by recursion (numba's
-    disk cache cannot load a recursive function: numba issue 6061)."""
+    of at most 128 values, ``_block_sum``, a longer run halved at a multiple of eight and
+    the halves' sums added), so a compiled reduction gives what ``ndarray.sum`` over a
+    contiguous axis of float64 gives (the sums are float64; no bounds are checked). The
+    halving runs on a stack of its own, not by recursion (numba's disk cache cannot load a
+    recursive function: numba issue 6061)."""
     starts, sizes, stage = np.empty(64, np.int64), np.empty(64, np.int64), np.empty(64, np.int64)
     sums = np.empty(64)
     top, held = 0, 0

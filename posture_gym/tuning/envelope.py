@@ -220,6 +220,19 @@ def push_envelope(
     return bisect_envelopes(problem, weights, [(kind, simulator, high)], iterations)[0]
 
 
+def _some(what: str, values: Any, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    """``values`` as a tuple of distinct names out of ``allowed``, at least one (one name
+    alone is a tuple of one, not its letters)."""
+    values = (values,) if isinstance(values, str) else tuple(values)
+    if not values:
+        raise ValueError(f"{what} must name at least one of {allowed}, got none")
+    for value in values:
+        choice(what[:-1], value, allowed)
+    if len(set(values)) < len(values):
+        raise ValueError(f"{what} must not repeat a name, got {values}")
+    return values
+
+
 def envelope_table(
     problem: PostureProblem,
     weights: dict[str, ArrayLike],
@@ -232,8 +245,7 @@ def envelope_table(
     per step), with each kind's search bound ``*_high`` and ``*_resolution``: 0 means less
     than the resolution, the bound means at least the bound. A table of one kind is the
     same as that kind's part of the table of both."""
-    for kind in kinds:
-        choice("kind", kind, KINDS)
+    kinds, simulators = _some("kinds", kinds, KINDS), _some("simulators", simulators, SIMULATORS)
     names = list(weights)
     W = np.array([np.asarray(weights[k], dtype=np.float64) for k in names])
     unique, index = np.unique(W, axis=0, return_inverse=True)  # PSSA's cases often pick alike

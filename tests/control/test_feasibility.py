@@ -153,6 +153,20 @@ def test_the_compiled_penalty_equals_the_numpy_one_bit_for_bit(joint_ranges):
         assert np.all(ours > 0) and (B < 3 or np.isinf(ours[[1, 2]]).all())
 
 
+def test_the_compiled_penalty_refuses_trajectories_of_the_wrong_shape():
+    """The kernels check no bounds: a shape that does not fit is a ValueError, not a read
+    past an array's end."""
+    term = FeasibilityPenalty(CHAIN, Feasibility())
+    X, U = np.zeros((4, 11, 8)), np.zeros((4, 10, 4))
+    d = CostDerivatives.zeros(4, 10, 8, 4)
+    for bad_X, bad_U in ((X, U[:2]), (X, np.zeros((4, 20, 4))), (X[..., :6], U), (X, U[0]), (X[0], U[0])):
+        with pytest.raises(ValueError, match=r"states \(B, N\+1, 8\) and torques \(B, N, 4\)"):
+            term.value(bad_X, bad_U, np.arange(4))
+        with pytest.raises(ValueError, match="states"):
+            term.add_derivatives(bad_X, bad_U, np.arange(4), d)
+    assert term.value(X[:0], U[:0], np.arange(0)).shape == (0,)
+
+
 def test_the_compiled_joint_range_derivatives_equal_the_exact_ones():
     """On top of the contact terms: ``w (q - high)+ - w (low - q)+`` and ``w`` on the diagonal
     where a joint is past a stop, at every state; a non-finite excursion adds nothing."""

@@ -50,8 +50,16 @@ def test_a_table_of_one_kind_is_that_kinds_part_of_the_table_of_both():
     parts = [envelope_table(problem, weights, 2, kinds=(kind,)) for kind in ("force", "impulse")]
     assert {name: {**parts[0][name], **parts[1][name]} for name in weights} == both
     assert list(both["a"]) == [k for part in parts for k in part["a"]]  # the record's key order
-    with pytest.raises(ValueError, match="kind"):
-        envelope_table(problem, weights, 2, kinds=("kick",))
+    assert envelope_table(problem, weights, 2, kinds="force") == parts[0]  # one name, not its letters
+    for kinds, message in (
+        ((), "at least one"),
+        (("kick",), "kind must be one of"),
+        (("force",) * 2, "repeat"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            envelope_table(problem, weights, 2, kinds=kinds)
+    with pytest.raises(ValueError, match="simulators must name at least one"):
+        envelope_table(problem, weights, 2, simulators=[])
 
 
 def test_trials_that_share_their_starts_are_solved_once_and_judged_apart(monkeypatch):
