@@ -95,6 +95,16 @@ def test_a_function_without_a_module_compiles(options):
     assert options == []
 
 
+def test_a_function_without_a_module_compiles_beside_another_compiler():
+    """The compile locks of processes compiling side by side use the same test of ours."""
+    from posture_gym.kernels.shared_compile import one_compiler_per_kernel
+
+    scope: dict = {}
+    exec("def made(x):\n    return x.sum() + 1.0\n", scope)
+    with one_compiler_per_kernel():
+        assert njit(scope["made"])(np.eye(3)) == 4.0
+
+
 def test_a_helper_of_ours_inside_ours_is_one_span(options):
     inner = njit(_function("inner", "posture_gym.probe"))
 

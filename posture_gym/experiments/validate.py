@@ -299,12 +299,12 @@ def submit_envelopes(
 def add_envelopes(results: dict[str, dict[str, Any]], envelopes: dict[str, list[Task]]) -> None:
     """Each row's ``envelope`` from the tasks of :func:`submit_envelopes`, the last submitted
     taken first: a task the helper has not started is computed here meanwhile."""
-    tasks = [(exp, i) for exp in envelopes for i in range(len(envelopes[exp]))]
-    tables = {key: envelopes[key[0]][key[1]].result() for key in reversed(tasks)}
-    for exp, kinds in envelopes.items():
+    for tasks in reversed(list(envelopes.values())):
+        for task in reversed(tasks):
+            task.result()  # one not started yet is computed here; the task keeps its result
+    for exp, tasks in envelopes.items():
         for name, row in results[exp]["rows"].items():
-            parts = [tables[exp, i].get(name, {}) for i in range(len(kinds))]
-            row["envelope"] = {k: v for part in parts for k, v in part.items()}
+            row["envelope"] = {k: v for task in tasks for k, v in task.result().get(name, {}).items()}
 
 
 def validate_experiments(

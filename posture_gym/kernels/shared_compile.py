@@ -23,12 +23,12 @@ from typing import Any
 from numba.core import sigutils
 from numba.core.dispatcher import Dispatcher
 
+from posture_gym.kernels.codegen import OURS
+
 try:
     import fcntl
 except ImportError:  # not POSIX: no locks
     fcntl = None
-
-OURS = "posture_gym."
 
 
 def cache_folder(kernel: Any) -> Path:
@@ -88,7 +88,7 @@ def one_compiler_per_kernel() -> Iterator[None]:
 
     def compile_once(self: Dispatcher, sig: Any) -> Any:
         func = self.py_func
-        if not func.__module__.startswith(OURS):
+        if not (func.__module__ or "").startswith(OURS):
             return original(self, sig)
         args, _ = sigutils.normalize_signature(sig)
         args = tuple(args)
