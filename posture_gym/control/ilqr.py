@@ -43,6 +43,7 @@ decrease falls below ``tol``.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -54,7 +55,7 @@ from posture_gym._checks import choice, fast_path_applies, integer, is_number, p
 from posture_gym.control.candidates import Candidates
 from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
 from posture_gym.control.workspace import Workspace, workspace
-from posture_gym.kernels import kernel_array, riccati
+from posture_gym.kernels import kernel_array, riccati, threads
 from posture_gym.kernels.threads import thread_count
 
 Array = NDArray[np.float64]
@@ -66,6 +67,10 @@ BOX_RULES = {"clamp": riccati.CLAMP, "qp": riccati.BOX_QP}
 ITERATION_LIMIT = 1000
 """The most ILQR iterations one solve may run (each is a Riccati sweep and line search in
 compiled code, where Ctrl-C cannot stop it; converged solves take 5-30)."""
+
+SHARE_MIN_PROBLEMS = 8
+"""Problems a thread's share of a split solve has at least (smaller batches are solved
+whole, their kernels split over the threads)."""
 
 CONVERGED, MAX_ITER, DIVERGED, STALLED = "converged", "max_iter", "diverged", "stalled"
 """Final per-problem status: the stopping rule was met; the iteration budget ran out
@@ -126,6 +131,22 @@ class ILQRResult:
             None if self.grad_u is None else self.grad_u[p],
             batched=False,
         )
+
+
+def joined(results: Sequence[ILQRResult]) -> ILQRResult:
+    """The batched results of consecutive shares of a batch as one result, as if solved
+    together: a share whose iterations ended first repeats its final costs in the cost
+    history, as its problems' costs stay while the others iterate."""
+    length = max(len(r.cost_history) for r in results)
+    history = [
+        np.concatenate([r.cost_history[i] if i < len(r.cost_history) else r.cost for r in results])
+        for i in range(length)
+    ]
+    grad = None if any(r.grad_u is None for r in results) else np.concatenate([r.grad_u for r in results])
+    fields = ("x", "u", "K", "k", "cost", "iterations", "status")
+    return ILQRResult(
+        *(np.concatenate([getattr(r, name) for r in results]) for name in fields), history, grad
+    )
 
 
 @dataclass
@@ -353,6 +374,58 @@ class ILQR:
                 Xn[:, k + 1] = x
         return Xn, Un
 
+    def _x_init(self, x_init: ArrayLike | None, P: int) -> Array | None:
+        """``x_init`` checked and broadcast to (P, N+1, n) (a read-only view), or None."""
+        if x_init is None:
+            return None
+        N, n = self.horizon, self.n
+        X = np.asarray(x_init, dtype=np.float64)
+        if X.shape not in ((N + 1, n), (P, N + 1, n)):
+            raise ValueError(f"x_init must have shape ({N + 1}, {n}) or ({P}, {N + 1}, {n}), got {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("x_init must be finite (got NaN or inf)")
+        return np.broadcast_to(X, (P, N + 1, n))
+
+    def _shares(self, P: int, paper_cost: bool) -> list[tuple[int, int]]:
+        """The problems' shares of a solve split over the threads (one share: not split).
+
+        Each problem's solve depends on none of its batch-mates, so a batch splits into
+        independent solves, one a thread, each with single-threaded kernels: a thread then
+        also runs its share's Python between the kernel calls, and no thread waits at the
+        end of every kernel call for the slowest share of it (split call by call, a
+        generation of 50 problems kept 1.5 of the 2 cores busy). Only the paper's cost
+        splits (a ``cost=`` the caller built is one object over the whole batch), and only
+        with cost terms that every problem shares."""
+        shared_terms = not self.cost_terms or Cost(self.cost_terms).size is None
+        parts = min(thread_count(), P // SHARE_MIN_PROBLEMS)
+        if not paper_cost or not shared_terms or parts < 2:
+            return [(0, P)]
+        return threads.shares(P, parts)
+
+    def _solve_in_shares(
+        self,
+        shares: list[tuple[int, int]],
+        X0: Array,
+        W: Array,
+        max_iter: int,
+        tol: float | None,
+        U: Array,
+        init: str,
+        X_init: Array | None,
+        force: Array | None,
+    ) -> ILQRResult:
+        """The batch solved as independent shares, one a thread, joined in order."""
+
+        def solve_share(lo: int, hi: int) -> ILQRResult:
+            with threads.capped(1):
+                return self.solve(
+                    X0[lo:hi], W[lo:hi], max_iter, tol, U[lo:hi], init, None,
+                    None if X_init is None else X_init[lo:hi], None if force is None else force[lo:hi],
+                )  # fmt: skip
+
+        results = threads.run_returning([functools.partial(solve_share, lo, hi) for lo, hi in shares])
+        return joined(results)
+
     def _initial(
         self,
         X0: Array,
@@ -362,19 +435,12 @@ class ILQR:
         x_init: ArrayLike | None = None,
         force: Array | None = None,
     ) -> tuple[Array, Array | None]:
-        """The nominal states of iteration 1 and their defects (None for a rollout)."""
+        """The nominal states of iteration 1 and their defects (None for a rollout);
+        ``x_init`` as :meth:`_x_init` returns it."""
         if x_init is not None:
-            P, N, n = len(X0), self.horizon, self.n
-            X = np.asarray(x_init, dtype=np.float64)
-            if X.shape not in ((N + 1, n), (P, N + 1, n)):
-                raise ValueError(
-                    f"x_init must have shape ({N + 1}, {n}) or ({P}, {N + 1}, {n}), got {X.shape}"
-                )
-            if not np.all(np.isfinite(X)):
-                raise ValueError("x_init must be finite (got NaN or inf)")
             if max_iter == 0:  # no iteration to close its gaps: the rollout, as for any init
                 return self.rollout(X0, U, force), None
-            X = np.broadcast_to(X, (P, N + 1, n)).copy()
+            X = x_init.copy()
             X[:, 0] = X0
             return X, self.gaps(X, U, force)
         if init == "rollout" or max_iter == 0:
@@ -552,6 +618,10 @@ class ILQR:
         ``observer``); it needs dynamics with ``accepts_force`` (those of
         :func:`~posture_gym.control.discretization.discretize`). The cost terms do not see
         it (the contact constraints are those of the unpushed robot).
+
+        With the paper's cost, a batch of at least ``2 * SHARE_MIN_PROBLEMS`` problems is
+        solved in shares, one a kernel thread (:func:`numba.set_num_threads` sets how many),
+        each share an independent solve; the result is the whole batch's bit for bit.
         """
         integer("max_iter", max_iter, minimum=0, maximum=ITERATION_LIMIT)
         if tol is not None:
@@ -559,10 +629,16 @@ class ILQR:
         choice("init", init, INITS)
         if init == "target" and self.target is None:
             raise ValueError("init='target' needs dynamics.target")
-        X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
+        X0, cost_given, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
         force = self._force(external_force, P)
-        X, gaps = self._initial(X0, U, init, max_iter, x_init, force)
+        X_init = self._x_init(x_init, P)
+        shares = self._shares(P, cost is None)
+        if len(shares) > 1:
+            W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (P, self.n + self.m))
+            return self._solve_in_shares(shares, X0, W, max_iter, tol, U, init, X_init, force)
+        cost = cost_given
+        X, gaps = self._initial(X0, U, init, max_iter, X_init, force)
         J = cost.value(X, U, np.arange(P))
         infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))
         s = _Solve(

@@ -8,15 +8,19 @@ left spinning between calls, would slow a neighbouring process.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any, TypeVar
 
 import numba
 import numba.np.ufunc.parallel as numba_parallel
+
+T = TypeVar("T")
 
 
 def thread_count() -> int:
@@ -25,10 +29,26 @@ def thread_count() -> int:
 
     Read without starting numba's threading layer: :func:`numba.get_num_threads` starts it
     (OpenMP here), after which a forked child that runs a ``prange`` kernel aborts. Before
-    the layer is up, no thread has set a count, so the configured one holds."""
+    the layer is up, no thread has set a count, so the configured one holds. Inside
+    :func:`capped`, its count."""
+    cap = getattr(_LOCAL, "cap", None)
+    if cap is not None:
+        return cap
     if not numba_parallel._is_initialized:
         return numba.config.NUMBA_NUM_THREADS
     return numba.get_num_threads()
+
+
+@contextlib.contextmanager
+def capped(count: int) -> Iterator[None]:
+    """Kernels called from this thread use ``count`` threads at most while inside (a
+    share of work already running beside others in a thread of its own)."""
+    before = getattr(_LOCAL, "cap", None)
+    _LOCAL.cap = min(count, thread_count())
+    try:
+        yield
+    finally:
+        _LOCAL.cap = before
 
 
 def cores() -> int:
@@ -69,6 +89,17 @@ def over_rows(kernel: Callable[..., None], rows: int, args: tuple, min_rows: int
     ``min_rows`` rows on (below, where starting threads costs more than it gains, one)."""
     parts = thread_count() if rows >= min_rows else 1
     run([functools.partial(kernel, *args, lo, hi) for lo, hi in shares(rows, parts)])
+
+
+def run_returning(tasks: list[Callable[[], T]]) -> list[T]:
+    """Run ``tasks`` as :func:`run` does and return their results in order."""
+    results: list[Any] = [None] * len(tasks)
+
+    def keeping(i: int, task: Callable[[], T]) -> None:
+        results[i] = task()
+
+    run([functools.partial(keeping, i, task) for i, task in enumerate(tasks)])
+    return results
 
 
 def run(tasks: list[Callable[[], None]]) -> None:

@@ -1,0 +1,160 @@
+"""A batched ILQR solve split over the threads, one independent solve a share, gives the
+whole batch's result bit for bit; what cannot split is solved whole."""
+
+import gymnasium as gym
+import numba
+import numpy as np
+import pytest
+
+import posture_gym  # noqa: F401
+from posture_gym.control.cost import Cost, DiagonalQuadratic
+from posture_gym.control.discretization import discretize
+from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
+from posture_gym.control.ilqr import CONVERGED, ILQR, SHARE_MIN_PROBLEMS, ILQRResult, joined
+from posture_gym.kernels import threads
+from posture_gym.model import FourLinkModel
+
+FIELDS = ("x", "u", "K", "k", "cost", "iterations", "status", "grad_u")
+P = 2 * SHARE_MIN_PROBLEMS + 3  # two uneven shares on two threads
+
+
+@pytest.fixture(scope="module")
+def starts():
+    """The first share's problems start upright (they converge within a few iterations),
+    the second's from pushed states (they iterate longer)."""
+    pushed = gym.make("FourLinkImpulse-v0").reset(seed=0)[0]
+    rng = np.random.default_rng(7)
+    upright = FourLinkModel().upright_state
+    x0 = pushed + rng.normal(0, 0.01, (P, 8))
+    x0[: P // 2] = upright + rng.normal(0, 1e-4, (P // 2, 8))
+    weights = np.column_stack(
+        [rng.uniform(0, 3000, (P, 4)), rng.uniform(0, 5, (P, 4)), rng.uniform(0, 1e-5, (P, 4))]
+    )
+    return x0, weights
+
+
+@pytest.fixture
+def two_threads(threads):
+    if threads < 2:
+        pytest.skip("one thread here: nothing splits")
+    return threads
+
+
+def solver(**kwargs):
+    return ILQR(discretize(FourLinkModel(), 0.01), horizon=kwargs.pop("horizon", 120), **kwargs)
+
+
+def whole(ilqr, *args, **kwargs):
+    with threads.capped(1):
+        return ilqr.solve(*args, **kwargs)
+
+
+def assert_same(split: ILQRResult, together: ILQRResult) -> None:
+    for name in FIELDS:
+        np.testing.assert_array_equal(getattr(split, name), getattr(together, name), err_msg=name)
+    assert len(split.cost_history) == len(together.cost_history)
+    for a, b in zip(split.cost_history, together.cost_history, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def counting_shares(monkeypatch):
+    calls = []
+    original = ILQR._solve_in_shares
+
+    def spy(self, shares, *args):
+        calls.append(shares)
+        return original(self, shares, *args)
+
+    monkeypatch.setattr(ILQR, "_solve_in_shares", spy)
+    return calls
+
+
+def test_a_split_solve_is_the_whole_batch_bit_for_bit(starts, two_threads, monkeypatch):
+    x0, weights = starts
+    ilqr = solver()
+    calls = counting_shares(monkeypatch)
+    split = ilqr.solve(x0, weights, max_iter=8, tol=1e-3)
+    assert calls == [threads.shares(P, 2)]
+    together = whole(ilqr, x0, weights, max_iter=8, tol=1e-3)
+    assert len(calls) == 1  # capped to one thread: solved whole
+    assert_same(split, together)
+    # the upright share stopped first: its final costs fill the history's later entries
+    first, second = (split.iterations[lo:hi] for lo, hi in calls[0])
+    assert first.max() < second.max() == len(split.cost_history)
+    assert np.all(split.status[: P // 2] == CONVERGED)
+
+
+def test_the_split_keeps_every_input_of_each_problem(starts, two_threads, monkeypatch):
+    """Cost terms shared by every problem, controls, nominal states and forces per problem
+    or shared, the box QP: each share gets its problems' rows."""
+    x0, weights = starts
+    rng = np.random.default_rng(8)
+    model = FourLinkModel()
+    ilqr = solver(horizon=60, box="qp", cost_terms=[FeasibilityPenalty(model, Feasibility())])
+    u_init = rng.normal(0, 5, (P, 60, 4))
+    x_init = np.tile(model.upright_state, (61, 1))
+    force = rng.normal(0, 20, (P, 2))
+    calls = counting_shares(monkeypatch)
+    kwargs = dict(max_iter=4, u_init=u_init, x_init=x_init, external_force=force)
+    split = ilqr.solve(x0, weights, **kwargs)
+    assert len(calls) == 1
+    assert_same(split, whole(ilqr, x0, weights, **kwargs))
+    shared_weights = ilqr.solve(x0, weights[0], max_iter=2, init="rollout")  # one weight row for all
+    assert len(calls) == 2
+    assert_same(shared_weights, whole(ilqr, x0, weights[0], max_iter=2, init="rollout"))
+
+
+def test_what_cannot_split_is_solved_whole(starts, two_threads, monkeypatch):
+    x0, weights = starts
+    ilqr = solver(horizon=40)
+    calls = counting_shares(monkeypatch)
+    target = ilqr.target
+    cost = Cost([DiagonalQuadratic(target, weights[:, :8], weights[:, 8:], None, None, 1.0, 2.0)])
+    ilqr.solve(x0, cost=cost, max_iter=1)  # a cost the caller built: one object over the batch
+    small = 2 * SHARE_MIN_PROBLEMS - 1
+    ilqr.solve(x0[:small], weights[:small], max_iter=1)  # too few problems for two shares
+    own_rows = DiagonalQuadratic(target, weights[:, :8], np.zeros((P, 4)))
+    per_problem = solver(horizon=40, cost_terms=[own_rows])
+    per_problem.solve(x0, weights, max_iter=1)  # a cost term with rows of its own
+    assert calls == []
+    ilqr.solve(x0[: small + 1], weights[: small + 1], max_iter=1)
+    assert len(calls) == 1
+
+
+def test_bad_input_names_the_whole_batch(starts, two_threads):
+    x0, weights = starts
+    with pytest.raises(ValueError, match=rf"\({P}, 41, 8\)"):
+        solver(horizon=40).solve(x0, weights, x_init=np.zeros((3, 41, 8)))
+
+
+def test_joined_results_repeat_a_finished_share_s_final_cost():
+    def result(costs, history):
+        count = len(costs)
+        return ILQRResult(
+            np.zeros((count, 3, 1)), np.zeros((count, 2, 1)), np.zeros((count, 2, 1, 1)),
+            np.zeros((count, 2, 1)), np.asarray(costs, float), np.full(count, len(history)),
+            np.full(count, CONVERGED), [np.asarray(h, float) for h in history], None,
+        )  # fmt: skip
+
+    both = joined([result([1.0], [[3.0], [1.0]]), result([5.0, 6.0], [[9.0, 9.0], [7.0, 8.0], [5.0, 6.0]])])
+    np.testing.assert_array_equal(np.array(both.cost_history), [[3, 9, 9], [1, 7, 8], [1, 5, 6]])
+    np.testing.assert_array_equal(both.cost, [1, 5, 6])
+    assert both.grad_u is None and both.x.shape == (3, 3, 1)
+    unsolved = joined([result([2.0], []), result([4.0], [[4.0]])])  # a share that never iterated
+    np.testing.assert_array_equal(np.array(unsolved.cost_history), [[2, 4]])
+
+
+def test_capped_holds_in_its_thread_only_and_is_restored():
+    before = threads.thread_count()
+    seen = []
+    with threads.capped(1):
+        seen.append(threads.thread_count())
+        with threads.capped(4):  # never raises a cap
+            seen.append(threads.thread_count())
+        seen.append(threads.thread_count())
+        other = threads.run_returning([lambda: threads.thread_count(), lambda: threads.thread_count()])
+    assert seen == [1, 1, 1]
+    assert other == [1, numba.config.NUMBA_NUM_THREADS]  # a pool thread has a count of its own
+    with pytest.raises(RuntimeError), threads.capped(1):
+        raise RuntimeError
+    assert threads.thread_count() == before
