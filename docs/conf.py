@@ -46,6 +46,7 @@ extensions = [
     "sphinx.ext.napoleon",
     "env_pages",  # environments/*.md from the env classes' docstrings (Gymnasium's format)
     "api_reference",  # public import paths resolve; tutorials re-run when the sources change
+    "titles_navigation",  # furo's sidebar without copying every page's contents for every page
 ]
 
 # every cross-reference must resolve (-W makes a dangling one an error), except to the
