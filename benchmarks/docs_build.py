@@ -35,7 +35,8 @@ raise SystemExit(main(["-E", "-q", "-b", "html", {docs!r}, {out!r}]))
 
 def build(out: Path, without: bool) -> float:
     code = CHILD.format(without=without, docs=str(DOCS), out=str(out))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(DOCS / "_ext"), os.environ.get("PYTHONPATH", "")]), "POSTURE_GYM_COMPILE_NOTICE": "0"}
+    path = os.pathsep.join([str(DOCS / "_ext"), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path, "POSTURE_GYM_COMPILE_NOTICE": "0"}
     start = time.perf_counter()
     subprocess.run([sys.executable, "-c", code], check=True, env=env)
     return time.perf_counter() - start
