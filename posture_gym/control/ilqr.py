@@ -406,7 +406,7 @@ class ILQR:
         self,
         shares: list[tuple[int, int]],
         X0: Array,
-        W: Array,
+        weights: ArrayLike,
         max_iter: int,
         tol: float | None,
         U: Array,
@@ -415,6 +415,7 @@ class ILQR:
         force: Array | None,
     ) -> ILQRResult:
         """The batch solved as independent shares, one a thread, joined in order."""
+        W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (len(X0), self.n + self.m))
 
         def solve_share(lo: int, hi: int) -> ILQRResult:
             with threads.capped(1):
@@ -619,9 +620,8 @@ class ILQR:
         :func:`~posture_gym.control.discretization.discretize`). The cost terms do not see
         it (the contact constraints are those of the unpushed robot).
 
-        With the paper's cost, a batch of at least ``2 * SHARE_MIN_PROBLEMS`` problems is
-        solved in shares, one a kernel thread (:func:`numba.set_num_threads` sets how many),
-        each share an independent solve; the result is the whole batch's bit for bit.
+        A batch of ``2 * SHARE_MIN_PROBLEMS`` problems or more with the paper's cost is solved
+        in independent shares, one a kernel thread, giving the whole batch's result bit for bit.
         """
         integer("max_iter", max_iter, minimum=0, maximum=ITERATION_LIMIT)
         if tol is not None:
@@ -629,15 +629,12 @@ class ILQR:
         choice("init", init, INITS)
         if init == "target" and self.target is None:
             raise ValueError("init='target' needs dynamics.target")
-        X0, cost_given, U, batched = self._inputs(x0, weights, cost, u_init)
+        paper_cost = cost is None
+        X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
-        force = self._force(external_force, P)
-        X_init = self._x_init(x_init, P)
-        shares = self._shares(P, cost is None)
-        if len(shares) > 1:
-            W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (P, self.n + self.m))
-            return self._solve_in_shares(shares, X0, W, max_iter, tol, U, init, X_init, force)
-        cost = cost_given
+        force, X_init = self._force(external_force, P), self._x_init(x_init, P)
+        if len(shares := self._shares(P, paper_cost)) > 1:
+            return self._solve_in_shares(shares, X0, weights, max_iter, tol, U, init, X_init, force)
         X, gaps = self._initial(X0, U, init, max_iter, X_init, force)
         J = cost.value(X, U, np.arange(P))
         infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))
