@@ -5,17 +5,42 @@
 :func:`score_robustness` and :func:`push_demo`; each checks its arguments (``ValueError``), writes
 into an output folder and returns what it wrote. :class:`Execution` says where and how an
 experiment runs (its folder, resume, progress, Dask cluster).
+
+Each is imported when first asked for (``from posture_gym.experiments import reproduce``),
+so that importing one module of the package (a helper process's, a Dask worker's) does
+not import every experiment, with Matplotlib, pymoo and stable-baselines3 behind them.
 """
 
-from posture_gym.experiments.controller_comparison import compare_controllers
-from posture_gym.experiments.demo import push_demo
-from posture_gym.experiments.execution import Execution
-from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
-from posture_gym.experiments.reproduction import ReproduceConfig, reproduce
-from posture_gym.experiments.robustness import score_robustness
-from posture_gym.experiments.sweeps import SweepSpec, sweep
-from posture_gym.experiments.train_rl import train_agent
-from posture_gym.experiments.validate import validate_run
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from posture_gym.experiments.controller_comparison import compare_controllers
+    from posture_gym.experiments.demo import push_demo
+    from posture_gym.experiments.execution import Execution
+    from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
+    from posture_gym.experiments.reproduction import ReproduceConfig, reproduce
+    from posture_gym.experiments.robustness import score_robustness
+    from posture_gym.experiments.sweeps import SweepSpec, sweep
+    from posture_gym.experiments.train_rl import train_agent
+    from posture_gym.experiments.validate import validate_run
+
+_MODULE_OF = {
+    "ComparisonConfig": "optimizer_comparison",
+    "Execution": "execution",
+    "ReproduceConfig": "reproduction",
+    "SweepSpec": "sweeps",
+    "compare_controllers": "controller_comparison",
+    "compare_optimizers": "optimizer_comparison",
+    "push_demo": "demo",
+    "reproduce": "reproduction",
+    "score_robustness": "robustness",
+    "sweep": "sweeps",
+    "train_agent": "train_rl",
+    "validate_run": "validate",
+}
 
 __all__ = [
     "ComparisonConfig",
@@ -31,3 +56,17 @@ __all__ = [
     "train_agent",
     "validate_run",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """An experiment's function or class, imported from its module on first use."""
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__})
