@@ -159,3 +159,17 @@ def test_the_helpers_kernels_run_on_one_thread():
         task = helper.submit(thread_count)
         _wait_until_sent(task)
         assert task.result() == 1 and task.ran_in_helper
+
+
+def test_the_helper_s_module_imports_no_experiment():
+    """A helper process imports its own module first: not every experiment behind the
+    package (Matplotlib, pymoo, stable-baselines3), which ``posture_gym.experiments``
+    imports only when one is asked for."""
+    code = (
+        "import sys, posture_gym.experiments.helper_process as h, posture_gym.experiments as e\n"
+        "heavy = [m for m in ('matplotlib', 'pymoo', 'stable_baselines3', 'torch') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert e.reproduce.__module__ == 'posture_gym.experiments.reproduction'\n"
+        "assert 'pymoo' in sys.modules and sorted(e.__all__) == sorted(e._MODULE_OF)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)
