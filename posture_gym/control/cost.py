@@ -81,6 +81,11 @@ class CostTerm:
 
     constant_hessian = False
 
+    splits_by_problem = False
+    """A term that sets it computes each problem's row as alone (bit for bit), reads
+    per-problem parameters only as :meth:`problems` says and may be called from several
+    threads at once: an ILQR solves a batch of such terms as independent shares in threads."""
+
     def value(self, X: Array, U: Array, rows: NDArray[np.intp]) -> Array:
         raise NotImplementedError
 
@@ -122,6 +127,8 @@ class DiagonalQuadratic(CostTerm):
         u_ref: the control reference (default 0).
         running_scale, terminal_scale: the factors of the running and terminal sums.
     """
+
+    splits_by_problem = True
 
     def __init__(
         self,

@@ -47,6 +47,11 @@ class ModelDynamics:
     """Its :meth:`step`, :meth:`linearize` and :meth:`feedback_rollout` take an external
     force at the push point (what :meth:`ILQR.solve`'s ``external_force`` needs)."""
 
+    splits_by_problem = True
+    """Each problem's row of a batch is computed bit for bit as alone, by compiled kernels
+    that keep no state: an :class:`~posture_gym.control.ilqr.ILQR` may solve a batch as
+    independent shares in threads at once (dynamics without it are never split)."""
+
     def _flat(
         self, x: Array, u: Array, external_force: Array | None = None
     ) -> tuple[tuple[int, ...], Array, Array, Array]:

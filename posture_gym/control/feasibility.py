@@ -180,6 +180,8 @@ class FeasibilityPenalty(CostTerm):
     central differences, evaluated only where a constraint is violated.
     """
 
+    splits_by_problem = True
+
     def __init__(self, model: PlanarChain, feasibility: Feasibility, step: float = 1e-6) -> None:
         feasibility.check(model)
         self.model, self.feasibility, self.step = model, feasibility, float(step)

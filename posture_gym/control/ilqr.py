@@ -44,6 +44,7 @@ decrease falls below ``tol``.
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -71,6 +72,22 @@ compiled code, where Ctrl-C cannot stop it; converged solves take 5-30)."""
 SHARE_MIN_PROBLEMS = 8
 """Problems a thread's share of a split solve has at least (smaller batches are solved
 whole, their kernels split over the threads)."""
+SHARE_MIN_STEPS = 2000
+"""Problem-steps (problems times the horizon) a share has at least: 8 problems of 250
+steps, 40 of 50 (measured: 16 problems of 50 steps ran 1.25x slower split)."""
+
+_SHARE = threading.local()
+"""The stop event of the split solve whose share this thread is solving, if any."""
+
+
+class _ShareStopped(Exception):
+    """A share of a split solve stopped because another share failed."""
+
+
+def _stop_if_asked() -> None:
+    stop = getattr(_SHARE, "stop", None)
+    if stop is not None and stop.is_set():
+        raise _ShareStopped
 
 CONVERGED, MAX_ITER, DIVERGED, STALLED = "converged", "max_iter", "diverged", "stalled"
 """Final per-problem status: the stopping rule was met; the iteration budget ran out
@@ -272,7 +289,7 @@ class ILQR:
             raise ValueError("pass either weights (the paper's cost) or cost=, not both or neither")
         batched = x.ndim == 2
         if cost is None:
-            w = np.asarray(weights, dtype=np.float64)
+            w = real_array("weights", weights)
             if w.ndim not in (1, 2) or w.shape[-1] != n + m:
                 raise ValueError(f"weights must have shape ({n + m},) or (P, {n + m}), got {w.shape}")
             if not np.all(np.isfinite(w)):
@@ -305,7 +322,7 @@ class ILQR:
         if u_init is None:
             U = np.zeros((P, N, m))
         else:
-            U = np.asarray(u_init, dtype=np.float64)
+            U = real_array("u_init", u_init)
             if U.shape not in ((N, m), (P, N, m)):
                 raise ValueError(f"u_init must have shape ({N}, {m}) or ({P}, {N}, {m}), got {U.shape}")
             if not np.all(np.isfinite(U)):
@@ -379,26 +396,38 @@ class ILQR:
         if x_init is None:
             return None
         N, n = self.horizon, self.n
-        X = np.asarray(x_init, dtype=np.float64)
+        X = real_array("x_init", x_init)
         if X.shape not in ((N + 1, n), (P, N + 1, n)):
             raise ValueError(f"x_init must have shape ({N + 1}, {n}) or ({P}, {N + 1}, {n}), got {X.shape}")
         if not np.all(np.isfinite(X)):
             raise ValueError("x_init must be finite (got NaN or inf)")
         return np.broadcast_to(X, (P, N + 1, n))
 
-    def _shares(self, P: int, paper_cost: bool) -> list[tuple[int, int]]:
+    def _shares(self, P: int, paper_cost: bool, tol: float | None) -> list[tuple[int, int]]:
         """The problems' shares of a solve split over the threads (one share: not split).
 
         Each problem's solve depends on none of its batch-mates, so a batch splits into
         independent solves, one a thread, each with single-threaded kernels: a thread then
         also runs its share's Python between the kernel calls, and no thread waits at the
         end of every kernel call for the slowest share of it (split call by call, a
-        generation of 50 problems kept 1.5 of the 2 cores busy). Only the paper's cost
-        splits (a ``cost=`` the caller built is one object over the whole batch), and only
-        with cost terms that every problem shares."""
-        shared_terms = not self.cost_terms or Cost(self.cost_terms).size is None
-        parts = min(thread_count(), P // SHARE_MIN_PROBLEMS)
-        if not paper_cost or not shared_terms or parts < 2:
+        generation of 50 problems kept 1.5 of the 2 cores busy). It splits only where that
+        holds and pays:
+
+        * the dynamics and every cost term say each row is computed as alone
+          (``splits_by_problem``: the compiled ones; numpy's products round a row by its
+          batch, and user code may keep state), with the paper's cost (a ``cost=`` the
+          caller built is one object over the batch) and terms every problem shares;
+        * a fixed number of iterations (``tol`` None): with ``tol`` a share that converges
+          first would leave its core idle while the other runs single-threaded;
+        * shares of :data:`SHARE_MIN_PROBLEMS` problems and :data:`SHARE_MIN_STEPS`
+          problem-steps at least (below, starting the threads costs more than they gain).
+        """
+        terms = Cost(self.cost_terms) if self.cost_terms else None
+        splits = getattr(self.dynamics, "splits_by_problem", False) and (
+            terms is None or (terms.size is None and all(t.splits_by_problem for t in terms.terms))
+        )
+        parts = min(thread_count(), P // SHARE_MIN_PROBLEMS, P * self.horizon // SHARE_MIN_STEPS)
+        if not (splits and paper_cost and tol is None) or parts < 2:
             return [(0, P)]
         return threads.shares(P, parts)
 
@@ -408,24 +437,40 @@ class ILQR:
         X0: Array,
         weights: ArrayLike,
         max_iter: int,
-        tol: float | None,
         U: Array,
         init: str,
         X_init: Array | None,
         force: Array | None,
     ) -> ILQRResult:
-        """The batch solved as independent shares, one a thread, joined in order."""
+        """The batch solved as independent shares, one a thread, joined in order. A share
+        that fails (an error, Ctrl-C in the caller's thread) stops the others at their next
+        iteration, and its error is raised once they have."""
         W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (len(X0), self.n + self.m))
+        stop = threading.Event()
 
-        def solve_share(lo: int, hi: int) -> ILQRResult:
-            with threads.capped(1):
-                return self.solve(
-                    X0[lo:hi], W[lo:hi], max_iter, tol, U[lo:hi], init, None,
-                    None if X_init is None else X_init[lo:hi], None if force is None else force[lo:hi],
-                )  # fmt: skip
+        def solve_share(lo: int, hi: int) -> ILQRResult | BaseException:
+            _SHARE.stop = stop
+            try:
+                with threads.capped(1):
+                    return self.solve(
+                        X0[lo:hi], W[lo:hi], max_iter, None, U[lo:hi], init, None,
+                        None if X_init is None else X_init[lo:hi], None if force is None else force[lo:hi],
+                    )  # fmt: skip
+            except BaseException as error:  # Ctrl-C too: the others must stop
+                stop.set()
+                return error
+            finally:
+                _SHARE.stop = None
 
-        results = threads.run_returning([functools.partial(solve_share, lo, hi) for lo, hi in shares])
-        return joined(results)
+        try:
+            results = threads.run_returning([functools.partial(solve_share, lo, hi) for lo, hi in shares])
+        except BaseException:
+            stop.set()  # interrupted while waiting for a share: it stops at its next iteration
+            raise
+        errors = [r for r in results if isinstance(r, BaseException) and not isinstance(r, _ShareStopped)]
+        if errors:
+            raise errors[0]
+        return joined(results)  # type: ignore[arg-type]
 
     def _initial(
         self,
@@ -633,8 +678,8 @@ class ILQR:
         X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
         force, X_init = self._force(external_force, P), self._x_init(x_init, P)
-        if len(shares := self._shares(P, paper_cost)) > 1:
-            return self._solve_in_shares(shares, X0, weights, max_iter, tol, U, init, X_init, force)
+        if len(shares := self._shares(P, paper_cost, tol)) > 1:
+            return self._solve_in_shares(shares, X0, weights, max_iter, U, init, X_init, force)
         X, gaps = self._initial(X0, U, init, max_iter, X_init, force)
         J = cost.value(X, U, np.arange(P))
         infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))
@@ -651,6 +696,7 @@ class ILQR:
                 act = np.flatnonzero(s.active)
                 if act.size == 0:
                     break
+                _stop_if_asked()
                 d = self._backward(s, act)
                 s.iterations[act] += 1
                 J_old, was_infeasible = s.J[act].copy(), s.infeasible[act].copy()

@@ -1,16 +1,19 @@
 """A batched ILQR solve split over the threads, one independent solve a share, gives the
 whole batch's result bit for bit; what cannot split is solved whole."""
 
+import threading
+import time
+
 import gymnasium as gym
 import numba
 import numpy as np
 import pytest
 
 import posture_gym  # noqa: F401
-from posture_gym.control.cost import Cost, DiagonalQuadratic
+from posture_gym.control.cost import Cost, CostTerm, DiagonalQuadratic
 from posture_gym.control.discretization import discretize
 from posture_gym.control.feasibility import Feasibility, FeasibilityPenalty
-from posture_gym.control.ilqr import CONVERGED, ILQR, SHARE_MIN_PROBLEMS, ILQRResult, joined
+from posture_gym.control.ilqr import CONVERGED, DIVERGED, ILQR, SHARE_MIN_PROBLEMS, ILQRResult, joined
 from posture_gym.kernels import threads
 from posture_gym.model import FourLinkModel
 
@@ -20,13 +23,12 @@ P = 2 * SHARE_MIN_PROBLEMS + 3  # two uneven shares on two threads
 
 @pytest.fixture(scope="module")
 def starts():
-    """The first share's problems start upright (they converge within a few iterations),
-    the second's from pushed states (they iterate longer)."""
+    """The first share's problems spin at 100 rad/s (they diverge in the first iteration),
+    the second's start from pushed states (they iterate on)."""
     pushed = gym.make("FourLinkImpulse-v0").reset(seed=0)[0]
     rng = np.random.default_rng(7)
-    upright = FourLinkModel().upright_state
     x0 = pushed + rng.normal(0, 0.01, (P, 8))
-    x0[: P // 2] = upright + rng.normal(0, 1e-4, (P // 2, 8))
+    x0[: P // 2, 4:] = 100.0
     weights = np.column_stack(
         [rng.uniform(0, 3000, (P, 4)), rng.uniform(0, 5, (P, 4)), rng.uniform(0, 1e-5, (P, 4))]
     )
@@ -41,7 +43,7 @@ def two_threads(threads):
 
 
 def solver(**kwargs):
-    return ILQR(discretize(FourLinkModel(), 0.01), horizon=kwargs.pop("horizon", 120), **kwargs)
+    return ILQR(discretize(FourLinkModel(), 0.01), horizon=kwargs.pop("horizon", 250), **kwargs)
 
 
 def whole(ilqr, *args, **kwargs):
@@ -73,15 +75,14 @@ def test_a_split_solve_is_the_whole_batch_bit_for_bit(starts, two_threads, monke
     x0, weights = starts
     ilqr = solver()
     calls = counting_shares(monkeypatch)
-    split = ilqr.solve(x0, weights, max_iter=8, tol=1e-3)
+    split = ilqr.solve(x0, weights, max_iter=4)
     assert calls == [threads.shares(P, 2)]
-    together = whole(ilqr, x0, weights, max_iter=8, tol=1e-3)
+    together = whole(ilqr, x0, weights, max_iter=4)
     assert len(calls) == 1  # capped to one thread: solved whole
     assert_same(split, together)
-    # the upright share stopped first: its final costs fill the history's later entries
-    first, second = (split.iterations[lo:hi] for lo, hi in calls[0])
-    assert first.max() < second.max() == len(split.cost_history)
-    assert np.all(split.status[: P // 2] == CONVERGED)
+    # the spinning share stopped first: its final costs fill the history's later entries
+    assert np.all(split.status[: P // 2] == DIVERGED) and np.all(split.iterations[P // 2 :] == 4)
+    assert len(split.cost_history) == 4
 
 
 def test_the_split_keeps_every_input_of_each_problem(starts, two_threads, monkeypatch):
@@ -90,12 +91,12 @@ def test_the_split_keeps_every_input_of_each_problem(starts, two_threads, monkey
     x0, weights = starts
     rng = np.random.default_rng(8)
     model = FourLinkModel()
-    ilqr = solver(horizon=60, box="qp", cost_terms=[FeasibilityPenalty(model, Feasibility())])
-    u_init = rng.normal(0, 5, (P, 60, 4))
-    x_init = np.tile(model.upright_state, (61, 1))
+    ilqr = solver(box="qp", cost_terms=[FeasibilityPenalty(model, Feasibility())])
+    u_init = rng.normal(0, 5, (P, 250, 4))
+    x_init = np.tile(model.upright_state, (251, 1))
     force = rng.normal(0, 20, (P, 2))
     calls = counting_shares(monkeypatch)
-    kwargs = dict(max_iter=4, u_init=u_init, x_init=x_init, external_force=force)
+    kwargs = dict(max_iter=2, u_init=u_init, x_init=x_init, external_force=force)
     split = ilqr.solve(x0, weights, **kwargs)
     assert len(calls) == 1
     assert_same(split, whole(ilqr, x0, weights, **kwargs))
@@ -104,27 +105,88 @@ def test_the_split_keeps_every_input_of_each_problem(starts, two_threads, monkey
     assert_same(shared_weights, whole(ilqr, x0, weights[0], max_iter=2, init="rollout"))
 
 
-def test_what_cannot_split_is_solved_whole(starts, two_threads, monkeypatch):
+class NumpyEuler:
+    """The semi-implicit Euler dynamics through numpy, whose products round a row
+    differently in batches of other sizes: never split."""
+
+    def __init__(self):
+        self.inner = discretize(FourLinkModel(), 0.01)
+        for name in ("state_dim", "control_dim", "target", "control_limits"):
+            setattr(self, name, getattr(self.inner, name))
+
+    def step(self, x, u):
+        return self.inner.step(x, u)
+
+    def linearize(self, x, u):
+        return self.inner.linearize(x, u)
+
+
+class Rows(CostTerm):
+    """A user's term (no ``splits_by_problem``): never split."""
+
+    def value(self, X, U, rows):
+        return np.zeros(len(rows))
+
+    def add_derivatives(self, X, U, rows, d):
+        pass
+
+
+def test_what_cannot_split_or_would_not_pay_is_solved_whole(starts, two_threads, monkeypatch):
     x0, weights = starts
-    ilqr = solver(horizon=40)
+    ilqr = solver()
     calls = counting_shares(monkeypatch)
     target = ilqr.target
     cost = Cost([DiagonalQuadratic(target, weights[:, :8], weights[:, 8:], None, None, 1.0, 2.0)])
     ilqr.solve(x0, cost=cost, max_iter=1)  # a cost the caller built: one object over the batch
+    ilqr.solve(x0, weights, max_iter=1, tol=1e-3)  # a share converging first would idle its core
     small = 2 * SHARE_MIN_PROBLEMS - 1
     ilqr.solve(x0[:small], weights[:small], max_iter=1)  # too few problems for two shares
+    solver(horizon=100).solve(x0, weights, max_iter=1)  # too few problem-steps a share
     own_rows = DiagonalQuadratic(target, weights[:, :8], np.zeros((P, 4)))
-    per_problem = solver(horizon=40, cost_terms=[own_rows])
-    per_problem.solve(x0, weights, max_iter=1)  # a cost term with rows of its own
+    solver(cost_terms=[own_rows]).solve(x0, weights, max_iter=1)  # a cost term with rows of its own
+    solver(cost_terms=[Rows()]).solve(x0, weights, max_iter=1)
+    ILQR(NumpyEuler(), horizon=250).solve(x0, weights, max_iter=1)
     assert calls == []
     ilqr.solve(x0[: small + 1], weights[: small + 1], max_iter=1)
     assert len(calls) == 1
 
 
+@pytest.mark.parametrize("failing", ["caller", "pool"])
+@pytest.mark.parametrize("error", [ValueError, KeyboardInterrupt])
+def test_a_failing_share_stops_the_others_and_its_error_is_raised(
+    starts, two_threads, monkeypatch, failing, error
+):
+    """A share that raises (Ctrl-C reaches the caller's thread) stops the other at its
+    next iteration; the solve raises once no share runs, with the failing share's error."""
+    x0, weights = starts
+    caller = threading.get_ident()
+    iterations = {"caller": 0, "pool": 0}
+    backward = ILQR._backward
+
+    def counted(self, s, act):
+        who = "caller" if threading.get_ident() == caller else "pool"
+        iterations[who] += 1
+        if who == failing and iterations[who] == 2:
+            raise error("in a share")
+        return backward(self, s, act)
+
+    monkeypatch.setattr(ILQR, "_backward", counted)
+    pushed = np.repeat(x0[P // 2 :][:1], P, axis=0)  # every problem iterates
+    with pytest.raises(error, match="in a share"):
+        solver().solve(pushed, weights, max_iter=50)
+    after = dict(iterations)
+    time.sleep(0.2)
+    assert iterations == after  # nothing runs on once the solve has raised
+    assert 1 <= iterations["pool" if failing == "caller" else "caller"] <= 4  # of the 50 asked
+
+
 def test_bad_input_names_the_whole_batch(starts, two_threads):
     x0, weights = starts
-    with pytest.raises(ValueError, match=rf"\({P}, 41, 8\)"):
-        solver(horizon=40).solve(x0, weights, x_init=np.zeros((3, 41, 8)))
+    with pytest.raises(ValueError, match=rf"\({P}, 251, 8\)"):
+        solver().solve(x0, weights, x_init=np.zeros((3, 251, 8)))
+    for name, value in [("weights", weights * 1j), ("u_init", np.zeros((P, 250, 4), complex))]:
+        with pytest.raises(ValueError, match=f"{name} must be real"):  # not a ComplexWarning
+            solver().solve(x0, **{"weights": weights, name: value})
 
 
 def test_joined_results_repeat_a_finished_share_s_final_cost():
