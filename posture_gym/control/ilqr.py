@@ -89,6 +89,7 @@ def _stop_if_asked() -> None:
     if stop is not None and stop.is_set():
         raise _ShareStopped
 
+
 CONVERGED, MAX_ITER, DIVERGED, STALLED = "converged", "max_iter", "diverged", "stalled"
 """Final per-problem status: the stopping rule was met; the iteration budget ran out
 first; the rollout or cost stopped being finite; regularisation grew past ``mu_max``
@@ -526,7 +527,9 @@ class ILQR:
         return kernel_array(A), kernel_array(B), s.derivatives
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
-        """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``."""
+        """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``
+        (first, once an iteration: a share of a split solve stops if another failed)."""
+        _stop_if_asked()
         A, B, d = self._linearize(s, act)
         P, every = len(act), len(act) == len(s.X)
         if s.gaps is None:
@@ -696,7 +699,6 @@ class ILQR:
                 act = np.flatnonzero(s.active)
                 if act.size == 0:
                     break
-                _stop_if_asked()
                 d = self._backward(s, act)
                 s.iterations[act] += 1
                 J_old, was_infeasible = s.J[act].copy(), s.infeasible[act].copy()
