@@ -404,22 +404,22 @@ class ILQR:
             raise ValueError("x_init must be finite (got NaN or inf)")
         return np.broadcast_to(X, (P, N + 1, n))
 
-    def _shares(self, P: int, paper_cost: bool, tol: float | None) -> list[tuple[int, int]]:
+    def _shares(self, P: int, paper_cost: bool) -> list[tuple[int, int]]:
         """The problems' shares of a solve split over the threads (one share: not split).
 
         Each problem's solve depends on none of its batch-mates, so a batch splits into
         independent solves, one a thread, each with single-threaded kernels: a thread then
         also runs its share's Python between the kernel calls, and no thread waits at the
         end of every kernel call for the slowest share of it (split call by call, a
-        generation of 50 problems kept 1.5 of the 2 cores busy). It splits only where that
-        holds and pays:
+        generation of 50 problems kept 1.5 of the 2 cores busy). A share that ends first
+        (its problems converged, ``tol``) hands its thread to the others, whose kernel
+        calls then split over it as an unsplit solve's do (:class:`~posture_gym.kernels.
+        threads.SplitThreads`). It splits only where that holds and pays:
 
         * the dynamics and every cost term say each row is computed as alone
           (``splits_by_problem``: the compiled ones; numpy's products round a row by its
           batch, and user code may keep state), with the paper's cost (a ``cost=`` the
           caller built is one object over the batch) and terms every problem shares;
-        * a fixed number of iterations (``tol`` None): with ``tol`` a share that converges
-          first would leave its core idle while the other runs single-threaded;
         * shares of :data:`SHARE_MIN_PROBLEMS` problems and :data:`SHARE_MIN_STEPS`
           problem-steps at least (below, starting the threads costs more than they gain).
         """
@@ -428,7 +428,8 @@ class ILQR:
             terms is None or (terms.size is None and all(t.splits_by_problem for t in terms.terms))
         )
         parts = min(thread_count(), P // SHARE_MIN_PROBLEMS, P * self.horizon // SHARE_MIN_STEPS)
-        if not (splits and paper_cost and tol is None) or parts < 2:
+        inside_a_share = getattr(_SHARE, "stop", None) is not None
+        if not (splits and paper_cost) or inside_a_share or parts < 2:
             return [(0, P)]
         return threads.shares(P, parts)
 
@@ -438,6 +439,7 @@ class ILQR:
         X0: Array,
         weights: ArrayLike,
         max_iter: int,
+        tol: float | None,
         U: Array,
         init: str,
         X_init: Array | None,
@@ -447,14 +449,14 @@ class ILQR:
         that fails (an error, Ctrl-C in the caller's thread) stops the others at their next
         iteration, and its error is raised once they have."""
         W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (len(X0), self.n + self.m))
-        stop = threading.Event()
+        stop, split = threading.Event(), threads.SplitThreads(thread_count(), len(shares))
 
         def solve_share(lo: int, hi: int) -> ILQRResult | BaseException:
             _SHARE.stop = stop
             try:
-                with threads.capped(1):
+                with threads.sharing(split):
                     return self.solve(
-                        X0[lo:hi], W[lo:hi], max_iter, None, U[lo:hi], init, None,
+                        X0[lo:hi], W[lo:hi], max_iter, tol, U[lo:hi], init, None,
                         None if X_init is None else X_init[lo:hi], None if force is None else force[lo:hi],
                     )  # fmt: skip
             except BaseException as error:  # Ctrl-C too: the others must stop
@@ -681,8 +683,8 @@ class ILQR:
         X0, cost, U, batched = self._inputs(x0, weights, cost, u_init)
         P, N = len(X0), self.horizon
         force, X_init = self._force(external_force, P), self._x_init(x_init, P)
-        if len(shares := self._shares(P, paper_cost, tol)) > 1:
-            return self._solve_in_shares(shares, X0, weights, max_iter, U, init, X_init, force)
+        if len(shares := self._shares(P, paper_cost)) > 1:
+            return self._solve_in_shares(shares, X0, weights, max_iter, tol, U, init, X_init, force)
         X, gaps = self._initial(X0, U, init, max_iter, X_init, force)
         J = cost.value(X, U, np.arange(P))
         infeasible = np.zeros(P, bool) if gaps is None else np.any(gaps != 0, axis=(1, 2))

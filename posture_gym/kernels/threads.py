@@ -30,8 +30,10 @@ def thread_count() -> int:
     Read without starting numba's threading layer: :func:`numba.get_num_threads` starts it
     (OpenMP here), after which a forked child that runs a ``prange`` kernel aborts. Before
     the layer is up, no thread has set a count, so the configured one holds. Inside
-    :func:`capped`, its count."""
+    :func:`capped`, its count; inside :func:`sharing`, the share's part of the threads."""
     cap = getattr(_LOCAL, "cap", None)
+    if isinstance(cap, SplitThreads):
+        return cap.count()
     if cap is not None:
         return cap
     if not numba_parallel._is_initialized:
@@ -48,6 +50,37 @@ def capped(count: int) -> Iterator[None]:
     try:
         yield
     finally:
+        _LOCAL.cap = before
+
+
+class SplitThreads:
+    """The threads of a work split into shares, one a thread, divided among the shares
+    still running: while all run each has one, and once some have ended the others
+    spread their kernel calls over the freed threads."""
+
+    def __init__(self, threads: int, shares: int) -> None:
+        self.threads, self.running = threads, shares
+        self._lock = threading.Lock()
+
+    def count(self) -> int:
+        """The threads a running share may use now."""
+        return max(1, self.threads // max(1, self.running))
+
+    def leave(self) -> None:
+        with self._lock:
+            self.running -= 1
+
+
+@contextlib.contextmanager
+def sharing(shares: SplitThreads) -> Iterator[None]:
+    """Kernels called from this thread, one share of ``shares``, use that share's part of
+    the threads while inside; leaving hands its threads to the shares still running."""
+    before = getattr(_LOCAL, "cap", None)
+    _LOCAL.cap = shares
+    try:
+        yield
+    finally:
+        shares.leave()
         _LOCAL.cap = before
 
 

@@ -71,6 +71,36 @@ def counting_shares(monkeypatch):
     return calls
 
 
+def test_with_tol_a_share_that_ends_first_hands_its_thread_to_the_other(starts, two_threads, monkeypatch):
+    """The first share diverges at once; the second converges over several iterations,
+    its kernels on both threads once the first has ended."""
+    x0, weights = starts
+    ilqr = solver()
+    counts = []
+    linearize = ILQR._linearize
+
+    def counting(self, s, act):
+        counts.append(threads.thread_count())
+        return linearize(self, s, act)
+
+    monkeypatch.setattr(ILQR, "_linearize", counting)
+    split = ilqr.solve(x0, weights, max_iter=12, tol=1e-4)
+    assert counts[0] == 1 and counts[-1] == two_threads  # one thread a share, then both
+    assert_same(split, whole(ilqr, x0, weights, max_iter=12, tol=1e-4))
+    assert np.all(split.status[: P // 2] == DIVERGED) and split.iterations[P // 2 :].max() > 2
+
+
+def test_split_threads_are_divided_among_the_shares_still_running():
+    split = threads.SplitThreads(4, 3)
+    seen = []
+    with threads.sharing(split):
+        seen.append(threads.thread_count())  # 3 running: 1 each
+        split.leave()
+        seen.append(threads.thread_count())  # 2 running: 2 each
+    assert seen == [1, 2] and split.running == 1  # leaving the block left the split
+    assert split.count() == 4
+
+
 def test_a_split_solve_is_the_whole_batch_bit_for_bit(starts, two_threads, monkeypatch):
     x0, weights = starts
     ilqr = solver()
@@ -138,7 +168,6 @@ def test_what_cannot_split_or_would_not_pay_is_solved_whole(starts, two_threads,
     target = ilqr.target
     cost = Cost([DiagonalQuadratic(target, weights[:, :8], weights[:, 8:], None, None, 1.0, 2.0)])
     ilqr.solve(x0, cost=cost, max_iter=1)  # a cost the caller built: one object over the batch
-    ilqr.solve(x0, weights, max_iter=1, tol=1e-3)  # a share converging first would idle its core
     small = 2 * SHARE_MIN_PROBLEMS - 1
     ilqr.solve(x0[:small], weights[:small], max_iter=1)  # too few problems for two shares
     solver(horizon=100).solve(x0, weights, max_iter=1)  # too few problem-steps a share
