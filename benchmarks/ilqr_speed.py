@@ -134,7 +134,8 @@ def main() -> None:
         a = med["(a) ours, 50 batched, 3 iter"]
         for name in ("BoxFDDP", "FDDP"):
             b = med[f"(b) crocoddyl {name}, 50 in turn, 3 iter"]
-            print(f"(a) / (b) {name} = {a / b:.3f}   (goal <= 0.15 BoxFDDP)")
+            goal = "   (issue 25's goal: <= 0.03)" if name == "BoxFDDP" else ""
+            print(f"(a) / (b) {name} = {a / b:.3f}{goal}")
         box = med["(c) crocoddyl BoxFDDP converged, box"]
         free = med["(c) crocoddyl FDDP converged, no limits"]
         clamp, qp = med["(c) ours converged, clamping rule, box"], med["(c) ours converged, box QP, box"]
