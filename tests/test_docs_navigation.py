@@ -23,6 +23,7 @@ PAGES = {
 
            guide
            api
+           shallow
 
         .. toctree::
            :hidden:
@@ -45,6 +46,26 @@ PAGES = {
 
         Part two
         --------
+        """,
+    "shallow.rst": """
+        :tocdepth: 2
+
+        Shallow
+        =======
+
+        Part
+        ----
+
+        Below the page's depth
+        ~~~~~~~~~~~~~~~~~~~~~~
+
+        .. toctree::
+
+           deep
+        """,
+    "deep.rst": """
+        Deep
+        ====
         """,
     "nested.rst": """
         Nested

@@ -11,7 +11,8 @@ the toctrees beneath them) once, after the pages are read, and Sphinx's ``toctre
 the cut ones whenever ``titles_only`` is asked for. Cutting is what ``titles_only`` does
 to each copy (``sphinx.environment.adapters.toctree._entries_from_toctree``), and cutting
 a cut one changes nothing, so every page's sidebar is the same HTML; the cut is skipped
-for a table of contents with an ``only`` directive (which Sphinx resolves while copying).
+for a table of contents with an ``only`` directive or on a page that sets ``tocdepth``
+(both of which Sphinx applies while copying).
 The right-hand "on this page" contents and every other toctree use the full ones.
 """
 
@@ -27,11 +28,12 @@ from sphinx.environment import BuildEnvironment
 CUT = "_titles_navigation_tocs"
 
 
-def titles_only(toc: nodes.bullet_list) -> nodes.bullet_list:
-    """A copy of a page's table of contents cut as ``titles_only`` cuts it (the copy
-    itself if it has an ``only`` node, which Sphinx resolves before it cuts)."""
+def titles_only(toc: nodes.bullet_list, tocdepth: int = 0) -> nodes.bullet_list:
+    """A copy of a page's table of contents cut as ``titles_only`` cuts it; uncut if it
+    has an ``only`` node or the page sets ``tocdepth``, which Sphinx applies while it
+    copies, before it cuts (a toctree below that depth is dropped, not kept)."""
     cut = toc.deepcopy()
-    if any(True for _ in cut.findall(addnodes.only)):
+    if tocdepth or any(True for _ in cut.findall(addnodes.only)):
         return cut
     for top_level in cut.children:
         if len(top_level) > 1:
@@ -50,7 +52,11 @@ def _forget(app: Sphinx, env: BuildEnvironment) -> None:
 def _cut_tocs(app: Sphinx) -> dict[str, nodes.bullet_list]:
     cut = getattr(app, CUT, None)
     if cut is None:
-        cut = {docname: titles_only(toc) for docname, toc in app.env.tocs.items()}
+        env = app.env
+        cut = {
+            docname: titles_only(toc, env.metadata.get(docname, {}).get("tocdepth", 0))
+            for docname, toc in env.tocs.items()
+        }
         setattr(app, CUT, cut)
     return cut
 

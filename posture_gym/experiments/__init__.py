@@ -14,6 +14,7 @@ not import every experiment, with Matplotlib, pymoo and stable-baselines3 behind
 from __future__ import annotations
 
 import importlib
+import threading
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -58,12 +59,19 @@ __all__ = [
 ]
 
 
+_IMPORTING = threading.RLock()
+"""Held while an experiment's module is imported: two threads asking for two experiments
+at once would otherwise import the modules they share (``control``, ``tuning``, which
+import each other) at once, and one could see the other's half-imported module."""
+
+
 def __getattr__(name: str) -> Any:
     """An experiment's function or class, imported from its module on first use."""
     module = _MODULE_OF.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    with _IMPORTING:  # one thread at a time, as the eager imports ran under the package's lock
+        value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
     globals()[name] = value
     return value
 

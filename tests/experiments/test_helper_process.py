@@ -173,3 +173,24 @@ def test_the_helper_s_module_imports_no_experiment():
         "assert 'pymoo' in sys.modules and sorted(e.__all__) == sorted(e._MODULE_OF)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)
+
+
+def test_threads_asking_for_experiments_at_once_each_get_theirs():
+    """Five threads' first use of five experiments at once (their modules import shared,
+    mutually importing ones) gives each its object, as the eager imports did."""
+    code = (
+        "import threading, posture_gym.experiments as e\n"
+        "names = ['reproduce', 'score_robustness', 'validate_run', 'compare_controllers', 'Execution']\n"
+        "gate, got, errors = threading.Barrier(len(names)), {}, []\n"
+        "def ask(name):\n"
+        "    gate.wait()\n"
+        "    try:\n"
+        "        got[name] = getattr(e, name)\n"
+        "    except BaseException as error:\n"
+        "        errors.append(repr(error))\n"
+        "threads = [threading.Thread(target=ask, args=(n,)) for n in names]\n"
+        "[t.start() for t in threads]; [t.join() for t in threads]\n"
+        "assert not errors, errors\n"
+        "assert all(got[n].__name__ == n for n in names)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)
