@@ -44,7 +44,6 @@ decrease falls below ``tol``.
 from __future__ import annotations
 
 import functools
-import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -76,17 +75,14 @@ SHARE_MIN_STEPS = 2000
 """Problem-steps (problems times the horizon) a share has at least: 8 problems of 250
 steps, 40 of 50 (measured: 16 problems of 50 steps ran 1.25x slower split)."""
 
-_SHARE = threading.local()
-"""The stop event of the split solve whose share this thread is solving, if any."""
-
 
 class _ShareStopped(Exception):
     """A share of a split solve stopped because another share failed."""
 
 
 def _stop_if_asked() -> None:
-    stop = getattr(_SHARE, "stop", None)
-    if stop is not None and stop.is_set():
+    split = threads.current_split()
+    if split is not None and split.stop.is_set():
         raise _ShareStopped
 
 
@@ -428,7 +424,7 @@ class ILQR:
             terms is None or (terms.size is None and all(t.splits_by_problem for t in terms.terms))
         )
         parts = min(thread_count(), P // SHARE_MIN_PROBLEMS, P * self.horizon // SHARE_MIN_STEPS)
-        inside_a_share = getattr(_SHARE, "stop", None) is not None
+        inside_a_share = threads.current_split() is not None
         if not (splits and paper_cost) or inside_a_share or parts < 2:
             return [(0, P)]
         return threads.shares(P, parts)
@@ -449,10 +445,9 @@ class ILQR:
         that fails (an error, Ctrl-C in the caller's thread) stops the others at their next
         iteration, and its error is raised once they have."""
         W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (len(X0), self.n + self.m))
-        stop, split = threading.Event(), threads.SplitThreads(thread_count(), len(shares))
+        split = threads.SplitThreads(thread_count(), len(shares))
 
         def solve_share(lo: int, hi: int) -> ILQRResult | BaseException:
-            _SHARE.stop = stop
             try:
                 with threads.sharing(split):
                     return self.solve(
@@ -460,15 +455,13 @@ class ILQR:
                         None if X_init is None else X_init[lo:hi], None if force is None else force[lo:hi],
                     )  # fmt: skip
             except BaseException as error:  # Ctrl-C too: the others must stop
-                stop.set()
+                split.stop.set()
                 return error
-            finally:
-                _SHARE.stop = None
 
         try:
             results = threads.run_returning([functools.partial(solve_share, lo, hi) for lo, hi in shares])
         except BaseException:
-            stop.set()  # interrupted while waiting for a share: it stops at its next iteration
+            split.stop.set()  # interrupted while waiting for a share: it stops at its next iteration
             raise
         errors = [r for r in results if isinstance(r, BaseException) and not isinstance(r, _ShareStopped)]
         if errors:
@@ -670,8 +663,8 @@ class ILQR:
         :func:`~posture_gym.control.discretization.discretize`). The cost terms do not see
         it (the contact constraints are those of the unpushed robot).
 
-        A batch of ``2 * SHARE_MIN_PROBLEMS`` problems or more with the paper's cost is solved
-        in independent shares, one a kernel thread, giving the whole batch's result bit for bit.
+        A large enough batch with the paper's cost and compiled dynamics is solved in
+        independent shares, one a kernel thread, giving the whole batch's result bit for bit.
         """
         integer("max_iter", max_iter, minimum=0, maximum=ITERATION_LIMIT)
         if tol is not None:

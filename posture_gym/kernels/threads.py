@@ -30,36 +30,24 @@ def thread_count() -> int:
     Read without starting numba's threading layer: :func:`numba.get_num_threads` starts it
     (OpenMP here), after which a forked child that runs a ``prange`` kernel aborts. Before
     the layer is up, no thread has set a count, so the configured one holds. Inside
-    :func:`capped`, its count; inside :func:`sharing`, the share's part of the threads."""
-    cap = getattr(_LOCAL, "cap", None)
-    if isinstance(cap, SplitThreads):
-        return cap.count()
-    if cap is not None:
-        return cap
+    :func:`sharing`, the share's part of the threads."""
+    split = current_split()
+    if split is not None:
+        return split.count()
     if not numba_parallel._is_initialized:
         return numba.config.NUMBA_NUM_THREADS
     return numba.get_num_threads()
 
 
-@contextlib.contextmanager
-def capped(count: int) -> Iterator[None]:
-    """Kernels called from this thread use ``count`` threads at most while inside (a
-    share of work already running beside others in a thread of its own)."""
-    before = getattr(_LOCAL, "cap", None)
-    _LOCAL.cap = min(count, thread_count())
-    try:
-        yield
-    finally:
-        _LOCAL.cap = before
-
-
 class SplitThreads:
     """The threads of a work split into shares, one a thread, divided among the shares
     still running: while all run each has one, and once some have ended the others
-    spread their kernel calls over the freed threads."""
+    spread their kernel calls over the freed threads. ``stop`` is set when a share fails,
+    for the others to end at their next check."""
 
     def __init__(self, threads: int, shares: int) -> None:
         self.threads, self.running = threads, shares
+        self.stop = threading.Event()
         self._lock = threading.Lock()
 
     def count(self) -> int:
@@ -75,13 +63,18 @@ class SplitThreads:
 def sharing(shares: SplitThreads) -> Iterator[None]:
     """Kernels called from this thread, one share of ``shares``, use that share's part of
     the threads while inside; leaving hands its threads to the shares still running."""
-    before = getattr(_LOCAL, "cap", None)
-    _LOCAL.cap = shares
+    before = current_split()
+    _LOCAL.split = shares
     try:
         yield
     finally:
         shares.leave()
-        _LOCAL.cap = before
+        _LOCAL.split = before
+
+
+def current_split() -> SplitThreads | None:
+    """The split whose share this thread is running, if any."""
+    return getattr(_LOCAL, "split", None)
 
 
 def cores() -> int:

@@ -47,8 +47,13 @@ def solver(**kwargs):
 
 
 def whole(ilqr, *args, **kwargs):
-    with threads.capped(1):
+    """The batch solved whole: on one kernel thread nothing splits."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
         return ilqr.solve(*args, **kwargs)
+    finally:
+        numba.set_num_threads(before)
 
 
 def assert_same(split: ILQRResult, together: ILQRResult) -> None:
@@ -235,17 +240,15 @@ def test_joined_results_repeat_a_finished_share_s_final_cost():
     np.testing.assert_array_equal(np.array(unsolved.cost_history), [[2, 4]])
 
 
-def test_capped_holds_in_its_thread_only_and_is_restored():
+def test_a_share_s_count_holds_in_its_thread_only_and_is_restored():
     before = threads.thread_count()
-    seen = []
-    with threads.capped(1):
-        seen.append(threads.thread_count())
-        with threads.capped(4):  # never raises a cap
-            seen.append(threads.thread_count())
-        seen.append(threads.thread_count())
-        other = threads.run_returning([lambda: threads.thread_count(), lambda: threads.thread_count()])
-    assert seen == [1, 1, 1]
+    split = threads.SplitThreads(2, 2)
+    with threads.sharing(split):
+        inside = threads.thread_count(), threads.current_split()
+        other = threads.run_returning([threads.thread_count, threads.thread_count])
+    assert inside == (1, split)
     assert other == [1, numba.config.NUMBA_NUM_THREADS]  # a pool thread has a count of its own
-    with pytest.raises(RuntimeError), threads.capped(1):
+    assert threads.thread_count() == before and threads.current_split() is None
+    with pytest.raises(RuntimeError), threads.sharing(threads.SplitThreads(2, 2)):
         raise RuntimeError
-    assert threads.thread_count() == before
+    assert threads.current_split() is None
