@@ -4,14 +4,14 @@
 block of ``L`` problems (lanes): the gather of the step's inputs from the problem-major
 arrays into the lanes (``_gather``), the cost's Hessians copied in as the start of the
 quadratic model (``_start_hessians``; gathered from the problems once a sweep when they
-are constant), the quadratic model (``_expand``: about 200 lane loops of four products
-each), the clamping rule's factor (``_clamped``), the gains (``_gains``) and the value
-function (``_value``). Here each runs ``--repeats`` times in a
-compiled loop on random inputs of the ILQR's shapes (8 states, 4 controls, 500 steps,
-constant cost Hessians as the paper's cost has them), at each lane count asked for, and
-prints microseconds per lane and step: a diagnosis, not a comparison (the sweep's speed
-against the per-problem sweep and crocoddyl is in ``ilqr_speed.py`` and
-``batch_major.py``). The loops compile at each run (numba would not see a cached loop's callees change).
+are constant), the quadratic model (``_expand``: about 200 sums of eight products, two
+lane loops each), the clamping rule's factor (``_clamped``), the gains (``_gains``) and
+the value function (``_value``). Here each runs ``--repeats`` times in a compiled loop on
+random inputs of the ILQR's shapes (8 states, 4 controls, 500 steps, constant cost
+Hessians as the paper's cost has them), at each lane count asked for, and prints
+microseconds per lane and step: a diagnosis, not a comparison (the sweep's speed against
+the per-problem sweep and crocoddyl is in ``ilqr_speed.py`` and ``batch_major.py``). The
+loops compile at each run: numba's cache would not see a cached loop's callees change.
 
     python benchmarks/sweep_parts.py [--lanes 25 128] [--repeats 2000] [--rounds 3]
 """
