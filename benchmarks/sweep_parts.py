@@ -1,10 +1,9 @@
 """Where the block sweep's time goes: each step's parts timed alone, per lane and step.
 
-:func:`posture_gym.kernels.riccati_blocks.sweep_block` runs six parts a step over a
+:func:`posture_gym.kernels.riccati_blocks.sweep_block` runs five parts a step over a
 block of ``L`` problems (lanes): the gather of the step's inputs from the problem-major
-arrays into the lanes (``_gather``), the cost's Hessians copied in as the start of the
-quadratic model (``_start_hessians``; gathered from the problems once a sweep when they
-are constant), the quadratic model (``_expand``: about 200 sums of eight products, two
+arrays into the lanes, the cost's derivatives among them as the start of the quadratic
+model (``_gather``), the quadratic model (``_expand``: about 200 sums of eight products, two
 lane loops each), the clamping rule's factor (``_clamped``), the gains (``_gains``) and
 the value function (``_value``). Here each runs ``--repeats`` times in a compiled loop on
 random inputs of the ILQR's shapes (8 states, 4 controls, 500 steps, constant cost
@@ -31,15 +30,10 @@ N_STATES, N_CONTROLS, STEPS = 8, 4, 500
 
 
 @njit
-def _gather_loop(repeats, A, B, lx, lu, gaps, U, a, b, g, u, Qx, Qu):
+def _gather_loop(repeats, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
     for r in range(repeats):
-        rb._gather(0, STEPS - 1 - r % STEPS, A, B, lx, lu, gaps, U, a, b, g, u, Qx, Qu)
-
-
-@njit
-def _hessians_loop(repeats, Hxx, Huu, Hux, Qxx, Quu, Qux):
-    for _ in range(repeats):
-        rb._start_hessians(Hxx, Huu, Hux, Qxx, Quu, Qux)
+        k = STEPS - 1 - r % STEPS
+        rb._gather(0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
 
 
 @njit
@@ -85,15 +79,10 @@ def _inputs(lanes: int, seed: int = 0) -> dict[str, tuple]:
     chol, inv_diag, kb, t = np.empty((m, m, L)), np.empty((m, L)), np.empty((m, L)), np.empty(L)
     Kb, rhs, exact = np.empty((m, n, L)), np.empty((m, L)), np.zeros(L, dtype=np.bool_)
     dd1, dd2 = np.zeros(L), np.zeros(L)
-    Hxx, Huu, Hux = np.empty((n, n, L)), np.empty((m, m, L)), np.empty((m, n, L))
-    rb._gather_hessians(0, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)
-    gather = (A, B, lx, lu, gaps, U, a, b, g, u, Qx, Qu)
+    gather = (A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
     _gather_loop(1, *gather)  # the parts after it read a real step's model
-    hessians = (Hxx, Huu, Hux, Qxx, Quu, Qux)
-    _hessians_loop(1, *hessians)
     return {
         "gather": (_gather_loop, gather),
-        "hessians": (_hessians_loop, hessians),
         "expand": (_expand_loop, (V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)),
         "clamped": (_clamped_loop, (u, Qu, Quu, lb, ub, reg, free, chol, inv_diag, kb, t)),
         "gains": (_gains_loop, (chol, inv_diag, free, Qux, Kb, rhs, t)),

@@ -11,12 +11,8 @@ does for the env's step).
 Each formula is the per-problem sweep's, operation for operation in the same order, so
 a lane computes what :func:`~posture_gym.kernels.riccati.sweep_each` computes (the tests
 hold them equal). The step's inputs are gathered into the lanes once per step (the
-quantities ``Q_x, Q_u`` start as the cost's gradients, so their gather is their
-initialisation), the gains scattered back. The gather is a transpose out of the
-problem-major arrays, as costly as the rest of a step in a block of 25 problems
-(``benchmarks/sweep_parts.py``): the cost's Hessians, which start ``Q_xx .. Q_ux``, are
-gathered only when their step changes (once a sweep for the paper's constant ones) and
-copied within the lanes each step. A problem whose box rule is the box QP
+quantities ``Q_x .. Q_ux`` start as the cost's derivatives, so their gather is their
+initialisation), the gains scattered back. A problem whose box rule is the box QP
 solves its QP on its own (:func:`~posture_gym.kernels.box_qp.box_qp`, iterative, with
 its own active set), its lane's factor replaced by the QP's.
 
@@ -52,12 +48,13 @@ CLAMP, BOX_QP = 0, 1
 
 
 @njit(**JIT)
-def _gather(p0, k, A, B, lx, lu, gaps, U, a, b, g, u, Qx, Qu):
+def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
     """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
-    defects, the nominal controls and the cost's gradients as the start of ``Q_x, Q_u``."""
+    defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
     L = a.shape[2]
     n, m = a.shape[0], b.shape[0]
     kk = min(k, A.shape[1] - 1)
+    kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
     for l in range(L):
         p = p0 + l
         for i in range(n):
@@ -65,47 +62,16 @@ def _gather(p0, k, A, B, lx, lu, gaps, U, a, b, g, u, Qx, Qu):
             Qx[i, l] = lx[p, k, i]
             for j in range(n):
                 a[j, i, l] = A[p, kk, i, j]  # transposed: A'
+                Qxx[i, j, l] = lxx[p, kx, i, j]
             for j in range(m):
                 b[j, i, l] = B[p, kk, i, j]  # transposed: B'
         for i in range(m):
             u[i, l] = U[p, k, i]
             Qu[i, l] = lu[p, k, i]
-
-
-@njit(**JIT)
-def _gather_hessians(p0, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
-    """The cost's Hessians of steps ``kx`` (state) and ``ku`` (control) of problems ``p0:``
-    into the lanes (``Hxx``: its upper triangle, all the sweep reads)."""
-    m, n, L = Hux.shape
-    for l in range(L):
-        p = p0 + l
-        for i in range(n):
-            for j in range(i, n):
-                Hxx[i, j, l] = lxx[p, kx, i, j]
-        for i in range(m):
             for j in range(m):
-                Huu[i, j, l] = luu[p, ku, i, j]
+                Quu[i, j, l] = luu[p, ku, i, j]
             for j in range(n):
-                Hux[i, j, l] = lux[p, ku, i, j]
-
-
-@njit(**JIT)
-def _start_hessians(Hxx, Huu, Hux, Qxx, Quu, Qux):
-    """The step's ``Q_xx`` (upper triangle), ``Q_uu``, ``Q_ux`` started at the cost's
-    Hessians: contiguous copies in the lanes, so that a Hessian constant along the
-    trajectory (the paper's cost) is gathered from its problems once a sweep, not a step."""
-    m, n, L = Hux.shape
-    for i in range(n):
-        for j in range(i, n):
-            for l in range(L):
-                Qxx[i, j, l] = Hxx[i, j, l]
-    for i in range(m):
-        for j in range(m):
-            for l in range(L):
-                Quu[i, j, l] = Huu[i, j, l]
-        for j in range(n):
-            for l in range(L):
-                Qux[i, j, l] = Hux[i, j, l]
+                Qux[i, j, l] = lux[p, ku, i, j]
 
 
 @njit(inline="always", **JIT)
@@ -282,7 +248,6 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
     V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
     VB, b = np.empty((m, n, L)), np.empty((m, n, L))  # transposed: (V B)', B'
     Quu, chol, Qux, Kb = np.empty((m, m, L)), np.empty((m, m, L)), np.empty((m, n, L)), np.empty((m, n, L))
-    Hxx, Huu, Hux = np.empty((n, n, L)), np.empty((m, m, L)), np.empty((m, n, L))  # the cost's
     v, vn, Qx, g = np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L))
     u, Qu, kb = np.empty((m, L)), np.empty((m, L)), np.empty((m, L))
     rhs, inv_diag = np.empty((m, L)), np.empty((m, L))
@@ -300,14 +265,8 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
             for j in range(n):
                 V[i, j, l] = lxx[p0 + l, lxx.shape[1] - 1, i, j]
     any_exact = exact.any()
-    held_x = held_u = -1  # the steps whose Hessians the lanes hold
     for k in range(N - 1, -1, -1):
-        _gather(p0, k, A, B, lx, lu, gaps, U, a, b, g, u, Qx, Qu)
-        kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
-        if kx != held_x or ku != held_u:
-            _gather_hessians(p0, kx, ku, lxx, luu, lux, Hxx, Huu, Hux)
-            held_x, held_u = kx, ku
-        _start_hessians(Hxx, Huu, Hux, Qxx, Quu, Qux)
+        _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
         _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
             for l in range(L):
