@@ -153,7 +153,8 @@ def real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     non-numbers."""
     raw = np.asarray(value) if not isinstance(value, str) else None
     if raw is None or raw.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be real numbers, got {value!r}")
+        got = f"{raw.dtype} values of shape {raw.shape}" if raw is not None and raw.size > 8 else repr(value)
+        raise ValueError(f"{name} must be real numbers, got {got}")
     return np.array(raw, dtype=np.float64)
 
 

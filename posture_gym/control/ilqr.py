@@ -449,10 +449,11 @@ class ILQR:
 
         def solve_share(lo: int, hi: int) -> ILQRResult | BaseException:
             try:
-                with threads.sharing(split):
-                    return self.solve(
-                        X0[lo:hi], W[lo:hi], max_iter, tol, U[lo:hi], init, None,
-                        None if X_init is None else X_init[lo:hi], None if force is None else force[lo:hi],
+                with threads.sharing(split):  # ILQR's own solve: a subclass's override ran once
+                    return ILQR.solve(
+                        self, X0[lo:hi], weights=W[lo:hi], max_iter=max_iter, tol=tol, u_init=U[lo:hi],
+                        init=init, x_init=None if X_init is None else X_init[lo:hi],
+                        external_force=None if force is None else force[lo:hi],
                     )  # fmt: skip
             except BaseException as error:  # Ctrl-C too: the others must stop
                 split.stop.set()

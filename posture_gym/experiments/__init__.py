@@ -14,6 +14,7 @@ not import every experiment, with Matplotlib, pymoo and stable-baselines3 behind
 from __future__ import annotations
 
 import importlib
+import os
 import threading
 from typing import TYPE_CHECKING, Any
 
@@ -65,13 +66,27 @@ at once would otherwise import the modules they share (``control``, ``tuning``, 
 import each other) at once, and one could see the other's half-imported module."""
 
 
+def _new_lock_in_child() -> None:
+    """A forked child gets a free lock: a thread of the parent that held it is not there."""
+    global _IMPORTING
+    _IMPORTING = threading.RLock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_new_lock_in_child)
+
+
 def __getattr__(name: str) -> Any:
     """An experiment's function or class, imported from its module on first use."""
     module = _MODULE_OF.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     with _IMPORTING:  # one thread at a time, as the eager imports ran under the package's lock
-        value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+        try:
+            found = importlib.import_module(f"{__name__}.{module}")
+        except AttributeError as error:  # raised inside the module: not "no such experiment"
+            raise ImportError(f"importing {__name__}.{module} failed: {error}") from error
+        value = getattr(found, name)
     globals()[name] = value
     return value
 

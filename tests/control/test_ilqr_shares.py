@@ -221,6 +221,25 @@ def test_bad_input_names_the_whole_batch(starts, two_threads):
     for name, value in [("weights", weights * 1j), ("u_init", np.zeros((P, 250, 4), complex))]:
         with pytest.raises(ValueError, match=f"{name} must be real"):  # not a ComplexWarning
             solver().solve(x0, **{"weights": weights, name: value})
+    with pytest.raises(ValueError) as error:  # the message names the input, not every entry
+        solver().solve(x0, weights * 1j)
+    assert "complex128 values of shape (19, 12)" in str(error.value) and len(str(error.value)) < 200
+
+
+def test_a_subclass_s_solve_runs_once_for_a_split_batch(starts, two_threads):
+    """The shares run ILQR's own solve: an override that changes its input is applied once."""
+    x0, weights = starts
+    calls = []
+
+    class Doubled(ILQR):
+        def solve(self, x0, weights=None, *args, **kwargs):
+            calls.append(len(x0))
+            return super().solve(x0, 2.0 * np.asarray(weights), *args, **kwargs)
+
+    ilqr = Doubled(discretize(FourLinkModel(), 0.01), horizon=250)
+    split = ilqr.solve(x0, weights, max_iter=2)
+    assert calls == [P]
+    assert_same(split, whole(solver(), x0, 2.0 * weights, max_iter=2))
 
 
 def test_joined_results_repeat_a_finished_share_s_final_cost():

@@ -194,3 +194,52 @@ def test_threads_asking_for_experiments_at_once_each_get_theirs():
         "assert all(got[n].__name__ == n for n in names)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, timeout=120)
+
+
+def test_an_attribute_error_inside_an_experiment_s_module_is_raised_as_its_import_error(monkeypatch):
+    import posture_gym.experiments as experiments
+
+    def broken(name, *args):
+        raise AttributeError("module 'numpy' has no attribute 'float'")
+
+    monkeypatch.delitem(experiments.__dict__, "reproduce", raising=False)
+    monkeypatch.setattr(experiments.importlib, "import_module", broken)
+    with pytest.raises(ImportError, match="reproduction failed: module 'numpy'") as error:
+        experiments.reproduce  # noqa: B018
+    assert isinstance(error.value.__cause__, AttributeError)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs fork")
+def test_a_forked_child_imports_experiments_while_a_parent_thread_holds_the_lock():
+    import threading
+
+    import posture_gym.experiments as experiments
+
+    held, release = threading.Event(), threading.Event()
+
+    def holder():
+        with experiments._IMPORTING:
+            held.set()
+            release.wait(10)
+
+    thread = threading.Thread(target=holder)
+    thread.start()
+    held.wait(10)
+    try:
+        pid = os.fork()
+        if pid == 0:  # the child: the parent's holder thread is not here
+            try:
+                experiments.__getattr__("Execution")
+                os._exit(0)
+            except BaseException:
+                os._exit(1)
+        deadline = time.monotonic() + 30
+        while (done := os.waitpid(pid, os.WNOHANG))[0] == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if done[0] == 0:
+            os.kill(pid, 9)
+            os.waitpid(pid, 0)
+        assert done[0] == pid and os.waitstatus_to_exitcode(done[1]) == 0, "the child hung or failed"
+    finally:
+        release.set()
+        thread.join()
