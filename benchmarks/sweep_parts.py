@@ -27,6 +27,7 @@ from numba import njit
 from posture_gym.kernels import riccati_blocks as rb
 
 N_STATES, N_CONTROLS, STEPS = 8, 4, 500
+MAX_LANES = 1024
 
 
 @njit
@@ -91,13 +92,18 @@ def _inputs(lanes: int, seed: int = 0) -> dict[str, tuple]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     parser.add_argument("--lanes", type=int, nargs="+", default=[25, 128], help="block widths (problems)")
     parser.add_argument("--repeats", type=int, default=2000, help="steps a timing")
     parser.add_argument("--rounds", type=int, default=3, help="timings a part (the median counts)")
     args = parser.parse_args()
     if min(args.lanes) < 1 or args.repeats < 1 or args.rounds < 1:
         parser.error("--lanes, --repeats and --rounds must be positive")
+    if max(args.lanes) > MAX_LANES:
+        parser.error(f"--lanes at most {MAX_LANES} (the sweep's blocks are {rb.LANES} problems at most)")
+    args.lanes = list(dict.fromkeys(args.lanes))
     parts = {lanes: _inputs(lanes) for lanes in args.lanes}
     for lanes in args.lanes:
         for loop, loop_args in parts[lanes].values():
