@@ -36,7 +36,7 @@ KERNELS = {
     "block sweep (sweep_block)": (R, "sweep_block"),
     "per-problem sweep (sweep_each)": (R, "sweep_each"),
     "line-search rollouts (feedback_rollout_range)": (ib, "feedback_rollout_range"),
-    "Euler Jacobians (euler_jacobians_lanes)": (ib, "euler_jacobians_lanes"),
+    "Euler Jacobians (euler_jacobians_range)": (ib, "euler_jacobians_range"),
     "vector env step (env_step_parallel)": (kt, "env_step_parallel"),
 }
 

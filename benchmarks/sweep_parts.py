@@ -65,8 +65,8 @@ def _inputs(lanes: int, seed: int = 0) -> dict[str, tuple]:
     """Each part's loop and arguments for a block of ``lanes`` problems."""
     n, m, L = N_STATES, N_CONTROLS, lanes
     rng = np.random.default_rng(seed)
-    A = np.ascontiguousarray((rng.normal(size=(L, STEPS, n, n)) * 0.1 + np.eye(n)).T)  # as the sweep reads it
-    B = np.ascontiguousarray((rng.normal(size=(L, STEPS, n, m)) * 0.1).T)
+    A = rng.normal(size=(L, STEPS, n, n)) * 0.1 + np.eye(n)
+    B = rng.normal(size=(L, STEPS, n, m)) * 0.1
     lx, lu = rng.normal(size=(L, STEPS + 1, n)), rng.normal(size=(L, STEPS, m))
     lxx, luu = np.tile(np.eye(n), (L, 2, 1, 1)), np.tile(np.eye(m), (L, 1, 1, 1)) * 10.0
     lux, gaps, U = np.zeros((L, 1, m, n)), rng.normal(size=(L, STEPS, n)) * 1e-3, np.zeros((L, STEPS, m))

@@ -10,8 +10,6 @@ threads split it.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
 
@@ -164,26 +162,6 @@ def test_the_block_euler_jacobians_are_the_per_robot_ones_bit_for_bit(rows):
     for A, B in out[1:]:
         np.testing.assert_array_equal(A, out[0][0])
         np.testing.assert_array_equal(B, out[0][1])
-
-
-@pytest.mark.parametrize(("P", "steps"), [(1, 3), (7, 13), (LANES + 3, 2)])
-def test_the_lane_major_euler_jacobians_are_the_per_robot_ones_transposed_bit_for_bit(P, steps):
-    """The ILQR's linearisation as its backward pass reads it (axes reversed, a step's
-    problems contiguous) against the per-robot kernel, over any split of the steps."""
-    rng = np.random.default_rng(P + steps)
-    X = _states(P * (steps + 1), seed=P).reshape(P, steps + 1, 2 * N)
-    X[:, :, N:] += rng.normal(0.0, 1.0, (P, steps + 1, N))
-    tau, force = rng.normal(0.0, 50.0, (P, steps, N)), rng.normal(0.0, 10.0, (P, 2))
-    A, B = np.empty((P * steps, 2 * N, 2 * N)), np.empty((P * steps, 2 * N, N))
-    rows = np.ascontiguousarray(X[:, :steps].reshape(-1, 2 * N))
-    euler_jacobians_serial(MODEL.data, rows, tau.reshape(-1, N), np.repeat(force, steps, axis=0), 0.01, A, B)
-    R = P * steps
-    for cuts in ((0, R), (0, R // 3, R - 1, R)):
-        AT, BT = np.full((2 * N, 2 * N, R), np.nan), np.full((N, 2 * N, R), np.nan)
-        for lo, hi in itertools.pairwise(cuts):
-            ilqr_blocks.euler_jacobians_lanes(MODEL.data, X, tau, force, 0.01, AT, BT, lo, hi)
-        np.testing.assert_array_equal(AT.reshape(2 * N, 2 * N, steps, P), A.reshape(P, steps, 2 * N, 2 * N).T)
-        np.testing.assert_array_equal(BT.reshape(N, 2 * N, steps, P), B.reshape(P, steps, 2 * N, N).T)
 
 
 @pytest.mark.parametrize("scheme", [EULER, RK4])

@@ -102,22 +102,6 @@ class ModelDynamics:
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
         raise NotImplementedError
 
-    def linearize_reversed_into(self, X: Array, U: Array, F: Array, AT: Array, BT: Array) -> None:
-        """The ILQR's linearisation, laid out as its backward pass reads it: the Jacobians of
-        :meth:`linearize` with their axes reversed, ``AT[j, i, k, p] = A[p, k, i, j]`` ``(2n,
-        2n, N, P)`` and ``BT`` ``(n, 2n, N, P)`` (``A.T`` and ``B.T`` in numpy's terms), of steps
-        ``k < N`` of trajectories ``X`` ``(P, >= N, 2n)`` under ``U`` ``(P, N, n)`` and a
-        force ``F`` ``(P, 2)`` held along each. The arrays are the kernels' own (C-contiguous
-        float64, unchecked): a problem's entries of a step are then one contiguous run over
-        the problems for the backward pass's blocks of lanes. Here through :meth:`linearize_into`
-        and a transposing copy; the Euler scheme writes them so directly."""
-        P, N = U.shape[:2]
-        d, m = self.state_dim, self.control_dim
-        A, B = np.empty((P, N, d, d)), np.empty((P, N, d, m))
-        self.linearize_into(X[:, :N], U, A, B, np.broadcast_to(F[:, None], (P, N, 2)))
-        np.copyto(AT, A.T)
-        np.copyto(BT, B.T)
-
     def feedback_rollout(self, c: Candidates, lb: Array, ub: Array) -> tuple[Array, Array]:
         """The ILQR's closed-loop candidate rollouts, compiled (see
         :func:`posture_gym.kernels.integrators.feedback_rollout_serial`), their controls
@@ -154,15 +138,6 @@ class SemiImplicitEuler(ModelDynamics):
         over threads from a few thousand rows."""
         args = (self.model.data, X, U, F, self.dt, A, B)
         threads.over_rows(ilqr_blocks.euler_jacobians_range, len(X), args, 16 * ki.PARALLEL_MIN_BATCH)
-
-    def linearize_reversed_into(self, X: Array, U: Array, F: Array, AT: Array, BT: Array) -> None:
-        """As :meth:`ModelDynamics.linearize_reversed_into`, written so by the kernel
-        (:func:`~posture_gym.kernels.ilqr_blocks.euler_jacobians_lanes`): its blocks of lanes
-        are runs of steps, each lane's entries stored at once where the sweep reads them."""
-        P, N = U.shape[:2]
-        d, m = self.state_dim, self.control_dim
-        args = (self.model.data, X, U, F, self.dt, AT.reshape(d, d, N * P), BT.reshape(m, d, N * P))
-        threads.over_rows(ilqr_blocks.euler_jacobians_lanes, N * P, args, 16 * ki.PARALLEL_MIN_BATCH)
 
     def _step(self, X: Array, U: Array, F: Array, out: Array) -> None:
         threads.over_rows(

@@ -495,9 +495,7 @@ class ILQR:
 
     # ------------------------------------------------------------ one iteration
     def _linearize(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array, Any]:
-        """``A, B`` along the nominal trajectories of problems ``act``, axes reversed as the
-        backward pass reads them (``A.T``, ``B.T``: (n, n, N, P) and (m, n, N, P)), and the
-        cost derivatives.
+        """``A, B`` along the nominal trajectories of problems ``act`` and the cost derivatives.
 
         A held start (the same point at every step, no control) is linearised once: ``A``
         and ``B`` then have one step, which the backward pass uses at every step.
@@ -505,38 +503,30 @@ class ILQR:
         every = len(act) == len(s.X)
         X, U = (s.X, s.U) if every else (s.X[act], s.U[act])
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
-        steps, n, m, P = (1 if held else self.horizon), self.n, self.m, len(act)
-        own = ("linearize_into", "linearize")  # neither overridden below the reversed form
-        if all(fast_path_applies(self.dynamics, "linearize_reversed_into", plain) for plain in own):
-            # the dynamics write into work arrays kept between solves, as the backward pass reads them
-            AT, BT = s.work.array("AT", (n, n, steps, P)), s.work.array("BT", (m, n, steps, P))
-            force = s.work.array("no force", (P, 2), zeros=True) if s.force is None else s.force[act]
-            U_steps = U if not held else kernel_array(U[:, :1])
-            self.dynamics.linearize_reversed_into(X, U_steps, kernel_array(force), AT, BT)
-        else:
-            x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
-            pushed = () if s.force is None else (np.broadcast_to(s.force[act][:, None], (P, steps, 2)),)
-            if fast_path_applies(self.dynamics, "linearize_into", "linearize"):
-                A, B = s.work.array("A", (P, steps, n, n)), s.work.array("B", (P, steps, n, m))
-                self.dynamics.linearize_into(x, u, A, B, *pushed)
-            else:
-                A, B = self.dynamics.linearize(x, u, *pushed)
-            if np.shape(A) != (P, steps, n, n) or np.shape(B) != (P, steps, n, m):
-                raise ValueError(
-                    f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "
-                    f"got {np.shape(A)} and {np.shape(B)}"
-                )
-            AT, BT = kernel_array(np.asarray(A).T), kernel_array(np.asarray(B).T)
+        x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
+        steps, n, m = (1 if held else self.horizon), self.n, self.m
+        pushed = () if s.force is None else (np.broadcast_to(s.force[act][:, None], (len(act), steps, 2)),)
+        if not fast_path_applies(self.dynamics, "linearize_into", "linearize"):
+            A, B = self.dynamics.linearize(x, u, *pushed)
+        else:  # the dynamics write into work arrays kept between solves
+            A = s.work.array("A", (len(act), steps, n, n))
+            B = s.work.array("B", (len(act), steps, n, m))
+            self.dynamics.linearize_into(x, u, A, B, *pushed)
+        if np.shape(A) != (len(act), steps, n, n) or np.shape(B) != (len(act), steps, n, m):
+            raise ValueError(
+                f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "
+                f"got {np.shape(A)} and {np.shape(B)}"
+            )
         if s.derivatives is None or len(s.derivatives.lx) != len(act):
             s.derivatives = None  # reallocated only when the number of active problems changes
         s.derivatives = s.cost.derivatives(X, U, act, out=s.derivatives)
-        return AT, BT, s.derivatives
+        return kernel_array(A), kernel_array(B), s.derivatives
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
         """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``
         (first, once an iteration: a share of a split solve stops if another failed)."""
         _stop_if_asked()
-        AT, BT, d = self._linearize(s, act)
+        A, B, d = self._linearize(s, act)
         P, every = len(act), len(act) == len(s.X)
         if s.gaps is None:
             gaps = s.work.array("no gaps", (P, self.horizon, self.n), zeros=True)
@@ -549,7 +539,7 @@ class ILQR:
         d1, d2 = np.empty(P), np.empty(P)
         with np.errstate(all="ignore"):
             riccati.backward(
-                AT, BT, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],
+                A, B, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],
                 lb, ub, self.limits is not None, s.mu[act], self._box_rules(s, act), K, kff, qu, d1, d2,
                 threads=thread_count(),
             )  # fmt: skip

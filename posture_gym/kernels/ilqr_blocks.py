@@ -9,12 +9,9 @@ runs over the block's lanes. Each formula is the per-robot one, operation for op
 in the same order, so a lane computes what the per-robot body computes, bit for bit (the
 tests hold them equal).
 
-:func:`euler_jacobians_range` linearises semi-implicit Euler steps
-(:func:`~posture_gym.kernels.integrators.euler_jacobians_serial`'s formulas): rows are
-gathered into the lanes, the Jacobians scattered back row by row.
-:func:`euler_jacobians_lanes`, the ILQR's linearisation, writes them instead where the
-backward pass reads them: axes reversed, every entry of a step a contiguous run over the
-problems, stored from the lanes at once. :func:`feedback_rollout_range`
+:func:`euler_jacobians_range` is the ILQR's linearisation of the semi-implicit Euler
+step (:func:`~posture_gym.kernels.integrators.euler_jacobians_serial`'s formulas): rows
+are gathered into the lanes, the Jacobians scattered back. :func:`feedback_rollout_range`
 is the line search's closed-loop rollouts
 (:func:`~posture_gym.kernels.integrators.feedback_rollout_serial`'s): every candidate's
 feedback law in its lane, the dynamics of the block's candidates together.
@@ -176,61 +173,6 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
         fq, fv, fu = d[0], d[1], d[2]
         for l in range(L):
             euler_jacobians_from(dt, fq[:, :, l], fv[:, :, l], fu[:, :, l], A[b0 + l], Bm[b0 + l])
-
-
-@njit(**JIT)
-def _euler_lanes(dt, fq, fv, fu, AT, BT, b0):
-    """The Euler step's Jacobians from the lanes' acceleration Jacobians ``fq, fv, fu`` (n, n,
-    L) into rows ``b0:b0 + L`` of ``AT`` (2n, 2n, R) and ``BT`` (n, 2n, R), transposed:
-    :func:`~posture_gym.kernels.integrators.euler_jacobians_from`'s formulas, lane by lane."""
-    n, L = fq.shape[0], fq.shape[2]
-    # dv+/dx = [dt fq, I + dt fv];  dq+/dx = [I, 0] + dt dv+/dx
-    for i in range(n):
-        for j in range(n):
-            a_q, a_v, b_u = AT[j, n + i], AT[n + j, n + i], BT[j, n + i]
-            one = 1.0 if i == j else 0.0
-            for l in range(L):
-                a_q[b0 + l] = dt * fq[i, j, l]
-                a_v[b0 + l] = dt * fv[i, j, l] + one
-                b_u[b0 + l] = dt * fu[i, j, l]
-    for i in range(n):
-        for j in range(2 * n):
-            dst, src = AT[j, i], AT[j, n + i]
-            one = 1.0 if i == j else 0.0
-            for l in range(L):
-                dst[b0 + l] = dt * src[b0 + l] + one
-        for j in range(n):
-            dst, src = BT[j, i], BT[j, n + i]
-            for l in range(L):
-                dst[b0 + l] = dt * src[b0 + l]
-
-
-@njit(**JIT)
-def euler_jacobians_lanes(ch, X, U, F, dt, AT, BT, lo, hi):
-    """The Jacobians of semi-implicit Euler steps laid out as the backward pass reads them,
-    axes reversed: ``AT[j, i, r] = dx+_i/dx_j`` (2n, 2n, R) and ``BT[j, i, r] = dx+_i/du_j``
-    (n, 2n, R), of rows ``lo:hi`` of the ``R = N P`` steps of ``P`` trajectories, step-major
-    (row ``r`` is step ``r // P`` of problem ``r % P``: ``X`` (P, >= N, 2n), ``U`` (P, N,
-    n), ``F`` (P, 2)), in blocks of lanes. Each entry is :func:`euler_jacobians_range`'s."""
-    P, n = U.shape[0], U.shape[2]
-    count = hi - lo
-    blocks = max(1, (count + LANES - 1) // LANES)
-    for c in range(blocks):
-        b0, b1 = lo + c * count // blocks, lo + (c + 1) * count // blocks
-        L = b1 - b0
-        v, chol, acc, stage = block_work(n, L)
-        mats, d = np.empty((5, n, n, L)), np.empty((3, n, n, L))
-        x, tau, col = np.empty((2 * n, L)), np.empty((n, L)), np.empty((n, L))
-        fx, fy = np.empty(L), np.empty(L)
-        for l in range(L):
-            k, p = (b0 + l) // P, (b0 + l) % P
-            for i in range(2 * n):
-                x[i, l] = X[p, k, i]
-            for i in range(n):
-                tau[i, l] = U[p, k, i]
-            fx[l], fy[l] = F[p, 0], F[p, 1]
-        derivatives_block(ch, x, tau, fx, fy, stage[0], acc[1], d[0], d[1], d[2], v, chol, acc, mats, col)
-        _euler_lanes(dt, d[0], d[1], d[2], AT, BT, b0)
 
 
 @njit(**JIT)

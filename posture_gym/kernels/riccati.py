@@ -41,12 +41,11 @@ __all__ = ["BOX_QP", "CLAMP", "LANES", "MIN_LANES", "backward", "pieces", "sweep
 
 
 @njit(**JIT)
-def sweep_each(lo, hi, AT, BT, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+def sweep_each(lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     """The backward pass of problems ``lo:hi``, one after the other (arguments as
     :func:`backward`)."""
     for p in range(lo, hi):
-        N, n, m = U.shape[1], BT.shape[1], BT.shape[0]
-        a, b = np.empty((n, n)), np.empty((n, m))
+        N, n, m = U.shape[1], B.shape[2], B.shape[3]
         V = lxx[p, lxx.shape[1] - 1].copy()  # the terminal Hessian: last, in either layout
         v = lx[p, N].copy()
         VA, VB = np.empty((n, n)), np.empty((n, m))
@@ -59,14 +58,9 @@ def sweep_each(lo, hi, AT, BT, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, 
         dx, scratch = np.empty(m), np.empty(m)
         reg = 0.0
         dd1, dd2 = 0.0, 0.0
-        steps = AT.shape[2]  # 1: a held start, linearised once
+        steps = A.shape[1]  # 1: a held start, linearised once
         for k in range(N - 1, -1, -1):
-            kk = min(k, steps - 1)
-            for i in range(n):
-                for j in range(n):
-                    a[i, j] = AT[j, i, kk, p]
-                for j in range(m):
-                    b[i, j] = BT[j, i, kk, p]
+            a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
             kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
             # the products in axpy order (innermost loop over a contiguous output row), which
             # the compiler vectorises, rather than as dot products
@@ -212,15 +206,10 @@ def _sweep_pieces(share, args) -> None:
             sweep_each(lo, hi, *args)
 
 
-def backward(
-    AT, BT, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, threads=1
-):
+def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, threads=1):
     """The backward pass of every problem (see the module docstring).
 
-    In: the Jacobians with their axes reversed, problem last (``A.T`` and ``B.T`` in numpy's
-    terms): ``AT`` (n, n, N, P), ``AT[j, i, k, p] = A_k[i, j]`` of problem ``p``, and ``BT``
-    (m, n, N, P) (or one step, (n, n, 1, P) and (m, n, 1, P), for all), so that a block of
-    problems reads each entry of ``A_k'`` as a run of contiguous lanes;
+    In: ``A`` (P, N, n, n), ``B`` (P, N, n, m) (or one step, (P, 1, ...), for all),
     ``lx`` (P, N+1, n), ``lu`` (P, N, m),
     ``lxx`` (P, N+1, n, n), ``luu`` (P, N, m, m), ``lux`` (P, N, m, n) (or, for Hessians
     constant along the trajectory, one running step and the terminal one: (P, 2, n, n),
@@ -236,5 +225,5 @@ def backward(
     (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`) or, if small, one problem at
     a time (:func:`sweep_each`), which compute the same (see :func:`pieces`).
     """
-    args = (AT, BT, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
-    run([functools.partial(_sweep_pieces, share, args) for share in pieces(U.shape[0], threads)])
+    args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
+    run([functools.partial(_sweep_pieces, share, args) for share in pieces(B.shape[0], threads)])

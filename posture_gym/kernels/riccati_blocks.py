@@ -48,31 +48,23 @@ CLAMP, BOX_QP = 0, 1
 
 
 @njit(**JIT)
-def _gather(p0, k, AT, BT, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
-    """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``, runs of
-    contiguous lanes in ``AT``, ``BT``), the defects, the nominal controls and the cost's
-    derivatives as the start of ``Q_x .. Q_ux``."""
+def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
+    """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
+    defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
     L = a.shape[2]
     n, m = a.shape[0], b.shape[0]
-    kk = min(k, AT.shape[2] - 1)
+    kk = min(k, A.shape[1] - 1)
     kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
-    for j in range(n):
-        for i in range(n):
-            src, dst = AT[j, i, kk], a[j, i]
-            for l in range(L):
-                dst[l] = src[p0 + l]
-    for j in range(m):
-        for i in range(n):
-            src, dst = BT[j, i, kk], b[j, i]
-            for l in range(L):
-                dst[l] = src[p0 + l]
     for l in range(L):
         p = p0 + l
         for i in range(n):
             g[i, l] = gaps[p, k, i]
             Qx[i, l] = lx[p, k, i]
             for j in range(n):
+                a[j, i, l] = A[p, kk, i, j]  # transposed: A'
                 Qxx[i, j, l] = lxx[p, kx, i, j]
+            for j in range(m):
+                b[j, i, l] = B[p, kk, i, j]  # transposed: B'
         for i in range(m):
             u[i, l] = U[p, k, i]
             Qu[i, l] = lu[p, k, i]
@@ -249,10 +241,10 @@ def _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t):
 
 
 @njit(**JIT)
-def sweep_block(p0, L, AT, BT, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     """The backward pass of problems ``p0:p0 + L`` together (arguments as
     :func:`~posture_gym.kernels.riccati.backward`)."""
-    N, n, m = U.shape[1], BT.shape[1], BT.shape[0]
+    N, n, m = U.shape[1], B.shape[2], B.shape[3]
     V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
     VB, b = np.empty((m, n, L)), np.empty((m, n, L))  # transposed: (V B)', B'
     Quu, chol, Qux, Kb = np.empty((m, m, L)), np.empty((m, m, L)), np.empty((m, n, L)), np.empty((m, n, L))
@@ -274,7 +266,7 @@ def sweep_block(p0, L, AT, BT, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, 
                 V[i, j, l] = lxx[p0 + l, lxx.shape[1] - 1, i, j]
     any_exact = exact.any()
     for k in range(N - 1, -1, -1):
-        _gather(p0, k, AT, BT, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+        _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
         _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
             for l in range(L):

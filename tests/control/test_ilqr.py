@@ -426,38 +426,6 @@ def test_cost_terms_and_jacobians_that_do_not_fit_are_refused(pushed_state):
         ILQR(Transposed(None), horizon=5).solve(np.array([0.3, 0.0]), np.ones(3), max_iter=2, init="rollout")
 
 
-@pytest.mark.parametrize("override", ["linearize", "linearize_into"])
-def test_dynamics_overriding_their_linearization_are_solved_through_it_and_alike(pushed_state, override):
-    """The ILQR reads its own dynamics' Jacobians straight in the backward pass's layout; a
-    subclass that overrides ``linearize`` or ``linearize_into`` is called instead, with the
-    same result where it computes the same."""
-    calls = []
-
-    class Own(SemiImplicitEuler):
-        def linearize(self, x, u, external_force=None):
-            calls.append("linearize")
-            return super().linearize(x, u, external_force)
-
-        def linearize_into(self, x, u, A, B, external_force=None):
-            calls.append("linearize_into")
-            super().linearize_into(x, u, A, B, external_force)
-
-    if override == "linearize":
-        del Own.linearize_into
-    else:
-        del Own.linearize
-    model = FourLinkModel()
-    force = np.array([[30.0, 0.0], [-20.0, 5.0]])
-    x0 = np.stack([pushed_state, 0.5 * pushed_state])
-    runs = [
-        ILQR(dyn, horizon=60).solve(x0, np.stack([CHECK_WEIGHTS] * 2), max_iter=4, external_force=force)
-        for dyn in (SemiImplicitEuler(model, 0.01), Own(model, 0.01))
-    ]
-    assert calls and set(calls) == {override}
-    np.testing.assert_array_equal(runs[0].u, runs[1].u)
-    np.testing.assert_array_equal(runs[0].K, runs[1].K)
-
-
 def test_generic_dynamics_need_no_target_when_a_cost_is_given():
     class NoTarget(Pendulum):
         target = None

@@ -1,8 +1,7 @@
 """The backward pass in blocks of lanes computes what the per-problem sweep computes, bit for bit.
 
 A batch of ILQR problems sweeps in blocks of up to ``LANES`` problems laid out
-problem-last (:mod:`posture_gym.kernels.riccati_blocks`), the Jacobians read with their
-axes reversed (``A.T``, as the ILQR's linearisation writes them); one problem sweeps alone
+problem-last (:mod:`posture_gym.kernels.riccati_blocks`); one problem sweeps alone
 (:func:`posture_gym.kernels.riccati.sweep_each`), as does a thread's share of fewer than
 ``MIN_LANES``. Both take the same operations in the same
 order, for either box rule, with and without limits, for a held start (one linearisation
@@ -44,7 +43,6 @@ def _problem(P, seed, mode, held=False):
 def _sweep(problem, limited, kernel=None):
     p = dict(problem)
     P = len(p["A"])
-    p["A"], p["B"] = np.ascontiguousarray(p["A"].T), np.ascontiguousarray(p["B"].T)  # as the sweep reads them
     K, kff, qu, d1, d2 = (
         np.zeros((P, N, m, n)),
         p.pop("kff").copy(),
