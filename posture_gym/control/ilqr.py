@@ -491,6 +491,14 @@ class ILQR:
         start = X0 if init == "hold" else np.broadcast_to(self.target, X0.shape)
         X = np.repeat(start[:, None], self.horizon + 1, axis=1)
         X[:, 0] = X0
+        N = self.horizon
+        if N > 2 and getattr(self.dynamics, "splits_by_problem", False) and (U == U[:, :1]).all():
+            # from the second step on, every step's defect is the second's (the same state and
+            # control; rows computed as alone): two steps computed, not N
+            gaps = np.empty((len(X), N, self.n))
+            gaps[:, :2] = self.gaps(X[:, :3], U[:, :2], force)
+            gaps[:, 2:] = gaps[:, 1:2]
+            return X, gaps
         return X, self.gaps(X, U, force)
 
     # ------------------------------------------------------------ one iteration

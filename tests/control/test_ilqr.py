@@ -426,6 +426,33 @@ def test_cost_terms_and_jacobians_that_do_not_fit_are_refused(pushed_state):
         ILQR(Transposed(None), horizon=5).solve(np.array([0.3, 0.0]), np.ones(3), max_iter=2, init="rollout")
 
 
+@pytest.mark.parametrize("init", ["hold", "target"])
+def test_a_held_start_computes_two_steps_of_defects_and_solves_as_with_all(pushed_state, init):
+    """Held at its start (or the target) with constant controls, every step's defect after the
+    first is the second's: dynamics that compute each row as alone give it from two steps,
+    the same bits as the defects of every step, which other dynamics get."""
+    calls = []
+
+    class Counted(SemiImplicitEuler):
+        def step(self, x, u, external_force=None):
+            calls.append(np.shape(x)[1])
+            return super().step(x, u, external_force)
+
+    class Unsplit(Counted):
+        splits_by_problem = False
+
+    model, force = FourLinkModel(), np.array([[30.0, 0.0], [-20.0, 5.0]])
+    x0 = np.stack([pushed_state, 0.5 * pushed_state])
+    runs = []
+    for dyn in (Counted(model, 0.01), Unsplit(model, 0.01)):
+        calls.clear()
+        weights = np.stack([CHECK_WEIGHTS] * 2)
+        runs.append(ILQR(dyn, horizon=60).solve(x0, weights, init=init, external_force=force))
+        assert calls[0] == (60 if isinstance(dyn, Unsplit) else 2)  # the defects: the first step call
+    np.testing.assert_array_equal(runs[0].u, runs[1].u)
+    np.testing.assert_array_equal(runs[0].x, runs[1].x)
+
+
 def test_generic_dynamics_need_no_target_when_a_cost_is_given():
     class NoTarget(Pendulum):
         target = None
