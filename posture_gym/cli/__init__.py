@@ -18,7 +18,7 @@ Subcommands:
 Bad input ends with a one-line message and exit status 2, never a traceback; a command whose
 stdout's reader has gone (``posture-gym reproduce | head -1``) ends silently with status 141,
 as a writer killed by ``SIGPIPE`` does. A command
-that writes into a folder holds its lock (:func:`~posture_gym.experiments.outputs.output_lock`)
+that writes into a folder holds its lock (:func:`~posture_gym.experiments.folders.output_lock`)
 while it runs: a second one writing there is refused.
 """
 
@@ -26,71 +26,41 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import os
 import select
 import shlex
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
 from posture_gym._signals import TermAsInterrupt
 from posture_gym._version import __version__
-from posture_gym.cli.arguments import negative_numbers_as_values
-
-matplotlib.use("Agg")
-
-from posture_gym.cli import (
-    compare_controllers,
-    compare_optimizers,
-    compile,
-    demo,
-    docs,
-    readings,
-    reproduce,
-    robustness,
-    sweep,
-    train_rl,
-    validate,
-)
-from posture_gym.experiments.outputs import output_lock
+from posture_gym.cli.commands import COMMANDS, module_of
+from posture_gym.cli.parser import Parser, negative_numbers_as_values
+from posture_gym.experiments.folders import output_lock
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with a one-line error (no usage dump) and exit status 2, and no abbreviated
-    flags (``--algo`` is not ``--algorithm``)."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs.setdefault("allow_abbrev", False)
-        super().__init__(*args, **kwargs)
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+def build_parser(commands: Iterable[str] = COMMANDS) -> argparse.ArgumentParser:
+    """The command line's parser, with the flags of ``commands`` (default: every one); the
+    others are listed with their help line (:data:`~posture_gym.cli.commands.COMMANDS`)
+    but take no flags, so that running one command imports its own module alone."""
+    parser = Parser(
         prog="posture-gym",
         description="Multi-objective tuning of ILQR balance controllers for a pushed humanoid: the "
         "paper's experiment, its baselines and their checks on a real foot.",
         allow_abbrev=False,
     )
     parser.add_argument("--version", action="version", version=f"posture-gym {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    reproduce.add_parser(sub)
-    compare_optimizers.add_parser(sub)
-    sweep.add_parser(sub)
-    readings.add_parser(sub)
-    train_rl.add_parser(sub)
-    compare_controllers.add_parser(sub)
-    validate.add_parser(sub)
-    robustness.add_parser(sub)
-    demo.add_parser(sub)
-    compile.add_parser(sub)
-    docs.add_parser(sub)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    built = set(commands)
+    for name, help_line in COMMANDS.items():
+        if name in built:
+            importlib.import_module(module_of(name)).add_parser(sub)
+        else:
+            sub.add_parser(name, help=help_line)
     return negative_numbers_as_values(parser)
 
 
@@ -139,7 +109,8 @@ def _stdout_reader_gone() -> bool:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)  # argparse's own prints ignore a closed stdout
+    command = argv[:1] if argv and argv[0] in COMMANDS else []  # its flags alone are built
+    args = build_parser(command).parse_args(argv)  # argparse's own prints ignore a closed stdout
     term = TermAsInterrupt()
     try:
         folder = output_folder(args)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -13,29 +12,11 @@ from typing import Any
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import MAX_DPI, MIN_DPI
 
-NEGATIVE_NUMBER = re.compile(r"-(\d+\.?\d*|\.\d+)(e[+-]?\d+)?|-(inf|infinity|nan)", re.IGNORECASE)
-"""What argparse takes for a negative number, a value rather than a flag: its own rule
-(``-5``, ``-0.5``) and scientific notation and the IEEE words too (``-1e3``, ``-inf``), so
-that a flag's own check answers them."""
-
 POP_SIZE_HELP = (
     "solutions evaluated per generation, a multiple of 10 for MQEA (Table II: 50): for MQEA both "
     "its global population N_g and its s*n*K observations (K = pop-size / 10: MQEA's pop_size and "
     "n_offsprings in Python), for NSGA-II its pop_size"
 )
-
-
-def negative_numbers_as_values(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """``parser`` and its subcommands' parsers reading every argument that
-    :data:`NEGATIVE_NUMBER` matches as a value (argparse's own rule misses ``-1e3``, and
-    ``--push-force -1e3`` was "expected one argument"); returns ``parser``."""
-    matcher = re.compile(f"^(?:{NEGATIVE_NUMBER.pattern})$", NEGATIVE_NUMBER.flags)
-    parser._negative_number_matcher = matcher  # type: ignore[attr-defined]
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            for sub in action.choices.values():
-                negative_numbers_as_values(sub)
-    return parser
 
 
 def positive(

@@ -10,6 +10,7 @@ from typing import Any
 
 from posture_gym._checks import distinct, same_file
 from posture_gym.cli.arguments import dpi_type, print_file
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.controller_comparison import SIMULATORS, compare_controllers
 
 
@@ -22,7 +23,7 @@ def cmd_compare_controllers(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    c = sub.add_parser("compare-controllers", help="RL agents beside the PSSA-selected ILQR controllers")
+    c = sub.add_parser("compare-controllers", help=COMMANDS["compare-controllers"])
     c.add_argument("--models", nargs="*", default=["out/rl/ppo.zip", "out/rl/sac.zip"])
     c.add_argument("--ilqr-run", default="out/run.json", help="the run.json of posture-gym reproduce")
     c.add_argument("--out", default="out/compare-controllers")

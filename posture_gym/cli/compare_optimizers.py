@@ -15,6 +15,7 @@ from posture_gym.cli.arguments import (
     positive,
     print_file,
 )
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.optimizer_comparison import ComparisonConfig, compare_optimizers
 
@@ -30,7 +31,7 @@ def cmd_compare_optimizers(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("compare-optimizers", help="MQEA against NSGA-II, NSGA-III, MOEA/D and random search")
+    p = sub.add_parser("compare-optimizers", help=COMMANDS["compare-optimizers"])
     p.add_argument("--out", default="out/compare-optimizers")
     p.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=list(DEFAULTS.algorithms))
     p.add_argument(

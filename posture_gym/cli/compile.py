@@ -13,6 +13,7 @@ from typing import Any
 import numba
 
 from posture_gym.cli.arguments import positive
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.compilation import PATHS, compile_paths, default_jobs
 
 
@@ -49,7 +50,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
 def add_parser(sub: Any) -> None:
     parser = sub.add_parser(
         "compile",
-        help="compile every kernel ahead of use (once per install; later runs load them from disk)",
+        help=COMMANDS["compile"],
         description="Run each path of the package once on a small input, so that its compiled "
         "kernels are on disk before their first real use.",
     )

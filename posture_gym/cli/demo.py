@@ -9,6 +9,7 @@ import argparse
 from typing import Any
 
 from posture_gym.cli.arguments import finite, positive
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.demo import TORQUES, push_demo
 
 
@@ -23,7 +24,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    demo_parser = sub.add_parser("demo", help="push the robot and let it respond without a controller")
+    demo_parser = sub.add_parser("demo", help=COMMANDS["demo"])
     demo_parser.add_argument("--out", default="out", help="output directory (default: out)")
     demo_parser.add_argument("--torque", choices=TORQUES, default="both")
     demo_parser.add_argument(

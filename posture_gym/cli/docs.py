@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.docs_site import DOCS, build_site
 
 
@@ -22,7 +23,7 @@ def cmd_docs(args: argparse.Namespace) -> int:
 def add_parser(sub: Any) -> None:
     parser = sub.add_parser(
         "docs",
-        help="build the documentation site (Sphinx; needs the docs extra and a checkout)",
+        help=COMMANDS["docs"],
         description="Build the documentation site from docs/ with Sphinx, executing the tutorials "
         "(cached: a second build re-runs only those that changed). Warnings fail the build.",
     )

@@ -17,6 +17,7 @@ from posture_gym.cli.arguments import (
     positive,
     print_file,
 )
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.reading_report import goal_line, write_search
 from posture_gym.experiments.reading_search import METHODS, SearchSpec, read_search_file, search
 
@@ -45,9 +46,7 @@ def cmd_readings(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "readings", help="search the paper's open choices for the reading that gives its Table III (Dask)"
-    )
+    p = sub.add_parser("readings", help=COMMANDS["readings"])
     p.add_argument("file", nargs="?", default=None, help="a TOML file of the search (flags override it)")
     p.add_argument("--out", default="out/readings")
     p.add_argument(

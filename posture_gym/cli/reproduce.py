@@ -17,6 +17,7 @@ from posture_gym.cli.arguments import (
     positive,
     print_file,
 )
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.cli.validate import add_output_arguments
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.algorithms import ALGORITHMS
@@ -100,9 +101,7 @@ def print_summary(result: Reproduction) -> None:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "reproduce", help="the paper's experiment: MQEA over the ILQR weights, PSSA, tables, figures"
-    )
+    p = sub.add_parser("reproduce", help=COMMANDS["reproduce"])
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--seed", type=positive(int, "--seed", allow_zero=True), default=DEFAULTS.seed)
     p.add_argument(

@@ -10,6 +10,7 @@ import time
 from typing import Any
 
 from posture_gym.cli.arguments import dpi_type, positive, print_file
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.robustness import score_robustness
 from posture_gym.push import PUSH_MODES
@@ -29,7 +30,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("robustness", help="score a run's selected controllers on a scenario set")
+    p = sub.add_parser("robustness", help=COMMANDS["robustness"])
     p.add_argument("record", metavar="RUN.json", help="a run record (run.json of posture-gym reproduce)")
     p.add_argument(
         "--scenarios", default="held-out", help=f"a named set ({', '.join(SCENARIO_SETS)}); default held-out"

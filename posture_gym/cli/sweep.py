@@ -16,6 +16,7 @@ from posture_gym.cli.arguments import (
     positive,
     print_file,
 )
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.algorithms import ALGORITHMS
 from posture_gym.experiments.sweeps import KEYS, READING_KWARGS, SweepSpec, read_sweep_file, sweep
 from posture_gym.push import PushSpec
@@ -43,9 +44,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser(
-        "sweep", help="a grid of seeds x algorithms x pushes x readings, one Dask task per run"
-    )
+    p = sub.add_parser("sweep", help=COMMANDS["sweep"])
     p.add_argument("file", nargs="?", default=None, help="a TOML file of the grid (flags override it)")
     p.add_argument("--out", default="out/sweep")
     p.add_argument(

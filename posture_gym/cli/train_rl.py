@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 from posture_gym.cli.arguments import dpi_type, positive
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.envs.vector_env import MAX_ENVS
 from posture_gym.experiments.train_rl import CHECKPOINT_EVERY, CHECKPOINT_SECONDS, DEFAULT_STEPS, train_agent
 from posture_gym.push import PUSH_MODES
@@ -64,7 +65,7 @@ def cmd_train_rl(args: argparse.Namespace) -> int:
 
 
 def add_parser(sub: Any) -> None:
-    t = sub.add_parser("train-rl", help="train a stable-baselines3 agent on FourLinkImpulse-v0 (rl extra)")
+    t = sub.add_parser("train-rl", help=COMMANDS["train-rl"])
     t.add_argument(
         "--algorithm", choices=tuple(DEFAULT_STEPS), default="ppo", help="the SB3 agent (default: ppo)"
     )

@@ -11,6 +11,7 @@ from typing import Any
 
 from posture_gym._checks import distinct
 from posture_gym.cli.arguments import dpi_type, positive, print_file
+from posture_gym.cli.commands import COMMANDS
 from posture_gym.experiments.validate import (
     DEFAULT_ENVELOPE_ITERATIONS,
     MAX_ENVELOPE_ITERATIONS,
@@ -44,7 +45,7 @@ def add_output_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_parser(sub: Any) -> None:
-    p = sub.add_parser("validate", help="replay a run's selected controllers in the MuJoCo twin (real foot)")
+    p = sub.add_parser("validate", help=COMMANDS["validate"])
     p.add_argument("run_json", help="a run record (run.json of posture-gym reproduce)")
     p.add_argument("--out", default=None, help="output directory (default: validation/ beside RUN_JSON)")
     p.add_argument(

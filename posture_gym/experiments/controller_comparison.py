@@ -17,9 +17,9 @@ import numpy as np
 from posture_gym._checks import choice
 from posture_gym.control.policy import ILQRPolicy
 from posture_gym.experiments.figures import check_dpi, trajectories
+from posture_gym.experiments.folders import output_dir
 from posture_gym.experiments.outputs import (
     listed,
-    output_dir,
     output_set,
     save_figure,
     write_json,

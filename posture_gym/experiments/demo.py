@@ -15,7 +15,8 @@ from posture_gym._checks import choice, positive
 from posture_gym.envs.env import FourLinkImpulseEnv
 from posture_gym.envs.render import StickFigure, snapshot_strip
 from posture_gym.experiments.figures import new_figure
-from posture_gym.experiments.outputs import output_dir, output_set, save_figure, save_gif
+from posture_gym.experiments.folders import output_dir
+from posture_gym.experiments.outputs import output_set, save_figure, save_gif
 from posture_gym.model import FourLinkModel, PlanarChain
 from posture_gym.push import PushSpec
 from posture_gym.task import standing

@@ -9,7 +9,7 @@ from typing import Any
 
 from posture_gym._checks import flag, integer
 from posture_gym.cluster.client import check_cluster, dask_client
-from posture_gym.experiments.outputs import output_dir
+from posture_gym.experiments.folders import output_dir
 
 
 @dataclass(frozen=True)

@@ -23,10 +23,10 @@ from posture_gym.control.mpc import MPCPolicy
 from posture_gym.control.policy import LOOPS
 from posture_gym.experiments.controller_comparison import SKIPPED_EXPERIMENTS, load_agents
 from posture_gym.experiments.figures import check_dpi, new_figure
+from posture_gym.experiments.folders import output_dir
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
-    output_dir,
     output_set,
     save_figure,
     write_json,

@@ -31,7 +31,8 @@ from posture_gym._checks import choice, flag, integer
 from posture_gym._version import __version__
 from posture_gym.experiments.checkpoint import refuse_fresh_start, remove
 from posture_gym.experiments.figures import check_dpi, new_figure
-from posture_gym.experiments.outputs import atomic_write, output_dir, save_figure, write_json
+from posture_gym.experiments.folders import output_dir
+from posture_gym.experiments.outputs import atomic_write, save_figure, write_json
 from posture_gym.push import check_push_mode
 from posture_gym.tuning.scenarios import ScenarioSet
 

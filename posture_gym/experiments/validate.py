@@ -28,11 +28,11 @@ from posture_gym.control.lqr import solve_started
 from posture_gym.control.policy import Plan
 from posture_gym.envs.render import StickFigure
 from posture_gym.experiments.figures import check_dpi, cop_margins, snapshot_strips
+from posture_gym.experiments.folders import output_dir
 from posture_gym.experiments.helper_process import HelperProcess, Task, helper_process, submit
 from posture_gym.experiments.html_report import write_index
 from posture_gym.experiments.outputs import (
     listed,
-    output_dir,
     output_set,
     save_figure,
     save_gif,

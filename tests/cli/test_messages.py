@@ -10,7 +10,7 @@ import pytest
 
 import posture_gym.cli as cli
 from posture_gym import _checks
-from posture_gym.cli.arguments import negative_numbers_as_values
+from posture_gym.cli.parser import negative_numbers_as_values
 
 
 @pytest.fixture
@@ -18,7 +18,7 @@ def parser_reading_negative_numbers(monkeypatch):
     """``main`` with the parser as build_parser makes it once it calls
     :func:`negative_numbers_as_values` (the one line cli/__init__.py is to gain)."""
     built = cli.build_parser
-    monkeypatch.setattr(cli, "build_parser", lambda: negative_numbers_as_values(built()))
+    monkeypatch.setattr(cli, "build_parser", lambda *a: negative_numbers_as_values(built(*a)))
 
 
 def code_and_error(argv, capsys):

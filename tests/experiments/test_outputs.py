@@ -18,11 +18,10 @@ from PIL import Image
 
 from posture_gym.cli import main
 from posture_gym.experiments import outputs
+from posture_gym.experiments.folders import LOCK_NAME, output_lock
 from posture_gym.experiments.outputs import (
-    LOCK_NAME,
     OutputWriteError,
     atomic_write,
-    output_lock,
     output_set,
     save_figure,
     save_gif,
@@ -282,7 +281,7 @@ def test_a_sweep_into_a_folder_another_process_holds_is_refused_until_it_ends(tm
     capsys.readouterr()
     before = snapshot(out)
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time\nfrom posture_gym.experiments.outputs import output_lock\n"
+        [sys.executable, "-c", "import sys, time\nfrom posture_gym.experiments.folders import output_lock\n"
          "with output_lock(sys.argv[1], 'posture-gym sweep --out S'):\n"
          "    print('locked', flush=True)\n    time.sleep(120)\n", str(out)],
         stdout=subprocess.PIPE, text=True,

@@ -1,0 +1,62 @@
+"""How long the ``posture-gym`` command takes to start: this tree against a reference commit,
+side by side in one run.
+
+Each measurement is a fresh ``python -m posture_gym ...`` process (kernels cached, wall time
+to its exit), this tree or the reference's (a git worktree, as in
+``benchmarks/batch_major.py``) on ``PYTHONPATH``, in interleaved rounds (the median counts):
+the top-level ``--help``, and a command's own ``--help`` (its flags built, nothing run),
+which every run of that command pays before its work starts.
+
+    python benchmarks/cli_start.py [--reference 3e4d66a] [--rounds 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from posture_gym._reference_tree import reference_tree
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMANDS = (["--help"], ["reproduce", "--help"], ["demo", "--help"], ["validate", "--help"])
+
+
+def seconds(tree: Path, argv: list[str]) -> float:
+    """Wall time of one ``python -m posture_gym ARGV`` with ``tree`` on ``PYTHONPATH``."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "posture_gym", *argv], env=env, check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reference", default="3e4d66a", help="the commit to compare against")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds (the median counts)")
+    args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error("--rounds must be positive")
+    trees = {"ours": ROOT, "reference": reference_tree(args.reference, ROOT)}
+    for tree in trees.values():  # imports and kernels warm, outside the timing
+        seconds(tree, ["demo", "--help"])
+    times: dict[tuple[str, str], list[float]] = {}
+    for _ in range(args.rounds):
+        for argv in COMMANDS:
+            for name, tree in trees.items():
+                times.setdefault((name, " ".join(argv)), []).append(seconds(tree, argv))
+    print(f"reference: {args.reference}; median of {args.rounds} interleaved rounds, wall seconds\n")
+    print("| command | ours | reference | ours / reference |")
+    print("|---|---|---|---|")
+    for argv in COMMANDS:
+        key = " ".join(argv)
+        ours, ref = (statistics.median(times[name, key]) for name in trees)
+        print(f"| `posture-gym {key}` | {ours:.2f} | {ref:.2f} | {ours / ref:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
