@@ -17,6 +17,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,8 +30,11 @@ COMMANDS = (["--help"], ["reproduce", "--help"], ["demo", "--help"], ["validate"
 def seconds(tree: Path, argv: list[str]) -> float:
     """Wall time of one ``python -m posture_gym ARGV`` with ``tree`` on ``PYTHONPATH``."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    where = tempfile.gettempdir()  # not a checkout: ``-m`` puts the working directory first on the path
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "posture_gym", *argv], env=env, check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "posture_gym", *argv], env=env, cwd=where, check=True, capture_output=True
+    )
     return time.perf_counter() - start
 
 
@@ -42,8 +46,17 @@ def main() -> None:
     if args.rounds < 1:
         parser.error("--rounds must be positive")
     trees = {"ours": ROOT, "reference": reference_tree(args.reference, ROOT)}
-    for tree in trees.values():  # imports and kernels warm, outside the timing
+    for name, tree in trees.items():  # imports and kernels warm, outside the timing
         seconds(tree, ["demo", "--help"])
+        where = subprocess.run(
+            [sys.executable, "-c", "import posture_gym; print(posture_gym.__file__)"],
+            env={**os.environ, "PYTHONPATH": str(tree)},
+            cwd=tempfile.gettempdir(),
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        if not where.startswith(str(tree)):
+            raise SystemExit(f"{name}: python imports posture_gym from {where}, not {tree}")
     times: dict[tuple[str, str], list[float]] = {}
     for _ in range(args.rounds):
         for argv in COMMANDS:
