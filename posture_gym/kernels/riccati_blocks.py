@@ -43,35 +43,91 @@ is paid once a loop, so longer loops pay: measured per problem-step on one threa
 in blocks of 32, 0.83 in blocks of 128 (the per-problem sweep 1.0-1.2). A block's work
 arrays (about 20 of (8, 8, 128) doubles at most) stay in the L2 cache."""
 
+TILE = 16
+"""Lanes a copy between the problem-major arrays and the lanes moves at a time
+(:func:`_gather`): 16 took 0.48 us a lane and step against 0.64 for 4 and 0.86 a
+problem at a time (500 steps of 25 or 128 problems, from the L3 cache)."""
+
 CLAMP, BOX_QP = 0, 1
 """Box rules of the backward pass (as :mod:`posture_gym.kernels.riccati`)."""
 
 
 @njit(**JIT)
-def _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
+def _hessians(p0, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
+    """The cost's Hessians of steps ``kx`` (``Q_xx``) and ``ku`` (``Q_uu``, ``Q_ux``) of
+    problems ``p0:`` into the lanes, :data:`TILE` lanes at a time."""
+    n, m, L = Hux.shape[1], Hux.shape[0], Hux.shape[2]
+    for l0 in range(0, L, TILE):
+        l1 = min(l0 + TILE, L)
+        for i in range(n):
+            for j in range(n):
+                for l in range(l0, l1):
+                    Hxx[i, j, l] = lxx[p0 + l, kx, i, j]
+        for i in range(m):
+            for j in range(m):
+                for l in range(l0, l1):
+                    Huu[i, j, l] = luu[p0 + l, ku, i, j]
+            for j in range(n):
+                for l in range(l0, l1):
+                    Hux[i, j, l] = lux[p0 + l, ku, i, j]
+
+
+@njit(**JIT)
+def _gather(p0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
     """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
-    defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``."""
+    defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``
+    (the Hessians from their lanes, ``Hxx .. Hux``).
+
+    A problem's step is contiguous, a lane's entry is not: the copy goes :data:`TILE` lanes
+    at a time, so that the cache lines it reads and writes stay in the L1 cache until
+    filled (a problem at a time, each lane's write a separate line, it took about twice as
+    long)."""
     L = a.shape[2]
     n, m = a.shape[0], b.shape[0]
     kk = min(k, A.shape[1] - 1)
-    kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
-    for l in range(L):
-        p = p0 + l
+    for l0 in range(0, L, TILE):
+        l1 = min(l0 + TILE, L)
         for i in range(n):
-            g[i, l] = gaps[p, k, i]
-            Qx[i, l] = lx[p, k, i]
             for j in range(n):
-                a[j, i, l] = A[p, kk, i, j]  # transposed: A'
-                Qxx[i, j, l] = lxx[p, kx, i, j]
+                for l in range(l0, l1):
+                    a[j, i, l] = A[p0 + l, kk, i, j]  # transposed: A'
             for j in range(m):
-                b[j, i, l] = B[p, kk, i, j]  # transposed: B'
+                for l in range(l0, l1):
+                    b[j, i, l] = B[p0 + l, kk, i, j]  # transposed: B'
+            for l in range(l0, l1):
+                g[i, l] = gaps[p0 + l, k, i]
+                Qx[i, l] = lx[p0 + l, k, i]
         for i in range(m):
-            u[i, l] = U[p, k, i]
-            Qu[i, l] = lu[p, k, i]
-            for j in range(m):
-                Quu[i, j, l] = luu[p, ku, i, j]
+            for l in range(l0, l1):
+                u[i, l] = U[p0 + l, k, i]
+                Qu[i, l] = lu[p0 + l, k, i]
+    for i in range(n):
+        for j in range(n):
+            for l in range(L):
+                Qxx[i, j, l] = Hxx[i, j, l]
+    for i in range(m):
+        for j in range(m):
+            for l in range(L):
+                Quu[i, j, l] = Huu[i, j, l]
+        for j in range(n):
+            for l in range(L):
+                Qux[i, j, l] = Hux[i, j, l]
+
+
+@njit(**JIT)
+def _scatter(p0, k, Qu, kb, Kb, qu, kff, K):
+    """The step's gains and ``Q_u`` from the lanes into problems ``p0:``, :data:`TILE`
+    lanes at a time (as :func:`_gather`)."""
+    m, n, L = Kb.shape
+    for l0 in range(0, L, TILE):
+        l1 = min(l0 + TILE, L)
+        for i in range(m):
+            for l in range(l0, l1):
+                qu[p0 + l, k, i] = Qu[i, l]
+                kff[p0 + l, k, i] = kb[i, l]
             for j in range(n):
-                Qux[i, j, l] = lux[p, ku, i, j]
+                for l in range(l0, l1):
+                    K[p0 + l, k, i, j] = Kb[i, j, l]
 
 
 @njit(inline="always", **JIT)
@@ -257,6 +313,10 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
         np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.ones(m, dtype=np.bool_),
         np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
     )  # fmt: skip
+    Hxx, Huu, Hux = np.empty((n, n, L)), np.empty((m, m, L)), np.empty((m, n, L))
+    constant = lxx.shape[1] == 2 and luu.shape[1] == 1  # constant running Hessians: gathered once
+    if constant:
+        _hessians(p0, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)
     exact = np.zeros(L, dtype=np.bool_)
     for l in range(L):
         exact[l] = mode[p0 + l] == BOX_QP and limited
@@ -266,7 +326,9 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
                 V[i, j, l] = lxx[p0 + l, lxx.shape[1] - 1, i, j]
     any_exact = exact.any()
     for k in range(N - 1, -1, -1):
-        _gather(p0, k, A, B, lx, lu, lxx, luu, lux, gaps, U, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+        if not constant:  # a constant Hessian has one step (the terminal one apart)
+            _hessians(p0, min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1), lxx, luu, lux, Hxx, Huu, Hux)
+        _gather(p0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
         _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
             for l in range(L):
@@ -282,13 +344,7 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
                     _box_qp_lane(l, p0 + l, k, u, Qu, Quu, lb, ub, reg, kff, free, chol, inv_diag, kb, scalar)
         _gains(chol, inv_diag, free, Qux, Kb, rhs, t)
         _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t)
-        for l in range(L):
-            p = p0 + l
-            for i in range(m):
-                qu[p, k, i] = Qu[i, l]
-                kff[p, k, i] = kb[i, l]
-                for j in range(n):
-                    K[p, k, i, j] = Kb[i, j, l]
+        _scatter(p0, k, Qu, kb, Kb, qu, kff, K)
     for l in range(L):
         d1[p0 + l] = dd1[l]
         d2[p0 + l] = dd2[l]

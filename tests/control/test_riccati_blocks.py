@@ -21,7 +21,9 @@ from posture_gym.kernels import riccati
 N, n, m = 40, 8, 4
 
 
-def _problem(P, seed, mode, held=False):
+def _problem(P, seed, mode, held=False, constant=False):
+    """A random batch; ``held``: one step of dynamics for all; ``constant``: one running
+    step of cost Hessians (and the terminal one), as the paper's cost has them."""
     rng = np.random.default_rng(seed)
     steps = 1 if held else N
     A = rng.normal(size=(P, steps, n, n)) * 0.3 + np.eye(n)
@@ -30,7 +32,7 @@ def _problem(P, seed, mode, held=False):
     R = rng.normal(size=(P, N, m, m))
     lb, ub = np.full(m, -1.5), np.array([1.5, 1.5, 1.5, np.inf])
     modes = rng.integers(0, 2, P) if mode == "mixed" else np.full(P, riccati.BOX_QP if mode == "qp" else 0)
-    return dict(
+    problem = dict(
         A=A, B=B, lx=rng.normal(size=(P, N + 1, n)), lu=rng.normal(size=(P, N, m)),
         lxx=0.1 * M @ M.transpose(0, 1, 3, 2), luu=R @ R.transpose(0, 1, 3, 2) + np.eye(m),
         lux=0.1 * rng.normal(size=(P, N, m, n)), gaps=0.01 * rng.normal(size=(P, N, n)),
@@ -38,6 +40,9 @@ def _problem(P, seed, mode, held=False):
         mu=10.0 ** rng.uniform(-8, -2, P), mode=modes.astype(np.int64),
         kff=0.1 * rng.normal(size=(P, N, m)),
     )  # fmt: skip
+    if constant:
+        problem.update(lxx=problem["lxx"][:, [0, N]], luu=problem["luu"][:, :1], lux=problem["lux"][:, :1])
+    return problem
 
 
 def _sweep(problem, limited, kernel=None):
@@ -62,8 +67,9 @@ def _sweep(problem, limited, kernel=None):
 
 @pytest.mark.parametrize("mode", ["clamp", "qp", "mixed"])
 @pytest.mark.parametrize("limited", [True, False])
-def test_blocks_sweep_as_the_per_problem_sweep_bit_for_bit(mode, limited):
-    problem = _problem(2 * riccati.LANES + 5, seed=3, mode=mode)
+@pytest.mark.parametrize("constant", [False, True], ids=["hessians-by-step", "constant-hessians"])
+def test_blocks_sweep_as_the_per_problem_sweep_bit_for_bit(mode, limited, constant):
+    problem = _problem(2 * riccati.LANES + 5, seed=3, mode=mode, constant=constant)
     one = _sweep(problem, limited)
     for threads in (1, 2, 3):
         kernel = functools.partial(riccati.backward, threads=threads)
