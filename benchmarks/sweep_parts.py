@@ -34,7 +34,7 @@ MAX_LANES = 1024
 def _gather_loop(repeats, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
     for r in range(repeats):
         k = STEPS - 1 - r % STEPS
-        rb._gather(0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+        rb._gather(0, a.shape[2], k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
 
 
 @njit
@@ -81,7 +81,7 @@ def _inputs(lanes: int, seed: int = 0) -> dict[str, tuple]:
     Kb, rhs, exact = np.empty((m, n, L)), np.empty((m, L)), np.zeros(L, dtype=np.bool_)
     dd1, dd2 = np.zeros(L), np.zeros(L)
     Hxx, Huu, Hux = np.empty((n, n, L)), np.empty((m, m, L)), np.empty((m, n, L))
-    rb._hessians(0, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)  # constant: once a sweep
+    rb._hessians(0, L, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)  # constant: once a sweep
     gather = (A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
     _gather_loop(1, *gather)  # the parts after it read a real step's model
     return {

@@ -48,15 +48,20 @@ TILE = 16
 (:func:`_gather`): 16 took 0.48 us a lane and step against 0.64 for 4 and 0.86 a
 problem at a time (500 steps of 25 or 128 problems, from the L3 cache)."""
 
+PAD = 16
+"""A block's lane count rounds up to a multiple of this, the idle lanes computing zeros:
+LLVM's vector loops over the lanes run 16 at a time (AVX-512's 8 doubles, unrolled
+twice), and a remainder runs one lane at a time."""
+
 CLAMP, BOX_QP = 0, 1
 """Box rules of the backward pass (as :mod:`posture_gym.kernels.riccati`)."""
 
 
 @njit(**JIT)
-def _hessians(p0, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
+def _hessians(p0, L, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
     """The cost's Hessians of steps ``kx`` (``Q_xx``) and ``ku`` (``Q_uu``, ``Q_ux``) of
-    problems ``p0:`` into the lanes, :data:`TILE` lanes at a time."""
-    n, m, L = Hux.shape[1], Hux.shape[0], Hux.shape[2]
+    problems ``p0:p0 + L`` into the lanes, :data:`TILE` lanes at a time."""
+    n, m = Hux.shape[1], Hux.shape[0]
     for l0 in range(0, L, TILE):
         l1 = min(l0 + TILE, L)
         for i in range(n):
@@ -73,7 +78,7 @@ def _hessians(p0, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
 
 
 @njit(**JIT)
-def _gather(p0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
+def _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
     """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
     defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``
     (the Hessians from their lanes, ``Hxx .. Hux``).
@@ -82,8 +87,7 @@ def _gather(p0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx
     at a time, so that the cache lines it reads and writes stay in the L1 cache until
     filled (a problem at a time, each lane's write a separate line, it took about twice as
     long)."""
-    L = a.shape[2]
-    n, m = a.shape[0], b.shape[0]
+    W, n, m = a.shape[2], a.shape[0], b.shape[0]
     kk = min(k, A.shape[1] - 1)
     for l0 in range(0, L, TILE):
         l1 = min(l0 + TILE, L)
@@ -103,22 +107,22 @@ def _gather(p0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx
                 Qu[i, l] = lu[p0 + l, k, i]
     for i in range(n):
         for j in range(n):
-            for l in range(L):
+            for l in range(W):
                 Qxx[i, j, l] = Hxx[i, j, l]
     for i in range(m):
         for j in range(m):
-            for l in range(L):
+            for l in range(W):
                 Quu[i, j, l] = Huu[i, j, l]
         for j in range(n):
-            for l in range(L):
+            for l in range(W):
                 Qux[i, j, l] = Hux[i, j, l]
 
 
 @njit(**JIT)
-def _scatter(p0, k, Qu, kb, Kb, qu, kff, K):
-    """The step's gains and ``Q_u`` from the lanes into problems ``p0:``, :data:`TILE`
-    lanes at a time (as :func:`_gather`)."""
-    m, n, L = Kb.shape
+def _scatter(p0, L, k, Qu, kb, Kb, qu, kff, K):
+    """The step's gains and ``Q_u`` from the first ``L`` lanes into problems
+    ``p0:p0 + L``, :data:`TILE` lanes at a time (as :func:`_gather`)."""
+    m, n = Kb.shape[0], Kb.shape[1]
     for l0 in range(0, L, TILE):
         l1 = min(l0 + TILE, L)
         for i in range(m):
@@ -301,23 +305,27 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
     """The backward pass of problems ``p0:p0 + L`` together (arguments as
     :func:`~posture_gym.kernels.riccati.backward`)."""
     N, n, m = U.shape[1], B.shape[2], B.shape[3]
-    V, VA, Qxx, a = np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L)), np.empty((n, n, L))
-    VB, b = np.empty((m, n, L)), np.empty((m, n, L))  # transposed: (V B)', B'
-    Quu, chol, Qux, Kb = np.empty((m, m, L)), np.empty((m, m, L)), np.empty((m, n, L)), np.empty((m, n, L))
-    v, vn, Qx, g = np.empty((n, L)), np.empty((n, L)), np.empty((n, L)), np.empty((n, L))
-    u, Qu, kb = np.empty((m, L)), np.empty((m, L)), np.empty((m, L))
-    rhs, inv_diag = np.empty((m, L)), np.empty((m, L))
-    free = np.ones((m, L), dtype=np.bool_)
-    reg, dd1, dd2, t = np.zeros(L), np.zeros(L), np.zeros(L), np.empty(L)
+    W = -(-L // PAD) * PAD  # lanes: L problems and, up to a multiple of PAD, idle lanes
+    V, VA, Qxx, a = np.zeros((n, n, W)), np.zeros((n, n, W)), np.zeros((n, n, W)), np.zeros((n, n, W))
+    VB, b = np.zeros((m, n, W)), np.zeros((m, n, W))  # transposed: (V B)', B'
+    Quu, chol, Qux, Kb = np.zeros((m, m, W)), np.zeros((m, m, W)), np.zeros((m, n, W)), np.zeros((m, n, W))
+    v, vn, Qx, g = np.zeros((n, W)), np.zeros((n, W)), np.zeros((n, W)), np.zeros((n, W))
+    u, Qu, kb = np.zeros((m, W)), np.zeros((m, W)), np.zeros((m, W))
+    rhs, inv_diag = np.zeros((m, W)), np.zeros((m, W))
+    free = np.ones((m, W), dtype=np.bool_)
+    reg, dd1, dd2, t = np.zeros(W), np.zeros(W), np.zeros(W), np.zeros(W)
     scalar = (
         np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.ones(m, dtype=np.bool_),
         np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
     )  # fmt: skip
-    Hxx, Huu, Hux = np.empty((n, n, L)), np.empty((m, m, L)), np.empty((m, n, L))
+    Hxx, Huu, Hux = np.zeros((n, n, W)), np.zeros((m, m, W)), np.zeros((m, n, W))
+    for i in range(m):  # an idle lane's model: zero but Q_uu = I, so that every step stays zero
+        for l in range(L, W):
+            Huu[i, i, l] = 1.0
     constant = lxx.shape[1] == 2 and luu.shape[1] == 1  # constant running Hessians: gathered once
     if constant:
-        _hessians(p0, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)
-    exact = np.zeros(L, dtype=np.bool_)
+        _hessians(p0, L, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)
+    exact = np.zeros(W, dtype=np.bool_)
     for l in range(L):
         exact[l] = mode[p0 + l] == BOX_QP and limited
         for i in range(n):
@@ -327,8 +335,8 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
     any_exact = exact.any()
     for k in range(N - 1, -1, -1):
         if not constant:  # a constant Hessian has one step (the terminal one apart)
-            _hessians(p0, min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1), lxx, luu, lux, Hxx, Huu, Hux)
-        _gather(p0, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+            _hessians(p0, L, min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1), lxx, luu, lux, Hxx, Huu, Hux)
+        _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
         _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
             for l in range(L):
@@ -344,7 +352,7 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
                     _box_qp_lane(l, p0 + l, k, u, Qu, Quu, lb, ub, reg, kff, free, chol, inv_diag, kb, scalar)
         _gains(chol, inv_diag, free, Qux, Kb, rhs, t)
         _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t)
-        _scatter(p0, k, Qu, kb, Kb, qu, kff, K)
+        _scatter(p0, L, k, Qu, kb, Kb, qu, kff, K)
     for l in range(L):
         d1[p0 + l] = dd1[l]
         d2[p0 + l] = dd2[l]

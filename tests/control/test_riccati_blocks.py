@@ -16,7 +16,7 @@ import itertools
 import numpy as np
 import pytest
 
-from posture_gym.kernels import riccati
+from posture_gym.kernels import riccati, riccati_blocks
 
 N, n, m = 40, 8, 4
 
@@ -114,3 +114,24 @@ def test_a_problems_gains_do_not_depend_on_its_batch():
         gains.append(_sweep(small, True, riccati.backward)[0][0])
     np.testing.assert_array_equal(gains[0], gains[1])
     np.testing.assert_array_equal(gains[0], gains[2])
+
+
+def test_a_block_padded_to_whole_vectors_writes_its_own_problems_only():
+    """A block of 17 lanes rounds up to 32 (``PAD``): the 15 idle lanes compute zeros and
+    reach no problem; problems beyond the block keep what they held."""
+    assert 17 % riccati_blocks.PAD != 0
+    problem = _problem(40, seed=7, mode="mixed")
+    one = _sweep(problem, True)
+    p = dict(problem)
+    P = len(p["A"])
+    K, kff, qu, d1, d2 = (np.full((P, N, m, n), 7.0), p.pop("kff").copy(), np.full((P, N, m), 7.0),
+                          np.full(P, 7.0), np.full(P, 7.0))  # fmt: skip
+    untouched = kff.copy()
+    args = [p[k] for k in ("A", "B", "lx", "lu", "lxx", "luu", "lux", "gaps", "U", "lb", "ub")]
+    riccati_blocks.sweep_block(3, 17, *args, True, p["mu"], p["mode"], K, kff, qu, d1, d2)
+    for a, b in zip(one, (K, kff, qu, d1, d2), strict=True):
+        np.testing.assert_array_equal(a[3:20], b[3:20])
+    for b in (K, qu, d1, d2):
+        assert (b[:3] == 7.0).all() and (b[20:] == 7.0).all()
+    np.testing.assert_array_equal(kff[:3], untouched[:3])
+    np.testing.assert_array_equal(kff[20:], untouched[20:])
