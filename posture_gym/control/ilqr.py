@@ -307,10 +307,9 @@ class ILQR:
         extra = Cost(self.cost_terms).size if self.cost_terms and cost is None else None
         sizes = {s for s in (len(X0), size, extra) if s is not None and s != 1}
         if len(sizes) > 1:
-            raise ValueError(
-                f"x0, the weights and the cost terms disagree on the number of problems: "
-                f"{len(X0)}, {size} and {extra}"
-            )
+            given = {"x0": len(X0), "the weights": size, "the cost terms": extra}
+            counts = ", ".join(f"{what} {count}" for what, count in given.items() if count is not None)
+            raise ValueError(f"the inputs disagree on the number of problems: {counts}")
         P = sizes.pop() if sizes else 1
         batched |= extra is not None and extra > 1  # the solver's cost terms are per problem
         X0 = kernel_array(np.broadcast_to(X0, (P, n)))

@@ -304,7 +304,7 @@ def test_paper_mode_runs_exactly_the_requested_iterations(pushed_state):
         ((np.zeros(8), np.full(12, np.inf)), "weights must be finite"),
         ((np.zeros(7), np.ones(12)), r"x0 must have shape \(8,\)"),
         ((np.full(8, np.nan), np.ones(12)), "x0 must be finite"),
-        ((np.zeros((3, 8)), np.ones((2, 12))), "disagree on the number of problems"),
+        ((np.zeros((3, 8)), np.ones((2, 12))), r"disagree on the number of problems: x0 3, the weights 2$"),
         ((np.zeros((0, 8)), np.ones(12)), "an empty batch"),
     ],
 )
