@@ -275,9 +275,7 @@ class ILQR:
         self, x0: ArrayLike, weights: ArrayLike | None, cost: Cost | None, u_init: ArrayLike | None
     ) -> tuple[Array, Cost, Array, bool]:
         n, m, N = self.n, self.m, self.horizon
-        if np.iscomplexobj(x0):
-            raise ValueError("x0 must be real")
-        x = np.asarray(x0, dtype=np.float64)
+        x = real_array("x0", x0)
         if x.ndim not in (1, 2) or x.shape[-1] != n:
             raise ValueError(f"x0 must have shape ({n},) or (P, {n}), got {x.shape}")
         if not np.all(np.isfinite(x)):
