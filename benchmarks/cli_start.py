@@ -38,25 +38,35 @@ def seconds(tree: Path, argv: list[str]) -> float:
     return time.perf_counter() - start
 
 
+def check_tree(name: str, tree: Path) -> None:
+    """Warm ``tree``'s imports and kernels outside the timing, running every timed command
+    once, and ``SystemExit`` unless python takes the package and its ``__main__`` from
+    ``tree`` (an editable install elsewhere would fill in a module the tree lacks) and every
+    command runs there."""
+    env, where = {**os.environ, "PYTHONPATH": str(tree)}, tempfile.gettempdir()
+    probe = "import posture_gym, posture_gym.__main__ as m; print(posture_gym.__file__); print(m.__file__)"
+    found = subprocess.run([sys.executable, "-c", probe], env=env, cwd=where, capture_output=True, text=True)
+    files = found.stdout.split()
+    if found.returncode or len(files) != 2 or not all(f.startswith(str(tree)) for f in files):
+        got = ", ".join(files) or found.stderr.strip().splitlines()[-1:]
+        raise SystemExit(f"{name}: python -m posture_gym does not run from {tree} (it imports {got})")
+    for argv in COMMANDS:
+        command = [sys.executable, "-m", "posture_gym", *argv]
+        ran = subprocess.run(command, env=env, cwd=where, capture_output=True)
+        if ran.returncode:
+            raise SystemExit(f"{name} ({tree}): `posture-gym {' '.join(argv)}` exits {ran.returncode}")
+
+
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--reference", default="3e4d66a", help="the commit to compare against")
     parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds (the median counts)")
     args = parser.parse_args()
     if args.rounds < 1:
         parser.error("--rounds must be positive")
     trees = {"ours": ROOT, "reference": reference_tree(args.reference, ROOT)}
-    for name, tree in trees.items():  # imports and kernels warm, outside the timing
-        seconds(tree, ["demo", "--help"])
-        where = subprocess.run(
-            [sys.executable, "-c", "import posture_gym; print(posture_gym.__file__)"],
-            env={**os.environ, "PYTHONPATH": str(tree)},
-            cwd=tempfile.gettempdir(),
-            capture_output=True,
-            text=True,
-        ).stdout.strip()
-        if not where.startswith(str(tree)):
-            raise SystemExit(f"{name}: python imports posture_gym from {where}, not {tree}")
+    for name, tree in trees.items():
+        check_tree(name, tree)
     times: dict[tuple[str, str], list[float]] = {}
     for _ in range(args.rounds):
         for argv in COMMANDS:

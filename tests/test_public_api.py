@@ -51,6 +51,30 @@ def test_old_paths_warn_and_hand_on_the_same_objects(old):
         assert getattr(module, name) is getattr(new_home, name), name
 
 
+MOVED_NAMES = {
+    # module: (names that moved out of it in 0.2, their new module)
+    "posture_gym.experiments.outputs": (
+        ("output_dir", "output_lock", "LOCK_NAME"),
+        "posture_gym.experiments.folders",
+    ),
+    "posture_gym.cli.arguments": (
+        ("NEGATIVE_NUMBER", "negative_numbers_as_values"),
+        "posture_gym.cli.parser",
+    ),
+}
+
+
+@pytest.mark.parametrize("old", sorted(MOVED_NAMES))
+def test_names_that_moved_out_of_a_module_warn_and_hand_on_the_same_objects(old):
+    names, new = MOVED_NAMES[old]
+    module, home = importlib.import_module(old), importlib.import_module(new)
+    for name in names:
+        with pytest.deprecated_call(match=f"{old}.{name} is deprecated .* import it from {new}"):
+            assert getattr(module, name) is getattr(home, name)
+    with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):
+        module.no_such_name  # noqa: B018
+
+
 def test_the_deprecated_names_still_work_and_say_what_replaces_them(tmp_path):
     with pytest.deprecated_call():
         discretise = importlib.reload(importlib.import_module("posture_gym.discretisation")).discretise

@@ -46,7 +46,11 @@ from posture_gym.experiments.folders import output_lock
 def build_parser(commands: Iterable[str] = COMMANDS) -> argparse.ArgumentParser:
     """The command line's parser, with the flags of ``commands`` (default: every one); the
     others are listed with their help line (:data:`~posture_gym.cli.commands.COMMANDS`)
-    but take no flags, so that running one command imports its own module alone."""
+    but take no flags, so that running one command imports its own module alone.
+    ``ValueError`` for a name that is no command (a bare string counts as one name)."""
+    built = {commands} if isinstance(commands, str) else set(commands)
+    if unknown := sorted(built - set(COMMANDS)):
+        raise ValueError(f"no such command: {', '.join(unknown)} (the commands: {', '.join(COMMANDS)})")
     parser = Parser(
         prog="posture-gym",
         description="Multi-objective tuning of ILQR balance controllers for a pushed humanoid: the "
@@ -55,7 +59,6 @@ def build_parser(commands: Iterable[str] = COMMANDS) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"posture-gym {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    built = set(commands)
     for name, help_line in COMMANDS.items():
         if name in built:
             importlib.import_module(module_of(name)).add_parser(sub)

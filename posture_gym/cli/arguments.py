@@ -9,8 +9,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from posture_gym._deprecation import moved_names
+from posture_gym.cli import parser as command_parser
 from posture_gym.experiments.execution import Execution
 from posture_gym.experiments.figures import MAX_DPI, MIN_DPI
+
+__getattr__ = moved_names(__name__, command_parser, ("NEGATIVE_NUMBER", "negative_numbers_as_values"))
 
 POP_SIZE_HELP = (
     "solutions evaluated per generation, a multiple of 10 for MQEA (Table II: 50): for MQEA both "

@@ -18,10 +18,14 @@ from typing import Any
 
 import numpy as np
 
+from posture_gym._deprecation import moved_names
 from posture_gym._signals import interrupts_deferred
 from posture_gym._version import __version__
 from posture_gym.envs import render
+from posture_gym.experiments import folders
 from posture_gym.experiments.stopping import check_stopping
+
+__getattr__ = moved_names(__name__, folders, ("output_dir", "output_lock", "LOCK_NAME"))
 
 
 def listed(what: str, value: Any) -> tuple[Any, ...]:

@@ -58,3 +58,10 @@ def test_every_command_has_its_module_and_the_full_parser_takes_each_ones_flags(
     assert all(len(choices[name]._actions) > 1 for name in COMMANDS)  # more than its --help
     listed = cli.build_parser([])._subparsers._group_actions[0].choices
     assert all(len(listed[name]._actions) == 1 for name in COMMANDS)  # its --help alone
+
+
+def test_build_parser_takes_a_command_name_and_refuses_unknown_ones():
+    demo = cli.build_parser("demo")  # one name, not its letters
+    assert demo.parse_args(["demo", "--out", "x"]).out is not None
+    with pytest.raises(ValueError, match="no such command: dem "):
+        cli.build_parser(["dem"])
