@@ -440,7 +440,7 @@ class ILQR:
     ) -> ILQRResult:
         """The batch solved as independent shares, one a thread, joined in order. A share
         that fails (an error, Ctrl-C in the caller's thread) stops the others at their next
-        iteration, and its error is raised once they have."""
+        iteration, and its error is raised once they have (with another's as a note)."""
         W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (len(X0), self.n + self.m))
         split = threads.SplitThreads(thread_count(), len(shares))
 
@@ -463,7 +463,12 @@ class ILQR:
             raise
         errors = [r for r in results if isinstance(r, BaseException) and not isinstance(r, _ShareStopped)]
         if errors:
-            raise errors[0]
+            first = errors[0]
+            for other in errors[1:]:  # the others' errors, read in its traceback
+                note = f"another share of the batch failed too: {type(other).__name__}: {other}"
+                if hasattr(first, "add_note"):  # Python 3.11
+                    first.add_note(note)
+            raise first
         return joined(results)  # type: ignore[arg-type]
 
     def _initial(

@@ -1,6 +1,7 @@
 """A batched ILQR solve split over the threads, one independent solve a share, gives the
 whole batch's result bit for bit; what cannot split is solved whole."""
 
+import sys
 import threading
 import time
 
@@ -212,6 +213,27 @@ def test_a_failing_share_stops_the_others_and_its_error_is_raised(
     time.sleep(0.2)
     assert iterations == after  # nothing runs on once the solve has raised
     assert 1 <= iterations["pool" if failing == "caller" else "caller"] <= 4  # of the 50 asked
+
+
+@pytest.mark.skipif(sys.version_info < (3, 11), reason="exception notes are Python 3.11's")
+def test_when_both_shares_fail_the_first_error_carries_the_other_as_a_note(starts, two_threads, monkeypatch):
+    x0, weights = starts
+    caller = threading.get_ident()
+    both_in = threading.Barrier(2, timeout=30)  # both shares inside their first backward pass
+
+    def failing(self, s, act):
+        both_in.wait()
+        who = "caller" if threading.get_ident() == caller else "pool"
+        raise ValueError(f"in the {who}'s share")
+
+    monkeypatch.setattr(ILQR, "_backward", failing)
+    with pytest.raises(ValueError, match="share") as raised:
+        solver().solve(x0, weights, max_iter=3)
+    notes = getattr(raised.value, "__notes__", [])
+    assert len(notes) == 1
+    head = "another share of the batch failed too: ValueError: "
+    assert notes[0].startswith(head)
+    assert {str(raised.value), notes[0][len(head) :]} == {"in the caller's share", "in the pool's share"}
 
 
 def test_bad_input_names_the_whole_batch(starts, two_threads):
