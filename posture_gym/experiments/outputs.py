@@ -296,6 +296,12 @@ def clean(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [clean(v) for v in value]
     if isinstance(value, np.ndarray):
+        if value.dtype.kind in "iub" or (value.dtype.kind == "f" and np.isfinite(value).all()):
+            return value.tolist()  # Python ints, bools and finite floats already
+        if value.dtype.kind == "f":
+            held = value.astype(object)
+            held[~np.isfinite(value)] = None
+            return held.tolist()
         return clean(value.tolist())
     if isinstance(value, (np.floating, float)):
         return float(value) if math.isfinite(value) else None

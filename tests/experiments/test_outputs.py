@@ -4,6 +4,7 @@ and an output folder locked against a second posture-gym process writing into it
 import contextlib
 import errno
 import hashlib
+import json
 import os
 import shutil
 import signal
@@ -22,6 +23,7 @@ from posture_gym.experiments.folders import LOCK_NAME, output_lock
 from posture_gym.experiments.outputs import (
     OutputWriteError,
     atomic_write,
+    clean,
     output_set,
     save_figure,
     save_gif,
@@ -335,3 +337,21 @@ def test_a_nested_output_set_replaces_in_its_own_folder_too(tmp_path):
     with output_set(tmp_path, ("*.md",)), output_set(sub, ("*.md",)):
         write_text(sub / "x.md", "new")
     assert sorted(p.name for p in sub.iterdir()) == ["x.md"]
+
+
+def test_clean_turns_arrays_of_any_kind_into_json_with_none_for_nan_and_inf():
+    rng = np.random.default_rng(4)
+    floats = rng.normal(size=(3, 4, 2))
+    holed = floats.copy()
+    holed[1, 2, 0], holed[0, 0, 1], holed[2, 3, 1] = np.nan, np.inf, -0.0
+    cases = [floats, holed, holed.astype(np.float32), rng.integers(-5, 5, (2, 3)), np.array([True, False]),
+             np.zeros((0, 3)), np.array(np.nan), np.array(2.5), np.array(["a", "b"])]  # fmt: skip
+    for value in cases:
+        out = clean(value)
+        expected = np.vectorize(lambda v: v if not isinstance(v, float) or np.isfinite(v) else None,
+                                otypes=[object])(value.astype(object)).tolist()  # fmt: skip
+        assert out == expected
+        assert json.loads(json.dumps(out, allow_nan=False)) == out
+    assert clean(holed)[1][2][0] is None and clean(holed)[0][0][1] is None
+    assert str(clean(holed)[2][3][1]) == "-0.0"
+    assert type(clean(np.array([1], dtype=np.int64))[0]) is int
