@@ -34,7 +34,6 @@ from posture_gym.kernels.dynamics import COS, DDPHI, DPHI, INVD, SIN, W2
 from posture_gym.kernels.integrators import (
     EULER,
     euler_jacobians_from,
-    feedback_control,
     feedback_rollout_robots,
 )
 from posture_gym.kernels.options import JIT
@@ -176,6 +175,35 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
 
 
 @njit(**JIT)
+def _feedback_block(U, kff, K, X, ps, al, k, x, lb, ub, dx, fb, tau, Un, b0):
+    """Step ``k``'s controls of the block's candidates (lanes), each its problem ``ps[l]``'s
+    feedback law with step length ``al[l]``, into ``tau`` and ``Un[b0 + l, k]``:
+    ``integrators.feedback_control``'s sums, in its order, over
+    the lanes (one lane at a time, its loops of eight products did not vectorise)."""
+    n, d, L = tau.shape[0], x.shape[0], x.shape[1]
+    for l in range(L):
+        p = ps[l]
+        for j in range(d):
+            dx[j, l] = x[j, l] - X[p, k, j]
+    for i in range(n):
+        for l in range(L):
+            fb[l] = 0.0
+        for j in range(d):
+            for l in range(L):
+                fb[l] += K[ps[l], k, i, j] * dx[j, l]
+        for l in range(L):
+            p = ps[l]
+            u = U[p, k, i] + al[l] * kff[p, k, i]
+            u += fb[l]
+            if u > ub[i]:
+                u = ub[i]
+            elif u < lb[i]:
+                u = lb[i]
+            tau[i, l] = u
+            Un[b0 + l, k, i] = u
+
+
+@njit(**JIT)
 def feedback_rollout_range(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps, lb, ub, Xn, Un, lo, hi):
     """Candidates ``lo:hi`` of :func:`~posture_gym.kernels.integrators.feedback_rollout_serial`
     (same arguments), in blocks of lanes."""
@@ -192,20 +220,16 @@ def feedback_rollout_range(ch, scheme, h, X0, F, X, U, K, kff, alpha, src, gaps,
         v, chol, acc, stage = block_work(n, L)
         x, nxt, tau = np.empty((2 * n, L)), np.empty((2 * n, L)), np.empty((n, L))
         fx, fy, hs, ry = np.empty(L), np.empty(L), np.full(L, h), np.empty(L)
+        dx, fb, ps, al = np.empty((2 * n, L)), np.empty(L), np.empty(L, dtype=np.intp), np.empty(L)
         for l in range(L):
             p = src[b0 + l]
+            ps[l], al[l] = p, alpha[b0 + l]
             fx[l], fy[l] = F[p, 0], F[p, 1]
             for j in range(2 * n):
                 x[j, l] = X0[p, j]
                 Xn[b0 + l, 0, j] = X0[p, j]
         for k in range(N):
-            for l in range(L):  # every candidate's own feedback law, as the per-robot body
-                cand = b0 + l
-                p, a = src[cand], alpha[cand]
-                for i in range(n):
-                    u = feedback_control(U, kff, K, X, p, k, i, a, x[:, l], lb, ub)
-                    Un[cand, k, i] = u
-                    tau[i, l] = u
+            _feedback_block(U, kff, K, X, ps, al, k, x, lb, ub, dx, fb, tau, Un, b0)
             if scheme == EULER:
                 euler_block(ch, x, tau, fx, fy, h, nxt, stage[0], ry, v, chol, acc)
             else:
