@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import re
+import reprlib
 from collections.abc import Callable, Collection, Iterable
 from difflib import get_close_matches
 from pathlib import Path
@@ -151,7 +152,11 @@ def same_file(path: Any) -> Any:
 def real_array(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """``value`` as a float64 array, refusing strings, booleans, complex and other
     non-numbers."""
-    raw = np.asarray(value) if not isinstance(value, str) else None
+    try:
+        raw = np.asarray(value) if not isinstance(value, str) else None
+    except ValueError:  # ragged nested sequences
+        got = reprlib.repr(value)
+        raise ValueError(f"{name} must be a rectangular array of real numbers, got {got}") from None
     if raw is None or raw.dtype.kind not in "iuf":
         got = f"{raw.dtype} values of shape {raw.shape}" if raw is not None and raw.size > 8 else repr(value)
         raise ValueError(f"{name} must be real numbers, got {got}")

@@ -305,7 +305,8 @@ class ILQR:
         extra = Cost(self.cost_terms).size if self.cost_terms and cost is None else None
         sizes = {s for s in (len(X0), size, extra) if s is not None and s != 1}
         if len(sizes) > 1:
-            given = {"x0": len(X0), "the weights": size, "the cost terms": extra}
+            sized = "the weights" if cost is None else "the cost"
+            given = {"x0": len(X0), sized: size, "the cost terms": extra}
             counts = ", ".join(f"{what} {count}" for what, count in given.items() if count is not None)
             raise ValueError(f"the inputs disagree on the number of problems: {counts}")
         P = sizes.pop() if sizes else 1
@@ -440,7 +441,8 @@ class ILQR:
     ) -> ILQRResult:
         """The batch solved as independent shares, one a thread, joined in order. A share
         that fails (an error, Ctrl-C in the caller's thread) stops the others at their next
-        iteration, and its error is raised once they have (with another's as a note)."""
+        iteration, and its error is raised once they have (from Python 3.11 on, with another
+        share's error as a note)."""
         W = np.broadcast_to(np.atleast_2d(np.asarray(weights, dtype=np.float64)), (len(X0), self.n + self.m))
         split = threads.SplitThreads(thread_count(), len(shares))
 

@@ -296,9 +296,10 @@ def clean(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [clean(v) for v in value]
     if isinstance(value, np.ndarray):
-        if value.dtype.kind in "iub" or (value.dtype.kind == "f" and np.isfinite(value).all()):
+        double = value.dtype.kind == "f" and value.dtype.itemsize <= 8  # a longdouble lists as itself
+        if value.dtype.kind in "iub" or (double and np.isfinite(value).all()):
             return value.tolist()  # Python ints, bools and finite floats already
-        if value.dtype.kind == "f":
+        if double:
             held = value.astype(object)
             held[~np.isfinite(value)] = None
             return held.tolist()

@@ -307,6 +307,7 @@ def test_paper_mode_runs_exactly_the_requested_iterations(pushed_state):
         (("upright", np.ones(12)), "x0 must be real numbers, got 'upright'"),
         (({"q": 0.0}, np.ones(12)), "x0 must be real numbers, got {'q': 0.0}"),
         ((np.zeros(8) + 1j, np.ones(12)), "x0 must be real numbers"),
+        (([[0.0] * 8, [0.0] * 7], np.ones(12)), "x0 must be a rectangular array of real numbers"),
         ((np.zeros((3, 8)), np.ones((2, 12))), r"disagree on the number of problems: x0 3, the weights 2$"),
         ((np.zeros((0, 8)), np.ones(12)), "an empty batch"),
     ],
@@ -314,6 +315,12 @@ def test_paper_mode_runs_exactly_the_requested_iterations(pushed_state):
 def test_bad_input_raises_value_error(args, message):
     with pytest.raises(ValueError, match=message):
         robot_solver(horizon=10).solve(*args)
+
+
+def test_a_cost_for_another_number_of_problems_is_named_as_the_cost():
+    solver = robot_solver(horizon=10)
+    with pytest.raises(ValueError, match=r"number of problems: x0 3, the cost 2$"):
+        solver.solve(np.zeros((3, 8)), cost=solver.paper_cost(np.ones((2, 12))), max_iter=1)
 
 
 def test_bad_solver_settings_raise_value_error():

@@ -339,18 +339,32 @@ def test_a_nested_output_set_replaces_in_its_own_folder_too(tmp_path):
     assert sorted(p.name for p in sub.iterdir()) == ["x.md"]
 
 
+def _clean_entry_by_entry(value):
+    """The rule ``clean`` keeps, as it read before its fast path: entry by entry."""
+    if isinstance(value, (list, tuple)):
+        return [_clean_entry_by_entry(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _clean_entry_by_entry(value.tolist())
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
 def test_clean_turns_arrays_of_any_kind_into_json_with_none_for_nan_and_inf():
     rng = np.random.default_rng(4)
     floats = rng.normal(size=(3, 4, 2))
     holed = floats.copy()
     holed[1, 2, 0], holed[0, 0, 1], holed[2, 3, 1] = np.nan, np.inf, -0.0
-    cases = [floats, holed, holed.astype(np.float32), rng.integers(-5, 5, (2, 3)), np.array([True, False]),
+    cases = [floats, holed, holed.astype(np.float32), holed.astype(np.float16), holed.astype(np.longdouble),
+             floats.astype(np.longdouble), rng.integers(-5, 5, (2, 3)), np.array([True, False]),
              np.zeros((0, 3)), np.array(np.nan), np.array(2.5), np.array(["a", "b"])]  # fmt: skip
     for value in cases:
         out = clean(value)
-        expected = np.vectorize(lambda v: v if not isinstance(v, float) or np.isfinite(v) else None,
-                                otypes=[object])(value.astype(object)).tolist()  # fmt: skip
-        assert out == expected
+        assert out == _clean_entry_by_entry(value), value.dtype
         assert json.loads(json.dumps(out, allow_nan=False)) == out
     assert clean(holed)[1][2][0] is None and clean(holed)[0][0][1] is None
     assert str(clean(holed)[2][3][1]) == "-0.0"
