@@ -45,7 +45,7 @@ arrays (about 20 of (8, 8, 128) doubles at most) stay in the L2 cache."""
 
 TILE = 16
 """Lanes a copy between the problem-major arrays and the lanes moves at a time
-(:func:`_gather`): 16 took 0.48 us a lane and step against 0.64 for 4 and 0.86 a
+(``_gather``): 16 took 0.48 us a lane and step against 0.64 for 4 and 0.86 a
 problem at a time (500 steps of 25 or 128 problems, from the L3 cache)."""
 
 PAD = 16
