@@ -59,13 +59,14 @@ CLAMP, BOX_QP = 0, 1
 
 @njit(**JIT)
 def _hessians(p0, L, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
-    """The cost's Hessians of steps ``kx`` (``Q_xx``) and ``ku`` (``Q_uu``, ``Q_ux``) of
-    problems ``p0:p0 + L`` into the lanes, :data:`TILE` lanes at a time."""
+    """The cost's Hessians of steps ``kx`` (``Q_xx``: its upper triangle, all the sweep
+    reads) and ``ku`` (``Q_uu``, ``Q_ux``) of problems ``p0:p0 + L`` into the lanes,
+    :data:`TILE` lanes at a time."""
     n, m = Hux.shape[1], Hux.shape[0]
     for l0 in range(0, L, TILE):
         l1 = min(l0 + TILE, L)
         for i in range(n):
-            for j in range(n):
+            for j in range(i, n):
                 for l in range(l0, l1):
                     Hxx[i, j, l] = lxx[p0 + l, kx, i, j]
         for i in range(m):
@@ -106,7 +107,7 @@ def _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, 
                 u[i, l] = U[p0 + l, k, i]
                 Qu[i, l] = lu[p0 + l, k, i]
     for i in range(n):
-        for j in range(n):
+        for j in range(i, n):  # the upper triangle: all the sweep reads
             for l in range(W):
                 Qxx[i, j, l] = Hxx[i, j, l]
     for i in range(m):
@@ -322,9 +323,6 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
     for i in range(m):  # an idle lane's model: zero but Q_uu = I, so that every step stays zero
         for l in range(L, W):
             Huu[i, i, l] = 1.0
-    constant = lxx.shape[1] == 2 and luu.shape[1] == 1  # constant running Hessians: gathered once
-    if constant:
-        _hessians(p0, L, 0, 0, lxx, luu, lux, Hxx, Huu, Hux)
     exact = np.zeros(W, dtype=np.bool_)
     for l in range(L):
         exact[l] = mode[p0 + l] == BOX_QP and limited
@@ -333,9 +331,12 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
             for j in range(n):
                 V[i, j, l] = lxx[p0 + l, lxx.shape[1] - 1, i, j]
     any_exact = exact.any()
+    held_x = held_u = -1  # the steps whose Hessians the lanes hold
     for k in range(N - 1, -1, -1):
-        if not constant:  # a constant Hessian has one step (the terminal one apart)
-            _hessians(p0, L, min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1), lxx, luu, lux, Hxx, Huu, Hux)
+        kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
+        if kx != held_x or ku != held_u:  # gathered when their step changes: once for the paper's
+            _hessians(p0, L, kx, ku, lxx, luu, lux, Hxx, Huu, Hux)
+            held_x, held_u = kx, ku
         _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
         _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
