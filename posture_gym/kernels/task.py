@@ -113,32 +113,39 @@ def reward_batch(td, X, TAU, standing, out):
 
 
 @njit(**JIT)
-def _schedule(ft, fx, h, substeps, push, lane, n1, n_all, h1, h2, f1, f2):
-    """A lane's RK4 substeps: ``n1`` of ``h1`` under the force ``f1``, then up to ``n_all``
-    of ``h2`` under ``f2``.
+def _schedule(FT, FX, start, count, h, substeps, push, n1, n_all, h1, h2, f1, f2):
+    """The RK4 substeps of a block's lanes, robots ``start`` to ``start + count`` (lanes
+    past ``count`` repeat the block's first robot): lane ``l`` takes ``n1[l]`` of ``h1[l]``
+    under the force ``f1[l]``, then up to ``n_all[l]`` of ``h2[l]`` under ``f2[l]``.
 
     A control step (``push`` False; :func:`~posture_gym.kernels.integrators.pushed_step_one`'s
     split): ``substeps`` of ``h``, the first ``ft`` seconds under ``fx``, a step partly
     under it split into a pushed and a free part. A push (``push`` True): ``ft`` seconds
     under ``fx`` in steps of ``h`` and one shorter last step, so that any duration is exact.
+
+    One call a block, not a lane: a call passes its arrays by reference counts, and a
+    call a lane cost 150 ns a robot of a 310 ns env step.
     """
-    if push:
-        full = int(np.floor(ft / h + 1e-9))
-        rest = ft - full * h
-        n1[lane], h1[lane], h2[lane], f1[lane], f2[lane] = full, h, rest, fx, fx
-        n_all[lane] = full + 1 if rest > 1e-12 else full
-        return
     dt = h * substeps
-    n1[lane], n_all[lane], h1[lane], h2[lane], f1[lane], f2[lane] = substeps, substeps, h, 0.0, 0.0, 0.0
-    if not ft > 1e-12:
-        return
-    f1[lane] = fx
-    if ft >= dt - 1e-12:
-        return
-    pushed = max(1, int(np.ceil(ft / h - 1e-9)))
-    rest = dt - ft
-    free = max(1, int(np.ceil(rest / h - 1e-9)))
-    n1[lane], n_all[lane], h1[lane], h2[lane] = pushed, pushed + free, ft / pushed, rest / free
+    for l in range(n1.shape[0]):
+        i = start + l if l < count else start
+        ft, fx = FT[i], FX[i]
+        if push:
+            full = int(np.floor(ft / h + 1e-9))
+            rest = ft - full * h
+            n1[l], h1[l], h2[l], f1[l], f2[l] = full, h, rest, fx, fx
+            n_all[l] = full + 1 if rest > 1e-12 else full
+            continue
+        n1[l], n_all[l], h1[l], h2[l], f1[l], f2[l] = substeps, substeps, h, 0.0, 0.0, 0.0
+        if not ft > 1e-12:
+            continue
+        f1[l] = fx
+        if ft >= dt - 1e-12:
+            continue
+        pushed = max(1, int(np.ceil(ft / h - 1e-9)))
+        rest = dt - ft
+        free = max(1, int(np.ceil(rest / h - 1e-9)))
+        n1[l], n_all[l], h1[l], h2[l] = pushed, pushed + free, ft / pushed, rest / free
 
 
 @njit(inline="always", **JIT)
@@ -272,7 +279,7 @@ def env_step_serial(
                 xb[j, l] = X[i, j]
             for j in range(n):
                 taub[j, l] = TAU[i, j]
-            _schedule(FT[i], FX[i], h, substeps, push, l, *schedule)
+        _schedule(FT, FX, start, count, h, substeps, push, *schedule)
         _advance_block(ch, td, xb, taub, schedule, push, count, work, ry0)
         for l in range(width):
             fb[l] = fell_before[start + l] and not push if l < count else False
