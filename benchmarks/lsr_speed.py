@@ -68,6 +68,8 @@ def captured_inputs() -> dict[str, tuple]:
             solver = ILQR(discretize(model, 0.01), horizon=500, running_scale=0.01, terminal_scale=1.0)
             solver.solve(np.tile(x0, (128, 1)), W, max_iter=3)
             solver.solve(np.tile(x0, (4, 1)), W[:4], max_iter=3)  # per-problem sweeps
+            # the ILQR's backward pass linearises the Euler step itself; a linearisation of as many rows
+            solver.dynamics.linearize(np.broadcast_to(x0, (128, 500, 8)), np.zeros((128, 500, 4)))
             envs = gym.make_vec("FourLinkImpulse-v0", num_envs=4096, vectorization_mode="vector_entry_point")
             envs.reset(seed=0)
             for _ in range(3):

@@ -34,7 +34,8 @@ MAX_LANES = 1024
 def _gather_loop(repeats, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
     for r in range(repeats):
         k = STEPS - 1 - r % STEPS
-        rb._gather(0, a.shape[2], k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+        L = a.shape[2]
+        rb._gather(0, L, k, A, B, True, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
 
 
 @njit

@@ -24,6 +24,7 @@ from posture_gym._checks import choice, positive
 from posture_gym.control.candidates import Candidates
 from posture_gym.kernels import ilqr_blocks, kernel_array, threads
 from posture_gym.kernels import integrators as ki
+from posture_gym.kernels.dynamics import ChainData
 from posture_gym.model import PlanarChain
 
 Array = NDArray[np.float64]
@@ -132,6 +133,12 @@ class SemiImplicitEuler(ModelDynamics):
     """``v+ = v + dt a``, ``q+ = q + dt v+`` (symplectic Euler)."""
 
     _scheme = ki.EULER
+
+    def backward_linearization(self) -> tuple[ChainData, float]:
+        """The chain's kernel data and ``dt``: from them the ILQR's compiled backward pass
+        computes each step's ``A`` and ``B`` itself, bit for bit :meth:`linearize`'s,
+        without writing them out (:func:`posture_gym.kernels.riccati.backward`'s ``euler``)."""
+        return self.model.data, self.dt
 
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
         """In blocks of rows laid out for SIMD lanes (:mod:`posture_gym.kernels.ilqr_blocks`),

@@ -19,7 +19,9 @@ crocoddyl's convention), plus any ``cost_terms`` given to the solver.
 Each iteration of every still-active problem, in one batch:
 
 1. ``ILQR._linearize``: ``A_k, B_k`` along the nominal trajectories and the cost
-   derivatives;
+   derivatives (for the compiled semi-implicit Euler step, whose
+   ``backward_linearization`` gives its chain and ``dt``, the backward pass computes
+   ``A_k, B_k`` itself, bit for bit the same, where it uses them);
 2. the backward pass (:mod:`posture_gym.kernels.riccati`, compiled, in blocks of
    problems laid out for SIMD lanes, the blocks over numba's thread count) with the
    box rule ``box="clamp"`` (an active set taken at the nominal control, no inner
@@ -63,6 +65,11 @@ Array = NDArray[np.float64]
 INITS = ("hold", "target", "rollout")
 """The starts :meth:`ILQR.solve` takes (``init=``)."""
 BOX_RULES = {"clamp": riccati.CLAMP, "qp": riccati.BOX_QP}
+
+LINEARIZATIONS = ("linearize", "linearize_into", "_linearize")
+"""The dynamics' methods a subclass may change the linearisation in: where one is defined
+further down the class tree than ``backward_linearization``, the backward pass reads the
+``A`` and ``B`` they give."""
 
 ITERATION_LIMIT = 1000
 """The most ILQR iterations one solve may run (each is a Riccati sweep and line search in
@@ -506,8 +513,12 @@ class ILQR:
         return X, self.gaps(X, U, force)
 
     # ------------------------------------------------------------ one iteration
-    def _linearize(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array, Any]:
-        """``A, B`` along the nominal trajectories of problems ``act`` and the cost derivatives.
+    def _linearize(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array, Any, tuple | None]:
+        """``A, B`` along the nominal trajectories of problems ``act``, the cost derivatives,
+        and the backward pass's ``euler`` (:func:`posture_gym.kernels.riccati.backward`):
+        for dynamics whose backward pass linearises them itself
+        (``backward_linearization``), ``A`` and ``B`` are empty and ``euler`` says what it
+        needs; else None.
 
         A held start (the same point at every step, no control) is linearised once: ``A``
         and ``B`` then have one step, which the backward pass uses at every step.
@@ -517,6 +528,14 @@ class ILQR:
         held = not U.any() and np.array_equal(X[:, :-1], np.broadcast_to(X[:, :1], X[:, :-1].shape))
         x, u = (X[:, :1], U[:, :1]) if held else (X[:, :-1], U)
         steps, n, m = (1 if held else self.horizon), self.n, self.m
+        if s.derivatives is None or len(s.derivatives.lx) != len(act):
+            s.derivatives = None  # reallocated only when the number of active problems changes
+        s.derivatives = s.cost.derivatives(X, U, act, out=s.derivatives)
+        if self._linearized_in_backward():
+            chain, dt = self.dynamics.backward_linearization()
+            F = np.zeros((len(act), 2)) if s.force is None else s.force[act]
+            none = np.zeros((0, 1, n, n)), np.zeros((0, 1, n, m))
+            return (*none, s.derivatives, (chain, kernel_array(X), kernel_array(F), float(dt), bool(held)))
         pushed = () if s.force is None else (np.broadcast_to(s.force[act][:, None], (len(act), steps, 2)),)
         if not fast_path_applies(self.dynamics, "linearize_into", "linearize"):
             A, B = self.dynamics.linearize(x, u, *pushed)
@@ -529,16 +548,19 @@ class ILQR:
                 f"dynamics.linearize must return A (..., {n}, {n}) and B (..., {n}, {m}), "
                 f"got {np.shape(A)} and {np.shape(B)}"
             )
-        if s.derivatives is None or len(s.derivatives.lx) != len(act):
-            s.derivatives = None  # reallocated only when the number of active problems changes
-        s.derivatives = s.cost.derivatives(X, U, act, out=s.derivatives)
-        return kernel_array(A), kernel_array(B), s.derivatives
+        return kernel_array(A), kernel_array(B), s.derivatives, None
+
+    def _linearized_in_backward(self) -> bool:
+        """Whether the backward pass computes the dynamics' Jacobians itself: dynamics that
+        offer it (``backward_linearization``) and whose linearisation no subclass changed."""
+        dyn = self.dynamics
+        return all(fast_path_applies(dyn, "backward_linearization", name) for name in LINEARIZATIONS)
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
         """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``
         (first, once an iteration: a share of a split solve stops if another failed)."""
         _stop_if_asked()
-        A, B, d = self._linearize(s, act)
+        A, B, d, euler = self._linearize(s, act)
         P, every = len(act), len(act) == len(s.X)
         if s.gaps is None:
             gaps = s.work.array("no gaps", (P, self.horizon, self.n), zeros=True)
@@ -553,7 +575,7 @@ class ILQR:
             riccati.backward(
                 A, B, d.lx, d.lu, d.lxx, d.luu, d.lux, gaps, s.U if every else s.U[act],
                 lb, ub, self.limits is not None, s.mu[act], self._box_rules(s, act), K, kff, qu, d1, d2,
-                threads=thread_count(),
+                threads=thread_count(), euler=euler,
             )  # fmt: skip
         if not every:
             s.K[act], s.kff[act], s.grad_u[act] = K, kff, qu

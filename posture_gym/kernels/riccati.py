@@ -33,19 +33,27 @@ import numpy as np
 from numba import njit
 
 from posture_gym.kernels.box_qp import box_qp, factor_free
-from posture_gym.kernels.dynamics import JIT, cholesky_solve
+from posture_gym.kernels.dynamics import JIT, MAT_COUNT, VEC_ROWS, ChainData, cholesky_solve
+from posture_gym.kernels.integrators import continuous_jacobians, euler_jacobians_from
 from posture_gym.kernels.riccati_blocks import BOX_QP, CLAMP, LANES, sweep_block
 from posture_gym.kernels.threads import run, shares
 
-__all__ = ["BOX_QP", "CLAMP", "LANES", "MIN_LANES", "backward", "pieces", "sweep_each"]
+__all__ = ["BOX_QP", "CLAMP", "LANES", "MIN_LANES", "NO_EULER", "backward", "pieces", "sweep_each"]
 
 
 @njit(**JIT)
-def sweep_each(lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+def sweep_each(
+    lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2,
+    ch, X, F, dt, held_start,
+):  # fmt: skip
     """The backward pass of problems ``lo:hi``, one after the other (arguments as
-    :func:`backward`)."""
+    :func:`backward`; ``ch, X, F, dt, held_start`` its ``euler``, ``X`` of no rows for none)."""
+    euler = X.shape[0] > 0
+    N, n, m = U.shape[1], lx.shape[2], lu.shape[2]
+    a_own, b_own, xdot = np.zeros((n, n)), np.zeros((n, m)), np.empty(n)
+    fq, fv, fu = np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
+    work_v, work_mats = np.empty((VEC_ROWS, m)), np.empty((MAT_COUNT, m, m))
     for p in range(lo, hi):
-        N, n, m = U.shape[1], B.shape[2], B.shape[3]
         V = lxx[p, lxx.shape[1] - 1].copy()  # the terminal Hessian: last, in either layout
         v = lx[p, N].copy()
         VA, VB = np.empty((n, n)), np.empty((n, m))
@@ -59,8 +67,18 @@ def sweep_each(lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
         reg = 0.0
         dd1, dd2 = 0.0, 0.0
         steps = A.shape[1]  # 1: a held start, linearised once
+        held_d = -1
         for k in range(N - 1, -1, -1):
-            a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
+            if euler:  # the Euler step's Jacobians here, as the linearisation computes them
+                kd = 0 if held_start else k
+                if kd != held_d:
+                    x, fx, fy = X[p, kd], F[p, 0], F[p, 1]
+                    continuous_jacobians(ch, x, U[p, kd], fx, fy, xdot, fq, fv, fu, work_v, work_mats)
+                    euler_jacobians_from(dt, fq, fv, fu, a_own, b_own)
+                    held_d = kd
+                a, b = a_own, b_own
+            else:
+                a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
             kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
             # the products in axpy order (innermost loop over a contiguous output row), which
             # the compiler vectorises, rather than as dot products
@@ -206,7 +224,20 @@ def _sweep_pieces(share, args) -> None:
             sweep_each(lo, hi, *args)
 
 
-def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, threads=1):
+NO_EULER = (
+    ChainData(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1), np.zeros(1), 0.0, 0.0),
+    np.zeros((0, 1, 1)),
+    np.zeros((0, 2)),
+    0.0,
+    False,
+)
+""":func:`backward`'s ``euler`` when the sweep reads ``A`` and ``B``: no states (the
+kernels' one signature takes a chain and states whether they use them or not)."""
+
+
+def backward(
+    A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, threads=1, euler=None
+):
     """The backward pass of every problem (see the module docstring).
 
     In: ``A`` (P, N, n, n), ``B`` (P, N, n, m) (or one step, (P, 1, ...), for all),
@@ -220,10 +251,20 @@ def backward(A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K,
     (P, N, m) (``Q_u`` at the nominal: the box QP's KKT residual), and the predicted cost change
     terms ``d1 = sum k' Q_u`` and ``d2 = sum k' Q_uu k`` (P,).
 
+    ``euler``: ``(chain, X, F, dt, held_start)``, the dynamics a semi-implicit Euler step of
+    ``dt`` of the chain (its :class:`~posture_gym.kernels.dynamics.ChainData`) along the
+    states ``X`` (P, N+1, 2n) and ``U``, under the forces ``F`` (P, 2) at the push point
+    (``held_start``: at ``X[:, 0]`` and ``U[:, 0]`` for every step). The sweep then computes
+    each step's ``A`` and ``B`` in its lanes, bit for bit the linearisation's, and
+    ``A``, ``B`` are not read: writing 96 numbers a step and problem out and gathering
+    them back into the lanes took about a third of the sweep.
+
     The problems are shared among ``threads`` Python threads
     (:mod:`posture_gym.kernels.threads`); a share sweeps in blocks of lanes
     (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`) or, if small, one problem at
     a time (:func:`sweep_each`), which compute the same (see :func:`pieces`).
     """
-    args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
-    run([functools.partial(_sweep_pieces, share, args) for share in pieces(B.shape[0], threads)])
+    if euler is None:
+        euler = NO_EULER
+    args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, *euler)
+    run([functools.partial(_sweep_pieces, share, args) for share in pieces(U.shape[0], threads)])

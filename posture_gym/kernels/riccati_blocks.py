@@ -16,6 +16,14 @@ initialisation), the gains scattered back. A problem whose box rule is the box Q
 solves its QP on its own (:func:`~posture_gym.kernels.box_qp.box_qp`, iterative, with
 its own active set), its lane's factor replaced by the QP's.
 
+For the semi-implicit Euler step of a chain (:func:`~posture_gym.kernels.riccati.backward`'s
+``euler``), the step's ``A'`` and ``B'`` are computed in the lanes
+(``_euler_jacobians``), not gathered: the linearisation wrote 96 numbers a problem and
+step that the sweep then copied back into the lanes one lane at a time, and the copy
+alone was a third of the sweep (500 steps of 25 problems on one thread: 8.1 against 11.4
+ms without it). The ILQR's 50 problems, 3 iterations, took 0.85x the time (best of six
+interleaved runs).
+
 The helpers are ordinary compiled functions, not inlined: one call covers a block, so
 the call costs little against its work, and inlined they compiled slower (the sweep
 15.5 against 11.7-13.0 s; :mod:`posture_gym.kernels.options`). They inline the block
@@ -32,8 +40,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from posture_gym.kernels.blocks import cholesky_block, cholesky_solve_block
+from posture_gym.kernels.blocks import block_work, cholesky_block, cholesky_solve_block
 from posture_gym.kernels.box_qp import box_qp
+from posture_gym.kernels.ilqr_blocks import derivatives_block
 from posture_gym.kernels.options import JIT
 
 LANES = 128
@@ -79,10 +88,11 @@ def _hessians(p0, L, kx, ku, lxx, luu, lux, Hxx, Huu, Hux):
 
 
 @njit(**JIT)
-def _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
-    """Step ``k`` of problems ``p0:`` into the lanes: ``A', B'`` (into ``a``, ``b``), the
-    defects, the nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux``
-    (the Hessians from their lanes, ``Hxx .. Hux``).
+def _gather(p0, L, k, A, B, dynamics, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux):
+    """Step ``k`` of problems ``p0:`` into the lanes: with ``dynamics``, ``A', B'`` (into
+    ``a``, ``b``; else :func:`_euler_jacobians` computed them there), the defects, the
+    nominal controls and the cost's derivatives as the start of ``Q_x .. Q_ux`` (the
+    Hessians from their lanes, ``Hxx .. Hux``).
 
     A problem's step is contiguous, a lane's entry is not: the copy goes :data:`TILE` lanes
     at a time, so that the cache lines it reads and writes stay in the L1 cache until
@@ -93,12 +103,13 @@ def _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, 
     for l0 in range(0, L, TILE):
         l1 = min(l0 + TILE, L)
         for i in range(n):
-            for j in range(n):
-                for l in range(l0, l1):
-                    a[j, i, l] = A[p0 + l, kk, i, j]  # transposed: A'
-            for j in range(m):
-                for l in range(l0, l1):
-                    b[j, i, l] = B[p0 + l, kk, i, j]  # transposed: B'
+            if dynamics:
+                for j in range(n):
+                    for l in range(l0, l1):
+                        a[j, i, l] = A[p0 + l, kk, i, j]  # transposed: A'
+                for j in range(m):
+                    for l in range(l0, l1):
+                        b[j, i, l] = B[p0 + l, kk, i, j]  # transposed: B'
             for l in range(l0, l1):
                 g[i, l] = gaps[p0 + l, k, i]
                 Qx[i, l] = lx[p0 + l, k, i]
@@ -117,6 +128,56 @@ def _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, 
         for j in range(n):
             for l in range(W):
                 Qux[i, j, l] = Hux[i, j, l]
+
+
+@njit(**JIT)
+def _euler_jacobians(ch, p0, L, k, X, U, F, dt, work, a, b):
+    """The semi-implicit Euler step's ``A', B'`` of step ``k`` of problems ``p0:p0 + L``
+    (states ``X``, controls ``U``, the push point's forces ``F`` (P, 2)), computed in the
+    lanes into ``a``, ``b``: :func:`~posture_gym.kernels.ilqr_blocks.derivatives_block`
+    and the formulas of :func:`~posture_gym.kernels.integrators.euler_jacobians_from`,
+    operation for operation, so that they are the linearisation's bit for bit. The idle
+    lanes compute the block's first problem and are then zeroed. ``work``: the arrays of
+    :func:`euler_work`."""
+    x, tau, fx, fy, xdot, v, chol, acc, mats, d, col = work
+    W, n, m = a.shape[2], x.shape[0], tau.shape[0]
+    for l in range(W):
+        p = p0 + l if l < L else p0
+        for i in range(n):
+            x[i, l] = X[p, k, i]
+        for i in range(m):
+            tau[i, l] = U[p, k, i]
+        fx[l], fy[l] = F[p, 0], F[p, 1]
+    derivatives_block(ch, x, tau, fx, fy, xdot, acc[1], d[0], d[1], d[2], v, chol, acc, mats, col)
+    fq, fv, fu = d[0], d[1], d[2]
+    for i in range(m):  # dv+/dx = [dt fq, I + dt fv], dv+/du = dt fu; transposed
+        for j in range(m):
+            for l in range(W):
+                a[j, m + i, l] = dt * fq[i, j, l]
+                a[m + j, m + i, l] = dt * fv[i, j, l] + (1.0 if i == j else 0.0)
+                b[j, m + i, l] = dt * fu[i, j, l]
+    for i in range(m):  # dq+/dx = [I, 0] + dt dv+/dx, dq+/du = dt dv+/du
+        for j in range(n):
+            for l in range(W):
+                a[j, i, l] = dt * a[j, m + i, l] + (1.0 if i == j else 0.0)
+        for j in range(m):
+            for l in range(W):
+                b[j, i, l] = dt * b[j, m + i, l]
+    for l in range(L, W):
+        for i in range(n):
+            for j in range(n):
+                a[j, i, l] = 0.0
+            for j in range(m):
+                b[j, i, l] = 0.0
+
+
+@njit(**JIT)
+def euler_work(m, lanes):
+    """The work arrays of ``_euler_jacobians`` for ``lanes`` lanes of an ``m``-link chain."""
+    v, chol, acc, stage = block_work(m, lanes)
+    x, tau, fx, fy = np.zeros((2 * m, lanes)), np.zeros((m, lanes)), np.zeros(lanes), np.zeros(lanes)
+    mats, d, col = np.empty((5, m, m, lanes)), np.empty((3, m, m, lanes)), np.empty((m, lanes))
+    return x, tau, fx, fy, stage[0], v, chol, acc, mats, d, col
 
 
 @njit(**JIT)
@@ -302,10 +363,14 @@ def _value(Qx, Qu, Qxx, Quu, Qux, Kb, kb, exact, any_exact, V, v, dd1, dd2, t):
 
 
 @njit(**JIT)
-def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
+def sweep_block(
+    p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2,
+    ch, X, F, dt, held_start,
+):  # fmt: skip
     """The backward pass of problems ``p0:p0 + L`` together (arguments as
-    :func:`~posture_gym.kernels.riccati.backward`)."""
-    N, n, m = U.shape[1], B.shape[2], B.shape[3]
+    :func:`~posture_gym.kernels.riccati.sweep_each`)."""
+    N, n, m = U.shape[1], lx.shape[2], lu.shape[2]
+    euler = X.shape[0] > 0  # the Jacobians computed here, not read from A and B
     W = -(-L // PAD) * PAD  # lanes: L problems and, up to a multiple of PAD, idle lanes
     V, VA, Qxx, a = np.zeros((n, n, W)), np.zeros((n, n, W)), np.zeros((n, n, W)), np.zeros((n, n, W))
     VB, b = np.zeros((m, n, W)), np.zeros((m, n, W))  # transposed: (V B)', B'
@@ -323,6 +388,7 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
     for i in range(m):  # an idle lane's model: zero but Q_uu = I, so that every step stays zero
         for l in range(L, W):
             Huu[i, i, l] = 1.0
+    work = euler_work(m, W if euler else 1)
     exact = np.zeros(W, dtype=np.bool_)
     for l in range(L):
         exact[l] = mode[p0 + l] == BOX_QP and limited
@@ -331,13 +397,17 @@ def sweep_block(p0, L, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu
             for j in range(n):
                 V[i, j, l] = lxx[p0 + l, lxx.shape[1] - 1, i, j]
     any_exact = exact.any()
-    held_x = held_u = -1  # the steps whose Hessians the lanes hold
+    held_x = held_u = held_d = -1  # the steps whose Hessians and Jacobians the lanes hold
     for k in range(N - 1, -1, -1):
+        kd = 0 if held_start else k  # a held start: one linearisation for every step
+        if euler and kd != held_d:
+            _euler_jacobians(ch, p0, L, kd, X, U, F, dt, work, a, b)
+            held_d = kd
         kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
         if kx != held_x or ku != held_u:  # gathered when their step changes: once for the paper's
             _hessians(p0, L, kx, ku, lxx, luu, lux, Hxx, Huu, Hux)
             held_x, held_u = kx, ku
-        _gather(p0, L, k, A, B, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
+        _gather(p0, L, k, A, B, not euler, lx, lu, gaps, U, Hxx, Huu, Hux, a, b, g, u, Qx, Qu, Qxx, Quu, Qux)
         _expand(V, v, a, b, g, vn, VA, VB, Qx, Qu, Qxx, Quu, Qux)
         if k == N - 1:  # regularisation relative to the scale of Q_uu at the last step
             for l in range(L):

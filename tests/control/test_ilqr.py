@@ -540,3 +540,35 @@ def test_an_external_force_needs_dynamics_that_take_one(pushed_state):
     solver = ILQR(LinearDynamics(), horizon=20)
     with pytest.raises(ValueError, match="accepts_force"):
         solver.solve(pushed_state, CHECK_WEIGHTS, external_force=[10.0, 0.0])
+
+
+class ReadsJacobians(SemiImplicitEuler):
+    """The same dynamics, linearised by a subclass's ``_linearize``: the backward pass reads
+    the ``A`` and ``B`` it writes instead of computing them itself."""
+
+    def _linearize(self, X, U, F, A, B):
+        super()._linearize(X, U, F, A, B)
+
+
+@pytest.mark.parametrize("box", ["clamp", "qp"])
+@pytest.mark.parametrize("problems", [2, 40], ids=["one-at-a-time", "blocks"])
+@pytest.mark.parametrize("init", ["hold", "rollout"])
+def test_the_backward_pass_linearises_the_euler_step_as_the_linearisation_bit_for_bit(
+    pushed_state, box, problems, init
+):
+    """The compiled Euler step's Jacobians computed inside the sweep (its blocks of lanes and
+    its one problem at a time) give the solve that reading ``A`` and ``B`` gives, under
+    forces, from a held start (one linearisation for every step) and from a rollout."""
+    model = FourLinkModel()
+    rng = np.random.default_rng(problems)
+    x0 = pushed_state + rng.normal(0.0, 0.02, (problems, 8))
+    weights = CHECK_WEIGHTS * rng.uniform(0.5, 2.0, (problems, 12))
+    force = np.column_stack([rng.uniform(-40.0, 40.0, problems), np.zeros(problems)])
+    fused, read = (ILQR(dyn(model, 0.01), horizon=50, box=box) for dyn in (SemiImplicitEuler, ReadsJacobians))
+    assert fused._linearized_in_backward() and not read._linearized_in_backward()
+    for f in (None, force):
+        a = fused.solve(x0, weights, max_iter=4, init=init, external_force=f)
+        b = read.solve(x0, weights, max_iter=4, init=init, external_force=f)
+        assert np.isfinite(a.cost).all()
+        for got, want in ((a.u, b.u), (a.K, b.K), (a.k, b.k), (a.cost, b.cost), (a.grad_u, b.grad_u)):
+            np.testing.assert_array_equal(got, want)

@@ -16,7 +16,9 @@ import itertools
 import numpy as np
 import pytest
 
+from posture_gym.control.discretization import SemiImplicitEuler
 from posture_gym.kernels import riccati, riccati_blocks
+from posture_gym.model import FourLinkModel
 
 N, n, m = 40, 8, 4
 
@@ -45,9 +47,9 @@ def _problem(P, seed, mode, held=False, constant=False):
     return problem
 
 
-def _sweep(problem, limited, kernel=None):
+def _sweep(problem, limited, kernel=None, P=None):
     p = dict(problem)
-    P = len(p["A"])
+    P = len(p["A"]) if P is None else P
     K, kff, qu, d1, d2 = (
         np.zeros((P, N, m, n)),
         p.pop("kff").copy(),
@@ -59,7 +61,7 @@ def _sweep(problem, limited, kernel=None):
     args += [limited, p["mu"], p["mode"], K, kff, qu, d1, d2]
     if kernel is None:
         for i in range(P):
-            riccati.sweep_each(i, i + 1, *args)
+            riccati.sweep_each(i, i + 1, *args, *riccati.NO_EULER)
     else:
         kernel(*args)
     return K, kff, qu, d1, d2
@@ -128,10 +130,40 @@ def test_a_block_padded_to_whole_vectors_writes_its_own_problems_only():
                           np.full(P, 7.0), np.full(P, 7.0))  # fmt: skip
     untouched = kff.copy()
     args = [p[k] for k in ("A", "B", "lx", "lu", "lxx", "luu", "lux", "gaps", "U", "lb", "ub")]
-    riccati_blocks.sweep_block(3, 17, *args, True, p["mu"], p["mode"], K, kff, qu, d1, d2)
+    riccati_blocks.sweep_block(3, 17, *args, True, p["mu"], p["mode"], K, kff, qu, d1, d2, *riccati.NO_EULER)
     for a, b in zip(one, (K, kff, qu, d1, d2), strict=True):
         np.testing.assert_array_equal(a[3:20], b[3:20])
     for b in (K, qu, d1, d2):
         assert (b[:3] == 7.0).all() and (b[20:] == 7.0).all()
     np.testing.assert_array_equal(kff[:3], untouched[:3])
     np.testing.assert_array_equal(kff[20:], untouched[20:])
+
+
+@pytest.mark.parametrize("held", [False, True], ids=["by-step", "held-start"])
+@pytest.mark.parametrize("P", [3, riccati.LANES + 7])
+def test_the_sweep_computes_the_euler_jacobians_as_the_linearisation_bit_for_bit(held, P):
+    """Given ``euler``, the sweep computes each step's ``A, B`` itself (in its lanes, or one
+    problem at a time) and gives the gains it gives reading the linearisation's."""
+    model = FourLinkModel()
+    rng = np.random.default_rng(P)
+    problem = _problem(P, seed=P, mode="mixed")
+    X = model.upright_state + rng.normal(0.0, 0.1, (P, N + 1, n))
+    U = problem["U"]
+    if held:
+        X[:], U[:] = X[:, :1], 0.0
+    F = np.column_stack([rng.normal(0.0, 10.0, P), rng.normal(0.0, 2.0, P)])
+    steps = 1 if held else N
+    problem["A"], problem["B"] = SemiImplicitEuler(model, 0.01).linearize(
+        X[:, :steps], U[:, :steps], np.broadcast_to(F[:, None], (P, steps, 2))
+    )
+    read = _sweep(problem, True, functools.partial(riccati.backward, threads=2))
+    for threads in (1, 2, 3):
+        euler = (model.data, X, F, 0.01, held)
+        computed = _sweep(
+            {**problem, "A": np.zeros((0, 1, n, n)), "B": np.zeros((0, 1, n, m))},
+            True,
+            functools.partial(riccati.backward, threads=threads, euler=euler),
+            P=P,
+        )
+        for a, b in zip(read, computed, strict=True):
+            np.testing.assert_array_equal(a, b)
