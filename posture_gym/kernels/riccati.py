@@ -33,8 +33,8 @@ import numpy as np
 from numba import njit
 
 from posture_gym.kernels.box_qp import box_qp, factor_free
-from posture_gym.kernels.dynamics import JIT, MAT_COUNT, VEC_ROWS, ChainData, cholesky_solve
-from posture_gym.kernels.integrators import continuous_jacobians, euler_jacobians_from
+from posture_gym.kernels.dynamics import JIT, ChainData, cholesky_solve
+from posture_gym.kernels.ilqr_blocks import euler_jacobians_range
 from posture_gym.kernels.riccati_blocks import BOX_QP, CLAMP, LANES, sweep_block
 from posture_gym.kernels.threads import run, shares
 
@@ -42,18 +42,11 @@ __all__ = ["BOX_QP", "CLAMP", "LANES", "MIN_LANES", "NO_EULER", "backward", "pie
 
 
 @njit(**JIT)
-def sweep_each(
-    lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2,
-    ch, X, F, dt, held_start,
-):  # fmt: skip
+def sweep_each(lo, hi, A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2):
     """The backward pass of problems ``lo:hi``, one after the other (arguments as
-    :func:`backward`; ``ch, X, F, dt, held_start`` its ``euler``, ``X`` of no rows for none)."""
-    euler = X.shape[0] > 0
-    N, n, m = U.shape[1], lx.shape[2], lu.shape[2]
-    a_own, b_own, xdot = np.zeros((n, n)), np.zeros((n, m)), np.empty(n)
-    fq, fv, fu = np.empty((m, m)), np.empty((m, m)), np.empty((m, m))
-    work_v, work_mats = np.empty((VEC_ROWS, m)), np.empty((MAT_COUNT, m, m))
+    :func:`backward`)."""
     for p in range(lo, hi):
+        N, n, m = U.shape[1], B.shape[2], B.shape[3]
         V = lxx[p, lxx.shape[1] - 1].copy()  # the terminal Hessian: last, in either layout
         v = lx[p, N].copy()
         VA, VB = np.empty((n, n)), np.empty((n, m))
@@ -67,18 +60,8 @@ def sweep_each(
         reg = 0.0
         dd1, dd2 = 0.0, 0.0
         steps = A.shape[1]  # 1: a held start, linearised once
-        held_d = -1
         for k in range(N - 1, -1, -1):
-            if euler:  # the Euler step's Jacobians here, as the linearisation computes them
-                kd = 0 if held_start else k
-                if kd != held_d:
-                    x, fx, fy = X[p, kd], F[p, 0], F[p, 1]
-                    continuous_jacobians(ch, x, U[p, kd], fx, fy, xdot, fq, fv, fu, work_v, work_mats)
-                    euler_jacobians_from(dt, fq, fv, fu, a_own, b_own)
-                    held_d = kd
-                a, b = a_own, b_own
-            else:
-                a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
+            a, b = A[p, min(k, steps - 1)], B[p, min(k, steps - 1)]
             kx, ku = min(k, lxx.shape[1] - 2), min(k, luu.shape[1] - 1)  # a constant Hessian: one step
             # the products in axpy order (innermost loop over a contiguous output row), which
             # the compiler vectorises, rather than as dot products
@@ -216,12 +199,36 @@ def pieces(P: int, threads: int = 1) -> list[list[tuple[int, int, bool]]]:
     return plan
 
 
-def _sweep_pieces(share, args) -> None:
+SHARED_ARGUMENTS = (9, 10, 11)
+"""The positions of :func:`backward`'s arguments that are not per problem (``lb, ub, limited``)."""
+
+
+def _sweep_pieces(share, args, euler) -> None:
     for lo, hi, block in share:
         if block:
-            sweep_block(lo, hi - lo, *args)
-        else:
+            sweep_block(lo, hi - lo, *args, *euler)
+        elif euler is NO_EULER:
             sweep_each(lo, hi, *args)
+        else:  # a few problems, one at a time: their Jacobians written out for them
+            sweep_each(0, hi - lo, *_linearized(args, euler, lo, hi))
+
+
+def _linearized(args, euler, lo, hi) -> list:
+    """``args`` of problems ``lo:hi``, with their ``A`` and ``B`` from ``euler``: the
+    linearisation's kernel (:func:`~posture_gym.kernels.ilqr_blocks.euler_jacobians_range`)
+    rather than the per-problem sweep's own, which would compile the chain's derivatives
+    into it a second time (10 s)."""
+    chain, X, F, dt, held_start = euler
+    lx, lu, U = args[2], args[3], args[8]
+    P, steps, n, m = hi - lo, 1 if held_start else U.shape[1], lx.shape[2], lu.shape[2]
+    rows = P * steps
+    A, B = np.empty((rows, n, n)), np.empty((rows, n, m))
+    x = np.ascontiguousarray(X[lo:hi, :steps]).reshape(rows, n)
+    u = np.ascontiguousarray(U[lo:hi, :steps]).reshape(rows, m)
+    euler_jacobians_range(chain, x, u, np.repeat(F[lo:hi], steps, axis=0), dt, A, B, 0, rows)
+    sliced = [a if i in SHARED_ARGUMENTS else a[lo:hi] for i, a in enumerate(args)]
+    sliced[0], sliced[1] = A.reshape(P, steps, n, n), B.reshape(P, steps, n, m)
+    return sliced
 
 
 NO_EULER = (
@@ -251,13 +258,14 @@ def backward(
     (P, N, m) (``Q_u`` at the nominal: the box QP's KKT residual), and the predicted cost change
     terms ``d1 = sum k' Q_u`` and ``d2 = sum k' Q_uu k`` (P,).
 
-    ``euler``: ``(chain, X, F, dt, held_start)``, the dynamics a semi-implicit Euler step of
-    ``dt`` of the chain (its :class:`~posture_gym.kernels.dynamics.ChainData`) along the
-    states ``X`` (P, N+1, 2n) and ``U``, under the forces ``F`` (P, 2) at the push point
-    (``held_start``: at ``X[:, 0]`` and ``U[:, 0]`` for every step). The sweep then computes
-    each step's ``A`` and ``B`` in its lanes, bit for bit the linearisation's, and
-    ``A``, ``B`` are not read: writing 96 numbers a step and problem out and gathering
-    them back into the lanes took about a third of the sweep.
+    ``euler``: ``(chain, X, F, dt, held_start)``, the dynamics a semi-implicit Euler step
+    of ``dt`` of the chain (its :class:`~posture_gym.kernels.dynamics.ChainData`) along
+    the states ``X`` (P, N+1, 2n) and ``U``, under the forces ``F`` (P, 2) at the push
+    point (``held_start``: at ``X[:, 0]`` and ``U[:, 0]`` for every step). A block of
+    problems then computes each step's ``A`` and ``B`` in its lanes, bit for bit the
+    linearisation's, and ``A``, ``B`` are not read: writing 96 numbers a step and
+    problem out and gathering them back into the lanes took about a third of the
+    sweep. A share swept one problem at a time gets them written out for it.
 
     The problems are shared among ``threads`` Python threads
     (:mod:`posture_gym.kernels.threads`); a share sweeps in blocks of lanes
@@ -266,5 +274,5 @@ def backward(
     """
     if euler is None:
         euler = NO_EULER
-    args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2, *euler)
-    run([functools.partial(_sweep_pieces, share, args) for share in pieces(U.shape[0], threads)])
+    args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
+    run([functools.partial(_sweep_pieces, share, args, euler) for share in pieces(U.shape[0], threads)])

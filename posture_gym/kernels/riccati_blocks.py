@@ -22,7 +22,10 @@ For the semi-implicit Euler step of a chain (:func:`~posture_gym.kernels.riccati
 step that the sweep then copied back into the lanes one lane at a time, and the copy
 alone was a third of the sweep (500 steps of 25 problems on one thread: 8.1 against 11.4
 ms without it). The ILQR's 50 problems, 3 iterations, took 0.85x the time (best of six
-interleaved runs).
+interleaved runs). The price is compilation: the chain's derivatives compile into the
+sweep, 23 against 11 s for it alone on an empty cache. A thread's share swept one problem
+at a time (:func:`~posture_gym.kernels.riccati.sweep_each`) reads ``A`` and ``B``
+written out for it instead: its own derivatives would have cost it 10 s more.
 
 The helpers are ordinary compiled functions, not inlined: one call covers a block, so
 the call costs little against its work, and inlined they compiled slower (the sweep

@@ -61,7 +61,7 @@ def _sweep(problem, limited, kernel=None, P=None):
     args += [limited, p["mu"], p["mode"], K, kff, qu, d1, d2]
     if kernel is None:
         for i in range(P):
-            riccati.sweep_each(i, i + 1, *args, *riccati.NO_EULER)
+            riccati.sweep_each(i, i + 1, *args)
     else:
         kernel(*args)
     return K, kff, qu, d1, d2
