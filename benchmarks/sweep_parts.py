@@ -3,7 +3,9 @@
 :func:`posture_gym.kernels.riccati_blocks.sweep_block` runs five parts a step over a
 block of ``L`` problems (lanes): the gather of the step's inputs from the problem-major
 arrays into the lanes, the cost's derivatives among them as the start of the quadratic
-model (``_gather``), the quadratic model (``_expand``: about 200 sums of eight products, two
+model (``_gather``, with ``A`` and ``B``: the path of dynamics other than the chain's
+Euler step, whose Jacobians the sweep computes itself in ``_euler_jacobians``, not timed
+here), the quadratic model (``_expand``: about 200 sums of eight products, two
 lane loops each), the clamping rule's factor (``_clamped``), the gains (``_gains``) and
 the value function (``_value``). Here each runs ``--repeats`` times in a compiled loop on
 random inputs of the ILQR's shapes (8 states, 4 controls, 500 steps, constant cost

@@ -552,9 +552,13 @@ class ILQR:
 
     def _linearized_in_backward(self) -> bool:
         """Whether the backward pass computes the dynamics' Jacobians itself: dynamics that
-        offer it (``backward_linearization``) and whose linearisation no subclass changed."""
+        offer it (``backward_linearization``) and whose linearisation neither a subclass nor
+        the instance itself (a patched method, a spy) changed."""
         dyn = self.dynamics
-        return all(fast_path_applies(dyn, "backward_linearization", name) for name in LINEARIZATIONS)
+        patched = any(name in getattr(dyn, "__dict__", {}) for name in LINEARIZATIONS)  # on the instance
+        return not patched and all(
+            fast_path_applies(dyn, "backward_linearization", name) for name in LINEARIZATIONS
+        )
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
         """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``

@@ -142,7 +142,7 @@ def euler_range(ch, X, U, F, dt, out, lo, hi):
 
 # ------------------------------------------------------------------- Jacobians
 @njit(inline="always", **JIT)
-def continuous_jacobians(ch, x, u, fx, fy, k, fq, fv, fu, v, mats):
+def _continuous_jacobians(ch, x, u, fx, fy, k, fq, fv, fu, v, mats):
     """``k = dx/dt`` and the acceleration Jacobians ``fq, fv, fu`` (n, n) each."""
     n = u.shape[0]
     for i in range(n):
@@ -158,7 +158,7 @@ def _euler_jacobian_range(ch, X, U, F, dt, A, Bm, lo, hi):
     v = np.empty((VEC_ROWS, n))
     mats = np.empty((MAT_COUNT, n, n))
     for p in range(lo, hi):
-        continuous_jacobians(ch, X[p], U[p], F[p, 0], F[p, 1], k, fq, fv, fu, v, mats)
+        _continuous_jacobians(ch, X[p], U[p], F[p, 0], F[p, 1], k, fq, fv, fu, v, mats)
         euler_jacobians_from(dt, fq, fv, fu, A[p], Bm[p])
 
 
@@ -228,7 +228,7 @@ def rk4_jacobians_range(ch, X, U, F, h, A, Bm, lo, hi):
                     dx[i, j] = (1.0 if i == j else 0.0) + (c * h * kx[s - 1, i, j] if s > 0 else 0.0)
                 for j in range(n):
                     du[i, j] = c * h * ku[s - 1, i, j] if s > 0 else 0.0
-            continuous_jacobians(ch, xs, u, fx, fy, k[s], fq, fv, fu, v, mats)
+            _continuous_jacobians(ch, xs, u, fx, fy, k[s], fq, fv, fu, v, mats)
             _flow_times(fq, fv, dx, kx[s])
             _flow_times(fq, fv, du, ku[s])
             for i in range(n):

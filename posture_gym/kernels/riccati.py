@@ -1,6 +1,7 @@
 """The ILQR backward pass, compiled: a Riccati sweep per problem with box-limited controls.
 
-Generic: it sees only the linearised dynamics ``A_k`` (n, n), ``B_k`` (n, m), the
+Generic: it sees the linearised dynamics ``A_k`` (n, n), ``B_k`` (n, m) (or, for a
+chain's semi-implicit Euler step, computes them itself: :func:`backward`'s ``euler``), the
 defects ``f_k`` of an infeasible nominal trajectory (multiple shooting, as crocoddyl's
 FDDP), and the cost's derivatives ``l_x, l_u, l_xx, l_uu, l_ux`` at every step
 (terminal ones at index N). For each step, backwards::
@@ -32,6 +33,7 @@ import functools
 import numpy as np
 from numba import njit
 
+from posture_gym.kernels import kernel_array
 from posture_gym.kernels.box_qp import box_qp, factor_free
 from posture_gym.kernels.dynamics import JIT, ChainData, cholesky_solve
 from posture_gym.kernels.ilqr_blocks import euler_jacobians_range
@@ -203,11 +205,26 @@ SHARED_ARGUMENTS = (9, 10, 11)
 """The positions of :func:`backward`'s arguments that are not per problem (``lb, ub, limited``)."""
 
 
+def _checked_euler(euler, u_shape: tuple, n: int) -> tuple:
+    """``euler`` as the kernels take it (float ``dt``, bool ``held_start``, contiguous
+    float64 ``X`` and ``F``), or ``ValueError`` where its shapes disagree with the
+    problems' (``u_shape`` (P, N, m), ``n`` states): the kernels do not check bounds."""
+    chain, X, F, dt, held_start = euler
+    (P, N, m), X, F = u_shape, kernel_array(X), kernel_array(F)
+    if X.ndim != 3 or X.shape[0] != P or X.shape[1] < (1 if held_start else N) or X.shape[2] != n:
+        raise ValueError(f"euler's X must be ({P}, {N + 1}, {n}) states, got shape {X.shape}")
+    if F.shape != (P, 2):
+        raise ValueError(f"euler's F must be ({P}, 2) forces, got shape {F.shape}")
+    if np.shape(chain.inertia) != (m, m) or 2 * m != n:
+        raise ValueError(f"euler's chain must have {m} links for {m} controls, got {np.shape(chain.inertia)}")
+    return chain, X, F, float(dt), bool(held_start)
+
+
 def _sweep_pieces(share, args, euler) -> None:
     for lo, hi, block in share:
         if block:
             sweep_block(lo, hi - lo, *args, *euler)
-        elif euler is NO_EULER:
+        elif euler[1].shape[0] == 0:  # no states: A and B given
             sweep_each(lo, hi, *args)
         else:  # a few problems, one at a time: their Jacobians written out for them
             sweep_each(0, hi - lo, *_linearized(args, euler, lo, hi))
@@ -259,20 +276,20 @@ def backward(
     terms ``d1 = sum k' Q_u`` and ``d2 = sum k' Q_uu k`` (P,).
 
     ``euler``: ``(chain, X, F, dt, held_start)``, the dynamics a semi-implicit Euler step
-    of ``dt`` of the chain (its :class:`~posture_gym.kernels.dynamics.ChainData`) along
-    the states ``X`` (P, N+1, 2n) and ``U``, under the forces ``F`` (P, 2) at the push
-    point (``held_start``: at ``X[:, 0]`` and ``U[:, 0]`` for every step). A block of
-    problems then computes each step's ``A`` and ``B`` in its lanes, bit for bit the
-    linearisation's, and ``A``, ``B`` are not read: writing 96 numbers a step and
-    problem out and gathering them back into the lanes took about a third of the
-    sweep. A share swept one problem at a time gets them written out for it.
+    of ``dt`` of the chain (its :class:`~posture_gym.kernels.dynamics.ChainData`, of m
+    links) along the states ``X`` (P, N+1, n) and ``U``, under the forces ``F`` (P, 2) at
+    the push point (``held_start``: at ``X[:, 0]`` and ``U[:, 0]`` for every step); ``A``
+    and ``B`` are then not read. A block of problems computes each step's ``A`` and ``B``
+    in its lanes, bit for bit the linearisation's: writing 96 numbers a step and problem
+    out and gathering them back into the lanes took about a third of the sweep. A share
+    swept one problem at a time gets them written out for it. Raises ``ValueError`` for
+    an ``euler`` whose shapes disagree with the problems'.
 
     The problems are shared among ``threads`` Python threads
     (:mod:`posture_gym.kernels.threads`); a share sweeps in blocks of lanes
     (:func:`~posture_gym.kernels.riccati_blocks.sweep_block`) or, if small, one problem at
     a time (:func:`sweep_each`), which compute the same (see :func:`pieces`).
     """
-    if euler is None:
-        euler = NO_EULER
+    euler = NO_EULER if euler is None else _checked_euler(euler, U.shape, lx.shape[2])
     args = (A, B, lx, lu, lxx, luu, lux, gaps, U, lb, ub, limited, mu, mode, K, kff, qu, d1, d2)
     run([functools.partial(_sweep_pieces, share, args, euler) for share in pieces(U.shape[0], threads)])

@@ -371,7 +371,9 @@ def sweep_block(
     ch, X, F, dt, held_start,
 ):  # fmt: skip
     """The backward pass of problems ``p0:p0 + L`` together (arguments as
-    :func:`~posture_gym.kernels.riccati.sweep_each`)."""
+    :func:`~posture_gym.kernels.riccati.sweep_each`, then
+    :func:`~posture_gym.kernels.riccati.backward`'s ``euler``: with states, ``X`` of
+    more than no rows, the step's Jacobians are computed here and ``A``, ``B`` not read)."""
     N, n, m = U.shape[1], lx.shape[2], lu.shape[2]
     euler = X.shape[0] > 0  # the Jacobians computed here, not read from A and B
     W = -(-L // PAD) * PAD  # lanes: L problems and, up to a multiple of PAD, idle lanes

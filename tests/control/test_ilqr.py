@@ -572,3 +572,23 @@ def test_the_backward_pass_linearises_the_euler_step_as_the_linearisation_bit_fo
         assert np.isfinite(a.cost).all()
         for got, want in ((a.u, b.u), (a.K, b.K), (a.k, b.k), (a.cost, b.cost), (a.grad_u, b.grad_u)):
             np.testing.assert_array_equal(got, want)
+
+
+def test_a_linearisation_patched_on_the_instance_is_used(pushed_state):
+    """A spy or a patch on the dynamics object itself (not its class) is called, as it was
+    before the backward pass computed the Euler Jacobians itself."""
+    dyn, calls = SemiImplicitEuler(FourLinkModel(), 0.01), []
+    original = dyn._linearize
+
+    def scaled(X, U, F, A, B):
+        calls.append(len(X))
+        original(X, U, F, A, B)
+        B *= 1.5
+
+    plain = ILQR(SemiImplicitEuler(FourLinkModel(), 0.01), horizon=30).solve(
+        pushed_state, CHECK_WEIGHTS, max_iter=3
+    )
+    dyn._linearize = scaled
+    patched = ILQR(dyn, horizon=30).solve(pushed_state, CHECK_WEIGHTS, max_iter=3)
+    assert len(calls) == 3
+    assert patched.cost != plain.cost

@@ -18,7 +18,7 @@ import pytest
 
 from posture_gym.control.discretization import SemiImplicitEuler
 from posture_gym.kernels import riccati, riccati_blocks
-from posture_gym.model import FourLinkModel
+from posture_gym.model import FourLinkModel, PlanarChain
 
 N, n, m = 40, 8, 4
 
@@ -167,3 +167,23 @@ def test_the_sweep_computes_the_euler_jacobians_as_the_linearisation_bit_for_bit
         )
         for a, b in zip(read, computed, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_an_euler_that_disagrees_with_the_problems_is_refused():
+    model, P = FourLinkModel(), 20
+    problem = _problem(P, seed=1, mode="clamp")
+    X, F = np.zeros((P, N + 1, n)), np.zeros((P, 2))
+    three_links = SemiImplicitEuler(PlanarChain([10.0] * 3, [0.5] * 3), 0.01).backward_linearization()[0]
+    for bad, match in (
+        ((model.data, X[:, :, :4], F, 0.01, False), "X must be"),
+        ((model.data, X[:2], F, 0.01, False), "X must be"),
+        ((model.data, X[:, :5], F, 0.01, False), "X must be"),
+        ((model.data, X, F[:1], 0.01, False), "F must be"),
+        ((three_links, X, F, 0.01, False), "chain must have 4 links"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            _sweep(problem, True, functools.partial(riccati.backward, euler=bad), P=P)
+    # a held start needs its first state alone
+    _sweep(
+        problem, True, functools.partial(riccati.backward, euler=(model.data, X[:, :1], F, 0.01, True)), P=P
+    )
