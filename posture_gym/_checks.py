@@ -180,7 +180,11 @@ def vector(name: str, value: ArrayLike, n: int, *, positive: bool = False) -> ND
 def fast_path_applies(obj: object, fast: str, plain: str) -> bool:
     """Whether ``obj``'s method ``fast`` (an optimised path of ``plain``) may stand in for
     ``plain``: only where ``fast`` is defined at least as far down ``obj``'s class tree as
-    ``plain``, so that a subclass overriding ``plain`` alone is called through its override."""
+    ``plain``, so that a subclass overriding ``plain`` alone is called through its override,
+    and not where ``plain`` alone is set on ``obj`` itself (a patch, a spy)."""
+    own = getattr(obj, "__dict__", {})
+    if plain in own and fast not in own:
+        return False
     mro = type(obj).__mro__
     fast_at = next((c for c in mro if fast in c.__dict__), None)
     plain_at = next((c for c in mro if plain in c.__dict__), None)

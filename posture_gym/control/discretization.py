@@ -134,10 +134,17 @@ class SemiImplicitEuler(ModelDynamics):
 
     _scheme = ki.EULER
 
-    def backward_linearization(self) -> tuple[ChainData, float]:
+    def backward_linearization(self) -> tuple[ChainData, float] | None:
         """The chain's kernel data and ``dt``: from them the ILQR's compiled backward pass
         computes each step's ``A`` and ``B`` itself, bit for bit :meth:`linearize`'s,
-        without writing them out (:func:`posture_gym.kernels.riccati.backward`'s ``euler``)."""
+        without writing them out (:func:`posture_gym.kernels.riccati.backward`'s ``euler``).
+
+        None where the linearisation is not this class's own: a subclass's override, or a
+        patch or spy on the instance or the class of ``linearize``, ``linearize_into`` or
+        ``_linearize`` (each is then called, and the backward pass reads its ``A``, ``B``)."""
+        for name, own in _EULER_LINEARIZATION.items():
+            if getattr(getattr(self, name, None), "__func__", None) is not own:
+                return None
         return self.model.data, self.dt
 
     def _linearize(self, X: Array, U: Array, F: Array, A: Array, B: Array) -> None:
@@ -181,3 +188,12 @@ def discretise(model: PlanarChain, dt: float, scheme: str = "euler") -> ModelDyn
         "discretise is deprecated; use posture_gym.control.discretize", DeprecationWarning, stacklevel=2
     )
     return discretize(model, dt, scheme)
+
+
+_EULER_LINEARIZATION = {
+    "linearize": ModelDynamics.linearize,
+    "linearize_into": ModelDynamics.linearize_into,
+    "_linearize": SemiImplicitEuler._linearize,
+}
+"""The functions :meth:`SemiImplicitEuler.backward_linearization` stands in for, as defined:
+any other found on an instance (an override, a patch) is called instead."""

@@ -66,10 +66,6 @@ INITS = ("hold", "target", "rollout")
 """The starts :meth:`ILQR.solve` takes (``init=``)."""
 BOX_RULES = {"clamp": riccati.CLAMP, "qp": riccati.BOX_QP}
 
-LINEARIZATIONS = ("linearize", "linearize_into", "_linearize")
-"""The dynamics' methods a subclass may change the linearisation in: where one is defined
-further down the class tree than ``backward_linearization``, the backward pass reads the
-``A`` and ``B`` they give."""
 
 ITERATION_LIMIT = 1000
 """The most ILQR iterations one solve may run (each is a Riccati sweep and line search in
@@ -531,8 +527,8 @@ class ILQR:
         if s.derivatives is None or len(s.derivatives.lx) != len(act):
             s.derivatives = None  # reallocated only when the number of active problems changes
         s.derivatives = s.cost.derivatives(X, U, act, out=s.derivatives)
-        if self._linearized_in_backward():
-            chain, dt = self.dynamics.backward_linearization()
+        if (linearization := self._linearized_in_backward()) is not None:
+            chain, dt = linearization
             F = np.zeros((len(act), 2)) if s.force is None else s.force[act]
             none = np.zeros((0, 1, n, n)), np.zeros((0, 1, n, m))
             return (*none, s.derivatives, (chain, kernel_array(X), kernel_array(F), float(dt), bool(held)))
@@ -550,15 +546,13 @@ class ILQR:
             )
         return kernel_array(A), kernel_array(B), s.derivatives, None
 
-    def _linearized_in_backward(self) -> bool:
-        """Whether the backward pass computes the dynamics' Jacobians itself: dynamics that
-        offer it (``backward_linearization``) and whose linearisation neither a subclass nor
-        the instance itself (a patched method, a spy) changed."""
-        dyn = self.dynamics
-        patched = any(name in getattr(dyn, "__dict__", {}) for name in LINEARIZATIONS)  # on the instance
-        return not patched and all(
-            fast_path_applies(dyn, "backward_linearization", name) for name in LINEARIZATIONS
-        )
+    def _linearized_in_backward(self) -> tuple | None:
+        """What the backward pass computes the dynamics' Jacobians from itself, or None:
+        for dynamics that offer it and say so (``backward_linearization()`` not None: for
+        :class:`~posture_gym.control.discretization.SemiImplicitEuler`, a linearisation no
+        subclass, patch or spy changed)."""
+        offer = getattr(self.dynamics, "backward_linearization", None)
+        return None if offer is None else offer()
 
     def _backward(self, s: _Solve, act: NDArray[np.intp]) -> tuple[Array, Array]:
         """Gains for problems ``act`` into ``s.K, s.kff``; returns the predicted ``d1, d2``

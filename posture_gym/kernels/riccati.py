@@ -212,11 +212,17 @@ def _checked_euler(euler, u_shape: tuple, n: int) -> tuple:
     chain, X, F, dt, held_start = euler
     (P, N, m), X, F = u_shape, kernel_array(X), kernel_array(F)
     if X.ndim != 3 or X.shape[0] != P or X.shape[1] < (1 if held_start else N) or X.shape[2] != n:
-        raise ValueError(f"euler's X must be ({P}, {N + 1}, {n}) states, got shape {X.shape}")
+        raise ValueError(
+            f"euler's X must be ({P}, {1 if held_start else N}+, {n}) states, got shape {X.shape}"
+        )
     if F.shape != (P, 2):
         raise ValueError(f"euler's F must be ({P}, 2) forces, got shape {F.shape}")
-    if np.shape(chain.inertia) != (m, m) or 2 * m != n:
-        raise ValueError(f"euler's chain must have {m} links for {m} controls, got {np.shape(chain.inertia)}")
+    if not isinstance(chain, ChainData):
+        raise ValueError(f"euler's chain must be a ChainData (a model's .data), got {type(chain).__name__}")
+    shapes = [np.shape(a) for a in chain[:5]]
+    if shapes != [(m, m), (m, m), (m,), (m,), (m,)] or 2 * m != n:
+        raise ValueError(f"euler's chain must have {m} links for {m} controls, got arrays of shapes {shapes}")
+    chain = ChainData(*(kernel_array(a) for a in chain[:5]), float(chain.gravity), float(chain.total_mass))
     return chain, X, F, float(dt), bool(held_start)
 
 

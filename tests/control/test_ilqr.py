@@ -574,8 +574,31 @@ def test_the_backward_pass_linearises_the_euler_step_as_the_linearisation_bit_fo
             np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("where", ["instance", "class"])
+@pytest.mark.parametrize("name", ["linearize", "linearize_into", "_linearize"])
+def test_a_patched_linearisation_is_called(pushed_state, monkeypatch, where, name):
+    """A spy on any of the linearisation's methods, on the dynamics object or its class, is
+    called (the backward pass then reads the A and B it gives): the same solve, through it."""
+    dyn, calls = SemiImplicitEuler(FourLinkModel(), 0.01), []
+    original = getattr(SemiImplicitEuler, name)
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs) if where == "class" else original(dyn, *args, **kwargs)
+
+    monkeypatch.setattr(dyn if where == "instance" else SemiImplicitEuler, name, spy)
+    assert ILQR(dyn, horizon=30)._linearized_in_backward() is None
+    patched = ILQR(dyn, horizon=30).solve(pushed_state, CHECK_WEIGHTS, max_iter=3)
+    monkeypatch.undo()
+    plain = ILQR(SemiImplicitEuler(FourLinkModel(), 0.01), horizon=30).solve(
+        pushed_state, CHECK_WEIGHTS, max_iter=3
+    )
+    assert len(calls) >= 3
+    np.testing.assert_array_equal(patched.u, plain.u)
+
+
 def test_a_linearisation_patched_on_the_instance_is_used(pushed_state):
-    """A spy or a patch on the dynamics object itself (not its class) is called, as it was
+    """A patch on the dynamics object itself (not its class) changes the solve, as it did
     before the backward pass computed the Euler Jacobians itself."""
     dyn, calls = SemiImplicitEuler(FourLinkModel(), 0.01), []
     original = dyn._linearize

@@ -180,6 +180,8 @@ def test_an_euler_that_disagrees_with_the_problems_is_refused():
         ((model.data, X[:, :5], F, 0.01, False), "X must be"),
         ((model.data, X, F[:1], 0.01, False), "F must be"),
         ((three_links, X, F, 0.01, False), "chain must have 4 links"),
+        ((model.data._replace(moments=np.ones(1)), X, F, 0.01, False), "chain must have 4 links"),
+        ((model, X, F, 0.01, False), "chain must be a ChainData"),
     ):
         with pytest.raises(ValueError, match=match):
             _sweep(problem, True, functools.partial(riccati.backward, euler=bad), P=P)
