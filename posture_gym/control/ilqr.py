@@ -66,7 +66,6 @@ INITS = ("hold", "target", "rollout")
 """The starts :meth:`ILQR.solve` takes (``init=``)."""
 BOX_RULES = {"clamp": riccati.CLAMP, "qp": riccati.BOX_QP}
 
-
 ITERATION_LIMIT = 1000
 """The most ILQR iterations one solve may run (each is a Riccati sweep and line search in
 compiled code, where Ctrl-C cannot stop it; converged solves take 5-30)."""

@@ -174,6 +174,29 @@ def euler_jacobians_range(ch, X, U, F, dt, A, Bm, lo, hi):
             euler_jacobians_from(dt, fq[:, :, l], fv[:, :, l], fu[:, :, l], A[b0 + l], Bm[b0 + l])
 
 
+@njit(inline="always", **JIT)
+def euler_jacobians_block(dt, fq, fv, fu, aT, bT):
+    """:func:`~posture_gym.kernels.integrators.euler_jacobians_from` in lanes, transposed:
+    from the acceleration Jacobians ``fq, fv, fu`` (n, n, L), ``aT`` (2n, 2n, L) receives
+    ``A'`` and ``bT`` (n, 2n, L) ``B'`` of every lane (the layout of the Riccati blocks'
+    sweep, which calls it), each entry by its operations, in their order."""
+    m, L = fq.shape[0], fq.shape[2]
+    n = 2 * m
+    for i in range(m):  # dv+/dx = [dt fq, I + dt fv], dv+/du = dt fu
+        for j in range(m):
+            for l in range(L):
+                aT[j, m + i, l] = dt * fq[i, j, l]
+                aT[m + j, m + i, l] = dt * fv[i, j, l] + (1.0 if i == j else 0.0)
+                bT[j, m + i, l] = dt * fu[i, j, l]
+    for i in range(m):  # dq+/dx = [I, 0] + dt dv+/dx, dq+/du = dt dv+/du
+        for j in range(n):
+            for l in range(L):
+                aT[j, i, l] = dt * aT[j, m + i, l] + (1.0 if i == j else 0.0)
+        for j in range(m):
+            for l in range(L):
+                bT[j, i, l] = dt * bT[j, m + i, l]
+
+
 @njit(**JIT)
 def _feedback_block(U, kff, K, X, ps, al, k, x, lb, ub, dx, fb, tau, Un, b0):
     """Step ``k``'s controls of the block's candidates (lanes), each its problem ``ps[l]``'s

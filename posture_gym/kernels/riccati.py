@@ -201,7 +201,7 @@ def pieces(P: int, threads: int = 1) -> list[list[tuple[int, int, bool]]]:
     return plan
 
 
-SHARED_ARGUMENTS = (9, 10, 11)
+_SHARED_ARGUMENTS = (9, 10, 11)
 """The positions of :func:`backward`'s arguments that are not per problem (``lb, ub, limited``)."""
 
 
@@ -249,7 +249,7 @@ def _linearized(args, euler, lo, hi) -> list:
     x = np.ascontiguousarray(X[lo:hi, :steps]).reshape(rows, n)
     u = np.ascontiguousarray(U[lo:hi, :steps]).reshape(rows, m)
     euler_jacobians_range(chain, x, u, np.repeat(F[lo:hi], steps, axis=0), dt, A, B, 0, rows)
-    sliced = [a if i in SHARED_ARGUMENTS else a[lo:hi] for i, a in enumerate(args)]
+    sliced = [a if i in _SHARED_ARGUMENTS else a[lo:hi] for i, a in enumerate(args)]
     sliced[0], sliced[1] = A.reshape(P, steps, n, n), B.reshape(P, steps, n, m)
     return sliced
 

@@ -45,7 +45,7 @@ from numba import njit
 
 from posture_gym.kernels.blocks import block_work, cholesky_block, cholesky_solve_block
 from posture_gym.kernels.box_qp import box_qp
-from posture_gym.kernels.ilqr_blocks import derivatives_block
+from posture_gym.kernels.ilqr_blocks import derivatives_block, euler_jacobians_block
 from posture_gym.kernels.options import JIT
 
 LANES = 128
@@ -138,10 +138,9 @@ def _euler_jacobians(ch, p0, L, k, X, U, F, dt, work, a, b):
     """The semi-implicit Euler step's ``A', B'`` of step ``k`` of problems ``p0:p0 + L``
     (states ``X``, controls ``U``, the push point's forces ``F`` (P, 2)), computed in the
     lanes into ``a``, ``b``: :func:`~posture_gym.kernels.ilqr_blocks.derivatives_block`
-    and the formulas of :func:`~posture_gym.kernels.integrators.euler_jacobians_from`,
-    operation for operation, so that they are the linearisation's bit for bit. The idle
-    lanes compute the block's first problem and are then zeroed. ``work``: the arrays of
-    :func:`euler_work`."""
+    and :func:`~posture_gym.kernels.ilqr_blocks.euler_jacobians_block`, the linearisation's
+    formulas in lanes, so that they are its bit for bit. The idle lanes compute the
+    block's first problem and are then zeroed. ``work``: the arrays of ``_euler_work``."""
     x, tau, fx, fy, xdot, v, chol, acc, mats, d, col = work
     W, n, m = a.shape[2], x.shape[0], tau.shape[0]
     for l in range(W):
@@ -152,20 +151,7 @@ def _euler_jacobians(ch, p0, L, k, X, U, F, dt, work, a, b):
             tau[i, l] = U[p, k, i]
         fx[l], fy[l] = F[p, 0], F[p, 1]
     derivatives_block(ch, x, tau, fx, fy, xdot, acc[1], d[0], d[1], d[2], v, chol, acc, mats, col)
-    fq, fv, fu = d[0], d[1], d[2]
-    for i in range(m):  # dv+/dx = [dt fq, I + dt fv], dv+/du = dt fu; transposed
-        for j in range(m):
-            for l in range(W):
-                a[j, m + i, l] = dt * fq[i, j, l]
-                a[m + j, m + i, l] = dt * fv[i, j, l] + (1.0 if i == j else 0.0)
-                b[j, m + i, l] = dt * fu[i, j, l]
-    for i in range(m):  # dq+/dx = [I, 0] + dt dv+/dx, dq+/du = dt dv+/du
-        for j in range(n):
-            for l in range(W):
-                a[j, i, l] = dt * a[j, m + i, l] + (1.0 if i == j else 0.0)
-        for j in range(m):
-            for l in range(W):
-                b[j, i, l] = dt * b[j, m + i, l]
+    euler_jacobians_block(dt, d[0], d[1], d[2], a, b)
     for l in range(L, W):
         for i in range(n):
             for j in range(n):
@@ -175,7 +161,7 @@ def _euler_jacobians(ch, p0, L, k, X, U, F, dt, work, a, b):
 
 
 @njit(**JIT)
-def euler_work(m, lanes):
+def _euler_work(m, lanes):
     """The work arrays of ``_euler_jacobians`` for ``lanes`` lanes of an ``m``-link chain."""
     v, chol, acc, stage = block_work(m, lanes)
     x, tau, fx, fy = np.zeros((2 * m, lanes)), np.zeros((m, lanes)), np.zeros(lanes), np.zeros(lanes)
@@ -393,7 +379,7 @@ def sweep_block(
     for i in range(m):  # an idle lane's model: zero but Q_uu = I, so that every step stays zero
         for l in range(L, W):
             Huu[i, i, l] = 1.0
-    work = euler_work(m, W if euler else 1)
+    work = _euler_work(m, W if euler else 1)
     exact = np.zeros(W, dtype=np.bool_)
     for l in range(L):
         exact[l] = mode[p0 + l] == BOX_QP and limited
